@@ -1,0 +1,7 @@
+//! The robot's side of orca-swarm: the ORCA core ([`orca`]), the preferred velocity toward the
+//! goal ([`goal`]), and an in-process runner ([`runner`]) that steps a whole scenario with the
+//! same cores the robot processes use.
+
+pub mod goal;
+pub mod orca;
+pub mod runner;

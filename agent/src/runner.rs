@@ -1,0 +1,235 @@
+//! An in-process runner: a whole scenario stepped in one process with the ORCA policy, no
+//! transport, no noise. Every robot decides from the same states, then all move together, as
+//! in RVO2's `doStep` and as the lockstep swarm does. It uses the same cores as the processes
+//! (`orca`, `goal`, `world::physics`), so it is the reference the swarm is tested against, and
+//! what the benchmarks time.
+
+use glam::Vec2;
+use world::physics::{self, Body};
+use world::scenario::Scenario;
+
+use crate::goal::preferred_velocity;
+use crate::orca::{
+    self, Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet, Robot, Workspace,
+    select_obstacle_neighbors,
+};
+
+/// What one robot knew and chose in one step: the inputs RVO2 would need to choose the same.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotStep {
+    /// State the decision started from.
+    pub body: Body,
+    /// Preferred velocity toward the goal.
+    pub preferred_velocity: Vec2,
+    /// The velocity ORCA chose.
+    pub chosen: Vec2,
+    /// Whether the 3-D fallback chose it.
+    pub used_fallback: bool,
+}
+
+/// Steps a scenario with ORCA.
+pub struct Runner {
+    scenario: Scenario,
+    obstacles: ObstacleSet,
+    bodies: Vec<Body>,
+    mover_distance: Vec<f64>,
+    movers: Vec<Body>,
+    tick: u64,
+    last_step: Vec<RobotStep>,
+    fallbacks: u64,
+    // Scratch, kept so that a step allocates nothing.
+    positions: Vec<Vec2>,
+    grid: NeighborGrid,
+    cell_size: f32,
+    nearest: NearestNeighbors,
+    obstacle_neighbors: Vec<(f32, usize)>,
+    edges: Vec<usize>,
+    neighbors: Vec<Neighbor>,
+    workspace: Workspace,
+}
+
+impl Runner {
+    /// A runner at tick 0: every robot at its start, at rest.
+    pub fn new(scenario: &Scenario) -> Self {
+        let obstacles = ObstacleSet::new(scenario.obstacle_polygons().iter().map(Vec::as_slice));
+        let bodies = scenario
+            .robots
+            .iter()
+            .map(|robot| Body {
+                position: robot.start,
+                velocity: Vec2::ZERO,
+            })
+            .collect();
+        let movers = scenario
+            .movers
+            .iter()
+            .map(|mover| physics::mover_pose(mover, 0.0))
+            .collect();
+        // Cells as wide as the widest neighbour distance, so one query sees 3 x 3 cells.
+        let cell_size = scenario
+            .robots
+            .iter()
+            .map(|robot| robot.params.neighbor_dist)
+            .fold(1.0e-3, f32::max);
+        Self {
+            obstacles,
+            bodies,
+            mover_distance: vec![0.0; scenario.movers.len()],
+            movers,
+            tick: 0,
+            last_step: Vec::with_capacity(scenario.robots.len()),
+            fallbacks: 0,
+            positions: Vec::with_capacity(scenario.robots.len()),
+            grid: NeighborGrid::default(),
+            cell_size,
+            nearest: NearestNeighbors::default(),
+            obstacle_neighbors: Vec::new(),
+            edges: Vec::new(),
+            neighbors: Vec::new(),
+            workspace: Workspace::default(),
+            scenario: scenario.clone(),
+        }
+    }
+
+    /// The scenario being run.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Steps taken so far.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// The robots' true states now.
+    pub fn bodies(&self) -> &[Body] {
+        &self.bodies
+    }
+
+    /// Overrides the robots' states (for tests that start from a given state).
+    pub fn set_bodies(&mut self, bodies: &[Body]) {
+        self.bodies.clear();
+        self.bodies.extend_from_slice(bodies);
+    }
+
+    /// The movers' states now.
+    pub fn movers(&self) -> &[Body] {
+        &self.movers
+    }
+
+    /// What every robot knew and chose in the last step.
+    pub fn last_step(&self) -> &[RobotStep] {
+        &self.last_step
+    }
+
+    /// Robot-steps in which the 2-D program was infeasible.
+    pub fn fallbacks(&self) -> u64 {
+        self.fallbacks
+    }
+
+    /// Whether every robot is within its goal tolerance and slower than its arrival speed.
+    pub fn all_arrived(&self) -> bool {
+        self.scenario.robots.iter().zip(&self.bodies).all(|(spec, body)| {
+            body.position.distance_squared(spec.goal) <= spec.params.goal_tolerance.powi(2)
+                && body.velocity.length() <= spec.params.arrival_speed
+        })
+    }
+
+    /// Whether the run is over: everyone arrived, or `max_steps` reached.
+    pub fn finished(&self) -> bool {
+        self.tick >= self.scenario.max_steps || self.all_arrived()
+    }
+
+    /// One step: every robot chooses from the same states, then all move.
+    pub fn step(&mut self) {
+        let dt = self.scenario.dt;
+        self.positions.clear();
+        self.positions.extend(self.bodies.iter().map(|body| body.position));
+        self.grid.rebuild(&self.positions, self.cell_size);
+        self.last_step.clear();
+
+        for id in 0..self.bodies.len() {
+            let spec = &self.scenario.robots[id];
+            let params = &spec.params;
+            let body = self.bodies[id];
+            let robot = Robot {
+                position: body.position,
+                velocity: body.velocity,
+                preferred_velocity: preferred_velocity(body.position, spec.goal, params.pref_speed, dt),
+                radius: params.radius,
+                max_speed: params.max_speed,
+                time_horizon: params.time_horizon,
+                time_horizon_obst: params.time_horizon_obst,
+            };
+
+            select_obstacle_neighbors(
+                &self.obstacles,
+                body.position,
+                params.obstacle_range(),
+                &mut self.obstacle_neighbors,
+            );
+            self.edges.clear();
+            self.edges.extend(self.obstacle_neighbors.iter().map(|&(_, edge)| edge));
+
+            self.nearest.reset(params.max_neighbors, params.neighbor_dist);
+            self.grid.query(body.position, id, &mut self.nearest);
+            self.neighbors.clear();
+            for other in self.nearest.ids() {
+                let other_body = self.bodies[other];
+                self.neighbors.push(Neighbor::reciprocal(
+                    other_body.position,
+                    other_body.velocity,
+                    self.scenario.robots[other].params.radius,
+                ));
+            }
+            // Moving obstacles do not avoid: the robot takes the whole avoidance on itself.
+            for (mover, mover_body) in self.scenario.movers.iter().zip(&self.movers) {
+                let radius = mover.shape.bounding_radius();
+                if mover_body.position.distance(body.position) - radius <= self.scenario.sensing.range {
+                    self.neighbors.push(Neighbor {
+                        responsibility: 1.0,
+                        ..Neighbor::reciprocal(mover_body.position, mover_body.velocity, radius)
+                    });
+                }
+            }
+
+            let Decision {
+                velocity,
+                used_fallback,
+                ..
+            } = orca::compute_new_velocity(
+                &robot,
+                &self.obstacles,
+                &self.edges,
+                &self.neighbors,
+                dt,
+                &mut self.workspace,
+            );
+            self.fallbacks += u64::from(used_fallback);
+            self.last_step.push(RobotStep {
+                body,
+                preferred_velocity: robot.preferred_velocity,
+                chosen: velocity,
+                used_fallback,
+            });
+        }
+
+        for (id, step) in self.last_step.iter().enumerate() {
+            let max_accel = self.scenario.robots[id].params.max_accel;
+            self.bodies[id] = physics::step_body(self.bodies[id], step.chosen, max_accel, dt);
+        }
+        for (index, mover) in self.scenario.movers.iter().enumerate() {
+            self.mover_distance[index] += f64::from(mover.speed) * f64::from(dt);
+            self.movers[index] = physics::mover_pose(mover, self.mover_distance[index]);
+        }
+        self.tick += 1;
+    }
+
+    /// Steps until [`Runner::finished`], calling `observe` after every step.
+    pub fn run(&mut self, mut observe: impl FnMut(&Runner)) {
+        while !self.finished() {
+            self.step();
+            observe(self);
+        }
+    }
+}

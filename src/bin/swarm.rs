@@ -1,0 +1,141 @@
+//! `swarm`: the orca-swarm launcher and tools.
+
+use std::io::{BufWriter, Write};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use world::scenario::{BUILTIN, Scenario};
+
+#[derive(Parser)]
+#[command(name = "swarm", version, about = "Decentralized multi-robot collision avoidance (ORCA, ORCA-FL)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the built-in scenarios.
+    Scenarios,
+    /// Check a scenario (a built-in name or a .toml path) and summarise it.
+    Check {
+        /// Built-in name or path to a .toml file.
+        scenario: String,
+        /// Print the scenario as resolved (every robot, obstacles as the polygons ORCA avoids)
+        /// as JSON; infinite limits are null.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a scenario in one process with ORCA and print, per step, what every robot knew and
+    /// chose, as JSON lines: {"tick", "robots": [[x, y, vx, vy, pref_vx, pref_vy, new_vx,
+    /// new_vy], ...]} (what RVO2 needs to repeat each decision).
+    StepLog {
+        /// Built-in name or path to a .toml file.
+        scenario: String,
+        /// Stop after this many steps (default: the scenario's end).
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
+        #[arg(long)]
+        vmax: Option<f32>,
+    },
+}
+
+fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, String> {
+    let scenario = Scenario::load(name).map_err(|error| error.to_string())?;
+    match vmax {
+        Some(v) if !(v.is_finite() && v > 0.0) => Err(format!("--vmax must be a positive number, got {v}")),
+        Some(v) => Ok(scenario.with_vmax(v)),
+        None => Ok(scenario),
+    }
+}
+
+fn step_log(scenario: &Scenario, steps: Option<u64>) -> std::io::Result<()> {
+    let mut runner = agent::runner::Runner::new(scenario);
+    let limit = steps.unwrap_or(u64::MAX);
+    let stdout = std::io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    while runner.tick() < limit && !runner.finished() {
+        runner.step();
+        let robots: Vec<[f32; 8]> = runner
+            .last_step()
+            .iter()
+            .map(|s| {
+                [
+                    s.body.position.x,
+                    s.body.position.y,
+                    s.body.velocity.x,
+                    s.body.velocity.y,
+                    s.preferred_velocity.x,
+                    s.preferred_velocity.y,
+                    s.chosen.x,
+                    s.chosen.y,
+                ]
+            })
+            .collect();
+        let line = serde_json::json!({ "tick": runner.tick() - 1, "robots": robots });
+        writeln!(out, "{line}")?;
+    }
+    out.flush()
+}
+
+/// A closed pipe on stdout (`swarm ... | head`) ends the output quietly; other errors are errors.
+fn quiet_pipe(result: std::io::Result<()>) -> Result<(), String> {
+    match result {
+        Err(error) if error.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(format!("writing to stdout: {error}"))
+        }
+        _ => Ok(()),
+    }
+}
+
+fn print(text: &str) -> Result<(), String> {
+    let mut stdout = std::io::stdout().lock();
+    quiet_pipe(stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Scenarios => {
+            let mut text = String::new();
+            for (name, _) in BUILTIN {
+                match Scenario::load(name) {
+                    Ok(scenario) => text += &format!("{name:<14} {}\n", scenario.description),
+                    Err(error) => text += &format!("{name:<14} (broken: {error})\n"),
+                }
+            }
+            print(&text)
+        }
+        Command::Check { scenario, json: true } => load(&scenario, None).and_then(|s| {
+            let resolved = serde_json::json!({
+                "scenario": &s,
+                "obstacle_polygons": s.obstacle_polygons(),
+            });
+            print(&format!("{resolved}\n"))
+        }),
+        Command::Check { scenario, json: false } => load(&scenario, None).and_then(|s| {
+            print(&format!(
+                "{}: {} robots, {} obstacles, {} movers, dt {} s, at most {} steps\n",
+                s.name,
+                s.robots.len(),
+                s.obstacles.len(),
+                s.movers.len(),
+                s.dt,
+                s.max_steps
+            ))
+        }),
+        Command::StepLog {
+            scenario,
+            steps,
+            vmax,
+        } => load(&scenario, vmax).and_then(|s| quiet_pipe(step_log(&s, steps))),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("swarm: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}

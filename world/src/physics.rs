@@ -1,0 +1,143 @@
+//! How bodies move: a commanded velocity becomes an acceleration-limited one, positions
+//! integrate, movers follow their waypoints. Pure functions of plain data.
+
+use glam::Vec2;
+
+use crate::scenario::{Motion, Mover};
+
+/// The velocity a robot reaches in one step of `dt` toward `commanded`, changing by at most
+/// `max_accel * dt`; an infinite `max_accel` reaches it at once (RVO2's update).
+pub fn limit_acceleration(current: Vec2, commanded: Vec2, max_accel: f32, dt: f32) -> Vec2 {
+    if max_accel == f32::INFINITY {
+        return commanded;
+    }
+    let change = commanded - current;
+    let max_change = max_accel * dt;
+    let length_sq = change.length_squared();
+    if length_sq <= max_change * max_change {
+        commanded
+    } else {
+        current + change * (max_change / length_sq.sqrt())
+    }
+}
+
+/// A robot's position and velocity.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Body {
+    /// Position (m).
+    pub position: Vec2,
+    /// Velocity (m/s).
+    pub velocity: Vec2,
+}
+
+/// One step of a robot: limit the change of velocity, then move with the new velocity.
+pub fn step_body(body: Body, commanded: Vec2, max_accel: f32, dt: f32) -> Body {
+    let velocity = limit_acceleration(body.velocity, commanded, max_accel, dt);
+    Body {
+        position: body.position + velocity * dt,
+        velocity,
+    }
+}
+
+/// Where a mover is after travelling `distance` along its path, and its velocity there.
+/// The path is the waypoints in order, closed for [`Motion::Loop`], and walked back for
+/// [`Motion::BackAndForth`]. Distance is kept in f64 so that long runs do not drift.
+pub fn mover_pose(mover: &Mover, distance: f64) -> Body {
+    let points = &mover.waypoints;
+    let segments: Vec<(Vec2, Vec2)> = match mover.motion {
+        Motion::Loop => (0..points.len())
+            .map(|i| (points[i], points[(i + 1) % points.len()]))
+            .collect(),
+        Motion::BackAndForth => points
+            .windows(2)
+            .map(|w| (w[0], w[1]))
+            .chain(points.windows(2).rev().map(|w| (w[1], w[0])))
+            .collect(),
+    };
+    let total: f64 = segments.iter().map(|(a, b)| f64::from(a.distance(*b))).sum();
+    if points.len() < 2 || total <= 0.0 || !distance.is_finite() {
+        return Body {
+            position: points[0],
+            velocity: Vec2::ZERO,
+        };
+    }
+    let mut remaining = distance.rem_euclid(total);
+    for &(a, b) in &segments {
+        let length = f64::from(a.distance(b));
+        if length <= 0.0 {
+            continue;
+        }
+        if remaining < length {
+            let direction = (b - a) / length as f32;
+            return Body {
+                position: a + direction * remaining as f32,
+                velocity: direction * mover.speed,
+            };
+        }
+        remaining -= length;
+    }
+    // Rounding left us at the very end of the path: that is its start.
+    let (a, b) = segments[0];
+    Body {
+        position: a,
+        velocity: (b - a).normalize_or_zero() * mover.speed,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::MoverShape;
+
+    #[test]
+    fn acceleration_is_limited() {
+        let v = limit_acceleration(Vec2::ZERO, Vec2::new(10.0, 0.0), 20.0, 0.1);
+        assert_eq!(v, Vec2::new(2.0, 0.0));
+    }
+
+    #[test]
+    fn small_change_is_reached() {
+        let v = limit_acceleration(Vec2::new(1.0, 0.0), Vec2::new(1.5, 0.0), 20.0, 0.1);
+        assert_eq!(v, Vec2::new(1.5, 0.0));
+    }
+
+    #[test]
+    fn infinite_acceleration_is_instant() {
+        let body = step_body(Body::default(), Vec2::new(3.0, 4.0), f32::INFINITY, 0.25);
+        assert_eq!(body.velocity, Vec2::new(3.0, 4.0));
+        assert_eq!(body.position, Vec2::new(0.75, 1.0));
+    }
+
+    fn mover(motion: Motion) -> Mover {
+        Mover {
+            shape: MoverShape::Disc(1.0),
+            waypoints: vec![Vec2::ZERO, Vec2::new(10.0, 0.0), Vec2::new(10.0, 10.0)],
+            speed: 2.0,
+            motion,
+        }
+    }
+
+    #[test]
+    fn back_and_forth_turns_at_the_end() {
+        let m = mover(Motion::BackAndForth);
+        assert_eq!(mover_pose(&m, 15.0).position, Vec2::new(10.0, 5.0));
+        let back = mover_pose(&m, 25.0);
+        assert_eq!(back.position, Vec2::new(10.0, 5.0));
+        assert_eq!(back.velocity, Vec2::new(0.0, -2.0));
+        assert_eq!(mover_pose(&m, 40.0).position, Vec2::ZERO);
+    }
+
+    #[test]
+    fn loop_closes_the_path() {
+        let m = mover(Motion::Loop);
+        let closing = mover_pose(&m, 25.0);
+        assert!((closing.velocity - Vec2::new(-2.0, -2.0) / 2f32.sqrt()).length() < 1e-6);
+    }
+
+    #[test]
+    fn single_waypoint_stands_still() {
+        let mut m = mover(Motion::Loop);
+        m.waypoints.truncate(1);
+        assert_eq!(mover_pose(&m, 7.0), Body { position: Vec2::ZERO, velocity: Vec2::ZERO });
+    }
+}

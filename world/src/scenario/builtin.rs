@@ -1,0 +1,23 @@
+//! The scenarios that ship with orca-swarm, compiled in.
+
+/// (name, TOML text) of every built-in scenario: the paper's five experiments, then RVO2's
+/// own examples.
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("circle", include_str!("../../scenarios/circle.toml")),
+    ("blocks", include_str!("../../scenarios/blocks.toml")),
+    ("moving-square", include_str!("../../scenarios/moving-square.toml")),
+    ("moving-disc", include_str!("../../scenarios/moving-disc.toml")),
+    ("pillars", include_str!("../../scenarios/pillars.toml")),
+    ("rvo2-circle", include_str!("../../scenarios/rvo2-circle.toml")),
+    ("rvo2-blocks", include_str!("../../scenarios/rvo2-blocks.toml")),
+];
+
+/// The TOML text of a built-in scenario.
+pub fn builtin(name: &str) -> Option<&'static str> {
+    BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, text)| *text)
+}
+
+/// The names of the built-in scenarios.
+pub fn builtin_names() -> impl Iterator<Item = &'static str> {
+    BUILTIN.iter().map(|(name, _)| *name)
+}

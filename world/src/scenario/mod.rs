@@ -1,0 +1,713 @@
+//! Scenarios: who starts where, wants to go where, with which limits, among which obstacles.
+//! Read from TOML (the format is in docs/scenarios.md); every error names the file, the line
+//! and the key. The built-in scenarios live in `world/scenarios/`.
+
+mod builtin;
+mod reader;
+
+use std::fmt;
+use std::ops::Range;
+use std::path::Path;
+
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+use toml::de::DeTable;
+
+pub use builtin::{BUILTIN, builtin, builtin_names};
+use reader::{Bound, Complaint, Table};
+
+use crate::geometry;
+
+/// Per-robot parameters: RVO2's, plus the physical limits and the arrival test.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotParams {
+    /// Radius of the robot's disc (m).
+    pub radius: f32,
+    /// Speed limit (m/s).
+    pub max_speed: f32,
+    /// Speed it wants to go toward its goal (m/s); defaults to `max_speed`.
+    pub pref_speed: f32,
+    /// Acceleration limit (m/s²); infinity changes velocity instantly, as RVO2 does.
+    pub max_accel: f32,
+    /// Robots closer than this are neighbours (m).
+    pub neighbor_dist: f32,
+    /// At most this many neighbours, the nearest.
+    pub max_neighbors: usize,
+    /// Collision-avoidance horizon for robots (s).
+    pub time_horizon: f32,
+    /// Collision-avoidance horizon for static obstacles (s).
+    pub time_horizon_obst: f32,
+    /// Within this distance of its goal a robot has arrived (m).
+    pub goal_tolerance: f32,
+    /// ... and slower than this (m/s).
+    pub arrival_speed: f32,
+}
+
+impl RobotParams {
+    /// The defaults when a scenario gives none: RVO2's example agent, instant acceleration.
+    pub const DEFAULT: RobotParams = RobotParams {
+        radius: 1.5,
+        max_speed: 2.0,
+        pref_speed: 2.0,
+        max_accel: f32::INFINITY,
+        neighbor_dist: 15.0,
+        max_neighbors: 10,
+        time_horizon: 10.0,
+        time_horizon_obst: 10.0,
+        goal_tolerance: 1.5,
+        arrival_speed: 0.1,
+    };
+
+    /// The distance within which obstacle edges are considered (RVO2's rule).
+    pub fn obstacle_range(&self) -> f32 {
+        self.time_horizon_obst * self.max_speed + self.radius
+    }
+}
+
+/// One robot of the scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotSpec {
+    /// Where it starts (m).
+    pub start: Vec2,
+    /// Where it wants to go (m).
+    pub goal: Vec2,
+    /// Its parameters.
+    pub params: RobotParams,
+}
+
+/// A static obstacle.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Obstacle {
+    /// A counter-clockwise polygon, or a wall of two vertices.
+    Polygon(Vec<Vec2>),
+    /// A disc; ORCA sees it as the regular polygon of `sides` that circumscribes it.
+    Disc {
+        /// Centre (m).
+        center: Vec2,
+        /// Radius (m).
+        radius: f32,
+        /// Sides of the polygon ORCA avoids.
+        sides: u32,
+    },
+}
+
+impl Obstacle {
+    /// The polygon ORCA avoids: the polygon itself, or the one circumscribing the disc.
+    pub fn polygon(&self) -> Vec<Vec2> {
+        match self {
+            Obstacle::Polygon(vertices) => vertices.clone(),
+            Obstacle::Disc {
+                center,
+                radius,
+                sides,
+            } => geometry::circumscribed_polygon(*center, *radius, *sides),
+        }
+    }
+
+    /// Distance from `point` to the obstacle's surface, negative inside.
+    pub fn signed_distance(&self, point: Vec2) -> f32 {
+        match self {
+            Obstacle::Polygon(vertices) => geometry::polygon_signed_distance(vertices, point),
+            Obstacle::Disc { center, radius, .. } => point.distance(*center) - radius,
+        }
+    }
+}
+
+/// The shape of a moving obstacle, relative to its centre.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum MoverShape {
+    /// A disc of this radius.
+    Disc(f32),
+    /// A counter-clockwise polygon around the centre.
+    Polygon(Vec<Vec2>),
+}
+
+impl MoverShape {
+    /// The radius of the smallest disc around the centre that holds the shape: what ORCA avoids.
+    pub fn bounding_radius(&self) -> f32 {
+        match self {
+            MoverShape::Disc(radius) => *radius,
+            MoverShape::Polygon(vertices) => vertices.iter().map(|v| v.length()).fold(0.0, f32::max),
+        }
+    }
+}
+
+/// How a mover follows its waypoints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Motion {
+    /// After the last waypoint, on to the first again.
+    Loop,
+    /// After the last waypoint, back the way it came.
+    BackAndForth,
+}
+
+/// A moving obstacle: it does not avoid anyone.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mover {
+    /// Its shape around its centre.
+    pub shape: MoverShape,
+    /// The centre's path; it starts at the first.
+    pub waypoints: Vec<Vec2>,
+    /// Speed along the path (m/s).
+    pub speed: f32,
+    /// What happens at the end of the path.
+    pub motion: Motion,
+}
+
+/// What the robots' sensors get wrong.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sensing {
+    /// Standard deviation of a robot's own position estimate (m).
+    pub position_sigma: f32,
+    /// Standard deviation of a robot's own velocity estimate (m/s).
+    pub velocity_sigma: f32,
+    /// How far a robot senses moving obstacles (m).
+    pub range: f32,
+    /// Probability that a reading is missing in a tick.
+    pub dropout: f32,
+}
+
+impl Default for Sensing {
+    fn default() -> Self {
+        Self {
+            position_sigma: 0.05,
+            velocity_sigma: 0.05,
+            range: 15.0,
+            dropout: 0.0,
+        }
+    }
+}
+
+/// The simulated radio between robots.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Medium {
+    /// Broadcasts reach this far (m); infinity = everywhere.
+    pub range: f32,
+    /// Probability that a broadcast is not received.
+    pub loss: f32,
+    /// Ticks a broadcast takes to arrive.
+    pub delay_ticks: u32,
+}
+
+impl Default for Medium {
+    fn default() -> Self {
+        Self {
+            range: f32::INFINITY,
+            loss: 0.0,
+            delay_ticks: 0,
+        }
+    }
+}
+
+/// A whole scenario, checked.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    /// Its name.
+    pub name: String,
+    /// One line on what it is.
+    pub description: String,
+    /// Time step (s).
+    pub dt: f32,
+    /// The run stops after this many steps at the latest.
+    pub max_steps: u64,
+    /// Seed of every random choice of the run (sensing noise, radio loss).
+    pub seed: u64,
+    /// The robots.
+    pub robots: Vec<RobotSpec>,
+    /// Static obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Moving obstacles.
+    pub movers: Vec<Mover>,
+    /// Sensor noise.
+    pub sensing: Sensing,
+    /// The radio.
+    pub medium: Medium,
+}
+
+/// Why a scenario could not be loaded.
+#[derive(Debug)]
+pub enum LoadError {
+    /// The file could not be read.
+    Io {
+        /// The path given.
+        path: String,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// No built-in scenario has that name, and it is no file either.
+    Unknown(String),
+    /// The text is not a valid scenario.
+    Invalid(ScenarioError),
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LoadError::Io { path, source } => write!(f, "cannot read {path}: {source}"),
+            LoadError::Unknown(name) => write!(
+                f,
+                "no scenario named `{name}` (built-in: {}), and no such file",
+                builtin_names().collect::<Vec<_>>().join(", ")
+            ),
+            LoadError::Invalid(error) => error.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for LoadError {}
+
+/// What is wrong with a scenario text, and where.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioError {
+    /// The file (or built-in name).
+    pub file: String,
+    /// 1-based line.
+    pub line: usize,
+    /// The key, such as `agents[3].radius`; empty for syntax errors.
+    pub key: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "{}:{}: {}", self.file, self.line, self.message)
+        } else {
+            write!(f, "{}:{}: `{}`: {}", self.file, self.line, self.key, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+fn line_of(source: &str, offset: usize) -> usize {
+    source.as_bytes()[..offset.min(source.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+impl Scenario {
+    /// A built-in scenario by name, or else a TOML file by path.
+    pub fn load(name_or_path: &str) -> Result<Scenario, LoadError> {
+        if let Some(text) = builtin(name_or_path) {
+            return Scenario::from_toml(text, name_or_path).map_err(LoadError::Invalid);
+        }
+        let path = Path::new(name_or_path);
+        if !path.exists() {
+            return Err(LoadError::Unknown(name_or_path.to_string()));
+        }
+        let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+            path: name_or_path.to_string(),
+            source,
+        })?;
+        Scenario::from_toml(&text, name_or_path).map_err(LoadError::Invalid)
+    }
+
+    /// Parses and checks a scenario; `file` names it in errors.
+    pub fn from_toml(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
+        let document = DeTable::parse(text).map_err(|error| ScenarioError {
+            file: file.to_string(),
+            line: error.span().map_or(1, |span| line_of(text, span.start)),
+            key: String::new(),
+            message: error.message().trim().to_string(),
+        })?;
+        read_scenario(Table::root(&document)).map_err(|complaint| ScenarioError {
+            file: file.to_string(),
+            line: line_of(text, complaint.span.start),
+            key: complaint.key,
+            message: complaint.message,
+        })
+    }
+
+    /// Sets every robot's speed limit and preferred speed to `vmax` (the paper's experiments
+    /// are run at several).
+    pub fn with_vmax(mut self, vmax: f32) -> Scenario {
+        for robot in &mut self.robots {
+            robot.params.max_speed = vmax;
+            robot.params.pref_speed = vmax;
+        }
+        self
+    }
+
+    /// The static obstacles as the polygons ORCA avoids.
+    pub fn obstacle_polygons(&self) -> Vec<Vec<Vec2>> {
+        self.obstacles.iter().map(Obstacle::polygon).collect()
+    }
+}
+
+/// Reads the robot parameter keys present in `table` over `base`.
+fn read_params(table: &mut Table<'_>, base: RobotParams) -> reader::Result<RobotParams> {
+    let mut params = base;
+    let float = |value: f64| value as f32;
+    if let Some(v) = table.number("radius", Bound::Positive)? {
+        params.radius = float(v);
+    }
+    let max_speed = table.number("max_speed", Bound::Positive)?;
+    if let Some(v) = max_speed {
+        params.max_speed = float(v);
+        // The preferred speed follows the limit unless it is given too.
+        params.pref_speed = float(v);
+    }
+    if let Some(v) = table.number("pref_speed", Bound::NonNegative)? {
+        params.pref_speed = float(v);
+    }
+    if let Some(v) = table.number_or_inf("max_accel", Bound::Positive)? {
+        params.max_accel = float(v);
+    }
+    if let Some(v) = table.number("neighbor_dist", Bound::NonNegative)? {
+        params.neighbor_dist = float(v);
+    }
+    if let Some(v) = table.integer("max_neighbors")? {
+        params.max_neighbors = usize::try_from(v).unwrap_or(usize::MAX);
+    }
+    if let Some(v) = table.number("time_horizon", Bound::Positive)? {
+        params.time_horizon = float(v);
+    }
+    if let Some(v) = table.number("time_horizon_obst", Bound::Positive)? {
+        params.time_horizon_obst = float(v);
+    }
+    if let Some(v) = table.number("goal_tolerance", Bound::NonNegative)? {
+        params.goal_tolerance = float(v);
+    }
+    if let Some(v) = table.number_or_inf("arrival_speed", Bound::NonNegative)? {
+        params.arrival_speed = float(v);
+    }
+    Ok(params)
+}
+
+/// A robot and the place in the source that made it (for overlap complaints).
+struct Placed {
+    spec: RobotSpec,
+    span: Range<usize>,
+    key: String,
+}
+
+fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
+    let name = root.string("name")?.map(|(name, _)| name);
+    let name = root.required("name", name)?;
+    let description = root.string("description")?.map_or(String::new(), |(d, _)| d);
+    let dt = root.number("dt", Bound::Positive)?;
+    let dt = root.required("dt", dt)? as f32;
+    let max_steps = root.integer("max_steps")?;
+    let max_steps = root.required("max_steps", max_steps)?;
+    let seed = root.integer("seed")?.unwrap_or(0);
+
+    let defaults = match root.table("defaults")? {
+        Some(mut table) => {
+            let params = read_params(&mut table, RobotParams::DEFAULT)?;
+            table.finish()?;
+            params
+        }
+        None => RobotParams::DEFAULT,
+    };
+
+    let mut robots: Vec<Placed> = Vec::new();
+    for mut table in root.tables("agents")? {
+        let start = table.point("start")?;
+        let (start, span) = table.required("start", start)?;
+        let goal = table.point("goal")?;
+        let (goal, _) = table.required("goal", goal)?;
+        let params = read_params(&mut table, defaults)?;
+        let key = table.key_path("start");
+        table.finish()?;
+        robots.push(Placed {
+            spec: RobotSpec { start, goal, params },
+            span,
+            key,
+        });
+    }
+    for mut table in root.tables("circle")? {
+        read_circle(&mut table, defaults, &mut robots)?;
+        table.finish()?;
+    }
+    for mut table in root.tables("grid")? {
+        read_grid(&mut table, defaults, &mut robots)?;
+        table.finish()?;
+    }
+
+    let mut obstacles = Vec::new();
+    for mut table in root.tables("obstacles")? {
+        obstacles.push(read_obstacle(&mut table)?);
+        table.finish()?;
+    }
+    let mut movers = Vec::new();
+    for mut table in root.tables("movers")? {
+        movers.push(read_mover(&mut table)?);
+        table.finish()?;
+    }
+
+    let mut sensing = Sensing::default();
+    if let Some(mut table) = root.table("sensing")? {
+        if let Some(v) = table.number("position_sigma", Bound::NonNegative)? {
+            sensing.position_sigma = v as f32;
+        }
+        if let Some(v) = table.number("velocity_sigma", Bound::NonNegative)? {
+            sensing.velocity_sigma = v as f32;
+        }
+        if let Some(v) = table.number_or_inf("range", Bound::Positive)? {
+            sensing.range = v as f32;
+        }
+        if let Some(v) = table.number("dropout", Bound::Probability)? {
+            sensing.dropout = v as f32;
+        }
+        table.finish()?;
+    }
+    let mut medium = Medium::default();
+    if let Some(mut table) = root.table("medium")? {
+        if let Some(v) = table.number_or_inf("range", Bound::Positive)? {
+            medium.range = v as f32;
+        }
+        if let Some(v) = table.number("loss", Bound::Probability)? {
+            medium.loss = v as f32;
+        }
+        if let Some(v) = table.integer("delay_ticks")? {
+            medium.delay_ticks = u32::try_from(v)
+                .map_err(|_| root.complaint(format!("medium.delay_ticks {v} is too large")))?;
+        }
+        table.finish()?;
+    }
+    let root_span = root.span();
+    root.finish()?;
+
+    if robots.is_empty() {
+        return Err(Complaint {
+            span: root_span.start..root_span.start,
+            key: String::new(),
+            message: "no robots: add [[agents]], [[circle]] or [[grid]]".into(),
+        });
+    }
+    check_placement(&robots, &obstacles)?;
+
+    Ok(Scenario {
+        name,
+        description,
+        dt,
+        max_steps,
+        seed,
+        robots: robots.into_iter().map(|placed| placed.spec).collect(),
+        obstacles,
+        movers,
+        sensing,
+        medium,
+    })
+}
+
+/// `[[circle]]`: `count` robots evenly on a circle, each heading for the antipodal point.
+fn read_circle(table: &mut Table<'_>, defaults: RobotParams, robots: &mut Vec<Placed>) -> reader::Result<()> {
+    let count = table.integer("count")?;
+    let count = table.required("count", count)?;
+    let radius = table.number("radius", Bound::Positive)?;
+    let circle_radius = table.required("radius", radius)?;
+    let center = table.point("center")?.map_or(Vec2::ZERO, |(c, _)| c);
+    let phase = table.number("phase", Bound::Finite)?.unwrap_or(0.0);
+    // `radius` here was the circle's (each key is read once); a robot's is `robot_radius`.
+    let mut params = read_params(table, defaults)?;
+    if let Some(v) = table.number("robot_radius", Bound::Positive)? {
+        params.radius = v as f32;
+    }
+    if count > 100_000 {
+        return Err(table.complaint(format!("count {count} is more than 100000")));
+    }
+    let key = table.key_path("count");
+    for i in 0..count {
+        // RVO2's circle example computes the angle in f32; f64 here, rounded once.
+        let angle = phase + i as f64 * std::f64::consts::TAU / count as f64;
+        let offset = Vec2::new(
+            (circle_radius * angle.cos()) as f32,
+            (circle_radius * angle.sin()) as f32,
+        );
+        robots.push(Placed {
+            spec: RobotSpec {
+                start: center + offset,
+                goal: center - offset,
+                params,
+            },
+            span: table.span(),
+            key: key.clone(),
+        });
+    }
+    Ok(())
+}
+
+/// `[[grid]]`: `rows` x `columns` robots from `origin`, `spacing` apart, each heading for
+/// `goal` (all the same point) or its start plus `goal_offset`.
+fn read_grid(table: &mut Table<'_>, defaults: RobotParams, robots: &mut Vec<Placed>) -> reader::Result<()> {
+    let origin = table.point("origin")?;
+    let (origin, _) = table.required("origin", origin)?;
+    let rows = table.integer("rows")?;
+    let rows = table.required("rows", rows)?;
+    let columns = table.integer("columns")?;
+    let columns = table.required("columns", columns)?;
+    let spacing = table.point_or_scalar("spacing")?;
+    let spacing = table.required("spacing", spacing)?;
+    let goal = table.point("goal")?.map(|(g, _)| g);
+    let goal_offset = table.point("goal_offset")?.map(|(g, _)| g);
+    let params = read_params(table, defaults)?;
+    if rows.saturating_mul(columns) > 100_000 {
+        return Err(table.complaint(format!("{rows} x {columns} robots is more than 100000")));
+    }
+    let key = table.key_path("origin");
+    for row in 0..rows {
+        for column in 0..columns {
+            let start = origin + Vec2::new(column as f32 * spacing.x, row as f32 * spacing.y);
+            let goal = match (goal, goal_offset) {
+                (Some(goal), None) => goal,
+                (None, Some(offset)) => start + offset,
+                (None, None) => return Err(table.complaint("needs `goal` or `goal_offset`")),
+                (Some(_), Some(_)) => {
+                    return Err(table.complaint("give `goal` or `goal_offset`, not both"));
+                }
+            };
+            robots.push(Placed {
+                spec: RobotSpec { start, goal, params },
+                span: table.span(),
+                key: key.clone(),
+            });
+        }
+    }
+    Ok(())
+}
+
+fn read_polygon(table: &mut Table<'_>, key: &str) -> reader::Result<Option<Vec<Vec2>>> {
+    let Some((vertices, span)) = table.points(key)? else {
+        return Ok(None);
+    };
+    let wrong = |message: String| Complaint {
+        span: span.clone(),
+        key: table.key_path(key),
+        message,
+    };
+    if vertices.len() < 2 {
+        return Err(wrong(format!("a polygon needs at least 2 vertices, got {}", vertices.len())));
+    }
+    for i in 0..vertices.len() {
+        let next = (i + 1) % vertices.len();
+        if vertices[i] == vertices[next] {
+            return Err(wrong(format!("vertices {i} and {next} are the same point")));
+        }
+    }
+    if vertices.len() >= 3 {
+        let area = geometry::signed_area(&vertices);
+        if area < 0.0 {
+            return Err(wrong("the polygon is clockwise; list its vertices counter-clockwise".into()));
+        }
+        if area == 0.0 {
+            return Err(wrong("the polygon has no area".into()));
+        }
+    }
+    Ok(Some(vertices))
+}
+
+fn read_obstacle(table: &mut Table<'_>) -> reader::Result<Obstacle> {
+    if let Some(vertices) = read_polygon(table, "vertices")? {
+        return Ok(Obstacle::Polygon(vertices));
+    }
+    let center = table.point("center")?.map(|(c, _)| c);
+    let radius = table.number("radius", Bound::Positive)?;
+    let sides = table.integer("sides")?.unwrap_or(32);
+    match (center, radius) {
+        (Some(center), Some(radius)) => {
+            if !(3..=1024).contains(&sides) {
+                return Err(table.complaint(format!("sides must be between 3 and 1024, got {sides}")));
+            }
+            Ok(Obstacle::Disc {
+                center,
+                radius: radius as f32,
+                sides: sides as u32,
+            })
+        }
+        _ => Err(table.complaint("an obstacle needs `vertices`, or `center` and `radius`")),
+    }
+}
+
+fn read_mover(table: &mut Table<'_>) -> reader::Result<Mover> {
+    let shape = if let Some(vertices) = read_polygon(table, "vertices")? {
+        MoverShape::Polygon(vertices)
+    } else if let Some(radius) = table.number("radius", Bound::Positive)? {
+        MoverShape::Disc(radius as f32)
+    } else {
+        return Err(table.complaint("a mover needs `radius` or `vertices` (around its centre)"));
+    };
+    let waypoints = table.points("waypoints")?;
+    let (waypoints, span) = table.required("waypoints", waypoints)?;
+    if waypoints.is_empty() {
+        return Err(Complaint {
+            span,
+            key: table.key_path("waypoints"),
+            message: "needs at least one waypoint".into(),
+        });
+    }
+    let speed = table.number("speed", Bound::NonNegative)?;
+    let speed = table.required("speed", speed)? as f32;
+    let motion = match table.string("motion")? {
+        None => Motion::BackAndForth,
+        Some((text, span)) => match text.as_str() {
+            "loop" => Motion::Loop,
+            "back-and-forth" => Motion::BackAndForth,
+            other => {
+                return Err(Complaint {
+                    span,
+                    key: table.key_path("motion"),
+                    message: format!("expected \"loop\" or \"back-and-forth\", found \"{other}\""),
+                });
+            }
+        },
+    };
+    Ok(Mover {
+        shape,
+        waypoints,
+        speed,
+        motion,
+    })
+}
+
+/// No robot may start inside an obstacle or overlapping another robot.
+fn check_placement(robots: &[Placed], obstacles: &[Obstacle]) -> reader::Result<()> {
+    for placed in robots {
+        let spec = &placed.spec;
+        for (index, obstacle) in obstacles.iter().enumerate() {
+            let distance = obstacle.signed_distance(spec.start);
+            if distance < spec.params.radius {
+                return Err(Complaint {
+                    span: placed.span.clone(),
+                    key: placed.key.clone(),
+                    message: format!(
+                        "a robot at ({}, {}) of radius {} starts inside obstacles[{index}]",
+                        spec.start.x, spec.start.y, spec.params.radius
+                    ),
+                });
+            }
+        }
+    }
+    // Sort by x so that only robots within reach along x are compared.
+    let max_radius = robots.iter().map(|p| p.spec.params.radius).fold(0.0, f32::max);
+    let mut order: Vec<usize> = (0..robots.len()).collect();
+    order.sort_by(|&a, &b| robots[a].spec.start.x.total_cmp(&robots[b].spec.start.x));
+    for (k, &i) in order.iter().enumerate() {
+        let a = &robots[i].spec;
+        for &j in &order[k + 1..] {
+            let b = &robots[j].spec;
+            if b.start.x - a.start.x >= 2.0 * max_radius {
+                break;
+            }
+            if a.start.distance(b.start) < a.params.radius + b.params.radius {
+                let (first, second) = if i < j { (i, j) } else { (j, i) };
+                return Err(Complaint {
+                    span: robots[second].span.clone(),
+                    key: robots[second].key.clone(),
+                    message: format!(
+                        "robots {first} and {second} start overlapping, at ({}, {}) and ({}, {})",
+                        robots[first].spec.start.x,
+                        robots[first].spec.start.y,
+                        robots[second].spec.start.x,
+                        robots[second].spec.start.y
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
