@@ -11,6 +11,10 @@ use glam::Vec2;
 /// Two directions closer to parallel than this are treated as parallel (RVO2's `RVO_EPSILON`).
 pub const EPSILON: f32 = 0.00001;
 
+/// In the 3-D fallback, a line anchored farther than this many times the speed limit from the
+/// origin is re-anchored at its nearest point (see [`linear_program_3`]).
+const FAR_ANCHOR: f32 = 1000.0;
+
 /// A directed line; the permitted half-plane lies on its left.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Line {
@@ -51,7 +55,12 @@ fn linear_program_1(
 ) -> Option<Vec2> {
     let line = lines[line_index];
     let dot = line.point.dot(line.direction);
-    let discriminant = dot * dot + max_speed * max_speed - line.point.length_squared();
+    // RVO2 computes dot² + r² - |p|², which cancels catastrophically when the point is far
+    // away (the 3-D fallback meets nearly opposite lines hundreds of m/s out) and then lets the
+    // result leave the speed disc by 10%. |p|² - dot² is the squared distance of the line from
+    // the origin, det(d, p)², so this is the same quantity without the cancellation.
+    let offset = det(line.direction, line.point);
+    let discriminant = max_speed * max_speed - offset * offset;
     if discriminant < 0.0 {
         // The speed disc lies wholly on the forbidden side of this line.
         return None;
@@ -174,6 +183,7 @@ pub fn linear_program_3(
     mut velocity: Vec2,
     projected: &mut Vec<Line>,
 ) -> Vec2 {
+    let far_sq = (FAR_ANCHOR * max_speed).powi(2);
     let mut depth = 0.0_f32;
     for index in first_failed..lines.len() {
         let line = lines[index];
@@ -184,21 +194,29 @@ pub fn linear_program_3(
         projected.extend_from_slice(&lines[..hard_lines]);
         for other in &lines[hard_lines..index] {
             let determinant = det(line.direction, other.direction);
-            let point = if determinant.abs() <= EPSILON {
-                if line.direction.dot(other.direction) > 0.0 {
-                    // Same direction: the other line adds nothing at equal depth.
-                    continue;
-                }
-                0.5 * (line.point + other.point)
-            } else {
+            if determinant.abs() <= EPSILON && line.direction.dot(other.direction) > 0.0 {
+                // Same direction: the other line adds nothing at equal depth.
+                continue;
+            }
+            let direction = (other.direction - line.direction).normalize();
+            // The points that violate both lines equally. RVO2 anchors this line where the two
+            // lines cross; for nearly opposite lines that is thousands of m/s out, where f32
+            // keeps only ~1e-3 and the result can leave the speed disc by 10%. There the same
+            // line is anchored at its point nearest the origin instead, which is well
+            // conditioned; elsewhere RVO2's anchor is kept, so results agree with it closely.
+            let crossing = (determinant.abs() > EPSILON).then(|| {
                 line.point
-                    + (det(other.direction, line.point - other.point) / determinant)
-                        * line.direction
-            };
-            projected.push(Line {
-                point,
-                direction: (other.direction - line.direction).normalize(),
+                    + (det(other.direction, line.point - other.point) / determinant) * line.direction
             });
+            let point = match crossing {
+                Some(point) if point.length_squared() <= far_sq => point,
+                _ => {
+                    let c = det(other.direction, other.point) - det(line.direction, line.point);
+                    (c / (other.direction - line.direction).length())
+                        * Vec2::new(-direction.y, direction.x)
+                }
+            };
+            projected.push(Line { point, direction });
         }
         let before = velocity;
         let inward = Vec2::new(-line.direction.y, line.direction.x);

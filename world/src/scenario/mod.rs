@@ -420,11 +420,11 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         });
     }
     for mut table in root.tables("circle")? {
-        read_circle(&mut table, defaults, &mut robots)?;
+        read_circle(&mut table, defaults, seed, &mut robots)?;
         table.finish()?;
     }
     for mut table in root.tables("grid")? {
-        read_grid(&mut table, defaults, &mut robots)?;
+        read_grid(&mut table, defaults, seed, &mut robots)?;
         table.finish()?;
     }
 
@@ -496,13 +496,19 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
 }
 
 /// `[[circle]]`: `count` robots evenly on a circle, each heading for the antipodal point.
-fn read_circle(table: &mut Table<'_>, defaults: RobotParams, robots: &mut Vec<Placed>) -> reader::Result<()> {
+fn read_circle(
+    table: &mut Table<'_>,
+    defaults: RobotParams,
+    seed: u64,
+    robots: &mut Vec<Placed>,
+) -> reader::Result<()> {
     let count = table.integer("count")?;
     let count = table.required("count", count)?;
     let radius = table.number("radius", Bound::Positive)?;
     let circle_radius = table.required("radius", radius)?;
     let center = table.point("center")?.map_or(Vec2::ZERO, |(c, _)| c);
     let phase = table.number("phase", Bound::Finite)?.unwrap_or(0.0);
+    let jitter = table.number("jitter", Bound::NonNegative)?.unwrap_or(0.0) as f32;
     // `radius` here was the circle's (each key is read once); a robot's is `robot_radius`.
     let mut params = read_params(table, defaults)?;
     if let Some(v) = table.number("robot_radius", Bound::Positive)? {
@@ -519,9 +525,10 @@ fn read_circle(table: &mut Table<'_>, defaults: RobotParams, robots: &mut Vec<Pl
             (circle_radius * angle.cos()) as f32,
             (circle_radius * angle.sin()) as f32,
         );
+        let nudge = jitter * jitter_unit(seed, robots.len());
         robots.push(Placed {
             spec: RobotSpec {
-                start: center + offset,
+                start: center + offset + nudge,
                 goal: center - offset,
                 params,
             },
@@ -534,7 +541,12 @@ fn read_circle(table: &mut Table<'_>, defaults: RobotParams, robots: &mut Vec<Pl
 
 /// `[[grid]]`: `rows` x `columns` robots from `origin`, `spacing` apart, each heading for
 /// `goal` (all the same point) or its start plus `goal_offset`.
-fn read_grid(table: &mut Table<'_>, defaults: RobotParams, robots: &mut Vec<Placed>) -> reader::Result<()> {
+fn read_grid(
+    table: &mut Table<'_>,
+    defaults: RobotParams,
+    seed: u64,
+    robots: &mut Vec<Placed>,
+) -> reader::Result<()> {
     let origin = table.point("origin")?;
     let (origin, _) = table.required("origin", origin)?;
     let rows = table.integer("rows")?;
@@ -545,6 +557,7 @@ fn read_grid(table: &mut Table<'_>, defaults: RobotParams, robots: &mut Vec<Plac
     let spacing = table.required("spacing", spacing)?;
     let goal = table.point("goal")?.map(|(g, _)| g);
     let goal_offset = table.point("goal_offset")?.map(|(g, _)| g);
+    let jitter = table.number("jitter", Bound::NonNegative)?.unwrap_or(0.0) as f32;
     let params = read_params(table, defaults)?;
     if rows.saturating_mul(columns) > 100_000 {
         return Err(table.complaint(format!("{rows} x {columns} robots is more than 100000")));
@@ -552,7 +565,9 @@ fn read_grid(table: &mut Table<'_>, defaults: RobotParams, robots: &mut Vec<Plac
     let key = table.key_path("origin");
     for row in 0..rows {
         for column in 0..columns {
-            let start = origin + Vec2::new(column as f32 * spacing.x, row as f32 * spacing.y);
+            let start = origin
+                + Vec2::new(column as f32 * spacing.x, row as f32 * spacing.y)
+                + jitter * jitter_unit(seed, robots.len());
             let goal = match (goal, goal_offset) {
                 (Some(goal), None) => goal,
                 (None, Some(offset)) => start + offset,
@@ -662,6 +677,22 @@ fn read_mover(table: &mut Table<'_>) -> reader::Result<Mover> {
         speed,
         motion,
     })
+}
+
+/// A point in the unit square [-1, 1]², fixed by the scenario seed and the robot's index:
+/// generators use it to break the perfect symmetry in which ORCA robots can deadlock.
+fn jitter_unit(seed: u64, index: usize) -> Vec2 {
+    // splitmix64: enough for this, and stable across platforms and crate versions.
+    let mut state = seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut next = || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let unit = |bits: u64| (bits >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
+    Vec2::new(unit(next()), unit(next()))
 }
 
 /// No robot may start inside an obstacle or overlapping another robot.

@@ -1,0 +1,145 @@
+//! Properties of the linear programs, checked against brute force.
+
+use agent::orca::linear_program::{Line, linear_program_2, solve};
+use glam::Vec2;
+use proptest::prelude::*;
+
+const FEASIBILITY: f32 = 1e-4;
+
+fn line_strategy() -> impl Strategy<Value = Line> {
+    // Boundaries passing near the speed disc, in every direction.
+    (-3.0f32..3.0, -3.0f32..3.0, 0.0f32..std::f32::consts::TAU).prop_map(|(x, y, angle)| Line {
+        point: Vec2::new(x, y),
+        direction: Vec2::new(angle.cos(), angle.sin()),
+    })
+}
+
+fn feasible(lines: &[Line], max_speed: f32, v: Vec2, tolerance: f32) -> bool {
+    v.length() <= max_speed + tolerance && lines.iter().all(|l| l.violation(v) <= tolerance)
+}
+
+/// Every point where the closest feasible point to `target` can lie: the target, its
+/// projection on each line and on the circle, the crossings of two lines and of a line with
+/// the circle. The best feasible candidate is the true optimum.
+fn brute_force_closest(lines: &[Line], max_speed: f32, target: Vec2) -> Option<Vec2> {
+    let mut candidates = vec![target];
+    if target.length() > 0.0 {
+        candidates.push(target.normalize() * max_speed);
+    }
+    for (i, a) in lines.iter().enumerate() {
+        candidates.push(a.point + a.direction * a.direction.dot(target - a.point));
+        // Line-circle crossings.
+        let b = a.point.dot(a.direction);
+        let discriminant = b * b - (a.point.length_squared() - max_speed * max_speed);
+        if discriminant >= 0.0 {
+            for t in [-b - discriminant.sqrt(), -b + discriminant.sqrt()] {
+                candidates.push(a.point + t * a.direction);
+            }
+        }
+        for c in &lines[i + 1..] {
+            let denominator = a.direction.perp_dot(c.direction);
+            if denominator.abs() > 1e-6 {
+                let t = c.direction.perp_dot(a.point - c.point) / denominator;
+                candidates.push(a.point + t * a.direction);
+            }
+        }
+    }
+    candidates
+        .into_iter()
+        .filter(|&v| feasible(lines, max_speed, v, 1e-5))
+        .min_by(|a, b| a.distance(target).total_cmp(&b.distance(target)))
+}
+
+/// Largest violation of the soft lines at `v`, where the hard lines hold within `tolerance`.
+fn worst_violation(lines: &[Line], hard: usize, v: Vec2, tolerance: f32) -> Option<f32> {
+    if lines[..hard].iter().any(|l| l.violation(v) > tolerance) {
+        return None;
+    }
+    Some(lines[hard..].iter().map(|l| l.violation(v)).fold(f32::NEG_INFINITY, f32::max))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: 1000,
+        max_global_rejects: 100_000,
+        ..ProptestConfig::default()
+    })]
+
+    /// Where the 2-D program is feasible, its result meets every half-plane and the speed
+    /// limit, and no feasible point is closer to the preferred velocity.
+    #[test]
+    fn feasible_program_finds_the_closest_feasible_point(
+        lines in prop::collection::vec(line_strategy(), 0..8),
+        target in (-4.0f32..4.0, -4.0f32..4.0),
+        max_speed in 0.5f32..3.0,
+    ) {
+        let target = Vec2::new(target.0, target.1);
+        let program = linear_program_2(&lines, max_speed, target);
+        let best = brute_force_closest(&lines, max_speed, target);
+        if program.failed_line.is_none() {
+            let v = program.velocity;
+            prop_assert!(feasible(&lines, max_speed, v, FEASIBILITY), "infeasible result {v:?}");
+            let best = best.expect("a feasible program has a feasible point");
+            prop_assert!(
+                v.distance(target) <= best.distance(target) + 1e-4,
+                "{v:?} is {} from the target, but {best:?} is {}",
+                v.distance(target),
+                best.distance(target)
+            );
+        } else {
+            // Reported infeasible: brute force finds no point either, beyond rounding.
+            if let Some(point) = best {
+                let slack = lines.iter().map(|l| l.violation(point)).fold(f32::NEG_INFINITY, f32::max);
+                prop_assert!(slack > -1e-3, "infeasible reported, but {point:?} is feasible with slack {slack}");
+            }
+        }
+    }
+
+    /// Where the 2-D program is infeasible, the fallback keeps the hard lines and minimises the
+    /// largest violation of the others (compared with a dense search of the speed disc).
+    #[test]
+    fn fallback_minimises_the_largest_violation(
+        soft in prop::collection::vec(line_strategy(), 2..7),
+        hard in prop::collection::vec(line_strategy(), 0..2),
+        max_speed in 0.5f32..3.0,
+    ) {
+        let mut lines = hard.clone();
+        lines.extend_from_slice(&soft);
+        // Hard lines must leave room inside the disc, as obstacle lines do in practice.
+        let hard_room = (0..=200).flat_map(|i| (0..=200).map(move |j| (i, j))).any(|(i, j)| {
+            let v = Vec2::new(i as f32 / 100.0 - 1.0, j as f32 / 100.0 - 1.0) * max_speed;
+            v.length() <= max_speed && hard.iter().all(|l| l.violation(v) < -1e-3)
+        });
+        prop_assume!(hard_room);
+        let program = linear_program_2(&lines, max_speed, Vec2::ZERO);
+        prop_assume!(program.failed_line.is_some());
+
+        let mut projected = Vec::new();
+        let (v, used_fallback) = solve(&lines, hard.len(), max_speed, Vec2::ZERO, &mut projected);
+        prop_assert!(used_fallback);
+        // Nearly opposite soft lines meet thousands of m/s away, where f32 keeps only ~1e-4
+        // m/s; hence looser tolerances than for the 2-D program.
+        prop_assert!(v.length() <= max_speed * (1.0 + 1e-4), "{v:?} is faster than {max_speed}");
+        let ours = worst_violation(&lines, hard.len(), v, 5e-4);
+        prop_assert!(ours.is_some(), "the fallback broke a hard line: {v:?}");
+        let ours = ours.unwrap();
+
+        let steps = 200;
+        let spacing = 2.0 * max_speed / steps as f32;
+        let mut best = f32::INFINITY;
+        for i in 0..=steps {
+            for j in 0..=steps {
+                let sample = Vec2::new(i as f32 * spacing - max_speed, j as f32 * spacing - max_speed);
+                if sample.length() <= max_speed {
+                    if let Some(w) = worst_violation(&lines, hard.len(), sample, 1e-5) {
+                        best = best.min(w);
+                    }
+                }
+            }
+        }
+        // The violation is 1-Lipschitz, so the grid is within spacing/sqrt(2) of the optimum.
+        // (Ours is feasible, so it cannot beat the true optimum; it may beat the samples, which
+        // miss thin corners between a hard line and the disc.)
+        prop_assert!(ours <= best + 1e-3, "largest violation {ours}, a sample reaches {best}");
+    }
+}
