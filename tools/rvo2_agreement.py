@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
 """Agreement of orca-swarm's ORCA core with RVO2 2.0.3 itself.
 
-For every step of a scenario run by orca-swarm's in-process runner (`swarm step-log`), RVO2 is
-put in the same state (positions, velocities, preferred velocities) and asked for its next
-velocity, which must match the one orca-swarm chose within the tolerance. Free-running
+For every step of a scenario run by orca-swarm's in-process runner (`swarm step-log --orca
+rvo2`), RVO2 is put in the same state (positions, velocities, preferred velocities) and asked
+for its next velocity, which must match the one orca-swarm chose within the tolerance. The same
+is done with orca-swarm's corrected rules (the default), and the robot-steps where those choose
+otherwise than RVO2 are counted: that is where RVO2 lets robots touch. Free-running
 trajectories are compared too, reported as the number of steps they stay within 1 cm (ORCA is
 chaotic in crowds, so that number is reported, not required).
 
@@ -131,8 +133,33 @@ def compare(swarm, pyrvo, name, directory, tolerance):
     scenario = resolved["scenario"]
     if scenario["movers"]:
         raise SystemExit(f"{name}: RVO2 has no moving obstacles; pick another scenario")
-    steps = [json.loads(line) for line in run_swarm(swarm, "step-log", target).splitlines()]
+    steps = log(swarm, target, "rvo2")
+    worst, disagreements, robot_steps, split = repeat_steps(pyrvo, resolved, steps, tolerance)
+    # The corrected rules differ from RVO2 where RVO2 lets robots touch; count where.
+    corrected = log(swarm, target, "corrected")
+    _, corrected_differ, _, _ = repeat_steps(pyrvo, resolved, corrected, tolerance)
+    within_cm = free_run(pyrvo, resolved, steps)
+    return {
+        "scenario": name,
+        "robots": len(scenario["robots"]),
+        "steps": len(steps),
+        "robot_steps": robot_steps,
+        "max_velocity_error": worst,
+        "disagreements": disagreements,
+        "corrected_differs": corrected_differ,
+        "corrected_robot_steps": sum(len(s["robots"]) for s in corrected),
+        "free_run_steps_within_1cm": within_cm,
+        "rvo2_split_obstacles": split,
+    }
 
+
+def log(swarm, target, orca):
+    lines = run_swarm(swarm, "step-log", target, "--orca", orca).splitlines()
+    return [json.loads(line) for line in lines]
+
+
+def repeat_steps(pyrvo, resolved, steps, tolerance):
+    """Puts RVO2 in the state of every logged step and compares its choice with the log's."""
     sim, split = build_simulator(pyrvo, resolved)
     worst, disagreements, robot_steps = 0.0, 0, 0
     for step in steps:
@@ -148,8 +175,15 @@ def compare(swarm, pyrvo, name, directory, tolerance):
             worst = max(worst, error)
             if error > tolerance:
                 disagreements += 1
+    return worst, disagreements, robot_steps, split
 
-    # Free-running: RVO2 from the same start, with the same preferred-velocity rule.
+
+def free_run(pyrvo, resolved, steps):
+    """Steps for which RVO2, run freely from the same start, stays within 1 cm of the log
+    (only meaningful with instant acceleration, RVO2's update)."""
+    scenario = resolved["scenario"]
+    if any(infinite(r["params"]["max_accel"]) != math.inf for r in scenario["robots"]):
+        return None
     free, _ = build_simulator(pyrvo, resolved)
     robots = scenario["robots"]
     dt = scenario["dt"]
@@ -167,16 +201,7 @@ def compare(swarm, pyrvo, name, directory, tolerance):
                                  free.get_agent_position(i).y - r[1]) for i, r in enumerate(ours))
             if gap > 0.01 and not ever_diverged:
                 within_cm, ever_diverged = k + 1, True
-    return {
-        "scenario": name,
-        "robots": len(robots),
-        "steps": len(steps),
-        "robot_steps": robot_steps,
-        "max_velocity_error": worst,
-        "disagreements": disagreements,
-        "free_run_steps_within_1cm": within_cm,
-        "rvo2_split_obstacles": split,
-    }
+    return within_cm
 
 
 def main():
@@ -194,15 +219,17 @@ def main():
     results = []
     with tempfile.TemporaryDirectory() as directory:
         print("| scenario | robots | steps | robot-steps | max velocity error (m/s) | "
-              "over tolerance | free run within 1 cm (steps) |")
-        print("|---|---|---|---|---|---|---|")
+              "over tolerance | free run within 1 cm (steps) | corrected rules differ |")
+        print("|---|---|---|---|---|---|---|---|")
         for name in args.scenarios:
             result = compare(args.swarm, pyrvo, name, directory, args.tolerance)
             results.append(result)
             note = " (RVO2 split obstacle edges)" if result["rvo2_split_obstacles"] else ""
+            free = result["free_run_steps_within_1cm"]
             print(f"| {name}{note} | {result['robots']} | {result['steps']} | "
                   f"{result['robot_steps']} | {result['max_velocity_error']:.3g} | "
-                  f"{result['disagreements']} | {result['free_run_steps_within_1cm']} |",
+                  f"{result['disagreements']} | {free if free is not None else 'n/a'} | "
+                  f"{result['corrected_differs']} of {result['corrected_robot_steps']} |",
                   flush=True)
     if args.json:
         with open(args.json, "w") as handle:

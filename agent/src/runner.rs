@@ -160,6 +160,7 @@ impl Runner {
                 max_speed: params.max_speed,
                 time_horizon: params.time_horizon,
                 time_horizon_obst: params.time_horizon_obst,
+                variant: self.scenario.orca,
             };
 
             select_obstacle_neighbors(

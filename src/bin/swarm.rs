@@ -4,7 +4,7 @@ use std::io::{BufWriter, Write};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use world::scenario::{BUILTIN, Scenario};
+use world::scenario::{BUILTIN, OrcaVariant, Scenario};
 
 #[derive(Parser)]
 #[command(name = "swarm", version, about = "Decentralized multi-robot collision avoidance (ORCA, ORCA-FL)")]
@@ -38,6 +38,9 @@ enum Command {
         /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
         #[arg(long)]
         vmax: Option<f32>,
+        /// ORCA's rules: `rvo2` (exactly RVO2's) or `corrected`, instead of the scenario's.
+        #[arg(long, value_parser = ["rvo2", "corrected"])]
+        orca: Option<String>,
     },
 }
 
@@ -129,7 +132,15 @@ fn main() -> ExitCode {
             scenario,
             steps,
             vmax,
-        } => load(&scenario, vmax).and_then(|s| quiet_pipe(step_log(&s, steps))),
+            orca,
+        } => load(&scenario, vmax).and_then(|mut s| {
+            match orca.as_deref() {
+                Some("rvo2") => s.orca = OrcaVariant::Rvo2,
+                Some(_) => s.orca = OrcaVariant::Corrected,
+                None => {}
+            }
+            quiet_pipe(step_log(&s, steps))
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

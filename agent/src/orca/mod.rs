@@ -20,6 +20,9 @@ pub use obstacles::{ObstacleSet, ObstacleVertex};
 
 use linear_program::EPSILON;
 
+/// Which ORCA rules decide (see [`world::scenario::OrcaVariant`]).
+pub use world::scenario::OrcaVariant as Variant;
+
 /// The robot that decides: its state and RVO2's per-agent parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Robot {
@@ -37,6 +40,8 @@ pub struct Robot {
     pub time_horizon: f32,
     /// How far ahead collisions with static obstacles are avoided (s).
     pub time_horizon_obst: f32,
+    /// RVO2's corner-case rules or the corrected ones.
+    pub variant: Variant,
 }
 
 /// A neighbouring robot (or a moving obstacle), as the deciding robot knows it.
@@ -102,7 +107,14 @@ pub fn robot_line(robot: &Robot, other: &Neighbor, time_step: f32) -> Option<Lin
     let combined_radius = robot.radius + other.radius;
     let combined_radius_sq = combined_radius * combined_radius;
 
-    let (direction, u) = if dist_sq > combined_radius_sq {
+    // RVO2 treats robots as colliding as soon as dist² <= (r_a + r_b)², so robots that merely
+    // touch, overlapping by rounding only (f32 positions 100 m out are 8 µm apart), take the
+    // recovery branch; see [`Variant::Corrected`].
+    let touching_sq = match robot.variant {
+        Variant::Rvo2 => combined_radius_sq,
+        Variant::Corrected => (combined_radius * (1.0 - 1.0e-4)).powi(2),
+    };
+    let (direction, u) = if dist_sq > touching_sq {
         let inv_time_horizon = 1.0 / robot.time_horizon;
         // From the centre of the cut-off circle to the relative velocity.
         let w = relative_velocity - inv_time_horizon * relative_position;
@@ -118,7 +130,7 @@ pub fn robot_line(robot: &Robot, other: &Neighbor, time_step: f32) -> Option<Lin
             )
         } else {
             // Nearest boundary point is on a leg of the cone.
-            let leg = (dist_sq - combined_radius_sq).sqrt();
+            let leg = (dist_sq - combined_radius_sq).max(0.0).sqrt();
             let p = relative_position;
             let inv_dist_sq = 1.0 / dist_sq;
             let direction = if det(p, w) > 0.0 {
@@ -165,7 +177,11 @@ fn through_origin(direction: Vec2) -> Line {
 /// `radius` around the obstacle vertex at `relative`, `dist_sq` = |relative|².
 #[inline]
 fn tangent(relative: Vec2, dist_sq: f32, radius: f32, sign: f32) -> Vec2 {
-    let leg = (dist_sq - radius * radius).sqrt();
+    // RVO2 takes the square root as it is. A robot that touches a vertex while its distance to
+    // the edge rounds to just outside lands here with dist_sq a hair below radius², and RVO2's
+    // NaN leg then silently drops the obstacle's constraint (the robot drives into the corner).
+    // Clamped, the leg of a touching robot is zero: the tangent is perpendicular, as it should be.
+    let leg = (dist_sq - radius * radius).max(0.0).sqrt();
     let inv = 1.0 / dist_sq;
     if sign > 0.0 {
         Vec2::new(
@@ -262,7 +278,11 @@ pub fn obstacle_lines(robot: &Robot, obstacles: &ObstacleSet, edges: &[usize], l
         }
 
         // A leg may not point into the neighbouring edge; then that edge's cut-off bounds it,
-        // and a velocity projected on such a "foreign" leg adds no line.
+        // and a velocity projected on such a "foreign" leg adds no line: the neighbouring edge
+        // adds it. Not so when the edge is seen obliquely (one vertex makes the whole velocity
+        // obstacle): both edges at that vertex then see the same single-vertex obstacle and
+        // each leaves the foreign leg to the other. [`Variant::Corrected`] keeps the leg then;
+        // it is the neighbouring edge's cut-off line, which is what RVO2 meant to rely on.
         let left_neighbor = vertices[first].previous;
         let mut left_foreign = false;
         let mut right_foreign = false;
@@ -279,6 +299,7 @@ pub fn obstacle_lines(robot: &Robot, obstacles: &ObstacleSet, edges: &[usize], l
         let right_cutoff = inv_horizon * (vertices[second].point - robot.position);
         let cutoff_vector = right_cutoff - left_cutoff;
         let single_vertex = first == second;
+        let keep_foreign = single_vertex && robot.variant == Variant::Corrected;
 
         let t = if single_vertex {
             0.5
@@ -330,13 +351,13 @@ pub fn obstacle_lines(robot: &Robot, obstacles: &ObstacleSet, edges: &[usize], l
                 point: left_cutoff + offset(direction),
             });
         } else if dist_sq_left <= dist_sq_right {
-            if !left_foreign {
+            if !left_foreign || keep_foreign {
                 lines.push(Line {
                     direction: left_leg,
                     point: left_cutoff + offset(left_leg),
                 });
             }
-        } else if !right_foreign {
+        } else if !right_foreign || keep_foreign {
             let direction = -right_leg;
             lines.push(Line {
                 direction,

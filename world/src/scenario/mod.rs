@@ -18,6 +18,23 @@ use reader::{Bound, Complaint, Table};
 
 use crate::geometry;
 
+/// Which rules decide the corner cases where RVO2 2.0.3 lets robots touch.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OrcaVariant {
+    /// RVO2's rules exactly, for comparison with RVO2 (except that no input gives NaN).
+    Rvo2,
+    /// RVO2's rules with two corrections (the default):
+    /// - robots that touch within rounding (overlap under 1e-4 of the combined radius) are
+    ///   not yet colliding: RVO2's recovery branch would let them cut through each other
+    ///   during the step, by centimetres when dt is large;
+    /// - a convex corner seen obliquely keeps its foreign leg as a line: RVO2 leaves it to the
+    ///   neighbouring edge, which sees the same corner and leaves it back, so a robot grazing
+    ///   the corner drives into it.
+    #[default]
+    Corrected,
+}
+
 /// Per-robot parameters: RVO2's, plus the physical limits and the arrival test.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RobotParams {
@@ -212,6 +229,8 @@ pub struct Scenario {
     pub max_steps: u64,
     /// Seed of every random choice of the run (sensing noise, radio loss).
     pub seed: u64,
+    /// Which ORCA rules the robots use.
+    pub orca: OrcaVariant,
     /// The robots.
     pub robots: Vec<RobotSpec>,
     /// Static obstacles.
@@ -394,6 +413,20 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
     let max_steps = root.integer("max_steps")?;
     let max_steps = root.required("max_steps", max_steps)?;
     let seed = root.integer("seed")?.unwrap_or(0);
+    let orca = match root.string("orca")? {
+        None => OrcaVariant::default(),
+        Some((text, span)) => match text.as_str() {
+            "rvo2" => OrcaVariant::Rvo2,
+            "corrected" => OrcaVariant::Corrected,
+            other => {
+                return Err(Complaint {
+                    span,
+                    key: "orca".into(),
+                    message: format!("expected \"rvo2\" or \"corrected\", found \"{other}\""),
+                });
+            }
+        },
+    };
 
     let defaults = match root.table("defaults")? {
         Some(mut table) => {
@@ -487,6 +520,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         dt,
         max_steps,
         seed,
+        orca,
         robots: robots.into_iter().map(|placed| placed.spec).collect(),
         obstacles,
         movers,
