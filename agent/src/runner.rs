@@ -28,6 +28,7 @@ pub struct RobotStep {
 }
 
 /// Steps a scenario with ORCA.
+#[derive(Clone)]
 pub struct Runner {
     scenario: Scenario,
     obstacles: ObstacleSet,

@@ -1337,7 +1337,6 @@ loss = 1.5
 }
 
 #[test]
-#[ignore = "loader bug: the complaint uses root.complaint(), so key is \"\" and line is 1"]
 fn medium_delay_ticks_too_large_names_its_key_and_line() {
     let e = error(
         r#"name = "t"
@@ -1358,7 +1357,7 @@ delay_ticks = 5000000000
 // Narrowing to f32.
 
 #[test]
-#[ignore = "loader bug: positivity is checked in f64 before narrowing, so 1e-50 loads as dt = 0"]
+
 fn dt_that_rounds_to_zero_in_f32_is_an_error() {
     let e = error(
         r#"name = "t"
@@ -1374,7 +1373,7 @@ goal = [5.0, 0.0]
 }
 
 #[test]
-#[ignore = "loader bug: positivity is checked in f64 before narrowing, so 1e-50 loads as radius = 0"]
+
 fn radius_that_rounds_to_zero_in_f32_is_an_error() {
     let e = error(
         r#"name = "t"
@@ -1388,4 +1387,69 @@ radius = 1e-50
 "#,
     );
     assert_error(&e, 8, "agents[0].radius", "positive");
+}
+
+#[test]
+fn robot_starting_inside_a_mover_is_an_error() {
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[[agents]]
+start = [0.5, 0.0]
+goal = [5.0, 0.0]
+
+[[movers]]
+radius = 1.0
+waypoints = [[0.0, 0.0], [0.0, 10.0]]
+speed = 1.0
+"#,
+    );
+    assert_eq!((e.line, e.key.as_str()), (6, "agents[0].start"));
+    assert!(e.message.contains("movers[0]"), "{e}");
+}
+
+#[test]
+fn pref_speed_given_in_defaults_survives_a_max_speed_override() {
+    let scenario = Scenario::from_toml(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[defaults]
+pref_speed = 1.0
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+max_speed = 3.0
+"#,
+        "t.toml",
+    )
+    .unwrap();
+    assert_eq!(scenario.robots[0].params.max_speed, 3.0);
+    assert_eq!(scenario.robots[0].params.pref_speed, 1.0);
+}
+
+#[test]
+fn grid_without_goal_is_an_error_even_when_empty() {
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+
+[[grid]]
+origin = [10.0, 10.0]
+rows = 0
+columns = 3
+spacing = 2.0
+"#,
+    );
+    assert_eq!((e.line, e.key.as_str()), (9, "grid[0]"));
+    assert!(e.message.contains("goal"), "{e}");
 }

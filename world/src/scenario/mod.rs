@@ -357,21 +357,33 @@ impl Scenario {
     }
 }
 
+/// Robot parameters being read, and whether `pref_speed` was given anywhere so far (if not,
+/// it follows `max_speed`).
+#[derive(Clone, Copy)]
+struct ParamsRead {
+    params: RobotParams,
+    pref_speed_given: bool,
+}
+
 /// Reads the robot parameter keys present in `table` over `base`.
-fn read_params(table: &mut Table<'_>, base: RobotParams) -> reader::Result<RobotParams> {
-    let mut params = base;
+fn read_params(table: &mut Table<'_>, base: ParamsRead) -> reader::Result<ParamsRead> {
+    let ParamsRead {
+        mut params,
+        mut pref_speed_given,
+    } = base;
     let float = |value: f64| value as f32;
     if let Some(v) = table.number("radius", Bound::Positive)? {
         params.radius = float(v);
     }
-    let max_speed = table.number("max_speed", Bound::Positive)?;
-    if let Some(v) = max_speed {
+    if let Some(v) = table.number("max_speed", Bound::Positive)? {
         params.max_speed = float(v);
-        // The preferred speed follows the limit unless it is given too.
-        params.pref_speed = float(v);
+        if !pref_speed_given {
+            params.pref_speed = float(v);
+        }
     }
     if let Some(v) = table.number("pref_speed", Bound::NonNegative)? {
         params.pref_speed = float(v);
+        pref_speed_given = true;
     }
     if let Some(v) = table.number_or_inf("max_accel", Bound::Positive)? {
         params.max_accel = float(v);
@@ -394,7 +406,10 @@ fn read_params(table: &mut Table<'_>, base: RobotParams) -> reader::Result<Robot
     if let Some(v) = table.number_or_inf("arrival_speed", Bound::NonNegative)? {
         params.arrival_speed = float(v);
     }
-    Ok(params)
+    Ok(ParamsRead {
+        params,
+        pref_speed_given,
+    })
 }
 
 /// A robot and the place in the source that made it (for overlap complaints).
@@ -428,13 +443,17 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         },
     };
 
+    let builtin_defaults = ParamsRead {
+        params: RobotParams::DEFAULT,
+        pref_speed_given: false,
+    };
     let defaults = match root.table("defaults")? {
         Some(mut table) => {
-            let params = read_params(&mut table, RobotParams::DEFAULT)?;
+            let params = read_params(&mut table, builtin_defaults)?;
             table.finish()?;
             params
         }
-        None => RobotParams::DEFAULT,
+        None => builtin_defaults,
     };
 
     let mut robots: Vec<Placed> = Vec::new();
@@ -443,7 +462,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         let (start, span) = table.required("start", start)?;
         let goal = table.point("goal")?;
         let (goal, _) = table.required("goal", goal)?;
-        let params = read_params(&mut table, defaults)?;
+        let params = read_params(&mut table, defaults)?.params;
         let key = table.key_path("start");
         table.finish()?;
         robots.push(Placed {
@@ -498,7 +517,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         }
         if let Some(v) = table.integer("delay_ticks")? {
             medium.delay_ticks = u32::try_from(v)
-                .map_err(|_| root.complaint(format!("medium.delay_ticks {v} is too large")))?;
+                .map_err(|_| table.complaint_about("delay_ticks", format!("{v} is too large")))?;
         }
         table.finish()?;
     }
@@ -512,7 +531,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
             message: "no robots: add [[agents]], [[circle]] or [[grid]]".into(),
         });
     }
-    check_placement(&robots, &obstacles)?;
+    check_placement(&robots, &obstacles, &movers)?;
 
     Ok(Scenario {
         name,
@@ -532,7 +551,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
 /// `[[circle]]`: `count` robots evenly on a circle, each heading for the antipodal point.
 fn read_circle(
     table: &mut Table<'_>,
-    defaults: RobotParams,
+    defaults: ParamsRead,
     seed: u64,
     robots: &mut Vec<Placed>,
 ) -> reader::Result<()> {
@@ -544,12 +563,12 @@ fn read_circle(
     let phase = table.number("phase", Bound::Finite)?.unwrap_or(0.0);
     let jitter = table.number("jitter", Bound::NonNegative)?.unwrap_or(0.0) as f32;
     // `radius` here was the circle's (each key is read once); a robot's is `robot_radius`.
-    let mut params = read_params(table, defaults)?;
+    let mut params = read_params(table, defaults)?.params;
     if let Some(v) = table.number("robot_radius", Bound::Positive)? {
         params.radius = v as f32;
     }
     if count > 100_000 {
-        return Err(table.complaint(format!("count {count} is more than 100000")));
+        return Err(table.complaint_about("count", format!("{count} is more than 100000")));
     }
     let key = table.key_path("count");
     for i in 0..count {
@@ -577,7 +596,7 @@ fn read_circle(
 /// `goal` (all the same point) or its start plus `goal_offset`.
 fn read_grid(
     table: &mut Table<'_>,
-    defaults: RobotParams,
+    defaults: ParamsRead,
     seed: u64,
     robots: &mut Vec<Placed>,
 ) -> reader::Result<()> {
@@ -592,26 +611,29 @@ fn read_grid(
     let goal = table.point("goal")?.map(|(g, _)| g);
     let goal_offset = table.point("goal_offset")?.map(|(g, _)| g);
     let jitter = table.number("jitter", Bound::NonNegative)?.unwrap_or(0.0) as f32;
-    let params = read_params(table, defaults)?;
+    let params = read_params(table, defaults)?.params;
     if rows.saturating_mul(columns) > 100_000 {
         return Err(table.complaint(format!("{rows} x {columns} robots is more than 100000")));
     }
+    let goal_of = |start: Vec2| match (goal, goal_offset) {
+        (Some(goal), None) => Ok(goal),
+        (None, Some(offset)) => Ok(start + offset),
+        (None, None) => Err(table.complaint("needs `goal` or `goal_offset`")),
+        (Some(_), Some(_)) => Err(table.complaint("give `goal` or `goal_offset`, not both")),
+    };
+    goal_of(origin)?;
     let key = table.key_path("origin");
     for row in 0..rows {
         for column in 0..columns {
             let start = origin
                 + Vec2::new(column as f32 * spacing.x, row as f32 * spacing.y)
                 + jitter * jitter_unit(seed, robots.len());
-            let goal = match (goal, goal_offset) {
-                (Some(goal), None) => goal,
-                (None, Some(offset)) => start + offset,
-                (None, None) => return Err(table.complaint("needs `goal` or `goal_offset`")),
-                (Some(_), Some(_)) => {
-                    return Err(table.complaint("give `goal` or `goal_offset`, not both"));
-                }
-            };
             robots.push(Placed {
-                spec: RobotSpec { start, goal, params },
+                spec: RobotSpec {
+                    start,
+                    goal: goal_of(start)?,
+                    params,
+                },
                 span: table.span(),
                 key: key.clone(),
             });
@@ -660,7 +682,7 @@ fn read_obstacle(table: &mut Table<'_>) -> reader::Result<Obstacle> {
     match (center, radius) {
         (Some(center), Some(radius)) => {
             if !(3..=1024).contains(&sides) {
-                return Err(table.complaint(format!("sides must be between 3 and 1024, got {sides}")));
+                return Err(table.complaint_about("sides", format!("must be between 3 and 1024, got {sides}")));
             }
             Ok(Obstacle::Disc {
                 center,
@@ -729,10 +751,30 @@ fn jitter_unit(seed: u64, index: usize) -> Vec2 {
     Vec2::new(unit(next()), unit(next()))
 }
 
-/// No robot may start inside an obstacle or overlapping another robot.
-fn check_placement(robots: &[Placed], obstacles: &[Obstacle]) -> reader::Result<()> {
+/// No robot may start inside an obstacle, a mover's starting place, or another robot.
+fn check_placement(robots: &[Placed], obstacles: &[Obstacle], movers: &[Mover]) -> reader::Result<()> {
     for placed in robots {
         let spec = &placed.spec;
+        for (index, mover) in movers.iter().enumerate() {
+            let at = mover.waypoints[0];
+            let distance = match &mover.shape {
+                MoverShape::Disc(radius) => spec.start.distance(at) - radius,
+                MoverShape::Polygon(vertices) => {
+                    let placed: Vec<Vec2> = vertices.iter().map(|v| *v + at).collect();
+                    geometry::polygon_signed_distance(&placed, spec.start)
+                }
+            };
+            if distance < spec.params.radius {
+                return Err(Complaint {
+                    span: placed.span.clone(),
+                    key: placed.key.clone(),
+                    message: format!(
+                        "a robot at ({}, {}) of radius {} starts inside movers[{index}]",
+                        spec.start.x, spec.start.y, spec.params.radius
+                    ),
+                });
+            }
+        }
         for (index, obstacle) in obstacles.iter().enumerate() {
             let distance = obstacle.signed_distance(spec.start);
             if distance < spec.params.radius {

@@ -73,6 +73,20 @@ impl<'a> Table<'a> {
         self.span.clone()
     }
 
+    /// A complaint about the value of `key` (at its line), or about the table if it is absent.
+    pub fn complaint_about(&self, key: &str, message: impl Into<String>) -> Complaint {
+        let span = self
+            .entries
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map_or(self.span.clone(), |(_, value)| value.span());
+        Complaint {
+            span,
+            key: self.key_path(key),
+            message: message.into(),
+        }
+    }
+
     /// A complaint about this table as a whole.
     pub fn complaint(&self, message: impl Into<String>) -> Complaint {
         Complaint {
@@ -316,14 +330,16 @@ fn check_bound(number: f64, bound: Bound) -> std::result::Result<(), String> {
     if !number.is_finite() {
         return Err(format!("must be a finite number, got {number}"));
     }
+    // The cores compute in f32: judge the value they will see (1e-50 is 0 there).
+    let narrow = to_f32(number)?;
     let ok = match bound {
         Bound::Finite => true,
-        Bound::Positive => number > 0.0,
-        Bound::NonNegative => number >= 0.0,
-        Bound::Probability => (0.0..=1.0).contains(&number),
+        Bound::Positive => narrow > 0.0,
+        Bound::NonNegative => narrow >= 0.0,
+        Bound::Probability => (0.0..=1.0).contains(&narrow),
     };
     if ok {
-        to_f32(number).map(|_| ())
+        Ok(())
     } else {
         Err(match bound {
             Bound::Positive => format!("must be positive, got {number}"),
