@@ -4,7 +4,7 @@
 RVO2's circle benchmark: N robots on a circle of radius 200 * N / 250, goals antipodal, dt 0.25,
 neighbor_dist 15, max_neighbors 10, time_horizon 10, time_horizon_obst 10, radius 1.5,
 max_speed 2, preferred speed 1. Two windows of 50 steps: from rest at the start, and from the
-step at which the robots are 20 m from the centre. Only RVO2's `doStep` is timed (the Python
+step at which the robots are 20 m from the centre; and one whole run of 250 robots. Only RVO2's `doStep` is timed (the Python
 calls that set preferred velocities are outside the clock), one thread.
 
 RVO2 comes from the PyPI package `pyrvo` (bindings around the RVO2 2.0.3 library):
@@ -56,6 +56,20 @@ def window(sim, goals):
     return elapsed
 
 
+def full_run(pyrvo, robots=250):
+    """A whole run, start to arrival (every robot within its radius of its goal)."""
+    sim, goals = circle(pyrvo, robots)
+    elapsed, steps = 0.0, 0
+    while any(math.hypot(sim.get_agent_position(i).x - g[0], sim.get_agent_position(i).y - g[1])
+              > 1.5 for i, g in enumerate(goals)):
+        set_preferred(sim, goals)
+        began = time.perf_counter()
+        sim.do_step()
+        elapsed += time.perf_counter() - began
+        steps += 1
+    return elapsed / (robots * steps) * 1e9, steps
+
+
 def main():
     try:
         import pyrvo
@@ -64,6 +78,8 @@ def main():
     sizes = [int(a) for a in sys.argv[1:]] or [250, 1000, 5000]
     print("| robots | phase | RVO2 ns per robot-step |")
     print("|---|---|---|")
+    per_step, steps = full_run(pyrvo)
+    print(f"| 250 | whole run ({steps} steps) | {per_step:.0f} |", flush=True)
     for robots in sizes:
         sim, goals = circle(pyrvo, robots)
         start = min(window(sim, goals) for _ in range(1)) / (robots * WINDOW) * 1e9

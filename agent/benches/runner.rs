@@ -1,8 +1,8 @@
 //! The in-process runner on RVO2's circle benchmark, in time per robot-step.
 //!
 //! Two windows of 50 steps each: from rest at the start (neighbours on the circle only), and
-//! from the moment the robots crowd together near the centre (the expensive part). The same
-//! windows are timed for RVO2 itself by `tools/rvo2_bench.py`.
+//! from the moment the robots crowd together near the centre (the expensive part); and one
+//! whole run of 250 robots. The same are timed for RVO2 itself by `tools/rvo2_bench.py`.
 
 use std::time::{Duration, Instant};
 
@@ -44,5 +44,29 @@ fn circle(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, circle);
+/// A whole run of the 250-robot circle, start to arrival: the average RVO2's own timings of
+/// its example describe.
+fn circle_full(c: &mut Criterion) {
+    let scenario = rvo2_circle(250);
+    let mut probe = Runner::new(&scenario);
+    while !probe.all_arrived() {
+        probe.step();
+    }
+    let steps = probe.tick();
+    let mut group = c.benchmark_group("circle-full");
+    group.throughput(Throughput::Elements(250 * steps));
+    group.sample_size(10);
+    group.bench_function("250", |b| {
+        b.iter(|| {
+            let mut runner = Runner::new(&scenario);
+            for _ in 0..steps {
+                runner.step();
+            }
+            runner.tick()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, circle, circle_full);
 criterion_main!(benches);

@@ -14,6 +14,12 @@ use crate::orca::{
     select_obstacle_neighbors,
 };
 
+/// Grid cells per neighbour distance, at the widest.
+const CELLS_PER_RANGE: f32 = 1.0;
+
+/// Robots per cell beyond which the grid refines its cells.
+const CELL_CROWDING: f32 = 12.0;
+
 /// What one robot knew and chose in one step: the inputs RVO2 would need to choose the same.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RobotStep {
@@ -66,11 +72,12 @@ impl Runner {
             .iter()
             .map(|mover| physics::mover_pose(mover, 0.0))
             .collect();
-        // Cells as wide as the widest neighbour distance, so one query sees 3 x 3 cells.
+        // A third of the widest neighbour distance: small enough that a crowded query skips
+        // most cells once its nearest are found, large enough that a sparse one visits few.
         let cell_size = scenario
             .robots
             .iter()
-            .map(|robot| robot.params.neighbor_dist)
+            .map(|robot| robot.params.neighbor_dist / CELLS_PER_RANGE)
             .fold(1.0e-3, f32::max);
         Self {
             obstacles,
@@ -146,7 +153,7 @@ impl Runner {
         let dt = self.scenario.dt;
         self.positions.clear();
         self.positions.extend(self.bodies.iter().map(|body| body.position));
-        self.grid.rebuild(&self.positions, self.cell_size);
+        self.grid.rebuild_adaptive(&self.positions, self.cell_size, CELL_CROWDING);
         self.last_step.clear();
 
         for id in 0..self.bodies.len() {

@@ -101,9 +101,8 @@ pub fn select_obstacle_neighbors(
 }
 
 /// A uniform hash grid over robot positions, rebuilt every tick, for neighbour queries in
-/// O(neighbours) instead of O(robots). Cells are `cell_size` wide (the largest neighbour
-/// distance, so a query touches at most 3 x 3 cells); cells hash into a table twice the number
-/// of robots, and an entry keeps its cell so that hash collisions never give duplicates.
+/// O(neighbours) instead of O(robots). Cells hash into a table twice the number of robots,
+/// and an entry keeps its cell so that hash collisions never give duplicates.
 #[derive(Clone, Debug, Default)]
 pub struct NeighborGrid {
     cell_size: f32,
@@ -153,6 +152,39 @@ impl NeighborGrid {
         }
     }
 
+    /// Rebuilds with cells at most `max_cell` wide, halving them (down to a quarter) while a
+    /// robot shares its cell with more than `crowding` others on average: sparse swarms keep
+    /// few, wide cells, crowds get fine ones that the query can skip.
+    pub fn rebuild_adaptive(&mut self, positions: &[Vec2], max_cell: f32, crowding: f32) {
+        let mut cell_size = max_cell;
+        for _ in 0..3 {
+            self.rebuild(positions, cell_size);
+            if self.mean_cell_company() <= crowding {
+                return;
+            }
+            cell_size *= 0.5;
+        }
+        self.rebuild(positions, cell_size);
+    }
+
+    /// The width of the cells.
+    pub fn cell_size(&self) -> f32 {
+        self.cell_size
+    }
+
+    /// How many robots a robot's bucket holds on average (its cell and any that hash with it).
+    fn mean_cell_company(&self) -> f32 {
+        if self.entries.is_empty() {
+            return 0.0;
+        }
+        let squares: u64 = self
+            .starts
+            .windows(2)
+            .map(|w| u64::from(w[1] - w[0]).pow(2))
+            .sum();
+        squares as f32 / self.entries.len() as f32
+    }
+
     #[inline]
     fn cell_of(&self, position: Vec2) -> (i32, i32) {
         // Saturating casts: far-away positions share the edge cells, which stays correct.
@@ -169,23 +201,96 @@ impl NeighborGrid {
         ((h >> 32) as usize) & self.mask
     }
 
-    /// Offers every robot other than `exclude` near `position` to `nearest`, whose range must
-    /// not exceed the cell size.
+    /// Offers every robot other than `exclude` that could be among the nearest of `position`
+    /// to `nearest`. Cells are visited ring by ring outward from the robot's own, and a cell
+    /// that lies wholly beyond the current reach (which shrinks once `nearest` is full) is
+    /// skipped, so a crowded query looks at few more robots than it keeps.
     pub fn query(&self, position: Vec2, exclude: usize, nearest: &mut NearestNeighbors) {
+        if self.entries.is_empty() {
+            return;
+        }
         let (cx, cy) = self.cell_of(position);
-        // Ranges, not offsets, so that saturated edge cells are never visited twice.
-        for y in cy.saturating_sub(1)..=cy.saturating_add(1) {
-            for x in cx.saturating_sub(1)..=cx.saturating_add(1) {
-                let cell = (x, y);
-                let bucket = self.bucket(cell);
-                let range = self.starts[bucket] as usize..self.starts[bucket + 1] as usize;
-                for entry in &self.entries[range] {
-                    if entry.cell != cell || entry.id as usize == exclude {
-                        continue;
+        let rings = (nearest.reach_sq().sqrt() * self.inv_cell_size).ceil().min(1.0e6) as i32 + 1;
+        for ring in 0..=rings {
+            // Every cell of this ring is at least (ring - 1) cells away.
+            let gap = (ring - 1).max(0) as f32 * self.cell_size;
+            if gap * gap >= nearest.reach_sq() {
+                break;
+            }
+            for y in cy.saturating_sub(ring)..=cy.saturating_add(ring) {
+                let on_edge = y == cy.saturating_sub(ring) || y == cy.saturating_add(ring);
+                let mut x = cx.saturating_sub(ring);
+                let last = cx.saturating_add(ring);
+                loop {
+                    self.offer_cell((x, y), position, exclude, nearest);
+                    if x >= last {
+                        break;
                     }
-                    nearest.offer((position - entry.position).length_squared(), entry.id as usize);
+                    // Inside the ring only its two ends belong to it.
+                    x = if on_edge || x != cx.saturating_sub(ring) { x + 1 } else { last };
                 }
             }
         }
+    }
+
+    #[inline]
+    fn offer_cell(&self, cell: (i32, i32), position: Vec2, exclude: usize, nearest: &mut NearestNeighbors) {
+        // Squared distance from the position to the cell's square.
+        let low = Vec2::new(cell.0 as f32, cell.1 as f32) * self.cell_size;
+        let outside = (low - position).max(position - (low + Vec2::splat(self.cell_size))).max(Vec2::ZERO);
+        if outside.length_squared() >= nearest.reach_sq() {
+            return;
+        }
+        let bucket = self.bucket(cell);
+        let range = self.starts[bucket] as usize..self.starts[bucket + 1] as usize;
+        for entry in &self.entries[range] {
+            if entry.cell != cell || entry.id as usize == exclude {
+                continue;
+            }
+            nearest.offer((position - entry.position).length_squared(), entry.id as usize);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The grid finds exactly the neighbours a scan of every robot finds.
+        #[test]
+        fn grid_query_equals_a_full_scan(
+            points in prop::collection::vec((-50.0f32..50.0, -50.0f32..50.0), 1..200),
+            cell_size in 0.5f32..20.0,
+            range in 0.0f32..40.0,
+            capacity in 0usize..12,
+        ) {
+            let positions: Vec<Vec2> = points.iter().map(|&(x, y)| Vec2::new(x, y)).collect();
+            let mut grid = NeighborGrid::default();
+            grid.rebuild(&positions, cell_size);
+            let (mut from_grid, mut from_scan) = (NearestNeighbors::default(), NearestNeighbors::default());
+            for (id, &position) in positions.iter().enumerate() {
+                from_grid.reset(capacity, range);
+                grid.query(position, id, &mut from_grid);
+                from_scan.reset(capacity, range);
+                for (other, &p) in positions.iter().enumerate() {
+                    if other != id {
+                        from_scan.offer((position - p).length_squared(), other);
+                    }
+                }
+                prop_assert_eq!(from_grid.entries(), from_scan.entries());
+            }
+        }
+    }
+
+    #[test]
+    fn keeps_the_nearest_and_breaks_ties_by_id() {
+        let mut nearest = NearestNeighbors::default();
+        nearest.reset(2, 10.0);
+        for (dist_sq, id) in [(9.0, 5), (4.0, 7), (4.0, 3), (99.0, 1), (100.0, 2)] {
+            nearest.offer(dist_sq, id);
+        }
+        assert_eq!(nearest.entries(), &[(4.0, 3), (4.0, 7)]);
     }
 }
