@@ -402,3 +402,134 @@ pub fn compute_new_velocity(
         degenerate_lines,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn robot(position: Vec2, velocity: Vec2, preferred: Vec2, radius: f32, max_speed: f32, horizon: f32, variant: Variant) -> Robot {
+        Robot {
+            position,
+            velocity,
+            preferred_velocity: preferred,
+            radius,
+            max_speed,
+            time_horizon: horizon,
+            time_horizon_obst: horizon,
+            variant,
+        }
+    }
+
+    fn decide(robot: &Robot, polygon: &[Vec2]) -> (Decision, Vec<Line>) {
+        let obstacles = ObstacleSet::new([polygon]);
+        let mut near = Vec::new();
+        select_obstacle_neighbors(&obstacles, robot.position, robot.time_horizon_obst * robot.max_speed + robot.radius, &mut near);
+        let edges: Vec<usize> = near.iter().map(|&(_, edge)| edge).collect();
+        let mut workspace = Workspace::default();
+        let decision = compute_new_velocity(robot, &obstacles, &edges, &[], 0.1, &mut workspace);
+        (decision, workspace.lines)
+    }
+
+    /// A robot touching a corner whose edge distance rounds to just outside its radius: RVO2
+    /// takes the square root of a negative number there and loses the obstacle (NaN line).
+    #[test]
+    fn touching_a_corner_gives_no_nan_line() {
+        let triangle = [Vec2::new(-0.40543997, 3.132277), Vec2::new(-2.5099113, -1.9172603), Vec2::new(2.9153516, -1.2150165)];
+        for variant in [Variant::Rvo2, Variant::Corrected] {
+            let r = robot(
+                Vec2::new(-3.268925905227661, -1.6007579565048218),
+                Vec2::new(-0.002637503668665886, -0.0063285124488174915),
+                Vec2::new(0.5093084573745728, -0.21965555846691132),
+                0.8223606,
+                0.5546563,
+                4.5117245,
+                variant,
+            );
+            let (decision, lines) = decide(&r, &triangle);
+            assert_eq!(lines.len(), 1, "{variant:?}");
+            assert!(lines.iter().all(|l| l.point.is_finite() && l.direction.is_finite()), "{lines:?}");
+            // The corner is straight ahead: the robot may not drive into it.
+            let toward_corner = (triangle[1] - r.position).normalize();
+            assert!(decision.velocity.dot(toward_corner) <= 1e-4, "{variant:?}: {decision:?}");
+        }
+    }
+
+    /// A robot grazing a convex corner seen obliquely from both of its edges: RVO2 leaves the
+    /// foreign leg to the other edge on both, so no line stops it; the corrected rules keep it.
+    #[test]
+    fn oblique_corner_keeps_its_foreign_leg() {
+        let hexagon = [[4.104968, 4.3058696], [-1.6765087, 5.707941], [-5.7814765, 1.4020714], [-4.1049676, -4.30587], [1.6765078, -5.7079415], [5.7814765, -1.4020709]]
+            .map(|p: [f32; 2]| Vec2::from(p));
+        let state = |variant| robot(
+            Vec2::new(-6.157070159912109, 1.7030820846557617),
+            Vec2::new(0.2969891130924225, 0.4438490867614746),
+            Vec2::new(0.6618537902832031, 0.19807571172714233),
+            0.4795544,
+            0.69085777,
+            1.5310596,
+            variant,
+        );
+        let (rvo2, rvo2_lines) = decide(&state(Variant::Rvo2), &hexagon);
+        assert!(rvo2_lines.is_empty(), "RVO2's rule drops both legs: {rvo2_lines:?}");
+        assert_eq!(rvo2.velocity, state(Variant::Rvo2).preferred_velocity);
+
+        let corrected = state(Variant::Corrected);
+        let (decision, lines) = decide(&corrected, &hexagon);
+        assert!(!lines.is_empty());
+        // Within one step the robot stays clear of the corner.
+        let corner = hexagon[2];
+        let after = corrected.position + decision.velocity * 0.1451063;
+        assert!(after.distance(corner) >= corrected.radius - 1e-4, "{decision:?}");
+    }
+
+    /// Two robots that overlap by rounding only are touching, not colliding, under the
+    /// corrected rules: they may slide past but not approach.
+    #[test]
+    fn rounding_overlap_is_contact_not_collision() {
+        let me = robot(Vec2::ZERO, Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 1.0, 2.0, 5.0, Variant::Corrected);
+        let other = Neighbor::reciprocal(Vec2::new(0.0, 2.0 - 1e-6), Vec2::ZERO, 1.0);
+        let line = robot_line(&me, &other, 0.5).unwrap();
+        // Sliding sideways is allowed, approaching is not.
+        assert!(line.violation(Vec2::new(1.0, 0.0)) <= 1e-6, "{line:?}");
+        assert!(line.violation(Vec2::new(0.0, 0.5)) > 0.0, "{line:?}");
+        // RVO2 treats it as a collision and wants them apart within the step instead.
+        let rvo2 = robot_line(&Robot { variant: Variant::Rvo2, ..me }, &other, 0.5).unwrap();
+        assert_ne!(rvo2, line);
+    }
+
+    #[test]
+    fn responsibility_scales_the_share_of_avoidance() {
+        let me = robot(Vec2::ZERO, Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 0.5, 2.0, 5.0, Variant::Corrected);
+        let head_on = |responsibility| Neighbor {
+            responsibility,
+            ..Neighbor::reciprocal(Vec2::new(4.0, 0.1), Vec2::new(-1.0, 0.0), 0.5)
+        };
+        let half = robot_line(&me, &head_on(0.5), 0.1).unwrap();
+        let all = robot_line(&me, &head_on(1.0), 0.1).unwrap();
+        let none = robot_line(&me, &head_on(0.0), 0.1).unwrap();
+        // The line moves from the current velocity (none) by u/2 (half) to u (all).
+        assert!((none.point - me.velocity).length() < 1e-6);
+        assert!(((half.point - none.point) * 2.0 - (all.point - none.point)).length() < 1e-5);
+        assert_eq!(half.direction, all.direction);
+    }
+
+    #[test]
+    fn predicted_velocity_replaces_the_known_one() {
+        let me = robot(Vec2::ZERO, Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 0.5, 2.0, 5.0, Variant::Corrected);
+        let known = Neighbor::reciprocal(Vec2::new(4.0, 0.1), Vec2::new(-1.0, 0.0), 0.5);
+        let predicted = Neighbor { predicted_velocity: Some(Vec2::new(-2.0, 0.0)), ..known };
+        let faster = Neighbor::reciprocal(Vec2::new(4.0, 0.1), Vec2::new(-2.0, 0.0), 0.5);
+        assert_eq!(robot_line(&me, &predicted, 0.1), robot_line(&me, &faster, 0.1));
+        assert_ne!(robot_line(&me, &predicted, 0.1), robot_line(&me, &known, 0.1));
+    }
+
+    #[test]
+    fn coincident_robots_give_a_degenerate_line_not_nan() {
+        let me = robot(Vec2::ONE, Vec2::ZERO, Vec2::new(1.0, 0.0), 0.5, 2.0, 5.0, Variant::Rvo2);
+        let twin = Neighbor::reciprocal(Vec2::ONE, Vec2::ZERO, 0.5);
+        let mut workspace = Workspace::default();
+        let decision = compute_new_velocity(&me, &ObstacleSet::default(), &[], &[twin], 0.1, &mut workspace);
+        assert_eq!(decision.degenerate_lines, 1);
+        assert!(decision.velocity.is_finite());
+    }
+}
