@@ -26,6 +26,17 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run a scenario in one process with ORCA (no transport, no noise) and print a summary.
+    Simulate {
+        /// Built-in name or path to a .toml file.
+        scenario: String,
+        /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
+        #[arg(long)]
+        vmax: Option<f32>,
+        /// Stop after this many steps at the latest, instead of the scenario's `max_steps`.
+        #[arg(long)]
+        max_steps: Option<u64>,
+    },
     /// Run a scenario in one process with ORCA and print, per step, what every robot knew and
     /// chose, as JSON lines: {"tick", "robots": [[x, y, vx, vy, pref_vx, pref_vy, new_vx,
     /// new_vy], ...]} (what RVO2 needs to repeat each decision).
@@ -51,6 +62,54 @@ fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, String> {
         Some(v) => Ok(scenario.with_vmax(v)),
         None => Ok(scenario),
     }
+}
+
+fn simulate(scenario: &Scenario) -> Result<(), String> {
+    let mut runner = agent::runner::Runner::new(scenario);
+    let began = std::time::Instant::now();
+    // Closest approach between two robots' surfaces at any tick.
+    let mut min_gap = f32::INFINITY;
+    let mut positions = Vec::new();
+    let mut grid = agent::orca::NeighborGrid::default();
+    let mut nearest = agent::orca::NearestNeighbors::default();
+    let max_radius = scenario.robots.iter().map(|r| r.params.radius).fold(0.0, f32::max);
+    runner.run(|r| {
+        positions.clear();
+        positions.extend(r.bodies().iter().map(|b| b.position));
+        grid.rebuild(&positions, 4.0 * max_radius + 1.0);
+        for (id, &p) in positions.iter().enumerate() {
+            nearest.reset(1, 4.0 * max_radius + 1.0);
+            grid.query(p, id, &mut nearest);
+            for &(dist_sq, other) in nearest.entries() {
+                let gap = dist_sq.sqrt()
+                    - scenario.robots[id].params.radius
+                    - scenario.robots[other].params.radius;
+                min_gap = min_gap.min(gap);
+            }
+        }
+    });
+    let wall = began.elapsed().as_secs_f64();
+    let arrived = scenario
+        .robots
+        .iter()
+        .zip(runner.bodies())
+        .filter(|(spec, body)| body.position.distance(spec.goal) <= spec.params.goal_tolerance)
+        .count();
+    let robot_steps = runner.tick() as f64 * scenario.robots.len() as f64;
+    let gap = if min_gap.is_finite() { format!("{min_gap:.3} m") } else { "-".into() };
+    print(&format!(
+        "scenario          {}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
+         arrived           {arrived} of {}\nclosest robots    {gap} between surfaces (negative: overlap)\n\
+         fallback choices  {} robot-steps\nwall time         {wall:.3} s ({:.0} ns per robot-step)\n",
+        scenario.name,
+        scenario.robots.len(),
+        runner.tick(),
+        if runner.all_arrived() { "" } else { " (max_steps reached)" },
+        runner.tick() as f64 * f64::from(scenario.dt),
+        scenario.robots.len(),
+        runner.fallbacks(),
+        wall * 1e9 / robot_steps.max(1.0),
+    ))
 }
 
 fn step_log(scenario: &Scenario, steps: Option<u64>) -> std::io::Result<()> {
@@ -127,6 +186,16 @@ fn main() -> ExitCode {
                 s.dt,
                 s.max_steps
             ))
+        }),
+        Command::Simulate {
+            scenario,
+            vmax,
+            max_steps,
+        } => load(&scenario, vmax).and_then(|mut s| {
+            if let Some(limit) = max_steps {
+                s.max_steps = limit;
+            }
+            simulate(&s)
         }),
         Command::StepLog {
             scenario,
