@@ -9,17 +9,11 @@ use world::scenario::{Medium, OrcaVariant, RobotParams, RobotSpec, Scenario, Sen
 /// scaled so that the spacing on the circle stays the same).
 pub fn rvo2_circle(robots: usize) -> Scenario {
     let circle_radius = 200.0 * robots as f64 / 250.0;
+    // RVO2's example agent, preferring unit speed, done by position alone.
     let params = RobotParams {
-        radius: 1.5,
-        max_speed: 2.0,
         pref_speed: 1.0,
-        max_accel: f32::INFINITY,
-        neighbor_dist: 15.0,
-        max_neighbors: 10,
-        time_horizon: 10.0,
-        time_horizon_obst: 10.0,
-        goal_tolerance: 1.5,
         arrival_speed: f32::INFINITY,
+        ..RobotParams::DEFAULT
     };
     let robots = (0..robots)
         .map(|i| {
