@@ -41,6 +41,7 @@ pub fn rvo2_circle(robots: usize) -> Scenario {
         movers: Vec::new(),
         sensing: Sensing::default(),
         medium: Medium::default(),
+        fuzzy: Default::default(),
     }
 }
 

@@ -3,7 +3,9 @@
 //! same cores the robot processes use.
 
 pub mod bench;
+pub mod estimator;
 pub mod fuzzy;
 pub mod goal;
 pub mod orca;
+pub mod policy;
 pub mod runner;

@@ -1,14 +1,15 @@
-//! An in-process runner: a whole scenario stepped in one process with the ORCA policy, no
-//! transport, no noise. Every robot decides from the same states, then all move together, as
-//! in RVO2's `doStep` and as the lockstep swarm does. It uses the same cores as the processes
-//! (`orca`, `goal`, `world::physics`), so it is the reference the swarm is tested against, and
-//! what the benchmarks time.
+//! An in-process runner: a whole scenario stepped in one process with a policy (ORCA or
+//! ORCA-FL), no transport, no noise. Every robot decides from the same states, then all move
+//! together, as in RVO2's `doStep` and as the lockstep swarm does. It uses the same cores as
+//! the processes (`orca`, `policy`, `goal`, `world::physics`), so it is the reference the
+//! swarm is tested against, and what the benchmarks time.
 
 use glam::Vec2;
 use world::physics::{self, Body};
 use world::scenario::Scenario;
 
 use crate::goal::preferred_velocity;
+use crate::policy::{Motion, Policy};
 use crate::orca::{
     self, Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet, Robot, Workspace,
     select_obstacle_neighbors,
@@ -33,10 +34,13 @@ pub struct RobotStep {
     pub used_fallback: bool,
 }
 
-/// Steps a scenario with ORCA.
+/// Steps a scenario with a policy.
 #[derive(Clone)]
 pub struct Runner {
     scenario: Scenario,
+    policy: Policy,
+    /// The velocities one step ago, for the neighbours' accelerations.
+    previous_velocities: Vec<Vec2>,
     obstacles: ObstacleSet,
     bodies: Vec<Body>,
     mover_distance: Vec<f64>,
@@ -52,12 +56,18 @@ pub struct Runner {
     obstacle_neighbors: Vec<(f32, usize)>,
     edges: Vec<usize>,
     neighbors: Vec<Neighbor>,
+    motions: Vec<Motion>,
     workspace: Workspace,
 }
 
 impl Runner {
-    /// A runner at tick 0: every robot at its start, at rest.
+    /// A runner at tick 0 with the ORCA policy: every robot at its start, at rest.
     pub fn new(scenario: &Scenario) -> Self {
+        Self::with_policy(scenario, Policy::Orca)
+    }
+
+    /// A runner at tick 0 with `policy`.
+    pub fn with_policy(scenario: &Scenario, policy: Policy) -> Self {
         let obstacles = ObstacleSet::new(scenario.obstacle_polygons().iter().map(Vec::as_slice));
         let bodies = scenario
             .robots
@@ -80,6 +90,9 @@ impl Runner {
             .map(|robot| robot.params.neighbor_dist / CELLS_PER_RANGE)
             .fold(1.0e-3, f32::max);
         Self {
+            policy,
+            previous_velocities: vec![Vec2::ZERO; scenario.robots.len()],
+            motions: Vec::new(),
             obstacles,
             bodies,
             mover_distance: vec![0.0; scenario.movers.len()],
@@ -183,6 +196,7 @@ impl Runner {
             self.nearest.reset(params.max_neighbors, params.neighbor_dist);
             self.grid.query(body.position, id, &mut self.nearest);
             self.neighbors.clear();
+            self.motions.clear();
             for other in self.nearest.ids() {
                 let other_body = self.bodies[other];
                 self.neighbors.push(Neighbor::reciprocal(
@@ -190,7 +204,12 @@ impl Runner {
                     other_body.velocity,
                     self.scenario.robots[other].params.radius,
                 ));
+                // Without noise the true change of velocity is the acceleration.
+                self.motions.push(Motion {
+                    acceleration: (other_body.velocity - self.previous_velocities[other]) / dt,
+                });
             }
+            let robot_neighbors = self.neighbors.len();
             // Moving obstacles do not avoid: the robot takes the whole avoidance on itself.
             for (mover, mover_body) in self.scenario.movers.iter().zip(&self.movers) {
                 let radius = mover.shape.bounding_radius();
@@ -200,6 +219,10 @@ impl Runner {
                         ..Neighbor::reciprocal(mover_body.position, mover_body.velocity, radius)
                     });
                 }
+            }
+
+            if let Policy::OrcaFl(orca_fl) = &self.policy {
+                orca_fl.shape(&robot, params.max_accel, dt, &mut self.neighbors, robot_neighbors, &self.motions);
             }
 
             let Decision {
@@ -223,6 +246,9 @@ impl Runner {
             });
         }
 
+        for (previous, body) in self.previous_velocities.iter_mut().zip(&self.bodies) {
+            *previous = body.velocity;
+        }
         for (id, step) in self.last_step.iter().enumerate() {
             let max_accel = self.scenario.robots[id].params.max_accel;
             self.bodies[id] = physics::step_body(self.bodies[id], step.chosen, max_accel, dt);

@@ -20,6 +20,7 @@ fn scenario(dt: f32, robots: Vec<RobotSpec>, obstacles: Vec<Obstacle>, max_steps
         movers: Vec::new(),
         sensing: Sensing::default(),
         medium: Medium::default(),
+        fuzzy: Default::default(),
     }
 }
 

@@ -166,71 +166,69 @@ impl<'a> Aggregate<'a> {
         }
     }
 
-    /// Cuts the range where the aggregate may bend, so that it is linear on every piece.
+    /// The aggregate as linear pieces over the range: each consequent as the polyline it is
+    /// after NOT and implication, then their upper envelope (max: split where two cross) or
+    /// their sum.
     fn pieces(&self) -> Vec<Piece> {
         let [lo, hi] = self.range;
-        let mut cuts = vec![lo, hi];
-        for (membership, _, _) in &self.parts {
-            cuts.extend(membership.corners().unwrap_or_default().into_iter().filter(|&x| x > lo && x < hi));
+        let polylines: Vec<Polyline> = self
+            .parts
+            .iter()
+            .map(|&(membership, negated, strength)| Polyline::implied(membership, negated, strength, self.implication))
+            .collect();
+        let mut cuts: Vec<f64> = vec![lo, hi];
+        for polyline in &polylines {
+            cuts.extend(polyline.points.iter().map(|p| p.0).filter(|&x| x > lo && x < hi));
         }
         sort_dedup(&mut cuts);
 
-        // Where a clipped function meets its clip level.
-        if self.implication == Implication::Min {
-            let mut extra = Vec::new();
-            for window in cuts.windows(2) {
-                for (membership, negated, strength) in &self.parts {
-                    let line = linear_on(window[0], window[1], |x| {
-                        let d = membership.degree(x);
-                        if *negated { 1.0 - d } else { d }
-                    });
-                    if let Some(x) = line.crossing(*strength, window[0], window[1]) {
-                        extra.push(x);
-                    }
-                }
+        let mut pieces = Vec::with_capacity(cuts.len() * 2);
+        let mut ends: Vec<(f64, f64)> = Vec::with_capacity(polylines.len());
+        let mut splits: Vec<f64> = Vec::new();
+        for window in cuts.windows(2) {
+            let (x0, x1) = (window[0], window[1]);
+            if !(x1 > x0) {
+                continue;
             }
-            cuts.extend(extra);
-            sort_dedup(&mut cuts);
-        }
-
-        // Where two consequents cross, the max changes hands.
-        if self.aggregation == Aggregation::Max && self.parts.len() > 1 {
-            let mut extra = Vec::new();
-            for window in cuts.windows(2) {
-                let lines: Vec<Line> = self
-                    .parts
-                    .iter()
-                    .map(|part| linear_on(window[0], window[1], |x| self.implied(part, x)))
-                    .collect();
-                for (i, a) in lines.iter().enumerate() {
-                    for b in &lines[i + 1..] {
-                        let difference = Line {
-                            at_start: a.at_start - b.at_start,
-                            slope: a.slope - b.slope,
-                            start: a.start,
-                        };
-                        if let Some(x) = difference.crossing(0.0, window[0], window[1]) {
-                            extra.push(x);
+            // Every polyline is linear on (x0, x1): its one-sided values at the ends.
+            ends.clear();
+            ends.extend(polylines.iter().map(|p| p.on(x0, x1)));
+            let combine = |t: f64| {
+                let u = (t - x0) / (x1 - x0);
+                let values = ends.iter().map(|&(y0, y1)| y0 + (y1 - y0) * u);
+                match self.aggregation {
+                    Aggregation::Sum => values.sum(),
+                    _ => values.fold(0.0, f64::max),
+                }
+            };
+            splits.clear();
+            splits.push(x0);
+            if self.aggregation == Aggregation::Max {
+                for (i, a) in ends.iter().enumerate() {
+                    for b in &ends[i + 1..] {
+                        let (d0, d1) = (a.0 - b.0, a.1 - b.1);
+                        if d0 * d1 < 0.0 {
+                            splits.push(x0 + (x1 - x0) * d0 / (d0 - d1));
                         }
                     }
                 }
+                splits.sort_by(f64::total_cmp);
             }
-            cuts.extend(extra);
-            sort_dedup(&mut cuts);
-        }
-
-        cuts.windows(2)
-            .filter(|w| w[1] > w[0])
-            .map(|w| {
-                let line = linear_on(w[0], w[1], |x| self.value(x));
-                Piece {
-                    x0: w[0],
-                    x1: w[1],
-                    y0: line.at(w[0]),
-                    y1: line.at(w[1]),
+            splits.push(x1);
+            for pair in splits.windows(2) {
+                if pair[1] > pair[0] {
+                    // Between splits the envelope is one line; `ends` are one-sided limits, so
+                    // reading the lines at the ends is exact even where a polyline jumps.
+                    pieces.push(Piece {
+                        x0: pair[0],
+                        x1: pair[1],
+                        y0: combine(pair[0]),
+                        y1: combine(pair[1]),
+                    });
                 }
-            })
-            .collect()
+            }
+        }
+        pieces
     }
 
     fn sampled(&self, method: Defuzzification, n: usize) -> Option<f64> {
@@ -274,40 +272,73 @@ fn sort_dedup(values: &mut Vec<f64>) {
     values.dedup();
 }
 
-/// A linear function: `at_start + slope * (x - start)`.
-#[derive(Clone, Copy, Debug)]
-struct Line {
-    start: f64,
-    at_start: f64,
-    slope: f64,
+/// A piecewise-linear function as its vertices, in order of x (two vertices may share an x,
+/// for a jump), constant beyond the first and the last.
+struct Polyline {
+    points: Vec<(f64, f64)>,
 }
 
-impl Line {
-    fn at(&self, x: f64) -> f64 {
-        self.at_start + self.slope * (x - self.start)
-    }
-
-    /// Where the line takes `level` strictly inside (x0, x1).
-    fn crossing(&self, level: f64, x0: f64, x1: f64) -> Option<f64> {
-        if self.slope == 0.0 {
-            return None;
+impl Polyline {
+    /// A triangle or trapezoid after NOT (`negated`) and implication at `strength`.
+    fn implied(membership: &Membership, negated: bool, strength: f64, implication: Implication) -> Polyline {
+        let mut points: Vec<(f64, f64)> = match *membership {
+            Membership::Triangle { a, b, c } => vec![(a, 0.0), (b, 1.0), (c, 0.0)],
+            Membership::Trapezoid { a, b, c, d } => vec![(a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0)],
+            // Only piecewise-linear functions come here.
+            _ => vec![(0.0, 0.0)],
+        };
+        if negated {
+            for point in &mut points {
+                point.1 = 1.0 - point.1;
+            }
         }
-        let x = self.start + (level - self.at_start) / self.slope;
-        (x > x0 && x < x1).then_some(x)
+        match implication {
+            Implication::Prod => {
+                for point in &mut points {
+                    point.1 *= strength;
+                }
+            }
+            Implication::Min => {
+                // Add the points where the function crosses the clip level, then clip.
+                let mut clipped = Vec::with_capacity(points.len() * 2);
+                for (i, &(x, y)) in points.iter().enumerate() {
+                    if i > 0 {
+                        let (px, py) = points[i - 1];
+                        if (py - strength) * (y - strength) < 0.0 {
+                            clipped.push((px + (x - px) * (strength - py) / (y - py), strength));
+                        }
+                    }
+                    clipped.push((x, y.min(strength)));
+                }
+                points = clipped;
+            }
+        }
+        Polyline { points }
     }
-}
 
-/// The line through a function that is linear on the open interval (x0, x1), read at two
-/// inner points so that jumps at the ends (a triangle's peak at its end) do not disturb it.
-fn linear_on(x0: f64, x1: f64, f: impl Fn(f64) -> f64) -> Line {
-    let width = x1 - x0;
-    let (t1, t2) = (x0 + width / 3.0, x0 + 2.0 * width / 3.0);
-    let (y1, y2) = (f(t1), f(t2));
-    let slope = (y2 - y1) / (t2 - t1);
-    Line {
-        start: t1,
-        at_start: y1,
-        slope,
+    /// The values at the ends of (x0, x1), on which the polyline is linear (its vertices are
+    /// among the cuts): one-sided, so a jump at an end does not leak in.
+    fn on(&self, x0: f64, x1: f64) -> (f64, f64) {
+        let points = &self.points;
+        let first = points[0];
+        let last = points[points.len() - 1];
+        if x1 <= first.0 {
+            return (first.1, first.1);
+        }
+        if x0 >= last.0 {
+            return (last.1, last.1);
+        }
+        // The segment that spans the interval.
+        let k = points.windows(2).position(|w| w[0].0 <= x0 && w[1].0 >= x1 && w[1].0 > w[0].0);
+        match k {
+            Some(k) => {
+                let ((xa, ya), (xb, yb)) = (points[k], points[k + 1]);
+                let at = |x: f64| ya + (yb - ya) * (x - xa) / (xb - xa);
+                (at(x0), at(x1))
+            }
+            // Cannot happen when the cuts hold every vertex; stay finite anyway.
+            None => (first.1, last.1),
+        }
     }
 }
 

@@ -8,6 +8,7 @@
 //! for piecewise-linear aggregates; [`Resolution::Samples`]`(101)` reproduces MATLAB's sampling.
 
 pub mod defuzzify;
+pub mod fis_file;
 pub mod membership;
 pub mod system;
 

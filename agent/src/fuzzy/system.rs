@@ -154,15 +154,21 @@ fn or(method: OrMethod, a: f64, b: f64) -> f64 {
 impl Fis {
     /// How strongly each rule fires for `inputs` (already clipped to the ranges).
     pub fn firing_strengths(&self, inputs: &[f64], strengths: &mut Vec<f64>) {
+        // Every term's degree once, then the rules only look them up.
+        let mut offsets = Vec::with_capacity(self.inputs.len());
+        let mut degrees = Vec::new();
+        for (variable, &x) in self.inputs.iter().zip(inputs) {
+            offsets.push(degrees.len());
+            degrees.extend(variable.terms.iter().map(|term| term.membership.degree(x)));
+        }
         strengths.clear();
         for rule in &self.rules {
             let mut combined: Option<f64> = None;
-            for (input, (&term, &x)) in rule.antecedent.iter().zip(inputs).enumerate() {
+            for (input, &term) in rule.antecedent.iter().enumerate() {
                 if term == 0 {
                     continue;
                 }
-                let membership = &self.inputs[input].terms[term.unsigned_abs() as usize - 1].membership;
-                let mut degree = membership.degree(x);
+                let mut degree = degrees[offsets[input] + term.unsigned_abs() as usize - 1];
                 if term < 0 {
                     degree = 1.0 - degree;
                 }

@@ -164,3 +164,16 @@ fn bad_inputs_are_errors() {
     assert!(matches!(simple().evaluate(&[], Resolution::Exact), Err(EvaluateError::InputCount { .. })));
     assert!(matches!(simple().evaluate(&[f64::NAN], Resolution::Exact), Err(EvaluateError::NotFinite { .. })));
 }
+
+
+/// Cut points that differ only by rounding made a sliver piece whose slope was 0/0.
+#[test]
+fn rounding_slivers_give_no_nan() {
+    let fis = simple();
+    for i in 0..=1000 {
+        let x = i as f64 / 100.0;
+        let y = evaluate(&fis, &[x]);
+        assert!(y.is_finite() && (0.0..=10.0).contains(&y), "{x}: {y}");
+        assert_ne!(y, 5.0 * f64::from(u8::from(x != 5.0)), "{x}: fell back to the middle");
+    }
+}

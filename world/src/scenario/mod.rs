@@ -216,6 +216,53 @@ impl Default for Medium {
     }
 }
 
+/// Which neighbours ORCA-FL's controllers shape.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FuzzyNeighbors {
+    /// Only the nearest, as in the paper (the others keep ORCA's 1/2 and their velocity).
+    #[default]
+    Nearest,
+    /// Every neighbour.
+    All,
+}
+
+/// ORCA-FL's settings: which controllers, and how physical values map into their universes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fuzzy {
+    /// FLC1 (responsibility) as a .fis path; `None` = the built-in `agent/fis/flc1.fis`.
+    pub flc1: Option<String>,
+    /// FLC2 (prediction) as a .fis path; `None` = the built-in `agent/fis/flc2.fis`.
+    pub flc2: Option<String>,
+    /// The distance input at the sensor range (distance is a share of the range).
+    pub distance_at_range: f32,
+    /// The speed input at the robot's speed limit.
+    pub speed_at_limit: f32,
+    /// The acceleration input at the robot's acceleration limit (or at `max_speed / dt` when
+    /// the limit is infinite).
+    pub accel_at_limit: f32,
+    /// The density input per neighbour sensed.
+    pub density_per_neighbor: f32,
+    /// Which neighbours the controllers shape.
+    pub neighbors: FuzzyNeighbors,
+}
+
+impl Default for Fuzzy {
+    fn default() -> Self {
+        // The universes of the paper's controllers: distance [0 100], velocity [0 200],
+        // acceleration [-500 500], density counted in neighbours.
+        Self {
+            flc1: None,
+            flc2: None,
+            distance_at_range: 100.0,
+            speed_at_limit: 200.0,
+            accel_at_limit: 500.0,
+            density_per_neighbor: 1.0,
+            neighbors: FuzzyNeighbors::Nearest,
+        }
+    }
+}
+
 /// A whole scenario, checked.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
@@ -241,6 +288,8 @@ pub struct Scenario {
     pub sensing: Sensing,
     /// The radio.
     pub medium: Medium,
+    /// ORCA-FL's settings.
+    pub fuzzy: Fuzzy,
 }
 
 /// Why a scenario could not be loaded.
@@ -521,6 +570,37 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         }
         table.finish()?;
     }
+    let mut fuzzy = Fuzzy::default();
+    if let Some(mut table) = root.table("fuzzy")? {
+        fuzzy.flc1 = table.string("flc1")?.map(|(path, _)| path);
+        fuzzy.flc2 = table.string("flc2")?.map(|(path, _)| path);
+        if let Some(v) = table.number("distance_at_range", Bound::Positive)? {
+            fuzzy.distance_at_range = v as f32;
+        }
+        if let Some(v) = table.number("speed_at_limit", Bound::Positive)? {
+            fuzzy.speed_at_limit = v as f32;
+        }
+        if let Some(v) = table.number("accel_at_limit", Bound::Positive)? {
+            fuzzy.accel_at_limit = v as f32;
+        }
+        if let Some(v) = table.number("density_per_neighbor", Bound::NonNegative)? {
+            fuzzy.density_per_neighbor = v as f32;
+        }
+        if let Some((text, span)) = table.string("neighbors")? {
+            fuzzy.neighbors = match text.as_str() {
+                "nearest" => FuzzyNeighbors::Nearest,
+                "all" => FuzzyNeighbors::All,
+                other => {
+                    return Err(Complaint {
+                        span,
+                        key: table.key_path("neighbors"),
+                        message: format!("expected \"nearest\" or \"all\", found \"{other}\""),
+                    });
+                }
+            };
+        }
+        table.finish()?;
+    }
     let root_span = root.span();
     root.finish()?;
 
@@ -545,6 +625,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         movers,
         sensing,
         medium,
+        fuzzy,
     })
 }
 

@@ -1,0 +1,46 @@
+//! Time per evaluation of the paper's controllers.
+
+use agent::fuzzy::{Resolution, fis_file};
+use agent::policy::{FLC1, FLC2};
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+
+fn controllers(c: &mut Criterion) {
+    let flc1 = fis_file::parse(FLC1).unwrap();
+    let flc2 = fis_file::parse(FLC2).unwrap();
+    // A spread of inputs, so that different rules fire.
+    let inputs: Vec<[f64; 3]> = (0..64)
+        .map(|i| {
+            let t = i as f64 / 63.0;
+            [100.0 * t, 200.0 * (1.0 - t), 1000.0 * (t - 0.5) * (i % 3) as f64 / 2.0]
+        })
+        .collect();
+    let mut group = c.benchmark_group("fuzzy");
+    group.throughput(criterion::Throughput::Elements(inputs.len() as u64));
+    group.bench_function("flc1", |b| {
+        b.iter(|| {
+            for x in &inputs {
+                black_box(flc1.evaluate(black_box(x), Resolution::Exact).unwrap());
+            }
+        })
+    });
+    group.bench_function("flc2", |b| {
+        b.iter(|| {
+            for x in &inputs {
+                let x = [x[1], x[0] / 12.5, x[2]];
+                black_box(flc2.evaluate(black_box(&x), Resolution::Exact).unwrap());
+            }
+        })
+    });
+    group.bench_function("flc1-matlab-101", |b| {
+        b.iter(|| {
+            for x in &inputs {
+                black_box(flc1.evaluate(black_box(x), Resolution::Samples(101)).unwrap());
+            }
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, controllers);
+criterion_main!(benches);

@@ -1,0 +1,184 @@
+//! Policies: what a robot makes of its neighbours before ORCA decides. `orca` takes each
+//! neighbour as it is, with the reciprocal half of the avoidance; `orca-fl` (the paper's
+//! Algorithm 2) asks FLC1 for the robot's share of the avoidance and FLC2 for the neighbour's
+//! predicted velocity. Pure: plain values in, shaped neighbours out.
+
+use glam::Vec2;
+use world::scenario::{Fuzzy, FuzzyNeighbors};
+
+use crate::fuzzy::{Fis, Resolution, fis_file};
+use crate::orca::{Neighbor, Robot};
+
+/// The built-in FLC1 (responsibility), MATLAB .fis text.
+pub const FLC1: &str = include_str!("../fis/flc1.fis");
+/// The built-in FLC2 (predicted velocity), MATLAB .fis text.
+pub const FLC2: &str = include_str!("../fis/flc2.fis");
+
+/// What the robot knows of a neighbour's motion beyond its state (from its estimator).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Motion {
+    /// Its acceleration (m/s²).
+    pub acceleration: Vec2,
+}
+
+/// Why ORCA-FL could not be set up.
+#[derive(Debug)]
+pub enum PolicyError {
+    /// A .fis file could not be read.
+    Read {
+        /// Its path.
+        path: String,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A .fis text is malformed.
+    Parse {
+        /// Its path, or "built-in".
+        path: String,
+        /// What is wrong.
+        source: fis_file::FisError,
+    },
+    /// A controller does not have 3 inputs and 1 output.
+    Shape {
+        /// Which one.
+        controller: &'static str,
+        /// Its inputs.
+        inputs: usize,
+        /// Its outputs.
+        outputs: usize,
+    },
+}
+
+impl std::fmt::Display for PolicyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PolicyError::Read { path, source } => write!(f, "cannot read {path}: {source}"),
+            PolicyError::Parse { path, source } => write!(f, "{path}: {source}"),
+            PolicyError::Shape {
+                controller,
+                inputs,
+                outputs,
+            } => write!(f, "{controller} must have 3 inputs and 1 output, has {inputs} and {outputs}"),
+        }
+    }
+}
+
+impl std::error::Error for PolicyError {}
+
+/// ORCA-FL: ORCA with fuzzy responsibility and prediction.
+#[derive(Clone, Debug)]
+pub struct OrcaFl {
+    flc1: Fis,
+    flc2: Fis,
+    settings: Fuzzy,
+    sensor_range: f32,
+}
+
+fn load(path: &Option<String>, builtin: &str, controller: &'static str) -> Result<Fis, PolicyError> {
+    let (text, name) = match path {
+        Some(path) => (
+            std::fs::read_to_string(path).map_err(|source| PolicyError::Read {
+                path: path.clone(),
+                source,
+            })?,
+            path.clone(),
+        ),
+        None => (builtin.to_string(), format!("built-in {controller}")),
+    };
+    let fis = fis_file::parse(&text).map_err(|source| PolicyError::Parse { path: name, source })?;
+    if fis.inputs.len() != 3 || fis.outputs.len() != 1 {
+        return Err(PolicyError::Shape {
+            controller,
+            inputs: fis.inputs.len(),
+            outputs: fis.outputs.len(),
+        });
+    }
+    Ok(fis)
+}
+
+impl OrcaFl {
+    /// The controllers the settings name (built-in ones by default); `sensor_range` scales the
+    /// distance input.
+    pub fn new(settings: &Fuzzy, sensor_range: f32) -> Result<Self, PolicyError> {
+        Ok(Self {
+            flc1: load(&settings.flc1, FLC1, "FLC1")?,
+            flc2: load(&settings.flc2, FLC2, "FLC2")?,
+            settings: settings.clone(),
+            sensor_range,
+        })
+    }
+
+    /// FLC1 and FLC2 for one neighbour: (responsibility, factor on its velocity).
+    /// `max_accel` is the robot's limit (infinite: `max_speed / dt` is used as the scale).
+    pub fn evaluate(
+        &self,
+        robot: &Robot,
+        max_accel: f32,
+        dt: f32,
+        neighbor: &Neighbor,
+        motion: Motion,
+        density: usize,
+    ) -> (f32, f32) {
+        let s = &self.settings;
+        let gap = (neighbor.position.distance(robot.position) - robot.radius - neighbor.radius).max(0.0);
+        let distance = f64::from(gap / self.sensor_range * s.distance_at_range);
+        let speed_value = neighbor.velocity.length();
+        let speed = f64::from(speed_value / robot.max_speed * s.speed_at_limit);
+        // Acceleration along the neighbour's motion: speeding up is positive.
+        let along = if speed_value > 1e-6 {
+            motion.acceleration.dot(neighbor.velocity / speed_value)
+        } else {
+            motion.acceleration.length()
+        };
+        let accel_limit = if max_accel.is_finite() { max_accel } else { robot.max_speed / dt };
+        let acceleration = f64::from(along / accel_limit * s.accel_at_limit);
+        let density = density as f64 * f64::from(s.density_per_neighbor);
+        let inputs_ok = [distance, speed, acceleration, density].iter().all(|x| x.is_finite());
+        if !inputs_ok {
+            // Unusable inputs: ORCA's defaults.
+            return (0.5, 1.0);
+        }
+        let responsibility = self.flc1.evaluate(&[distance, speed, acceleration], Resolution::Exact);
+        let factor = self.flc2.evaluate(&[speed, density, acceleration], Resolution::Exact);
+        match (responsibility, factor) {
+            (Ok(r), Ok(y)) => ((r[0] as f32).clamp(0.0, 1.0), (y[0] as f32).max(0.0)),
+            _ => (0.5, 1.0),
+        }
+    }
+
+    /// Shapes the robot neighbours (`neighbors[..robots]`, nearest first; the rest, movers,
+    /// keep taking the whole avoidance on the robot): responsibility from FLC1, predicted
+    /// velocity from FLC2, for the nearest only or for all, as the settings say. `motions`
+    /// is parallel to the robot neighbours.
+    #[allow(clippy::too_many_arguments)]
+    pub fn shape(
+        &self,
+        robot: &Robot,
+        max_accel: f32,
+        dt: f32,
+        neighbors: &mut [Neighbor],
+        robots: usize,
+        motions: &[Motion],
+    ) {
+        let density = robots;
+        let count = match self.settings.neighbors {
+            FuzzyNeighbors::Nearest => robots.min(1),
+            FuzzyNeighbors::All => robots,
+        };
+        for (neighbor, &motion) in neighbors[..count].iter_mut().zip(motions) {
+            let (responsibility, factor) = self.evaluate(robot, max_accel, dt, neighbor, motion, density);
+            neighbor.responsibility = responsibility;
+            neighbor.predicted_velocity = Some(neighbor.velocity * factor);
+        }
+    }
+}
+
+/// The decision rule a robot runs.
+#[derive(Clone, Debug, Default)]
+pub enum Policy {
+    /// ORCA as RVO2: reciprocal halves, velocities as known.
+    #[default]
+    Orca,
+    /// ORCA-FL.
+    OrcaFl(OrcaFl),
+}

@@ -1,0 +1,82 @@
+//! ORCA-FL acting as designed, and running every built-in scenario.
+
+use agent::orca::{Neighbor, Robot, Variant};
+use agent::policy::{Motion, OrcaFl, Policy};
+use agent::runner::Runner;
+use glam::Vec2;
+use world::scenario::{Fuzzy, FuzzyNeighbors, Scenario, builtin_names};
+
+fn robot() -> Robot {
+    Robot {
+        position: Vec2::ZERO,
+        velocity: Vec2::new(5.0, 0.0),
+        preferred_velocity: Vec2::new(10.0, 0.0),
+        radius: 2.0,
+        max_speed: 10.0,
+        time_horizon: 2.0,
+        time_horizon_obst: 2.0,
+        variant: Variant::Corrected,
+    }
+}
+
+#[test]
+fn near_fast_accelerating_neighbour_gets_more_than_half() {
+    let orca_fl = OrcaFl::new(&Fuzzy::default(), 15.0).unwrap();
+    // 1 m between surfaces, at 9 of 10 m/s, speeding up at 15 of 20 m/s².
+    let near = Neighbor::reciprocal(Vec2::new(5.0, 0.0), Vec2::new(-9.0, 0.0), 2.0);
+    let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &near, Motion { acceleration: Vec2::new(-15.0, 0.0) }, 3);
+    assert!(s > 0.5, "responsibility {s}");
+    assert!(y > 1.0, "an accelerating neighbour is predicted faster: {y}");
+}
+
+#[test]
+fn far_slow_neighbour_gets_less_than_half() {
+    let orca_fl = OrcaFl::new(&Fuzzy::default(), 15.0).unwrap();
+    // 14 m between surfaces (near the sensor range), at 1 of 10 m/s, slowing down.
+    let far = Neighbor::reciprocal(Vec2::new(18.0, 0.0), Vec2::new(-1.0, 0.0), 2.0);
+    let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &far, Motion { acceleration: Vec2::new(5.0, 0.0) }, 1);
+    assert!(s < 0.5, "responsibility {s}");
+    assert!(y < 1.0, "a decelerating neighbour is predicted slower: {y}");
+}
+
+#[test]
+fn nearest_only_shapes_one_neighbour() {
+    let mut settings = Fuzzy::default();
+    let mut neighbors = vec![
+        Neighbor::reciprocal(Vec2::new(5.0, 0.0), Vec2::new(-9.0, 0.0), 2.0),
+        Neighbor::reciprocal(Vec2::new(8.0, 3.0), Vec2::new(-5.0, 0.0), 2.0),
+    ];
+    let motions = [Motion::default(); 2];
+    OrcaFl::new(&settings, 15.0).unwrap().shape(&robot(), 20.0, 0.1, &mut neighbors, 2, &motions);
+    assert!(neighbors[0].predicted_velocity.is_some());
+    assert_eq!(neighbors[1].responsibility, 0.5);
+    assert_eq!(neighbors[1].predicted_velocity, None);
+    settings.neighbors = FuzzyNeighbors::All;
+    OrcaFl::new(&settings, 15.0).unwrap().shape(&robot(), 20.0, 0.1, &mut neighbors, 2, &motions);
+    assert!(neighbors[1].predicted_velocity.is_some());
+}
+
+#[test]
+fn orca_fl_runs_every_builtin_scenario() {
+    for name in builtin_names() {
+        let scenario = Scenario::load(name).unwrap();
+        let policy = Policy::OrcaFl(OrcaFl::new(&scenario.fuzzy, scenario.sensing.range).unwrap());
+        let mut runner = Runner::with_policy(&scenario, policy);
+        runner.run(|_| {});
+        assert!(runner.finished(), "{name}");
+        assert!(runner.bodies().iter().all(|b| b.position.is_finite()), "{name}");
+    }
+}
+
+#[test]
+fn orca_fl_differs_from_orca() {
+    let scenario = Scenario::load("circle").unwrap();
+    let mut orca = Runner::new(&scenario);
+    let policy = Policy::OrcaFl(OrcaFl::new(&scenario.fuzzy, scenario.sensing.range).unwrap());
+    let mut orca_fl = Runner::with_policy(&scenario, policy);
+    for _ in 0..120 {
+        orca.step();
+        orca_fl.step();
+    }
+    assert_ne!(orca.bodies(), orca_fl.bodies());
+}
