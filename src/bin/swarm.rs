@@ -15,6 +15,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Fuzzy inference systems in MATLAB's .fis format (`flc1`, `flc2` name the built-in ones).
+    Fis {
+        #[command(subcommand)]
+        command: FisCommand,
+    },
     /// List the built-in scenarios.
     Scenarios,
     /// Check a scenario (a built-in name or a .toml path) and summarise it.
@@ -26,10 +31,13 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Run a scenario in one process with ORCA (no transport, no noise) and print a summary.
+    /// Run a scenario in one process (no transport, no noise) and print a summary.
     Simulate {
         /// Built-in name or path to a .toml file.
         scenario: String,
+        /// `orca` or `orca-fl` (the paper's fuzzy responsibility and prediction).
+        #[arg(long, default_value = "orca-fl", value_parser = ["orca", "orca-fl"])]
+        algorithm: String,
         /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
         #[arg(long)]
         vmax: Option<f32>,
@@ -55,6 +63,114 @@ enum Command {
     },
 }
 
+#[derive(Subcommand)]
+enum FisCommand {
+    /// Evaluate: inputs as arguments, or CSV rows on stdin; one output row per line, at full
+    /// precision.
+    Eval {
+        /// A .fis file, or `flc1` / `flc2`.
+        fis: String,
+        /// The inputs, in the system's order (none: read CSV rows from stdin).
+        #[arg(allow_negative_numbers = true)]
+        inputs: Vec<f64>,
+        /// MATLAB's 101-point sampled defuzzification instead of the exact one.
+        #[arg(long)]
+        matlab: bool,
+    },
+    /// Print the variables, terms and rules in words.
+    Show {
+        /// A .fis file, or `flc1` / `flc2`.
+        fis: String,
+    },
+}
+
+fn load_fis(name: &str) -> Result<agent::fuzzy::Fis, String> {
+    let text = match name {
+        "flc1" => agent::policy::FLC1.to_string(),
+        "flc2" => agent::policy::FLC2.to_string(),
+        path => std::fs::read_to_string(path).map_err(|error| format!("cannot read {path}: {error}"))?,
+    };
+    agent::fuzzy::fis_file::parse(&text).map_err(|error| format!("{name}: {error}"))
+}
+
+fn fis_eval(name: &str, inputs: &[f64], matlab: bool) -> Result<(), String> {
+    use agent::fuzzy::Resolution;
+    let fis = load_fis(name)?;
+    let resolution = if matlab { Resolution::Samples(101) } else { Resolution::Exact };
+    let row = |values: &[f64]| -> Result<String, String> {
+        let outputs = fis.evaluate(values, resolution).map_err(|error| error.to_string())?;
+        Ok(outputs.iter().map(|y| format!("{y:?}")).collect::<Vec<_>>().join(","))
+    };
+    if !inputs.is_empty() {
+        return print(&format!("{}\n", row(inputs)?));
+    }
+    let mut text = String::new();
+    for (number, line) in std::io::stdin().lines().enumerate() {
+        let line = line.map_err(|error| format!("reading stdin: {error}"))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let values: Vec<f64> = line
+            .split(',')
+            .map(|field| field.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|error| format!("stdin line {}: {error}", number + 1))?;
+        text += &row(&values).map_err(|error| format!("stdin line {}: {error}", number + 1))?;
+        text.push('\n');
+    }
+    print(&text)
+}
+
+fn fis_show(name: &str) -> Result<(), String> {
+    let fis = load_fis(name)?;
+    let mut text = format!("{}: {} inputs, {} outputs, {} rules\n", fis.name, fis.inputs.len(), fis.outputs.len(), fis.rules.len());
+    for (kind, variables) in [("input", &fis.inputs), ("output", &fis.outputs)] {
+        for variable in variables.iter() {
+            text += &format!("{kind} {} in [{}, {}]:", variable.name, variable.range[0], variable.range[1]);
+            for term in &variable.terms {
+                text += &format!(" {} {}{:?}", term.name, term.membership.matlab_name(), term.membership.params());
+            }
+            text.push('\n');
+        }
+    }
+    let clause = |variable: &agent::fuzzy::Variable, term: i32| {
+        let name = &variable.terms[term.unsigned_abs() as usize - 1].name;
+        if term < 0 {
+            format!("{} is not {name}", variable.name)
+        } else {
+            format!("{} is {name}", variable.name)
+        }
+    };
+    for (index, rule) in fis.rules.iter().enumerate() {
+        let joiner = match rule.connection {
+            agent::fuzzy::Connection::And => " and ",
+            agent::fuzzy::Connection::Or => " or ",
+        };
+        let conditions: Vec<String> = rule
+            .antecedent
+            .iter()
+            .zip(&fis.inputs)
+            .filter(|(term, _)| **term != 0)
+            .map(|(&term, variable)| clause(variable, term))
+            .collect();
+        let conclusions: Vec<String> = rule
+            .consequent
+            .iter()
+            .zip(&fis.outputs)
+            .filter(|(term, _)| **term != 0)
+            .map(|(&term, variable)| clause(variable, term))
+            .collect();
+        text += &format!(
+            "{:>3}. if {} then {} ({})\n",
+            index + 1,
+            conditions.join(joiner),
+            conclusions.join(" and "),
+            rule.weight
+        );
+    }
+    print(&text)
+}
+
 fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, String> {
     let scenario = Scenario::load(name).map_err(|error| error.to_string())?;
     match vmax {
@@ -64,8 +180,17 @@ fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, String> {
     }
 }
 
-fn simulate(scenario: &Scenario) -> Result<(), String> {
-    let mut runner = agent::runner::Runner::new(scenario);
+fn policy(algorithm: &str, scenario: &Scenario) -> Result<agent::policy::Policy, String> {
+    match algorithm {
+        "orca" => Ok(agent::policy::Policy::Orca),
+        _ => agent::policy::OrcaFl::new(&scenario.fuzzy, scenario.sensing.range)
+            .map(agent::policy::Policy::OrcaFl)
+            .map_err(|error| error.to_string()),
+    }
+}
+
+fn simulate(scenario: &Scenario, algorithm: &str) -> Result<(), String> {
+    let mut runner = agent::runner::Runner::with_policy(scenario, policy(algorithm, scenario)?);
     let began = std::time::Instant::now();
     // Closest approach between two robots' surfaces at any tick.
     let mut min_gap = f32::INFINITY;
@@ -98,7 +223,7 @@ fn simulate(scenario: &Scenario) -> Result<(), String> {
     let robot_steps = runner.tick() as f64 * scenario.robots.len() as f64;
     let gap = if min_gap.is_finite() { format!("{min_gap:.3} m") } else { "-".into() };
     print(&format!(
-        "scenario          {}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
+        "scenario          {}\nalgorithm         {algorithm}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
          arrived           {arrived} of {}\nclosest robots    {gap} between surfaces (negative: overlap)\n\
          fallback choices  {} robot-steps\nwall time         {wall:.3} s ({:.0} ns per robot-step)\n",
         scenario.name,
@@ -159,6 +284,12 @@ fn print(text: &str) -> Result<(), String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Fis {
+            command: FisCommand::Eval { fis, inputs, matlab },
+        } => fis_eval(&fis, &inputs, matlab),
+        Command::Fis {
+            command: FisCommand::Show { fis },
+        } => fis_show(&fis),
         Command::Scenarios => {
             let mut text = String::new();
             for (name, _) in BUILTIN {
@@ -189,13 +320,14 @@ fn main() -> ExitCode {
         }),
         Command::Simulate {
             scenario,
+            algorithm,
             vmax,
             max_steps,
         } => load(&scenario, vmax).and_then(|mut s| {
             if let Some(limit) = max_steps {
                 s.max_steps = limit;
             }
-            simulate(&s)
+            simulate(&s, &algorithm)
         }),
         Command::StepLog {
             scenario,
