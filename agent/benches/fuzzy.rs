@@ -1,7 +1,7 @@
 //! Time per evaluation of the paper's controllers.
 
 use agent::fuzzy::{Resolution, fis_file};
-use agent::policy::{FLC1, FLC2};
+use agent::controllers::{FLC1, FLC2};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 

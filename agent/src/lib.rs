@@ -3,6 +3,7 @@
 //! same cores the robot processes use.
 
 pub mod bench;
+pub mod controllers;
 pub mod estimator;
 pub mod fuzzy;
 pub mod goal;

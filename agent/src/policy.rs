@@ -6,13 +6,8 @@
 use glam::Vec2;
 use world::scenario::{Fuzzy, FuzzyNeighbors};
 
-use crate::fuzzy::{Fis, Resolution, fis_file};
+use crate::fuzzy::{Fis, Resolution};
 use crate::orca::{Neighbor, Robot};
-
-/// The built-in FLC1 (responsibility), MATLAB .fis text.
-pub const FLC1: &str = include_str!("../fis/flc1.fis");
-/// The built-in FLC2 (predicted velocity), MATLAB .fis text.
-pub const FLC2: &str = include_str!("../fis/flc2.fis");
 
 /// What the robot knows of a neighbour's motion beyond its state (from its estimator).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -21,49 +16,28 @@ pub struct Motion {
     pub acceleration: Vec2,
 }
 
-/// Why ORCA-FL could not be set up.
-#[derive(Debug)]
-pub enum PolicyError {
-    /// A .fis file could not be read.
-    Read {
-        /// Its path.
-        path: String,
-        /// What the OS said.
-        source: std::io::Error,
-    },
-    /// A .fis text is malformed.
-    Parse {
-        /// Its path, or "built-in".
-        path: String,
-        /// What is wrong.
-        source: fis_file::FisError,
-    },
-    /// A controller does not have 3 inputs and 1 output.
-    Shape {
-        /// Which one.
-        controller: &'static str,
-        /// Its inputs.
-        inputs: usize,
-        /// Its outputs.
-        outputs: usize,
-    },
+/// A controller that does not have 3 inputs and 1 output.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ShapeError {
+    /// Which one.
+    pub controller: &'static str,
+    /// Its inputs.
+    pub inputs: usize,
+    /// Its outputs.
+    pub outputs: usize,
 }
 
-impl std::fmt::Display for PolicyError {
+impl std::fmt::Display for ShapeError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            PolicyError::Read { path, source } => write!(f, "cannot read {path}: {source}"),
-            PolicyError::Parse { path, source } => write!(f, "{path}: {source}"),
-            PolicyError::Shape {
-                controller,
-                inputs,
-                outputs,
-            } => write!(f, "{controller} must have 3 inputs and 1 output, has {inputs} and {outputs}"),
-        }
+        write!(
+            f,
+            "{} must have 3 inputs and 1 output, has {} and {}",
+            self.controller, self.inputs, self.outputs
+        )
     }
 }
 
-impl std::error::Error for PolicyError {}
+impl std::error::Error for ShapeError {}
 
 /// ORCA-FL: ORCA with fuzzy responsibility and prediction.
 #[derive(Clone, Debug)]
@@ -74,35 +48,22 @@ pub struct OrcaFl {
     sensor_range: f32,
 }
 
-fn load(path: &Option<String>, builtin: &str, controller: &'static str) -> Result<Fis, PolicyError> {
-    let (text, name) = match path {
-        Some(path) => (
-            std::fs::read_to_string(path).map_err(|source| PolicyError::Read {
-                path: path.clone(),
-                source,
-            })?,
-            path.clone(),
-        ),
-        None => (builtin.to_string(), format!("built-in {controller}")),
-    };
-    let fis = fis_file::parse(&text).map_err(|source| PolicyError::Parse { path: name, source })?;
-    if fis.inputs.len() != 3 || fis.outputs.len() != 1 {
-        return Err(PolicyError::Shape {
-            controller,
-            inputs: fis.inputs.len(),
-            outputs: fis.outputs.len(),
-        });
-    }
-    Ok(fis)
-}
-
 impl OrcaFl {
-    /// The controllers the settings name (built-in ones by default); `sensor_range` scales the
-    /// distance input.
-    pub fn new(settings: &Fuzzy, sensor_range: f32) -> Result<Self, PolicyError> {
+    /// ORCA-FL with these controllers (see [`crate::controllers`] to load them);
+    /// `sensor_range` scales the distance input.
+    pub fn new(flc1: Fis, flc2: Fis, settings: &Fuzzy, sensor_range: f32) -> Result<Self, ShapeError> {
+        for (controller, fis) in [("FLC1", &flc1), ("FLC2", &flc2)] {
+            if fis.inputs.len() != 3 || fis.outputs.len() != 1 {
+                return Err(ShapeError {
+                    controller,
+                    inputs: fis.inputs.len(),
+                    outputs: fis.outputs.len(),
+                });
+            }
+        }
         Ok(Self {
-            flc1: load(&settings.flc1, FLC1, "FLC1")?,
-            flc2: load(&settings.flc2, FLC2, "FLC2")?,
+            flc1,
+            flc2,
             settings: settings.clone(),
             sensor_range,
         })

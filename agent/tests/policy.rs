@@ -1,7 +1,8 @@
 //! ORCA-FL acting as designed, and running every built-in scenario.
 
 use agent::orca::{Neighbor, Robot, Variant};
-use agent::policy::{Motion, OrcaFl, Policy};
+use agent::controllers;
+use agent::policy::{Motion, Policy};
 use agent::runner::Runner;
 use glam::Vec2;
 use world::scenario::{Fuzzy, FuzzyNeighbors, Scenario, builtin_names};
@@ -21,7 +22,7 @@ fn robot() -> Robot {
 
 #[test]
 fn near_fast_accelerating_neighbour_gets_more_than_half() {
-    let orca_fl = OrcaFl::new(&Fuzzy::default(), 15.0).unwrap();
+    let orca_fl = controllers::orca_fl(&Fuzzy::default(), 15.0).unwrap();
     // 1 m between surfaces, at 9 of 10 m/s, speeding up at 15 of 20 m/s².
     let near = Neighbor::reciprocal(Vec2::new(5.0, 0.0), Vec2::new(-9.0, 0.0), 2.0);
     let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &near, Motion { acceleration: Vec2::new(-15.0, 0.0) }, 3);
@@ -31,7 +32,7 @@ fn near_fast_accelerating_neighbour_gets_more_than_half() {
 
 #[test]
 fn far_slow_neighbour_gets_less_than_half() {
-    let orca_fl = OrcaFl::new(&Fuzzy::default(), 15.0).unwrap();
+    let orca_fl = controllers::orca_fl(&Fuzzy::default(), 15.0).unwrap();
     // 14 m between surfaces (near the sensor range), at 1 of 10 m/s, slowing down.
     let far = Neighbor::reciprocal(Vec2::new(18.0, 0.0), Vec2::new(-1.0, 0.0), 2.0);
     let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &far, Motion { acceleration: Vec2::new(5.0, 0.0) }, 1);
@@ -47,12 +48,12 @@ fn nearest_only_shapes_one_neighbour() {
         Neighbor::reciprocal(Vec2::new(8.0, 3.0), Vec2::new(-5.0, 0.0), 2.0),
     ];
     let motions = [Motion::default(); 2];
-    OrcaFl::new(&settings, 15.0).unwrap().shape(&robot(), 20.0, 0.1, &mut neighbors, 2, &motions);
+    controllers::orca_fl(&settings, 15.0).unwrap().shape(&robot(), 20.0, 0.1, &mut neighbors, 2, &motions);
     assert!(neighbors[0].predicted_velocity.is_some());
     assert_eq!(neighbors[1].responsibility, 0.5);
     assert_eq!(neighbors[1].predicted_velocity, None);
     settings.neighbors = FuzzyNeighbors::All;
-    OrcaFl::new(&settings, 15.0).unwrap().shape(&robot(), 20.0, 0.1, &mut neighbors, 2, &motions);
+    controllers::orca_fl(&settings, 15.0).unwrap().shape(&robot(), 20.0, 0.1, &mut neighbors, 2, &motions);
     assert!(neighbors[1].predicted_velocity.is_some());
 }
 
@@ -60,7 +61,7 @@ fn nearest_only_shapes_one_neighbour() {
 fn orca_fl_runs_every_builtin_scenario() {
     for name in builtin_names() {
         let scenario = Scenario::load(name).unwrap();
-        let policy = Policy::OrcaFl(OrcaFl::new(&scenario.fuzzy, scenario.sensing.range).unwrap());
+        let policy = Policy::OrcaFl(controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).unwrap());
         let mut runner = Runner::with_policy(&scenario, policy);
         runner.run(|_| {});
         assert!(runner.finished(), "{name}");
@@ -72,7 +73,7 @@ fn orca_fl_runs_every_builtin_scenario() {
 fn orca_fl_differs_from_orca() {
     let scenario = Scenario::load("circle").unwrap();
     let mut orca = Runner::new(&scenario);
-    let policy = Policy::OrcaFl(OrcaFl::new(&scenario.fuzzy, scenario.sensing.range).unwrap());
+    let policy = Policy::OrcaFl(controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).unwrap());
     let mut orca_fl = Runner::with_policy(&scenario, policy);
     for _ in 0..120 {
         orca.step();

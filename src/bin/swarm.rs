@@ -86,8 +86,8 @@ enum FisCommand {
 
 fn load_fis(name: &str) -> Result<agent::fuzzy::Fis, String> {
     let text = match name {
-        "flc1" => agent::policy::FLC1.to_string(),
-        "flc2" => agent::policy::FLC2.to_string(),
+        "flc1" => agent::controllers::FLC1.to_string(),
+        "flc2" => agent::controllers::FLC2.to_string(),
         path => std::fs::read_to_string(path).map_err(|error| format!("cannot read {path}: {error}"))?,
     };
     agent::fuzzy::fis_file::parse(&text).map_err(|error| format!("{name}: {error}"))
@@ -183,7 +183,7 @@ fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, String> {
 fn policy(algorithm: &str, scenario: &Scenario) -> Result<agent::policy::Policy, String> {
     match algorithm {
         "orca" => Ok(agent::policy::Policy::Orca),
-        _ => agent::policy::OrcaFl::new(&scenario.fuzzy, scenario.sensing.range)
+        _ => agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
             .map(agent::policy::Policy::OrcaFl)
             .map_err(|error| error.to_string()),
     }

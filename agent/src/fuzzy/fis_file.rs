@@ -43,7 +43,8 @@
 //! be evaluated (every rule refers to existing terms, every range is increasing).
 //!
 //! Strings are in single quotes; a quote inside one is doubled (`'it''s'`), as in MATLAB
-//! source. A line break cannot be written inside a name: [`write`] writes it as a space.
+//! source. A control character (a line break, say) cannot be written inside a name: [`write`]
+//! writes it as a space, and [`parse`] refuses one.
 //! Numbers are written in Rust's shortest round-trip form (`100`, `0.5`), so that they read
 //! back to the same `f64`, and a file that [`write`] produced is written again byte for byte
 //! after [`parse`].
@@ -210,14 +211,14 @@ fn joined<T: fmt::Display>(items: &[T]) -> String {
     out
 }
 
-/// `text` in single quotes, quotes doubled, line breaks as spaces.
+/// `text` in single quotes, quotes doubled, control characters as spaces.
 fn quote(text: &str) -> String {
     let mut out = String::with_capacity(text.len() + 2);
     out.push('\'');
     for c in text.chars() {
         match c {
             '\'' => out.push_str("''"),
-            '\n' | '\r' => out.push(' '),
+            c if c.is_control() => out.push(' '),
             c => out.push(c),
         }
     }
@@ -275,6 +276,15 @@ fn tokenize<'a>(text: &'a str, line: usize, context: &str) -> Result<Vec<Token<'
                         } else {
                             break;
                         }
+                    }
+                    // A name holds no control characters (a stray carriage return in
+                    // a line would otherwise not survive being written again).
+                    Some((_, c)) if c.is_control() => {
+                        return Err(FisError::new(
+                            line,
+                            FisErrorKind::Syntax,
+                            format!("{context}: a string holds the control character {c:?}"),
+                        ));
                     }
                     Some((_, c)) => string.push(c),
                 }
@@ -1374,12 +1384,12 @@ MF3='excellent':'gaussmf',[1.5 10]\r\n\
         assert_eq!((error.line, error.kind), (7, FisErrorKind::Count), "{error}");
     }
 
-    /// Systems [`write`] can represent: finite numbers, names without line breaks, rules that
+    /// Systems [`write`] can represent: finite numbers, names without control characters, rules that
     /// refer to existing terms.
     fn any_fis() -> impl Strategy<Value = Fis> {
         use proptest::num::f64 as float;
         let number = || float::POSITIVE | float::NEGATIVE | float::NORMAL | float::SUBNORMAL | float::ZERO;
-        let name = || "[^\n\r]{0,8}";
+        let name = || "[^\\p{Cc}]{0,8}";
         let membership = (0..5usize, prop::collection::vec(number(), 4)).prop_map(|(kind, mut p)| {
             p.sort_by(f64::total_cmp);
             let nonzero = |x: f64| if x == 0.0 { 1.0 } else { x };
