@@ -82,6 +82,26 @@ enum FisCommand {
         /// A .fis file, or `flc1` / `flc2`.
         fis: String,
     },
+    /// Plot the control surface of the first output over two inputs, the others fixed.
+    Surface {
+        /// A .fis file, or `flc1` / `flc2`.
+        fis: String,
+        /// The picture, an .svg file.
+        #[arg(long)]
+        out: String,
+        /// The input along the first axis (1-based).
+        #[arg(long, default_value_t = 1)]
+        x: usize,
+        /// The input along the second axis (1-based).
+        #[arg(long, default_value_t = 2)]
+        y: usize,
+        /// The value of the other inputs (default: the middle of each range).
+        #[arg(long, allow_negative_numbers = true)]
+        fixed: Option<f64>,
+        /// Grid points per axis.
+        #[arg(long, default_value_t = 41)]
+        points: usize,
+    },
 }
 
 fn load_fis(name: &str) -> Result<agent::fuzzy::Fis, String> {
@@ -119,6 +139,124 @@ fn fis_eval(name: &str, inputs: &[f64], matlab: bool) -> Result<(), String> {
         text.push('\n');
     }
     print(&text)
+}
+
+/// A control surface sampled on a grid, ready to draw.
+struct Surface {
+    caption: String,
+    x_range: [f64; 2],
+    y_range: [f64; 2],
+    z_range: [f64; 2],
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    /// values[i][j] at (xs[i], ys[j]).
+    values: Vec<Vec<f64>>,
+}
+
+/// The control surface as a 3-D plot, like MATLAB's `gensurf`.
+fn fis_surface(name: &str, out: &str, x: usize, y: usize, fixed: Option<f64>, points: usize) -> Result<(), String> {
+    use plotters::prelude::*;
+    let fis = load_fis(name)?;
+    let inputs = fis.inputs.len();
+    if x == 0 || y == 0 || x > inputs || y > inputs || x == y {
+        return Err(format!("--x and --y must be two different inputs between 1 and {inputs}"));
+    }
+    if fis.outputs.is_empty() {
+        return Err("the system has no output".into());
+    }
+    if out.ends_with(".png") {
+        // plotters draws text on bitmaps only with a font file, which this build does not ship.
+        return Err("PNG output is not available yet (it needs a font); use an .svg file".into());
+    }
+    if !out.ends_with(".svg") {
+        return Err(format!("--out must end in .svg, got {out}"));
+    }
+    let points = points.clamp(2, 400);
+    let (xi, yi) = (x - 1, y - 1);
+    let base: Vec<f64> = fis
+        .inputs
+        .iter()
+        .map(|v| fixed.unwrap_or(0.5 * (v.range[0] + v.range[1])))
+        .collect();
+    let axis = |i: usize| -> Vec<f64> {
+        let [lo, hi] = fis.inputs[i].range;
+        (0..points).map(|k| lo + (hi - lo) * k as f64 / (points - 1) as f64).collect()
+    };
+    let (xs, ys) = (axis(xi), axis(yi));
+    let mut values = Vec::with_capacity(xs.len());
+    let mut point = base.clone();
+    for &a in &xs {
+        let mut column = Vec::with_capacity(ys.len());
+        for &b in &ys {
+            point[xi] = a;
+            point[yi] = b;
+            let value = fis.evaluate(&point, agent::fuzzy::Resolution::Exact).map_err(|e| e.to_string())?;
+            column.push(value[0]);
+        }
+        values.push(column);
+    }
+    let others: Vec<String> = (0..inputs)
+        .filter(|&i| i != xi && i != yi)
+        .map(|i| format!("{} = {}", fis.inputs[i].name, base[i]))
+        .collect();
+    let mut caption = format!("{}: {} over {} and {}", fis.name, fis.outputs[0].name, fis.inputs[xi].name, fis.inputs[yi].name);
+    if !others.is_empty() {
+        caption += &format!(" ({})", others.join(", "));
+    }
+    let surface = Surface {
+        caption,
+        x_range: fis.inputs[xi].range,
+        y_range: fis.inputs[yi].range,
+        z_range: fis.outputs[0].range,
+        xs,
+        ys,
+        values,
+    };
+    draw_surface(SVGBackend::new(out, (900, 700)).into_drawing_area(), &surface)
+        .map_err(|error| format!("drawing {out}: {error}"))
+}
+
+fn draw_surface<DB: plotters::prelude::DrawingBackend>(
+    area: plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+    surface: &Surface,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    use plotters::prelude::*;
+    let text = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    area.fill(&WHITE).map_err(text)?;
+    let [zlo, zhi] = surface.z_range;
+    let mut chart = ChartBuilder::on(&area)
+        .caption(surface.caption.as_str(), ("sans-serif", 20))
+        .margin(20)
+        .build_cartesian_3d(
+            surface.x_range[0]..surface.x_range[1],
+            zlo..zhi,
+            surface.y_range[0]..surface.y_range[1],
+        )
+        .map_err(text)?;
+    chart.with_projection(|mut projection| {
+        projection.yaw = 0.6;
+        projection.pitch = 0.35;
+        projection.scale = 0.85;
+        projection.into_matrix()
+    });
+    chart.configure_axes().draw().map_err(text)?;
+    // Look a value up on the grid (the series asks for exactly the grid points).
+    let index = |axis: &[f64], v: f64| axis.iter().position(|&a| a == v).unwrap_or(0);
+    let value = |a: f64, b: f64| surface.values[index(&surface.xs, a)][index(&surface.ys, b)];
+    chart
+        .draw_series(
+            SurfaceSeries::xoz(surface.xs.iter().copied(), surface.ys.iter().copied(), value).style_func(
+                &|&v| {
+                    let share = ((v - zlo) / (zhi - zlo)).clamp(0.0, 1.0);
+                    HSLColor(0.66 * (1.0 - share), 0.8, 0.5).mix(0.9).filled()
+                },
+            ),
+        )
+        .map_err(text)?;
+    area.present().map_err(text)
 }
 
 fn fis_show(name: &str) -> Result<(), String> {
@@ -290,6 +428,17 @@ fn main() -> ExitCode {
         Command::Fis {
             command: FisCommand::Show { fis },
         } => fis_show(&fis),
+        Command::Fis {
+            command:
+                FisCommand::Surface {
+                    fis,
+                    out,
+                    x,
+                    y,
+                    fixed,
+                    points,
+                },
+        } => fis_surface(&fis, &out, x, y, fixed, points),
         Command::Scenarios => {
             let mut text = String::new();
             for (name, _) in BUILTIN {

@@ -1,0 +1,111 @@
+//! Integration tests of the `swarm` binary.
+
+mod util {
+    use std::io::Write;
+    use std::process::{Command, Output, Stdio};
+
+    /// Runs `swarm` with `args`, feeding `stdin`.
+    pub fn swarm(args: &[&str], stdin: &str) -> Output {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("swarm starts");
+        child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
+        child.wait_with_output().unwrap()
+    }
+
+    pub fn stdout(output: &Output) -> String {
+        String::from_utf8_lossy(&output.stdout).into_owned()
+    }
+
+    pub fn stderr(output: &Output) -> String {
+        String::from_utf8_lossy(&output.stderr).into_owned()
+    }
+
+    /// A fresh directory for one test's files.
+    pub fn scratch(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("orca-swarm-test-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+}
+
+mod fis {
+    use super::util::*;
+
+    #[test]
+    fn eval_takes_arguments_or_csv_rows_alike() {
+        let one = swarm(&["fis", "eval", "flc1", "10", "180", "300"], "");
+        assert!(one.status.success(), "{}", stderr(&one));
+        let rows = swarm(&["fis", "eval", "flc1"], "10,180,300\n90,10,-300\n");
+        assert!(rows.status.success(), "{}", stderr(&rows));
+        let lines: Vec<f64> = stdout(&rows).lines().map(|l| l.parse().unwrap()).collect();
+        assert_eq!(lines.len(), 2);
+        assert_eq!(stdout(&one).trim().parse::<f64>().unwrap(), lines[0]);
+        // Near, fast, accelerating: more than half; far, slow, slowing: less.
+        assert!(lines[0] > 0.5 && lines[1] < 0.5, "{lines:?}");
+    }
+
+    #[test]
+    fn eval_rejects_a_bad_row_by_its_line() {
+        let output = swarm(&["fis", "eval", "flc2"], "10,2,0\n10,x,0\n");
+        assert!(!output.status.success());
+        assert!(stderr(&output).contains("stdin line 2"), "{}", stderr(&output));
+    }
+
+    #[test]
+    fn a_malformed_fis_file_names_its_line() {
+        let dir = scratch("bad-fis");
+        let path = dir.join("bad.fis");
+        let text = agent::controllers::FLC1.replace("NumMFs=4", "NumMFs=five");
+        std::fs::write(&path, text).unwrap();
+        let output = swarm(&["fis", "show", path.to_str().unwrap()], "");
+        assert!(!output.status.success());
+        assert!(stderr(&output).contains("line 17"), "{}", stderr(&output));
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn show_prints_every_rule_in_words() {
+        let output = swarm(&["fis", "show", "flc2"], "");
+        assert!(output.status.success(), "{}", stderr(&output));
+        let text = stdout(&output);
+        assert_eq!(text.lines().filter(|l| l.contains(". if ")).count(), 36);
+        assert!(text.contains("if velocity is VF and density is Low and acceleration is Acc then expected_velocity is g"));
+    }
+
+    #[test]
+    fn surface_writes_an_svg() {
+        let dir = scratch("surface");
+        let path = dir.join("flc1.svg");
+        let output = swarm(&["fis", "surface", "flc1", "--out", path.to_str().unwrap(), "--points", "11"], "");
+        assert!(output.status.success(), "{}", stderr(&output));
+        let svg = std::fs::read_to_string(&path).unwrap();
+        assert!(svg.starts_with("<svg") && svg.matches("<polygon").count() >= 100);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+mod simulate {
+    use super::util::*;
+
+    #[test]
+    fn simulate_runs_a_builtin_scenario_with_both_algorithms() {
+        for algorithm in ["orca", "orca-fl"] {
+            let output = swarm(&["simulate", "moving-disc", "--algorithm", algorithm], "");
+            assert!(output.status.success(), "{}", stderr(&output));
+            assert!(stdout(&output).contains("arrived           10 of 10"), "{}", stdout(&output));
+        }
+    }
+
+    #[test]
+    fn an_unknown_scenario_is_a_clear_error() {
+        let output = swarm(&["simulate", "nowhere"], "");
+        assert!(!output.status.success());
+        assert!(stderr(&output).contains("no scenario named `nowhere`"), "{}", stderr(&output));
+    }
+}
