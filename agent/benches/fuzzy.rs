@@ -1,6 +1,6 @@
 //! Time per evaluation of the paper's controllers.
 
-use agent::fuzzy::{Resolution, fis_file};
+use agent::fuzzy::{Resolution, Scratch, fis_file};
 use agent::controllers::{FLC1, FLC2};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -17,10 +17,13 @@ fn controllers(c: &mut Criterion) {
         .collect();
     let mut group = c.benchmark_group("fuzzy");
     group.throughput(criterion::Throughput::Elements(inputs.len() as u64));
+    let mut scratch = Scratch::default();
+    let mut outputs = Vec::new();
     group.bench_function("flc1", |b| {
         b.iter(|| {
             for x in &inputs {
-                black_box(flc1.evaluate(black_box(x), Resolution::Exact).unwrap());
+                flc1.evaluate_with(black_box(x), Resolution::Exact, &mut scratch, &mut outputs).unwrap();
+                black_box(&outputs);
             }
         })
     });
@@ -28,14 +31,16 @@ fn controllers(c: &mut Criterion) {
         b.iter(|| {
             for x in &inputs {
                 let x = [x[1], x[0] / 12.5, x[2]];
-                black_box(flc2.evaluate(black_box(&x), Resolution::Exact).unwrap());
+                flc2.evaluate_with(black_box(&x), Resolution::Exact, &mut scratch, &mut outputs).unwrap();
+                black_box(&outputs);
             }
         })
     });
     group.bench_function("flc1-matlab-101", |b| {
         b.iter(|| {
             for x in &inputs {
-                black_box(flc1.evaluate(black_box(x), Resolution::Samples(101)).unwrap());
+                flc1.evaluate_with(black_box(x), Resolution::Samples(101), &mut scratch, &mut outputs).unwrap();
+                black_box(&outputs);
             }
         })
     });

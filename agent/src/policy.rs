@@ -6,7 +6,9 @@
 use glam::Vec2;
 use world::scenario::{Fuzzy, FuzzyNeighbors};
 
-use crate::fuzzy::{Fis, Resolution};
+use std::cell::RefCell;
+
+use crate::fuzzy::{Fis, Resolution, Scratch};
 use crate::orca::{Neighbor, Robot};
 
 /// What the robot knows of a neighbour's motion beyond its state (from its estimator).
@@ -46,6 +48,8 @@ pub struct OrcaFl {
     flc2: Fis,
     settings: Fuzzy,
     sensor_range: f32,
+    /// Reused by every evaluation, so that deciding allocates nothing.
+    scratch: RefCell<(Scratch, Vec<f64>)>,
 }
 
 impl OrcaFl {
@@ -66,6 +70,7 @@ impl OrcaFl {
             flc2,
             settings: settings.clone(),
             sensor_range,
+            scratch: RefCell::default(),
         })
     }
 
@@ -99,12 +104,16 @@ impl OrcaFl {
             // Unusable inputs: ORCA's defaults.
             return (0.5, 1.0);
         }
-        let responsibility = self.flc1.evaluate(&[distance, speed, acceleration], Resolution::Exact);
-        let factor = self.flc2.evaluate(&[speed, density, acceleration], Resolution::Exact);
-        match (responsibility, factor) {
-            (Ok(r), Ok(y)) => ((r[0] as f32).clamp(0.0, 1.0), (y[0] as f32).max(0.0)),
-            _ => (0.5, 1.0),
-        }
+        let mut guard = self.scratch.borrow_mut();
+        let (scratch, outputs) = &mut *guard;
+        let Ok(()) = self.flc1.evaluate_with(&[distance, speed, acceleration], Resolution::Exact, scratch, outputs) else {
+            return (0.5, 1.0);
+        };
+        let responsibility = (outputs[0] as f32).clamp(0.0, 1.0);
+        let Ok(()) = self.flc2.evaluate_with(&[speed, density, acceleration], Resolution::Exact, scratch, outputs) else {
+            return (0.5, 1.0);
+        };
+        (responsibility, (outputs[0] as f32).max(0.0))
     }
 
     /// Shapes the robot neighbours (`neighbors[..robots]`, nearest first; the rest, movers,

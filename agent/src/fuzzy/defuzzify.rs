@@ -9,7 +9,7 @@
 //! 10001-point grid.
 
 use super::membership::Membership;
-use super::system::{Aggregation, Implication};
+use super::system::{Aggregation, Implication, Term};
 
 /// Defuzzification methods (MATLAB's names).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -64,13 +64,26 @@ pub enum Resolution {
 /// Points of the fine grid used for curved aggregates.
 const CURVED_SAMPLES: usize = 10_001;
 
+/// Space reused from one evaluation to the next, so that evaluating allocates nothing once
+/// it has grown.
+#[derive(Clone, Debug, Default)]
+pub struct Buffers {
+    /// (term index, negated, strength).
+    parts: Vec<(usize, bool, f64)>,
+    polylines: Vec<Vec<(f64, f64)>>,
+    cuts: Vec<f64>,
+    pieces: Vec<Piece>,
+    ends: Vec<(f64, f64)>,
+    splits: Vec<f64>,
+}
+
 /// The consequents of the rules that fired for one output.
 pub struct Aggregate<'a> {
     range: [f64; 2],
     implication: Implication,
     aggregation: Aggregation,
-    /// (membership, negated, strength).
-    parts: Vec<(&'a Membership, bool, f64)>,
+    terms: &'a [Term],
+    buffers: &'a mut Buffers,
 }
 
 /// A linear piece of the aggregate: from (x0, y0) to (x1, y1).
@@ -83,35 +96,39 @@ struct Piece {
 }
 
 impl<'a> Aggregate<'a> {
-    /// An empty aggregate over `range`.
-    pub fn new(range: [f64; 2], implication: Implication, aggregation: Aggregation) -> Self {
+    /// An empty aggregate over `range` of the output whose terms are `terms`.
+    pub fn new(
+        range: [f64; 2],
+        implication: Implication,
+        aggregation: Aggregation,
+        terms: &'a [Term],
+        buffers: &'a mut Buffers,
+    ) -> Self {
+        buffers.parts.clear();
         Self {
             range,
             implication,
             aggregation,
-            parts: Vec::new(),
+            terms,
+            buffers,
         }
     }
 
-    /// Adds a rule's consequent (`negated` for NOT) fired at `strength`.
-    pub fn add(&mut self, membership: &'a Membership, negated: bool, strength: f64) {
+    /// Adds a rule's consequent, term `term` (0-based; `negated` for NOT), fired at `strength`.
+    pub fn add(&mut self, term: usize, negated: bool, strength: f64) {
         if self.aggregation == Aggregation::Max {
             // Under max, one consequent fired twice counts once, at the larger strength.
-            if let Some(part) = self
-                .parts
-                .iter_mut()
-                .find(|(m, n, _)| std::ptr::eq(*m, membership) && *n == negated)
-            {
+            if let Some(part) = self.buffers.parts.iter_mut().find(|(t, n, _)| *t == term && *n == negated) {
                 part.2 = part.2.max(strength);
                 return;
             }
         }
-        self.parts.push((membership, negated, strength));
+        self.buffers.parts.push((term, negated, strength));
     }
 
-    fn implied(&self, part: &(&Membership, bool, f64), x: f64) -> f64 {
-        let (membership, negated, strength) = *part;
-        let mut degree = membership.degree(x);
+    fn implied(&self, part: (usize, bool, f64), x: f64) -> f64 {
+        let (term, negated, strength) = part;
+        let mut degree = self.terms[term].membership.degree(x);
         if negated {
             degree = 1.0 - degree;
         }
@@ -124,7 +141,7 @@ impl<'a> Aggregate<'a> {
     /// The aggregate's value at `x`.
     pub fn value(&self, x: f64) -> f64 {
         let mut total: f64 = 0.0;
-        for part in &self.parts {
+        for &part in &self.buffers.parts {
             let y = self.implied(part, x);
             total = match self.aggregation {
                 Aggregation::Max => total.max(y),
@@ -136,55 +153,69 @@ impl<'a> Aggregate<'a> {
     }
 
     /// The crisp value, or `None` when the aggregate has no area (no rule fired).
-    pub fn defuzzify(&self, method: Defuzzification, resolution: Resolution) -> Option<f64> {
-        if self.parts.is_empty() {
+    pub fn defuzzify(&mut self, method: Defuzzification, resolution: Resolution) -> Option<f64> {
+        if self.buffers.parts.is_empty() {
             return None;
         }
         let piecewise_linear = self.aggregation != Aggregation::ProbOr
-            && self.parts.iter().all(|(m, _, _)| m.corners().is_some());
+            && self.buffers.parts.iter().all(|&(t, _, _)| self.terms[t].membership.corners().is_some());
         match resolution {
             Resolution::Samples(n) => self.sampled(method, n.max(2)),
-            Resolution::Exact if piecewise_linear => exact(&self.pieces(), method),
+            Resolution::Exact if piecewise_linear => {
+                self.pieces();
+                exact(&self.buffers.pieces, method)
+            }
             Resolution::Exact => {
                 // Curved: integrate the fine grid as piecewise linear.
                 let [lo, hi] = self.range;
                 let step = (hi - lo) / (CURVED_SAMPLES - 1) as f64;
-                let pieces: Vec<Piece> = (0..CURVED_SAMPLES - 1)
-                    .map(|i| {
-                        let x0 = lo + step * i as f64;
-                        let x1 = if i + 2 == CURVED_SAMPLES { hi } else { x0 + step };
-                        Piece {
-                            x0,
-                            x1,
-                            y0: self.value(x0),
-                            y1: self.value(x1),
-                        }
-                    })
-                    .collect();
-                exact(&pieces, method)
+                let mut pieces = std::mem::take(&mut self.buffers.pieces);
+                pieces.clear();
+                pieces.extend((0..CURVED_SAMPLES - 1).map(|i| {
+                    let x0 = lo + step * i as f64;
+                    let x1 = if i + 2 == CURVED_SAMPLES { hi } else { x0 + step };
+                    Piece {
+                        x0,
+                        x1,
+                        y0: self.value(x0),
+                        y1: self.value(x1),
+                    }
+                }));
+                let result = exact(&pieces, method);
+                self.buffers.pieces = pieces;
+                result
             }
         }
     }
 
-    /// The aggregate as linear pieces over the range: each consequent as the polyline it is
-    /// after NOT and implication, then their upper envelope (max: split where two cross) or
-    /// their sum.
-    fn pieces(&self) -> Vec<Piece> {
+    /// Fills `buffers.pieces` with the aggregate as linear pieces over the range: each
+    /// consequent as the polyline it is after NOT and implication, then their upper envelope
+    /// (max: split where two cross) or their sum.
+    fn pieces(&mut self) {
         let [lo, hi] = self.range;
-        let polylines: Vec<Polyline> = self
-            .parts
-            .iter()
-            .map(|&(membership, negated, strength)| Polyline::implied(membership, negated, strength, self.implication))
-            .collect();
-        let mut cuts: Vec<f64> = vec![lo, hi];
-        for polyline in &polylines {
-            cuts.extend(polyline.points.iter().map(|p| p.0).filter(|&x| x > lo && x < hi));
+        let Buffers {
+            parts,
+            polylines,
+            cuts,
+            pieces,
+            ends,
+            splits,
+        } = &mut *self.buffers;
+        if polylines.len() < parts.len() {
+            polylines.resize_with(parts.len(), Vec::new);
         }
-        sort_dedup(&mut cuts);
+        for (&(term, negated, strength), points) in parts.iter().zip(polylines.iter_mut()) {
+            implied_polyline(&self.terms[term].membership, negated, strength, self.implication, points);
+        }
+        let polylines = &polylines[..parts.len()];
+        cuts.clear();
+        cuts.extend([lo, hi]);
+        for points in polylines {
+            cuts.extend(points.iter().map(|p| p.0).filter(|&x| x > lo && x < hi));
+        }
+        sort_dedup(cuts);
 
-        let mut pieces = Vec::with_capacity(cuts.len() * 2);
-        let mut ends: Vec<(f64, f64)> = Vec::with_capacity(polylines.len());
-        let mut splits: Vec<f64> = Vec::new();
+        pieces.clear();
         for window in cuts.windows(2) {
             let (x0, x1) = (window[0], window[1]);
             if !(x1 > x0) {
@@ -192,18 +223,20 @@ impl<'a> Aggregate<'a> {
             }
             // Every polyline is linear on (x0, x1): its one-sided values at the ends.
             ends.clear();
-            ends.extend(polylines.iter().map(|p| p.on(x0, x1)));
+            ends.extend(polylines.iter().map(|points| on(points, x0, x1)));
+            let aggregation = self.aggregation;
+            let ends = &*ends;
             let combine = |t: f64| {
                 let u = (t - x0) / (x1 - x0);
                 let values = ends.iter().map(|&(y0, y1)| y0 + (y1 - y0) * u);
-                match self.aggregation {
+                match aggregation {
                     Aggregation::Sum => values.sum(),
                     _ => values.fold(0.0, f64::max),
                 }
             };
             splits.clear();
             splits.push(x0);
-            if self.aggregation == Aggregation::Max {
+            if aggregation == Aggregation::Max {
                 for (i, a) in ends.iter().enumerate() {
                     for b in &ends[i + 1..] {
                         let (d0, d1) = (a.0 - b.0, a.1 - b.1);
@@ -228,7 +261,6 @@ impl<'a> Aggregate<'a> {
                 }
             }
         }
-        pieces
     }
 
     fn sampled(&self, method: Defuzzification, n: usize) -> Option<f64> {
@@ -272,73 +304,77 @@ fn sort_dedup(values: &mut Vec<f64>) {
     values.dedup();
 }
 
-/// A piecewise-linear function as its vertices, in order of x (two vertices may share an x,
-/// for a jump), constant beyond the first and the last.
-struct Polyline {
-    points: Vec<(f64, f64)>,
+/// Writes into `points` the vertices (in order of x; two may share an x, for a jump) of a
+/// triangle or trapezoid after NOT (`negated`) and implication at `strength`. The polyline is
+/// constant beyond its first and last vertex.
+fn implied_polyline(
+    membership: &Membership,
+    negated: bool,
+    strength: f64,
+    implication: Implication,
+    points: &mut Vec<(f64, f64)>,
+) {
+    points.clear();
+    let corners: [(f64, f64); 4];
+    let base: &[(f64, f64)] = match *membership {
+        Membership::Triangle { a, b, c } => {
+            corners = [(a, 0.0), (b, 1.0), (c, 0.0), (0.0, 0.0)];
+            &corners[..3]
+        }
+        Membership::Trapezoid { a, b, c, d } => {
+            corners = [(a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0)];
+            &corners[..]
+        }
+        // Only piecewise-linear functions come here.
+        _ => {
+            corners = [(0.0, 0.0); 4];
+            &corners[..1]
+        }
+    };
+    let value = |y: f64| {
+        let y = if negated { 1.0 - y } else { y };
+        match implication {
+            Implication::Prod => y * strength,
+            Implication::Min => y,
+        }
+    };
+    for (i, &(x, y)) in base.iter().enumerate() {
+        let y = value(y);
+        if implication == Implication::Min {
+            // The point where the function crosses the clip level, then the clipped vertex.
+            if i > 0 {
+                let (px, py) = (base[i - 1].0, value(base[i - 1].1));
+                if (py - strength) * (y - strength) < 0.0 {
+                    points.push((px + (x - px) * (strength - py) / (y - py), strength));
+                }
+            }
+            points.push((x, y.min(strength)));
+        } else {
+            points.push((x, y));
+        }
+    }
 }
 
-impl Polyline {
-    /// A triangle or trapezoid after NOT (`negated`) and implication at `strength`.
-    fn implied(membership: &Membership, negated: bool, strength: f64, implication: Implication) -> Polyline {
-        let mut points: Vec<(f64, f64)> = match *membership {
-            Membership::Triangle { a, b, c } => vec![(a, 0.0), (b, 1.0), (c, 0.0)],
-            Membership::Trapezoid { a, b, c, d } => vec![(a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0)],
-            // Only piecewise-linear functions come here.
-            _ => vec![(0.0, 0.0)],
-        };
-        if negated {
-            for point in &mut points {
-                point.1 = 1.0 - point.1;
-            }
-        }
-        match implication {
-            Implication::Prod => {
-                for point in &mut points {
-                    point.1 *= strength;
-                }
-            }
-            Implication::Min => {
-                // Add the points where the function crosses the clip level, then clip.
-                let mut clipped = Vec::with_capacity(points.len() * 2);
-                for (i, &(x, y)) in points.iter().enumerate() {
-                    if i > 0 {
-                        let (px, py) = points[i - 1];
-                        if (py - strength) * (y - strength) < 0.0 {
-                            clipped.push((px + (x - px) * (strength - py) / (y - py), strength));
-                        }
-                    }
-                    clipped.push((x, y.min(strength)));
-                }
-                points = clipped;
-            }
-        }
-        Polyline { points }
+/// The values of a polyline at the ends of (x0, x1), on which it is linear (its vertices are
+/// among the cuts): one-sided, so a jump at an end does not leak in.
+fn on(points: &[(f64, f64)], x0: f64, x1: f64) -> (f64, f64) {
+    let first = points[0];
+    let last = points[points.len() - 1];
+    if x1 <= first.0 {
+        return (first.1, first.1);
     }
-
-    /// The values at the ends of (x0, x1), on which the polyline is linear (its vertices are
-    /// among the cuts): one-sided, so a jump at an end does not leak in.
-    fn on(&self, x0: f64, x1: f64) -> (f64, f64) {
-        let points = &self.points;
-        let first = points[0];
-        let last = points[points.len() - 1];
-        if x1 <= first.0 {
-            return (first.1, first.1);
+    if x0 >= last.0 {
+        return (last.1, last.1);
+    }
+    // The segment that spans the interval.
+    match points.windows(2).find(|w| w[0].0 <= x0 && w[1].0 >= x1 && w[1].0 > w[0].0) {
+        Some(w) => {
+            let ((xa, ya), (xb, yb)) = (w[0], w[1]);
+            let at = |x: f64| ya + (yb - ya) * (x - xa) / (xb - xa);
+            (at(x0), at(x1))
         }
-        if x0 >= last.0 {
-            return (last.1, last.1);
-        }
-        // The segment that spans the interval.
-        let k = points.windows(2).position(|w| w[0].0 <= x0 && w[1].0 >= x1 && w[1].0 > w[0].0);
-        match k {
-            Some(k) => {
-                let ((xa, ya), (xb, yb)) = (points[k], points[k + 1]);
-                let at = |x: f64| ya + (yb - ya) * (x - xa) / (xb - xa);
-                (at(x0), at(x1))
-            }
-            // Cannot happen when the cuts hold every vertex; stay finite anyway.
-            None => (first.1, last.1),
-        }
+        // Cannot happen when the cuts hold every vertex; stay finite anyway.
+        None => (first.1, last.1),
     }
 }
 

@@ -15,7 +15,8 @@ pub mod system;
 pub use defuzzify::{Defuzzification, Resolution};
 pub use membership::{Membership, MembershipError};
 pub use system::{
-    Aggregation, AndMethod, Connection, EvaluateError, Fis, Implication, OrMethod, Rule, Term, Variable,
+    Aggregation, AndMethod, Connection, EvaluateError, Fis, Implication, OrMethod, Rule, Scratch, Term,
+    Variable,
 };
 
 #[cfg(test)]

@@ -1,6 +1,6 @@
 //! A Mamdani fuzzy inference system with MATLAB's semantics.
 
-use super::defuzzify::{Aggregate, Defuzzification, Resolution};
+use super::defuzzify::{Aggregate, Buffers, Defuzzification, Resolution};
 use super::membership::Membership;
 
 /// A named fuzzy set of a variable.
@@ -154,9 +154,22 @@ fn or(method: OrMethod, a: f64, b: f64) -> f64 {
 impl Fis {
     /// How strongly each rule fires for `inputs` (already clipped to the ranges).
     pub fn firing_strengths(&self, inputs: &[f64], strengths: &mut Vec<f64>) {
+        let mut scratch = Scratch::default();
+        self.fire(inputs, &mut scratch);
+        strengths.clear();
+        strengths.extend_from_slice(&scratch.strengths);
+    }
+
+    fn fire(&self, inputs: &[f64], scratch: &mut Scratch) {
         // Every term's degree once, then the rules only look them up.
-        let mut offsets = Vec::with_capacity(self.inputs.len());
-        let mut degrees = Vec::new();
+        let Scratch {
+            offsets,
+            degrees,
+            strengths,
+            ..
+        } = scratch;
+        offsets.clear();
+        degrees.clear();
         for (variable, &x) in self.inputs.iter().zip(inputs) {
             offsets.push(degrees.len());
             degrees.extend(variable.terms.iter().map(|term| term.membership.degree(x)));
@@ -187,6 +200,20 @@ impl Fis {
     /// Inputs outside their range are clipped to it (as MATLAB does). An output that no rule
     /// fires for is the middle of its range (MATLAB's choice).
     pub fn evaluate(&self, inputs: &[f64], resolution: Resolution) -> Result<Vec<f64>, EvaluateError> {
+        let mut outputs = Vec::with_capacity(self.outputs.len());
+        self.evaluate_with(inputs, resolution, &mut Scratch::default(), &mut outputs)?;
+        Ok(outputs)
+    }
+
+    /// [`Fis::evaluate`] into `outputs`, using `scratch` so that repeated evaluations allocate
+    /// nothing.
+    pub fn evaluate_with(
+        &self,
+        inputs: &[f64],
+        resolution: Resolution,
+        scratch: &mut Scratch,
+        outputs: &mut Vec<f64>,
+    ) -> Result<(), EvaluateError> {
         if inputs.len() != self.inputs.len() {
             return Err(EvaluateError::InputCount {
                 expected: self.inputs.len(),
@@ -196,31 +223,49 @@ impl Fis {
         if let Some(input) = inputs.iter().position(|x| !x.is_finite()) {
             return Err(EvaluateError::NotFinite { input });
         }
-        let clipped: Vec<f64> = inputs
-            .iter()
-            .zip(&self.inputs)
-            .map(|(&x, variable)| x.clamp(variable.range[0], variable.range[1]))
-            .collect();
-        let mut strengths = Vec::with_capacity(self.rules.len());
-        self.firing_strengths(&clipped, &mut strengths);
-        Ok((0..self.outputs.len())
-            .map(|output| self.defuzzify_output(output, &strengths, resolution))
-            .collect())
+        let mut clipped = std::mem::take(&mut scratch.clipped);
+        clipped.clear();
+        clipped.extend(
+            inputs
+                .iter()
+                .zip(&self.inputs)
+                .map(|(&x, variable)| x.clamp(variable.range[0], variable.range[1])),
+        );
+        self.fire(&clipped, scratch);
+        scratch.clipped = clipped;
+        outputs.clear();
+        for output in 0..self.outputs.len() {
+            let value = self.defuzzify_output(output, scratch, resolution);
+            outputs.push(value);
+        }
+        Ok(())
     }
 
-    fn defuzzify_output(&self, output: usize, strengths: &[f64], resolution: Resolution) -> f64 {
+    fn defuzzify_output(&self, output: usize, scratch: &mut Scratch, resolution: Resolution) -> f64 {
         let variable = &self.outputs[output];
-        let mut aggregate = Aggregate::new(variable.range, self.implication, self.aggregation);
-        for (rule, &strength) in self.rules.iter().zip(strengths) {
+        let Scratch {
+            strengths, buffers, ..
+        } = scratch;
+        let mut aggregate = Aggregate::new(variable.range, self.implication, self.aggregation, &variable.terms, buffers);
+        for (rule, &strength) in self.rules.iter().zip(strengths.iter()) {
             let term = rule.consequent[output];
             if term == 0 || strength <= 0.0 {
                 continue;
             }
-            let membership = &variable.terms[term.unsigned_abs() as usize - 1].membership;
-            aggregate.add(membership, term < 0, strength);
+            aggregate.add(term.unsigned_abs() as usize - 1, term < 0, strength);
         }
         aggregate
             .defuzzify(self.defuzzification, resolution)
             .unwrap_or(0.5 * (variable.range[0] + variable.range[1]))
     }
+}
+
+/// Space an evaluation needs, kept between evaluations (see [`Fis::evaluate_with`]).
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    clipped: Vec<f64>,
+    offsets: Vec<usize>,
+    degrees: Vec<f64>,
+    strengths: Vec<f64>,
+    buffers: Buffers,
 }
