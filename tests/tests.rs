@@ -34,6 +34,8 @@ mod util {
     }
 }
 
+/// The plot tests need DejaVu Sans (Debian's fonts-dejavu-core, which .ci/run installs where it
+/// is missing) or a font named by ORCA_SWARM_FONT.
 mod fis {
     use super::util::*;
 
@@ -87,6 +89,24 @@ mod fis {
         let svg = std::fs::read_to_string(&path).unwrap();
         assert!(svg.starts_with("<svg") && svg.matches("<polygon").count() >= 100);
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn surface_writes_a_png() {
+        let dir = scratch("surface-png");
+        let path = dir.join("flc2.png");
+        let output = swarm(&["fis", "surface", "flc2", "--out", path.to_str().unwrap(), "--x", "1", "--y", "3"], "");
+        assert!(output.status.success(), "{}", stderr(&output));
+        let png = std::fs::read(&path).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn surface_refuses_an_unknown_picture_format() {
+        let output = swarm(&["fis", "surface", "flc1", "--out", "surface.bmp"], "");
+        assert!(!output.status.success());
+        assert!(stderr(&output).contains(".svg or .png"), "{}", stderr(&output));
     }
 }
 

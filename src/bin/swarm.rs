@@ -86,7 +86,7 @@ enum FisCommand {
     Surface {
         /// A .fis file, or `flc1` / `flc2`.
         fis: String,
-        /// The picture, an .svg file.
+        /// The picture: .svg or .png (text needs a TrueType font, see ORCA_SWARM_FONT).
         #[arg(long)]
         out: String,
         /// The input along the first axis (1-based).
@@ -164,13 +164,11 @@ fn fis_surface(name: &str, out: &str, x: usize, y: usize, fixed: Option<f64>, po
     if fis.outputs.is_empty() {
         return Err("the system has no output".into());
     }
-    if out.ends_with(".png") {
-        // plotters draws text on bitmaps only with a font file, which this build does not ship.
-        return Err("PNG output is not available yet (it needs a font); use an .svg file".into());
+    let png = out.ends_with(".png");
+    if !png && !out.ends_with(".svg") {
+        return Err(format!("--out must end in .svg or .png, got {out}"));
     }
-    if !out.ends_with(".svg") {
-        return Err(format!("--out must end in .svg, got {out}"));
-    }
+    register_font()?;
     let points = points.clamp(2, 400);
     let (xi, yi) = (x - 1, y - 1);
     let base: Vec<f64> = fis
@@ -212,8 +210,27 @@ fn fis_surface(name: &str, out: &str, x: usize, y: usize, fixed: Option<f64>, po
         ys,
         values,
     };
-    draw_surface(SVGBackend::new(out, (900, 700)).into_drawing_area(), &surface)
-        .map_err(|error| format!("drawing {out}: {error}"))
+    let size = (900, 700);
+    let drawn = if png {
+        draw_surface(BitMapBackend::new(out, size).into_drawing_area(), &surface)
+    } else {
+        draw_surface(SVGBackend::new(out, size).into_drawing_area(), &surface)
+    };
+    drawn.map_err(|error| format!("drawing {out}: {error}"))
+}
+
+/// Plots lay out their text with a TrueType font: the one `ORCA_SWARM_FONT` names, or DejaVu
+/// Sans where Debian's fonts-dejavu-core puts it.
+fn register_font() -> Result<(), String> {
+    const DEFAULT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+    let path = std::env::var("ORCA_SWARM_FONT").unwrap_or_else(|_| DEFAULT.to_string());
+    let bytes = std::fs::read(&path).map_err(|error| {
+        format!("plots need a TrueType font: cannot read {path} ({error}); set ORCA_SWARM_FONT to one")
+    })?;
+    // plotters keeps fonts for the life of the program.
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, bytes)
+        .map_err(|_| format!("{path} is not a usable TrueType font"))
 }
 
 fn draw_surface<DB: plotters::prelude::DrawingBackend>(
