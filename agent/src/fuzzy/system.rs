@@ -190,6 +190,11 @@ impl Fis {
                     (Some(c), Connection::And) => and(self.and_method, c, degree),
                     (Some(c), Connection::Or) => or(self.or_method, c, degree),
                 });
+                // Under AND (min or product) one antecedent at 0 decides the rule.
+                if degree == 0.0 && rule.connection == Connection::And {
+                    combined = Some(0.0);
+                    break;
+                }
             }
             // A rule of only don't-cares has no antecedent to fail.
             strengths.push(combined.unwrap_or(1.0) * rule.weight);
