@@ -44,17 +44,17 @@ pub fn step_body(body: Body, commanded: Vec2, max_accel: f32, dt: f32) -> Body {
 /// [`Motion::BackAndForth`]. Distance is kept in f64 so that long runs do not drift.
 pub fn mover_pose(mover: &Mover, distance: f64) -> Body {
     let points = &mover.waypoints;
-    let segments: Vec<(Vec2, Vec2)> = match mover.motion {
-        Motion::Loop => (0..points.len())
-            .map(|i| (points[i], points[(i + 1) % points.len()]))
-            .collect(),
-        Motion::BackAndForth => points
-            .windows(2)
-            .map(|w| (w[0], w[1]))
-            .chain(points.windows(2).rev().map(|w| (w[1], w[0])))
-            .collect(),
+    let segments = || {
+        let count = points.len();
+        let forward = (0..count.saturating_sub(1)).map(move |i| (points[i], points[i + 1]));
+        let closing = (mover.motion == Motion::Loop && count > 1).then(|| (points[count - 1], points[0]));
+        let back = (mover.motion == Motion::BackAndForth)
+            .then(|| (0..count.saturating_sub(1)).rev().map(move |i| (points[i + 1], points[i])))
+            .into_iter()
+            .flatten();
+        forward.chain(closing).chain(back)
     };
-    let total: f64 = segments.iter().map(|(a, b)| f64::from(a.distance(*b))).sum();
+    let total: f64 = segments().map(|(a, b)| f64::from(a.distance(b))).sum();
     if points.len() < 2 || total <= 0.0 || !distance.is_finite() {
         return Body {
             position: points[0],
@@ -62,7 +62,7 @@ pub fn mover_pose(mover: &Mover, distance: f64) -> Body {
         };
     }
     let mut remaining = distance.rem_euclid(total);
-    for &(a, b) in &segments {
+    for (a, b) in segments() {
         let length = f64::from(a.distance(b));
         if length <= 0.0 {
             continue;
@@ -77,7 +77,7 @@ pub fn mover_pose(mover: &Mover, distance: f64) -> Body {
         remaining -= length;
     }
     // Rounding left us at the very end of the path: that is its start.
-    let (a, b) = segments[0];
+    let (a, b) = segments().next().unwrap_or((points[0], points[0]));
     Body {
         position: a,
         velocity: (b - a).normalize_or_zero() * mover.speed,
