@@ -1,1 +1,18 @@
-//! placeholder
+//! `proto`: what the swarm's processes say to each other, and how it travels.
+//!
+//! - [`message`]: the messages (Setup, Sense, State, Frame, Command, Truth, Control), each in
+//!   an [`Envelope`](message::Envelope) with a header.
+//! - [`codec`]: postcard encoding and checked decoding; a bad payload is a counted
+//!   [`DecodeError`](codec::DecodeError), never a panic.
+//! - [`transport`]: the [`Transport`] trait, and its backends [`inproc`] (channels, for
+//!   tests), [`ipc`] (iceoryx2 shared memory, one machine) and [`zenoh`] (across machines).
+//! - [`medium`]: the simulated radio (range, loss, delay), on top of any backend.
+
+pub mod codec;
+pub mod inproc;
+pub mod message;
+pub mod transport;
+
+pub use codec::{Acceptance, DecodeError, Rejections, RunId};
+pub use message::{Envelope, Header, Message, MessageKind, Peer};
+pub use transport::{PublisherId, Sizing, SubscriberId, Subscription, Topic, Transport};

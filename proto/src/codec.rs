@@ -1,0 +1,595 @@
+//! Encoding and checked decoding. A received payload is untrusted: decoding checks size,
+//! version, run, that every number is finite where it must be, that lengths and robot ids fit
+//! the run's roster, and that a robot speaks only for itself. Every failure is a
+//! [`DecodeError`]; [`Rejections`] counts them and logs now and then.
+
+use std::fmt;
+
+use glam::Vec2;
+use serde::Serialize;
+use world::scenario::{MoverShape, Obstacle, Scenario};
+
+use crate::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
+
+/// Payloads larger than this are rejected before decoding (bytes).
+pub const DEFAULT_MAX_PAYLOAD: usize = 8 << 20;
+
+/// At most this many robots in a run.
+pub const MAX_ROBOTS: usize = 1 << 16;
+
+/// At most this many movers, obstacles, or vertices per polygon.
+pub const MAX_SHAPES: usize = 1 << 16;
+
+/// Longest text in a message (a .fis file, a reason) in bytes.
+pub const MAX_TEXT: usize = 1 << 20;
+
+/// A run's name: 1 to 64 of `A-Z a-z 0-9 _ -`, so that it is safe inside service names, key
+/// expressions and file names.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct RunId(String);
+
+/// Why a run id was refused.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum RunIdError {
+    /// Empty or longer than 64 bytes.
+    #[error("a run id has 1 to 64 characters, not {0}")]
+    Length(usize),
+    /// A character outside `A-Z a-z 0-9 _ -`.
+    #[error("a run id has only letters, digits, `_` and `-`, not {0:?}")]
+    Character(char),
+}
+
+impl RunId {
+    /// Checks `name`.
+    pub fn new(name: &str) -> Result<Self, RunIdError> {
+        if name.is_empty() || name.len() > 64 {
+            return Err(RunIdError::Length(name.len()));
+        }
+        if let Some(bad) = name.chars().find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-')) {
+            return Err(RunIdError::Character(bad));
+        }
+        Ok(Self(name.to_string()))
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// The 64-bit token in every header (FNV-1a of the name).
+    pub fn token(&self) -> u64 {
+        self.0.bytes().fold(0xcbf2_9ce4_8422_2325, |hash, byte| {
+            (hash ^ u64::from(byte)).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+    }
+}
+
+impl fmt::Display for RunId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Why an envelope could not be encoded.
+#[derive(Debug, thiserror::Error)]
+pub enum EncodeError {
+    /// postcard refused (cannot happen for these types; kept rather than a panic).
+    #[error("cannot encode: {0}")]
+    Postcard(#[from] postcard::Error),
+    /// The encoding is larger than receivers accept.
+    #[error("the encoding is {len} bytes, more than the {max} receivers accept")]
+    Oversized {
+        /// Encoded length.
+        len: usize,
+        /// The limit.
+        max: usize,
+    },
+}
+
+/// Encodes a message with its header.
+pub fn encode(header: Header, message: &Message) -> Result<Vec<u8>, EncodeError> {
+    #[derive(Serialize)]
+    struct EnvelopeRef<'a> {
+        header: Header,
+        message: &'a Message,
+    }
+    let bytes = postcard::to_stdvec(&EnvelopeRef { header, message })?;
+    if bytes.len() > DEFAULT_MAX_PAYLOAD {
+        return Err(EncodeError::Oversized {
+            len: bytes.len(),
+            max: DEFAULT_MAX_PAYLOAD,
+        });
+    }
+    Ok(bytes)
+}
+
+/// What a receiver accepts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Acceptance {
+    /// The run's token.
+    pub run: u64,
+    /// Robots in the run, once Setup has told; until then any count up to [`MAX_ROBOTS`].
+    pub robots: Option<u32>,
+    /// Movers in the run, once known.
+    pub movers: Option<u32>,
+    /// Largest payload accepted (bytes).
+    pub max_payload: usize,
+}
+
+impl Acceptance {
+    /// Accepts messages of `run` from a roster not yet known.
+    pub fn new(run: &crate::RunId) -> Self {
+        Self {
+            run: run.token(),
+            robots: None,
+            movers: None,
+            max_payload: DEFAULT_MAX_PAYLOAD,
+        }
+    }
+
+    /// Narrowed to the roster of `scenario`.
+    pub fn with_roster(self, scenario: &Scenario) -> Self {
+        Self {
+            robots: Some(scenario.robots.len() as u32),
+            movers: Some(scenario.movers.len() as u32),
+            ..self
+        }
+    }
+}
+
+/// Why a payload was rejected.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DecodeError {
+    /// Larger than [`Acceptance::max_payload`].
+    #[error("payload of {len} bytes exceeds the {max}-byte limit")]
+    Oversized {
+        /// Its length.
+        len: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// Not a valid encoding (garbage, truncated, trailing bytes).
+    #[error("malformed payload: {0}")]
+    Malformed(String),
+    /// Another protocol version.
+    #[error("protocol version {found}, expected {PROTOCOL_VERSION}")]
+    WrongVersion {
+        /// The sender's version.
+        found: u16,
+    },
+    /// Belongs to another run.
+    #[error("message of another run (token {found:#x})")]
+    WrongRun {
+        /// The token found.
+        found: u64,
+    },
+    /// A number that must be finite is not (or a radius, dt... out of its range).
+    #[error("{field} is {value}: out of range")]
+    OutOfRange {
+        /// Which field.
+        field: &'static str,
+        /// What it was.
+        value: f64,
+    },
+    /// A list longer than the run allows.
+    #[error("{what}: {count} entries, at most {max}")]
+    TooMany {
+        /// Which list.
+        what: &'static str,
+        /// Its length.
+        count: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// A robot or mover id outside the roster.
+    #[error("{what} id {id} outside the roster of {roster}")]
+    UnknownId {
+        /// Robot or mover.
+        what: &'static str,
+        /// The id.
+        id: u32,
+        /// Roster size.
+        roster: u32,
+    },
+    /// A list that must be ascending is not.
+    #[error("{0} not in ascending order")]
+    Unordered(&'static str),
+    /// The sender is not allowed to send this message, or not for this robot.
+    #[error("{kind:?} from {sender} is not allowed")]
+    WrongSender {
+        /// The message kind.
+        kind: MessageKind,
+        /// The claimed sender.
+        sender: Peer,
+    },
+    /// Another kind of message than the channel carries.
+    #[error("expected {expected:?}, got {found:?}")]
+    WrongKind {
+        /// What the channel carries.
+        expected: MessageKind,
+        /// What came.
+        found: MessageKind,
+    },
+}
+
+impl DecodeError {
+    /// A short stable name, for counters.
+    pub fn label(&self) -> &'static str {
+        match self {
+            DecodeError::Oversized { .. } => "oversized",
+            DecodeError::Malformed(_) => "malformed",
+            DecodeError::WrongVersion { .. } => "wrong-version",
+            DecodeError::WrongRun { .. } => "wrong-run",
+            DecodeError::OutOfRange { .. } => "out-of-range",
+            DecodeError::TooMany { .. } => "too-many",
+            DecodeError::UnknownId { .. } => "unknown-id",
+            DecodeError::Unordered(_) => "unordered",
+            DecodeError::WrongSender { .. } => "wrong-sender",
+            DecodeError::WrongKind { .. } => "wrong-kind",
+        }
+    }
+}
+
+/// Decodes and checks a payload.
+pub fn decode(payload: &[u8], accept: &Acceptance) -> Result<Envelope, DecodeError> {
+    if payload.len() > accept.max_payload {
+        return Err(DecodeError::Oversized {
+            len: payload.len(),
+            max: accept.max_payload,
+        });
+    }
+    // The header first: a message of another version may not even parse as ours.
+    let (header, _) =
+        postcard::take_from_bytes::<Header>(payload).map_err(|error| DecodeError::Malformed(error.to_string()))?;
+    if header.version != PROTOCOL_VERSION {
+        return Err(DecodeError::WrongVersion { found: header.version });
+    }
+    if header.run != accept.run {
+        return Err(DecodeError::WrongRun { found: header.run });
+    }
+    let (envelope, rest) =
+        postcard::take_from_bytes::<Envelope>(payload).map_err(|error| DecodeError::Malformed(error.to_string()))?;
+    if !rest.is_empty() {
+        return Err(DecodeError::Malformed(format!("{} bytes after the message", rest.len())));
+    }
+    check(&envelope, accept)?;
+    Ok(envelope)
+}
+
+/// Decodes a payload that must be of `kind`.
+pub fn decode_kind(payload: &[u8], accept: &Acceptance, kind: MessageKind) -> Result<Envelope, DecodeError> {
+    let envelope = decode(payload, accept)?;
+    let found = envelope.message.kind();
+    if found != kind {
+        return Err(DecodeError::WrongKind { expected: kind, found });
+    }
+    Ok(envelope)
+}
+
+fn finite(field: &'static str, value: f32) -> Result<(), DecodeError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(DecodeError::OutOfRange {
+            field,
+            value: f64::from(value),
+        })
+    }
+}
+
+fn finite_vec(field: &'static str, value: Vec2) -> Result<(), DecodeError> {
+    finite(field, value.x)?;
+    finite(field, value.y)
+}
+
+/// Finite and above zero.
+fn positive(field: &'static str, value: f32) -> Result<(), DecodeError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(DecodeError::OutOfRange {
+            field,
+            value: f64::from(value),
+        })
+    }
+}
+
+/// Not NaN and not negative (infinity allowed).
+fn not_negative(field: &'static str, value: f32) -> Result<(), DecodeError> {
+    if value >= 0.0 {
+        Ok(())
+    } else {
+        Err(DecodeError::OutOfRange {
+            field,
+            value: f64::from(value),
+        })
+    }
+}
+
+fn probability(field: &'static str, value: f32) -> Result<(), DecodeError> {
+    if (0.0..=1.0).contains(&value) {
+        Ok(())
+    } else {
+        Err(DecodeError::OutOfRange {
+            field,
+            value: f64::from(value),
+        })
+    }
+}
+
+fn at_most(what: &'static str, count: usize, max: usize) -> Result<(), DecodeError> {
+    if count <= max {
+        Ok(())
+    } else {
+        Err(DecodeError::TooMany { what, count, max })
+    }
+}
+
+fn known(what: &'static str, id: u32, roster: Option<u32>) -> Result<(), DecodeError> {
+    match roster {
+        Some(roster) if id >= roster => Err(DecodeError::UnknownId { what, id, roster }),
+        None if id as usize >= MAX_ROBOTS => Err(DecodeError::UnknownId {
+            what,
+            id,
+            roster: MAX_ROBOTS as u32,
+        }),
+        _ => Ok(()),
+    }
+}
+
+fn ascending(what: &'static str, ids: impl IntoIterator<Item = u32>) -> Result<(), DecodeError> {
+    let mut previous = None;
+    for id in ids {
+        if previous.is_some_and(|previous| previous >= id) {
+            return Err(DecodeError::Unordered(what));
+        }
+        previous = Some(id);
+    }
+    Ok(())
+}
+
+fn from_world(kind: MessageKind, sender: Peer) -> Result<(), DecodeError> {
+    if sender == Peer::World {
+        Ok(())
+    } else {
+        Err(DecodeError::WrongSender { kind, sender })
+    }
+}
+
+fn from_robot(kind: MessageKind, sender: Peer, robot: u32) -> Result<(), DecodeError> {
+    if sender == Peer::Robot(robot) {
+        Ok(())
+    } else {
+        Err(DecodeError::WrongSender { kind, sender })
+    }
+}
+
+fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
+    let sender = envelope.header.sender;
+    if let Peer::Robot(id) = sender {
+        known("sender", id, accept.robots)?;
+    }
+    let roster = accept.robots.map_or(MAX_ROBOTS, |robots| robots as usize);
+    match &envelope.message {
+        Message::Setup(setup) => {
+            from_world(MessageKind::Setup, sender)?;
+            check_scenario(&setup.scenario)?;
+            at_most("flc1 text", setup.flc1.len(), MAX_TEXT)?;
+            at_most("flc2 text", setup.flc2.len(), MAX_TEXT)?;
+            if let crate::message::Clock::Realtime { speed } = setup.clock {
+                positive("clock speed", speed)?;
+            }
+        }
+        Message::Sense(sense) => {
+            from_world(MessageKind::Sense, sender)?;
+            known("robot", sense.robot, accept.robots)?;
+            finite_vec("sensed position", sense.position)?;
+            finite_vec("sensed velocity", sense.velocity)?;
+            at_most("sensed movers", sense.movers.len(), accept.movers.map_or(MAX_SHAPES, |m| m as usize))?;
+            for mover in &sense.movers {
+                known("mover", mover.index, Some(accept.movers.unwrap_or(MAX_SHAPES as u32)))?;
+                finite_vec("mover position", mover.position)?;
+                finite_vec("mover velocity", mover.velocity)?;
+            }
+            ascending("sensed movers", sense.movers.iter().map(|mover| mover.index))?;
+            at_most("lost robots", sense.lost.len(), roster)?;
+            for &id in &sense.lost {
+                known("lost robot", id, accept.robots)?;
+            }
+            ascending("lost robots", sense.lost.iter().copied())?;
+        }
+        Message::State(state) => {
+            from_robot(MessageKind::State, sender, state.robot)?;
+            check_state(state, accept)?;
+        }
+        Message::Frame(frame) => {
+            from_world(MessageKind::Frame, sender)?;
+            at_most("broadcasts", frame.broadcasts.len(), roster)?;
+            for broadcast in &frame.broadcasts {
+                check_state(&broadcast.state, accept)?;
+                if broadcast.sent > envelope.header.tick {
+                    return Err(DecodeError::OutOfRange {
+                        field: "broadcast tick",
+                        value: broadcast.sent as f64,
+                    });
+                }
+            }
+            ascending("broadcasts", frame.broadcasts.iter().map(|b| b.state.robot))?;
+        }
+        Message::Command(command) => {
+            from_robot(MessageKind::Command, sender, command.robot)?;
+            known("robot", command.robot, accept.robots)?;
+            finite_vec("commanded velocity", command.velocity)?;
+        }
+        Message::Truth(truth) => {
+            from_world(MessageKind::Truth, sender)?;
+            at_most("robots", truth.robots.len(), roster)?;
+            if let Some(robots) = accept.robots
+                && truth.robots.len() != robots as usize
+            {
+                return Err(DecodeError::TooMany {
+                    what: "true robots (must be the roster)",
+                    count: truth.robots.len(),
+                    max: robots as usize,
+                });
+            }
+            at_most("movers", truth.movers.len(), accept.movers.map_or(MAX_SHAPES, |m| m as usize))?;
+            for robot in &truth.robots {
+                finite_vec("true position", robot.position)?;
+                finite_vec("true velocity", robot.velocity)?;
+            }
+            for mover in &truth.movers {
+                finite_vec("mover position", mover.position)?;
+                finite_vec("mover velocity", mover.velocity)?;
+            }
+        }
+        Message::Control(control) => {
+            if !matches!(sender, Peer::World | Peer::Launcher) {
+                return Err(DecodeError::WrongSender {
+                    kind: MessageKind::Control,
+                    sender,
+                });
+            }
+            at_most("reason", control.reason.len(), MAX_TEXT)?;
+        }
+    }
+    Ok(())
+}
+
+fn check_state(state: &crate::message::State, accept: &Acceptance) -> Result<(), DecodeError> {
+    known("robot", state.robot, accept.robots)?;
+    finite_vec("position", state.position)?;
+    finite_vec("velocity", state.velocity)?;
+    positive("radius", state.radius)
+}
+
+/// The checks the scenario reader makes on numbers, repeated for a scenario that arrived
+/// over the wire (and so never went through the reader).
+fn check_scenario(scenario: &Scenario) -> Result<(), DecodeError> {
+    positive("dt", scenario.dt)?;
+    at_most("robots", scenario.robots.len(), MAX_ROBOTS)?;
+    at_most("obstacles", scenario.obstacles.len(), MAX_SHAPES)?;
+    at_most("movers", scenario.movers.len(), MAX_SHAPES)?;
+    at_most("name", scenario.name.len() + scenario.description.len(), MAX_TEXT)?;
+    for robot in &scenario.robots {
+        finite_vec("start", robot.start)?;
+        finite_vec("goal", robot.goal)?;
+        let params = &robot.params;
+        positive("radius", params.radius)?;
+        positive("max_speed", params.max_speed)?;
+        finite("pref_speed", params.pref_speed)?;
+        not_negative("pref_speed", params.pref_speed)?;
+        if !(params.max_accel > 0.0) {
+            return Err(DecodeError::OutOfRange {
+                field: "max_accel",
+                value: f64::from(params.max_accel),
+            });
+        }
+        finite("neighbor_dist", params.neighbor_dist)?;
+        not_negative("neighbor_dist", params.neighbor_dist)?;
+        at_most("max_neighbors", params.max_neighbors, MAX_ROBOTS)?;
+        positive("time_horizon", params.time_horizon)?;
+        positive("time_horizon_obst", params.time_horizon_obst)?;
+        finite("goal_tolerance", params.goal_tolerance)?;
+        not_negative("goal_tolerance", params.goal_tolerance)?;
+        finite("arrival_speed", params.arrival_speed)?;
+        not_negative("arrival_speed", params.arrival_speed)?;
+    }
+    for obstacle in &scenario.obstacles {
+        match obstacle {
+            Obstacle::Polygon(vertices) => {
+                at_most("obstacle vertices", vertices.len(), MAX_SHAPES)?;
+                for &vertex in vertices {
+                    finite_vec("obstacle vertex", vertex)?;
+                }
+            }
+            Obstacle::Disc { center, radius, sides } => {
+                finite_vec("obstacle centre", *center)?;
+                positive("obstacle radius", *radius)?;
+                at_most("obstacle sides", *sides as usize, MAX_SHAPES)?;
+            }
+        }
+    }
+    for mover in &scenario.movers {
+        match &mover.shape {
+            MoverShape::Disc(radius) => positive("mover radius", *radius)?,
+            MoverShape::Polygon(vertices) => {
+                at_most("mover vertices", vertices.len(), MAX_SHAPES)?;
+                for &vertex in vertices {
+                    finite_vec("mover vertex", vertex)?;
+                }
+            }
+        }
+        at_most("waypoints", mover.waypoints.len(), MAX_SHAPES)?;
+        for &waypoint in &mover.waypoints {
+            finite_vec("waypoint", waypoint)?;
+        }
+        finite("mover speed", mover.speed)?;
+        not_negative("mover speed", mover.speed)?;
+    }
+    let sensing = &scenario.sensing;
+    finite("position_sigma", sensing.position_sigma)?;
+    not_negative("position_sigma", sensing.position_sigma)?;
+    finite("velocity_sigma", sensing.velocity_sigma)?;
+    not_negative("velocity_sigma", sensing.velocity_sigma)?;
+    not_negative("sensing range", sensing.range)?;
+    probability("dropout", sensing.dropout)?;
+    not_negative("medium range", scenario.medium.range)?;
+    probability("loss", scenario.medium.loss)?;
+    let fuzzy = &scenario.fuzzy;
+    for (field, value) in [
+        ("distance_at_range", fuzzy.distance_at_range),
+        ("speed_at_limit", fuzzy.speed_at_limit),
+        ("accel_at_limit", fuzzy.accel_at_limit),
+        ("density_per_neighbor", fuzzy.density_per_neighbor),
+    ] {
+        finite(field, value)?;
+    }
+    Ok(())
+}
+
+/// Counts rejected payloads by reason and logs the first of each reason, then every 10th,
+/// 100th, ... so that a flood cannot flood the log.
+#[derive(Clone, Debug, Default)]
+pub struct Rejections {
+    total: u64,
+    by_reason: Vec<(&'static str, u64)>,
+}
+
+impl Rejections {
+    /// Counts `error`, seen on `channel`; logs it if its count is a power of ten.
+    pub fn count(&mut self, channel: &str, error: &DecodeError) {
+        self.total += 1;
+        let label = error.label();
+        let count = match self.by_reason.iter_mut().find(|(reason, _)| *reason == label) {
+            Some((_, count)) => {
+                *count += 1;
+                *count
+            }
+            None => {
+                self.by_reason.push((label, 1));
+                1
+            }
+        };
+        if is_power_of_ten(count) {
+            tracing::warn!("rejected a message on {channel} ({count} so far of this kind): {error}");
+        }
+    }
+
+    /// Rejected so far.
+    pub fn total(&self) -> u64 {
+        self.total
+    }
+
+    /// Rejected so far, by reason label.
+    pub fn by_reason(&self) -> &[(&'static str, u64)] {
+        &self.by_reason
+    }
+}
+
+fn is_power_of_ten(mut count: u64) -> bool {
+    while count >= 10 && count % 10 == 0 {
+        count /= 10;
+    }
+    count == 1
+}

@@ -1,0 +1,303 @@
+//! The messages of the swarm. Every one travels as an [`Envelope`]: a [`Header`] (protocol
+//! version, run, tick, sender) and one [`Message`], postcard-encoded (see `codec`).
+
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+use world::scenario::Scenario;
+
+/// Bumped whenever an encoding changes; a receiver rejects every other version.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// Who sent a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Peer {
+    /// The world process (physics, sensing, the medium).
+    World,
+    /// The agent process of robot `id` (its index in the scenario).
+    Robot(u32),
+    /// The observer process.
+    Observer,
+    /// The `swarm` launcher.
+    Launcher,
+}
+
+impl std::fmt::Display for Peer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Peer::World => f.write_str("world"),
+            Peer::Robot(id) => write!(f, "robot {id}"),
+            Peer::Observer => f.write_str("observer"),
+            Peer::Launcher => f.write_str("launcher"),
+        }
+    }
+}
+
+/// What every message starts with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Header {
+    /// [`PROTOCOL_VERSION`] of the sender.
+    pub version: u16,
+    /// The run's token (`RunId::token`): messages of other runs are rejected.
+    pub run: u64,
+    /// The simulation tick the message belongs to.
+    pub tick: u64,
+    /// Who sent it.
+    pub sender: Peer,
+}
+
+/// Which controller the robots run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Algorithm {
+    /// ORCA, each robot taking half of the avoidance.
+    Orca,
+    /// ORCA-FL: fuzzy responsibility (FLC1) and neighbour prediction (FLC2).
+    #[default]
+    OrcaFl,
+}
+
+impl Algorithm {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Orca => "orca",
+            Algorithm::OrcaFl => "orca-fl",
+        }
+    }
+}
+
+/// How the world advances time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum Clock {
+    /// Every tick waits for every live robot: deterministic.
+    #[default]
+    Lockstep,
+    /// Ticks follow the wall clock times `speed`; robots act on the newest data they have.
+    Realtime {
+        /// Simulated seconds per wall-clock second.
+        speed: f32,
+    },
+}
+
+/// How State broadcasts reach the other robots.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MediumMode {
+    /// The world's medium gathers a tick's broadcasts into one Frame.
+    #[default]
+    Relay,
+    /// Every agent listens to every other agent's State itself.
+    Direct,
+}
+
+/// The run as every process needs to know it: published once by the world, kept for late
+/// joiners.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Setup {
+    /// The scenario, resolved (robots, limits, obstacles, movers, sensing, medium, fuzzy).
+    pub scenario: Scenario,
+    /// The controller every robot runs.
+    pub algorithm: Algorithm,
+    /// FLC1 (responsibility) in MATLAB .fis text, so that agents on other machines need no
+    /// files.
+    pub flc1: String,
+    /// FLC2 (prediction) in MATLAB .fis text.
+    pub flc2: String,
+    /// The clock.
+    pub clock: Clock,
+    /// Whether broadcasts go through the world's medium.
+    pub medium: MediumMode,
+    /// Whether sensing is noiseless.
+    pub ideal_sensing: bool,
+}
+
+/// A moving obstacle as a robot senses it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SensedMover {
+    /// Index of the mover in the scenario (its shape is in Setup).
+    pub index: u32,
+    /// Sensed centre (m).
+    pub position: Vec2,
+    /// Sensed velocity (m/s).
+    pub velocity: Vec2,
+}
+
+/// What robot `robot` senses at the start of a tick.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sense {
+    /// The robot it is for.
+    pub robot: u32,
+    /// Its own position as localised (noisy).
+    pub position: Vec2,
+    /// Its own velocity as measured (noisy).
+    pub velocity: Vec2,
+    /// Moving obstacles within sensor range.
+    pub movers: Vec<SensedMover>,
+    /// Robots declared lost so far (they are stopped obstacles now), ascending.
+    pub lost: Vec<u32>,
+}
+
+/// What a robot believes of itself and broadcasts.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    /// The robot.
+    pub robot: u32,
+    /// Its position (m).
+    pub position: Vec2,
+    /// Its velocity (m/s).
+    pub velocity: Vec2,
+    /// Its radius (m).
+    pub radius: f32,
+}
+
+/// One broadcast inside a Frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Broadcast {
+    /// The tick it was sent in (earlier than the Frame's when the medium delays).
+    pub sent: u64,
+    /// What was sent.
+    pub state: State,
+}
+
+/// A tick's broadcasts as the medium delivers them, in ascending robot order. Which of them
+/// reach which robot (range, loss) is the medium's deterministic rule `medium::receives`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// The broadcasts.
+    pub broadcasts: Vec<Broadcast>,
+}
+
+/// The velocity a robot chose for this tick.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Command {
+    /// The robot.
+    pub robot: u32,
+    /// Chosen velocity (m/s); the world limits the acceleration toward it.
+    pub velocity: Vec2,
+}
+
+/// One robot's true state.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrueRobot {
+    /// Position (m).
+    pub position: Vec2,
+    /// Velocity (m/s).
+    pub velocity: Vec2,
+    /// Declared lost: stopped, and no longer commanded.
+    pub lost: bool,
+}
+
+/// One mover's true state.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrueMover {
+    /// Centre (m).
+    pub position: Vec2,
+    /// Velocity (m/s).
+    pub velocity: Vec2,
+}
+
+/// The true state after a tick's step (tick 0: the initial state), for the observer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    /// Every robot, in scenario order.
+    pub robots: Vec<TrueRobot>,
+    /// Every mover, in scenario order.
+    pub movers: Vec<TrueMover>,
+    /// Messages the world has rejected so far.
+    pub rejected_messages: u64,
+}
+
+/// What a Control message asks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ControlKind {
+    /// Every process is ready: begin ticking.
+    Start,
+    /// The run is over (completed or stopped); finish up and report.
+    Stop,
+    /// Exit now.
+    Shutdown,
+}
+
+/// Run control, with a reason for the logs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Control {
+    /// What is asked.
+    pub kind: ControlKind,
+    /// Why, in words.
+    pub reason: String,
+}
+
+/// Any message.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Message {
+    /// See [`Setup`].
+    Setup(Box<Setup>),
+    /// See [`Sense`].
+    Sense(Sense),
+    /// See [`State`].
+    State(State),
+    /// See [`Frame`].
+    Frame(Frame),
+    /// See [`Command`].
+    Command(Command),
+    /// See [`Truth`].
+    Truth(Truth),
+    /// See [`Control`].
+    Control(Control),
+}
+
+impl Message {
+    /// The message's kind, for errors and counters.
+    pub fn kind(&self) -> MessageKind {
+        match self {
+            Message::Setup(_) => MessageKind::Setup,
+            Message::Sense(_) => MessageKind::Sense,
+            Message::State(_) => MessageKind::State,
+            Message::Frame(_) => MessageKind::Frame,
+            Message::Command(_) => MessageKind::Command,
+            Message::Truth(_) => MessageKind::Truth,
+            Message::Control(_) => MessageKind::Control,
+        }
+    }
+}
+
+/// The kinds of message; also the channels they travel on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum MessageKind {
+    /// Setup.
+    Setup,
+    /// Sense.
+    Sense,
+    /// State.
+    State,
+    /// Frame.
+    Frame,
+    /// Command.
+    Command,
+    /// Truth.
+    Truth,
+    /// Control.
+    Control,
+}
+
+impl MessageKind {
+    /// The lower-case name used in service names and key expressions.
+    pub fn name(self) -> &'static str {
+        match self {
+            MessageKind::Setup => "setup",
+            MessageKind::Sense => "sense",
+            MessageKind::State => "state",
+            MessageKind::Frame => "frame",
+            MessageKind::Command => "command",
+            MessageKind::Truth => "truth",
+            MessageKind::Control => "control",
+        }
+    }
+}
+
+/// A header and a message: what goes on the wire.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    /// Version, run, tick, sender.
+    pub header: Header,
+    /// The message.
+    pub message: Message,
+}

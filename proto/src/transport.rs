@@ -1,0 +1,251 @@
+//! The one interface every process talks through. A backend moves opaque payloads (the
+//! codec's bytes) between peers of one run; it never looks inside them.
+//!
+//! The model is publish-subscribe on a fixed set of topics (one per message kind, some per
+//! robot). A process opens its publishers and subscriptions once, then loops: `wait` until
+//! something may have arrived, `drain` each subscription (everything waiting, oldest first),
+//! `publish`. Waiting blocks in the OS (no busy polling); a wake-up may be spurious.
+
+use std::time::Duration;
+
+use crate::message::{MessageKind, Peer};
+
+/// Where a payload is published.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Topic {
+    /// The run's Setup, kept for late joiners (world).
+    Setup,
+    /// Sense for one robot (world).
+    Sense(u32),
+    /// One robot's State broadcast (that robot).
+    State(u32),
+    /// The medium's Frame (world).
+    Frame,
+    /// One robot's Command (that robot).
+    Command(u32),
+    /// Truth (world).
+    Truth,
+    /// Run control (world, launcher).
+    Control,
+}
+
+/// What a subscriber receives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Subscription {
+    /// The Setup: the last one published, even if published before subscribing.
+    Setup,
+    /// Sense for one robot.
+    Sense(u32),
+    /// Every robot's State broadcasts.
+    States,
+    /// Frames.
+    Frame,
+    /// Every robot's Commands.
+    Commands,
+    /// Truth.
+    Truth,
+    /// Run control.
+    Control,
+}
+
+impl Topic {
+    /// The kind of message it carries.
+    pub fn kind(self) -> MessageKind {
+        match self {
+            Topic::Setup => MessageKind::Setup,
+            Topic::Sense(_) => MessageKind::Sense,
+            Topic::State(_) => MessageKind::State,
+            Topic::Frame => MessageKind::Frame,
+            Topic::Command(_) => MessageKind::Command,
+            Topic::Truth => MessageKind::Truth,
+            Topic::Control => MessageKind::Control,
+        }
+    }
+
+    /// The robot it belongs to, for per-robot topics.
+    pub fn robot(self) -> Option<u32> {
+        match self {
+            Topic::Sense(id) | Topic::State(id) | Topic::Command(id) => Some(id),
+            _ => None,
+        }
+    }
+
+    /// Whether a subscription receives what is published here.
+    pub fn matches(self, subscription: Subscription) -> bool {
+        match (self, subscription) {
+            (Topic::Setup, Subscription::Setup)
+            | (Topic::State(_), Subscription::States)
+            | (Topic::Frame, Subscription::Frame)
+            | (Topic::Command(_), Subscription::Commands)
+            | (Topic::Truth, Subscription::Truth)
+            | (Topic::Control, Subscription::Control) => true,
+            (Topic::Sense(published), Subscription::Sense(wanted)) => published == wanted,
+            _ => false,
+        }
+    }
+}
+
+impl Subscription {
+    /// The kind of message it receives.
+    pub fn kind(self) -> MessageKind {
+        match self {
+            Subscription::Setup => MessageKind::Setup,
+            Subscription::Sense(_) => MessageKind::Sense,
+            Subscription::States => MessageKind::State,
+            Subscription::Frame => MessageKind::Frame,
+            Subscription::Commands => MessageKind::Command,
+            Subscription::Truth => MessageKind::Truth,
+            Subscription::Control => MessageKind::Control,
+        }
+    }
+}
+
+/// A publisher opened by [`Transport::advertise`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct PublisherId(pub usize);
+
+/// A subscription opened by [`Transport::subscribe`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SubscriberId(pub usize);
+
+/// How large a run is: backends size their resources (queues, connections, shared memory)
+/// from it instead of leaving library defaults.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sizing {
+    /// Robots in the run.
+    pub robots: usize,
+    /// Whether every agent subscribes to every State (`--medium direct`).
+    pub direct: bool,
+    /// Payloads a subscriber may hold unread per publisher before the oldest is dropped.
+    pub queue: usize,
+}
+
+impl Sizing {
+    /// A run of `robots` robots through the relay.
+    pub fn new(robots: usize) -> Self {
+        Self {
+            robots,
+            direct: false,
+            queue: 16,
+        }
+    }
+}
+
+/// Why a connection, publisher or subscription could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// The backend refused (shared memory, network, configuration); its message says why.
+    #[error("{backend}: cannot open {what}: {message}")]
+    Backend {
+        /// Which backend.
+        backend: &'static str,
+        /// What was being opened.
+        what: String,
+        /// The backend's reason.
+        message: String,
+    },
+    /// This peer may not publish on that topic (a robot publishing another's State, ...).
+    #[error("{peer} may not publish {topic:?}")]
+    NotAllowed {
+        /// The peer.
+        peer: Peer,
+        /// The topic.
+        topic: Topic,
+    },
+}
+
+/// Why a payload could not be published.
+#[derive(Debug, thiserror::Error)]
+pub enum SendError {
+    /// No such publisher.
+    #[error("no publisher {0:?}")]
+    UnknownPublisher(PublisherId),
+    /// Larger than the backend carries.
+    #[error("payload of {len} bytes, at most {max}")]
+    Oversized {
+        /// Its length.
+        len: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// The backend failed; its message says why.
+    #[error("{backend}: send failed: {message}")]
+    Backend {
+        /// Which backend.
+        backend: &'static str,
+        /// The backend's reason.
+        message: String,
+    },
+}
+
+/// Why receiving failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReceiveError {
+    /// No such subscription.
+    #[error("no subscription {0:?}")]
+    UnknownSubscriber(SubscriberId),
+    /// The backend failed; its message says why.
+    #[error("{backend}: receive failed: {message}")]
+    Backend {
+        /// Which backend.
+        backend: &'static str,
+        /// The backend's reason.
+        message: String,
+    },
+}
+
+/// Why waiting or asking for departed peers failed.
+#[derive(Debug, thiserror::Error)]
+pub enum WaitError {
+    /// Interrupted by a signal (Ctrl-C): the caller should stop.
+    #[error("interrupted")]
+    Interrupted,
+    /// The backend failed; its message says why.
+    #[error("{backend}: {message}")]
+    Backend {
+        /// Which backend.
+        backend: &'static str,
+        /// The backend's reason.
+        message: String,
+    },
+}
+
+/// A peer's connection to the run.
+pub trait Transport {
+    /// Which backend (for logs).
+    fn backend(&self) -> &'static str;
+
+    /// Who this endpoint is.
+    fn peer(&self) -> Peer;
+
+    /// Opens a publisher on `topic`.
+    fn advertise(&mut self, topic: Topic) -> Result<PublisherId, OpenError>;
+
+    /// Opens a subscription.
+    fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError>;
+
+    /// Publishes one payload (to every current subscriber; for [`Topic::Setup`] also to
+    /// later ones).
+    fn publish(&mut self, publisher: PublisherId, payload: &[u8]) -> Result<(), SendError>;
+
+    /// Hands every payload waiting on `subscriber` to `deliver`, oldest first per sender;
+    /// returns how many. The slice may be the shared-memory sample itself: read it in place.
+    fn drain(&mut self, subscriber: SubscriberId, deliver: &mut dyn FnMut(&[u8])) -> Result<usize, ReceiveError>;
+
+    /// Blocks until something may have arrived on any subscription, or `timeout` passes.
+    fn wait(&mut self, timeout: Duration) -> Result<(), WaitError>;
+
+    /// Peers of the run that have gone (exited or died) since the last call.
+    fn departed(&mut self) -> Result<Vec<Peer>, WaitError>;
+}
+
+/// Whether `peer` may publish on `topic`: robots only their own State and Command, the world
+/// the rest, the launcher Control.
+pub fn may_publish(peer: Peer, topic: Topic) -> bool {
+    match (peer, topic) {
+        (Peer::Robot(me), Topic::State(id) | Topic::Command(id)) => me == id,
+        (Peer::World, Topic::Setup | Topic::Sense(_) | Topic::Frame | Topic::Truth | Topic::Control) => true,
+        (Peer::Launcher, Topic::Control) => true,
+        _ => false,
+    }
+}

@@ -1,0 +1,389 @@
+//! One conformance suite for every backend: each case is written once against
+//! `dyn Transport` and instantiated per backend by `conformance!`.
+
+use std::process::{Child, Command};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use glam::Vec2;
+use proto::codec::{self, Acceptance, DecodeError};
+use proto::message::{self as msg, Header, Message, PROTOCOL_VERSION, Peer};
+use proto::{Rejections, RunId, Sizing, Subscription, Topic, Transport};
+
+/// Generous bound on anything that should happen "soon" (2 cores, debug build, other tests).
+const SOON: Duration = Duration::from_secs(10);
+
+/// A backend under test: connects peers of one run.
+pub trait Backend: Sync {
+    /// The run.
+    fn run(&self) -> &RunId;
+    /// Connects `peer`.
+    fn connect(&self, peer: Peer) -> Box<dyn Transport>;
+    /// Starts `peer`, which publishes one State and then dies without saying goodbye.
+    fn doomed(&self, peer: Peer) -> Doomed;
+}
+
+/// A peer that will die.
+pub enum Doomed {
+    /// A child process (killed with SIGKILL).
+    Process(Child),
+    /// An endpoint in this process (dropped).
+    Endpoint(Box<dyn Transport>),
+}
+
+impl Doomed {
+    fn kill(self) {
+        match self {
+            Doomed::Process(mut child) => {
+                let _ = child.kill();
+                let _ = child.wait();
+            }
+            Doomed::Endpoint(endpoint) => drop(endpoint),
+        }
+    }
+}
+
+/// A run id no other test (or test process) uses.
+pub fn unique_run(case: &str) -> RunId {
+    static COUNTER: AtomicU32 = AtomicU32::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    RunId::new(&format!("conf-{case}-{}-{n}", std::process::id())).expect("valid run id")
+}
+
+/// Environment variable that turns this test binary into a doomed peer process.
+const DOOMED_ENV: &str = "ORCA_SWARM_DOOMED_PEER";
+
+/// Spawns this test binary as a doomed peer: `backend:run:robot`.
+pub fn spawn_doomed(backend: &str, run: &RunId, robot: u32) -> Child {
+    Command::new(std::env::current_exe().expect("test binary path"))
+        .args(["--exact", "doomed_peer_process", "--ignored", "--nocapture"])
+        .env(DOOMED_ENV, format!("{backend}:{run}:{robot}"))
+        .spawn()
+        .expect("spawn doomed peer")
+}
+
+/// Not a test: the body of a doomed peer process (see `spawn_doomed`).
+#[test]
+#[ignore]
+fn doomed_peer_process() {
+    let Ok(spec) = std::env::var(DOOMED_ENV) else {
+        return;
+    };
+    let mut parts = spec.split(':');
+    let (backend, run, robot) = (
+        parts.next().unwrap().to_string(),
+        RunId::new(parts.next().unwrap()).unwrap(),
+        parts.next().unwrap().parse::<u32>().unwrap(),
+    );
+    let mut endpoint = backends::connect_by_name(&backend, &run, Peer::Robot(robot));
+    let publisher = endpoint.advertise(Topic::State(robot)).unwrap();
+    loop {
+        endpoint.publish(publisher, &state_payload(&run, robot, 0)).unwrap();
+        endpoint.wait(Duration::from_millis(50)).unwrap();
+    }
+}
+
+fn header(run: &RunId, tick: u64, sender: Peer) -> Header {
+    Header {
+        version: PROTOCOL_VERSION,
+        run: run.token(),
+        tick,
+        sender,
+    }
+}
+
+fn state_payload(run: &RunId, robot: u32, tick: u64) -> Vec<u8> {
+    codec::encode(
+        header(run, tick, Peer::Robot(robot)),
+        &Message::State(msg::State {
+            robot,
+            position: Vec2::new(robot as f32, tick as f32),
+            velocity: Vec2::ZERO,
+            radius: 0.5,
+        }),
+    )
+    .unwrap()
+}
+
+/// Waits on `endpoint` and drains `subscriber` until `enough` payloads came or SOON passed.
+fn collect(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId, enough: usize) -> Vec<Vec<u8>> {
+    let deadline = Instant::now() + SOON;
+    let mut got = Vec::new();
+    while got.len() < enough && Instant::now() < deadline {
+        endpoint.drain(subscriber, &mut |payload| got.push(payload.to_vec())).unwrap();
+        if got.len() < enough {
+            endpoint.wait(Duration::from_millis(100)).unwrap();
+        }
+    }
+    got
+}
+
+pub fn delivery(backend: &dyn Backend) {
+    let mut world = backend.connect(Peer::World);
+    let mut observer = backend.connect(Peer::Observer);
+    let subscriber = observer.subscribe(Subscription::Truth).unwrap();
+    let publisher = world.advertise(Topic::Truth).unwrap();
+    let payloads: Vec<Vec<u8>> = (0..3u8).map(|i| vec![i; 10 + usize::from(i) * 1000]).collect();
+    for payload in &payloads {
+        world.publish(publisher, payload).unwrap();
+    }
+    assert_eq!(collect(observer.as_mut(), subscriber, 3), payloads);
+}
+
+pub fn order_per_sender(backend: &dyn Backend) {
+    const ROBOTS: u32 = 4;
+    const EACH: u64 = 10;
+    let mut world = backend.connect(Peer::World);
+    let subscriber = world.subscribe(Subscription::States).unwrap();
+    let mut robots: Vec<_> = (0..ROBOTS).map(|id| backend.connect(Peer::Robot(id))).collect();
+    let publishers: Vec<_> = robots
+        .iter_mut()
+        .enumerate()
+        .map(|(id, robot)| robot.advertise(Topic::State(id as u32)).unwrap())
+        .collect();
+    // Interleaved: tick by tick, every robot once.
+    for tick in 0..EACH {
+        for (id, robot) in robots.iter_mut().enumerate() {
+            robot.publish(publishers[id], &state_payload(backend.run(), id as u32, tick)).unwrap();
+        }
+    }
+    let accept = Acceptance::new(backend.run());
+    let got = collect(world.as_mut(), subscriber, (ROBOTS as u64 * EACH) as usize);
+    let mut next = vec![0u64; ROBOTS as usize];
+    for payload in &got {
+        let envelope = codec::decode(payload, &accept).unwrap();
+        let Message::State(state) = envelope.message else { panic!("not a State") };
+        assert_eq!(envelope.header.tick, next[state.robot as usize], "robot {} out of order", state.robot);
+        next[state.robot as usize] += 1;
+    }
+    assert_eq!(next, vec![EACH; ROBOTS as usize]);
+}
+
+pub fn fan_out(backend: &dyn Backend) {
+    const AGENTS: u32 = 8;
+    let mut world = backend.connect(Peer::World);
+    let mut agents: Vec<_> = (0..AGENTS).map(|id| backend.connect(Peer::Robot(id))).collect();
+    let subscribers: Vec<_> = agents
+        .iter_mut()
+        .map(|agent| agent.subscribe(Subscription::Frame).unwrap())
+        .collect();
+    let publisher = world.advertise(Topic::Frame).unwrap();
+    let frame = vec![7u8; 4096];
+    world.publish(publisher, &frame).unwrap();
+    for (agent, subscriber) in agents.iter_mut().zip(subscribers) {
+        assert_eq!(collect(agent.as_mut(), subscriber, 1), vec![frame.clone()]);
+    }
+}
+
+pub fn late_joiner_gets_setup(backend: &dyn Backend) {
+    let mut world = backend.connect(Peer::World);
+    let publisher = world.advertise(Topic::Setup).unwrap();
+    let setup = b"the run's setup".to_vec();
+    world.publish(publisher, &setup).unwrap();
+    world.wait(Duration::from_millis(10)).unwrap();
+    // Joins after the Setup was published; the world keeps waiting (as its loop does).
+    let mut agent = backend.connect(Peer::Robot(0));
+    let subscriber = agent.subscribe(Subscription::Setup).unwrap();
+    let deadline = Instant::now() + SOON;
+    let mut got = Vec::new();
+    while got.is_empty() && Instant::now() < deadline {
+        world.wait(Duration::from_millis(20)).unwrap();
+        agent.wait(Duration::from_millis(20)).unwrap();
+        agent.drain(subscriber, &mut |payload| got.push(payload.to_vec())).unwrap();
+    }
+    assert_eq!(got, vec![setup]);
+}
+
+pub fn waiting_receiver_wakes_soon(backend: &dyn Backend) {
+    let mut observer = backend.connect(Peer::Observer);
+    let subscriber = observer.subscribe(Subscription::Truth).unwrap();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    thread::scope(|scope| {
+        scope.spawn(|| {
+            let mut world = backend.connect(Peer::World);
+            let publisher = world.advertise(Topic::Truth).unwrap();
+            ready_tx.send(()).unwrap();
+            thread::sleep(Duration::from_millis(200));
+            world.publish(publisher, b"wake up").unwrap();
+            // Stay connected until the receiver has it.
+            world.wait(Duration::from_millis(500)).unwrap();
+        });
+        ready_rx.recv().unwrap();
+        let start = Instant::now();
+        let mut got = 0;
+        while got == 0 && start.elapsed() < SOON {
+            // One long wait: it must return on the publish, not at its timeout.
+            observer.wait(SOON).unwrap();
+            got += observer.drain(subscriber, &mut |_| {}).unwrap();
+        }
+        let waited = start.elapsed();
+        assert_eq!(got, 1);
+        assert!(waited < Duration::from_secs(3), "woke after {waited:?}");
+    });
+}
+
+pub fn hostile_payloads_are_rejected_and_counted(backend: &dyn Backend) {
+    let run = backend.run();
+    let mut world = backend.connect(Peer::World);
+    let subscriber = world.subscribe(Subscription::Commands).unwrap();
+    let mut robot = backend.connect(Peer::Robot(2));
+    let publisher = robot.advertise(Topic::Command(2)).unwrap();
+    let command = |sender: Peer, robot: u32, velocity: Vec2| Message::Command(msg::Command { robot, velocity });
+    let valid = codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 2, Vec2::X)).unwrap();
+    let other_run = RunId::new("someone-else").unwrap();
+    let hostile: Vec<Vec<u8>> = vec![
+        vec![0xff; 40],                                      // garbage
+        valid[..valid.len() - 3].to_vec(),                   // truncated
+        vec![0u8; codec::DEFAULT_MAX_PAYLOAD + 1],           // oversized
+        codec::encode(Header { version: PROTOCOL_VERSION + 1, ..header(run, 1, Peer::Robot(2)) }, &command(Peer::Robot(2), 2, Vec2::X)).unwrap(),
+        codec::encode(header(&other_run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 2, Vec2::X)).unwrap(),
+        codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 2, Vec2::new(f32::NAN, 0.0))).unwrap(),
+        codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 3, Vec2::X)).unwrap(), // speaks for robot 3
+        codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 9, Vec2::X)).unwrap(), // outside the roster
+    ];
+    let mut refused_at_send = 0;
+    for payload in &hostile {
+        if robot.publish(publisher, payload).is_err() {
+            refused_at_send += 1;
+        }
+    }
+    robot.publish(publisher, &valid).unwrap();
+    let accept = Acceptance {
+        robots: Some(4),
+        movers: Some(0),
+        ..Acceptance::new(run)
+    };
+    let got = collect(world.as_mut(), subscriber, hostile.len() + 1 - refused_at_send);
+    let mut rejections = Rejections::default();
+    let mut accepted = Vec::new();
+    for payload in &got {
+        match codec::decode_kind(payload, &accept, proto::MessageKind::Command) {
+            Ok(envelope) => accepted.push(envelope),
+            Err(error) => rejections.count("command", &error),
+        }
+    }
+    assert_eq!(accepted.len(), 1, "only the valid command is accepted");
+    assert_eq!(rejections.total() as usize + refused_at_send, hostile.len());
+    // Oversized is the only one a backend may refuse before sending.
+    assert!(refused_at_send <= 1);
+    let _: Option<DecodeError> = None;
+}
+
+pub fn dead_sender_is_detected(backend: &dyn Backend) {
+    let mut world = backend.connect(Peer::World);
+    let subscriber = world.subscribe(Subscription::States).unwrap();
+    let doomed = backend.doomed(Peer::Robot(5));
+    // It is alive: its State arrives.
+    assert!(!collect(world.as_mut(), subscriber, 1).is_empty(), "no State from the doomed peer");
+    world.departed().unwrap();
+    doomed.kill();
+    let deadline = Instant::now() + SOON;
+    let mut gone = Vec::new();
+    while !gone.contains(&Peer::Robot(5)) && Instant::now() < deadline {
+        world.wait(Duration::from_millis(100)).unwrap();
+        world.drain(subscriber, &mut |_| {}).unwrap();
+        gone.extend(world.departed().unwrap());
+    }
+    assert!(gone.contains(&Peer::Robot(5)), "the dead robot was not reported: {gone:?}");
+}
+
+pub fn clean_exit_is_detected(backend: &dyn Backend) {
+    let mut world = backend.connect(Peer::World);
+    let observer = backend.connect(Peer::Observer);
+    world.departed().unwrap();
+    drop(observer);
+    let deadline = Instant::now() + SOON;
+    let mut gone = Vec::new();
+    while !gone.contains(&Peer::Observer) && Instant::now() < deadline {
+        world.wait(Duration::from_millis(100)).unwrap();
+        gone.extend(world.departed().unwrap());
+    }
+    assert!(gone.contains(&Peer::Observer), "the departed observer was not reported: {gone:?}");
+}
+
+macro_rules! conformance {
+    ($backend:ident) => {
+        mod $backend {
+            use super::*;
+
+            fn backend(case: &str) -> impl Backend {
+                backends::$backend(unique_run(case))
+            }
+
+            #[test]
+            fn delivery() {
+                super::delivery(&backend("delivery"));
+            }
+            #[test]
+            fn order_per_sender() {
+                super::order_per_sender(&backend("order"));
+            }
+            #[test]
+            fn fan_out() {
+                super::fan_out(&backend("fanout"));
+            }
+            #[test]
+            fn late_joiner_gets_setup() {
+                super::late_joiner_gets_setup(&backend("late"));
+            }
+            #[test]
+            fn waiting_receiver_wakes_soon() {
+                super::waiting_receiver_wakes_soon(&backend("wake"));
+            }
+            #[test]
+            fn hostile_payloads_are_rejected_and_counted() {
+                super::hostile_payloads_are_rejected_and_counted(&backend("hostile"));
+            }
+            #[test]
+            fn dead_sender_is_detected() {
+                super::dead_sender_is_detected(&backend("dead"));
+            }
+            #[test]
+            fn clean_exit_is_detected() {
+                super::clean_exit_is_detected(&backend("exit"));
+            }
+        }
+    };
+}
+
+mod backends {
+    use super::*;
+
+    /// Connects by backend name, for doomed peer processes.
+    pub fn connect_by_name(name: &str, run: &RunId, peer: Peer) -> Box<dyn Transport> {
+        match name {
+            other => panic!("no process backend {other}"),
+        }
+    }
+
+    pub struct Inproc {
+        run: RunId,
+        network: proto::inproc::Network,
+    }
+
+    pub fn inproc(run: RunId) -> Inproc {
+        Inproc {
+            run,
+            network: proto::inproc::Network::new(Sizing::new(16)),
+        }
+    }
+
+    impl Backend for Inproc {
+        fn run(&self) -> &RunId {
+            &self.run
+        }
+        fn connect(&self, peer: Peer) -> Box<dyn Transport> {
+            Box::new(self.network.connect(peer))
+        }
+        fn doomed(&self, peer: Peer) -> Doomed {
+            let Peer::Robot(robot) = peer else { panic!("doomed peers are robots") };
+            let mut endpoint = self.connect(peer);
+            let publisher = endpoint.advertise(Topic::State(robot)).unwrap();
+            endpoint.publish(publisher, &state_payload(&self.run, robot, 0)).unwrap();
+            Doomed::Endpoint(endpoint)
+        }
+    }
+}
+
+conformance!(inproc);
