@@ -10,6 +10,7 @@
 
 pub mod codec;
 pub mod inproc;
+pub mod ipc;
 pub mod message;
 pub mod transport;
 

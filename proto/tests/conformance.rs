@@ -7,7 +7,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use glam::Vec2;
-use proto::codec::{self, Acceptance, DecodeError};
+use proto::codec::{self, Acceptance};
 use proto::message::{self as msg, Header, Message, PROTOCOL_VERSION, Peer};
 use proto::{Rejections, RunId, Sizing, Subscription, Topic, Transport};
 
@@ -229,7 +229,7 @@ pub fn hostile_payloads_are_rejected_and_counted(backend: &dyn Backend) {
     let subscriber = world.subscribe(Subscription::Commands).unwrap();
     let mut robot = backend.connect(Peer::Robot(2));
     let publisher = robot.advertise(Topic::Command(2)).unwrap();
-    let command = |sender: Peer, robot: u32, velocity: Vec2| Message::Command(msg::Command { robot, velocity });
+    let command = |_claimed: Peer, robot: u32, velocity: Vec2| Message::Command(msg::Command { robot, velocity });
     let valid = codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 2, Vec2::X)).unwrap();
     let other_run = RunId::new("someone-else").unwrap();
     let hostile: Vec<Vec<u8>> = vec![
@@ -267,7 +267,6 @@ pub fn hostile_payloads_are_rejected_and_counted(backend: &dyn Backend) {
     assert_eq!(rejections.total() as usize + refused_at_send, hostile.len());
     // Oversized is the only one a backend may refuse before sending.
     assert!(refused_at_send <= 1);
-    let _: Option<DecodeError> = None;
 }
 
 pub fn dead_sender_is_detected(backend: &dyn Backend) {
@@ -353,6 +352,7 @@ mod backends {
     /// Connects by backend name, for doomed peer processes.
     pub fn connect_by_name(name: &str, run: &RunId, peer: Peer) -> Box<dyn Transport> {
         match name {
+            "ipc" => Box::new(proto::ipc::connect(run, peer, Sizing::new(16)).unwrap()),
             other => panic!("no process backend {other}"),
         }
     }
@@ -384,6 +384,28 @@ mod backends {
             Doomed::Endpoint(endpoint)
         }
     }
+
+    pub struct Ipc {
+        run: RunId,
+    }
+
+    pub fn ipc(run: RunId) -> Ipc {
+        Ipc { run }
+    }
+
+    impl Backend for Ipc {
+        fn run(&self) -> &RunId {
+            &self.run
+        }
+        fn connect(&self, peer: Peer) -> Box<dyn Transport> {
+            Box::new(proto::ipc::connect(&self.run, peer, Sizing::new(16)).unwrap())
+        }
+        fn doomed(&self, peer: Peer) -> Doomed {
+            let Peer::Robot(robot) = peer else { panic!("doomed peers are robots") };
+            Doomed::Process(spawn_doomed("ipc", &self.run, robot))
+        }
+    }
 }
 
 conformance!(inproc);
+conformance!(ipc);

@@ -1,0 +1,158 @@
+//! The decoder against hostile input: random bytes, mutated valid messages, and values out
+//! of range. It must return an error, never panic, and accept what was encoded.
+
+use glam::Vec2;
+use proptest::prelude::*;
+use proto::codec::{self, Acceptance, DecodeError};
+use proto::message::{self as msg, Header, Message, PROTOCOL_VERSION, Peer};
+use proto::RunId;
+
+fn run() -> RunId {
+    RunId::new("codec-test").unwrap()
+}
+
+fn accept() -> Acceptance {
+    Acceptance {
+        robots: Some(8),
+        movers: Some(2),
+        ..Acceptance::new(&run())
+    }
+}
+
+fn header(tick: u64, sender: Peer) -> Header {
+    Header {
+        version: PROTOCOL_VERSION,
+        run: run().token(),
+        tick,
+        sender,
+    }
+}
+
+fn frame(count: u32) -> Message {
+    Message::Frame(msg::Frame {
+        broadcasts: (0..count)
+            .map(|robot| msg::Broadcast {
+                sent: 3,
+                state: msg::State {
+                    robot,
+                    position: Vec2::new(robot as f32, 1.0),
+                    velocity: Vec2::new(0.5, -0.5),
+                    radius: 2.0,
+                },
+            })
+            .collect(),
+    })
+}
+
+fn sense() -> Message {
+    Message::Sense(msg::Sense {
+        robot: 3,
+        position: Vec2::new(1.0, 2.0),
+        velocity: Vec2::new(3.0, 4.0),
+        movers: vec![msg::SensedMover {
+            index: 1,
+            position: Vec2::ZERO,
+            velocity: Vec2::X,
+        }],
+        lost: vec![0, 5],
+    })
+}
+
+#[test]
+fn valid_messages_round_trip() {
+    for (sender, message) in [
+        (Peer::World, frame(8)),
+        (Peer::World, sense()),
+        (
+            Peer::Robot(4),
+            Message::Command(msg::Command {
+                robot: 4,
+                velocity: Vec2::new(1.0, 0.0),
+            }),
+        ),
+        (
+            Peer::Launcher,
+            Message::Control(msg::Control {
+                kind: msg::ControlKind::Shutdown,
+                reason: "done".into(),
+            }),
+        ),
+    ] {
+        let bytes = codec::encode(header(3, sender), &message).unwrap();
+        let envelope = codec::decode(&bytes, &accept()).unwrap();
+        assert_eq!(envelope.message, message);
+    }
+}
+
+#[test]
+fn frame_larger_than_the_roster_is_rejected() {
+    let bytes = codec::encode(header(3, Peer::World), &frame(9)).unwrap();
+    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::TooMany { .. })));
+}
+
+#[test]
+fn frame_from_a_robot_is_rejected() {
+    let bytes = codec::encode(header(3, Peer::Robot(1)), &frame(2)).unwrap();
+    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::WrongSender { .. })));
+}
+
+#[test]
+fn broadcast_from_the_future_is_rejected() {
+    let bytes = codec::encode(header(2, Peer::World), &frame(2)).unwrap();
+    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::OutOfRange { .. })));
+}
+
+#[test]
+fn unordered_lost_list_is_rejected() {
+    let Message::Sense(mut sensed) = sense() else { unreachable!() };
+    sensed.lost = vec![5, 0];
+    let bytes = codec::encode(header(1, Peer::World), &Message::Sense(sensed)).unwrap();
+    assert_eq!(codec::decode(&bytes, &accept()), Err(DecodeError::Unordered("lost robots")));
+}
+
+#[test]
+fn non_finite_state_is_rejected() {
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let message = Message::State(msg::State {
+            robot: 1,
+            position: Vec2::new(0.0, bad),
+            velocity: Vec2::ZERO,
+            radius: 1.0,
+        });
+        let bytes = codec::encode(header(1, Peer::Robot(1)), &message).unwrap();
+        assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::OutOfRange { .. })));
+    }
+}
+
+#[test]
+fn trailing_bytes_are_rejected() {
+    let mut bytes = codec::encode(header(3, Peer::World), &sense()).unwrap();
+    bytes.push(0);
+    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::Malformed(_))));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 4000, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
+        let _ = codec::decode(&bytes, &accept());
+        let _ = codec::decode(&bytes, &Acceptance::new(&run()));
+    }
+
+    #[test]
+    fn mutated_messages_never_panic(
+        which in 0usize..3,
+        flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6),
+        cut in any::<usize>(),
+    ) {
+        let message = [frame(4), sense(), frame(0)][which].clone();
+        let mut bytes = codec::encode(header(3, Peer::World), &message).unwrap();
+        for (at, value) in flips {
+            let at = at % bytes.len();
+            bytes[at] = value;
+        }
+        bytes.truncate(cut % (bytes.len() + 1));
+        let _ = codec::decode(&bytes, &accept());
+    }
+}
