@@ -150,7 +150,7 @@ pub struct TickContacts {
     /// Robot-obstacle pairs (movers included) overlapping at the end of the tick.
     pub robot_obstacle_overlaps: u64,
     /// The smallest surface distance of two robots within the tick (continuous), among the
-    /// pairs that came within the `reach` asked for: exact whenever it is below that reach.
+    /// pairs that came within the `reach` asked for: exact whenever it is within that reach.
     pub closest: Option<Closest>,
 }
 
@@ -268,7 +268,7 @@ impl Detector {
                     let other_path = other_travel.segment();
                     let combined = radius + self.radii[other];
                     let (gap, at) = closest_approach(path, other_path, combined);
-                    if gap < reach && out.closest.is_none_or(|c| gap < c.gap) {
+                    if gap <= reach && out.closest.is_none_or(|c| gap < c.gap) {
                         out.closest = Some(Closest {
                             gap,
                             robots: (robot.min(other), robot.max(other)),
