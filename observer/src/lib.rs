@@ -7,3 +7,5 @@
 
 pub mod collide;
 pub mod metrics;
+pub mod report;
+pub mod trace;

@@ -115,7 +115,7 @@ pub struct CollisionEvent {
     /// overlap began after the tick before.
     pub tick: u64,
     /// When the overlap began (s), within the tick.
-    pub time_s: f64,
+    pub time_s: f32,
     /// The robot (for two robots, the lower index).
     pub robot: usize,
     /// What it collided with.
@@ -130,7 +130,7 @@ pub struct Separation {
     /// The two robots.
     pub robots: (usize, usize),
     /// When (s).
-    pub time_s: f64,
+    pub time_s: f32,
 }
 
 /// Where a robot stands with its goal region (position only).
@@ -172,6 +172,7 @@ struct Previous {
 pub struct Tally {
     scenario_name: String,
     dt: f32,
+    tolerance: f32,
     goals: Vec<Vec2>,
     goal_tolerance: Vec<f32>,
     arrival_speed: Vec<f32>,
@@ -216,6 +217,7 @@ impl Tally {
         Tally {
             scenario_name: scenario.name.clone(),
             dt: scenario.dt,
+            tolerance: settings.tolerance.max(0.0),
             goals: scenario.robots.iter().map(|r| r.goal).collect(),
             goal_tolerance: scenario.robots.iter().map(|r| r.params.goal_tolerance).collect(),
             arrival_speed: scenario.robots.iter().map(|r| r.params.arrival_speed).collect(),
@@ -306,7 +308,8 @@ impl Tally {
 
         let last_tick = self.previous.as_ref().map_or(tick, |p| p.tick);
         let span = (tick - last_tick) as f64;
-        let time_at = |share: f64| (last_tick as f64 + share * span) * f64::from(self.dt);
+        // Rounded once to f32, as tick times are (see `tick_time`).
+        let time_at = |share: f64| ((last_tick as f64 + share * span) * f64::from(self.dt)) as f32;
         for contact in &self.contacts.contacts {
             match contact.other {
                 Other::Robot(_) => self.collisions.robot_robot += 1,
@@ -414,6 +417,11 @@ impl Tally {
         &self.scenario_name
     }
 
+    /// The contact tolerance in use (m).
+    pub fn tolerance(&self) -> f32 {
+        self.tolerance
+    }
+
     /// The scenario's time step (s).
     pub fn dt(&self) -> f32 {
         self.dt
@@ -468,6 +476,11 @@ impl Tally {
     /// Robots that have arrived at some tick.
     pub fn arrived_count(&self) -> usize {
         self.arrival_tick.iter().filter(|t| t.is_some()).count()
+    }
+
+    /// Whether each robot had arrived at the last tick tallied.
+    pub fn at_goal(&self) -> &[bool] {
+        &self.arrived_now
     }
 
     /// Robots arrived at the last tick tallied.

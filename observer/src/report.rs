@@ -1,0 +1,318 @@
+//! The report of a run: what the tally found plus what only the caller knows (algorithm,
+//! wall time, lost robots, rejected messages), as JSON, a summary table and Markdown.
+
+use std::fmt::Write as _;
+
+use serde::Serialize;
+
+use crate::metrics::{CollisionEvent, Collisions, OverlapTicks, Separation, Tally, tick_time};
+
+/// The report lists at most this many collision events; the rest are counted.
+pub const MAX_REPORTED_EVENTS: usize = 100;
+
+/// What the caller of the tally knows about the run.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunInfo {
+    /// `orca` or `orca-fl`.
+    pub algorithm: String,
+    /// Wall-clock time of the run (s).
+    pub wall_time_s: f64,
+    /// Robots declared lost (for example [`Tally::lost_count`]).
+    pub lost: usize,
+    /// Messages refused: undecodable, from another run or protocol version.
+    pub rejected_messages: u64,
+}
+
+/// One robot's outcome.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct RobotOutcome {
+    /// Its index in the scenario.
+    pub id: usize,
+    /// The first step at which it had arrived.
+    pub arrival_step: Option<u64>,
+    /// Arrived at the last step.
+    pub at_goal: bool,
+    /// Times it left its goal region after reaching it.
+    pub goal_exits: u32,
+    /// Left it often enough to count as oscillating.
+    pub oscillating: bool,
+    /// Distance travelled (m).
+    pub path_length: f64,
+    /// Ever flagged lost.
+    pub lost: bool,
+}
+
+/// The report of a run (the JSON of `--report`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Report {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The algorithm the robots ran.
+    pub algorithm: String,
+    /// Robots in the scenario.
+    pub robots: usize,
+    /// Steps taken (the last tick observed).
+    pub steps: u64,
+    /// Simulated time (s).
+    pub sim_time_s: f32,
+    /// Wall-clock time (s).
+    pub wall_time_s: f64,
+    /// Collision events.
+    pub collisions: Collisions,
+    /// Pairs overlapping at a tick, summed over the ticks.
+    pub overlap_ticks: OverlapTicks,
+    /// Robots that arrived at some step.
+    pub arrived: usize,
+    /// Robots arrived at the last step.
+    pub at_goal: usize,
+    /// Share of the robots arrived at the last step and never lost.
+    pub success_rate: f64,
+    /// The first step at which every live robot had arrived at once.
+    pub all_arrived_step: Option<u64>,
+    /// Its simulated time (s).
+    pub all_arrived_time_s: Option<f32>,
+    /// Robots lost.
+    pub lost: usize,
+    /// Robots oscillating at their goals.
+    pub oscillating: usize,
+    /// Smallest surface distance of two robots (m), continuous within ticks; negative when
+    /// they overlapped; `null` with fewer than two robots.
+    pub min_separation: Option<f64>,
+    /// Which robots, and when.
+    pub closest_pair: Option<Separation>,
+    /// Highest robot speed at a tick (m/s).
+    pub max_speed_seen: f32,
+    /// Highest |dv|/dt between ticks (m/s²).
+    pub max_accel_seen: f32,
+    /// Mean distance travelled per robot (m).
+    pub mean_path_length: f64,
+    /// Messages refused.
+    pub rejected_messages: u64,
+    /// Robot and mover states left out as not finite.
+    pub invalid_states: u64,
+    /// Overlaps shallower than this were contact, not collision (m).
+    pub contact_tolerance: f32,
+    /// The first collision events.
+    pub collision_events: Vec<CollisionEvent>,
+    /// Events beyond [`MAX_REPORTED_EVENTS`], not listed.
+    pub collision_events_not_listed: usize,
+    /// Each robot.
+    pub per_robot: Vec<RobotOutcome>,
+}
+
+impl Report {
+    /// The report of what `tally` saw, with what the caller knows.
+    pub fn new(tally: &Tally, run: RunInfo) -> Report {
+        let robots = tally.robot_count();
+        let arrivals = tally.arrival_ticks();
+        let per_robot: Vec<RobotOutcome> = (0..robots)
+            .map(|id| RobotOutcome {
+                id,
+                arrival_step: arrivals[id],
+                at_goal: tally.at_goal()[id],
+                goal_exits: tally.goal_exits()[id],
+                oscillating: tally.is_oscillating(id),
+                path_length: tally.path_lengths()[id],
+                lost: tally.ever_lost()[id],
+            })
+            .collect();
+        let succeeded = per_robot.iter().filter(|r| r.at_goal && !r.lost).count();
+        let share = |count: usize| if robots == 0 { 0.0 } else { count as f64 / robots as f64 };
+        let events = tally.events();
+        Report {
+            scenario: tally.scenario_name().to_string(),
+            algorithm: run.algorithm,
+            robots,
+            steps: tally.steps(),
+            sim_time_s: tally.sim_time_s(),
+            wall_time_s: run.wall_time_s,
+            collisions: tally.collisions(),
+            overlap_ticks: tally.overlap_ticks(),
+            arrived: tally.arrived_count(),
+            at_goal: tally.at_goal_count(),
+            success_rate: share(succeeded),
+            all_arrived_step: tally.all_arrived_tick(),
+            all_arrived_time_s: tally.all_arrived_tick().map(|t| tick_time(t, tally.dt())),
+            lost: run.lost,
+            oscillating: tally.oscillating_count(),
+            min_separation: tally.min_separation().map(|s| s.gap),
+            closest_pair: tally.min_separation(),
+            max_speed_seen: tally.max_speed(),
+            max_accel_seen: tally.max_accel(),
+            mean_path_length: if robots == 0 {
+                0.0
+            } else {
+                tally.path_lengths().iter().sum::<f64>() / robots as f64
+            },
+            rejected_messages: run.rejected_messages,
+            invalid_states: tally.invalid_states(),
+            contact_tolerance: tally.tolerance(),
+            collision_events: events.iter().take(MAX_REPORTED_EVENTS).copied().collect(),
+            collision_events_not_listed: events.len().saturating_sub(MAX_REPORTED_EVENTS),
+            per_robot,
+        }
+    }
+
+    /// The report as pretty JSON.
+    pub fn to_json(&self) -> String {
+        // A struct of numbers, strings and options: serialising it cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_else(|error| format!("{{\"error\": \"{error}\"}}"))
+    }
+
+    /// The summary table printed on stdout: one quantity a line, names aligned.
+    pub fn summary_table(&self) -> String {
+        let all_arrived = match (self.all_arrived_step, self.all_arrived_time_s) {
+            (Some(step), Some(time)) => format!("all at step {step} ({} s)", human(f64::from(time))),
+            _ => "not all".to_string(),
+        };
+        let separation = match self.closest_pair {
+            Some(pair) => format!(
+                "{} m (robots {} and {}, at {} s)",
+                human(pair.gap),
+                pair.robots.0,
+                pair.robots.1,
+                human(f64::from(pair.time_s))
+            ),
+            None => "-".to_string(),
+        };
+        let rows: [(&str, String); 15] = [
+            ("scenario", self.scenario.clone()),
+            ("algorithm", self.algorithm.clone()),
+            ("robots", self.robots.to_string()),
+            (
+                "steps",
+                format!(
+                    "{} ({} s simulated, {} s wall)",
+                    self.steps,
+                    human(f64::from(self.sim_time_s)),
+                    human(self.wall_time_s)
+                ),
+            ),
+            (
+                "collisions",
+                format!(
+                    "{} ({} robot-robot, {} robot-obstacle)",
+                    self.collisions.total, self.collisions.robot_robot, self.collisions.robot_obstacle
+                ),
+            ),
+            (
+                "overlap pair-ticks",
+                format!("{} robot-robot, {} robot-obstacle", self.overlap_ticks.robot_robot, self.overlap_ticks.robot_obstacle),
+            ),
+            (
+                "arrived",
+                format!("{} of {}, {} at goal at the end; {all_arrived}", self.arrived, self.robots, self.at_goal),
+            ),
+            ("success rate", format!("{}%", human(100.0 * self.success_rate))),
+            ("lost", self.lost.to_string()),
+            ("oscillating", self.oscillating.to_string()),
+            ("min separation", separation),
+            ("max speed seen", format!("{} m/s", human(f64::from(self.max_speed_seen)))),
+            ("max accel seen", format!("{} m/s²", human(f64::from(self.max_accel_seen)))),
+            ("mean path length", format!("{} m", human(self.mean_path_length))),
+            (
+                "rejected messages",
+                format!("{} (invalid states: {})", self.rejected_messages, self.invalid_states),
+            ),
+        ];
+        let width = rows.iter().map(|(name, _)| name.len()).max().unwrap_or(0);
+        let mut text = String::new();
+        for (name, value) in rows {
+            let _ = writeln!(text, "{name:<width$}  {value}");
+        }
+        text
+    }
+
+    /// The header and separator lines of a Markdown table of reports.
+    pub fn markdown_header() -> String {
+        let header = MARKDOWN_COLUMNS.join(" | ");
+        let rule = MARKDOWN_COLUMNS.iter().map(|_| "---").collect::<Vec<_>>().join(" | ");
+        format!("| {header} |\n| {rule} |\n")
+    }
+
+    /// This report as one row of that table.
+    pub fn markdown_row(&self) -> String {
+        let or_dash = |value: Option<String>| value.unwrap_or_else(|| "-".to_string());
+        let cells = [
+            self.scenario.replace('|', "\\|"),
+            self.algorithm.replace('|', "\\|"),
+            self.robots.to_string(),
+            or_dash(self.all_arrived_step.map(|s| s.to_string())),
+            self.steps.to_string(),
+            self.collisions.robot_robot.to_string(),
+            self.collisions.robot_obstacle.to_string(),
+            format!("{}/{}", self.arrived, self.robots),
+            self.lost.to_string(),
+            self.oscillating.to_string(),
+            or_dash(self.min_separation.map(human)),
+            human(f64::from(self.max_speed_seen)),
+            human(f64::from(self.max_accel_seen)),
+            human(self.wall_time_s),
+        ];
+        format!("| {} |\n", cells.join(" | "))
+    }
+}
+
+/// The columns of [`Report::markdown_row`].
+pub const MARKDOWN_COLUMNS: [&str; 14] = [
+    "scenario",
+    "algorithm",
+    "robots",
+    "all arrived (step)",
+    "steps",
+    "robot-robot collisions",
+    "robot-obstacle collisions",
+    "arrived",
+    "lost",
+    "oscillating",
+    "min separation (m)",
+    "max speed (m/s)",
+    "max accel (m/s²)",
+    "wall time (s)",
+];
+
+/// A Markdown table of several reports.
+pub fn markdown_table(reports: &[Report]) -> String {
+    let mut text = Report::markdown_header();
+    for report in reports {
+        text += &report.markdown_row();
+    }
+    text
+}
+
+/// A number for people to read: four significant digits, no exponent for everyday sizes.
+/// (The trace and the JSON keep full precision.)
+fn human(value: f64) -> String {
+    if !value.is_finite() {
+        return value.to_string();
+    }
+    if value == value.trunc() && value.abs() < 1e15 {
+        return format!("{value}");
+    }
+    let magnitude = value.abs().log10().floor() as i32;
+    if !(-4..15).contains(&magnitude) {
+        return format!("{value:.3e}");
+    }
+    let decimals = (3 - magnitude).max(0) as usize;
+    let text = format!("{value:.decimals$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::human;
+
+    #[test]
+    fn human_numbers() {
+        assert_eq!(human(42.0), "42");
+        assert_eq!(human(0.30000001192092896), "0.3");
+        assert_eq!(human(-0.012345), "-0.01235");
+        assert_eq!(human(1234.5678), "1235");
+        assert_eq!(human(3.0e-7), "3.000e-7");
+        assert_eq!(human(f64::INFINITY), "inf");
+    }
+}
