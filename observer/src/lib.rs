@@ -7,5 +7,6 @@
 
 pub mod collide;
 pub mod metrics;
+pub mod plot;
 pub mod report;
 pub mod trace;
