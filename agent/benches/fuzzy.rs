@@ -1,13 +1,13 @@
 //! Time per evaluation of the paper's controllers.
 
-use agent::fuzzy::{Resolution, Scratch, fis_file};
+use agent::fuzzy::{CompiledFis, Resolution, Scratch, fis_file};
 use agent::controllers::{FLC1, FLC2};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 fn controllers(c: &mut Criterion) {
-    let flc1 = fis_file::parse(FLC1).unwrap();
-    let flc2 = fis_file::parse(FLC2).unwrap();
+    let flc1 = CompiledFis::new(&fis_file::parse(FLC1).unwrap());
+    let flc2 = CompiledFis::new(&fis_file::parse(FLC2).unwrap());
     // A spread of inputs, so that different rules fire.
     let inputs: Vec<[f64; 3]> = (0..64)
         .map(|i| {

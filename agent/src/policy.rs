@@ -8,7 +8,7 @@ use world::scenario::{Fuzzy, FuzzyNeighbors};
 
 use std::cell::RefCell;
 
-use crate::fuzzy::{Fis, Resolution, Scratch};
+use crate::fuzzy::{CompiledFis, Fis, Resolution, Scratch};
 use crate::orca::{Neighbor, Robot};
 
 /// What the robot knows of a neighbour's motion beyond its state (from its estimator).
@@ -44,8 +44,8 @@ impl std::error::Error for ShapeError {}
 /// ORCA-FL: ORCA with fuzzy responsibility and prediction.
 #[derive(Clone, Debug)]
 pub struct OrcaFl {
-    flc1: Fis,
-    flc2: Fis,
+    flc1: CompiledFis,
+    flc2: CompiledFis,
     settings: Fuzzy,
     sensor_range: f32,
     /// Reused by every evaluation, so that deciding allocates nothing.
@@ -66,8 +66,8 @@ impl OrcaFl {
             }
         }
         Ok(Self {
-            flc1,
-            flc2,
+            flc1: CompiledFis::new(&flc1),
+            flc2: CompiledFis::new(&flc2),
             settings: settings.clone(),
             sensor_range,
             scratch: RefCell::default(),

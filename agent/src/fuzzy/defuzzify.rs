@@ -9,7 +9,7 @@
 //! 10001-point grid.
 
 use super::membership::Membership;
-use super::system::{Aggregation, Implication, Term};
+use super::system::{Aggregation, Implication};
 
 /// Defuzzification methods (MATLAB's names).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -68,22 +68,40 @@ const CURVED_SAMPLES: usize = 10_001;
 /// it has grown.
 #[derive(Clone, Debug, Default)]
 pub struct Buffers {
-    /// (term index, negated, strength).
-    parts: Vec<(usize, bool, f64)>,
-    polylines: Vec<Vec<(f64, f64)>>,
+    /// The implied consequents as polylines, one after another.
+    vertices: Vec<(f64, f64)>,
+    /// Where each polyline ends in `vertices`.
+    polyline_ends: Vec<usize>,
+    /// Per polyline, the segment the sweep has reached.
+    segments: Vec<usize>,
     cuts: Vec<f64>,
-    pieces: Vec<Piece>,
-    ends: Vec<(f64, f64)>,
+    /// The values at the ends of the current interval of the polylines not zero on it.
+    lines: Vec<(f64, f64)>,
     splits: Vec<f64>,
+    pieces: Vec<Piece>,
+    /// The aggregate at the sample points.
+    samples: Vec<f64>,
 }
 
-/// The consequents of the rules that fired for one output.
-pub struct Aggregate<'a> {
-    range: [f64; 2],
-    implication: Implication,
-    aggregation: Aggregation,
-    terms: &'a [Term],
-    buffers: &'a mut Buffers,
+/// A rule's consequent for one output: term `term` (0-based), NOT when `negated`, fired at
+/// `strength` (positive).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Part {
+    pub term: usize,
+    pub negated: bool,
+    pub strength: f64,
+}
+
+/// The consequents that fired for one output.
+pub(crate) struct Aggregate<'a> {
+    /// The output's range.
+    pub range: [f64; 2],
+    pub implication: Implication,
+    pub aggregation: Aggregation,
+    /// The output's terms.
+    pub terms: &'a [Membership],
+    /// Under max aggregation, at most one per term and negation.
+    pub parts: &'a [Part],
 }
 
 /// A linear piece of the aggregate: from (x0, y0) to (x1, y1).
@@ -95,53 +113,22 @@ struct Piece {
     y1: f64,
 }
 
-impl<'a> Aggregate<'a> {
-    /// An empty aggregate over `range` of the output whose terms are `terms`.
-    pub fn new(
-        range: [f64; 2],
-        implication: Implication,
-        aggregation: Aggregation,
-        terms: &'a [Term],
-        buffers: &'a mut Buffers,
-    ) -> Self {
-        buffers.parts.clear();
-        Self {
-            range,
-            implication,
-            aggregation,
-            terms,
-            buffers,
-        }
-    }
-
-    /// Adds a rule's consequent, term `term` (0-based; `negated` for NOT), fired at `strength`.
-    pub fn add(&mut self, term: usize, negated: bool, strength: f64) {
-        if self.aggregation == Aggregation::Max {
-            // Under max, one consequent fired twice counts once, at the larger strength.
-            if let Some(part) = self.buffers.parts.iter_mut().find(|(t, n, _)| *t == term && *n == negated) {
-                part.2 = part.2.max(strength);
-                return;
-            }
-        }
-        self.buffers.parts.push((term, negated, strength));
-    }
-
-    fn implied(&self, part: (usize, bool, f64), x: f64) -> f64 {
-        let (term, negated, strength) = part;
-        let mut degree = self.terms[term].membership.degree(x);
-        if negated {
+impl Aggregate<'_> {
+    fn implied(&self, part: Part, x: f64) -> f64 {
+        let mut degree = self.terms[part.term].degree(x);
+        if part.negated {
             degree = 1.0 - degree;
         }
         match self.implication {
-            Implication::Min => degree.min(strength),
-            Implication::Prod => degree * strength,
+            Implication::Min => degree.min(part.strength),
+            Implication::Prod => degree * part.strength,
         }
     }
 
     /// The aggregate's value at `x`.
     pub fn value(&self, x: f64) -> f64 {
         let mut total: f64 = 0.0;
-        for &part in &self.buffers.parts {
+        for &part in self.parts {
             let y = self.implied(part, x);
             total = match self.aggregation {
                 Aggregation::Max => total.max(y),
@@ -153,23 +140,23 @@ impl<'a> Aggregate<'a> {
     }
 
     /// The crisp value, or `None` when the aggregate has no area (no rule fired).
-    pub fn defuzzify(&mut self, method: Defuzzification, resolution: Resolution) -> Option<f64> {
-        if self.buffers.parts.is_empty() {
+    pub fn defuzzify(&self, method: Defuzzification, resolution: Resolution, buffers: &mut Buffers) -> Option<f64> {
+        if self.parts.is_empty() {
             return None;
         }
         let piecewise_linear = self.aggregation != Aggregation::ProbOr
-            && self.buffers.parts.iter().all(|&(t, _, _)| self.terms[t].membership.corners().is_some());
+            && self.parts.iter().all(|part| self.terms[part.term].is_piecewise_linear());
         match resolution {
-            Resolution::Samples(n) => self.sampled(method, n.max(2)),
+            Resolution::Samples(n) => self.sampled(method, n.max(2), &mut buffers.samples),
             Resolution::Exact if piecewise_linear => {
-                self.pieces();
-                exact(&self.buffers.pieces, method)
+                self.pieces(buffers);
+                exact(&buffers.pieces, method)
             }
             Resolution::Exact => {
                 // Curved: integrate the fine grid as piecewise linear.
                 let [lo, hi] = self.range;
                 let step = (hi - lo) / (CURVED_SAMPLES - 1) as f64;
-                let mut pieces = std::mem::take(&mut self.buffers.pieces);
+                let pieces = &mut buffers.pieces;
                 pieces.clear();
                 pieces.extend((0..CURVED_SAMPLES - 1).map(|i| {
                     let x0 = lo + step * i as f64;
@@ -181,38 +168,39 @@ impl<'a> Aggregate<'a> {
                         y1: self.value(x1),
                     }
                 }));
-                let result = exact(&pieces, method);
-                self.buffers.pieces = pieces;
-                result
+                exact(pieces, method)
             }
         }
     }
 
     /// Fills `buffers.pieces` with the aggregate as linear pieces over the range: each
-    /// consequent as the polyline it is after NOT and implication, then their upper envelope
-    /// (max: split where two cross) or their sum.
-    fn pieces(&mut self) {
+    /// consequent as the polyline it is after NOT and implication, then, sweeping the
+    /// intervals between consecutive vertices, their upper envelope (max: split where two
+    /// cross) or their sum. On each interval only the consequents not zero there count, which
+    /// for a partition of the output is one or two.
+    fn pieces(&self, buffers: &mut Buffers) {
         let [lo, hi] = self.range;
         let Buffers {
-            parts,
-            polylines,
+            vertices,
+            polyline_ends,
+            segments,
             cuts,
-            pieces,
-            ends,
+            lines,
             splits,
-        } = &mut *self.buffers;
-        if polylines.len() < parts.len() {
-            polylines.resize_with(parts.len(), Vec::new);
+            pieces,
+            ..
+        } = buffers;
+        vertices.clear();
+        polyline_ends.clear();
+        for part in self.parts {
+            implied_polyline(&self.terms[part.term], part.negated, part.strength, self.implication, vertices);
+            polyline_ends.push(vertices.len());
         }
-        for (&(term, negated, strength), points) in parts.iter().zip(polylines.iter_mut()) {
-            implied_polyline(&self.terms[term].membership, negated, strength, self.implication, points);
-        }
-        let polylines = &polylines[..parts.len()];
+        segments.clear();
+        segments.resize(polyline_ends.len(), 0);
         cuts.clear();
         cuts.extend([lo, hi]);
-        for points in polylines {
-            cuts.extend(points.iter().map(|p| p.0).filter(|&x| x > lo && x < hi));
-        }
+        cuts.extend(vertices.iter().map(|p| p.0).filter(|&x| x > lo && x < hi));
         sort_dedup(cuts);
 
         pieces.clear();
@@ -222,13 +210,21 @@ impl<'a> Aggregate<'a> {
                 continue;
             }
             // Every polyline is linear on (x0, x1): its one-sided values at the ends.
-            ends.clear();
-            ends.extend(polylines.iter().map(|points| on(points, x0, x1)));
+            lines.clear();
+            let mut start = 0;
+            for (segment, &end) in segments.iter_mut().zip(polyline_ends.iter()) {
+                let ends = on(&vertices[start..end], segment, x0, x1);
+                start = end;
+                // Consequents are never negative: one at zero adds nothing to a max or a sum.
+                if ends != (0.0, 0.0) {
+                    lines.push(ends);
+                }
+            }
             let aggregation = self.aggregation;
-            let ends = &*ends;
+            let lines = &*lines;
             let combine = |t: f64| {
                 let u = (t - x0) / (x1 - x0);
-                let values = ends.iter().map(|&(y0, y1)| y0 + (y1 - y0) * u);
+                let values = lines.iter().map(|&(y0, y1)| y0 + (y1 - y0) * u);
                 match aggregation {
                     Aggregation::Sum => values.sum(),
                     _ => values.fold(0.0, f64::max),
@@ -236,21 +232,21 @@ impl<'a> Aggregate<'a> {
             };
             splits.clear();
             splits.push(x0);
-            if aggregation == Aggregation::Max {
-                for (i, a) in ends.iter().enumerate() {
-                    for b in &ends[i + 1..] {
+            if aggregation == Aggregation::Max && lines.len() > 1 {
+                for (i, a) in lines.iter().enumerate() {
+                    for b in &lines[i + 1..] {
                         let (d0, d1) = (a.0 - b.0, a.1 - b.1);
                         if d0 * d1 < 0.0 {
                             splits.push(x0 + (x1 - x0) * d0 / (d0 - d1));
                         }
                     }
                 }
-                splits.sort_by(f64::total_cmp);
+                splits.sort_unstable_by(f64::total_cmp);
             }
             splits.push(x1);
             for pair in splits.windows(2) {
                 if pair[1] > pair[0] {
-                    // Between splits the envelope is one line; `ends` are one-sided limits, so
+                    // Between splits the envelope is one line; `lines` are one-sided limits, so
                     // reading the lines at the ends is exact even where a polyline jumps.
                     pieces.push(Piece {
                         x0: pair[0],
@@ -263,27 +259,28 @@ impl<'a> Aggregate<'a> {
         }
     }
 
-    fn sampled(&self, method: Defuzzification, n: usize) -> Option<f64> {
+    /// MATLAB's defuzzification of `n` samples, `samples` holding the aggregate's values.
+    fn sampled(&self, method: Defuzzification, n: usize, samples: &mut Vec<f64>) -> Option<f64> {
         let [lo, hi] = self.range;
-        let xs: Vec<f64> = (0..n)
-            .map(|i| if i + 1 == n { hi } else { lo + (hi - lo) * i as f64 / (n - 1) as f64 })
-            .collect();
-        let ys: Vec<f64> = xs.iter().map(|&x| self.value(x)).collect();
+        let x_at = |i: usize| if i + 1 == n { hi } else { lo + (hi - lo) * i as f64 / (n - 1) as f64 };
+        samples.clear();
+        samples.extend((0..n).map(|i| self.value(x_at(i))));
+        let ys = &*samples;
         let total: f64 = ys.iter().sum();
         if total <= 0.0 {
             return None;
         }
         let peak = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let at_peak = || xs.iter().zip(&ys).filter(|(_, y)| **y == peak).map(|(x, _)| *x);
+        let at_peak = || ys.iter().enumerate().filter(|(_, y)| **y == peak).map(|(i, _)| x_at(i));
         Some(match method {
-            Defuzzification::Centroid => xs.iter().zip(&ys).map(|(x, y)| x * y).sum::<f64>() / total,
+            Defuzzification::Centroid => ys.iter().enumerate().map(|(i, y)| x_at(i) * y).sum::<f64>() / total,
             Defuzzification::Bisector => {
                 let mut running = 0.0;
                 let mut chosen = hi;
-                for (x, y) in xs.iter().zip(&ys) {
+                for (i, y) in ys.iter().enumerate() {
                     running += y;
                     if running >= total / 2.0 {
-                        chosen = *x;
+                        chosen = x_at(i);
                         break;
                     }
                 }
@@ -300,11 +297,11 @@ impl<'a> Aggregate<'a> {
 }
 
 fn sort_dedup(values: &mut Vec<f64>) {
-    values.sort_by(f64::total_cmp);
+    values.sort_unstable_by(f64::total_cmp);
     values.dedup();
 }
 
-/// Writes into `points` the vertices (in order of x; two may share an x, for a jump) of a
+/// Appends to `points` the vertices (in order of x; two may share an x, for a jump) of a
 /// triangle or trapezoid after NOT (`negated`) and implication at `strength`. The polyline is
 /// constant beyond its first and last vertex.
 fn implied_polyline(
@@ -314,7 +311,6 @@ fn implied_polyline(
     implication: Implication,
     points: &mut Vec<(f64, f64)>,
 ) {
-    points.clear();
     let corners: [(f64, f64); 4];
     let base: &[(f64, f64)] = match *membership {
         Membership::Triangle { a, b, c } => {
@@ -356,8 +352,9 @@ fn implied_polyline(
 }
 
 /// The values of a polyline at the ends of (x0, x1), on which it is linear (its vertices are
-/// among the cuts): one-sided, so a jump at an end does not leak in.
-fn on(points: &[(f64, f64)], x0: f64, x1: f64) -> (f64, f64) {
+/// among the cuts): one-sided, so a jump at an end does not leak in. `segment` indexes the
+/// vertex the search starts from; intervals come in increasing order, so it only advances.
+fn on(points: &[(f64, f64)], segment: &mut usize, x0: f64, x1: f64) -> (f64, f64) {
     let first = points[0];
     let last = points[points.len() - 1];
     if x1 <= first.0 {
@@ -366,16 +363,14 @@ fn on(points: &[(f64, f64)], x0: f64, x1: f64) -> (f64, f64) {
     if x0 >= last.0 {
         return (last.1, last.1);
     }
-    // The segment that spans the interval.
-    match points.windows(2).find(|w| w[0].0 <= x0 && w[1].0 >= x1 && w[1].0 > w[0].0) {
-        Some(w) => {
-            let ((xa, ya), (xb, yb)) = (w[0], w[1]);
-            let at = |x: f64| ya + (yb - ya) * (x - xa) / (xb - xa);
-            (at(x0), at(x1))
-        }
-        // Cannot happen when the cuts hold every vertex; stay finite anyway.
-        None => (first.1, last.1),
+    // The segment that spans the interval: the first that ends beyond x0 (it starts at or
+    // before x0 and, no vertex lying inside the interval, ends at or beyond x1).
+    while points[*segment + 1].0 <= x0 {
+        *segment += 1;
     }
+    let ((xa, ya), (xb, yb)) = (points[*segment], points[*segment + 1]);
+    let at = |x: f64| ya + (yb - ya) * (x - xa) / (xb - xa);
+    (at(x0), at(x1))
 }
 
 /// Defuzzifies a piecewise-linear aggregate exactly.

@@ -194,6 +194,11 @@ impl Membership {
         }
     }
 
+    /// Whether it is a triangle or a trapezoid, linear between its corners.
+    pub fn is_piecewise_linear(&self) -> bool {
+        matches!(self, Membership::Triangle { .. } | Membership::Trapezoid { .. })
+    }
+
     /// The corners of a piecewise-linear function (`None` for the curved ones): between two
     /// consecutive corners the function is linear.
     pub fn corners(&self) -> Option<Vec<f64>> {

@@ -1,6 +1,7 @@
 //! A Mamdani fuzzy inference system with MATLAB's semantics.
 
-use super::defuzzify::{Aggregate, Buffers, Defuzzification, Resolution};
+use super::compiled::{CompiledFis, Scratch};
+use super::defuzzify::{Defuzzification, Resolution};
 use super::membership::Membership;
 
 /// A named fuzzy set of a variable.
@@ -137,68 +138,10 @@ impl std::fmt::Display for EvaluateError {
 
 impl std::error::Error for EvaluateError {}
 
-fn and(method: AndMethod, a: f64, b: f64) -> f64 {
-    match method {
-        AndMethod::Min => a.min(b),
-        AndMethod::Prod => a * b,
-    }
-}
-
-fn or(method: OrMethod, a: f64, b: f64) -> f64 {
-    match method {
-        OrMethod::Max => a.max(b),
-        OrMethod::ProbOr => a + b - a * b,
-    }
-}
-
 impl Fis {
     /// How strongly each rule fires for `inputs` (already clipped to the ranges).
     pub fn firing_strengths(&self, inputs: &[f64], strengths: &mut Vec<f64>) {
-        let mut scratch = Scratch::default();
-        self.fire(inputs, &mut scratch);
-        strengths.clear();
-        strengths.extend_from_slice(&scratch.strengths);
-    }
-
-    fn fire(&self, inputs: &[f64], scratch: &mut Scratch) {
-        // Every term's degree once, then the rules only look them up.
-        let Scratch {
-            offsets,
-            degrees,
-            strengths,
-            ..
-        } = scratch;
-        offsets.clear();
-        degrees.clear();
-        for (variable, &x) in self.inputs.iter().zip(inputs) {
-            offsets.push(degrees.len());
-            degrees.extend(variable.terms.iter().map(|term| term.membership.degree(x)));
-        }
-        strengths.clear();
-        for rule in &self.rules {
-            let mut combined: Option<f64> = None;
-            for (input, &term) in rule.antecedent.iter().enumerate() {
-                if term == 0 {
-                    continue;
-                }
-                let mut degree = degrees[offsets[input] + term.unsigned_abs() as usize - 1];
-                if term < 0 {
-                    degree = 1.0 - degree;
-                }
-                combined = Some(match (combined, rule.connection) {
-                    (None, _) => degree,
-                    (Some(c), Connection::And) => and(self.and_method, c, degree),
-                    (Some(c), Connection::Or) => or(self.or_method, c, degree),
-                });
-                // Under AND (min or product) one antecedent at 0 decides the rule.
-                if degree == 0.0 && rule.connection == Connection::And {
-                    combined = Some(0.0);
-                    break;
-                }
-            }
-            // A rule of only don't-cares has no antecedent to fail.
-            strengths.push(combined.unwrap_or(1.0) * rule.weight);
-        }
+        CompiledFis::new(self).firing_strengths(inputs, &mut Scratch::default(), strengths);
     }
 
     /// The crisp outputs for `inputs`, with the system's defuzzification at `resolution`.
@@ -210,8 +153,9 @@ impl Fis {
         Ok(outputs)
     }
 
-    /// [`Fis::evaluate`] into `outputs`, using `scratch` so that repeated evaluations allocate
-    /// nothing.
+    /// [`Fis::evaluate`] into `outputs`, using `scratch`. It compiles the system on every
+    /// call; to evaluate it many times, compile it once with [`CompiledFis::new`] and call
+    /// [`CompiledFis::evaluate_with`], which allocates nothing.
     pub fn evaluate_with(
         &self,
         inputs: &[f64],
@@ -219,58 +163,6 @@ impl Fis {
         scratch: &mut Scratch,
         outputs: &mut Vec<f64>,
     ) -> Result<(), EvaluateError> {
-        if inputs.len() != self.inputs.len() {
-            return Err(EvaluateError::InputCount {
-                expected: self.inputs.len(),
-                found: inputs.len(),
-            });
-        }
-        if let Some(input) = inputs.iter().position(|x| !x.is_finite()) {
-            return Err(EvaluateError::NotFinite { input });
-        }
-        let mut clipped = std::mem::take(&mut scratch.clipped);
-        clipped.clear();
-        clipped.extend(
-            inputs
-                .iter()
-                .zip(&self.inputs)
-                .map(|(&x, variable)| x.clamp(variable.range[0], variable.range[1])),
-        );
-        self.fire(&clipped, scratch);
-        scratch.clipped = clipped;
-        outputs.clear();
-        for output in 0..self.outputs.len() {
-            let value = self.defuzzify_output(output, scratch, resolution);
-            outputs.push(value);
-        }
-        Ok(())
+        CompiledFis::new(self).evaluate_with(inputs, resolution, scratch, outputs)
     }
-
-    fn defuzzify_output(&self, output: usize, scratch: &mut Scratch, resolution: Resolution) -> f64 {
-        let variable = &self.outputs[output];
-        let Scratch {
-            strengths, buffers, ..
-        } = scratch;
-        let mut aggregate = Aggregate::new(variable.range, self.implication, self.aggregation, &variable.terms, buffers);
-        for (rule, &strength) in self.rules.iter().zip(strengths.iter()) {
-            let term = rule.consequent[output];
-            if term == 0 || strength <= 0.0 {
-                continue;
-            }
-            aggregate.add(term.unsigned_abs() as usize - 1, term < 0, strength);
-        }
-        aggregate
-            .defuzzify(self.defuzzification, resolution)
-            .unwrap_or(0.5 * (variable.range[0] + variable.range[1]))
-    }
-}
-
-/// Space an evaluation needs, kept between evaluations (see [`Fis::evaluate_with`]).
-#[derive(Clone, Debug, Default)]
-pub struct Scratch {
-    clipped: Vec<f64>,
-    offsets: Vec<usize>,
-    degrees: Vec<f64>,
-    strengths: Vec<f64>,
-    buffers: Buffers,
 }

@@ -1,6 +1,9 @@
 //! Hand-computed cases.
 
 use super::*;
+use super::{fis_file, reference};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 fn triangle(a: f64, b: f64, c: f64) -> Membership {
     Membership::Triangle { a, b, c }
@@ -176,4 +179,153 @@ fn rounding_slivers_give_no_nan() {
         assert!(y.is_finite() && (0.0..=10.0).contains(&y), "{x}: {y}");
         assert_ne!(y, 5.0 * f64::from(u8::from(x != 5.0)), "{x}: fell back to the middle");
     }
+}
+
+/// Whether `a` and `b` agree to 1e-9 of their size or of `scale`, whichever is larger.
+fn agree(a: f64, b: f64, scale: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(scale)
+}
+
+/// The compiled engine against the one it replaced ([`super::reference`]), at 10,000 random
+/// inputs per controller (some outside the ranges), exact and with MATLAB's 101 samples.
+#[test]
+fn compiled_controllers_agree_with_the_reference() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for text in [crate::controllers::FLC1, crate::controllers::FLC2] {
+        let fis = fis_file::parse(text).unwrap();
+        let compiled = CompiledFis::new(&fis);
+        let (mut scratch, mut outputs, mut strengths) = (Scratch::default(), Vec::new(), Vec::new());
+        let mut largest_difference: f64 = 0.0;
+        for _ in 0..10_000 {
+            let inputs: Vec<f64> = fis
+                .inputs
+                .iter()
+                .map(|v| {
+                    let [lo, hi] = v.range;
+                    let widen = 0.1 * (hi - lo);
+                    rng.random_range(lo - widen..hi + widen)
+                })
+                .collect();
+            for resolution in [Resolution::Exact, Resolution::Samples(101)] {
+                let expected = reference::evaluate(&fis, &inputs, resolution).unwrap();
+                compiled.evaluate_with(&inputs, resolution, &mut scratch, &mut outputs).unwrap();
+                assert_eq!(outputs.len(), expected.len());
+                for (&got, &want) in outputs.iter().zip(&expected) {
+                    assert!(agree(got, want, 1.0), "{} {inputs:?} {resolution:?}: {got} vs {want}", fis.name);
+                    largest_difference = largest_difference.max((got - want).abs());
+                }
+            }
+            compiled.firing_strengths(&inputs, &mut scratch, &mut strengths);
+            assert_eq!(strengths, reference::firing_strengths(&fis, &inputs), "{inputs:?}");
+        }
+        println!("{}: largest difference {largest_difference:e}", fis.name);
+    }
+}
+
+/// A random variable of 1 to 4 terms of every kind, some triangles degenerate, some terms
+/// reaching beyond the range.
+fn random_variable(rng: &mut ChaCha8Rng) -> Variable {
+    let lo = rng.random_range(-10.0..10.0);
+    let span = rng.random_range(0.5..20.0);
+    let terms = (0..rng.random_range(1..=4))
+        .map(|k| {
+            let mut p: Vec<f64> = (0..4).map(|_| rng.random_range(lo - 0.3 * span..lo + 1.3 * span)).collect();
+            p.sort_by(f64::total_cmp);
+            if rng.random_bool(0.2) {
+                p[1] = p[0];
+            }
+            if rng.random_bool(0.2) {
+                p[2] = p[1];
+            }
+            let width = 0.05 * span + 0.3 * span * rng.random::<f64>();
+            let membership = match rng.random_range(0..16) {
+                0..=9 => Membership::Triangle { a: p[0], b: p[1], c: p[2] },
+                10..=12 => Membership::Trapezoid { a: p[0], b: p[1], c: p[2], d: p[3] },
+                13 => Membership::Gaussian { sigma: width, c: p[1] },
+                14 => Membership::Bell { a: width, b: rng.random_range(0.5..3.0), c: p[1] },
+                _ => Membership::Sigmoid { a: rng.random_range(-5.0..5.0) / span, c: p[1] },
+            };
+            term(&format!("t{k}"), membership)
+        })
+        .collect();
+    Variable {
+        name: "v".into(),
+        range: [lo, lo + span],
+        terms,
+    }
+}
+
+/// A random term number of `variable` for a rule: mostly plain, some NOT, some don't care.
+fn random_term(rng: &mut ChaCha8Rng, variable: &Variable) -> i32 {
+    let n = variable.terms.len() as i32;
+    match rng.random_range(0..6) {
+        0 => 0,
+        1 => -rng.random_range(1..=n),
+        _ => rng.random_range(1..=n),
+    }
+}
+
+/// A random system: 1 to 3 inputs, 1 or 2 outputs, 1 to 12 rules with NOT, don't cares, OR
+/// and weights, random methods.
+fn random_fis(rng: &mut ChaCha8Rng) -> Fis {
+    let inputs: Vec<Variable> = (0..rng.random_range(1..=3)).map(|_| random_variable(rng)).collect();
+    let outputs: Vec<Variable> = (0..rng.random_range(1..=2)).map(|_| random_variable(rng)).collect();
+    let rules = (0..rng.random_range(1..=12))
+        .map(|_| Rule {
+            antecedent: inputs.iter().map(|v| random_term(rng, v)).collect(),
+            consequent: outputs.iter().map(|v| random_term(rng, v)).collect(),
+            weight: if rng.random_bool(0.5) { 1.0 } else { rng.random() },
+            connection: if rng.random_bool(0.7) { Connection::And } else { Connection::Or },
+        })
+        .collect();
+    Fis {
+        name: "random".into(),
+        and_method: [AndMethod::Min, AndMethod::Prod][rng.random_range(0..2)],
+        or_method: [OrMethod::Max, OrMethod::ProbOr][rng.random_range(0..2)],
+        implication: [Implication::Min, Implication::Prod][rng.random_range(0..2)],
+        // ProbOr, like curved terms, takes the slow fine grid: fewer of them.
+        aggregation: [Aggregation::Max, Aggregation::Max, Aggregation::Sum, Aggregation::Sum, Aggregation::ProbOr]
+            [rng.random_range(0..5)],
+        defuzzification: [
+            Defuzzification::Centroid,
+            Defuzzification::Bisector,
+            Defuzzification::MeanOfMaximum,
+            Defuzzification::SmallestOfMaximum,
+            Defuzzification::LargestOfMaximum,
+        ][rng.random_range(0..5)],
+        inputs,
+        outputs,
+        rules,
+    }
+}
+
+/// The compiled engine against the reference on random systems of every kind.
+#[test]
+fn compiled_random_systems_agree_with_the_reference() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut compared = 0;
+    for _ in 0..150 {
+        let fis = random_fis(&mut rng);
+        let compiled = CompiledFis::new(&fis);
+        let (mut scratch, mut outputs, mut strengths) = (Scratch::default(), Vec::new(), Vec::new());
+        for _ in 0..6 {
+            let inputs: Vec<f64> = fis
+                .inputs
+                .iter()
+                .map(|v| rng.random_range(v.range[0] - 1.0..v.range[1] + 1.0))
+                .collect();
+            for resolution in [Resolution::Exact, Resolution::Samples(101), Resolution::Samples(7)] {
+                let expected = reference::evaluate(&fis, &inputs, resolution).unwrap();
+                compiled.evaluate_with(&inputs, resolution, &mut scratch, &mut outputs).unwrap();
+                for ((&got, &want), variable) in outputs.iter().zip(&expected).zip(&fis.outputs) {
+                    let scale = variable.range[1] - variable.range[0];
+                    assert!(agree(got, want, scale), "{fis:?}\n{inputs:?} {resolution:?}: {got} vs {want}");
+                    compared += 1;
+                }
+            }
+            compiled.firing_strengths(&inputs, &mut scratch, &mut strengths);
+            assert_eq!(strengths, reference::firing_strengths(&fis, &inputs), "{fis:?}\n{inputs:?}");
+        }
+    }
+    assert!(compared > 3000, "{compared}");
 }
