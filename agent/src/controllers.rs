@@ -64,3 +64,28 @@ pub fn orca_fl(settings: &Fuzzy, sensor_range: f32) -> Result<OrcaFl, LoadError>
     let flc2 = load(&settings.flc2, FLC2, "FLC2")?;
     OrcaFl::new(flc1, flc2, settings, sensor_range).map_err(LoadError::Shape)
 }
+
+/// The .fis texts of FLC1 and FLC2 named by `settings` (the built-in ones where none is
+/// named), to hand to robots that have no files.
+pub fn texts(settings: &Fuzzy) -> Result<(String, String), LoadError> {
+    let read = |path: &Option<String>, builtin: &str| match path {
+        Some(path) => std::fs::read_to_string(path).map_err(|source| LoadError::Read {
+            path: path.clone(),
+            source,
+        }),
+        None => Ok(builtin.to_string()),
+    };
+    Ok((read(&settings.flc1, FLC1)?, read(&settings.flc2, FLC2)?))
+}
+
+/// ORCA-FL from .fis texts (as received in Setup).
+pub fn orca_fl_from_texts(flc1: &str, flc2: &str, settings: &Fuzzy, sensor_range: f32) -> Result<OrcaFl, LoadError> {
+    let parse = |text: &str, name: &str| {
+        fis_file::parse(text).map_err(|source| LoadError::Parse {
+            path: name.to_string(),
+            source,
+        })
+    };
+    OrcaFl::new(parse(flc1, "FLC1 of Setup")?, parse(flc2, "FLC2 of Setup")?, settings, sensor_range)
+        .map_err(LoadError::Shape)
+}

@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod controllers;
+pub mod decide;
 pub mod estimator;
 pub mod fuzzy;
 pub mod goal;

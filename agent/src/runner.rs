@@ -8,12 +8,9 @@ use glam::Vec2;
 use world::physics::{self, Body};
 use world::scenario::Scenario;
 
-use crate::goal::preferred_velocity;
+use crate::decide::{Choice, Decider, PerceivedMover};
+use crate::orca::{Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet};
 use crate::policy::{Motion, Policy};
-use crate::orca::{
-    self, Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet, Robot, Workspace,
-    select_obstacle_neighbors,
-};
 
 /// Grid cells per neighbour distance, at the widest.
 const CELLS_PER_RANGE: f32 = 1.0;
@@ -53,11 +50,9 @@ pub struct Runner {
     grid: NeighborGrid,
     cell_size: f32,
     nearest: NearestNeighbors,
-    obstacle_neighbors: Vec<(f32, usize)>,
-    edges: Vec<usize>,
     neighbors: Vec<Neighbor>,
     motions: Vec<Motion>,
-    workspace: Workspace,
+    decider: Decider,
 }
 
 impl Runner {
@@ -104,10 +99,8 @@ impl Runner {
             grid: NeighborGrid::default(),
             cell_size,
             nearest: NearestNeighbors::default(),
-            obstacle_neighbors: Vec::new(),
-            edges: Vec::new(),
             neighbors: Vec::new(),
-            workspace: Workspace::default(),
+            decider: Decider::default(),
             scenario: scenario.clone(),
         }
     }
@@ -173,25 +166,6 @@ impl Runner {
             let spec = &self.scenario.robots[id];
             let params = &spec.params;
             let body = self.bodies[id];
-            let robot = Robot {
-                position: body.position,
-                velocity: body.velocity,
-                preferred_velocity: preferred_velocity(body.position, spec.goal, params.pref_speed, dt),
-                radius: params.radius,
-                max_speed: params.max_speed,
-                time_horizon: params.time_horizon,
-                time_horizon_obst: params.time_horizon_obst,
-                variant: self.scenario.orca,
-            };
-
-            select_obstacle_neighbors(
-                &self.obstacles,
-                body.position,
-                params.obstacle_range(),
-                &mut self.obstacle_neighbors,
-            );
-            self.edges.clear();
-            self.edges.extend(self.obstacle_neighbors.iter().map(|&(_, edge)| edge));
 
             self.nearest.reset(params.max_neighbors, params.neighbor_dist);
             self.grid.query(body.position, id, &mut self.nearest);
@@ -209,34 +183,31 @@ impl Runner {
                     acceleration: (other_body.velocity - self.previous_velocities[other]) / dt,
                 });
             }
-            let robot_neighbors = self.neighbors.len();
-            // Moving obstacles do not avoid: the robot takes the whole avoidance on itself.
-            for (mover, mover_body) in self.scenario.movers.iter().zip(&self.movers) {
+            let sensing_range = self.scenario.sensing.range;
+            let movers = self.scenario.movers.iter().zip(&self.movers).filter_map(|(mover, mover_body)| {
                 let radius = mover.shape.bounding_radius();
-                if mover_body.position.distance(body.position) - radius <= self.scenario.sensing.range {
-                    self.neighbors.push(Neighbor {
-                        responsibility: 1.0,
-                        ..Neighbor::reciprocal(mover_body.position, mover_body.velocity, radius)
-                    });
-                }
-            }
-
-            if let Policy::OrcaFl(orca_fl) = &self.policy {
-                orca_fl.shape(&robot, params.max_accel, dt, &mut self.neighbors, robot_neighbors, &self.motions);
-            }
-
+                (mover_body.position.distance(body.position) - radius <= sensing_range).then_some(PerceivedMover {
+                    position: mover_body.position,
+                    velocity: mover_body.velocity,
+                    radius,
+                })
+            });
+            let Choice { robot, decision } = self.decider.decide(
+                spec,
+                self.scenario.orca,
+                dt,
+                &self.obstacles,
+                body,
+                &self.neighbors,
+                &self.motions,
+                movers,
+                &self.policy,
+            );
             let Decision {
                 velocity,
                 used_fallback,
                 ..
-            } = orca::compute_new_velocity(
-                &robot,
-                &self.obstacles,
-                &self.edges,
-                &self.neighbors,
-                dt,
-                &mut self.workspace,
-            );
+            } = decision;
             self.fallbacks += u64::from(used_fallback);
             self.last_step.push(RobotStep {
                 body,

@@ -393,10 +393,13 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
             }
             ascending("sensed movers", sense.movers.iter().map(|mover| mover.index))?;
             at_most("lost robots", sense.lost.len(), roster)?;
-            for &id in &sense.lost {
-                known("lost robot", id, accept.robots)?;
+            for lost in &sense.lost {
+                known("lost robot", lost.robot, accept.robots)?;
+                if let Some(position) = lost.position {
+                    finite_vec("lost robot position", position)?;
+                }
             }
-            ascending("lost robots", sense.lost.iter().copied())?;
+            ascending("lost robots", sense.lost.iter().map(|lost| lost.robot))?;
         }
         Message::State(state) => {
             from_robot(MessageKind::State, sender, state.robot)?;

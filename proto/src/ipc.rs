@@ -175,6 +175,8 @@ fn limits(kind: MessageKind, sizing: &Sizing) -> Limits {
             ..base
         },
         MessageKind::Truth => Limits {
+            // The observer must see every tick: a deep queue lets it fall behind for a while.
+            buffer: queue.max(256),
             initial_slice: 64 + 24 * robots,
             ..base
         },
@@ -523,4 +525,21 @@ impl Transport for Endpoint {
         self.alive = now_alive;
         Ok(gone)
     }
+}
+
+/// Removes the shared memory and files that dead orca-swarm processes left behind (of every
+/// run); returns how many dead nodes were cleaned.
+pub fn remove_stale_resources() -> Result<u64, OpenError> {
+    let config = run_config()?;
+    let mut cleaned = 0;
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            cleaned += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|error| backend_error("listing nodes", error))?;
+    Ok(cleaned)
 }

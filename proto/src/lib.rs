@@ -11,8 +11,10 @@
 pub mod codec;
 pub mod inproc;
 pub mod ipc;
+pub mod medium;
 pub mod message;
 pub mod transport;
+pub mod zenoh;
 
 pub use codec::{Acceptance, DecodeError, Rejections, RunId};
 pub use message::{Envelope, Header, Message, MessageKind, Peer};

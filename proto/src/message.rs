@@ -131,8 +131,18 @@ pub struct Sense {
     pub velocity: Vec2,
     /// Moving obstacles within sensor range.
     pub movers: Vec<SensedMover>,
-    /// Robots declared lost so far (they are stopped obstacles now), ascending.
-    pub lost: Vec<u32>,
+    /// Every robot declared lost so far (stopped obstacles now), ascending.
+    pub lost: Vec<LostRobot>,
+}
+
+/// A robot declared lost: no broadcast will come from it; within sensor range it is
+/// sensed as a stopped disc to avoid.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LostRobot {
+    /// Its id.
+    pub robot: u32,
+    /// Its sensed position (m), when within sensor range.
+    pub position: Option<Vec2>,
 }
 
 /// What a robot believes of itself and broadcasts.

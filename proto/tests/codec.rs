@@ -44,6 +44,13 @@ fn frame(count: u32) -> Message {
     })
 }
 
+fn lost(robot: u32) -> msg::LostRobot {
+    msg::LostRobot {
+        robot,
+        position: Some(Vec2::new(robot as f32, 0.0)),
+    }
+}
+
 fn sense() -> Message {
     Message::Sense(msg::Sense {
         robot: 3,
@@ -54,7 +61,7 @@ fn sense() -> Message {
             position: Vec2::ZERO,
             velocity: Vec2::X,
         }],
-        lost: vec![0, 5],
+        lost: vec![lost(0), lost(5)],
     })
 }
 
@@ -105,7 +112,7 @@ fn broadcast_from_the_future_is_rejected() {
 #[test]
 fn unordered_lost_list_is_rejected() {
     let Message::Sense(mut sensed) = sense() else { unreachable!() };
-    sensed.lost = vec![5, 0];
+    sensed.lost = vec![lost(5), lost(0)];
     let bytes = codec::encode(header(1, Peer::World), &Message::Sense(sensed)).unwrap();
     assert_eq!(codec::decode(&bytes, &accept()), Err(DecodeError::Unordered("lost robots")));
 }

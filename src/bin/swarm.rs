@@ -15,6 +15,17 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a scenario as a swarm: the world, the observer and one agent process per robot.
+    Run(orca_swarm::commands::RunCommand),
+    /// Start the world of a run on this machine (it listens; agents and observer join).
+    World(orca_swarm::commands::WorldCommand),
+    /// Start agent processes for some robots of a run on this machine.
+    Agents(orca_swarm::commands::AgentsCommand),
+    /// Start one agent (what `swarm run` and `swarm agents` start per robot).
+    #[command(hide = true)]
+    Agent(orca_swarm::commands::AgentCommand),
+    /// Start the observer of a run on this machine (start it before the world).
+    Observer(orca_swarm::commands::ObserverCommand),
     /// Fuzzy inference systems in MATLAB's .fis format (`flc1`, `flc2` name the built-in ones).
     Fis {
         #[command(subcommand)]
@@ -438,7 +449,13 @@ fn print(text: &str) -> Result<(), String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    orca_swarm::commands::init_logging();
     let result = match cli.command {
+        Command::Run(command) => return command.execute(),
+        Command::World(command) => return command.execute(),
+        Command::Agents(command) => return command.execute(),
+        Command::Agent(command) => return command.execute(),
+        Command::Observer(command) => return command.execute(),
         Command::Fis {
             command: FisCommand::Eval { fis, inputs, matlab },
         } => fis_eval(&fis, &inputs, matlab),

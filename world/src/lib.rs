@@ -3,4 +3,5 @@
 
 pub mod geometry;
 pub mod physics;
+pub mod sensing;
 pub mod scenario;

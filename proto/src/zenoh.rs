@@ -1,0 +1,853 @@
+//! zenoh: the swarm across machines (or on one, over loopback TCP). Every process opens one
+//! zenoh session in peer mode; sessions find each other through the endpoints they are given
+//! (`connect`), multicast scouting if enabled, and zenoh's gossip, which tells every peer of
+//! the others so that they connect directly (a full mesh: peers do not route for each other).
+//!
+//! # Key space
+//!
+//! Everything of run `<run>` lives under `orca-swarm/<run>/`:
+//!
+//! | key                                   | what                                   |
+//! |---------------------------------------|----------------------------------------|
+//! | `orca-swarm/<run>/setup/world`        | Setup (retained, see below)            |
+//! | `orca-swarm/<run>/sense/<robot>`      | Sense for robot `<robot>` (world)      |
+//! | `orca-swarm/<run>/state/<robot>`      | robot `<robot>`'s State                |
+//! | `orca-swarm/<run>/frame/world`        | the medium's Frame                     |
+//! | `orca-swarm/<run>/command/<robot>`    | robot `<robot>`'s Command              |
+//! | `orca-swarm/<run>/truth/world`        | Truth                                  |
+//! | `orca-swarm/<run>/control/world`      | Control from the world                 |
+//! | `orca-swarm/<run>/control/launcher`   | Control from the launcher              |
+//! | `orca-swarm/<run>/alive/<peer>`       | liveliness token of every peer         |
+//! | `orca-swarm/<run>/sync/<peer>`        | queryable used by `subscribe` (below)  |
+//!
+//! `<robot>` is the robot id in decimal; `<peer>` is `world`, `robot/<id>`, `observer` or
+//! `launcher`. Subscriptions use one-chunk wildcards (`orca-swarm/<run>/state/*`). A sample
+//! whose key does not parse, or names a sender that may not publish it (`frame/launcher`), is
+//! dropped by the receiving endpoint before it reaches a queue.
+//!
+//! # Payload
+//!
+//! The payload of every sample is the codec's bytes, unchanged: the postcard encoding of an
+//! [`Envelope`](crate::message::Envelope) (see [`codec`](crate::codec)), with encoding
+//! `application/octet-stream`. Nothing else is added on the wire (no attachment, no
+//! timestamp), so any zenoh client can read them.
+//!
+//! Delivery is reliable (zenoh's default reliability, over TCP) and in order per sender:
+//! every publisher uses congestion control `Block` and the same priority (`Data`), so one
+//! peer's messages of all kinds also stay in the order it sent them (a Setup before the first
+//! Frame, the last Frame before a Control). A publisher that outruns a stalled subscriber
+//! blocks; the subscriber's own queue holds at most [`Sizing::queue`] payloads per sender and
+//! topic and drops the oldest beyond, as every backend does. Payloads above
+//! [`DEFAULT_MAX_PAYLOAD`] are refused at `publish`, and zenoh's defragmentation buffer is
+//! capped a little above it so that a larger message is dropped on arrival.
+//!
+//! # Setup for late joiners
+//!
+//! When the world advertises [`Topic::Setup`] it also declares a queryable on
+//! `orca-swarm/<run>/setup/world` that replies with the last Setup published (nothing before
+//! the first). `subscribe(Subscription::Setup)` declares the subscriber and then issues a
+//! `get` on `orca-swarm/<run>/setup/*`; the reply lands in the same queue. If the same Setup
+//! arrives both ways, the copy equal byte for byte to the last Setup received on that
+//! subscription is dropped, so a late joiner sees it once.
+//!
+//! # Subscriptions take effect before `subscribe` returns
+//!
+//! zenoh spreads a subscriber's declaration asynchronously: a peer that publishes right after
+//! another subscribed could still route past it. So `subscribe` ends with a barrier: a `get`
+//! on `orca-swarm/<run>/sync/<publishers>` (the peers that may publish to that subscription:
+//! `world`, `robot/*`, or all roles for Control), which every endpoint answers with an empty
+//! final reply. zenoh sends the declaration before the query on each link and the remote
+//! processes them in order, so once every such peer has answered it routes to the new
+//! subscriber. Peers that join later learn of it while opening their session (zenoh waits for
+//! the declarations of the peers it connects to). The barrier gives up after a few seconds.
+//!
+//! # Liveliness
+//!
+//! Every endpoint declares the liveliness token `orca-swarm/<run>/alive/<peer>` (for example
+//! `alive/robot/3`, `alive/world`) and subscribes to `orca-swarm/<run>/alive/**`; a token
+//! that goes away is a departed peer ([`Transport::departed`]). A clean exit undeclares the
+//! token; a killed process (even SIGKILL) has its TCP connections closed by the kernel, which
+//! its peers see at once; a machine or network that goes silent is caught by zenoh's link
+//! lease, lowered here from zenoh's 10 s to [`LEASE`] (5 s, with a keep-alive every second),
+//! so that such a peer is reported within about 5 s while a process starved of CPU for a
+//! few seconds is not taken for dead.
+//!
+//! # Listening in from another zenoh client
+//!
+//! Any zenoh 1.x client can join a run and watch it, for example from Python
+//! (`pip install eclipse-zenoh`), connecting to the world's listening endpoint:
+//!
+//! ```python
+//! import zenoh
+//! config = zenoh.Config()
+//! config.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
+//! config.insert_json5("scouting/multicast/enabled", "false")
+//! with zenoh.open(config) as session:
+//!     def show(sample):
+//!         print(sample.key_expr, len(sample.payload.to_bytes()))  # postcard bytes
+//!     session.declare_subscriber("orca-swarm/<run>/**", show)
+//!     for reply in session.get("orca-swarm/<run>/setup/*"):  # the retained Setup
+//!         print(reply.ok.key_expr)
+//!     session.liveliness().declare_subscriber("orca-swarm/<run>/alive/**", show, history=True)
+//!     input()
+//! ```
+//!
+//! The bytes decode as postcard (`Envelope { header, message }`, see [`message`](crate::message)).
+//!
+//! # Threads
+//!
+//! The endpoint uses zenoh's blocking API (`.wait()`) from the caller's thread; zenoh runs its
+//! own multi-threaded tokio runtime (it panics under a current-thread one: do not call this
+//! from inside one). Subscriber callbacks copy each payload into one queue per endpoint,
+//! guarded by a mutex and a condition variable, so `wait` sleeps in the OS until something
+//! arrives.
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, Once};
+use std::time::{Duration, Instant};
+
+use zenoh::Wait;
+use zenoh::bytes::{Encoding, ZBytes};
+use zenoh::config::EndPoint;
+use zenoh::key_expr::KeyExpr;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::{ConsolidationMode, Query, QueryTarget, Queryable, Reply};
+use zenoh::sample::{Locality, Sample, SampleKind};
+
+use crate::codec::{DEFAULT_MAX_PAYLOAD, MAX_ROBOTS, RunId};
+use crate::message::{MessageKind, Peer};
+use crate::transport::{
+    OpenError, PublisherId, ReceiveError, SendError, Sizing, Subscription, SubscriberId, Topic, Transport, WaitError,
+    may_publish,
+};
+
+const BACKEND: &str = "zenoh";
+
+/// The first chunk of every key.
+const ROOT: &str = "orca-swarm";
+
+/// zenoh's link lease: a peer that sends nothing (not even a keep-alive) for this long is
+/// dropped, and with it its liveliness token.
+pub const LEASE: Duration = Duration::from_secs(5);
+
+/// Keep-alives sent per lease when idle: one a second.
+const KEEP_ALIVES_PER_LEASE: u32 = 5;
+
+/// How long opening a session waits, at most, for the peers it connects to (and those gossip
+/// tells of) to connect and send their declarations; zenoh's 500 ms is short on a loaded
+/// machine. Opening returns as soon as they have.
+const OPEN_DELAY: Duration = Duration::from_secs(2);
+
+/// How long `subscribe` waits for the publishers' acknowledgement (see the module doc).
+const BARRIER_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// How long the late joiner's Setup query stays open.
+const SETUP_QUERY_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Room for zenoh's own headers above the largest payload in the defragmentation buffer.
+const FRAGMENT_SLACK: usize = 64 << 10;
+
+/// Where a zenoh endpoint listens and whom it connects to.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ZenohOptions {
+    /// Endpoints to listen on, such as `tcp/0.0.0.0:7447`; empty for zenoh's default
+    /// (`tcp/[::]:0`, any interface, a free port), so that gossiped peers can connect.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to, such as `tcp/192.168.1.10:7447` (the world's).
+    pub connect: Vec<String>,
+    /// Whether to find peers by UDP multicast scouting too.
+    pub multicast_scouting: bool,
+}
+
+/// Opens `peer`'s zenoh session for `run`.
+///
+/// Also raises this process's soft limit on open files to the hard limit (once): a peer of a
+/// large run holds one TCP connection to every other.
+pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<Endpoint, OpenError> {
+    raise_open_files_limit();
+    let config = session_config(sizing, options)?;
+    let session = zenoh::open(config)
+        .wait()
+        .map_err(|error| open_error("a session", error))?;
+    let prefix: Arc<str> = format!("{ROOT}/{run}/").into();
+    let inbox = Arc::new(Inbox::new(sizing.queue.max(1)));
+
+    let liveliness = {
+        let inbox = Arc::clone(&inbox);
+        let prefix = Arc::clone(&prefix);
+        session
+            .liveliness()
+            .declare_subscriber(format!("{prefix}alive/**"))
+            .history(true)
+            .callback(move |sample: Sample| {
+                if sample.kind() != SampleKind::Delete {
+                    return;
+                }
+                let gone = sample
+                    .key_expr()
+                    .as_str()
+                    .strip_prefix(&*prefix)
+                    .and_then(|rest| rest.strip_prefix("alive/"))
+                    .and_then(parse_peer);
+                match gone {
+                    Some(gone) if gone != peer => inbox.depart(gone),
+                    Some(_) => {}
+                    None => tracing::debug!("zenoh: a liveliness token {} of no known peer", sample.key_expr()),
+                }
+            })
+            .wait()
+            .map_err(|error| open_error("the liveliness subscriber", error))?
+    };
+    // Answers barrier queries by dropping them: zenoh then sends the final reply.
+    let sync = session
+        .declare_queryable(format!("{prefix}sync/{}", peer_key(peer)))
+        .callback(|_query: Query| {})
+        .wait()
+        .map_err(|error| open_error("the sync queryable", error))?;
+    let token = session
+        .liveliness()
+        .declare_token(format!("{prefix}alive/{}", peer_key(peer)))
+        .wait()
+        .map_err(|error| open_error("the liveliness token", error))?;
+
+    Ok(Endpoint {
+        _token: token,
+        _liveliness: liveliness,
+        _sync: sync,
+        setup_queryable: None,
+        retained_setup: Arc::new(Mutex::new(None)),
+        subscribers: Vec::new(),
+        publishers: Vec::new(),
+        inbox,
+        prefix,
+        peer,
+        session,
+    })
+}
+
+/// One peer's zenoh session. Dropping it undeclares everything (its peers see it depart) and
+/// closes the session.
+pub struct Endpoint {
+    // Declared entities come first so that they are undeclared before the session closes.
+    _token: LivelinessToken,
+    _liveliness: Subscriber<()>,
+    _sync: Queryable<()>,
+    /// The world's Setup queryable, once it advertises Setup.
+    setup_queryable: Option<Queryable<()>>,
+    /// The last Setup published, which the queryable replies with.
+    retained_setup: Arc<Mutex<Option<ZBytes>>>,
+    subscribers: Vec<Subscriber<()>>,
+    publishers: Vec<Outlet>,
+    inbox: Arc<Inbox>,
+    /// `orca-swarm/<run>/`.
+    prefix: Arc<str>,
+    peer: Peer,
+    session: zenoh::Session,
+}
+
+struct Outlet {
+    topic: Topic,
+    publisher: Publisher<'static>,
+}
+
+impl Endpoint {
+    /// Waits until the peers that may publish to `subscription` know of it (see the module
+    /// doc); gives up after [`BARRIER_TIMEOUT`].
+    fn barrier(&self, subscription: Subscription) {
+        let publishers = match subscription {
+            Subscription::Setup | Subscription::Sense(_) | Subscription::Frame | Subscription::Truth => "world",
+            Subscription::States | Subscription::Commands => "robot/*",
+            Subscription::Control => "*",
+        };
+        let replies = match self
+            .session
+            .get(format!("{}sync/{publishers}", self.prefix))
+            .target(QueryTarget::All)
+            .consolidation(ConsolidationMode::None)
+            .allowed_destination(Locality::Remote)
+            .timeout(BARRIER_TIMEOUT)
+            .wait()
+        {
+            Ok(replies) => replies,
+            Err(error) => {
+                tracing::warn!("zenoh: cannot ask the publishers of {subscription:?} to acknowledge it: {error}");
+                return;
+            }
+        };
+        // zenoh closes the channel on the final reply of every peer, or at the query's timeout;
+        // the deadline only guards against a channel that would never close.
+        let deadline = Instant::now() + BARRIER_TIMEOUT + Duration::from_secs(1);
+        loop {
+            match replies.recv_deadline(deadline) {
+                Ok(Some(_)) => {}
+                Ok(None) => {
+                    tracing::warn!("zenoh: the publishers of {subscription:?} did not acknowledge it in time");
+                    return;
+                }
+                Err(_) => return,
+            }
+        }
+    }
+}
+
+impl Transport for Endpoint {
+    fn backend(&self) -> &'static str {
+        BACKEND
+    }
+
+    fn peer(&self) -> Peer {
+        self.peer
+    }
+
+    fn advertise(&mut self, topic: Topic) -> Result<PublisherId, OpenError> {
+        if !may_publish(self.peer, topic) {
+            return Err(OpenError::NotAllowed { peer: self.peer, topic });
+        }
+        let key = topic_key(&self.prefix, topic, self.peer);
+        let publisher = self
+            .session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::Data)
+            .encoding(Encoding::APPLICATION_OCTET_STREAM)
+            .wait()
+            .map_err(|error| open_error(&format!("a publisher on {key}"), error))?;
+        if topic == Topic::Setup && self.setup_queryable.is_none() {
+            let retained = Arc::clone(&self.retained_setup);
+            let reply_key = publisher.key_expr().clone();
+            let queryable = self
+                .session
+                .declare_queryable(key.clone())
+                .callback(move |query: Query| reply_setup(&query, &reply_key, &retained))
+                .wait()
+                .map_err(|error| open_error(&format!("the Setup queryable on {key}"), error))?;
+            self.setup_queryable = Some(queryable);
+        }
+        self.publishers.push(Outlet { topic, publisher });
+        Ok(PublisherId(self.publishers.len() - 1))
+    }
+
+    fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError> {
+        let queue = self.inbox.add_queue(subscription);
+        let key = subscription_key(&self.prefix, subscription);
+        let deliver = Delivery {
+            inbox: Arc::clone(&self.inbox),
+            prefix: Arc::clone(&self.prefix),
+            queue,
+            subscription,
+        };
+        let subscriber = {
+            let deliver = deliver.clone();
+            self.session
+                .declare_subscriber(key.clone())
+                .callback(move |sample: Sample| deliver.sample(&sample))
+                .wait()
+                .map_err(|error| open_error(&format!("a subscriber on {key}"), error))?
+        };
+        if subscription == Subscription::Setup {
+            self.session
+                .get(key.clone())
+                .target(QueryTarget::All)
+                .consolidation(ConsolidationMode::None)
+                .timeout(SETUP_QUERY_TIMEOUT)
+                .callback(move |reply: Reply| {
+                    if let Ok(sample) = reply.result() {
+                        deliver.sample(sample);
+                    }
+                })
+                .wait()
+                .map_err(|error| open_error(&format!("the Setup query on {key}"), error))?;
+        }
+        self.barrier(subscription);
+        self.subscribers.push(subscriber);
+        Ok(SubscriberId(queue))
+    }
+
+    fn publish(&mut self, publisher: PublisherId, payload: &[u8]) -> Result<(), SendError> {
+        let outlet = self
+            .publishers
+            .get(publisher.0)
+            .ok_or(SendError::UnknownPublisher(publisher))?;
+        if payload.len() > DEFAULT_MAX_PAYLOAD {
+            return Err(SendError::Oversized {
+                len: payload.len(),
+                max: DEFAULT_MAX_PAYLOAD,
+            });
+        }
+        let bytes = ZBytes::from(payload);
+        if outlet.topic == Topic::Setup {
+            // Retained before it is sent, so that a query racing the put still finds it.
+            *lock(&self.retained_setup) = Some(bytes.clone());
+        }
+        outlet.publisher.put(bytes).wait().map_err(|error| SendError::Backend {
+            backend: BACKEND,
+            message: error.to_string(),
+        })
+    }
+
+    fn drain(&mut self, subscriber: SubscriberId, deliver: &mut dyn FnMut(&[u8])) -> Result<usize, ReceiveError> {
+        let payloads = self
+            .inbox
+            .take(subscriber.0)
+            .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
+        for (_, payload) in &payloads {
+            deliver(payload);
+        }
+        Ok(payloads.len())
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
+        self.inbox.wait(timeout);
+        Ok(())
+    }
+
+    fn departed(&mut self) -> Result<Vec<Peer>, WaitError> {
+        Ok(self.inbox.departed())
+    }
+}
+
+/// The world's Setup queryable: replies with the last Setup, if any.
+fn reply_setup(query: &Query, key: &KeyExpr<'static>, retained: &Mutex<Option<ZBytes>>) {
+    let Some(setup) = lock(retained).clone() else {
+        return;
+    };
+    if let Err(error) = query
+        .reply(key.clone(), setup)
+        .encoding(Encoding::APPLICATION_OCTET_STREAM)
+        .wait()
+    {
+        tracing::warn!("zenoh: cannot reply with the Setup: {error}");
+    }
+}
+
+/// What a subscriber callback needs to queue a sample.
+#[derive(Clone)]
+struct Delivery {
+    inbox: Arc<Inbox>,
+    prefix: Arc<str>,
+    queue: usize,
+    subscription: Subscription,
+}
+
+impl Delivery {
+    fn sample(&self, sample: &Sample) {
+        if sample.kind() != SampleKind::Put {
+            return;
+        }
+        let key = sample.key_expr().as_str();
+        match parse_topic_key(&self.prefix, key) {
+            Some(sender) if sender.0.matches(self.subscription) => {
+                self.inbox.push(self.queue, sender, &sample.payload().to_bytes());
+            }
+            _ => self.inbox.stray(key),
+        }
+    }
+}
+
+/// Who sent a payload: the topic and the peer, as the key says.
+type Sender = (Topic, Peer);
+
+/// Everything received by one endpoint, filled by zenoh's callbacks.
+struct Inbox {
+    state: Mutex<InboxState>,
+    /// Signalled on every payload queued and every departure.
+    changed: Condvar,
+}
+
+struct InboxState {
+    /// One per subscription, indexed by [`SubscriberId`].
+    queues: Vec<Queue>,
+    /// Payloads held per sender before the oldest is dropped.
+    limit: usize,
+    departed: Vec<Peer>,
+    /// Whether a departure arrived that `wait` has not yet returned for.
+    departure_unseen: bool,
+    /// Payloads dropped because their sender's queue was full.
+    overflowed: u64,
+    /// Samples dropped because their key is not one of ours.
+    strays: u64,
+}
+
+struct Queue {
+    subscription: Subscription,
+    payloads: VecDeque<(Sender, Vec<u8>)>,
+    /// How many of `payloads` each sender has.
+    held: HashMap<Sender, usize>,
+    /// The last Setup received (Setup subscriptions only), to drop the same one arriving twice.
+    last_setup: Option<Vec<u8>>,
+}
+
+fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic elsewhere while holding the lock leaves plain data behind: keep going.
+    mutex.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+impl Inbox {
+    fn new(limit: usize) -> Self {
+        Self {
+            state: Mutex::new(InboxState {
+                queues: Vec::new(),
+                limit,
+                departed: Vec::new(),
+                departure_unseen: false,
+                overflowed: 0,
+                strays: 0,
+            }),
+            changed: Condvar::new(),
+        }
+    }
+
+    fn add_queue(&self, subscription: Subscription) -> usize {
+        let mut state = lock(&self.state);
+        state.queues.push(Queue {
+            subscription,
+            payloads: VecDeque::new(),
+            held: HashMap::new(),
+            last_setup: None,
+        });
+        state.queues.len() - 1
+    }
+
+    fn push(&self, queue: usize, sender: Sender, payload: &[u8]) {
+        let mut guard = lock(&self.state);
+        let state = &mut *guard;
+        let Some(queue) = state.queues.get_mut(queue) else {
+            return;
+        };
+        if queue.subscription == Subscription::Setup {
+            if queue.last_setup.as_deref() == Some(payload) {
+                return;
+            }
+            queue.last_setup = Some(payload.to_vec());
+        }
+        let held = queue.held.entry(sender).or_insert(0);
+        if *held >= state.limit
+            && let Some(oldest) = queue.payloads.iter().position(|(from, _)| *from == sender)
+        {
+            queue.payloads.remove(oldest);
+            *held -= 1;
+            state.overflowed += 1;
+            if is_power_of_ten(state.overflowed) {
+                tracing::warn!(
+                    "zenoh: {} payloads dropped so far, their subscriber's queue full ({} per sender)",
+                    state.overflowed,
+                    state.limit
+                );
+            }
+        }
+        *held += 1;
+        queue.payloads.push_back((sender, payload.to_vec()));
+        drop(guard);
+        self.changed.notify_all();
+    }
+
+    fn stray(&self, key: &str) {
+        let mut state = lock(&self.state);
+        state.strays += 1;
+        if is_power_of_ten(state.strays) {
+            tracing::warn!("zenoh: {} samples on keys not of this run's senders dropped so far, such as {key}", state.strays);
+        }
+    }
+
+    fn take(&self, queue: usize) -> Option<VecDeque<(Sender, Vec<u8>)>> {
+        let mut state = lock(&self.state);
+        let queue = state.queues.get_mut(queue)?;
+        queue.held.clear();
+        Some(std::mem::take(&mut queue.payloads))
+    }
+
+    fn depart(&self, peer: Peer) {
+        let mut state = lock(&self.state);
+        state.departed.push(peer);
+        state.departure_unseen = true;
+        drop(state);
+        self.changed.notify_all();
+    }
+
+    fn departed(&self) -> Vec<Peer> {
+        std::mem::take(&mut lock(&self.state).departed)
+    }
+
+    fn wait(&self, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        let mut state = lock(&self.state);
+        loop {
+            let pending = state.queues.iter().any(|queue| !queue.payloads.is_empty());
+            let now = Instant::now();
+            if pending || state.departure_unseen || now >= deadline {
+                state.departure_unseen = false;
+                return;
+            }
+            state = self
+                .changed
+                .wait_timeout(state, deadline - now)
+                .unwrap_or_else(|poisoned| poisoned.into_inner())
+                .0;
+        }
+    }
+}
+
+fn is_power_of_ten(mut count: u64) -> bool {
+    while count >= 10 && count % 10 == 0 {
+        count /= 10;
+    }
+    count == 1
+}
+
+/// `world`, `robot/3`, `observer`, `launcher`.
+fn peer_key(peer: Peer) -> String {
+    match peer {
+        Peer::World => "world".into(),
+        Peer::Robot(id) => format!("robot/{id}"),
+        Peer::Observer => "observer".into(),
+        Peer::Launcher => "launcher".into(),
+    }
+}
+
+fn parse_peer(key: &str) -> Option<Peer> {
+    match key {
+        "world" => Some(Peer::World),
+        "observer" => Some(Peer::Observer),
+        "launcher" => Some(Peer::Launcher),
+        _ => key.strip_prefix("robot/").and_then(parse_robot).map(Peer::Robot),
+    }
+}
+
+fn parse_robot(chunk: &str) -> Option<u32> {
+    // Digits only, as the publishers write them (`u32::from_str` would take `+3` too).
+    if chunk.is_empty() || !chunk.bytes().all(|byte| byte.is_ascii_digit()) {
+        return None;
+    }
+    chunk.parse().ok().filter(|&id| (id as usize) < MAX_ROBOTS)
+}
+
+/// The key `peer` publishes `topic` on.
+fn topic_key(prefix: &str, topic: Topic, peer: Peer) -> String {
+    let kind = topic.kind().name();
+    match topic.robot() {
+        Some(id) => format!("{prefix}{kind}/{id}"),
+        None => format!("{prefix}{kind}/{}", peer_key(peer)),
+    }
+}
+
+/// The key expression a subscription listens on.
+fn subscription_key(prefix: &str, subscription: Subscription) -> String {
+    let kind = subscription.kind().name();
+    match subscription {
+        Subscription::Sense(id) => format!("{prefix}{kind}/{id}"),
+        _ => format!("{prefix}{kind}/*"),
+    }
+}
+
+/// The topic and sender a key names, if it is one of this run's and the sender may publish
+/// there.
+fn parse_topic_key(prefix: &str, key: &str) -> Option<Sender> {
+    let (kind, rest) = key.strip_prefix(prefix)?.split_once('/')?;
+    let sender = match kind {
+        "sense" => (Topic::Sense(parse_robot(rest)?), Peer::World),
+        "state" => {
+            let id = parse_robot(rest)?;
+            (Topic::State(id), Peer::Robot(id))
+        }
+        "command" => {
+            let id = parse_robot(rest)?;
+            (Topic::Command(id), Peer::Robot(id))
+        }
+        _ => {
+            let topic = [
+                (MessageKind::Setup, Topic::Setup),
+                (MessageKind::Frame, Topic::Frame),
+                (MessageKind::Truth, Topic::Truth),
+                (MessageKind::Control, Topic::Control),
+            ]
+            .into_iter()
+            .find(|(message, _)| message.name() == kind)?
+            .1;
+            (topic, parse_peer(rest)?)
+        }
+    };
+    may_publish(sender.1, sender.0).then_some(sender)
+}
+
+/// zenoh's configuration for one peer of a run of `sizing`.
+fn session_config(sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Config, OpenError> {
+    let mut config = zenoh::Config::default();
+    let mut set = |key: &str, value: String| {
+        config
+            .insert_json5(key, &value)
+            .map_err(|error| open_error(&format!("the configuration ({key} = {value})"), error))
+    };
+    set("mode", json_string("peer"))?;
+    if !options.listen.is_empty() {
+        set("listen/endpoints", endpoint_list(&options.listen)?)?;
+    }
+    set("connect/endpoints", endpoint_list(&options.connect)?)?;
+    set("scouting/multicast/enabled", options.multicast_scouting.to_string())?;
+    set("scouting/delay", OPEN_DELAY.as_millis().to_string())?;
+    set("transport/link/tx/lease", LEASE.as_millis().to_string())?;
+    set("transport/link/tx/keep_alive", KEEP_ALIVES_PER_LEASE.to_string())?;
+    // A full mesh: every peer holds a session with every other, and at start-up all of them
+    // connect at once. zenoh's defaults (1000 sessions, 100 pending) are below a 1000-robot run.
+    let peers = sizing.robots.saturating_add(64);
+    set("transport/unicast/max_sessions", peers.max(1000).to_string())?;
+    set("transport/unicast/accept_pending", peers.max(100).to_string())?;
+    // zenoh would reassemble up to 1 GiB; nothing of ours is larger than the codec's limit.
+    set(
+        "transport/link/rx/max_message_size",
+        (DEFAULT_MAX_PAYLOAD + FRAGMENT_SLACK).to_string(),
+    )?;
+    Ok(config)
+}
+
+/// A JSON list of endpoints, each checked by zenoh's parser first for a clear error.
+fn endpoint_list(endpoints: &[String]) -> Result<String, OpenError> {
+    let mut quoted = Vec::with_capacity(endpoints.len());
+    for endpoint in endpoints {
+        endpoint
+            .parse::<EndPoint>()
+            .map_err(|error| open_error(&format!("endpoint {endpoint:?}"), error))?;
+        quoted.push(json_string(endpoint));
+    }
+    Ok(format!("[{}]", quoted.join(",")))
+}
+
+fn json_string(text: &str) -> String {
+    let mut quoted = String::with_capacity(text.len() + 2);
+    quoted.push('"');
+    for character in text.chars() {
+        match character {
+            '"' => quoted.push_str("\\\""),
+            '\\' => quoted.push_str("\\\\"),
+            c if c.is_control() => quoted.push_str(&format!("\\u{:04x}", u32::from(c))),
+            c => quoted.push(c),
+        }
+    }
+    quoted.push('"');
+    quoted
+}
+
+fn open_error(what: &str, error: impl std::fmt::Display) -> OpenError {
+    OpenError::Backend {
+        backend: BACKEND,
+        what: what.to_string(),
+        message: error.to_string(),
+    }
+}
+
+/// Raises the soft limit on open files to the hard limit, once per process; a failure is
+/// logged, not fatal (a small run needs few files).
+fn raise_open_files_limit() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        #[cfg(unix)]
+        {
+            let mut limit = libc::rlimit {
+                rlim_cur: 0,
+                rlim_max: 0,
+            };
+            // SAFETY: getrlimit writes into the struct it is given, which outlives the call.
+            if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) } != 0 {
+                tracing::warn!("zenoh: cannot read the open files limit: {}", std::io::Error::last_os_error());
+                return;
+            }
+            if limit.rlim_cur < limit.rlim_max {
+                let wanted = libc::rlimit {
+                    rlim_cur: limit.rlim_max,
+                    rlim_max: limit.rlim_max,
+                };
+                // SAFETY: setrlimit only reads the struct it is given.
+                if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &wanted) } != 0 {
+                    tracing::warn!(
+                        "zenoh: cannot raise the open files limit from {} to {}: {}",
+                        limit.rlim_cur,
+                        limit.rlim_max,
+                        std::io::Error::last_os_error()
+                    );
+                }
+            }
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PREFIX: &str = "orca-swarm/r1/";
+
+    #[test]
+    fn keys_name_the_sender() {
+        assert_eq!(topic_key(PREFIX, Topic::State(17), Peer::Robot(17)), "orca-swarm/r1/state/17");
+        assert_eq!(topic_key(PREFIX, Topic::Command(17), Peer::Robot(17)), "orca-swarm/r1/command/17");
+        assert_eq!(topic_key(PREFIX, Topic::Sense(17), Peer::World), "orca-swarm/r1/sense/17");
+        assert_eq!(topic_key(PREFIX, Topic::Setup, Peer::World), "orca-swarm/r1/setup/world");
+        assert_eq!(topic_key(PREFIX, Topic::Frame, Peer::World), "orca-swarm/r1/frame/world");
+        assert_eq!(topic_key(PREFIX, Topic::Truth, Peer::World), "orca-swarm/r1/truth/world");
+        assert_eq!(topic_key(PREFIX, Topic::Control, Peer::World), "orca-swarm/r1/control/world");
+        assert_eq!(topic_key(PREFIX, Topic::Control, Peer::Launcher), "orca-swarm/r1/control/launcher");
+        assert_eq!(subscription_key(PREFIX, Subscription::States), "orca-swarm/r1/state/*");
+        assert_eq!(subscription_key(PREFIX, Subscription::Sense(4)), "orca-swarm/r1/sense/4");
+        assert_eq!(subscription_key(PREFIX, Subscription::Setup), "orca-swarm/r1/setup/*");
+    }
+
+    #[test]
+    fn keys_parse_back_and_strangers_do_not() {
+        for (topic, peer) in [
+            (Topic::State(3), Peer::Robot(3)),
+            (Topic::Command(0), Peer::Robot(0)),
+            (Topic::Sense(9), Peer::World),
+            (Topic::Setup, Peer::World),
+            (Topic::Frame, Peer::World),
+            (Topic::Truth, Peer::World),
+            (Topic::Control, Peer::World),
+            (Topic::Control, Peer::Launcher),
+        ] {
+            assert_eq!(parse_topic_key(PREFIX, &topic_key(PREFIX, topic, peer)), Some((topic, peer)));
+        }
+        for stranger in [
+            "orca-swarm/r2/state/3",
+            "orca-swarm/r1/state/+3",
+            "orca-swarm/r1/state/x",
+            "orca-swarm/r1/state/3/extra",
+            "orca-swarm/r1/state/99999999999",
+            "orca-swarm/r1/frame/launcher",
+            "orca-swarm/r1/truth/robot/3",
+            "orca-swarm/r1/nonsense/world",
+        ] {
+            assert_eq!(parse_topic_key(PREFIX, stranger), None, "{stranger}");
+        }
+        for peer in [Peer::World, Peer::Robot(12), Peer::Observer, Peer::Launcher] {
+            assert_eq!(parse_peer(&peer_key(peer)), Some(peer));
+        }
+    }
+
+    #[test]
+    fn a_full_queue_drops_its_senders_oldest_and_a_repeated_setup_is_dropped() {
+        let inbox = Inbox::new(2);
+        let states = inbox.add_queue(Subscription::States);
+        let setup = inbox.add_queue(Subscription::Setup);
+        let one = (Topic::State(1), Peer::Robot(1));
+        let two = (Topic::State(2), Peer::Robot(2));
+        for payload in [b"1a", b"1b", b"1c"] {
+            inbox.push(states, one, payload);
+        }
+        inbox.push(states, two, b"2a");
+        let got: Vec<Vec<u8>> = inbox.take(states).unwrap().into_iter().map(|(_, p)| p).collect();
+        assert_eq!(got, vec![b"1b".to_vec(), b"1c".to_vec(), b"2a".to_vec()]);
+        let world = (Topic::Setup, Peer::World);
+        inbox.push(setup, world, b"setup");
+        inbox.push(setup, world, b"setup");
+        assert_eq!(inbox.take(setup).unwrap().len(), 1);
+        inbox.push(setup, world, b"setup");
+        assert_eq!(inbox.take(setup).unwrap().len(), 0);
+    }
+
+    #[test]
+    fn endpoints_are_checked() {
+        assert!(endpoint_list(&["tcp/127.0.0.1:7447".into()]).is_ok());
+        assert!(endpoint_list(&["not an endpoint".into()]).is_err());
+        assert_eq!(json_string("a\"b\\"), r#""a\"b\\""#);
+    }
+}

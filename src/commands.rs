@@ -1,0 +1,235 @@
+//! The role commands, shared by the `swarm` subcommands and the `world`, `agent` and
+//! `observer` binaries.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+
+use crate::launch;
+use crate::options::{LinkArgs, RunArgs, SizingArgs};
+
+/// Logs to stderr; `RUST_LOG` chooses the level (default: warnings).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// `world`: the world of a run.
+#[derive(Args, Clone, Debug)]
+pub struct WorldCommand {
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+impl WorldCommand {
+    /// Runs it.
+    pub fn execute(&self) -> ExitCode {
+        match crate::roles::world::run(&self.run, &self.link) {
+            Ok(outcome) => {
+                eprintln!(
+                    "world: {} steps, {}, lost {:?}, {} messages rejected",
+                    outcome.steps,
+                    if outcome.all_arrived { "every robot arrived" } else { "max_steps reached" },
+                    outcome.lost,
+                    outcome.rejected
+                );
+                ExitCode::SUCCESS
+            }
+            Err(error) => {
+                eprintln!("world: {error}");
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+/// `agent`: one robot of a run.
+#[derive(Args, Clone, Debug)]
+pub struct AgentCommand {
+    /// The robot (its index in the scenario).
+    #[arg(long)]
+    pub id: u32,
+    #[command(flatten)]
+    pub sizing: SizingArgs,
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+impl AgentCommand {
+    /// Runs it.
+    pub fn execute(&self) -> ExitCode {
+        match crate::roles::agent::run(self.id, &self.link, self.sizing.sizing()) {
+            Ok(outcome) => {
+                tracing::info!("agent {}: {} ticks decided ({})", self.id, outcome.decided, outcome.reason);
+                ExitCode::SUCCESS
+            }
+            Err(error) => {
+                eprintln!("agent {}: {error}", self.id);
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+/// `observer`: tallies a run and writes its report.
+#[derive(Args, Clone, Debug)]
+pub struct ObserverCommand {
+    #[command(flatten)]
+    pub sizing: SizingArgs,
+    #[command(flatten)]
+    pub link: LinkArgs,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Write the trace CSV here.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Draw the trajectories here (.svg or .png).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+impl ObserverCommand {
+    /// Runs it: prints `ready` once listening, the summary table at the end.
+    pub fn execute(&self) -> ExitCode {
+        let outputs = crate::roles::observer::Outputs {
+            report: self.report.clone(),
+            trace: self.trace.clone(),
+            plot: self.plot.clone(),
+        };
+        let ready = || {
+            let mut out = std::io::stdout();
+            let _ = writeln!(out, "ready");
+            let _ = out.flush();
+        };
+        match crate::roles::observer::run(&self.link, self.sizing.sizing(), &outputs, ready) {
+            Ok(report) => {
+                print!("{}", report.summary_table());
+                ExitCode::SUCCESS
+            }
+            Err(error) => {
+                eprintln!("observer: {error}");
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+/// `swarm run`: the whole swarm on this machine.
+#[derive(Args, Clone, Debug)]
+pub struct RunCommand {
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[command(flatten)]
+    pub link: LinkArgs,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Write the trace CSV here (`tick,time,id,x,y,vx,vy`).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Draw the trajectories here (.svg or .png).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl RunCommand {
+    /// Runs it; exit 0 when the run completed (collisions are results, not errors).
+    pub fn execute(&self) -> ExitCode {
+        launch::catch_interrupts();
+        let options = launch::Launch {
+            run: self.run.clone(),
+            link: self.link.clone(),
+            report: self.report.clone(),
+            trace: self.trace.clone(),
+            plot: self.plot.clone(),
+            quiet: self.quiet,
+        };
+        match launch::launch(&options) {
+            Ok(ended) => {
+                print!("{}", ended.summary);
+                if !ended.failed_agents.is_empty() {
+                    println!("agent processes that ended abnormally: {:?}", ended.failed_agents);
+                }
+                ExitCode::SUCCESS
+            }
+            Err(error) => {
+                eprintln!("swarm run: {error}");
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+/// `swarm agents`: some robots of a run, one process each, on this machine.
+#[derive(Args, Clone, Debug)]
+pub struct AgentsCommand {
+    /// Which robots: `0-15`, `3`, `0-3,8-11`.
+    #[arg(long)]
+    pub ids: String,
+    #[command(flatten)]
+    pub sizing: SizingArgs,
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+/// Parses `0-15`, `3`, `0-3,8-11`.
+pub fn parse_ids(text: &str) -> Result<Vec<u32>, String> {
+    let mut ids = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|part| !part.is_empty()) {
+        let number = |s: &str| s.trim().parse::<u32>().map_err(|_| format!("`{s}` is not a robot id"));
+        match part.split_once('-') {
+            Some((first, last)) => {
+                let (first, last) = (number(first)?, number(last)?);
+                if first > last {
+                    return Err(format!("`{part}`: the range is empty"));
+                }
+                ids.extend(first..=last);
+            }
+            None => ids.push(number(part)?),
+        }
+    }
+    if ids.is_empty() {
+        return Err("no robot ids".into());
+    }
+    Ok(ids)
+}
+
+impl AgentsCommand {
+    /// Starts the agents and waits for them.
+    pub fn execute(&self) -> ExitCode {
+        let result = (|| {
+            let ids = parse_ids(&self.ids)?;
+            let run = self.link.run()?;
+            let mut agents = launch::spawn_agents(ids, &self.link, &run, &self.sizing)?;
+            let mut failed = 0;
+            for (id, child) in &mut agents {
+                match child.wait() {
+                    Ok(status) if status.success() => {}
+                    Ok(status) => {
+                        failed += 1;
+                        eprintln!("agent {id}: {status}");
+                    }
+                    Err(error) => return Err(error.to_string()),
+                }
+            }
+            Ok(failed)
+        })();
+        match result {
+            Ok(0) => ExitCode::SUCCESS,
+            Ok(_) => ExitCode::FAILURE,
+            Err(error) => {
+                eprintln!("swarm agents: {error}");
+                ExitCode::FAILURE
+            }
+        }
+    }
+}

@@ -1,0 +1,384 @@
+//! `swarm run`: starts the observer, the world and one agent process per robot, shows
+//! progress, waits for the end and prints the summary. A failing world or observer, or
+//! Ctrl-C, stops every process it started; a dead agent does not (the world declares its
+//! robot lost and the run goes on).
+
+use std::ffi::OsString;
+use std::io::{BufRead, BufReader, IsTerminal, Read};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdout, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use proto::message::{MediumMode, Message, Peer};
+use proto::{RunId, Sizing, Subscription};
+
+use crate::link::Link;
+use crate::options::{LinkArgs, RunArgs, SizingArgs, TransportKind};
+
+/// Set by SIGINT / SIGTERM.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+/// Makes Ctrl-C and SIGTERM set a flag instead of killing the launcher, so that it can stop
+/// its children first.
+pub fn catch_interrupts() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+}
+
+/// Whether Ctrl-C or SIGTERM came.
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(Ordering::SeqCst)
+}
+
+/// A fresh run id: the launcher's pid and the time.
+pub fn fresh_run_id() -> RunId {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |elapsed| elapsed.as_nanos());
+    RunId::new(&format!("run-{}-{}", std::process::id(), nanos % 1_000_000_000_000)).expect("a valid run id")
+}
+
+/// The executable of a role: the binary of that name beside this one, else this binary
+/// (`swarm`) with the role as its subcommand.
+pub fn role_command(role: &str) -> Command {
+    let me = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("swarm"));
+    let sibling = me.with_file_name(role);
+    let mut command = if sibling.is_file() && me.file_name().is_some_and(|name| name != role) {
+        Command::new(sibling)
+    } else {
+        let mut command = Command::new(&me);
+        command.arg(role);
+        use std::os::unix::process::CommandExt;
+        command.arg0(role);
+        command
+    };
+    die_with_parent(&mut command);
+    command
+}
+
+/// A child gets SIGTERM when the launcher dies, even by SIGKILL: no orphans.
+fn die_with_parent(command: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: prctl is async-signal-safe and touches no memory of the parent.
+    unsafe {
+        command.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+}
+
+/// What `swarm run` needs.
+#[derive(Clone, Debug)]
+pub struct Launch {
+    /// The scenario and simulation flags.
+    pub run: RunArgs,
+    /// Transport flags.
+    pub link: LinkArgs,
+    /// Report JSON path.
+    pub report: Option<PathBuf>,
+    /// Trace CSV path.
+    pub trace: Option<PathBuf>,
+    /// Plot path.
+    pub plot: Option<PathBuf>,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// How a launched run ended.
+#[derive(Debug)]
+pub struct Ended {
+    /// The observer's summary table.
+    pub summary: String,
+    /// The run's id.
+    pub run: RunId,
+    /// Agents whose process ended abnormally.
+    pub failed_agents: Vec<u32>,
+}
+
+struct Children {
+    observer: Option<Child>,
+    world: Option<Child>,
+    agents: Vec<(u32, Child)>,
+}
+
+impl Children {
+    fn all(&mut self) -> impl Iterator<Item = &mut Child> {
+        self.observer
+            .iter_mut()
+            .chain(self.world.iter_mut())
+            .chain(self.agents.iter_mut().map(|(_, child)| child))
+    }
+
+    /// SIGTERM to everyone still running, SIGKILL after `grace`.
+    fn stop_all(&mut self, grace: Duration) {
+        for child in self.all() {
+            if matches!(child.try_wait(), Ok(None)) {
+                // SAFETY: kill only sends a signal to our own child.
+                unsafe {
+                    libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+                }
+            }
+        }
+        let deadline = Instant::now() + grace;
+        for child in self.all() {
+            while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            if matches!(child.try_wait(), Ok(None)) {
+                let _ = child.kill();
+            }
+            let _ = child.wait();
+        }
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        // Whatever way the launcher leaves, it leaves no process behind.
+        self.stop_all(Duration::from_secs(2));
+    }
+}
+
+/// Starts `ids` agent processes of a run and returns them.
+pub fn spawn_agents(ids: impl IntoIterator<Item = u32>, link: &LinkArgs, run: &RunId, sizing: &SizingArgs) -> Result<Vec<(u32, Child)>, String> {
+    let mut agents = Vec::new();
+    for id in ids {
+        let mut command = role_command("agent");
+        command
+            .arg("--id")
+            .arg(id.to_string())
+            .args(sizing.to_args())
+            .args(link_args_for(link, run, false))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
+        let child = command.spawn().map_err(|error| format!("cannot start agent {id}: {error}"))?;
+        agents.push((id, child));
+    }
+    Ok(agents)
+}
+
+/// The link flags of a child: zenoh children connect to the world, which listens.
+fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
+    let mut child = link.clone();
+    if link.transport == TransportKind::Zenoh && !world {
+        child.connect.extend(link.listen.iter().cloned());
+        child.listen.clear();
+    }
+    child.to_args(run)
+}
+
+/// Runs a whole swarm on this machine.
+pub fn launch(options: &Launch) -> Result<Ended, String> {
+    let scenario = options.run.scenario()?;
+    let run = match &options.link.run_id {
+        Some(name) => RunId::new(name).map_err(|error| error.to_string())?,
+        None => fresh_run_id(),
+    };
+    let mut link_args = options.link.clone();
+    link_args.run_id = Some(run.as_str().to_string());
+    if link_args.transport == TransportKind::Zenoh && link_args.listen.is_empty() && link_args.connect.is_empty() {
+        // One machine, no endpoints given: the world listens on a free local port.
+        link_args.listen.push(format!("tcp/127.0.0.1:{}", free_port()?));
+    }
+    let sizing = SizingArgs {
+        robots: scenario.robots.len(),
+        direct: options.run.medium() == MediumMode::Direct,
+    };
+    let mut children = Children {
+        observer: None,
+        world: None,
+        agents: Vec::new(),
+    };
+
+    // The observer first: it must be subscribed before the world's first Truth.
+    let mut observer = role_command("observer");
+    observer
+        .args(sizing.to_args())
+        .args(link_args_for(&link_args, &run, false))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped());
+    for (flag, path) in [("--report", &options.report), ("--trace", &options.trace), ("--plot", &options.plot)] {
+        if let Some(path) = path {
+            observer.arg(flag).arg(path);
+        }
+    }
+    let mut observer = observer.spawn().map_err(|error| format!("cannot start the observer: {error}"))?;
+    let mut observer_out = BufReader::new(observer.stdout.take().ok_or("no observer stdout")?);
+    children.observer = Some(observer);
+    wait_ready(&mut observer_out, Duration::from_secs(60))?;
+
+    let mut world = role_command("world");
+    world
+        .args(options.run.to_args())
+        .args(link_args_for(&link_args, &run, true))
+        .stdin(Stdio::null())
+        .stdout(Stdio::null());
+    children.world = Some(world.spawn().map_err(|error| format!("cannot start the world: {error}"))?);
+    children.agents = spawn_agents(0..scenario.robots.len() as u32, &link_args, &run, &sizing)?;
+
+    let progress = (!options.quiet && std::io::stderr().is_terminal())
+        .then(|| Progress::new(&link_args, &run, sizing.sizing_for(&options.run), scenario.max_steps))
+        .transpose()?;
+    let world_status = supervise(&mut children, progress)?;
+    if !world_status.success() {
+        return Err(format!("the world failed ({world_status})"));
+    }
+    let observer_status = wait_child(children.observer.as_mut(), Duration::from_secs(60));
+    let mut summary = String::new();
+    let _ = observer_out.read_to_string(&mut summary);
+    if !observer_status.is_some_and(|status| status.success()) {
+        return Err("the observer failed: no report".into());
+    }
+    let mut failed_agents = Vec::new();
+    for (id, child) in &mut children.agents {
+        match wait_child(Some(child), Duration::from_secs(10)) {
+            Some(status) if status.success() => {}
+            _ => failed_agents.push(*id),
+        }
+    }
+    drop(children);
+    if link_args.transport == TransportKind::Ipc && !failed_agents.is_empty() {
+        // Agents that died leave shared memory behind: remove it.
+        proto::ipc::remove_stale_resources().map_err(|error| error.to_string())?;
+    }
+    Ok(Ended {
+        summary,
+        run,
+        failed_agents,
+    })
+}
+
+impl SizingArgs {
+    fn sizing_for(&self, run: &RunArgs) -> Sizing {
+        Sizing {
+            direct: run.medium() == MediumMode::Direct,
+            ..Sizing::new(self.robots)
+        }
+    }
+}
+
+fn free_port() -> Result<u16, String> {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").map_err(|error| error.to_string())?;
+    Ok(listener.local_addr().map_err(|error| error.to_string())?.port())
+}
+
+/// Reads the observer's first line, `ready`.
+fn wait_ready(out: &mut BufReader<ChildStdout>, timeout: Duration) -> Result<(), String> {
+    let (sender, receiver) = std::sync::mpsc::channel();
+    let mut line = String::new();
+    // Reading blocks; the observer writes the line at once or dies (closing the pipe).
+    let result = std::thread::scope(|scope| {
+        scope.spawn(|| {
+            let _ = sender.send(out.read_line(&mut line).map(|_| ()));
+        });
+        receiver.recv_timeout(timeout)
+    });
+    match result {
+        Ok(Ok(())) if line.trim() == "ready" => Ok(()),
+        Ok(_) => Err(format!("the observer did not start: {:?}", line.trim())),
+        Err(_) => Err("the observer did not start in time".into()),
+    }
+}
+
+fn wait_child(child: Option<&mut Child>, timeout: Duration) -> Option<ExitStatus> {
+    let child = child?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        match child.try_wait() {
+            Ok(Some(status)) => return Some(status),
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
+            _ => {
+                let _ = child.kill();
+                return child.wait().ok().filter(|_| false);
+            }
+        }
+    }
+}
+
+/// Waits for the world to end, showing progress; stops everything on Ctrl-C or when the
+/// observer dies.
+fn supervise(children: &mut Children, mut progress: Option<Progress>) -> Result<ExitStatus, String> {
+    loop {
+        if interrupted() {
+            children.stop_all(Duration::from_secs(2));
+            return Err("interrupted".into());
+        }
+        if let Some(world) = children.world.as_mut()
+            && let Ok(Some(status)) = world.try_wait()
+        {
+            if let Some(progress) = progress.as_mut() {
+                progress.finish();
+            }
+            return Ok(status);
+        }
+        if let Some(observer) = children.observer.as_mut()
+            && let Ok(Some(status)) = observer.try_wait()
+            && !status.success()
+        {
+            children.stop_all(Duration::from_secs(2));
+            return Err(format!("the observer ended early ({status})"));
+        }
+        for (id, child) in &mut children.agents {
+            if let Ok(Some(status)) = child.try_wait()
+                && !status.success()
+            {
+                tracing::warn!("agent {id} ended ({status}); the world will declare its robot lost");
+            }
+        }
+        match progress.as_mut() {
+            Some(progress) => progress.update(),
+            None => std::thread::sleep(Duration::from_millis(50)),
+        }
+    }
+}
+
+/// A progress bar fed by the Truth the launcher listens to.
+struct Progress {
+    link: Link,
+    truth: proto::SubscriberId,
+    bar: indicatif::ProgressBar,
+}
+
+impl Progress {
+    fn new(link_args: &LinkArgs, run: &RunId, sizing: Sizing, max_steps: u64) -> Result<Progress, String> {
+        let mut link = Link::over(crate::link::connect_transport(link_args, run, Peer::Launcher, sizing)?, run.clone());
+        let truth = link.subscribe(Subscription::Truth)?;
+        let bar = indicatif::ProgressBar::new(max_steps);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] step {pos}/{len} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        Ok(Progress { link, truth, bar })
+    }
+
+    fn update(&mut self) {
+        let _ = self.link.wait(Duration::from_millis(100));
+        let mut latest = None;
+        let _ = self.link.receive(self.truth, |envelope| {
+            if let Message::Truth(truth) = &envelope.message {
+                let lost = truth.robots.iter().filter(|robot| robot.lost).count();
+                latest = Some((envelope.header.tick, lost));
+            }
+        });
+        if let Some((tick, lost)) = latest {
+            self.bar.set_position(tick);
+            if lost > 0 {
+                self.bar.set_message(format!("{lost} lost"));
+            }
+        }
+    }
+
+    fn finish(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}

@@ -1,0 +1,125 @@
+//! A role's connection to its run: a transport chosen by the command line, with the codec
+//! on top (typed send, checked receive, rejections counted and logged now and then).
+
+use std::time::Duration;
+
+use proto::codec::{self, Acceptance};
+use proto::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
+use proto::transport::WaitError;
+use proto::{PublisherId, Rejections, RunId, Sizing, SubscriberId, Subscription, Topic, Transport};
+use world::scenario::Scenario;
+
+use crate::options::{LinkArgs, TransportKind};
+
+/// A connection with the codec on top.
+pub struct Link {
+    transport: Box<dyn Transport>,
+    run: RunId,
+    accept: Acceptance,
+    rejections: Rejections,
+    subscriptions: Vec<Subscription>,
+}
+
+/// Opens the transport the arguments name.
+pub fn connect_transport(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Result<Box<dyn Transport>, String> {
+    match args.transport {
+        TransportKind::Ipc => proto::ipc::connect(run, peer, sizing)
+            .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
+            .map_err(|error| error.to_string()),
+        TransportKind::Zenoh => crate::zenoh_link::connect(args, run, peer, sizing),
+    }
+}
+
+impl Link {
+    /// Connects `peer` to the run the arguments name.
+    pub fn connect(args: &LinkArgs, peer: Peer, sizing: Sizing) -> Result<Link, String> {
+        let run = args.run()?;
+        let transport = connect_transport(args, &run, peer, sizing)?;
+        Ok(Self::over(transport, run))
+    }
+
+    /// The codec over an open transport.
+    pub fn over(transport: Box<dyn Transport>, run: RunId) -> Link {
+        Link {
+            accept: Acceptance::new(&run),
+            transport,
+            run,
+            rejections: Rejections::default(),
+            subscriptions: Vec::new(),
+        }
+    }
+
+    /// The run.
+    pub fn run(&self) -> &RunId {
+        &self.run
+    }
+
+    /// From now on, ids and lengths are checked against this scenario's roster.
+    pub fn set_roster(&mut self, scenario: &Scenario) {
+        self.accept = self.accept.with_roster(scenario);
+    }
+
+    /// Opens a publisher.
+    pub fn advertise(&mut self, topic: Topic) -> Result<PublisherId, String> {
+        self.transport.advertise(topic).map_err(|error| error.to_string())
+    }
+
+    /// Opens a subscription.
+    pub fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, String> {
+        let id = self.transport.subscribe(subscription).map_err(|error| error.to_string())?;
+        if self.subscriptions.len() <= id.0 {
+            self.subscriptions.resize(id.0 + 1, subscription);
+        }
+        self.subscriptions[id.0] = subscription;
+        Ok(id)
+    }
+
+    /// Encodes and publishes `message` for `tick`.
+    pub fn send(&mut self, publisher: PublisherId, tick: u64, message: &Message) -> Result<(), String> {
+        let header = Header {
+            version: PROTOCOL_VERSION,
+            run: self.run.token(),
+            tick,
+            sender: self.transport.peer(),
+        };
+        let payload = codec::encode(header, message).map_err(|error| error.to_string())?;
+        self.transport.publish(publisher, &payload).map_err(|error| error.to_string())
+    }
+
+    /// Hands every valid message waiting on `subscriber` to `deliver`; invalid ones are
+    /// counted and dropped. Returns how many were delivered.
+    pub fn receive(&mut self, subscriber: SubscriberId, mut deliver: impl FnMut(Envelope)) -> Result<usize, String> {
+        let kind = self
+            .subscriptions
+            .get(subscriber.0)
+            .map_or(MessageKind::Control, |subscription| subscription.kind());
+        let accept = self.accept;
+        let rejections = &mut self.rejections;
+        let mut delivered = 0;
+        self.transport
+            .drain(subscriber, &mut |payload| match codec::decode_kind(payload, &accept, kind) {
+                Ok(envelope) => {
+                    delivered += 1;
+                    deliver(envelope);
+                }
+                Err(error) => rejections.count(kind.name(), &error),
+            })
+            .map_err(|error| error.to_string())?;
+        Ok(delivered)
+    }
+
+    /// Blocks until something may have arrived, or `timeout`.
+    pub fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
+        self.transport.wait(timeout)
+    }
+
+    /// Peers gone since the last call.
+    pub fn departed(&mut self) -> Result<Vec<Peer>, String> {
+        self.transport.departed().map_err(|error| error.to_string())
+    }
+
+    /// Messages rejected so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejections.total()
+    }
+}

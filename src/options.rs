@@ -1,0 +1,257 @@
+//! Command-line options shared by `swarm` and the role binaries (`world`, `agent`,
+//! `observer`), so that the launcher hands each child exactly the flags it understands.
+
+use std::ffi::OsString;
+
+use clap::{Args, ValueEnum};
+use proto::message::{Algorithm, Clock, MediumMode};
+use proto::{RunId, Sizing};
+use world::scenario::Scenario;
+
+/// Which transport.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum TransportKind {
+    /// iceoryx2 shared memory (one machine).
+    #[default]
+    Ipc,
+    /// zenoh (several machines).
+    Zenoh,
+}
+
+/// How to reach the run: every role takes these.
+#[derive(Args, Clone, Debug)]
+pub struct LinkArgs {
+    /// The run's id (letters, digits, `_`, `-`); every process of a run uses the same one.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// `ipc` (iceoryx2, one machine) or `zenoh` (across machines).
+    #[arg(long, value_enum, default_value_t = TransportKind::Ipc)]
+    pub transport: TransportKind,
+    /// zenoh endpoint to listen on, such as `tcp/0.0.0.0:7447` (the world listens).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// zenoh endpoint to connect to, such as `tcp/192.168.1.10:7447`.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// zenoh: find peers by multicast scouting too.
+    #[arg(long)]
+    pub multicast_scouting: bool,
+}
+
+impl LinkArgs {
+    /// The run id given, checked.
+    pub fn run(&self) -> Result<RunId, String> {
+        let name = self.run_id.as_deref().ok_or("--run-id is required")?;
+        RunId::new(name).map_err(|error| error.to_string())
+    }
+
+    /// The flags again, for a child process.
+    pub fn to_args(&self, run: &RunId) -> Vec<OsString> {
+        let mut args: Vec<OsString> = vec![
+            "--run-id".into(),
+            run.as_str().into(),
+            "--transport".into(),
+            self.transport.to_possible_value().map_or("ipc".into(), |value| value.get_name().into()),
+        ];
+        for endpoint in &self.listen {
+            args.extend(["--listen".into(), endpoint.into()]);
+        }
+        for endpoint in &self.connect {
+            args.extend(["--connect".into(), endpoint.into()]);
+        }
+        if self.multicast_scouting {
+            args.push("--multicast-scouting".into());
+        }
+        args
+    }
+}
+
+/// `orca` or `orca-fl`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum AlgorithmArg {
+    /// ORCA.
+    Orca,
+    /// ORCA-FL.
+    #[default]
+    OrcaFl,
+}
+
+impl From<AlgorithmArg> for Algorithm {
+    fn from(value: AlgorithmArg) -> Self {
+        match value {
+            AlgorithmArg::Orca => Algorithm::Orca,
+            AlgorithmArg::OrcaFl => Algorithm::OrcaFl,
+        }
+    }
+}
+
+/// The clock.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum ClockArg {
+    /// Deterministic: every tick waits for every live robot.
+    #[default]
+    Lockstep,
+    /// Wall-clock ticks (times --speed); robots act on the newest data.
+    Realtime,
+}
+
+/// Sensing noise.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum SensingArg {
+    /// The scenario's noise.
+    #[default]
+    Noisy,
+    /// No noise.
+    Ideal,
+}
+
+/// How broadcasts travel.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum MediumArg {
+    /// Through the world's medium, as one Frame per tick.
+    #[default]
+    Relay,
+    /// Every agent listens to every other agent.
+    Direct,
+}
+
+/// What the world runs: the scenario and everything that changes the simulation.
+#[derive(Args, Clone, Debug)]
+pub struct RunArgs {
+    /// A built-in scenario name (`swarm scenarios`) or a .toml path.
+    pub scenario: String,
+    /// The controller every robot runs.
+    #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaFl)]
+    pub algorithm: AlgorithmArg,
+    /// Speed limit and preferred speed of every robot (m/s), instead of the scenario's.
+    #[arg(long)]
+    pub vmax: Option<f32>,
+    /// Seed of the sensing noise and radio loss, instead of the scenario's.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Stop after this many steps at the latest, instead of the scenario's.
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// `lockstep` (deterministic) or `realtime`.
+    #[arg(long, value_enum, default_value_t = ClockArg::Lockstep)]
+    pub clock: ClockArg,
+    /// Realtime: simulated seconds per wall-clock second.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f32,
+    /// `noisy` (the scenario's sensing noise) or `ideal`.
+    #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
+    pub sensing: SensingArg,
+    /// `relay` (the world's medium) or `direct` (agent to agent).
+    #[arg(long, value_enum, default_value_t = MediumArg::Relay)]
+    pub medium: MediumArg,
+    /// Lockstep: how long the world waits for a robot within a tick before it counts the
+    /// tick as missed (ms); a robot that misses 3 ticks in a row is lost.
+    #[arg(long, default_value_t = 2000)]
+    pub tick_timeout_ms: u64,
+    /// How long the world waits for every robot to join (ms); the ones missing are lost.
+    #[arg(long, default_value_t = 120_000)]
+    pub join_timeout_ms: u64,
+}
+
+impl RunArgs {
+    /// The scenario with the overrides applied.
+    pub fn scenario(&self) -> Result<Scenario, String> {
+        let mut scenario = Scenario::load(&self.scenario).map_err(|error| error.to_string())?;
+        if let Some(vmax) = self.vmax {
+            if !(vmax.is_finite() && vmax > 0.0) {
+                return Err(format!("--vmax must be a positive number, not {vmax}"));
+            }
+            scenario = scenario.with_vmax(vmax);
+        }
+        if let Some(seed) = self.seed {
+            scenario.seed = seed;
+        }
+        if let Some(max_steps) = self.max_steps {
+            scenario.max_steps = max_steps;
+        }
+        if !(self.speed.is_finite() && self.speed > 0.0) {
+            return Err(format!("--speed must be a positive number, not {}", self.speed));
+        }
+        Ok(scenario)
+    }
+
+    /// The clock as the protocol says it.
+    pub fn clock(&self) -> Clock {
+        match self.clock {
+            ClockArg::Lockstep => Clock::Lockstep,
+            ClockArg::Realtime => Clock::Realtime { speed: self.speed },
+        }
+    }
+
+    /// The medium mode as the protocol says it.
+    pub fn medium(&self) -> MediumMode {
+        match self.medium {
+            MediumArg::Relay => MediumMode::Relay,
+            MediumArg::Direct => MediumMode::Direct,
+        }
+    }
+
+    /// The flags again, for the world child.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let name = |value: Option<clap::builder::PossibleValue>| -> OsString {
+            value.map_or_else(OsString::new, |value| value.get_name().into())
+        };
+        let mut args: Vec<OsString> = vec![
+            self.scenario.clone().into(),
+            "--algorithm".into(),
+            name(self.algorithm.to_possible_value()),
+            "--clock".into(),
+            name(self.clock.to_possible_value()),
+            "--speed".into(),
+            self.speed.to_string().into(),
+            "--sensing".into(),
+            name(self.sensing.to_possible_value()),
+            "--medium".into(),
+            name(self.medium.to_possible_value()),
+            "--tick-timeout-ms".into(),
+            self.tick_timeout_ms.to_string().into(),
+            "--join-timeout-ms".into(),
+            self.join_timeout_ms.to_string().into(),
+        ];
+        if let Some(vmax) = self.vmax {
+            args.extend(["--vmax".into(), vmax.to_string().into()]);
+        }
+        if let Some(seed) = self.seed {
+            args.extend(["--seed".into(), seed.to_string().into()]);
+        }
+        if let Some(max_steps) = self.max_steps {
+            args.extend(["--max-steps".into(), max_steps.to_string().into()]);
+        }
+        args
+    }
+}
+
+/// The sizing every ipc peer of a run must agree on.
+#[derive(Args, Clone, Copy, Debug)]
+pub struct SizingArgs {
+    /// Robots in the run (sizes the shared-memory services).
+    #[arg(long)]
+    pub robots: usize,
+    /// Whether agents listen to each other directly (`--medium direct`).
+    #[arg(long)]
+    pub direct: bool,
+}
+
+impl SizingArgs {
+    /// As a transport sizing.
+    pub fn sizing(&self) -> Sizing {
+        Sizing {
+            direct: self.direct,
+            ..Sizing::new(self.robots)
+        }
+    }
+
+    /// The flags again, for a child.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut args: Vec<OsString> = vec!["--robots".into(), self.robots.to_string().into()];
+        if self.direct {
+            args.push("--direct".into());
+        }
+        args
+    }
+}

@@ -1,0 +1,398 @@
+//! The agent process: one robot. It knows the run from Setup, itself from Sense, and its
+//! neighbours only from their State broadcasts (through the medium's Frame, or directly);
+//! it decides with `agent::decide` and sends its Command. A thin shell.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use agent::decide::{Decider, PerceivedMover};
+use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
+use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
+use agent::policy::{Motion, Policy};
+use glam::Vec2;
+use proto::message::{Algorithm, Clock, Command, ControlKind, MediumMode, Message, Peer, Sense, Setup, State};
+use proto::{Sizing, Subscription, Topic};
+use world::physics::Body;
+
+use crate::link::Link;
+use crate::options::LinkArgs;
+
+/// How long an agent waits for the run's Setup.
+pub const SETUP_PATIENCE: Duration = Duration::from_secs(120);
+
+/// How often an agent repeats that it is ready until the first Sense comes.
+const HELLO_EVERY: Duration = Duration::from_millis(500);
+
+/// Direct medium, lockstep: how long to wait for the other robots' States of a tick.
+const DIRECT_PATIENCE: Duration = Duration::from_secs(2);
+
+/// Ticks of broadcasts kept (for the medium's delay).
+const KEPT_TICKS: u64 = 64;
+
+/// How the agent's run ended.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// Ticks it decided.
+    pub decided: u64,
+    /// Messages it rejected.
+    pub rejected: u64,
+    /// Why it stopped.
+    pub reason: String,
+}
+
+/// Runs robot `id` until the world says stop.
+pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, String> {
+    let mut link = Link::connect(link_args, Peer::Robot(id), sizing)?;
+    let setup_subscriber = link.subscribe(Subscription::Setup)?;
+    let control = link.subscribe(Subscription::Control)?;
+    let setup = wait_for_setup(&mut link, setup_subscriber, control)?;
+    let Some(setup) = setup else {
+        return Ok(Outcome {
+            decided: 0,
+            rejected: link.rejected(),
+            reason: "stopped before the run began".into(),
+        });
+    };
+    let scenario = &setup.scenario;
+    let spec = *scenario
+        .robots
+        .get(id as usize)
+        .ok_or_else(|| format!("robot {id} is not in the scenario of {} robots", scenario.robots.len()))?;
+    link.set_roster(scenario);
+    let policy = match setup.algorithm {
+        Algorithm::Orca => Policy::Orca,
+        Algorithm::OrcaFl => Policy::OrcaFl(
+            agent::controllers::orca_fl_from_texts(&setup.flc1, &setup.flc2, &scenario.fuzzy, scenario.sensing.range)
+                .map_err(|error| error.to_string())?,
+        ),
+    };
+    let sense = link.subscribe(Subscription::Sense(id))?;
+    let broadcasts = match setup.medium {
+        MediumMode::Relay => link.subscribe(Subscription::Frame)?,
+        MediumMode::Direct => link.subscribe(Subscription::States)?,
+    };
+    let state_publisher = link.advertise(Topic::State(id))?;
+    let command_publisher = link.advertise(Topic::Command(id))?;
+
+    let mut robot = Robot {
+        id,
+        spec,
+        obstacles: ObstacleSet::new(scenario.obstacle_polygons().iter().map(Vec::as_slice)),
+        policy,
+        decider: Decider::default(),
+        nearest: NearestNeighbors::default(),
+        estimator: NeighborEstimator::new(KalmanConfig {
+            position_sigma: scenario.sensing.position_sigma.max(1e-3),
+            velocity_sigma: scenario.sensing.velocity_sigma.max(1e-3),
+            ..KalmanConfig::default()
+        }),
+        own_track: None,
+        own_tick: 0,
+        previous_velocity: BTreeMap::new(),
+        heard: BTreeMap::new(),
+        neighbors: Vec::new(),
+        motions: Vec::new(),
+        candidates: Vec::new(),
+        setup: setup.clone(),
+    };
+
+    let mut last_hello = None::<Instant>;
+    let mut started = false;
+    let mut pending: Option<(u64, Sense)> = None;
+    let mut decided_tick = 0;
+    let mut decided = 0;
+    let lockstep = setup.clock == Clock::Lockstep;
+    let mut waiting_since = None::<Instant>;
+    loop {
+        if !started && last_hello.is_none_or(|at| at.elapsed() >= HELLO_EVERY) {
+            // Ready: a Command of tick 0. Repeated until the world starts, in case the world's
+            // subscription was not connected yet.
+            link.send(
+                command_publisher,
+                0,
+                &Message::Command(Command {
+                    robot: id,
+                    velocity: Vec2::ZERO,
+                }),
+            )?;
+            last_hello = Some(Instant::now());
+        }
+        let timeout = if started { Duration::from_millis(500) } else { HELLO_EVERY };
+        if link.wait(timeout).is_err() {
+            return Ok(Outcome {
+                decided,
+                rejected: link.rejected(),
+                reason: "interrupted".into(),
+            });
+        }
+        let mut stop = None;
+        link.receive(control, |envelope| {
+            if let Message::Control(control) = envelope.message
+                && matches!(control.kind, ControlKind::Stop | ControlKind::Shutdown)
+            {
+                stop = Some(control.reason);
+            }
+        })?;
+        if let Some(reason) = stop {
+            return Ok(Outcome {
+                decided,
+                rejected: link.rejected(),
+                reason,
+            });
+        }
+        link.receive(sense, |envelope| {
+            if let Message::Sense(sensed) = envelope.message
+                && envelope.header.tick > decided_tick
+                && pending.as_ref().is_none_or(|(tick, _)| envelope.header.tick > *tick)
+            {
+                pending = Some((envelope.header.tick, sensed));
+            }
+        })?;
+        let heard = &mut robot.heard;
+        link.receive(broadcasts, |envelope| {
+            let tick = envelope.header.tick;
+            match envelope.message {
+                Message::Frame(frame) => {
+                    // The Frame came, even if empty.
+                    heard.entry(tick).or_default();
+                    for broadcast in frame.broadcasts {
+                        heard.entry(broadcast.sent).or_default().insert(broadcast.state.robot, broadcast.state);
+                    }
+                }
+                Message::State(state) => {
+                    heard.entry(tick).or_default().insert(state.robot, state);
+                }
+                _ => {}
+            }
+        })?;
+        let Some((tick, sensed)) = pending.take() else {
+            continue;
+        };
+        started = true;
+        let own = robot.believe(tick, &sensed);
+        if waiting_since.is_none() {
+            // Broadcast once per tick, when its Sense arrives.
+            link.send(
+                state_publisher,
+                tick,
+                &Message::State(State {
+                    robot: id,
+                    position: own.position,
+                    velocity: own.velocity,
+                    radius: spec.params.radius,
+                }),
+            )?;
+            waiting_since = Some(Instant::now());
+        }
+        if lockstep && !robot.has_all_broadcasts(tick, &sensed, waiting_since.unwrap_or_else(Instant::now)) {
+            pending = Some((tick, sensed));
+            continue;
+        }
+        if !lockstep && setup.medium == MediumMode::Relay && !robot.heard.contains_key(&tick) {
+            // Realtime relay: decide when this tick's Frame comes (or a newer Sense replaces it).
+            pending = Some((tick, sensed));
+            continue;
+        }
+        let velocity = robot.decide(tick, own, &sensed);
+        link.send(command_publisher, tick, &Message::Command(Command { robot: id, velocity }))?;
+        decided_tick = tick;
+        decided += 1;
+        waiting_since = None;
+        robot.forget_before(tick.saturating_sub(KEPT_TICKS));
+    }
+}
+
+fn wait_for_setup(
+    link: &mut Link,
+    setup_subscriber: proto::SubscriberId,
+    control: proto::SubscriberId,
+) -> Result<Option<Setup>, String> {
+    let deadline = Instant::now() + SETUP_PATIENCE;
+    loop {
+        let mut setup = None;
+        link.receive(setup_subscriber, |envelope| {
+            if let Message::Setup(received) = envelope.message {
+                setup = Some(*received);
+            }
+        })?;
+        if setup.is_some() {
+            return Ok(setup);
+        }
+        let mut stopped = false;
+        link.receive(control, |envelope| {
+            stopped |= matches!(&envelope.message, Message::Control(control) if control.kind != ControlKind::Start);
+        })?;
+        if stopped {
+            return Ok(None);
+        }
+        if Instant::now() >= deadline {
+            return Err(format!("no Setup within {SETUP_PATIENCE:?}: is the world running with this run id?"));
+        }
+        link.wait(Duration::from_millis(200)).map_err(|error| error.to_string())?;
+    }
+}
+
+struct Robot {
+    id: u32,
+    spec: world::scenario::RobotSpec,
+    setup: Setup,
+    obstacles: ObstacleSet,
+    policy: Policy,
+    decider: Decider,
+    nearest: NearestNeighbors,
+    estimator: NeighborEstimator,
+    own_track: Option<KalmanTrack>,
+    own_tick: u64,
+    /// Each neighbour's last broadcast velocity and its tick (ideal sensing: exact
+    /// accelerations by differences).
+    previous_velocity: BTreeMap<u32, (u64, Vec2)>,
+    /// Broadcasts heard, by the tick they were sent in.
+    heard: BTreeMap<u64, BTreeMap<u32, State>>,
+    neighbors: Vec<Neighbor>,
+    motions: Vec<Motion>,
+    candidates: Vec<State>,
+}
+
+impl Robot {
+    /// What the robot believes of itself: the reading itself when sensing is ideal, else the
+    /// reading filtered (constant-acceleration Kalman).
+    fn believe(&mut self, tick: u64, sensed: &Sense) -> Body {
+        let reading = Body {
+            position: sensed.position,
+            velocity: sensed.velocity,
+        };
+        if self.setup.ideal_sensing {
+            return reading;
+        }
+        let dt = self.setup.scenario.dt;
+        match &mut self.own_track {
+            None => {
+                self.own_track = Some(KalmanTrack::new(reading.position, reading.velocity, self.estimator.config()));
+                self.own_tick = tick;
+                reading
+            }
+            Some(track) => {
+                // One tick since the last reading (a skipped tick is predicted over too).
+                let _ = track.predict(dt * tick.saturating_sub(self.own_tick).max(1) as f32);
+                let _ = track.update(reading.position, Some(reading.velocity));
+                self.own_tick = tick;
+                Body {
+                    position: track.position(),
+                    velocity: track.velocity(),
+                }
+            }
+        }
+    }
+
+    /// The tick whose broadcasts the robot uses at `tick` (the medium's delay).
+    fn heard_tick(&self, tick: u64) -> u64 {
+        tick.saturating_sub(u64::from(self.setup.scenario.medium.delay_ticks)).max(1)
+    }
+
+    /// Lockstep: whether the broadcasts of the tick are all in (relay: the Frame came;
+    /// direct: every live robot's State, or the patience ran out).
+    fn has_all_broadcasts(&self, tick: u64, sensed: &Sense, since: Instant) -> bool {
+        let wanted = self.heard_tick(tick);
+        match self.setup.medium {
+            MediumMode::Relay => self.heard.contains_key(&tick) || wanted < tick,
+            MediumMode::Direct => {
+                if since.elapsed() >= DIRECT_PATIENCE {
+                    return true;
+                }
+                let heard = self.heard.get(&wanted);
+                let robots = self.setup.scenario.robots.len() as u32;
+                let lost = |robot: u32| sensed.lost.iter().any(|lost| lost.robot == robot);
+                (0..robots).all(|robot| robot == self.id || lost(robot) || heard.is_some_and(|h| h.contains_key(&robot)))
+            }
+        }
+    }
+
+    fn forget_before(&mut self, tick: u64) {
+        self.heard = self.heard.split_off(&tick);
+    }
+
+    fn decide(&mut self, tick: u64, own: Body, sensed: &Sense) -> Vec2 {
+        let scenario = &self.setup.scenario;
+        let dt = scenario.dt;
+        let heard_tick = self.heard_tick(tick);
+        self.candidates.clear();
+        if let Some(states) = self.heard.get(&heard_tick) {
+            for state in states.values() {
+                if state.robot != self.id
+                    && proto::medium::receives(
+                        &scenario.medium,
+                        scenario.seed,
+                        heard_tick,
+                        state.robot,
+                        self.id,
+                        state.position,
+                        own.position,
+                    )
+                {
+                    self.candidates.push(*state);
+                }
+            }
+        }
+        // Track every neighbour heard, so that its acceleration is known when it comes near.
+        for state in &self.candidates {
+            let _ = self
+                .estimator
+                .observe(state.robot, heard_tick, dt, state.position, Some(state.velocity));
+        }
+        let params = &self.spec.params;
+        self.nearest.reset(params.max_neighbors, params.neighbor_dist);
+        for (index, state) in self.candidates.iter().enumerate() {
+            self.nearest.offer((own.position - state.position).length_squared(), index);
+        }
+        self.neighbors.clear();
+        self.motions.clear();
+        for index in self.nearest.ids() {
+            let state = self.candidates[index];
+            self.neighbors.push(Neighbor::reciprocal(state.position, state.velocity, state.radius));
+            let acceleration = if self.setup.ideal_sensing {
+                match self.previous_velocity.get(&state.robot) {
+                    Some(&(previous_tick, previous)) if previous_tick + 1 == heard_tick => (state.velocity - previous) / dt,
+                    _ => Vec2::ZERO,
+                }
+            } else {
+                self.estimator
+                    .get(state.robot)
+                    .map_or(Vec2::ZERO, |track| track.acceleration())
+            };
+            self.motions.push(Motion { acceleration });
+        }
+        for state in &self.candidates {
+            self.previous_velocity.insert(state.robot, (heard_tick, state.velocity));
+        }
+        let movers = sensed
+            .movers
+            .iter()
+            .filter_map(|mover| {
+                let shape = &scenario.movers.get(mover.index as usize)?.shape;
+                Some(PerceivedMover {
+                    position: mover.position,
+                    velocity: mover.velocity,
+                    radius: shape.bounding_radius(),
+                })
+            })
+            .chain(sensed.lost.iter().filter_map(|lost| {
+                Some(PerceivedMover {
+                    position: lost.position?,
+                    velocity: Vec2::ZERO,
+                    radius: scenario.robots.get(lost.robot as usize)?.params.radius,
+                })
+            }));
+        let choice = self.decider.decide(
+            &self.spec,
+            scenario.orca,
+            dt,
+            &self.obstacles,
+            own,
+            &self.neighbors,
+            &self.motions,
+            movers,
+            &self.policy,
+        );
+        choice.decision.velocity
+    }
+}

@@ -1,0 +1,160 @@
+//! The observer process: tallies the true states the world publishes (continuous collision
+//! detection and the run's metrics, `observer::metrics`), and writes the report, the trace
+//! and the plot at the end. A thin shell.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use observer::metrics::Tally;
+use observer::plot::{Paths, PlotOptions};
+use observer::report::{Report, RunInfo};
+use observer::trace::TraceWriter;
+use proto::message::{ControlKind, Message, Peer, Setup};
+use proto::{Sizing, Subscription};
+use world::physics::Body;
+
+use crate::link::Link;
+use crate::options::LinkArgs;
+
+/// Where the observer writes.
+#[derive(Clone, Debug, Default)]
+pub struct Outputs {
+    /// The JSON report.
+    pub report: Option<PathBuf>,
+    /// The trace CSV.
+    pub trace: Option<PathBuf>,
+    /// The trajectory plot (SVG or PNG).
+    pub plot: Option<PathBuf>,
+}
+
+/// After the world's Stop, how long to wait for Truth still under way.
+const STRAGGLER_PATIENCE: Duration = Duration::from_secs(5);
+
+/// Observes one run; `ready` is called once subscribed (the launcher starts the world only
+/// then, so that no Truth is missed).
+pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &Outputs, ready: impl FnOnce()) -> Result<Report, String> {
+    let mut link = Link::connect(link_args, Peer::Observer, sizing)?;
+    let setup_subscriber = link.subscribe(Subscription::Setup)?;
+    let truth_subscriber = link.subscribe(Subscription::Truth)?;
+    let control = link.subscribe(Subscription::Control)?;
+    ready();
+
+    let mut setup: Option<Setup> = None;
+    let mut tally: Option<Tally> = None;
+    let mut trace = None;
+    let mut paths: Option<Paths> = None;
+    let mut next_tick = 0u64;
+    let mut missed_truths = 0u64;
+    let mut world_rejected = 0u64;
+    let mut started: Option<Instant> = None;
+    let mut stop: Option<(u64, Instant)> = None;
+    let mut bodies = Vec::new();
+    let mut movers = Vec::new();
+    let mut lost = Vec::new();
+    let mut pending_truths = Vec::new();
+    loop {
+        if let Err(error) = link.wait(Duration::from_millis(200)) {
+            return Err(format!("observer interrupted: {error}"));
+        }
+        if setup.is_none() {
+            link.receive(setup_subscriber, |envelope| {
+                if let Message::Setup(received) = envelope.message {
+                    setup = Some(*received);
+                }
+            })?;
+            if let Some(setup) = &setup {
+                link.set_roster(&setup.scenario);
+                tally = Some(Tally::new(&setup.scenario));
+                paths = Some(Paths::new(&setup.scenario));
+                if let Some(path) = &outputs.trace {
+                    let file = File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+                    trace = Some(TraceWriter::new(file, setup.scenario.dt).map_err(|error| error.to_string())?);
+                }
+            }
+        }
+        link.receive(control, |envelope| {
+            if let Message::Control(control) = &envelope.message
+                && matches!(control.kind, ControlKind::Stop | ControlKind::Shutdown)
+                && stop.is_none()
+            {
+                stop = Some((envelope.header.tick, Instant::now()));
+            }
+        })?;
+        // Truth before Setup cannot be tallied yet: keep it.
+        link.receive(truth_subscriber, |envelope| {
+            if let Message::Truth(truth) = envelope.message {
+                pending_truths.push((envelope.header.tick, truth));
+            }
+        })?;
+        if let Some(tally) = tally.as_mut() {
+            for (tick, truth) in pending_truths.drain(..) {
+                if tick < next_tick {
+                    continue;
+                }
+                if tick > next_tick {
+                    missed_truths += tick - next_tick;
+                    tracing::warn!("observer missed Truth of ticks {next_tick}..{tick}");
+                }
+                started.get_or_insert_with(Instant::now);
+                bodies.clear();
+                lost.clear();
+                bodies.extend(truth.robots.iter().map(|robot| Body {
+                    position: robot.position,
+                    velocity: robot.velocity,
+                }));
+                lost.extend(truth.robots.iter().map(|robot| robot.lost));
+                movers.clear();
+                movers.extend(truth.movers.iter().map(|mover| Body {
+                    position: mover.position,
+                    velocity: mover.velocity,
+                }));
+                if let Err(error) = tally.observe(tick, &bodies, &lost, &movers) {
+                    tracing::warn!("observer: tick {tick}: {error}");
+                }
+                if let Some(trace) = trace.as_mut() {
+                    trace.write_tick(tick, &bodies).map_err(|error| format!("trace: {error}"))?;
+                }
+                if let Some(paths) = paths.as_mut() {
+                    paths.record(&bodies, &movers);
+                }
+                world_rejected = truth.rejected_messages;
+                next_tick = tick + 1;
+            }
+        }
+        if let Some((last_tick, since)) = stop {
+            let complete = next_tick > last_tick;
+            if complete || since.elapsed() >= STRAGGLER_PATIENCE || setup.is_none() {
+                if !complete {
+                    missed_truths += (last_tick + 1).saturating_sub(next_tick);
+                }
+                break;
+            }
+        }
+    }
+    let (Some(setup), Some(tally)) = (setup, tally) else {
+        return Err("the run stopped before its Setup reached the observer".into());
+    };
+    if missed_truths > 0 {
+        tracing::warn!("observer missed {missed_truths} ticks of Truth: the counts cover the rest");
+    }
+    let info = RunInfo {
+        algorithm: setup.algorithm.name().to_string(),
+        wall_time_s: started.map_or(0.0, |at| at.elapsed().as_secs_f64()),
+        lost: tally.lost_count(),
+        rejected_messages: world_rejected + link.rejected(),
+    };
+    let report = Report::new(&tally, info);
+    if let Some(trace) = trace {
+        trace.finish().map_err(|error| format!("trace: {error}"))?.flush().map_err(|error| error.to_string())?;
+    }
+    if let Some(path) = &outputs.report {
+        std::fs::write(path, report.to_json()).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+    }
+    if let (Some(path), Some(paths)) = (&outputs.plot, &paths) {
+        observer::plot::register_font().map_err(|error| error.to_string())?;
+        observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default()).map_err(|error| error.to_string())?;
+    }
+    Ok(report)
+}

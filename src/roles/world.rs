@@ -1,0 +1,463 @@
+//! The world process: the run's clock, physics, sensing and medium. A thin shell: receive,
+//! call `world::physics` / `world::sensing`, send.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use glam::Vec2;
+use proto::message::{
+    Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, MediumMode, Message, Peer, Sense, SensedMover,
+    Setup, State, TrueMover, TrueRobot, Truth,
+};
+use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use world::physics::{self, Body};
+use world::scenario::Scenario;
+use world::sensing;
+
+use crate::link::Link;
+use crate::options::{LinkArgs, RunArgs, SensingArg};
+
+/// Ticks in a row a robot may miss before it is declared lost.
+pub const LOST_AFTER_MISSED_TICKS: u32 = 3;
+
+/// How the run ended.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// Steps taken.
+    pub steps: u64,
+    /// Whether every live robot arrived (else max_steps was reached).
+    pub all_arrived: bool,
+    /// Robots declared lost, ascending.
+    pub lost: Vec<u32>,
+    /// Messages rejected by the world.
+    pub rejected: u64,
+}
+
+struct Robot {
+    body: Body,
+    command: Vec2,
+    missed: u32,
+    lost: bool,
+    joined: bool,
+}
+
+struct World {
+    link: Link,
+    scenario: Scenario,
+    ideal: bool,
+    clock: Clock,
+    robots: Vec<Robot>,
+    movers: Vec<Body>,
+    mover_distance: Vec<f64>,
+    rng: ChaCha8Rng,
+    sense: Vec<PublisherId>,
+    frame: Option<PublisherId>,
+    truth: PublisherId,
+    control: PublisherId,
+    states: Option<SubscriberId>,
+    commands: SubscriberId,
+    tick_timeout: Duration,
+}
+
+/// Runs the world until the run ends.
+pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
+    let scenario = args.scenario()?;
+    let (flc1, flc2) = agent::controllers::texts(&scenario.fuzzy).map_err(|error| error.to_string())?;
+    let medium = args.medium();
+    let sizing = Sizing {
+        direct: medium == MediumMode::Direct,
+        ..Sizing::new(scenario.robots.len())
+    };
+    let mut link = Link::connect(link_args, Peer::World, sizing)?;
+    link.set_roster(&scenario);
+    let commands = link.subscribe(Subscription::Commands)?;
+    let states = match medium {
+        MediumMode::Relay => Some(link.subscribe(Subscription::States)?),
+        MediumMode::Direct => None,
+    };
+    let setup_publisher = link.advertise(Topic::Setup)?;
+    let sense = (0..scenario.robots.len() as u32)
+        .map(|id| link.advertise(Topic::Sense(id)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let frame = match medium {
+        MediumMode::Relay => Some(link.advertise(Topic::Frame)?),
+        MediumMode::Direct => None,
+    };
+    let truth = link.advertise(Topic::Truth)?;
+    let control = link.advertise(Topic::Control)?;
+    let setup = Setup {
+        scenario: scenario.clone(),
+        algorithm: args.algorithm.into(),
+        flc1,
+        flc2,
+        clock: args.clock(),
+        medium,
+        ideal_sensing: args.sensing == SensingArg::Ideal,
+    };
+    link.send(setup_publisher, 0, &Message::Setup(Box::new(setup)))?;
+
+    let mut world = World {
+        robots: scenario
+            .robots
+            .iter()
+            .map(|spec| Robot {
+                body: Body {
+                    position: spec.start,
+                    velocity: Vec2::ZERO,
+                },
+                command: Vec2::ZERO,
+                missed: 0,
+                lost: false,
+                joined: false,
+            })
+            .collect(),
+        movers: scenario.movers.iter().map(|mover| physics::mover_pose(mover, 0.0)).collect(),
+        mover_distance: vec![0.0; scenario.movers.len()],
+        rng: ChaCha8Rng::seed_from_u64(scenario.seed),
+        ideal: args.sensing == SensingArg::Ideal,
+        clock: args.clock(),
+        scenario,
+        link,
+        sense,
+        frame,
+        truth,
+        control,
+        states,
+        commands,
+        tick_timeout: Duration::from_millis(args.tick_timeout_ms.max(1)),
+    };
+    let result = world.run(Duration::from_millis(args.join_timeout_ms));
+    // Whatever happened, tell everyone to stop, so that no agent waits forever.
+    let reason = match &result {
+        Ok(outcome) if outcome.all_arrived => "every robot arrived".to_string(),
+        Ok(_) => "max_steps reached".to_string(),
+        Err(error) => format!("the world failed: {error}"),
+    };
+    let last_tick = result.as_ref().map_or(0, |outcome| outcome.steps);
+    let _ = world.link.send(
+        world.control,
+        last_tick,
+        &Message::Control(Control {
+            kind: ControlKind::Stop,
+            reason,
+        }),
+    );
+    // Let the Stop reach everyone before the publisher goes away.
+    let _ = world.link.wait(Duration::from_millis(50));
+    result
+}
+
+impl World {
+    fn run(&mut self, join_timeout: Duration) -> Result<Outcome, String> {
+        self.join(join_timeout)?;
+        self.publish_truth(0)?;
+        let mut tick = 0;
+        let mut all_arrived = self.all_arrived();
+        while tick < self.scenario.max_steps && !all_arrived {
+            tick += 1;
+            match self.clock {
+                Clock::Lockstep => self.lockstep_tick(tick)?,
+                Clock::Realtime { speed } => self.realtime_tick(tick, speed)?,
+            }
+            self.integrate();
+            self.publish_truth(tick)?;
+            all_arrived = self.all_arrived();
+        }
+        Ok(Outcome {
+            steps: tick,
+            all_arrived,
+            lost: self
+                .robots
+                .iter()
+                .enumerate()
+                .filter(|(_, robot)| robot.lost)
+                .map(|(id, _)| id as u32)
+                .collect(),
+            rejected: self.link.rejected(),
+        })
+    }
+
+    /// Waits until every robot has said it is ready (a Command of tick 0); the ones that do
+    /// not within `timeout` start lost.
+    fn join(&mut self, timeout: Duration) -> Result<(), String> {
+        let deadline = Instant::now() + timeout;
+        while self.robots.iter().any(|robot| !robot.joined) && Instant::now() < deadline {
+            self.wait(Duration::from_millis(100))?;
+            let robots = &mut self.robots;
+            self.link.receive(self.commands, |envelope| {
+                if let (Message::Command(command), 0) = (&envelope.message, envelope.header.tick) {
+                    robots[command.robot as usize].joined = true;
+                }
+            })?;
+            if let Some(states) = self.states {
+                self.link.receive(states, |_| {})?;
+            }
+        }
+        for (id, robot) in self.robots.iter_mut().enumerate() {
+            if !robot.joined {
+                tracing::warn!("robot {id} did not join within {timeout:?}: lost");
+                robot.lost = true;
+            }
+        }
+        Ok(())
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(), String> {
+        self.link.wait(timeout).map_err(|error| error.to_string())
+    }
+
+    fn live(&self) -> impl Iterator<Item = usize> + '_ {
+        self.robots.iter().enumerate().filter(|(_, robot)| !robot.lost).map(|(id, _)| id)
+    }
+
+    fn all_arrived(&self) -> bool {
+        self.live().all(|id| {
+            let spec = &self.scenario.robots[id];
+            let body = self.robots[id].body;
+            body.position.distance_squared(spec.goal) <= spec.params.goal_tolerance.powi(2)
+                && body.velocity.length() <= spec.params.arrival_speed
+        })
+    }
+
+    fn send_senses(&mut self, tick: u64) -> Result<(), String> {
+        let lost_positions: Vec<(u32, Vec2)> = self
+            .robots
+            .iter()
+            .enumerate()
+            .filter(|(_, robot)| robot.lost)
+            .map(|(id, robot)| (id as u32, robot.body.position))
+            .collect();
+        let live: Vec<usize> = self.live().collect();
+        for id in live {
+            let truth = self.robots[id].body;
+            let sensing = self.scenario.sensing;
+            let own = sensing::own_pose(truth, &sensing, self.ideal, &mut self.rng);
+            let mut movers = Vec::new();
+            for (index, (mover, mover_truth)) in self.scenario.movers.iter().zip(&self.movers).enumerate() {
+                if let Some(seen) = sensing::sense_mover(truth.position, mover, *mover_truth, &sensing, self.ideal, &mut self.rng) {
+                    movers.push(SensedMover {
+                        index: index as u32,
+                        position: seen.position,
+                        velocity: seen.velocity,
+                    });
+                }
+            }
+            let radius = self.scenario.robots[id].params.radius;
+            let mut lost = Vec::new();
+            for &(other, position) in &lost_positions {
+                let position = sensing::in_range(truth.position, position, radius, sensing.range).then(|| {
+                    if self.ideal {
+                        position
+                    } else {
+                        sensing::perturb(position, sensing.position_sigma, &mut self.rng)
+                    }
+                });
+                lost.push(LostRobot { robot: other, position });
+            }
+            let message = Message::Sense(Sense {
+                robot: id as u32,
+                position: own.position,
+                velocity: own.velocity,
+                movers,
+                lost,
+            });
+            self.link.send(self.sense[id], tick, &message)?;
+        }
+        Ok(())
+    }
+
+    /// Collects one message of `tick` from every live robot on `subscriber` until all came
+    /// or the tick's timeout passed. Returns what came, by robot.
+    fn gather<T>(
+        &mut self,
+        subscriber: SubscriberId,
+        tick: u64,
+        pick: impl Fn(&Message) -> Option<(u32, T)>,
+    ) -> Result<BTreeMap<u32, T>, String> {
+        let mut got = BTreeMap::new();
+        let expected = self.live().count();
+        let deadline = Instant::now() + self.tick_timeout;
+        let mut checked_departures = false;
+        loop {
+            self.link.receive(subscriber, |envelope| {
+                if envelope.header.tick == tick
+                    && let Some((robot, value)) = pick(&envelope.message)
+                {
+                    got.insert(robot, value);
+                }
+            })?;
+            let missing = self.live().filter(|id| !got.contains_key(&(*id as u32))).count();
+            if got.len() >= expected || missing == 0 {
+                return Ok(got);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(got);
+            }
+            // Slow ticks: see whether someone died rather than wait out the timeout.
+            if !checked_departures && now + self.tick_timeout / 2 > deadline {
+                checked_departures = true;
+                for peer in self.link.departed()? {
+                    if let Peer::Robot(id) = peer {
+                        self.declare_lost(id as usize, "its process is gone");
+                    }
+                }
+                if self.live().all(|id| got.contains_key(&(id as u32))) {
+                    return Ok(got);
+                }
+            }
+            self.wait((deadline - now).min(self.tick_timeout / 4))?;
+        }
+    }
+
+    fn declare_lost(&mut self, id: usize, why: &str) {
+        if let Some(robot) = self.robots.get_mut(id)
+            && !robot.lost
+        {
+            tracing::warn!("robot {id} is lost: {why}; it stops and stays as an obstacle");
+            robot.lost = true;
+            robot.command = Vec2::ZERO;
+        }
+    }
+
+    fn relay(&mut self, tick: u64, states: BTreeMap<u32, State>) -> Result<(), String> {
+        if let Some(frame) = self.frame {
+            let broadcasts = states
+                .into_values()
+                .map(|state| Broadcast { sent: tick, state })
+                .collect();
+            self.link.send(frame, tick, &Message::Frame(Frame { broadcasts }))?;
+        }
+        Ok(())
+    }
+
+    fn lockstep_tick(&mut self, tick: u64) -> Result<(), String> {
+        self.send_senses(tick)?;
+        if let Some(states) = self.states {
+            let received = self.gather(states, tick, |message| match message {
+                Message::State(state) => Some((state.robot, *state)),
+                _ => None,
+            })?;
+            self.relay(tick, received)?;
+        }
+        let commands = self.gather(self.commands, tick, |message| match message {
+            Message::Command(Command { robot, velocity }) => Some((*robot, *velocity)),
+            _ => None,
+        })?;
+        self.apply_commands(&commands);
+        Ok(())
+    }
+
+    /// Realtime: the tick lasts dt / speed of wall-clock time; the Frame goes out at its
+    /// middle with the broadcasts that came, and the robots' newest commands act at its end.
+    fn realtime_tick(&mut self, tick: u64, speed: f32) -> Result<(), String> {
+        let start = Instant::now();
+        let period = Duration::from_secs_f64(f64::from(self.scenario.dt) / f64::from(speed));
+        self.send_senses(tick)?;
+        let mut states = BTreeMap::new();
+        let mut commands = BTreeMap::new();
+        let mut relayed = false;
+        loop {
+            let elapsed = start.elapsed();
+            if let Some(subscriber) = self.states {
+                self.link.receive(subscriber, |envelope| {
+                    if let Message::State(state) = envelope.message {
+                        states.insert(state.robot, state);
+                    }
+                })?;
+            }
+            self.link.receive(self.commands, |envelope| {
+                if let Message::Command(command) = envelope.message {
+                    commands.insert(command.robot, command.velocity);
+                }
+            })?;
+            if !relayed && elapsed >= period / 2 {
+                relayed = true;
+                self.relay(tick, std::mem::take(&mut states))?;
+            }
+            if elapsed >= period {
+                break;
+            }
+            let next = if relayed { period } else { period / 2 };
+            self.wait(next.saturating_sub(elapsed))?;
+        }
+        // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
+        let silent_ticks = (1.0 / period.as_secs_f64()).ceil().max(f64::from(LOST_AFTER_MISSED_TICKS)) as u32;
+        for id in self.live().collect::<Vec<_>>() {
+            if let Some(&velocity) = commands.get(&(id as u32)) {
+                self.robots[id].command = velocity;
+                self.robots[id].missed = 0;
+            } else {
+                self.robots[id].missed += 1;
+                if self.robots[id].missed >= silent_ticks {
+                    self.declare_lost(id, "no command for a second");
+                }
+            }
+        }
+        if tick % 10 == 0 {
+            for peer in self.link.departed()? {
+                if let Peer::Robot(id) = peer {
+                    self.declare_lost(id as usize, "its process is gone");
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn apply_commands(&mut self, commands: &BTreeMap<u32, Vec2>) {
+        for id in self.live().collect::<Vec<_>>() {
+            match commands.get(&(id as u32)) {
+                Some(&velocity) => {
+                    self.robots[id].command = velocity;
+                    self.robots[id].missed = 0;
+                }
+                None => {
+                    // Its last command holds, as a motor controller would keep it.
+                    self.robots[id].missed += 1;
+                    tracing::debug!("robot {id} missed a tick ({} in a row)", self.robots[id].missed);
+                    if self.robots[id].missed >= LOST_AFTER_MISSED_TICKS {
+                        self.declare_lost(id, "it missed its commands");
+                    }
+                }
+            }
+        }
+    }
+
+    fn integrate(&mut self) {
+        let dt = self.scenario.dt;
+        for (robot, spec) in self.robots.iter_mut().zip(&self.scenario.robots) {
+            let command = if robot.lost { Vec2::ZERO } else { robot.command };
+            robot.body = physics::step_body(robot.body, command, spec.params.max_accel, dt);
+        }
+        for (index, mover) in self.scenario.movers.iter().enumerate() {
+            self.mover_distance[index] += f64::from(mover.speed) * f64::from(dt);
+            self.movers[index] = physics::mover_pose(mover, self.mover_distance[index]);
+        }
+    }
+
+    fn publish_truth(&mut self, tick: u64) -> Result<(), String> {
+        let truth = Truth {
+            robots: self
+                .robots
+                .iter()
+                .map(|robot| TrueRobot {
+                    position: robot.body.position,
+                    velocity: robot.body.velocity,
+                    lost: robot.lost,
+                })
+                .collect(),
+            movers: self
+                .movers
+                .iter()
+                .map(|body| TrueMover {
+                    position: body.position,
+                    velocity: body.velocity,
+                })
+                .collect(),
+            rejected_messages: self.link.rejected(),
+        };
+        self.link.send(self.truth, tick, &Message::Truth(truth))
+    }
+}
