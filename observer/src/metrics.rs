@@ -78,10 +78,18 @@ pub enum ObserveError {
 impl fmt::Display for ObserveError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            ObserveError::RobotCount { expected, got } => write!(f, "{got} robot states for {expected} robots"),
-            ObserveError::LostCount { expected, got } => write!(f, "{got} lost flags for {expected} robots"),
-            ObserveError::MoverCount { expected, got } => write!(f, "{got} mover states for {expected} movers"),
-            ObserveError::TickNotAfter { last, got } => write!(f, "tick {got} does not follow tick {last}"),
+            ObserveError::RobotCount { expected, got } => {
+                write!(f, "{got} robot states for {expected} robots")
+            }
+            ObserveError::LostCount { expected, got } => {
+                write!(f, "{got} lost flags for {expected} robots")
+            }
+            ObserveError::MoverCount { expected, got } => {
+                write!(f, "{got} mover states for {expected} movers")
+            }
+            ObserveError::TickNotAfter { last, got } => {
+                write!(f, "tick {got} does not follow tick {last}")
+            }
         }
     }
 }
@@ -219,8 +227,16 @@ impl Tally {
             dt: scenario.dt,
             tolerance: settings.tolerance.max(0.0),
             goals: scenario.robots.iter().map(|r| r.goal).collect(),
-            goal_tolerance: scenario.robots.iter().map(|r| r.params.goal_tolerance).collect(),
-            arrival_speed: scenario.robots.iter().map(|r| r.params.arrival_speed).collect(),
+            goal_tolerance: scenario
+                .robots
+                .iter()
+                .map(|r| r.params.goal_tolerance)
+                .collect(),
+            arrival_speed: scenario
+                .robots
+                .iter()
+                .map(|r| r.params.arrival_speed)
+                .collect(),
             mover_count: scenario.movers.len(),
             detector: Detector::new(scenario, settings.tolerance, settings.broad_phase),
             previous: None,
@@ -248,13 +264,25 @@ impl Tally {
     /// Tallies tick `tick`: the robots' true states, which robots are lost (stopped bodies
     /// that still collide; an empty slice means none), and the movers' true states. Ticks must
     /// increase; a skipped tick is taken as one linear motion over the ticks missed.
-    pub fn observe(&mut self, tick: u64, robots: &[Body], lost: &[bool], movers: &[Body]) -> Result<Observed, ObserveError> {
+    pub fn observe(
+        &mut self,
+        tick: u64,
+        robots: &[Body],
+        lost: &[bool],
+        movers: &[Body],
+    ) -> Result<Observed, ObserveError> {
         let count = self.goals.len();
         if robots.len() != count {
-            return Err(ObserveError::RobotCount { expected: count, got: robots.len() });
+            return Err(ObserveError::RobotCount {
+                expected: count,
+                got: robots.len(),
+            });
         }
         if !lost.is_empty() && lost.len() != count {
-            return Err(ObserveError::LostCount { expected: count, got: lost.len() });
+            return Err(ObserveError::LostCount {
+                expected: count,
+                got: lost.len(),
+            });
         }
         if movers.len() != self.mover_count {
             return Err(ObserveError::MoverCount {
@@ -270,7 +298,11 @@ impl Tally {
 
         let robot_valid: Vec<bool> = robots.iter().map(valid).collect();
         let mover_valid: Vec<bool> = movers.iter().map(valid).collect();
-        self.invalid_states += robot_valid.iter().chain(&mover_valid).filter(|v| !**v).count() as u64;
+        self.invalid_states += robot_valid
+            .iter()
+            .chain(&mover_valid)
+            .filter(|v| !**v)
+            .count() as u64;
 
         // Collisions.
         let travel = |now: &Body, now_valid: bool, before: Option<(&Body, bool)>| {
@@ -286,12 +318,20 @@ impl Tally {
         self.robot_travel.clear();
         self.mover_travel.clear();
         for id in 0..count {
-            let before = self.previous.as_ref().map(|p| (&p.robots[id], p.robot_valid[id]));
-            self.robot_travel.push(travel(&robots[id], robot_valid[id], before));
+            let before = self
+                .previous
+                .as_ref()
+                .map(|p| (&p.robots[id], p.robot_valid[id]));
+            self.robot_travel
+                .push(travel(&robots[id], robot_valid[id], before));
         }
         for index in 0..movers.len() {
-            let before = self.previous.as_ref().map(|p| (&p.movers[index], p.mover_valid[index]));
-            self.mover_travel.push(travel(&movers[index], mover_valid[index], before));
+            let before = self
+                .previous
+                .as_ref()
+                .map(|p| (&p.movers[index], p.mover_valid[index]));
+            self.mover_travel
+                .push(travel(&movers[index], mover_valid[index], before));
         }
         let reach = match self.min_separation {
             Some(separation) => separation.gap.max(0.0),
@@ -301,10 +341,17 @@ impl Tally {
                     .zip(&robot_valid)
                     .map(|(body, ok)| ok.then_some(body.position))
                     .collect();
-                self.detector.closest_gap(&positions).map_or(0.0, |c| c.gap.max(0.0))
+                self.detector
+                    .closest_gap(&positions)
+                    .map_or(0.0, |c| c.gap.max(0.0))
             }
         };
-        self.detector.sweep(&self.robot_travel, &self.mover_travel, reach, &mut self.contacts);
+        self.detector.sweep(
+            &self.robot_travel,
+            &self.mover_travel,
+            reach,
+            &mut self.contacts,
+        );
 
         let last_tick = self.previous.as_ref().map_or(tick, |p| p.tick);
         let span = (tick - last_tick) as f64;
@@ -326,7 +373,10 @@ impl Tally {
         self.collisions.total = self.collisions.robot_robot + self.collisions.robot_obstacle;
         self.overlap_ticks.robot_robot += self.contacts.robot_robot_overlaps;
         self.overlap_ticks.robot_obstacle += self.contacts.robot_obstacle_overlaps;
-        let closer = self.contacts.closest.filter(|c| self.min_separation.is_none_or(|m| c.gap < m.gap));
+        let closer = self
+            .contacts
+            .closest
+            .filter(|c| self.min_separation.is_none_or(|m| c.gap < m.gap));
         if let Some(closest) = closer {
             self.min_separation = Some(Separation {
                 gap: closest.gap,
@@ -500,12 +550,17 @@ impl Tally {
 
     /// Whether robot `id` is oscillating at its goal (see [`OSCILLATION_EXITS`]).
     pub fn is_oscillating(&self, id: usize) -> bool {
-        self.goal_exits.get(id).is_some_and(|&exits| exits >= OSCILLATION_EXITS)
+        self.goal_exits
+            .get(id)
+            .is_some_and(|&exits| exits >= OSCILLATION_EXITS)
     }
 
     /// Robots oscillating at their goals.
     pub fn oscillating_count(&self) -> usize {
-        self.goal_exits.iter().filter(|&&e| e >= OSCILLATION_EXITS).count()
+        self.goal_exits
+            .iter()
+            .filter(|&&e| e >= OSCILLATION_EXITS)
+            .count()
     }
 
     /// Distance each robot travelled (m), summed over the ticks.

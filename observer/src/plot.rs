@@ -54,15 +54,18 @@ pub fn register_font() -> Result<(), FontError> {
     static REGISTERED: OnceLock<Result<(), FontError>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {
-            let path = std::env::var("ORCA_SWARM_FONT").unwrap_or_else(|_| DEFAULT_FONT.to_string());
+            let path =
+                std::env::var("ORCA_SWARM_FONT").unwrap_or_else(|_| DEFAULT_FONT.to_string());
             let bytes = std::fs::read(&path).map_err(|error| FontError {
                 path: path.clone(),
                 reason: format!("cannot read it: {error}"),
             })?;
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| FontError {
-                path,
-                reason: "not a usable TrueType font".into(),
+            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| {
+                FontError {
+                    path,
+                    reason: "not a usable TrueType font".into(),
+                }
             })
         })
         .clone()
@@ -115,11 +118,9 @@ impl Paths {
             }
         }
         for (path, mover) in paths.movers.iter_mut().zip(&scenario.movers) {
-            path.extend(
-                ticks
-                    .iter()
-                    .map(|&(_, time)| mover_pose(mover, f64::from(mover.speed) * f64::from(time)).position),
-            );
+            path.extend(ticks.iter().map(|&(_, time)| {
+                mover_pose(mover, f64::from(mover.speed) * f64::from(time)).position
+            }));
         }
         paths
     }
@@ -169,13 +170,24 @@ pub struct PlotOptions {
 
 impl Default for PlotOptions {
     fn default() -> Self {
-        PlotOptions { title: None, width: 900 }
+        PlotOptions {
+            title: None,
+            width: 900,
+        }
     }
 }
 
 /// Draws the trajectories to `out`, SVG or PNG by its extension.
-pub fn draw(scenario: &Scenario, paths: &Paths, out: &Path, options: &PlotOptions) -> Result<(), PlotError> {
-    let extension = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+pub fn draw(
+    scenario: &Scenario,
+    paths: &Paths,
+    out: &Path,
+    options: &PlotOptions,
+) -> Result<(), PlotError> {
+    let extension = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
     let png = match extension.as_deref() {
         Some("svg") => false,
         Some("png") => true,
@@ -183,12 +195,27 @@ pub fn draw(scenario: &Scenario, paths: &Paths, out: &Path, options: &PlotOption
     };
     register_font().map_err(PlotError::Font)?;
     let layout = Layout::new(scenario, paths, options.width);
-    let title = options.title.clone().unwrap_or_else(|| scenario.name.clone());
+    let title = options
+        .title
+        .clone()
+        .unwrap_or_else(|| scenario.name.clone());
     let size = (layout.width, layout.height);
     if png {
-        draw_on(BitMapBackend::new(out, size).into_drawing_area(), scenario, paths, &layout, &title)
+        draw_on(
+            BitMapBackend::new(out, size).into_drawing_area(),
+            scenario,
+            paths,
+            &layout,
+            &title,
+        )
     } else {
-        draw_on(SVGBackend::new(out, size).into_drawing_area(), scenario, paths, &layout, &title)
+        draw_on(
+            SVGBackend::new(out, size).into_drawing_area(),
+            scenario,
+            paths,
+            &layout,
+            &title,
+        )
     }
 }
 
@@ -213,7 +240,11 @@ impl Layout {
     fn new(scenario: &Scenario, paths: &Paths, width: u32) -> Layout {
         let width = width.clamp(200, 8000);
         let mut points: Vec<Vec2> = Vec::new();
-        let largest_radius = scenario.robots.iter().map(|r| r.params.radius).fold(0.0, f32::max);
+        let largest_radius = scenario
+            .robots
+            .iter()
+            .map(|r| r.params.radius)
+            .fold(0.0, f32::max);
         points.extend(scenario.robots.iter().flat_map(|r| [r.start, r.goal]));
         points.extend(paths.robots.iter().flatten());
         for obstacle in &scenario.obstacles {
@@ -226,10 +257,15 @@ impl Layout {
             }
         }
         points.retain(|p| p.is_finite());
-        let (low, high) = points
-            .iter()
-            .fold((Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
-        let (low, high) = if low.x <= high.x { (low, high) } else { (Vec2::splat(-1.0), Vec2::splat(1.0)) };
+        let (low, high) = points.iter().fold(
+            (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let (low, high) = if low.x <= high.x {
+            (low, high)
+        } else {
+            (Vec2::splat(-1.0), Vec2::splat(1.0))
+        };
         let pad = largest_radius + 0.05 * (high - low).max_element().max(1.0);
         let (mut x0, mut x1) = (f64::from(low.x - pad), f64::from(high.x + pad));
         let (mut y0, mut y1) = (f64::from(low.y - pad), f64::from(high.y + pad));
@@ -267,7 +303,9 @@ fn thinned(path: &[Vec2], resolution: f32) -> Vec<(f64, f64)> {
             kept.push(p);
         }
     }
-    kept.iter().map(|p| (f64::from(p.x), f64::from(p.y))).collect()
+    kept.iter()
+        .map(|p| (f64::from(p.x), f64::from(p.y)))
+        .collect()
 }
 
 fn disc_points(center: Vec2, radius: f32) -> Vec<(f64, f64)> {
@@ -328,11 +366,17 @@ fn draw_on<DB: DrawingBackend>(
         if outline.len() == 2 {
             // A wall: no inside to fill.
             chart
-                .draw_series(std::iter::once(PathElement::new(outline, obstacle_fill.stroke_width(3))))
+                .draw_series(std::iter::once(PathElement::new(
+                    outline,
+                    obstacle_fill.stroke_width(3),
+                )))
                 .map_err(failed)?;
         } else {
             chart
-                .draw_series(std::iter::once(Polygon::new(outline, obstacle_fill.filled())))
+                .draw_series(std::iter::once(Polygon::new(
+                    outline,
+                    obstacle_fill.filled(),
+                )))
                 .map_err(failed)?;
         }
     }
@@ -341,9 +385,16 @@ fn draw_on<DB: DrawingBackend>(
     for (mover, path) in scenario.movers.iter().zip(&paths.movers) {
         let line = thinned(path, layout.resolution);
         chart
-            .draw_series(std::iter::once(PathElement::new(line, mover_color.mix(0.6).stroke_width(1))))
+            .draw_series(std::iter::once(PathElement::new(
+                line,
+                mover_color.mix(0.6).stroke_width(1),
+            )))
             .map_err(failed)?;
-        let Some(last) = path.last().copied().or_else(|| mover.waypoints.first().copied()) else {
+        let Some(last) = path
+            .last()
+            .copied()
+            .or_else(|| mover.waypoints.first().copied())
+        else {
             continue;
         };
         let shape = match &mover.shape {
@@ -354,7 +405,10 @@ fn draw_on<DB: DrawingBackend>(
                 .collect(),
         };
         chart
-            .draw_series(std::iter::once(Polygon::new(shape, mover_color.mix(0.45).filled())))
+            .draw_series(std::iter::once(Polygon::new(
+                shape,
+                mover_color.mix(0.45).filled(),
+            )))
             .map_err(failed)?;
     }
 
@@ -362,17 +416,25 @@ fn draw_on<DB: DrawingBackend>(
         let color = Palette99::pick(id).to_rgba();
         let line = thinned(path, layout.resolution);
         chart
-            .draw_series(std::iter::once(PathElement::new(line, color.stroke_width(1))))
+            .draw_series(std::iter::once(PathElement::new(
+                line,
+                color.stroke_width(1),
+            )))
             .map_err(failed)?;
         let start = (f64::from(spec.start.x), f64::from(spec.start.y));
         let goal = (f64::from(spec.goal.x), f64::from(spec.goal.y));
         chart
             .draw_series([Circle::new(start, 3, color.filled())])
             .map_err(failed)?;
-        chart.draw_series([Cross::new(goal, 4, color.stroke_width(2))]).map_err(failed)?;
+        chart
+            .draw_series([Cross::new(goal, 4, color.stroke_width(2))])
+            .map_err(failed)?;
         if let Some(&end) = path.last() {
             chart
-                .draw_series(std::iter::once(Polygon::new(disc_points(end, spec.params.radius), color.mix(0.35).filled())))
+                .draw_series(std::iter::once(Polygon::new(
+                    disc_points(end, spec.params.radius),
+                    color.mix(0.35).filled(),
+                )))
                 .map_err(failed)?;
         }
     }

@@ -117,7 +117,13 @@ impl Report {
             })
             .collect();
         let succeeded = per_robot.iter().filter(|r| r.at_goal && !r.lost).count();
-        let share = |count: usize| if robots == 0 { 0.0 } else { count as f64 / robots as f64 };
+        let share = |count: usize| {
+            if robots == 0 {
+                0.0
+            } else {
+                count as f64 / robots as f64
+            }
+        };
         let events = tally.events();
         Report {
             scenario: tally.scenario_name().to_string(),
@@ -156,13 +162,16 @@ impl Report {
     /// The report as pretty JSON.
     pub fn to_json(&self) -> String {
         // A struct of numbers, strings and options: serialising it cannot fail.
-        serde_json::to_string_pretty(self).unwrap_or_else(|error| format!("{{\"error\": \"{error}\"}}"))
+        serde_json::to_string_pretty(self)
+            .unwrap_or_else(|error| format!("{{\"error\": \"{error}\"}}"))
     }
 
     /// The summary table printed on stdout: one quantity a line, names aligned.
     pub fn summary_table(&self) -> String {
         let all_arrived = match (self.all_arrived_step, self.all_arrived_time_s) {
-            (Some(step), Some(time)) => format!("all at step {step} ({} s)", human(f64::from(time))),
+            (Some(step), Some(time)) => {
+                format!("all at step {step} ({} s)", human(f64::from(time)))
+            }
             _ => "not all".to_string(),
         };
         let separation = match self.closest_pair {
@@ -192,27 +201,50 @@ impl Report {
                 "collisions",
                 format!(
                     "{} ({} robot-robot, {} robot-obstacle)",
-                    self.collisions.total, self.collisions.robot_robot, self.collisions.robot_obstacle
+                    self.collisions.total,
+                    self.collisions.robot_robot,
+                    self.collisions.robot_obstacle
                 ),
             ),
             (
                 "overlap pair-ticks",
-                format!("{} robot-robot, {} robot-obstacle", self.overlap_ticks.robot_robot, self.overlap_ticks.robot_obstacle),
+                format!(
+                    "{} robot-robot, {} robot-obstacle",
+                    self.overlap_ticks.robot_robot, self.overlap_ticks.robot_obstacle
+                ),
             ),
             (
                 "arrived",
-                format!("{} of {}, {} at goal at the end; {all_arrived}", self.arrived, self.robots, self.at_goal),
+                format!(
+                    "{} of {}, {} at goal at the end; {all_arrived}",
+                    self.arrived, self.robots, self.at_goal
+                ),
             ),
-            ("success rate", format!("{}%", human(100.0 * self.success_rate))),
+            (
+                "success rate",
+                format!("{}%", human(100.0 * self.success_rate)),
+            ),
             ("lost", self.lost.to_string()),
             ("oscillating", self.oscillating.to_string()),
             ("min separation", separation),
-            ("max speed seen", format!("{} m/s", human(f64::from(self.max_speed_seen)))),
-            ("max accel seen", format!("{} m/s²", human(f64::from(self.max_accel_seen)))),
-            ("mean path length", format!("{} m", human(self.mean_path_length))),
+            (
+                "max speed seen",
+                format!("{} m/s", human(f64::from(self.max_speed_seen))),
+            ),
+            (
+                "max accel seen",
+                format!("{} m/s²", human(f64::from(self.max_accel_seen))),
+            ),
+            (
+                "mean path length",
+                format!("{} m", human(self.mean_path_length)),
+            ),
             (
                 "rejected messages",
-                format!("{} (invalid states: {})", self.rejected_messages, self.invalid_states),
+                format!(
+                    "{} (invalid states: {})",
+                    self.rejected_messages, self.invalid_states
+                ),
             ),
         ];
         let width = rows.iter().map(|(name, _)| name.len()).max().unwrap_or(0);
@@ -226,7 +258,11 @@ impl Report {
     /// The header and separator lines of a Markdown table of reports.
     pub fn markdown_header() -> String {
         let header = MARKDOWN_COLUMNS.join(" | ");
-        let rule = MARKDOWN_COLUMNS.iter().map(|_| "---").collect::<Vec<_>>().join(" | ");
+        let rule = MARKDOWN_COLUMNS
+            .iter()
+            .map(|_| "---")
+            .collect::<Vec<_>>()
+            .join(" | ");
         format!("| {header} |\n| {rule} |\n")
     }
 

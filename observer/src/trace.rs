@@ -33,14 +33,20 @@ impl<W: Write> TraceWriter<W> {
         let time = tick_time(tick, self.dt);
         for (id, body) in bodies.iter().enumerate() {
             let (p, v) = (body.position, body.velocity);
-            writeln!(self.out, "{tick},{time},{id},{},{},{},{}", p.x, p.y, v.x, v.y)?;
+            writeln!(
+                self.out,
+                "{tick},{time},{id},{},{},{},{}",
+                p.x, p.y, v.x, v.y
+            )?;
         }
         Ok(())
     }
 
     /// Flushes the buffer and gives the writer back.
     pub fn finish(self) -> io::Result<W> {
-        self.out.into_inner().map_err(io::IntoInnerError::into_error)
+        self.out
+            .into_inner()
+            .map_err(io::IntoInnerError::into_error)
     }
 }
 
@@ -77,7 +83,9 @@ impl fmt::Display for TraceError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             TraceError::Io(error) => write!(f, "reading the trace: {error}"),
-            TraceError::Header(found) => write!(f, "line 1: expected the header `{HEADER}`, found `{found}`"),
+            TraceError::Header(found) => {
+                write!(f, "line 1: expected the header `{HEADER}`, found `{found}`")
+            }
             TraceError::Row { line, message } => write!(f, "line {line}: {message}"),
         }
     }
@@ -88,7 +96,11 @@ impl std::error::Error for TraceError {}
 /// Reads a trace written by [`TraceWriter`].
 pub fn read_trace(input: impl BufRead) -> Result<Vec<TraceRow>, TraceError> {
     let mut lines = input.lines();
-    let header = lines.next().transpose().map_err(TraceError::Io)?.unwrap_or_default();
+    let header = lines
+        .next()
+        .transpose()
+        .map_err(TraceError::Io)?
+        .unwrap_or_default();
     if header.trim_end() != HEADER {
         return Err(TraceError::Header(header));
     }
@@ -99,7 +111,10 @@ pub fn read_trace(input: impl BufRead) -> Result<Vec<TraceRow>, TraceError> {
         if line.trim().is_empty() {
             continue;
         }
-        rows.push(parse_row(&line).map_err(|message| TraceError::Row { line: number, message })?);
+        rows.push(parse_row(&line).map_err(|message| TraceError::Row {
+            line: number,
+            message,
+        })?);
     }
     Ok(rows)
 }
@@ -110,12 +125,20 @@ fn parse_row(line: &str) -> Result<TraceRow, String> {
         return Err(format!("expected 7 fields, found {}", fields.len()));
     }
     let float = |k: usize| {
-        fields[k]
-            .parse::<f32>()
-            .map_err(|_| format!("`{}` is not a number ({})", fields[k], HEADER.split(',').nth(k).unwrap_or("")))
+        fields[k].parse::<f32>().map_err(|_| {
+            format!(
+                "`{}` is not a number ({})",
+                fields[k],
+                HEADER.split(',').nth(k).unwrap_or("")
+            )
+        })
     };
-    let tick = fields[0].parse().map_err(|_| format!("`{}` is not a tick", fields[0]))?;
-    let id = fields[2].parse().map_err(|_| format!("`{}` is not a robot id", fields[2]))?;
+    let tick = fields[0]
+        .parse()
+        .map_err(|_| format!("`{}` is not a tick", fields[0]))?;
+    let id = fields[2]
+        .parse()
+        .map_err(|_| format!("`{}` is not a robot id", fields[2]))?;
     Ok(TraceRow {
         tick,
         time: float(1)?,

@@ -15,7 +15,14 @@ fn crowd(seed: u64, robots: usize, size: f32) -> (Scenario, Vec<Vec<Body>>) {
     let mut rng = Rng(seed);
     let radii: Vec<f32> = (0..robots).map(|_| rng.range(0.2, 1.5)).collect();
     let obstacles = vec![
-        Obstacle::Polygon(polygon(&[(-5.0, -5.0), (5.0, -5.0), (5.0, 0.0), (0.0, 0.0), (0.0, 5.0), (-5.0, 5.0)])),
+        Obstacle::Polygon(polygon(&[
+            (-5.0, -5.0),
+            (5.0, -5.0),
+            (5.0, 0.0),
+            (0.0, 0.0),
+            (0.0, 5.0),
+            (-5.0, 5.0),
+        ])),
         Obstacle::Polygon(polygon(&[(-size, size * 0.5), (size, size * 0.5)])),
         Obstacle::Disc {
             center: Vec2::new(size * 0.5, -size * 0.5),
@@ -25,11 +32,17 @@ fn crowd(seed: u64, robots: usize, size: f32) -> (Scenario, Vec<Vec<Body>>) {
     ];
     let movers = vec![
         disc_mover(2.0, &[(-size, 0.0), (size, 0.0)], 40.0),
-        polygon_mover(&[(-2.0, -1.0), (2.0, -1.0), (0.0, 2.0)], &[(0.0, -size), (0.0, size)], 60.0),
+        polygon_mover(
+            &[(-2.0, -1.0), (2.0, -1.0), (0.0, 2.0)],
+            &[(0.0, -size), (0.0, size)],
+            60.0,
+        ),
     ];
     let scenario = scenario(&radii, obstacles, movers);
     let mut ticks = Vec::new();
-    let mut bodies: Vec<Body> = (0..robots).map(|_| at(rng.range(-size, size), rng.range(-size, size))).collect();
+    let mut bodies: Vec<Body> = (0..robots)
+        .map(|_| at(rng.range(-size, size), rng.range(-size, size)))
+        .collect();
     for _ in 0..6 {
         ticks.push(bodies.clone());
         for body in &mut bodies {
@@ -103,8 +116,12 @@ fn sparse_robots_far_apart_have_their_true_separation() {
     // Two robots a kilometre apart: the closest pair is found by widening the reach.
     let s = scenario(&[0.5, 1.0], vec![], vec![]);
     let mut tally = Tally::new(&s);
-    tally.observe(0, &[at(0.0, 0.0), at(1000.0, 0.0)], &[], &[]).unwrap();
-    tally.observe(1, &[at(0.0, 0.0), at(900.0, 0.0)], &[], &[]).unwrap();
+    tally
+        .observe(0, &[at(0.0, 0.0), at(1000.0, 0.0)], &[], &[])
+        .unwrap();
+    tally
+        .observe(1, &[at(0.0, 0.0), at(900.0, 0.0)], &[], &[])
+        .unwrap();
     assert_eq!(tally.min_separation().unwrap().gap, 898.5);
 }
 
@@ -115,5 +132,8 @@ fn a_thousand_robots_in_a_dense_crowd() {
     let (scenario, ticks) = crowd(7, 1000, 100.0);
     let grid = tally(&scenario, &ticks, BroadPhase::Grid);
     assert!(grid.collisions().total > 0);
-    assert_eq!(grid.min_separation().map(|s| s.gap), Some(brute_min_separation(&scenario, &ticks)));
+    assert_eq!(
+        grid.min_separation().map(|s| s.gap),
+        Some(brute_min_separation(&scenario, &ticks))
+    );
 }

@@ -8,8 +8,8 @@ mod common;
 use common::*;
 use glam::{DVec2, Vec2};
 use observer::collide::{
-    BroadPhase, CONTACT_TOLERANCE, Detector, PairSweep, Segment, Shape, TickContacts, Travel, polygon_signed_distance,
-    sweep_disc_shape, sweep_discs,
+    BroadPhase, CONTACT_TOLERANCE, Detector, PairSweep, Segment, Shape, TickContacts, Travel,
+    polygon_signed_distance, sweep_disc_shape, sweep_discs,
 };
 use proptest::prelude::*;
 
@@ -22,7 +22,9 @@ fn tolerance() -> f64 {
 
 /// Smallest sampled surface distance over the tick.
 fn sampled_min(gap_at: impl Fn(f64) -> f64) -> f64 {
-    (0..=SUBSTEPS).map(|k| gap_at(k as f64 / SUBSTEPS as f64)).fold(f64::INFINITY, f64::min)
+    (0..=SUBSTEPS)
+        .map(|k| gap_at(k as f64 / SUBSTEPS as f64))
+        .fold(f64::INFINITY, f64::min)
 }
 
 fn reports_overlap(sweep: &PairSweep) -> bool {
@@ -31,10 +33,16 @@ fn reports_overlap(sweep: &PairSweep) -> bool {
 
 fn check(sweep: PairSweep, sampled: f64) -> Result<(), TestCaseError> {
     if sampled < -DEEP {
-        prop_assert!(reports_overlap(&sweep), "sampled overlap {sampled}, detector {sweep:?}");
+        prop_assert!(
+            reports_overlap(&sweep),
+            "sampled overlap {sampled}, detector {sweep:?}"
+        );
     }
     if !reports_overlap(&sweep) {
-        prop_assert!(sampled >= -tolerance() - 1e-9, "detector saw none, sampled {sampled}");
+        prop_assert!(
+            sampled >= -tolerance() - 1e-9,
+            "detector saw none, sampled {sampled}"
+        );
     }
     Ok(())
 }
@@ -46,17 +54,22 @@ fn point() -> impl Strategy<Value = DVec2> {
 /// A star-shaped polygon around `centre`, counter-clockwise, possibly non-convex; three to
 /// eight vertices, or a wall of two.
 fn polygon_shape() -> impl Strategy<Value = Vec<DVec2>> {
-    (point(), prop::collection::vec(0.3f32..4.0, 2..9), 0.0f32..6.28).prop_map(|(centre, radii, phase)| {
-        let count = radii.len();
-        radii
-            .iter()
-            .enumerate()
-            .map(|(i, &r)| {
-                let angle = phase + i as f32 * std::f32::consts::TAU / count as f32;
-                centre + Vec2::new(r * angle.cos(), r * angle.sin()).as_dvec2()
-            })
-            .collect()
-    })
+    (
+        point(),
+        prop::collection::vec(0.3f32..4.0, 2..9),
+        0.0f32..std::f32::consts::TAU,
+    )
+        .prop_map(|(centre, radii, phase)| {
+            let count = radii.len();
+            radii
+                .iter()
+                .enumerate()
+                .map(|(i, &r)| {
+                    let angle = phase + i as f32 * std::f32::consts::TAU / count as f32;
+                    centre + Vec2::new(r * angle.cos(), r * angle.sin()).as_dvec2()
+                })
+                .collect()
+        })
 }
 
 proptest! {

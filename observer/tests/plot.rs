@@ -48,8 +48,14 @@ fn the_plot_writes_a_non_empty_svg() {
         let out = scratch(&format!("{name}.svg"));
         draw(&scenario, &paths, &out, &PlotOptions::default()).unwrap();
         let svg = std::fs::read_to_string(&out).unwrap();
-        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{name}");
-        assert!(svg.contains("<polygon"), "{name}: obstacles or robots are filled polygons");
+        assert!(
+            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{name}"
+        );
+        assert!(
+            svg.contains("<polygon"),
+            "{name}: obstacles or robots are filled polygons"
+        );
         assert!(svg.contains(&scenario.name), "{name}: titled");
     }
 }
@@ -59,10 +65,24 @@ fn the_plot_writes_a_png_and_refuses_other_formats() {
     let scenario = Scenario::load("moving-disc").unwrap();
     let (paths, _) = straight_run(&scenario);
     let out = scratch("moving-disc.png");
-    draw(&scenario, &paths, &out, &PlotOptions { title: Some("a title".into()), width: 500 }).unwrap();
+    draw(
+        &scenario,
+        &paths,
+        &out,
+        &PlotOptions {
+            title: Some("a title".into()),
+            width: 500,
+        },
+    )
+    .unwrap();
     let bytes = std::fs::read(&out).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
-    let refused = draw(&scenario, &paths, &scratch("x.bmp"), &PlotOptions::default());
+    let refused = draw(
+        &scenario,
+        &paths,
+        &scratch("x.bmp"),
+        &PlotOptions::default(),
+    );
     assert!(matches!(refused, Err(PlotError::Format(_))), "{refused:?}");
 }
 

@@ -15,7 +15,14 @@ fn report() -> Report {
     for tick in 0..=4 {
         let x = -10.0 + 5.0 * tick as f32;
         let v = if tick < 4 { 50.0 } else { 0.0 };
-        tally.observe(tick, &[moving(x, 0.0, v, 0.0), moving(-x, 0.0, -v, 0.0)], &[], &[]).unwrap();
+        tally
+            .observe(
+                tick,
+                &[moving(x, 0.0, v, 0.0), moving(-x, 0.0, -v, 0.0)],
+                &[],
+                &[],
+            )
+            .unwrap();
     }
     Report::new(
         &tally,
@@ -67,13 +74,19 @@ fn summary_table_is_aligned() {
     let text = report().summary_table();
     let lines: Vec<&str> = text.lines().collect();
     assert!(lines.len() >= 10);
-    let column = |line: &str| line.find("  ").map(|i| i + line[i..].len() - line[i..].trim_start().len());
+    let column = |line: &str| {
+        line.find("  ")
+            .map(|i| i + line[i..].len() - line[i..].trim_start().len())
+    };
     let first = column(lines[0]);
     for line in &lines {
         assert_eq!(column(line), first, "misaligned: {line:?}\n{text}");
     }
     assert!(text.contains("collisions"));
-    assert!(text.contains("1 (1 robot-robot, 0 robot-obstacle)"), "{text}");
+    assert!(
+        text.contains("1 (1 robot-robot, 0 robot-obstacle)"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -82,8 +95,15 @@ fn markdown_rows_fit_the_header() {
     let lines: Vec<&str> = table.lines().collect();
     assert_eq!(lines.len(), 4);
     for line in &lines {
-        assert_eq!(line.matches('|').count(), MARKDOWN_COLUMNS.len() + 1, "{line}");
+        assert_eq!(
+            line.matches('|').count(),
+            MARKDOWN_COLUMNS.len() + 1,
+            "{line}"
+        );
     }
-    assert!(lines[2].starts_with("| test | orca-fl | 2 | 4 |"), "{}", lines[2]);
+    assert!(
+        lines[2].starts_with("| test | orca-fl | 2 | 4 |"),
+        "{}",
+        lines[2]
+    );
 }
-

@@ -1,14 +1,22 @@
 //! The broad phase: which pairs of boxes overlap, without comparing every pair. A uniform grid
-//! as fine as a typical box, built afresh each tick by sorting (box, cell) entries: a crowd of
-//! a thousand robots costs a few thousand entries, not half a million pair tests.
+//! as coarse as the boxes, built afresh each tick by sorting one (cell, box) entry per box: a
+//! crowd of a thousand robots costs a sort of a thousand entries and a few neighbours each,
+//! not half a million pair tests.
 
 use glam::DVec2;
 
 use super::narrow::Segment;
 
-/// A box covering more cells than this is compared with every box instead (a long wall, a
-/// robot that jumped across the world): it would flood the grid.
-const MAX_CELLS_PER_BOX: i64 = 16;
+/// A box more than this many times the median box is compared with every box instead (a
+/// long wall, a robot that jumped across the world): it would make the cells coarse.
+const OVERSIZE_SHARE: f64 = 4.0;
+
+/// Cell coordinates beyond this are compared with every box too (positions of millions of
+/// kilometres): their neighbours could not be told apart.
+const CELL_COORDINATE_LIMIT: f64 = (1u32 << 30) as f64;
+
+/// Added to cell coordinates to make them non-negative in keys.
+const OFFSET: i64 = 1 << 31;
 
 /// The smallest cell (m): boxes of points would otherwise give cells of size zero.
 const MIN_CELL: f64 = 1.0e-3;
@@ -62,7 +70,10 @@ impl Aabb {
 
     /// Whether the boxes share a point.
     pub fn overlaps(&self, other: &Aabb) -> bool {
-        self.min.x <= other.max.x && other.min.x <= self.max.x && self.min.y <= other.max.y && other.min.y <= self.max.y
+        self.min.x <= other.max.x
+            && other.min.x <= self.max.x
+            && self.min.y <= other.max.y
+            && other.min.y <= self.max.y
     }
 }
 
@@ -80,6 +91,8 @@ pub enum BroadPhase {
 #[derive(Clone, Debug, Default)]
 pub struct PairFinder {
     entries: Vec<(u64, u32)>,
+    /// Each cell's key and its range of entries.
+    runs: Vec<(u64, usize, usize)>,
     oversized: Vec<u32>,
     is_oversized: Vec<bool>,
     extents: Vec<f64>,
@@ -88,7 +101,13 @@ pub struct PairFinder {
 impl PairFinder {
     /// Puts in `out` every pair `(i, j)`, `i < j`, of overlapping boxes with `i < robots`: the
     /// first `robots` boxes are robots, the others meet robots only. Each pair once.
-    pub fn find(&mut self, method: BroadPhase, boxes: &[Aabb], robots: usize, out: &mut Vec<(u32, u32)>) {
+    pub fn find(
+        &mut self,
+        method: BroadPhase,
+        boxes: &[Aabb],
+        robots: usize,
+        out: &mut Vec<(u32, u32)>,
+    ) {
         out.clear();
         match method {
             BroadPhase::AllPairs => {
@@ -108,48 +127,89 @@ impl PairFinder {
         if boxes.is_empty() {
             return;
         }
-        // Cells as large as the median box: most boxes then cover one to four cells.
+        // Cells as large as the largest ordinary box, so that each box is filed once, in the
+        // cell of its lower-left corner, and two boxes can overlap only when their cells are
+        // neighbours. Boxes much larger than the median are compared with every box instead.
         self.extents.clear();
-        self.extents.extend(boxes.iter().map(|b| (b.max - b.min).max_element()));
+        self.extents
+            .extend(boxes.iter().map(|b| (b.max - b.min).max_element()));
         let middle = self.extents.len() / 2;
-        let (_, median, _) = self.extents.select_nth_unstable_by(middle, f64::total_cmp);
-        let cell = if median.is_finite() { median.max(MIN_CELL) } else { MIN_CELL };
-        let cell_of = |p: DVec2| ((p.x / cell).floor() as i32, (p.y / cell).floor() as i32);
-        let key = |(x, y): (i32, i32)| (u64::from(x as u32) << 32) | u64::from(y as u32);
+        let median = *self
+            .extents
+            .select_nth_unstable_by(middle, f64::total_cmp)
+            .1;
+        let limit = OVERSIZE_SHARE * median.max(MIN_CELL);
+        let cell = boxes
+            .iter()
+            .map(|b| (b.max - b.min).max_element())
+            .filter(|&e| e <= limit)
+            .fold(MIN_CELL, f64::max);
+        // Cell coordinates stay far from i32's ends, so that a neighbour is one away.
+        let cell_of = |p: DVec2| {
+            let (x, y) = ((p.x / cell).floor(), (p.y / cell).floor());
+            (x.abs() < CELL_COORDINATE_LIMIT && y.abs() < CELL_COORDINATE_LIMIT)
+                .then_some((x as i32, y as i32))
+        };
+        // Offset so that keys sort as (x, y) do and the cell above is the key plus one.
+        let key = |(x, y): (i32, i32)| {
+            ((i64::from(x) + OFFSET) as u64) << 32 | (i64::from(y) + OFFSET) as u64
+        };
 
         self.entries.clear();
         self.oversized.clear();
         self.is_oversized.clear();
         self.is_oversized.resize(boxes.len(), false);
         for (index, b) in boxes.iter().enumerate() {
-            let (x0, y0) = cell_of(b.min);
-            let (x1, y1) = cell_of(b.max);
-            let cells = (i64::from(x1) - i64::from(x0) + 1).saturating_mul(i64::from(y1) - i64::from(y0) + 1);
-            if cells > MAX_CELLS_PER_BOX {
-                self.oversized.push(index as u32);
-                self.is_oversized[index] = true;
-                continue;
-            }
-            for x in x0..=x1 {
-                for y in y0..=y1 {
-                    self.entries.push((key((x, y)), index as u32));
+            match cell_of(b.min) {
+                Some(c) if (b.max - b.min).max_element() <= cell => {
+                    self.entries.push((key(c), index as u32))
+                }
+                _ => {
+                    self.oversized.push(index as u32);
+                    self.is_oversized[index] = true;
                 }
             }
         }
         self.entries.sort_unstable();
+        self.runs.clear();
+        let mut start = 0;
+        for (k, entry) in self.entries.iter().enumerate() {
+            if k + 1 == self.entries.len() || self.entries[k + 1].0 != entry.0 {
+                self.runs.push((entry.0, start, k + 1));
+                start = k + 1;
+            }
+        }
 
-        for run in self.entries.chunk_by(|a, b| a.0 == b.0) {
-            for (k, &(cell_key, first)) in run.iter().enumerate() {
-                for &(_, second) in &run[k + 1..] {
-                    let (i, j) = (first.min(second), first.max(second));
-                    if i as usize >= robots || !boxes[i as usize].overlaps(&boxes[j as usize]) {
-                        continue;
-                    }
-                    // Two boxes share several cells: report the pair from the one holding the
-                    // corner where their overlap begins, which both cover.
-                    let corner = boxes[i as usize].min.max(boxes[j as usize].min);
-                    if key(cell_of(corner)) == cell_key {
-                        out.push((i, j));
+        let test = |first: u32, second: u32, out: &mut Vec<(u32, u32)>| {
+            let (i, j) = (first.min(second), first.max(second));
+            if (i as usize) < robots && boxes[i as usize].overlaps(&boxes[j as usize]) {
+                out.push((i, j));
+            }
+        };
+        // The neighbours to the right are found by a cursor that only moves forward: as the
+        // cells go up in (x, y), so do their right-hand neighbours.
+        let mut cursor = 0;
+        for (k, &(cell_key, begin, end)) in self.runs.iter().enumerate() {
+            let here = &self.entries[begin..end];
+            for (n, &(_, first)) in here.iter().enumerate() {
+                for &(_, second) in &here[n + 1..] {
+                    test(first, second, out);
+                }
+            }
+            // Half the neighbours (above, and the three to the right): the other half find
+            // this cell among theirs.
+            let right_below = cell_key + (1 << 32) - 1;
+            while cursor < self.runs.len() && self.runs[cursor].0 < right_below {
+                cursor += 1;
+            }
+            let above = self.runs.get(k + 1).filter(|run| run.0 == cell_key + 1);
+            let right = (cursor..(cursor + 3).min(self.runs.len()))
+                .map(|c| &self.runs[c])
+                .take_while(|run| run.0 <= right_below + 2);
+            for &(_, other_begin, other_end) in above.into_iter().chain(right) {
+                for &(_, first) in here {
+                    for &(_, second) in &self.entries[other_begin..other_end] {
+                        test(first, second, out);
                     }
                 }
             }
@@ -159,10 +219,7 @@ impl PairFinder {
                 if other == big || (self.is_oversized[other as usize] && other < big) {
                     continue;
                 }
-                let (i, j) = (big.min(other), big.max(other));
-                if (i as usize) < robots && boxes[i as usize].overlaps(&boxes[j as usize]) {
-                    out.push((i, j));
-                }
+                test(big, other, out);
             }
         }
     }
@@ -191,20 +248,33 @@ mod tests {
         let mut boxes = Vec::new();
         let mut state = 12345_u64;
         let mut next = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..300 {
-            let size = if next() < 0.05 { 40.0 * next() } else { 0.5 + next() };
+            let size = if next() < 0.05 {
+                40.0 * next()
+            } else {
+                0.5 + next()
+            };
             boxes.push(square(60.0 * next() - 30.0, 60.0 * next() - 30.0, size));
         }
         let robots = 250;
-        assert_eq!(pairs(BroadPhase::Grid, &boxes, robots), pairs(BroadPhase::AllPairs, &boxes, robots));
+        assert_eq!(
+            pairs(BroadPhase::Grid, &boxes, robots),
+            pairs(BroadPhase::AllPairs, &boxes, robots)
+        );
     }
 
     #[test]
     fn pairs_of_non_robots_are_left_out() {
-        let boxes = [square(0.0, 0.0, 1.0), square(0.5, 0.5, 1.0), square(0.6, 0.6, 1.0)];
+        let boxes = [
+            square(0.0, 0.0, 1.0),
+            square(0.5, 0.5, 1.0),
+            square(0.6, 0.6, 1.0),
+        ];
         assert_eq!(pairs(BroadPhase::Grid, &boxes, 1), vec![(0, 1), (0, 2)]);
     }
 

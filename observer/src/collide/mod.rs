@@ -23,7 +23,8 @@ use world::scenario::{MoverShape, Obstacle, Scenario};
 
 pub use broad::{Aabb, BroadPhase, PairFinder};
 pub use narrow::{
-    PairSweep, Segment, closest_approach, polygon_contains, polygon_signed_distance, sweep_disc_polygon, sweep_discs,
+    PairSweep, Segment, closest_approach, polygon_contains, polygon_signed_distance,
+    sweep_disc_polygon, sweep_discs,
 };
 
 /// Overlaps shallower than this are contact, not collision (m). The ORCA core's corrected
@@ -49,7 +50,9 @@ impl Shape {
     /// A static obstacle, in the world's frame.
     pub fn from_obstacle(obstacle: &Obstacle) -> Shape {
         match obstacle {
-            Obstacle::Polygon(vertices) => Shape::Polygon(vertices.iter().map(|v| v.as_dvec2()).collect()),
+            Obstacle::Polygon(vertices) => {
+                Shape::Polygon(vertices.iter().map(|v| v.as_dvec2()).collect())
+            }
             Obstacle::Disc { center, radius, .. } => Shape::Disc {
                 center: center.as_dvec2(),
                 radius: f64::from(*radius),
@@ -64,7 +67,9 @@ impl Shape {
                 center: DVec2::ZERO,
                 radius: f64::from(*radius),
             },
-            MoverShape::Polygon(vertices) => Shape::Polygon(vertices.iter().map(|v| v.as_dvec2()).collect()),
+            MoverShape::Polygon(vertices) => {
+                Shape::Polygon(vertices.iter().map(|v| v.as_dvec2()).collect())
+            }
         }
     }
 
@@ -82,9 +87,18 @@ impl Shape {
 
 /// A disc of `radius` whose centre moves along `centre`, in the shape's frame, against the
 /// shape. `tolerance` is the contact tolerance; `spans` is scratch.
-pub fn sweep_disc_shape(centre: Segment, radius: f64, shape: &Shape, tolerance: f64, spans: &mut Vec<(f64, f64)>) -> PairSweep {
+pub fn sweep_disc_shape(
+    centre: Segment,
+    radius: f64,
+    shape: &Shape,
+    tolerance: f64,
+    spans: &mut Vec<(f64, f64)>,
+) -> PairSweep {
     match shape {
-        Shape::Disc { center, radius: other } => sweep_discs(centre, Segment::still(*center), radius + other - tolerance),
+        Shape::Disc {
+            center,
+            radius: other,
+        } => sweep_discs(centre, Segment::still(*center), radius + other - tolerance),
         Shape::Polygon(vertices) => sweep_disc_polygon(centre, radius - tolerance, vertices, spans),
     }
 }
@@ -104,7 +118,11 @@ pub struct Travel {
 impl Travel {
     /// First seen at `at`.
     pub fn first(at: Vec2) -> Travel {
-        Travel { from: at, to: at, fresh: true }
+        Travel {
+            from: at,
+            to: at,
+            fresh: true,
+        }
     }
 
     fn segment(&self) -> Segment {
@@ -196,12 +214,24 @@ impl Detector {
     /// A detector for the scenario's robots, static obstacles and movers. A negative or NaN
     /// tolerance is taken as zero.
     pub fn new(scenario: &Scenario, tolerance: f32, broad_phase: BroadPhase) -> Detector {
-        let obstacles: Vec<Shape> = scenario.obstacles.iter().map(Shape::from_obstacle).collect();
-        let movers: Vec<Shape> = scenario.movers.iter().map(|m| Shape::from_mover(&m.shape)).collect();
+        let obstacles: Vec<Shape> = scenario
+            .obstacles
+            .iter()
+            .map(Shape::from_obstacle)
+            .collect();
+        let movers: Vec<Shape> = scenario
+            .movers
+            .iter()
+            .map(|m| Shape::from_mover(&m.shape))
+            .collect();
         Detector {
             tolerance: f64::from(tolerance).max(0.0),
             broad_phase,
-            radii: scenario.robots.iter().map(|r| f64::from(r.params.radius)).collect(),
+            radii: scenario
+                .robots
+                .iter()
+                .map(|r| f64::from(r.params.radius))
+                .collect(),
             obstacle_boxes: obstacles.iter().map(Shape::bounds).collect(),
             obstacles,
             mover_boxes: movers.iter().map(Shape::bounds).collect(),
@@ -224,7 +254,13 @@ impl Detector {
     /// their swept discs come within `reach` (m) of each other; collisions need no reach.
     ///
     /// Slices shorter than the scenario's leave the missing bodies out; longer ones are cut.
-    pub fn sweep(&mut self, robots: &[Option<Travel>], movers: &[Option<Travel>], reach: f64, out: &mut TickContacts) {
+    pub fn sweep(
+        &mut self,
+        robots: &[Option<Travel>],
+        movers: &[Option<Travel>],
+        reach: f64,
+        out: &mut TickContacts,
+    ) {
         out.contacts.clear();
         out.robot_robot_overlaps = 0;
         out.robot_obstacle_overlaps = 0;
@@ -235,7 +271,10 @@ impl Detector {
         self.owners.clear();
         for (id, travel) in robots.iter().enumerate().take(self.radii.len()) {
             if let Some(travel) = travel {
-                self.boxes.push(Aabb::swept_disc(travel.segment(), self.radii[id] + half_reach));
+                self.boxes.push(Aabb::swept_disc(
+                    travel.segment(),
+                    self.radii[id] + half_reach,
+                ));
                 self.owners.push(Owner::Robot(id));
             }
         }
@@ -253,27 +292,34 @@ impl Detector {
             }
         }
 
-        self.finder.find(self.broad_phase, &self.boxes, robot_boxes, &mut self.pairs);
+        self.finder
+            .find(self.broad_phase, &self.boxes, robot_boxes, &mut self.pairs);
 
         for &(i, j) in &self.pairs {
             let Owner::Robot(robot) = self.owners[i as usize] else {
                 continue;
             };
-            let Some(travel) = robots[robot] else { continue };
+            let Some(travel) = robots[robot] else {
+                continue;
+            };
             let path = travel.segment();
             let radius = self.radii[robot];
             let (sweep, other) = match self.owners[j as usize] {
                 Owner::Robot(other) => {
-                    let Some(other_travel) = robots[other] else { continue };
+                    let Some(other_travel) = robots[other] else {
+                        continue;
+                    };
                     let other_path = other_travel.segment();
                     let combined = radius + self.radii[other];
                     let (gap, at) = closest_approach(path, other_path, combined);
-                    if gap <= reach && out.closest.is_none_or(|c| gap < c.gap) {
-                        out.closest = Some(Closest {
-                            gap,
-                            robots: (robot.min(other), robot.max(other)),
-                            at,
-                        });
+                    let robots = (robot.min(other), robot.max(other));
+                    // Ties go to the lowest pair, whatever order the broad phase found them in.
+                    if gap <= reach
+                        && out
+                            .closest
+                            .is_none_or(|c| (gap, robots) < (c.gap, c.robots))
+                    {
+                        out.closest = Some(Closest { gap, robots, at });
                     }
                     let mut sweep = sweep_discs(path, other_path, combined - self.tolerance);
                     if travel.fresh || other_travel.fresh {
@@ -287,7 +333,13 @@ impl Detector {
                     if !Aabb::swept_disc(path, radius).overlaps(&self.boxes[j as usize]) {
                         continue;
                     }
-                    let mut sweep = sweep_disc_shape(path, radius, &self.obstacles[index], self.tolerance, &mut self.spans);
+                    let mut sweep = sweep_disc_shape(
+                        path,
+                        radius,
+                        &self.obstacles[index],
+                        self.tolerance,
+                        &mut self.spans,
+                    );
                     if travel.fresh {
                         sweep = counted_from_start(sweep);
                     }
@@ -298,9 +350,17 @@ impl Detector {
                     if !Aabb::swept_disc(path, radius).overlaps(&self.boxes[j as usize]) {
                         continue;
                     }
-                    let Some(mover_travel) = movers[index] else { continue };
+                    let Some(mover_travel) = movers[index] else {
+                        continue;
+                    };
                     let relative = path.relative_to(mover_travel.segment());
-                    let mut sweep = sweep_disc_shape(relative, radius, &self.movers[index], self.tolerance, &mut self.spans);
+                    let mut sweep = sweep_disc_shape(
+                        relative,
+                        radius,
+                        &self.movers[index],
+                        self.tolerance,
+                        &mut self.spans,
+                    );
                     if travel.fresh || mover_travel.fresh {
                         sweep = counted_from_start(sweep);
                     }
@@ -318,8 +378,11 @@ impl Detector {
                 }
             }
         }
-        out.contacts
-            .sort_by(|a, b| a.at.total_cmp(&b.at).then(a.robot.cmp(&b.robot)).then(a.other.cmp(&b.other)));
+        out.contacts.sort_by(|a, b| {
+            a.at.total_cmp(&b.at)
+                .then(a.robot.cmp(&b.robot))
+                .then(a.other.cmp(&b.other))
+        });
     }
 
     /// The smallest surface distance between two of the robots at `positions` (`None` for a
@@ -337,7 +400,10 @@ impl Detector {
         // Once the reach spans the scene every pair is examined.
         for _ in 0..128 {
             self.sweep_robots_only(&robots, reach, &mut found);
-            if found.closest.is_some_and(|c| c.gap <= reach) || reach > 2.0 * largest || !reach.is_finite() {
+            if found.closest.is_some_and(|c| c.gap <= reach)
+                || reach > 2.0 * largest
+                || !reach.is_finite()
+            {
                 return found.closest;
             }
             reach *= 4.0;
