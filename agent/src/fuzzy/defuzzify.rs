@@ -395,14 +395,11 @@ fn exact(pieces: &[Piece], method: Defuzzification) -> Option<f64> {
                     remaining -= piece_area;
                     continue;
                 }
-                // Solve y0 u + m u² / 2 = remaining for u in [0, x1 - x0].
+                // Solve y0 u + m u² / 2 = remaining for u in [0, x1 - x0], in the form that
+                // stays accurate as m goes to 0 ((-y0 + sqrt(...)) / m cancels there).
                 let m = (p.y1 - p.y0) / (p.x1 - p.x0);
-                let u = if m.abs() < 1e-300 {
-                    remaining / p.y0
-                } else {
-                    let discriminant = (p.y0 * p.y0 + 2.0 * m * remaining).max(0.0);
-                    (-p.y0 + discriminant.sqrt()) / m
-                };
+                let discriminant = (p.y0 * p.y0 + 2.0 * m * remaining).max(0.0);
+                let u = 2.0 * remaining / (p.y0 + discriminant.sqrt());
                 return Some((p.x0 + u).clamp(p.x0, p.x1));
             }
             pieces.last().map(|p| p.x1)
@@ -443,5 +440,25 @@ fn exact(pieces: &[Piece], method: Defuzzification) -> Option<f64> {
                 _ => points.iter().copied().max_by(|a, b| a.abs().total_cmp(&b.abs()))?,
             })
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A piece whose ends differ by rounding: its slope is ~1e-17, and the textbook root
+    /// (-y0 + sqrt(y0² + 2 m A)) / m lost every digit to cancellation.
+    #[test]
+    fn bisector_of_a_nearly_flat_piece() {
+        let y = 0.4931377458591272;
+        let pieces = [Piece {
+            x0: 0.0,
+            x1: 2.0,
+            y0: y,
+            y1: f64::from_bits(y.to_bits() + 1),
+        }];
+        let bisector = exact(&pieces, Defuzzification::Bisector).unwrap();
+        assert!((bisector - 1.0).abs() < 1e-12, "{bisector}");
     }
 }

@@ -454,14 +454,11 @@ fn exact(pieces: &[Piece], method: Defuzzification) -> Option<f64> {
                     remaining -= piece_area;
                     continue;
                 }
-                // Solve y0 u + m u² / 2 = remaining for u in [0, x1 - x0].
+                // Solve y0 u + m u² / 2 = remaining for u in [0, x1 - x0], in the form that
+                // stays accurate as m goes to 0 ((-y0 + sqrt(...)) / m cancels there).
                 let m = (p.y1 - p.y0) / (p.x1 - p.x0);
-                let u = if m.abs() < 1e-300 {
-                    remaining / p.y0
-                } else {
-                    let discriminant = (p.y0 * p.y0 + 2.0 * m * remaining).max(0.0);
-                    (-p.y0 + discriminant.sqrt()) / m
-                };
+                let discriminant = (p.y0 * p.y0 + 2.0 * m * remaining).max(0.0);
+                let u = 2.0 * remaining / (p.y0 + discriminant.sqrt());
                 return Some((p.x0 + u).clamp(p.x0, p.x1));
             }
             pieces.last().map(|p| p.x1)
