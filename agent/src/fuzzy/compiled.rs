@@ -79,20 +79,6 @@ pub struct Scratch {
     buffers: Buffers,
 }
 
-fn and(method: AndMethod, a: f64, b: f64) -> f64 {
-    match method {
-        AndMethod::Min => a.min(b),
-        AndMethod::Prod => a * b,
-    }
-}
-
-fn or(method: OrMethod, a: f64, b: f64) -> f64 {
-    match method {
-        OrMethod::Max => a.max(b),
-        OrMethod::ProbOr => a + b - a * b,
-    }
-}
-
 impl CompiledFis {
     /// Compiles `fis`.
     ///
@@ -284,14 +270,22 @@ impl CompiledFis {
                 let r = word * WORD_BITS + set.trailing_zeros() as usize;
                 set &= set - 1;
                 let rule = &self.rules[r];
-                let mut antecedents = self.antecedent_degrees[rule.antecedents.clone()]
-                    .iter()
-                    .map(|&d| degrees[d]);
-                // A rule of only don't-cares has no antecedent to fail.
-                let combined = match (antecedents.next(), rule.connection) {
-                    (None, _) => 1.0,
-                    (Some(first), Connection::And) => antecedents.fold(first, |c, d| and(self.and_method, c, d)),
-                    (Some(first), Connection::Or) => antecedents.fold(first, |c, d| or(self.or_method, c, d)),
+                let combined = match &self.antecedent_degrees[rule.antecedents.clone()] {
+                    // A rule of only don't-cares has no antecedent to fail.
+                    [] => 1.0,
+                    [first, rest @ ..] => {
+                        let mut combined = degrees[*first];
+                        let rest = rest.iter().map(|&d| degrees[d]);
+                        match (rule.connection, self.and_method, self.or_method) {
+                            (Connection::And, AndMethod::Min, _) => rest.for_each(|d| combined = combined.min(d)),
+                            (Connection::And, AndMethod::Prod, _) => rest.for_each(|d| combined *= d),
+                            (Connection::Or, _, OrMethod::Max) => rest.for_each(|d| combined = combined.max(d)),
+                            (Connection::Or, _, OrMethod::ProbOr) => {
+                                rest.for_each(|d| combined = combined + d - combined * d)
+                            }
+                        }
+                        combined
+                    }
                 };
                 fired.push((r, combined * rule.weight));
             }

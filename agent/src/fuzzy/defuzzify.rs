@@ -68,12 +68,11 @@ const CURVED_SAMPLES: usize = 10_001;
 /// it has grown.
 #[derive(Clone, Debug, Default)]
 pub struct Buffers {
+    /// The implied consequents, when none is negated.
+    bumps: Vec<Bump>,
     /// The implied consequents as polylines, one after another.
     vertices: Vec<(f64, f64)>,
-    /// Where each polyline ends in `vertices`.
-    polyline_ends: Vec<usize>,
-    /// Per polyline, the segment the sweep has reached.
-    segments: Vec<usize>,
+    polylines: Vec<Polyline>,
     cuts: Vec<f64>,
     /// The values at the ends of the current interval of the polylines not zero on it.
     lines: Vec<(f64, f64)>,
@@ -102,6 +101,80 @@ pub(crate) struct Aggregate<'a> {
     pub terms: &'a [Membership],
     /// Under max aggregation, at most one per term and negation.
     pub parts: &'a [Part],
+}
+
+/// An implied consequent without NOT: zero outside (a, d), rising linearly from a to
+/// `height` at b, flat to c, falling linearly to zero at d.
+#[derive(Clone, Copy, Debug)]
+struct Bump {
+    a: f64,
+    b: f64,
+    c: f64,
+    d: f64,
+    height: f64,
+}
+
+impl Bump {
+    /// A triangle or trapezoid after implication at `strength`.
+    fn new(membership: &Membership, strength: f64, implication: Implication) -> Self {
+        let (a, b, c, d) = match *membership {
+            Membership::Triangle { a, b, c } => (a, b, b, c),
+            Membership::Trapezoid { a, b, c, d } => (a, b, c, d),
+            // Only piecewise-linear functions come here.
+            _ => (0.0, 0.0, 0.0, 0.0),
+        };
+        match implication {
+            Implication::Prod => Bump {
+                a,
+                b,
+                c,
+                d,
+                height: strength,
+            },
+            // Clipped below 1: the corners move to where the sides cross the clip level.
+            Implication::Min if strength < 1.0 => Bump {
+                a,
+                b: a + (b - a) * strength,
+                c: c + (d - c) * (1.0 - strength),
+                d,
+                height: strength,
+            },
+            Implication::Min => Bump {
+                a,
+                b,
+                c,
+                d,
+                height: 1.0,
+            },
+        }
+    }
+
+    /// Its values at the ends of (x0, x1), which lies within (a, d) and has no corner inside.
+    fn on(&self, x0: f64, x1: f64) -> (f64, f64) {
+        let Bump { a, b, c, d, height } = *self;
+        if x1 <= b {
+            let rising = |x: f64| height * (x - a) / (b - a);
+            (rising(x0), rising(x1))
+        } else if x0 >= c {
+            let falling = |x: f64| height - height * (x - c) / (d - c);
+            (falling(x0), falling(x1))
+        } else {
+            (height, height)
+        }
+    }
+}
+
+/// An implied consequent's polyline in [`Buffers::vertices`], as the sweep reads it.
+#[derive(Clone, Copy, Debug)]
+struct Polyline {
+    /// Where its vertices end.
+    end: usize,
+    /// The segment the sweep has reached.
+    segment: usize,
+    /// It is zero up to here...
+    zero_until: f64,
+    /// ... and from here on.
+    zero_from: f64,
 }
 
 /// A linear piece of the aggregate: from (x0, y0) to (x1, y1).
@@ -145,11 +218,18 @@ impl Aggregate<'_> {
             return None;
         }
         let piecewise_linear = self.aggregation != Aggregation::ProbOr
-            && self.parts.iter().all(|part| self.terms[part.term].is_piecewise_linear());
+            && self
+                .parts
+                .iter()
+                .all(|part| self.terms[part.term].is_piecewise_linear());
         match resolution {
             Resolution::Samples(n) => self.sampled(method, n.max(2), &mut buffers.samples),
             Resolution::Exact if piecewise_linear => {
-                self.pieces(buffers);
+                if self.parts.iter().any(|part| part.negated) {
+                    self.polyline_pieces(buffers);
+                } else {
+                    self.bump_pieces(buffers);
+                }
                 exact(&buffers.pieces, method)
             }
             Resolution::Exact => {
@@ -173,17 +253,60 @@ impl Aggregate<'_> {
         }
     }
 
+    /// Fills `buffers.pieces` with the aggregate as linear pieces over the range, when no
+    /// consequent is negated: each is then a trapezoid from zero to its height and back,
+    /// whose values on an interval between corners are read off directly. See
+    /// [`Self::polyline_pieces`] for the sweep.
+    fn bump_pieces(&self, buffers: &mut Buffers) {
+        let [lo, hi] = self.range;
+        let Buffers {
+            bumps,
+            cuts,
+            lines,
+            splits,
+            pieces,
+            ..
+        } = buffers;
+        bumps.clear();
+        bumps.extend(
+            self.parts
+                .iter()
+                .map(|part| Bump::new(&self.terms[part.term], part.strength, self.implication)),
+        );
+        cuts.clear();
+        cuts.push(lo);
+        for bump in bumps.iter() {
+            cuts.extend(
+                [bump.a, bump.b, bump.c, bump.d]
+                    .into_iter()
+                    .filter(|&x| x > lo && x < hi),
+            );
+        }
+        cuts.push(hi);
+        sort_dedup(cuts);
+        pieces.clear();
+        for window in cuts.windows(2) {
+            let (x0, x1) = (window[0], window[1]);
+            lines.clear();
+            for bump in bumps.iter() {
+                if bump.a < x1 && bump.d > x0 {
+                    lines.push(bump.on(x0, x1));
+                }
+            }
+            add_interval(self.aggregation, lines, x0, x1, splits, pieces);
+        }
+    }
+
     /// Fills `buffers.pieces` with the aggregate as linear pieces over the range: each
     /// consequent as the polyline it is after NOT and implication, then, sweeping the
     /// intervals between consecutive vertices, their upper envelope (max: split where two
     /// cross) or their sum. On each interval only the consequents not zero there count, which
-    /// for a partition of the output is one or two.
-    fn pieces(&self, buffers: &mut Buffers) {
+    /// for a partition of the output is one or two; where none does there is no piece.
+    fn polyline_pieces(&self, buffers: &mut Buffers) {
         let [lo, hi] = self.range;
         let Buffers {
             vertices,
-            polyline_ends,
-            segments,
+            polylines,
             cuts,
             lines,
             splits,
@@ -191,78 +314,65 @@ impl Aggregate<'_> {
             ..
         } = buffers;
         vertices.clear();
-        polyline_ends.clear();
+        polylines.clear();
         for part in self.parts {
-            implied_polyline(&self.terms[part.term], part.negated, part.strength, self.implication, vertices);
-            polyline_ends.push(vertices.len());
+            let start = vertices.len();
+            implied_polyline(
+                &self.terms[part.term],
+                part.negated,
+                part.strength,
+                self.implication,
+                vertices,
+            );
+            let points = &vertices[start..];
+            let zero = |p: &&(f64, f64)| p.1 == 0.0;
+            polylines.push(Polyline {
+                end: vertices.len(),
+                segment: 0,
+                zero_until: points.iter().take_while(zero).last().map_or(f64::NEG_INFINITY, |p| p.0),
+                zero_from: points
+                    .iter()
+                    .rev()
+                    .take_while(zero)
+                    .last()
+                    .map_or(f64::INFINITY, |p| p.0),
+            });
         }
-        segments.clear();
-        segments.resize(polyline_ends.len(), 0);
         cuts.clear();
-        cuts.extend([lo, hi]);
+        cuts.push(lo);
         cuts.extend(vertices.iter().map(|p| p.0).filter(|&x| x > lo && x < hi));
+        cuts.push(hi);
         sort_dedup(cuts);
 
         pieces.clear();
         for window in cuts.windows(2) {
             let (x0, x1) = (window[0], window[1]);
-            if !(x1 > x0) {
-                continue;
-            }
             // Every polyline is linear on (x0, x1): its one-sided values at the ends.
             lines.clear();
             let mut start = 0;
-            for (segment, &end) in segments.iter_mut().zip(polyline_ends.iter()) {
-                let ends = on(&vertices[start..end], segment, x0, x1);
-                start = end;
+            for polyline in polylines.iter_mut() {
+                let points = &vertices[start..polyline.end];
+                start = polyline.end;
                 // Consequents are never negative: one at zero adds nothing to a max or a sum.
-                if ends != (0.0, 0.0) {
-                    lines.push(ends);
+                if x1 <= polyline.zero_until || x0 >= polyline.zero_from {
+                    continue;
                 }
+                lines.push(on(points, &mut polyline.segment, x0, x1));
             }
-            let aggregation = self.aggregation;
-            let lines = &*lines;
-            let combine = |t: f64| {
-                let u = (t - x0) / (x1 - x0);
-                let values = lines.iter().map(|&(y0, y1)| y0 + (y1 - y0) * u);
-                match aggregation {
-                    Aggregation::Sum => values.sum(),
-                    _ => values.fold(0.0, f64::max),
-                }
-            };
-            splits.clear();
-            splits.push(x0);
-            if aggregation == Aggregation::Max && lines.len() > 1 {
-                for (i, a) in lines.iter().enumerate() {
-                    for b in &lines[i + 1..] {
-                        let (d0, d1) = (a.0 - b.0, a.1 - b.1);
-                        if d0 * d1 < 0.0 {
-                            splits.push(x0 + (x1 - x0) * d0 / (d0 - d1));
-                        }
-                    }
-                }
-                splits.sort_unstable_by(f64::total_cmp);
-            }
-            splits.push(x1);
-            for pair in splits.windows(2) {
-                if pair[1] > pair[0] {
-                    // Between splits the envelope is one line; `lines` are one-sided limits, so
-                    // reading the lines at the ends is exact even where a polyline jumps.
-                    pieces.push(Piece {
-                        x0: pair[0],
-                        x1: pair[1],
-                        y0: combine(pair[0]),
-                        y1: combine(pair[1]),
-                    });
-                }
-            }
+            add_interval(self.aggregation, lines, x0, x1, splits, pieces);
         }
     }
 
     /// MATLAB's defuzzification of `n` samples, `samples` holding the aggregate's values.
     fn sampled(&self, method: Defuzzification, n: usize, samples: &mut Vec<f64>) -> Option<f64> {
         let [lo, hi] = self.range;
-        let x_at = |i: usize| if i + 1 == n { hi } else { lo + (hi - lo) * i as f64 / (n - 1) as f64 };
+        let x_at = |i: usize| {
+            if i + 1 == n {
+                hi
+            } else {
+                lo + (hi - lo) * i as f64 / (n - 1) as f64
+            }
+        };
         samples.clear();
         samples.extend((0..n).map(|i| self.value(x_at(i))));
         let ys = &*samples;
@@ -296,8 +406,102 @@ impl Aggregate<'_> {
     }
 }
 
+/// Appends to `pieces` the aggregate on (x0, x1) of `lines`, the values at its ends of the
+/// consequents not zero there (each linear there).
+fn add_interval(
+    aggregation: Aggregation,
+    lines: &[(f64, f64)],
+    x0: f64,
+    x1: f64,
+    splits: &mut Vec<f64>,
+    pieces: &mut Vec<Piece>,
+) {
+    let (y0, y1) = match lines {
+        [] => return,
+        &[(y0, y1)] => (y0, y1),
+        _ if aggregation == Aggregation::Sum => lines.iter().fold((0.0, 0.0), |(s0, s1), &(y0, y1)| (s0 + y0, s1 + y1)),
+        // The common overlap of two neighbouring terms: they cross at most once.
+        &[p, q] => {
+            let (d0, d1) = (p.0 - q.0, p.1 - q.1);
+            if d0 * d1 >= 0.0 {
+                (p.0.max(q.0), p.1.max(q.1))
+            } else {
+                let u = d0 / (d0 - d1);
+                let (x, y) = (x0 + (x1 - x0) * u, p.0 + (p.1 - p.0) * u);
+                if x > x0 {
+                    pieces.push(Piece {
+                        x0,
+                        x1: x,
+                        y0: p.0.max(q.0),
+                        y1: y,
+                    });
+                }
+                if x1 > x {
+                    pieces.push(Piece {
+                        x0: x,
+                        x1,
+                        y0: y,
+                        y1: p.1.max(q.1),
+                    });
+                }
+                return;
+            }
+        }
+        _ => return envelope(lines, x0, x1, splits, pieces),
+    };
+    pieces.push(Piece { x0, x1, y0, y1 });
+}
+
+/// Appends to `pieces` the upper envelope on (x0, x1) of `lines`, given by their values at
+/// the ends: one piece between consecutive crossings.
+fn envelope(lines: &[(f64, f64)], x0: f64, x1: f64, splits: &mut Vec<f64>, pieces: &mut Vec<Piece>) {
+    splits.clear();
+    splits.push(x0);
+    for (i, a) in lines.iter().enumerate() {
+        for b in &lines[i + 1..] {
+            let (d0, d1) = (a.0 - b.0, a.1 - b.1);
+            if d0 * d1 < 0.0 {
+                splits.push(x0 + (x1 - x0) * d0 / (d0 - d1));
+            }
+        }
+    }
+    splits.sort_unstable_by(f64::total_cmp);
+    splits.push(x1);
+    let highest = |t: f64| {
+        let u = (t - x0) / (x1 - x0);
+        lines.iter().map(|&(y0, y1)| y0 + (y1 - y0) * u).fold(0.0, f64::max)
+    };
+    for pair in splits.windows(2) {
+        if pair[1] > pair[0] {
+            // Between splits the envelope is one line; `lines` are one-sided limits, so
+            // reading the lines at the ends is exact even where a polyline jumps.
+            pieces.push(Piece {
+                x0: pair[0],
+                x1: pair[1],
+                y0: highest(pair[0]),
+                y1: highest(pair[1]),
+            });
+        }
+    }
+}
+
+/// Sorts and removes repeats (of finite values: the cuts). They come nearly sorted (a term's
+/// corners in order, terms mostly in order), where an insertion sort does little more than
+/// one pass.
 fn sort_dedup(values: &mut Vec<f64>) {
-    values.sort_unstable_by(f64::total_cmp);
+    if values.len() <= 64 {
+        for i in 1..values.len() {
+            let value = values[i];
+            let mut j = i;
+            while j > 0 && values[j - 1] > value {
+                values[j] = values[j - 1];
+                j -= 1;
+            }
+            values[j] = value;
+        }
+    } else {
+        values.sort_unstable_by(f64::total_cmp);
+    }
     values.dedup();
 }
 
@@ -344,7 +548,10 @@ fn implied_polyline(
                     points.push((px + (x - px) * (strength - py) / (y - py), strength));
                 }
             }
-            points.push((x, y.min(strength)));
+            // A vertex above the clip level lies inside a flat stretch: it would only cut it.
+            if y <= strength {
+                points.push((x, y));
+            }
         } else {
             points.push((x, y));
         }
@@ -375,18 +582,17 @@ fn on(points: &[(f64, f64)], segment: &mut usize, x0: f64, x1: f64) -> (f64, f64
 
 /// Defuzzifies a piecewise-linear aggregate exactly.
 fn exact(pieces: &[Piece], method: Defuzzification) -> Option<f64> {
-    let area: f64 = pieces.iter().map(|p| (p.x1 - p.x0) * (p.y0 + p.y1) / 2.0).sum();
+    // Area and moment in one pass (the moment is for the centroid only, and cheap).
+    let (area, moment) = pieces.iter().fold((0.0, 0.0), |(area, moment), p| {
+        let piece_area = (p.x1 - p.x0) * (p.y0 + p.y1) / 2.0;
+        let piece_moment = (p.x1 - p.x0) / 6.0 * (p.x0 * (2.0 * p.y0 + p.y1) + p.x1 * (p.y0 + 2.0 * p.y1));
+        (area + piece_area, moment + piece_moment)
+    });
     if !(area > 0.0) {
         return None;
     }
     match method {
-        Defuzzification::Centroid => {
-            let moment: f64 = pieces
-                .iter()
-                .map(|p| (p.x1 - p.x0) / 6.0 * (p.x0 * (2.0 * p.y0 + p.y1) + p.x1 * (p.y0 + 2.0 * p.y1)))
-                .sum();
-            Some(moment / area)
-        }
+        Defuzzification::Centroid => Some(moment / area),
         Defuzzification::Bisector => {
             let mut remaining = area / 2.0;
             for p in pieces {
