@@ -1,7 +1,16 @@
 //! zenoh: the swarm across machines (or on one, over loopback TCP). Every process opens one
-//! zenoh session in peer mode; sessions find each other through the endpoints they are given
-//! (`connect`), multicast scouting if enabled, and zenoh's gossip, which tells every peer of
-//! the others so that they connect directly (a full mesh: peers do not route for each other).
+//! zenoh session in peer mode and connects to the endpoints it is given (`connect`: the
+//! world's, which listens) and, if enabled, to those multicast scouting finds. Peers do not
+//! route for each other, so who connects to whom follows [`Sizing::direct`]:
+//!
+//! - relay medium (`direct: false`): a star around the world. Gossip is off; every message
+//!   of such a run goes to or from the world, and a mesh would cost N² connections, each with
+//!   its keep-alives.
+//! - direct medium: robots hear each other's States, so gossip is on: the world tells every
+//!   peer of the others, and they connect to each other (a full mesh). Opening a session
+//!   waits for the peers it connects to explicitly; those gossip tells of connect a moment
+//!   later, so robot-to-robot traffic can miss the first instants of a run: start ticking
+//!   after a handshake (the world's Start), not right after connecting.
 //!
 //! # Key space
 //!
@@ -75,11 +84,15 @@
 //! # Listening in from another zenoh client
 //!
 //! Any zenoh 1.x client can join a run and watch it, for example from Python
-//! (`pip install eclipse-zenoh`), connecting to the world's listening endpoint:
+//! (`pip install eclipse-zenoh`). In client mode, connected to the world's listening
+//! endpoint, it sees everything: a peer routes for its clients, passing their subscriptions on
+//! to the other peers. (A listener in peer mode sees the world's messages only, or in a direct
+//! run, thanks to gossip, everyone's.)
 //!
 //! ```python
 //! import zenoh
 //! config = zenoh.Config()
+//! config.insert_json5("mode", '"client"')
 //! config.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
 //! config.insert_json5("scouting/multicast/enabled", "false")
 //! with zenoh.open(config) as session:
@@ -119,7 +132,7 @@ use zenoh::sample::{Locality, Sample, SampleKind};
 use crate::codec::{DEFAULT_MAX_PAYLOAD, MAX_ROBOTS, RunId};
 use crate::message::{MessageKind, Peer};
 use crate::transport::{
-    OpenError, PublisherId, ReceiveError, SendError, Sizing, Subscription, SubscriberId, Topic, Transport, WaitError,
+    OpenError, PublisherId, ReceiveError, SendError, Sizing, SubscriberId, Subscription, Topic, Transport, WaitError,
     may_publish,
 };
 
@@ -137,7 +150,9 @@ const KEEP_ALIVES_PER_LEASE: u32 = 5;
 
 /// How long opening a session waits, at most, for the peers it connects to (and those gossip
 /// tells of) to connect and send their declarations; zenoh's 500 ms is short on a loaded
-/// machine. Opening returns as soon as they have.
+/// machine. Opening returns as soon as they have, except that zenoh 1.10 can miss it when a
+/// declaration overtakes the end of its connect task (more likely with several `connect`
+/// endpoints) and then waits all of it.
 const OPEN_DELAY: Duration = Duration::from_secs(2);
 
 /// How long `subscribe` waits for the publishers' acknowledgement (see the module doc).
@@ -146,14 +161,18 @@ const BARRIER_TIMEOUT: Duration = Duration::from_secs(3);
 /// How long the late joiner's Setup query stays open.
 const SETUP_QUERY_TIMEOUT: Duration = Duration::from_secs(10);
 
+/// Where a peer listens when given nothing to listen on and only loopback peers to connect to.
+const LOOPBACK_LISTEN: &str = "tcp/127.0.0.1:0";
+
 /// Room for zenoh's own headers above the largest payload in the defragmentation buffer.
 const FRAGMENT_SLACK: usize = 64 << 10;
 
 /// Where a zenoh endpoint listens and whom it connects to.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct ZenohOptions {
-    /// Endpoints to listen on, such as `tcp/0.0.0.0:7447`; empty for zenoh's default
-    /// (`tcp/[::]:0`, any interface, a free port), so that gossiped peers can connect.
+    /// Endpoints to listen on, such as `tcp/0.0.0.0:7447`. Empty: a free port on 127.0.0.1 if
+    /// every `connect` endpoint is on loopback (one machine), else zenoh's default
+    /// (`tcp/[::]:0`, every interface, a free port).
     pub listen: Vec<String>,
     /// Endpoints to connect to, such as `tcp/192.168.1.10:7447` (the world's).
     pub connect: Vec<String>,
@@ -163,8 +182,8 @@ pub struct ZenohOptions {
 
 /// Opens `peer`'s zenoh session for `run`.
 ///
-/// Also raises this process's soft limit on open files to the hard limit (once): a peer of a
-/// large run holds one TCP connection to every other.
+/// Also raises this process's soft limit on open files to the hard limit (once): the world of
+/// a large run holds a TCP connection to every peer (and in a direct run, every peer does).
 pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<Endpoint, OpenError> {
     raise_open_files_limit();
     let config = session_config(sizing, options)?;
@@ -547,7 +566,10 @@ impl Inbox {
         let mut state = lock(&self.state);
         state.strays += 1;
         if is_power_of_ten(state.strays) {
-            tracing::warn!("zenoh: {} samples on keys not of this run's senders dropped so far, such as {key}", state.strays);
+            tracing::warn!(
+                "zenoh: {} samples on keys not of this run's senders dropped so far, such as {key}",
+                state.strays
+            );
         }
     }
 
@@ -680,16 +702,31 @@ fn session_config(sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Confi
             .map_err(|error| open_error(&format!("the configuration ({key} = {value})"), error))
     };
     set("mode", json_string("peer"))?;
-    if !options.listen.is_empty() {
-        set("listen/endpoints", endpoint_list(&options.listen)?)?;
+    let listen = if options.listen.is_empty()
+        && !options.connect.is_empty()
+        && options.connect.iter().all(|endpoint| on_loopback(endpoint))
+    {
+        // One machine: other peers reach this one where it reaches them, and zenoh does not
+        // tell others of the loopback addresses it finds by itself on `[::]`.
+        vec![LOOPBACK_LISTEN.to_string()]
+    } else {
+        options.listen.clone()
+    };
+    if !listen.is_empty() {
+        set("listen/endpoints", endpoint_list(&listen)?)?;
     }
     set("connect/endpoints", endpoint_list(&options.connect)?)?;
     set("scouting/multicast/enabled", options.multicast_scouting.to_string())?;
+    // Gossip tells every peer of the others so that they connect to each other: needed when
+    // robots talk to each other (the direct medium); otherwise everything goes to or from the
+    // world, and a full mesh would cost N² connections, each with its keep-alives.
+    set("scouting/gossip/enabled", sizing.direct.to_string())?;
     set("scouting/delay", OPEN_DELAY.as_millis().to_string())?;
     set("transport/link/tx/lease", LEASE.as_millis().to_string())?;
     set("transport/link/tx/keep_alive", KEEP_ALIVES_PER_LEASE.to_string())?;
-    // A full mesh: every peer holds a session with every other, and at start-up all of them
-    // connect at once. zenoh's defaults (1000 sessions, 100 pending) are below a 1000-robot run.
+    // The world holds a session with every peer (in a direct run, every peer does), and at
+    // start-up they all connect at once: zenoh's defaults (1000 sessions, 100 pending
+    // handshakes) are below a 1000-robot run.
     let peers = sizing.robots.saturating_add(64);
     set("transport/unicast/max_sessions", peers.max(1000).to_string())?;
     set("transport/unicast/accept_pending", peers.max(100).to_string())?;
@@ -699,6 +736,16 @@ fn session_config(sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Confi
         (DEFAULT_MAX_PAYLOAD + FRAGMENT_SLACK).to_string(),
     )?;
     Ok(config)
+}
+
+/// Whether an endpoint's address is a loopback one (`tcp/127.0.0.1:7447`, `tcp/[::1]:7447`,
+/// `tcp/localhost:7447`).
+fn on_loopback(endpoint: &str) -> bool {
+    let address = endpoint.split_once('/').map_or(endpoint, |(_, address)| address);
+    let address = address.split(['?', '#']).next().unwrap_or(address);
+    let host = address.rsplit_once(':').map_or(address, |(host, _)| host);
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
 }
 
 /// A JSON list of endpoints, each checked by zenoh's parser first for a clear error.
@@ -749,7 +796,10 @@ fn raise_open_files_limit() {
             };
             // SAFETY: getrlimit writes into the struct it is given, which outlives the call.
             if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) } != 0 {
-                tracing::warn!("zenoh: cannot read the open files limit: {}", std::io::Error::last_os_error());
+                tracing::warn!(
+                    "zenoh: cannot read the open files limit: {}",
+                    std::io::Error::last_os_error()
+                );
                 return;
             }
             if limit.rlim_cur < limit.rlim_max {
@@ -779,16 +829,43 @@ mod tests {
 
     #[test]
     fn keys_name_the_sender() {
-        assert_eq!(topic_key(PREFIX, Topic::State(17), Peer::Robot(17)), "orca-swarm/r1/state/17");
-        assert_eq!(topic_key(PREFIX, Topic::Command(17), Peer::Robot(17)), "orca-swarm/r1/command/17");
-        assert_eq!(topic_key(PREFIX, Topic::Sense(17), Peer::World), "orca-swarm/r1/sense/17");
-        assert_eq!(topic_key(PREFIX, Topic::Setup, Peer::World), "orca-swarm/r1/setup/world");
-        assert_eq!(topic_key(PREFIX, Topic::Frame, Peer::World), "orca-swarm/r1/frame/world");
-        assert_eq!(topic_key(PREFIX, Topic::Truth, Peer::World), "orca-swarm/r1/truth/world");
-        assert_eq!(topic_key(PREFIX, Topic::Control, Peer::World), "orca-swarm/r1/control/world");
-        assert_eq!(topic_key(PREFIX, Topic::Control, Peer::Launcher), "orca-swarm/r1/control/launcher");
+        assert_eq!(
+            topic_key(PREFIX, Topic::State(17), Peer::Robot(17)),
+            "orca-swarm/r1/state/17"
+        );
+        assert_eq!(
+            topic_key(PREFIX, Topic::Command(17), Peer::Robot(17)),
+            "orca-swarm/r1/command/17"
+        );
+        assert_eq!(
+            topic_key(PREFIX, Topic::Sense(17), Peer::World),
+            "orca-swarm/r1/sense/17"
+        );
+        assert_eq!(
+            topic_key(PREFIX, Topic::Setup, Peer::World),
+            "orca-swarm/r1/setup/world"
+        );
+        assert_eq!(
+            topic_key(PREFIX, Topic::Frame, Peer::World),
+            "orca-swarm/r1/frame/world"
+        );
+        assert_eq!(
+            topic_key(PREFIX, Topic::Truth, Peer::World),
+            "orca-swarm/r1/truth/world"
+        );
+        assert_eq!(
+            topic_key(PREFIX, Topic::Control, Peer::World),
+            "orca-swarm/r1/control/world"
+        );
+        assert_eq!(
+            topic_key(PREFIX, Topic::Control, Peer::Launcher),
+            "orca-swarm/r1/control/launcher"
+        );
         assert_eq!(subscription_key(PREFIX, Subscription::States), "orca-swarm/r1/state/*");
-        assert_eq!(subscription_key(PREFIX, Subscription::Sense(4)), "orca-swarm/r1/sense/4");
+        assert_eq!(
+            subscription_key(PREFIX, Subscription::Sense(4)),
+            "orca-swarm/r1/sense/4"
+        );
         assert_eq!(subscription_key(PREFIX, Subscription::Setup), "orca-swarm/r1/setup/*");
     }
 
@@ -804,7 +881,10 @@ mod tests {
             (Topic::Control, Peer::World),
             (Topic::Control, Peer::Launcher),
         ] {
-            assert_eq!(parse_topic_key(PREFIX, &topic_key(PREFIX, topic, peer)), Some((topic, peer)));
+            assert_eq!(
+                parse_topic_key(PREFIX, &topic_key(PREFIX, topic, peer)),
+                Some((topic, peer))
+            );
         }
         for stranger in [
             "orca-swarm/r2/state/3",
@@ -849,5 +929,10 @@ mod tests {
         assert!(endpoint_list(&["tcp/127.0.0.1:7447".into()]).is_ok());
         assert!(endpoint_list(&["not an endpoint".into()]).is_err());
         assert_eq!(json_string("a\"b\\"), r#""a\"b\\""#);
+        assert!(on_loopback("tcp/127.0.0.1:7447"));
+        assert!(on_loopback("tcp/[::1]:7447"));
+        assert!(on_loopback("tcp/localhost:7447#iface=lo"));
+        assert!(!on_loopback("tcp/192.168.1.10:7447"));
+        assert!(!on_loopback("tcp/[::]:7447"));
     }
 }

@@ -353,6 +353,11 @@ mod backends {
     pub fn connect_by_name(name: &str, run: &RunId, peer: Peer) -> Box<dyn Transport> {
         match name {
             "ipc" => Box::new(proto::ipc::connect(run, peer, Sizing::new(16)).unwrap()),
+            "zenoh" => {
+                let others = std::env::var(ZENOH_PEERS_ENV).expect("where the zenoh peers listen");
+                let others: Vec<String> = others.split(',').filter(|e| !e.is_empty()).map(String::from).collect();
+                Box::new(zenoh_connect(run, peer, &others).0)
+            }
             other => panic!("no process backend {other}"),
         }
     }
@@ -405,7 +410,77 @@ mod backends {
             Doomed::Process(spawn_doomed("ipc", &self.run, robot))
         }
     }
+
+    /// zenoh, over loopback TCP with scouting off. Every peer listens on a loopback port the
+    /// test chose and connects to every peer connected before it, so that peers may come in
+    /// any order (a test connects the observer before the world): zenoh peers do not route
+    /// for each other, gossip is off at this sizing (relay), and opening a session waits for
+    /// the peers it connects to and their declarations.
+    pub struct Zenoh {
+        run: RunId,
+        /// Where the peers connected so far listen (`tcp/127.0.0.1:<port>`).
+        listening: std::sync::Mutex<Vec<String>>,
+    }
+
+    /// Where a doomed zenoh peer process finds the others: endpoints separated by `,`.
+    const ZENOH_PEERS_ENV: &str = "ORCA_SWARM_ZENOH_PEERS";
+
+    pub fn zenoh(run: RunId) -> Zenoh {
+        Zenoh {
+            run,
+            listening: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+
+    /// Connects `peer` to `others`, listening on a free loopback port; returns the endpoint
+    /// and where it listens.
+    fn zenoh_connect(run: &RunId, peer: Peer, others: &[String]) -> (proto::zenoh::Endpoint, String) {
+        // A free port: bound, noted and released; another try if someone takes it meanwhile.
+        let mut last_error = None;
+        for _ in 0..5 {
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .and_then(|listener| listener.local_addr())
+                .expect("a free loopback port")
+                .port();
+            let listen = format!("tcp/127.0.0.1:{port}");
+            let options = proto::zenoh::ZenohOptions {
+                listen: vec![listen.clone()],
+                connect: others.to_vec(),
+                multicast_scouting: false,
+            };
+            match proto::zenoh::connect(run, peer, Sizing::new(16), &options) {
+                Ok(endpoint) => return (endpoint, listen),
+                Err(error) => last_error = Some(error),
+            }
+        }
+        panic!("cannot connect {peer} with zenoh: {last_error:?}");
+    }
+
+    impl Backend for Zenoh {
+        fn run(&self) -> &RunId {
+            &self.run
+        }
+        fn connect(&self, peer: Peer) -> Box<dyn Transport> {
+            // Held while connecting, so that peers connecting at once still see each other.
+            let mut listening = self.listening.lock().unwrap();
+            let (endpoint, listen) = zenoh_connect(&self.run, peer, &listening);
+            listening.push(listen);
+            Box::new(endpoint)
+        }
+        fn doomed(&self, peer: Peer) -> Doomed {
+            let Peer::Robot(robot) = peer else { panic!("doomed peers are robots") };
+            // As `spawn_doomed`, plus where the others listen.
+            let child = Command::new(std::env::current_exe().expect("test binary path"))
+                .args(["--exact", "doomed_peer_process", "--ignored", "--nocapture"])
+                .env(DOOMED_ENV, format!("zenoh:{}:{robot}", self.run))
+                .env(ZENOH_PEERS_ENV, self.listening.lock().unwrap().join(","))
+                .spawn()
+                .expect("spawn doomed peer");
+            Doomed::Process(child)
+        }
+    }
 }
 
 conformance!(inproc);
 conformance!(ipc);
+conformance!(zenoh);
