@@ -144,9 +144,10 @@ pub struct RunArgs {
     /// `relay` (the world's medium) or `direct` (agent to agent).
     #[arg(long, value_enum, default_value_t = MediumArg::Relay)]
     pub medium: MediumArg,
-    /// Lockstep: how long the world waits for a robot within a tick before it counts the
-    /// tick as missed (ms); a robot that misses 3 ticks in a row is lost.
-    #[arg(long, default_value_t = 2000)]
+    /// Lockstep: how long the world waits for a live robot within a tick before it counts
+    /// the tick as missed (ms); a robot that misses 3 ticks in a row is lost. A robot whose
+    /// process is gone is lost at once. Long, so that a slow machine stays deterministic.
+    #[arg(long, default_value_t = 30_000)]
     pub tick_timeout_ms: u64,
     /// How long the world waits for every robot to join (ms); the ones missing are lost.
     #[arg(long, default_value_t = 120_000)]

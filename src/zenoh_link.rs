@@ -1,12 +1,19 @@
 //! The zenoh transport from the command line's endpoints.
 
 use proto::message::Peer;
+use proto::zenoh::ZenohOptions;
 use proto::{RunId, Sizing, Transport};
 
 use crate::options::LinkArgs;
 
 /// Opens a zenoh endpoint with the arguments' listen / connect endpoints.
 pub fn connect(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Result<Box<dyn Transport>, String> {
-    let _ = (args, run, peer, sizing);
-    Err("the zenoh transport is not built yet".into())
+    let options = ZenohOptions {
+        listen: args.listen.clone(),
+        connect: args.connect.clone(),
+        multicast_scouting: args.multicast_scouting,
+    };
+    proto::zenoh::connect(run, peer, sizing, &options)
+        .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
+        .map_err(|error| error.to_string())
 }

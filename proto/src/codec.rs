@@ -493,9 +493,8 @@ fn check_scenario(scenario: &Scenario) -> Result<(), DecodeError> {
         at_most("max_neighbors", params.max_neighbors, MAX_ROBOTS)?;
         positive("time_horizon", params.time_horizon)?;
         positive("time_horizon_obst", params.time_horizon_obst)?;
-        finite("goal_tolerance", params.goal_tolerance)?;
+        // Infinite tolerances are allowed (RVO2's examples count any speed as arrived).
         not_negative("goal_tolerance", params.goal_tolerance)?;
-        finite("arrival_speed", params.arrival_speed)?;
         not_negative("arrival_speed", params.arrival_speed)?;
     }
     for obstacle in &scenario.obstacles {

@@ -55,6 +55,9 @@ enum Command {
         /// Stop after this many steps at the latest, instead of the scenario's `max_steps`.
         #[arg(long)]
         max_steps: Option<u64>,
+        /// Write the trace CSV here (`tick,time,id,x,y,vx,vy`, as `swarm run --trace`).
+        #[arg(long)]
+        trace: Option<std::path::PathBuf>,
     },
     /// Run a scenario in one process with ORCA and print, per step, what every robot knew and
     /// chose, as JSON lines: {"tick", "robots": [[x, y, vx, vy, pref_vx, pref_vy, new_vx,
@@ -355,8 +358,18 @@ fn policy(algorithm: &str, scenario: &Scenario) -> Result<agent::policy::Policy,
     }
 }
 
-fn simulate(scenario: &Scenario, algorithm: &str) -> Result<(), String> {
+fn simulate(scenario: &Scenario, algorithm: &str, trace: Option<&std::path::Path>) -> Result<(), String> {
     let mut runner = agent::runner::Runner::with_policy(scenario, policy(algorithm, scenario)?);
+    let mut trace = match trace {
+        Some(path) => {
+            let file = std::fs::File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+            let mut writer = observer::trace::TraceWriter::new(file, scenario.dt).map_err(|error| error.to_string())?;
+            writer.write_tick(0, runner.bodies()).map_err(|error| error.to_string())?;
+            Some(writer)
+        }
+        None => None,
+    };
+    let mut trace_error = None;
     let began = std::time::Instant::now();
     // Closest approach between two robots' surfaces at any tick.
     let mut min_gap = f32::INFINITY;
@@ -365,6 +378,11 @@ fn simulate(scenario: &Scenario, algorithm: &str) -> Result<(), String> {
     let mut nearest = agent::orca::NearestNeighbors::default();
     let max_radius = scenario.robots.iter().map(|r| r.params.radius).fold(0.0, f32::max);
     runner.run(|r| {
+        if let Some(writer) = trace.as_mut()
+            && let Err(error) = writer.write_tick(r.tick(), r.bodies())
+        {
+            trace_error.get_or_insert(error);
+        }
         positions.clear();
         positions.extend(r.bodies().iter().map(|b| b.position));
         grid.rebuild(&positions, 4.0 * max_radius + 1.0);
@@ -380,6 +398,12 @@ fn simulate(scenario: &Scenario, algorithm: &str) -> Result<(), String> {
         }
     });
     let wall = began.elapsed().as_secs_f64();
+    if let Some(error) = trace_error {
+        return Err(format!("trace: {error}"));
+    }
+    if let Some(writer) = trace {
+        writer.finish().map_err(|error| format!("trace: {error}"))?;
+    }
     let arrived = scenario
         .robots
         .iter()
@@ -506,11 +530,12 @@ fn main() -> ExitCode {
             algorithm,
             vmax,
             max_steps,
+            trace,
         } => load(&scenario, vmax).and_then(|mut s| {
             if let Some(limit) = max_steps {
                 s.max_steps = limit;
             }
-            simulate(&s, &algorithm)
+            simulate(&s, &algorithm, trace.as_deref())
         }),
         Command::StepLog {
             scenario,

@@ -22,6 +22,9 @@ use crate::options::{LinkArgs, RunArgs, SensingArg};
 /// Ticks in a row a robot may miss before it is declared lost.
 pub const LOST_AFTER_MISSED_TICKS: u32 = 3;
 
+/// While waiting within a tick, how often to look for robots whose process is gone.
+const DEPARTURE_CHECK: Duration = Duration::from_millis(500);
+
 /// How the run ended.
 #[derive(Clone, Debug)]
 pub struct Outcome {
@@ -201,6 +204,9 @@ impl World {
                 robot.lost = true;
             }
         }
+        if self.robots.iter().all(|robot| robot.lost) {
+            return Err(format!("no robot joined within {timeout:?}"));
+        }
         Ok(())
     }
 
@@ -279,7 +285,7 @@ impl World {
         let mut got = BTreeMap::new();
         let expected = self.live().count();
         let deadline = Instant::now() + self.tick_timeout;
-        let mut checked_departures = false;
+        let mut next_departure_check = Instant::now() + DEPARTURE_CHECK;
         loop {
             self.link.receive(subscriber, |envelope| {
                 if envelope.header.tick == tick
@@ -296,9 +302,9 @@ impl World {
             if now >= deadline {
                 return Ok(got);
             }
-            // Slow ticks: see whether someone died rather than wait out the timeout.
-            if !checked_departures && now + self.tick_timeout / 2 > deadline {
-                checked_departures = true;
+            // A slow tick: see whether someone died rather than wait out the timeout.
+            if now >= next_departure_check {
+                next_departure_check = now + DEPARTURE_CHECK;
                 for peer in self.link.departed()? {
                     if let Peer::Robot(id) = peer {
                         self.declare_lost(id as usize, "its process is gone");
@@ -308,7 +314,7 @@ impl World {
                     return Ok(got);
                 }
             }
-            self.wait((deadline - now).min(self.tick_timeout / 4))?;
+            self.wait((deadline - now).min(DEPARTURE_CHECK))?;
         }
     }
 
