@@ -63,6 +63,8 @@ pub struct CompiledFis {
     and_rules_of_degree: Vec<u64>,
     /// Per rule, its consequent term numbers (as in [`super::Rule`]), one per output.
     consequents: Vec<i32>,
+    /// Whether some rule has a NOT consequent.
+    negated_consequents: bool,
     outputs: Vec<Output>,
 }
 
@@ -170,6 +172,7 @@ impl CompiledFis {
             words,
             all_rules,
             and_rules_of_degree,
+            negated_consequents: consequents.iter().any(|&t| t < 0),
             consequents,
             outputs,
         }
@@ -311,22 +314,25 @@ impl CompiledFis {
             // Under max, one consequent fired twice counts once, at the larger strength.
             let terms = variable.terms.len();
             strongest.clear();
-            strongest.resize(2 * terms, 0.0);
+            strongest.resize(if self.negated_consequents { 2 * terms } else { terms }, 0.0);
             for (term, strength) in consequents {
                 let slot = term.unsigned_abs() as usize - 1 + if term < 0 { terms } else { 0 };
                 strongest[slot] = strongest[slot].max(strength);
             }
-            parts.extend(
-                strongest
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, s)| **s > 0.0)
-                    .map(|(slot, &strength)| Part {
-                        term: slot % terms,
-                        negated: slot >= terms,
-                        strength,
-                    }),
-            );
+            let (plain, negated) = strongest.split_at(terms);
+            for (negated, strongest) in [(false, plain), (true, negated)] {
+                parts.extend(
+                    strongest
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, s)| **s > 0.0)
+                        .map(|(term, &strength)| Part {
+                            term,
+                            negated,
+                            strength,
+                        }),
+                );
+            }
         } else {
             parts.extend(consequents.map(|(term, strength)| Part {
                 term: term.unsigned_abs() as usize - 1,

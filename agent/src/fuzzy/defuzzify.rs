@@ -112,6 +112,10 @@ struct Bump {
     c: f64,
     d: f64,
     height: f64,
+    /// Slopes of the sides, divided once rather than per interval (infinite for a vertical
+    /// side, which no interval lies on).
+    rise: f64,
+    fall: f64,
 }
 
 impl Bump {
@@ -123,43 +127,31 @@ impl Bump {
             // Only piecewise-linear functions come here.
             _ => (0.0, 0.0, 0.0, 0.0),
         };
-        match implication {
-            Implication::Prod => Bump {
-                a,
-                b,
-                c,
-                d,
-                height: strength,
-            },
+        let (b, c, height) = match implication {
+            Implication::Prod => (b, c, strength),
             // Clipped below 1: the corners move to where the sides cross the clip level.
-            Implication::Min if strength < 1.0 => Bump {
-                a,
-                b: a + (b - a) * strength,
-                c: c + (d - c) * (1.0 - strength),
-                d,
-                height: strength,
-            },
-            Implication::Min => Bump {
-                a,
-                b,
-                c,
-                d,
-                height: 1.0,
-            },
+            Implication::Min if strength < 1.0 => (a + (b - a) * strength, c + (d - c) * (1.0 - strength), strength),
+            Implication::Min => (b, c, 1.0),
+        };
+        Bump {
+            a,
+            b,
+            c,
+            d,
+            height,
+            rise: height / (b - a),
+            fall: height / (d - c),
         }
     }
 
     /// Its values at the ends of (x0, x1), which lies within (a, d) and has no corner inside.
     fn on(&self, x0: f64, x1: f64) -> (f64, f64) {
-        let Bump { a, b, c, d, height } = *self;
-        if x1 <= b {
-            let rising = |x: f64| height * (x - a) / (b - a);
-            (rising(x0), rising(x1))
-        } else if x0 >= c {
-            let falling = |x: f64| height - height * (x - c) / (d - c);
-            (falling(x0), falling(x1))
+        if x1 <= self.b {
+            ((x0 - self.a) * self.rise, (x1 - self.a) * self.rise)
+        } else if x0 >= self.c {
+            ((self.d - x0) * self.fall, (self.d - x1) * self.fall)
         } else {
-            (height, height)
+            (self.height, self.height)
         }
     }
 }
@@ -276,11 +268,8 @@ impl Aggregate<'_> {
         cuts.clear();
         cuts.push(lo);
         for bump in bumps.iter() {
-            cuts.extend(
-                [bump.a, bump.b, bump.c, bump.d]
-                    .into_iter()
-                    .filter(|&x| x > lo && x < hi),
-            );
+            // Corners beyond the range fall on its ends, where they are repeats.
+            cuts.extend([bump.a, bump.b, bump.c, bump.d].map(|x| x.clamp(lo, hi)));
         }
         cuts.push(hi);
         sort_dedup(cuts);
