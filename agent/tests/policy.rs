@@ -5,7 +5,33 @@ use agent::controllers;
 use agent::policy::{Motion, Policy};
 use agent::runner::Runner;
 use glam::Vec2;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use world::scenario::{Fuzzy, FuzzyNeighbors, Scenario, builtin_names};
+
+thread_local! {
+    /// Allocations made by this thread so far.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// The system allocator, counting each thread's allocations (tests run on several threads).
+struct CountingAllocator;
+
+// SAFETY: every call is passed on to the system allocator unchanged.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        // `try_with`: a thread may allocate while its locals are being destroyed.
+        let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 fn robot() -> Robot {
     Robot {
@@ -80,4 +106,29 @@ fn orca_fl_differs_from_orca() {
         orca_fl.step();
     }
     assert_ne!(orca.bodies(), orca_fl.bodies());
+}
+
+#[test]
+fn orca_fl_evaluation_allocates_nothing_once_warm() {
+    let orca_fl = controllers::orca_fl(&Fuzzy::default(), 15.0).unwrap();
+    // Neighbours near and far, slow and fast, speeding up and slowing down.
+    let cases: Vec<(Neighbor, Motion)> = (0..200)
+        .map(|i| {
+            let t = i as f32 / 199.0;
+            let position = Vec2::new(4.0 + 14.0 * t, 3.0 * (7.0 * t).sin());
+            let neighbor = Neighbor::reciprocal(position, Vec2::new(-10.0 * (1.0 - t), 1.0), 2.0);
+            let acceleration = Vec2::new(20.0 * (11.0 * t).cos(), 0.0);
+            (neighbor, Motion { acceleration })
+        })
+        .collect();
+    let evaluate_all = || {
+        for (i, (neighbor, motion)) in cases.iter().enumerate() {
+            std::hint::black_box(orca_fl.evaluate(&robot(), 20.0, 0.1, neighbor, *motion, 1 + i % 6));
+        }
+    };
+    // The first pass grows the buffers to what these cases need.
+    evaluate_all();
+    let before = ALLOCATIONS.with(Cell::get);
+    evaluate_all();
+    assert_eq!(ALLOCATIONS.with(Cell::get) - before, 0);
 }
