@@ -74,7 +74,7 @@ pub struct Buffers {
     vertices: Vec<(f64, f64)>,
     polylines: Vec<Polyline>,
     cuts: Vec<f64>,
-    /// The values at the ends of the current interval of the polylines not zero on it.
+    /// The values at the ends of the current interval of the consequents not zero on it.
     lines: Vec<(f64, f64)>,
     splits: Vec<f64>,
     pieces: Vec<Piece>,
