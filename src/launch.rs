@@ -307,6 +307,8 @@ fn wait_child(child: Option<&mut Child>, timeout: Duration) -> Option<ExitStatus
 /// Waits for the world to end, showing progress; stops everything on Ctrl-C or when the
 /// observer dies.
 fn supervise(children: &mut Children, mut progress: Option<Progress>) -> Result<ExitStatus, String> {
+    // Agents whose abnormal end was logged already.
+    let mut reported = Vec::new();
     loop {
         if interrupted() {
             children.stop_all(Duration::from_secs(2));
@@ -328,9 +330,11 @@ fn supervise(children: &mut Children, mut progress: Option<Progress>) -> Result<
             return Err(format!("the observer ended early ({status})"));
         }
         for (id, child) in &mut children.agents {
-            if let Ok(Some(status)) = child.try_wait()
+            if !reported.contains(id)
+                && let Ok(Some(status)) = child.try_wait()
                 && !status.success()
             {
+                reported.push(*id);
                 tracing::warn!("agent {id} ended ({status}); the world will declare its robot lost");
             }
         }

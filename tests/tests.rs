@@ -129,3 +129,210 @@ mod simulate {
         assert!(stderr(&output).contains("no scenario named `nowhere`"), "{}", stderr(&output));
     }
 }
+
+/// The multi-process swarm: `swarm run` starting a world, an observer and one agent process
+/// per robot. Each test has its own run id; runs are serialised (two cores).
+mod swarm_run {
+    use std::path::{Path, PathBuf};
+    use std::process::{Child, Command, Output};
+    use std::sync::Mutex;
+    use std::time::{Duration, Instant};
+
+    use super::util::*;
+
+    /// One swarm at a time: they are dozens of processes each.
+    static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+    fn run_id(name: &str) -> String {
+        format!("test-{name}-{}", std::process::id())
+    }
+
+    /// `swarm run SCENARIO --quiet --run-id ... ARGS`, writing the trace and report into `dir`.
+    fn run(name: &str, scenario: &str, args: &[&str]) -> (Output, PathBuf) {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch(name);
+        let run_id = run_id(name);
+        let trace = dir.join("trace.csv");
+        let report = dir.join("report.json");
+        let mut all = vec![
+            "run",
+            scenario,
+            "--quiet",
+            "--run-id",
+            &run_id,
+            "--trace",
+            trace.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+        ];
+        all.extend_from_slice(args);
+        let output = swarm(&all, "");
+        assert!(output.status.success(), "swarm {all:?} failed:\n{}", stderr(&output));
+        (output, dir)
+    }
+
+    fn trace(dir: &Path) -> String {
+        std::fs::read_to_string(dir.join("trace.csv")).unwrap()
+    }
+
+    fn report(dir: &Path) -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn every_builtin_scenario_completes_with_both_algorithms() {
+        for scenario in ["circle", "blocks", "moving-square", "moving-disc", "pillars", "rvo2-circle", "rvo2-blocks"] {
+            for algorithm in ["orca", "orca-fl"] {
+                let name = format!("all-{scenario}-{algorithm}");
+                // Capped: the full runs are what `swarm table` does; here every process must
+                // start, tick, stop and report.
+                let (_, dir) = run(&name, scenario, &["--algorithm", algorithm, "--max-steps", "40"]);
+                let report = report(&dir);
+                assert_eq!(report["steps"], 40, "{scenario} {algorithm}: {report}");
+                assert_eq!(report["lost"], 0, "{scenario} {algorithm}: {report}");
+                assert_eq!(report["algorithm"], algorithm);
+            }
+        }
+    }
+
+    #[test]
+    fn same_seed_gives_the_same_trace_and_relay_equals_direct() {
+        let args = ["--algorithm", "orca-fl", "--max-steps", "150"];
+        let (_, first) = run("same-seed-1", "circle", &args);
+        let (_, second) = run("same-seed-2", "circle", &args);
+        assert_eq!(trace(&first), trace(&second), "two runs of one seed differ");
+        let direct: Vec<&str> = args.iter().copied().chain(["--medium", "direct"]).collect();
+        let (_, direct) = run("same-seed-direct", "circle", &direct);
+        assert_eq!(trace(&first), trace(&direct), "relay and direct differ");
+    }
+
+    #[test]
+    fn zenoh_gives_the_same_trace_as_ipc() {
+        let args = ["--algorithm", "orca-fl", "--max-steps", "60", "--seed", "3"];
+        let (_, ipc) = run("backend-ipc", "moving-disc", &args);
+        let zenoh: Vec<&str> = args.iter().copied().chain(["--transport", "zenoh"]).collect();
+        let (_, zenoh) = run("backend-zenoh", "moving-disc", &zenoh);
+        assert_eq!(trace(&ipc), trace(&zenoh), "ipc and zenoh differ");
+    }
+
+    #[test]
+    fn ideal_instant_orca_swarm_equals_the_in_process_runner() {
+        let (_, dir) = run(
+            "equals-runner",
+            "rvo2-blocks",
+            &["--algorithm", "orca", "--sensing", "ideal", "--max-steps", "80"],
+        );
+        let reference = dir.join("runner.csv");
+        let output = swarm(
+            &["simulate", "rvo2-blocks", "--algorithm", "orca", "--max-steps", "80", "--trace", reference.to_str().unwrap()],
+            "",
+        );
+        assert!(output.status.success(), "{}", stderr(&output));
+        assert_eq!(trace(&dir), std::fs::read_to_string(reference).unwrap());
+    }
+
+    /// The pids of the agent processes of a run (their command lines carry its id).
+    fn agents_of(run_id: &str) -> Vec<(u32, String)> {
+        let output = Command::new("ps").args(["-eo", "pid=,args="]).output().expect("ps runs");
+        String::from_utf8_lossy(&output.stdout)
+            .lines()
+            .filter(|line| line.contains(run_id) && line.split_whitespace().nth(1).is_some_and(|exe| exe.ends_with("agent")))
+            .filter_map(|line| {
+                let mut words = line.split_whitespace();
+                Some((words.next()?.parse().ok()?, line.to_string()))
+            })
+            .collect()
+    }
+
+    /// Starts `swarm run` in the background; killed on drop.
+    struct Background(Child);
+
+    impl Drop for Background {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+
+    /// Output goes to files in `dir` (a pipe nobody reads would fill and stall the run).
+    fn start(name: &str, scenario: &str, args: &[&str], dir: &Path) -> Background {
+        let run_id = run_id(name);
+        let report = dir.join("report.json");
+        let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["run", scenario, "--quiet", "--run-id", &run_id, "--report", report.to_str().unwrap()])
+            .args(args)
+            .stdout(std::fs::File::create(dir.join("stdout")).unwrap())
+            .stderr(std::fs::File::create(dir.join("stderr")).unwrap())
+            .spawn()
+            .expect("swarm starts");
+        Background(child)
+    }
+
+    /// Waits for the run to end; its exit status and stderr.
+    fn finish(mut background: Background, dir: &Path, timeout: Duration) -> (std::process::ExitStatus, String) {
+        let deadline = Instant::now() + timeout;
+        let status = loop {
+            if let Some(status) = background.0.try_wait().unwrap() {
+                break status;
+            }
+            assert!(Instant::now() < deadline, "the run did not finish in {timeout:?}");
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        (status, std::fs::read_to_string(dir.join("stderr")).unwrap_or_default())
+    }
+
+    #[test]
+    fn a_hundred_robot_processes_run() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch("hundred");
+        let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/scenarios/hundred.toml");
+        let background = start("hundred", scenario, &["--algorithm", "orca-fl", "--max-steps", "30"], &dir);
+        let deadline = Instant::now() + Duration::from_secs(120);
+        let mut most = 0;
+        while most < 100 && Instant::now() < deadline {
+            most = most.max(agents_of(&run_id("hundred")).len());
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        assert_eq!(most, 100, "ps showed at most {most} agent processes");
+        let (status, errors) = finish(background, &dir, Duration::from_secs(600));
+        assert!(status.success(), "{errors}");
+        let report = report(&dir);
+        assert_eq!(report["robots"], 100);
+        assert_eq!(report["steps"], 30);
+        assert_eq!(report["lost"], 0);
+        assert!(agents_of(&run_id("hundred")).is_empty(), "agent processes outlived the run");
+    }
+
+    #[test]
+    fn a_killed_agent_is_reported_lost_and_the_run_finishes() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch("killed");
+        let background = start("killed", "circle", &["--algorithm", "orca", "--max-steps", "200"], &dir);
+        let run = run_id("killed");
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let victim = loop {
+            let agents = agents_of(&run);
+            if agents.len() == 16 {
+                // Let it run a little first.
+                std::thread::sleep(Duration::from_millis(500));
+                break agents.into_iter().find(|(_, line)| line.contains("--id 3 ")).expect("agent 3").0;
+            }
+            assert!(Instant::now() < deadline, "the agents did not start");
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        let killed = Command::new("kill").args(["-9", &victim.to_string()]).status().unwrap();
+        assert!(killed.success());
+        let (status, errors) = finish(background, &dir, Duration::from_secs(300));
+        assert!(status.success(), "{errors}");
+        let report = report(&dir);
+        assert_eq!(report["lost"], 1, "{report}");
+        assert_eq!(report["steps"], 200, "{report}");
+        let leftovers: Vec<_> = std::fs::read_dir("/dev/shm")
+            .map(|entries| entries.filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+            .unwrap_or_default();
+        assert!(
+            !leftovers.iter().any(|name| name.starts_with("orca_swarm_") && !name.ends_with(".global_mgmt") && name.contains(&run)),
+            "shared memory left behind: {leftovers:?}"
+        );
+    }
+}

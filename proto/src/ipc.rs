@@ -260,8 +260,7 @@ fn is_transient(error: &str) -> bool {
 
 /// Connects `peer` to `run`. Every peer of the run must pass the same `sizing`.
 pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, OpenError> {
-    static LOG_LEVEL: std::sync::Once = std::sync::Once::new();
-    LOG_LEVEL.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+    quiet_logs();
     raise_file_limit();
     let config = run_config()?;
     let name = NodeName::new(&node_name(run, peer)).map_err(|error| backend_error("node name", error))?;
@@ -286,6 +285,13 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
         joiners: None,
         alive: BTreeSet::new(),
     })
+}
+
+/// iceoryx2 logs warnings (such as "no config file") to stderr: errors only, unless
+/// `IOX2_LOG_LEVEL` says otherwise.
+fn quiet_logs() {
+    static LOG_LEVEL: std::sync::Once = std::sync::Once::new();
+    LOG_LEVEL.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
 /// The world holds several descriptors per agent (sockets of listeners and notifiers):
@@ -530,6 +536,7 @@ impl Transport for Endpoint {
 /// Removes the shared memory and files that dead orca-swarm processes left behind (of every
 /// run); returns how many dead nodes were cleaned.
 pub fn remove_stale_resources() -> Result<u64, OpenError> {
+    quiet_logs();
     let config = run_config()?;
     let mut cleaned = 0;
     Node::<ipc::Service>::list(&config, |state| {

@@ -98,11 +98,11 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
 
     let mut last_hello = None::<Instant>;
     let mut started = false;
-    let mut pending: Option<(u64, Sense)> = None;
+    // The tick being worked on: sensed, believed and broadcast, not yet decided.
+    let mut current: Option<Current> = None;
     let mut decided_tick = 0;
     let mut decided = 0;
     let lockstep = setup.clock == Clock::Lockstep;
-    let mut waiting_since = None::<Instant>;
     loop {
         if !started && last_hello.is_none_or(|at| at.elapsed() >= HELLO_EVERY) {
             // Ready: a Command of tick 0. Repeated until the world starts, in case the world's
@@ -140,14 +140,38 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                 reason,
             });
         }
+        let mut newest: Option<(u64, Sense)> = None;
         link.receive(sense, |envelope| {
             if let Message::Sense(sensed) = envelope.message
                 && envelope.header.tick > decided_tick
-                && pending.as_ref().is_none_or(|(tick, _)| envelope.header.tick > *tick)
+                && current.as_ref().is_none_or(|current: &Current| envelope.header.tick > current.tick)
+                && newest.as_ref().is_none_or(|(tick, _)| envelope.header.tick > *tick)
             {
-                pending = Some((envelope.header.tick, sensed));
+                newest = Some((envelope.header.tick, sensed));
             }
         })?;
+        if let Some((tick, sensed)) = newest {
+            // A new tick: believe and broadcast once (a newer Sense replaces a tick not yet
+            // decided, in realtime).
+            started = true;
+            let own = robot.believe(tick, &sensed);
+            link.send(
+                state_publisher,
+                tick,
+                &Message::State(State {
+                    robot: id,
+                    position: own.position,
+                    velocity: own.velocity,
+                    radius: spec.params.radius,
+                }),
+            )?;
+            current = Some(Current {
+                tick,
+                sensed,
+                own,
+                since: Instant::now(),
+            });
+        }
         let heard = &mut robot.heard;
         link.receive(broadcasts, |envelope| {
             let tick = envelope.header.tick;
@@ -165,41 +189,33 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                 _ => {}
             }
         })?;
-        let Some((tick, sensed)) = pending.take() else {
+        let Some(Current { tick, sensed, own, since }) = current.take() else {
             continue;
         };
-        started = true;
-        let own = robot.believe(tick, &sensed);
-        if waiting_since.is_none() {
-            // Broadcast once per tick, when its Sense arrives.
-            link.send(
-                state_publisher,
-                tick,
-                &Message::State(State {
-                    robot: id,
-                    position: own.position,
-                    velocity: own.velocity,
-                    radius: spec.params.radius,
-                }),
-            )?;
-            waiting_since = Some(Instant::now());
-        }
-        if lockstep && !robot.has_all_broadcasts(tick, &sensed, waiting_since.unwrap_or_else(Instant::now)) {
-            pending = Some((tick, sensed));
-            continue;
-        }
-        if !lockstep && setup.medium == MediumMode::Relay && !robot.heard.contains_key(&tick) {
-            // Realtime relay: decide when this tick's Frame comes (or a newer Sense replaces it).
-            pending = Some((tick, sensed));
+        let ready = if lockstep {
+            robot.has_all_broadcasts(tick, &sensed, since)
+        } else {
+            // Realtime relay: decide when this tick's Frame comes; direct: at once.
+            setup.medium == MediumMode::Direct || robot.heard.contains_key(&tick)
+        };
+        if !ready {
+            current = Some(Current { tick, sensed, own, since });
             continue;
         }
         let velocity = robot.decide(tick, own, &sensed);
         link.send(command_publisher, tick, &Message::Command(Command { robot: id, velocity }))?;
         decided_tick = tick;
         decided += 1;
-        waiting_since = None;
         robot.forget_before(tick.saturating_sub(KEPT_TICKS));
     }
+}
+
+/// A tick sensed and broadcast, waiting for its neighbours' broadcasts.
+struct Current {
+    tick: u64,
+    sensed: Sense,
+    own: Body,
+    since: Instant,
 }
 
 fn wait_for_setup(
