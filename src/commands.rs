@@ -10,10 +10,10 @@ use clap::Args;
 use crate::launch;
 use crate::options::{LinkArgs, RunArgs, SizingArgs};
 
-/// Logs to stderr; `RUST_LOG` chooses the level (default: warnings).
+/// Logs to stderr; `RUST_LOG` chooses the level (default: our warnings, zenoh's errors).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh_transport=error"));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
 

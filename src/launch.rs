@@ -185,9 +185,15 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
     };
     let mut link_args = options.link.clone();
     link_args.run_id = Some(run.as_str().to_string());
-    if link_args.transport == TransportKind::Zenoh && link_args.listen.is_empty() && link_args.connect.is_empty() {
-        // One machine, no endpoints given: the world listens on a free local port.
-        link_args.listen.push(format!("tcp/127.0.0.1:{}", free_port()?));
+    // zenoh on one machine: the world listens on a free local port (or the one given), and
+    // the observer on another that the world connects to, so that the observer, which starts
+    // first, is linked before the world publishes anything.
+    let mut observer_endpoint = None;
+    if link_args.transport == TransportKind::Zenoh {
+        if link_args.listen.is_empty() && link_args.connect.is_empty() {
+            link_args.listen.push(format!("tcp/127.0.0.1:{}", free_port()?));
+        }
+        observer_endpoint = Some(format!("tcp/127.0.0.1:{}", free_port()?));
     }
     let sizing = SizingArgs {
         robots: scenario.robots.len(),
@@ -201,9 +207,14 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
 
     // The observer first: it must be subscribed before the world's first Truth.
     let mut observer = role_command("observer");
+    let mut observer_link = link_args.clone();
+    if let Some(endpoint) = &observer_endpoint {
+        observer_link.listen = vec![endpoint.clone()];
+        observer_link.connect.clear();
+    }
     observer
         .args(sizing.to_args())
-        .args(link_args_for(&link_args, &run, false))
+        .args(observer_link.to_args(&run))
         .stdin(Stdio::null())
         .stdout(Stdio::piped());
     for (flag, path) in [("--report", &options.report), ("--trace", &options.trace), ("--plot", &options.plot)] {
@@ -217,9 +228,11 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
     wait_ready(&mut observer_out, Duration::from_secs(60))?;
 
     let mut world = role_command("world");
+    let mut world_link = link_args.clone();
+    world_link.connect.extend(observer_endpoint.iter().cloned());
     world
         .args(options.run.to_args())
-        .args(link_args_for(&link_args, &run, true))
+        .args(link_args_for(&world_link, &run, true))
         .stdin(Stdio::null())
         .stdout(Stdio::null());
     children.world = Some(world.spawn().map_err(|error| format!("cannot start the world: {error}"))?);
