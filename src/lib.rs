@@ -5,6 +5,7 @@
 //! The shells live here rather than in the cores' crates because `proto` carries the
 //! scenario (a `world` type) in its Setup message: `world` cannot depend on `proto`.
 
+pub mod bench;
 pub mod commands;
 pub mod launch;
 pub mod link;

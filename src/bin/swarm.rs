@@ -14,6 +14,22 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
+enum BenchCommand {
+    /// One-way latency (p50, p99) and messages per second of each transport backend.
+    Transport {
+        /// Round trips timed per backend and payload.
+        #[arg(long, default_value_t = 2000)]
+        samples: usize,
+        /// Payload sizes (bytes).
+        #[arg(long, value_delimiter = ',', default_value = "32,4096")]
+        payloads: Vec<usize>,
+        /// Backends to measure.
+        #[arg(long, value_delimiter = ',', default_value = "ipc,zenoh")]
+        backends: Vec<String>,
+    },
+}
+
+#[derive(Subcommand)]
 enum Command {
     /// Run a scenario as a swarm: the world, the observer and one agent process per robot.
     Run(orca_swarm::commands::RunCommand),
@@ -26,6 +42,11 @@ enum Command {
     Agent(orca_swarm::commands::AgentCommand),
     /// Start the observer of a run on this machine (start it before the world).
     Observer(orca_swarm::commands::ObserverCommand),
+    /// Measurements of the whole system.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
     /// Fuzzy inference systems in MATLAB's .fis format (`flc1`, `flc2` name the built-in ones).
     Fis {
         #[command(subcommand)]
@@ -471,6 +492,25 @@ fn print(text: &str) -> Result<(), String> {
     quiet_pipe(stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()))
 }
 
+fn bench_transport(samples: usize, payloads: &[usize], backends: &[String]) -> Result<(), String> {
+    println!("{:<8} {:>8} {:>12} {:>12} {:>14}", "backend", "payload", "p50 (us)", "p99 (us)", "messages/s");
+    for backend in backends {
+        let kind: &'static str = match backend.as_str() {
+            "ipc" => "ipc",
+            "zenoh" => "zenoh",
+            other => return Err(format!("no backend `{other}` (ipc, zenoh)")),
+        };
+        for &payload in payloads {
+            let figures = orca_swarm::bench::transport(kind, payload, samples.max(10))?;
+            println!(
+                "{:<8} {:>8} {:>12.1} {:>12.1} {:>14.0}",
+                figures.backend, figures.payload, figures.p50_us, figures.p99_us, figures.messages_per_second
+            );
+        }
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     orca_swarm::commands::init_logging();
@@ -480,6 +520,9 @@ fn main() -> ExitCode {
         Command::Agents(command) => return command.execute(),
         Command::Agent(command) => return command.execute(),
         Command::Observer(command) => return command.execute(),
+        Command::Bench {
+            command: BenchCommand::Transport { samples, payloads, backends },
+        } => bench_transport(samples, &payloads, &backends),
         Command::Fis {
             command: FisCommand::Eval { fis, inputs, matlab },
         } => fis_eval(&fis, &inputs, matlab),

@@ -1,0 +1,173 @@
+//! `swarm bench transport`: one-way latency and message rate of each backend, between two
+//! endpoints of one run in two threads of this process (each its own iceoryx2 node or zenoh
+//! session), every wake-up through the backend's wait.
+//!
+//! Latency: the world publishes a Sense (a queue of 16), the robot answers with a State as soon as it wakes;
+//! one-way latency is half of that round trip. Rate: the world sends windows of 8 payloads and
+//! waits for the robot's one State per 8 received, so every message counted arrived.
+
+use std::time::{Duration, Instant};
+
+use proto::message::Peer;
+use proto::{RunId, Sizing, Subscription, Topic, Transport};
+
+use crate::options::{LinkArgs, TransportKind};
+
+/// One backend's figures.
+#[derive(Clone, Debug)]
+pub struct TransportFigures {
+    /// Which backend.
+    pub backend: &'static str,
+    /// Payload size (bytes).
+    pub payload: usize,
+    /// Median one-way latency (µs).
+    pub p50_us: f64,
+    /// 99th percentile one-way latency (µs).
+    pub p99_us: f64,
+    /// Messages per second, one way, in windows of 8.
+    pub messages_per_second: f64,
+}
+
+/// Messages sent per acknowledgement when measuring the rate.
+const WINDOW: usize = 8;
+
+/// How long to wait for anything before giving up.
+const PATIENCE: Duration = Duration::from_secs(10);
+
+fn connect(kind: &str, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<dyn Transport>, String> {
+    let sizing = Sizing::new(1);
+    let mut link = LinkArgs {
+        run_id: Some(run.to_string()),
+        transport: TransportKind::Ipc,
+        listen: Vec::new(),
+        connect: Vec::new(),
+        multicast_scouting: false,
+    };
+    if kind == "zenoh" {
+        link.transport = TransportKind::Zenoh;
+        let endpoint = format!("tcp/127.0.0.1:{world_port}");
+        if peer == Peer::World {
+            link.listen.push(endpoint);
+        } else {
+            link.connect.push(endpoint);
+        }
+    }
+    crate::link::connect_transport(&link, run, peer, sizing)
+}
+
+/// Receives at least one payload on `subscriber`, waiting as needed.
+fn await_one(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId) -> Result<usize, String> {
+    let deadline = Instant::now() + PATIENCE;
+    loop {
+        let got = endpoint.drain(subscriber, &mut |_| {}).map_err(|error| error.to_string())?;
+        if got > 0 {
+            return Ok(got);
+        }
+        if Instant::now() >= deadline {
+            return Err("no answer within 10 s".into());
+        }
+        endpoint.wait(Duration::from_millis(100)).map_err(|error| error.to_string())?;
+    }
+}
+
+/// Measures `kind` (`ipc` or `zenoh`) with `round_trips` samples of `payload` bytes.
+pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Result<TransportFigures, String> {
+    let run = crate::launch::fresh_run_id();
+    let run = RunId::new(&format!("{}-{kind}", run.as_str())).map_err(|error| error.to_string())?;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|listener| listener.local_addr())
+        .map_err(|error| error.to_string())?
+        .port();
+    let (ready_sender, ready_receiver) = std::sync::mpsc::channel::<()>();
+    // The world first: with zenoh it listens, and the robot connects to it.
+    let mut world = connect(kind, &run, Peer::World, port)?;
+    let answers = world.subscribe(Subscription::States).map_err(|error| error.to_string())?;
+    let frames = world.advertise(Topic::Sense(0)).map_err(|error| error.to_string())?;
+    std::thread::scope(|scope| {
+        let robot_run = run.clone();
+        let echo = scope.spawn(move || -> Result<(), String> {
+            let mut robot = connect(kind, &robot_run, Peer::Robot(0), port)?;
+            let frames = robot.subscribe(Subscription::Sense(0)).map_err(|error| error.to_string())?;
+            let answers = robot.advertise(Topic::State(0)).map_err(|error| error.to_string())?;
+            let _ = ready_sender.send(());
+            let answer = [0u8; 16];
+            // A frame's first byte says when to answer: 1 at once (latency), 2 after every
+            // WINDOW frames (rate, so the sender never overruns the queue); a 1-byte frame
+            // says stop.
+            let mut unanswered = 0;
+            loop {
+                let mut stop = false;
+                let mut due = 0;
+                let deadline = Instant::now() + PATIENCE;
+                let got = loop {
+                    let got = robot
+                        .drain(frames, &mut |frame| {
+                            stop |= frame.len() == 1;
+                            match frame.first() {
+                                Some(1) => due += 1,
+                                Some(2) => {
+                                    unanswered += 1;
+                                    if unanswered == WINDOW {
+                                        unanswered = 0;
+                                        due += 1;
+                                    }
+                                }
+                                _ => {}
+                            }
+                        })
+                        .map_err(|error| error.to_string())?;
+                    if got > 0 || Instant::now() >= deadline {
+                        break got;
+                    }
+                    robot.wait(Duration::from_millis(100)).map_err(|error| error.to_string())?;
+                };
+                if stop || got == 0 {
+                    return Ok(());
+                }
+                for _ in 0..due {
+                    robot.publish(answers, &answer).map_err(|error| error.to_string())?;
+                }
+            }
+        });
+        let measured = (|| -> Result<TransportFigures, String> {
+            ready_receiver.recv_timeout(PATIENCE).map_err(|_| "the echo did not start".to_string())?;
+            let mut message = vec![1u8; payload.max(2)];
+            // Warm up: connections, routes, caches.
+            for _ in 0..50 {
+                world.publish(frames, &message).map_err(|error| error.to_string())?;
+                await_one(world.as_mut(), answers)?;
+            }
+            let mut one_way = Vec::with_capacity(round_trips);
+            for _ in 0..round_trips {
+                let start = Instant::now();
+                world.publish(frames, &message).map_err(|error| error.to_string())?;
+                await_one(world.as_mut(), answers)?;
+                one_way.push(start.elapsed().as_secs_f64() * 1e6 / 2.0);
+            }
+            message[0] = 2;
+            let windows = (round_trips / WINDOW).max(10);
+            let start = Instant::now();
+            for _ in 0..windows {
+                for _ in 0..WINDOW {
+                    world.publish(frames, &message).map_err(|error| error.to_string())?;
+                }
+                await_one(world.as_mut(), answers)?;
+            }
+            let rate = (windows * WINDOW) as f64 / start.elapsed().as_secs_f64();
+            world.publish(frames, &[0u8]).map_err(|error| error.to_string())?;
+            one_way.sort_by(f64::total_cmp);
+            let percentile = |p: f64| one_way[((one_way.len() - 1) as f64 * p).round() as usize];
+            Ok(TransportFigures {
+                backend: kind,
+                payload,
+                p50_us: percentile(0.5),
+                p99_us: percentile(0.99),
+                messages_per_second: rate,
+            })
+        })();
+        let echoed = echo.join().map_err(|_| "the echo thread panicked".to_string())?;
+        let figures = measured?;
+        echoed?;
+        Ok(figures)
+    })
+}
