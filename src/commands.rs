@@ -31,7 +31,7 @@ impl WorldCommand {
     pub fn execute(&self) -> ExitCode {
         match crate::roles::world::run(&self.run, &self.link) {
             Ok(outcome) => {
-                eprintln!(
+                tracing::info!(
                     "world: {} steps, {}, lost {:?}, {} messages rejected",
                     outcome.steps,
                     if outcome.all_arrived { "every robot arrived" } else { "max_steps reached" },
@@ -83,10 +83,17 @@ pub struct ObserverCommand {
     pub sizing: SizingArgs,
     #[command(flatten)]
     pub link: LinkArgs,
+    #[command(flatten)]
+    pub outputs: OutputArgs,
+}
+
+/// What the observer writes at the end of a run.
+#[derive(Args, Clone, Debug, Default)]
+pub struct OutputArgs {
     /// Write the JSON report here.
     #[arg(long)]
     pub report: Option<PathBuf>,
-    /// Write the trace CSV here.
+    /// Write the trace CSV here (`tick,time,id,x,y,vx,vy`).
     #[arg(long)]
     pub trace: Option<PathBuf>,
     /// Draw the trajectories here (.svg or .png).
@@ -98,9 +105,9 @@ impl ObserverCommand {
     /// Runs it: prints `ready` once listening, the summary table at the end.
     pub fn execute(&self) -> ExitCode {
         let outputs = crate::roles::observer::Outputs {
-            report: self.report.clone(),
-            trace: self.trace.clone(),
-            plot: self.plot.clone(),
+            report: self.outputs.report.clone(),
+            trace: self.outputs.trace.clone(),
+            plot: self.outputs.plot.clone(),
         };
         let ready = || {
             let mut out = std::io::stdout();
@@ -127,15 +134,8 @@ pub struct RunCommand {
     pub run: RunArgs,
     #[command(flatten)]
     pub link: LinkArgs,
-    /// Write the JSON report here.
-    #[arg(long)]
-    pub report: Option<PathBuf>,
-    /// Write the trace CSV here (`tick,time,id,x,y,vx,vy`).
-    #[arg(long)]
-    pub trace: Option<PathBuf>,
-    /// Draw the trajectories here (.svg or .png).
-    #[arg(long)]
-    pub plot: Option<PathBuf>,
+    #[command(flatten)]
+    pub outputs: OutputArgs,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -148,9 +148,9 @@ impl RunCommand {
         let options = launch::Launch {
             run: self.run.clone(),
             link: self.link.clone(),
-            report: self.report.clone(),
-            trace: self.trace.clone(),
-            plot: self.plot.clone(),
+            report: self.outputs.report.clone(),
+            trace: self.outputs.trace.clone(),
+            plot: self.outputs.plot.clone(),
             quiet: self.quiet,
         };
         match launch::launch(&options) {
