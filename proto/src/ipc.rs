@@ -2,9 +2,10 @@
 //!
 //! Every topic is a publish-subscribe service of `[u8]` slices (the codec's bytes) plus an
 //! event service of the same name: a publisher sends a sample, then notifies; a subscriber's
-//! listener wakes the waiting process through a WaitSet. A subscriber reads each sample in
-//! place ([`Transport::drain`] hands out the shared-memory slice itself), so the Frame of a
-//! tick is one sample that every agent reads without a copy.
+//! listener wakes the waiting process (its descriptors are polled in one call, as a WaitSet
+//! does, without building a WaitSet on every wait). A subscriber reads each sample in place
+//! ([`Transport::drain`] hands out the shared-memory slice itself), so the Frame of a tick is
+//! one sample that every agent reads without a copy.
 //!
 //! Names: services `orca-swarm/<run>/<message>` (`.../sense/<id>` per robot), nodes
 //! `<run>/<peer>`, all under the file prefix `orca_swarm_`, so that runs never meet.
@@ -26,7 +27,6 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::codec::{DEFAULT_MAX_PAYLOAD, RunId};
 use crate::message::{MessageKind, Peer};
@@ -74,6 +74,8 @@ pub struct Endpoint {
     joiners: Option<Listener<ipc::Service>>,
     /// Peers seen alive by `departed`, to notice the ones that left cleanly.
     alive: BTreeSet<Peer>,
+    /// Scratch of `wait`.
+    poll_fds: Vec<libc::pollfd>,
 }
 
 fn backend_error(what: impl Into<String>, error: impl std::fmt::Debug) -> OpenError {
@@ -284,6 +286,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
         subscribers: Vec::new(),
         joiners: None,
         alive: BTreeSet::new(),
+        poll_fds: Vec::new(),
     })
 }
 
@@ -448,31 +451,39 @@ impl Transport for Endpoint {
             .subscribers
             .iter()
             .any(|open| open.subscriber.has_samples().unwrap_or(false));
-        let result = if pending {
-            None
-        } else {
-            let waitset = WaitSetBuilder::new()
-                .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
-                .create::<ipc::Service>()
-                .map_err(|error| failed(&error))?;
-            let mut guards = Vec::with_capacity(self.subscribers.len() + 1);
-            for open in &self.subscribers {
-                guards.push(waitset.attach_notification(&open.listener).map_err(|error| failed(&error))?);
+        if !pending {
+            // The listeners' descriptors, polled in one system call: what a WaitSet does,
+            // without building one (and opening /proc) on every wait.
+            self.poll_fds.clear();
+            let listeners = self.subscribers.iter().map(|open| &open.listener).chain(self.joiners.iter());
+            for listener in listeners {
+                // SAFETY: the descriptor stays owned by the listener, which outlives the poll.
+                let fd = unsafe { listener.file_descriptor().native_handle() };
+                self.poll_fds.push(libc::pollfd {
+                    fd,
+                    events: libc::POLLIN,
+                    revents: 0,
+                });
             }
-            if let Some(listener) = &self.joiners {
-                guards.push(waitset.attach_notification(listener).map_err(|error| failed(&error))?);
-            }
-            if guards.is_empty() {
-                std::thread::sleep(timeout);
-                None
+            if self.poll_fds.is_empty() {
+                let _ = self.node.wait(timeout);
             } else {
-                Some(
-                    waitset
-                        .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
-                        .map_err(|error| failed(&error))?,
-                )
+                let timeout = libc::timespec {
+                    tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+                    tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+                };
+                // SAFETY: the array and the timespec live across the call; no signal mask.
+                let ready = unsafe {
+                    libc::ppoll(self.poll_fds.as_mut_ptr(), self.poll_fds.len() as libc::nfds_t, &timeout, std::ptr::null())
+                };
+                if ready < 0 {
+                    let error = std::io::Error::last_os_error();
+                    if error.kind() != std::io::ErrorKind::Interrupted {
+                        return Err(failed(&error));
+                    }
+                }
             }
-        };
+        }
         // Consume the notifications: the samples themselves are drained by `drain`.
         for open in &self.subscribers {
             let _ = open.listener.try_wait(|_| {});
@@ -488,9 +499,10 @@ impl Transport for Endpoint {
                 let _ = open.notifier.notify();
             }
         }
-        match result {
-            Some(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => Err(WaitError::Interrupted),
-            _ => Ok(()),
+        // Ctrl-C and SIGTERM set iceoryx2's termination flag; the node reports it.
+        match self.node.wait(Duration::ZERO) {
+            Ok(()) => Ok(()),
+            Err(_) => Err(WaitError::Interrupted),
         }
     }
 

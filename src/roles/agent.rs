@@ -26,6 +26,12 @@ const HELLO_EVERY: Duration = Duration::from_millis(500);
 /// Direct medium, lockstep: how long to wait for the other robots' States of a tick.
 const DIRECT_PATIENCE: Duration = Duration::from_secs(2);
 
+/// Robots within this many neighbour distances are tracked by the estimator.
+const TRACKING_REACH: f32 = 2.0;
+
+/// A track not updated for this many ticks is dropped (the robot went out of reach).
+const FORGET_AFTER_TICKS: u64 = 20;
+
 /// Ticks of broadcasts kept (for the medium's delay).
 const KEPT_TICKS: u64 = 64;
 
@@ -349,13 +355,21 @@ impl Robot {
                 }
             }
         }
-        // Track every neighbour heard, so that its acceleration is known when it comes near.
-        for state in &self.candidates {
-            let _ = self
-                .estimator
-                .observe(state.robot, heard_tick, dt, state.position, Some(state.velocity));
-        }
+        // Track the robots within twice the neighbour distance, so that a robot's acceleration
+        // is known by the time it becomes a neighbour; farther ones cost filter updates for
+        // nothing (with 100 robots they were most of an agent's time).
         let params = &self.spec.params;
+        let tracked_sq = (TRACKING_REACH * params.neighbor_dist).powi(2);
+        if !self.setup.ideal_sensing {
+            for state in &self.candidates {
+                if (own.position - state.position).length_squared() <= tracked_sq {
+                    let _ = self
+                        .estimator
+                        .observe(state.robot, heard_tick, dt, state.position, Some(state.velocity));
+                }
+            }
+            self.estimator.forget_older_than(heard_tick, FORGET_AFTER_TICKS);
+        }
         self.nearest.reset(params.max_neighbors, params.neighbor_dist);
         for (index, state) in self.candidates.iter().enumerate() {
             self.nearest.offer((own.position - state.position).length_squared(), index);
