@@ -492,10 +492,12 @@ impl Transport for Endpoint {
         if let Some(listener) = &self.joiners {
             let _ = listener.try_wait(|activation| joined |= activation.id == JOINED);
         }
-        // Connect new subscribers (and hand late Setup subscribers the retained Setup).
-        for open in &self.publishers {
-            let _ = open.publisher.update_connections();
-            if joined && open.topic == Topic::Setup {
+        // A late Setup subscriber: connect it, which hands it the retained Setup, and wake it.
+        // Only then: the other publishers connect new subscribers when they send, and
+        // updating a thousand Sense publishers on every wake-up starved the agents starting.
+        if joined {
+            for open in self.publishers.iter().filter(|open| open.topic == Topic::Setup) {
+                let _ = open.publisher.update_connections();
                 let _ = open.notifier.notify();
             }
         }

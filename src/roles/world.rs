@@ -305,7 +305,7 @@ impl World {
             // A slow tick: see whether someone died rather than wait out the timeout.
             if now >= next_departure_check {
                 next_departure_check = now + DEPARTURE_CHECK;
-                for peer in self.link.departed()? {
+                for peer in self.departed() {
                     if let Peer::Robot(id) = peer {
                         self.declare_lost(id as usize, "its process is gone");
                     }
@@ -315,6 +315,18 @@ impl World {
                 }
             }
             self.wait((deadline - now).min(DEPARTURE_CHECK))?;
+        }
+    }
+
+    /// Peers gone since the last look. A failed look (a node halfway through its creation
+    /// can make listing fail) is logged and tried again later: the tick's timeout still holds.
+    fn departed(&mut self) -> Vec<Peer> {
+        match self.link.departed() {
+            Ok(peers) => peers,
+            Err(error) => {
+                tracing::debug!("cannot tell which peers are gone yet: {error}");
+                Vec::new()
+            }
         }
     }
 
@@ -403,7 +415,7 @@ impl World {
             }
         }
         if tick % 10 == 0 {
-            for peer in self.link.departed()? {
+            for peer in self.departed() {
                 if let Peer::Robot(id) = peer {
                     self.declare_lost(id as usize, "its process is gone");
                 }
