@@ -25,6 +25,10 @@ pub const LOST_AFTER_MISSED_TICKS: u32 = 3;
 /// While waiting within a tick, how often to look for robots whose process is gone.
 const DEPARTURE_CHECK: Duration = Duration::from_millis(500);
 
+/// A robot reported gone by the transport is lost once it has also been silent this long
+/// (a transport's report can be wrong for a moment, as when a link is re-established).
+const DEPARTURE_GRACE: Duration = Duration::from_secs(2);
+
 /// How the run ended.
 #[derive(Clone, Debug)]
 pub struct Outcome {
@@ -62,6 +66,8 @@ struct World {
     states: Option<SubscriberId>,
     commands: SubscriberId,
     tick_timeout: Duration,
+    /// Robots the transport reported gone, and since when; lost once silence confirms it.
+    reported_gone: BTreeMap<usize, Instant>,
 }
 
 /// Runs the world until the run ends.
@@ -130,6 +136,7 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         states,
         commands,
         tick_timeout: Duration::from_millis(args.tick_timeout_ms.max(1)),
+        reported_gone: BTreeMap::new(),
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -294,6 +301,8 @@ impl World {
                     got.insert(robot, value);
                 }
             })?;
+            // A robot reported gone that speaks was not gone (a transport's report can flap).
+            self.reported_gone.retain(|id, _| !got.contains_key(&(*id as u32)));
             let missing = self.live().filter(|id| !got.contains_key(&(*id as u32))).count();
             if got.len() >= expected || missing == 0 {
                 return Ok(got);
@@ -305,16 +314,37 @@ impl World {
             // A slow tick: see whether someone died rather than wait out the timeout.
             if now >= next_departure_check {
                 next_departure_check = now + DEPARTURE_CHECK;
-                for peer in self.departed() {
-                    if let Peer::Robot(id) = peer {
-                        self.declare_lost(id as usize, "its process is gone");
-                    }
-                }
-                if self.live().all(|id| got.contains_key(&(id as u32))) {
-                    return Ok(got);
-                }
+                self.note_departures(now);
+            }
+            self.confirm_departures(now, |id| got.contains_key(&id));
+            if self.live().all(|id| got.contains_key(&(id as u32))) {
+                return Ok(got);
             }
             self.wait((deadline - now).min(DEPARTURE_CHECK))?;
+        }
+    }
+
+    /// Notes the robots the transport reports gone.
+    fn note_departures(&mut self, now: Instant) {
+        for peer in self.departed() {
+            if let Peer::Robot(id) = peer {
+                self.reported_gone.entry(id as usize).or_insert(now);
+            }
+        }
+    }
+
+    /// Declares lost the robots reported gone at least `DEPARTURE_GRACE` ago that have not
+    /// spoken since (`spoke`): silence confirms the report.
+    fn confirm_departures(&mut self, now: Instant, spoke: impl Fn(u32) -> bool) {
+        let confirmed: Vec<usize> = self
+            .reported_gone
+            .iter()
+            .filter(|&(&id, &since)| now.duration_since(since) >= DEPARTURE_GRACE && !spoke(id as u32))
+            .map(|(&id, _)| id)
+            .collect();
+        for id in confirmed {
+            self.reported_gone.remove(&id);
+            self.declare_lost(id, "its process is gone");
         }
     }
 
@@ -414,13 +444,12 @@ impl World {
                 }
             }
         }
+        let now = Instant::now();
         if tick % 10 == 0 {
-            for peer in self.departed() {
-                if let Peer::Robot(id) = peer {
-                    self.declare_lost(id as usize, "its process is gone");
-                }
-            }
+            self.note_departures(now);
         }
+        self.reported_gone.retain(|id, _| !commands.contains_key(&(*id as u32)));
+        self.confirm_departures(now, |id| commands.contains_key(&id));
         Ok(())
     }
 
