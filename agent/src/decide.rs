@@ -62,7 +62,14 @@ impl Decider {
         let robot = Robot {
             position: body.position,
             velocity: body.velocity,
-            preferred_velocity: preferred_velocity(body.position, spec.goal, params.pref_speed, dt),
+            preferred_velocity: preferred_velocity(
+                body.position,
+                spec.goal,
+                params.pref_speed,
+                params.max_accel,
+                params.approach,
+                dt,
+            ),
             radius: params.radius,
             max_speed: params.max_speed,
             time_horizon: params.time_horizon,

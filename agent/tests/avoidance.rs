@@ -67,6 +67,7 @@ fn params(radius: f32, max_speed: f32, time_horizon: f32) -> RobotParams {
         time_horizon_obst: time_horizon,
         goal_tolerance: 0.05,
         arrival_speed: f32::INFINITY,
+        approach: world::scenario::GoalApproach::Brake,
     }
 }
 

@@ -35,6 +35,19 @@ pub enum OrcaVariant {
     Corrected,
 }
 
+/// How a robot heads for its goal when it gets near.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GoalApproach {
+    /// Slow down in time for the acceleration limit to stop the robot at its goal (the
+    /// default); with an infinite `max_accel` this is [`GoalApproach::Rvo2`].
+    #[default]
+    Brake,
+    /// RVO2's: full speed until one step from the goal. With a finite `max_accel` the robot
+    /// overshoots and swings back, by more the faster it goes.
+    Rvo2,
+}
+
 /// Per-robot parameters: RVO2's, plus the physical limits and the arrival test.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RobotParams {
@@ -58,6 +71,8 @@ pub struct RobotParams {
     pub goal_tolerance: f32,
     /// ... and slower than this (m/s).
     pub arrival_speed: f32,
+    /// How it slows down for its goal.
+    pub approach: GoalApproach,
 }
 
 impl RobotParams {
@@ -73,6 +88,7 @@ impl RobotParams {
         time_horizon_obst: 10.0,
         goal_tolerance: 1.5,
         arrival_speed: 0.1,
+        approach: GoalApproach::Brake,
     };
 
     /// The distance within which obstacle edges are considered (RVO2's rule).
@@ -454,6 +470,19 @@ fn read_params(table: &mut Table<'_>, base: ParamsRead) -> reader::Result<Params
     }
     if let Some(v) = table.number_or_inf("arrival_speed", Bound::NonNegative)? {
         params.arrival_speed = float(v);
+    }
+    if let Some((text, span)) = table.string("approach")? {
+        params.approach = match text.as_str() {
+            "brake" => GoalApproach::Brake,
+            "rvo2" => GoalApproach::Rvo2,
+            other => {
+                return Err(Complaint {
+                    span,
+                    key: table.key_path("approach"),
+                    message: format!("expected \"brake\" or \"rvo2\", found \"{other}\""),
+                });
+            }
+        };
     }
     Ok(ParamsRead {
         params,
