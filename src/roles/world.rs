@@ -1,7 +1,7 @@
 //! The world process: the run's clock, physics, sensing and medium. A thin shell: receive,
 //! call `world::physics` / `world::sensing`, send.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 use glam::Vec2;
@@ -28,6 +28,14 @@ const DEPARTURE_CHECK: Duration = Duration::from_millis(500);
 /// A robot reported gone by the transport is lost once it has also been silent this long
 /// (a transport's report can be wrong for a moment, as when a link is re-established).
 const DEPARTURE_GRACE: Duration = Duration::from_secs(2);
+
+/// After the Stop, how long the world stays at most for its robots and observer to leave: a
+/// transport may drop what a departed publisher sent and was not read yet (iceoryx2 does), so
+/// the world keeps its publishers, and repeats the Stop, until they are gone.
+const STOP_LINGER: Duration = Duration::from_secs(3);
+
+/// How often the Stop is repeated while lingering.
+const STOP_REPEAT: Duration = Duration::from_millis(250);
 
 /// How the run ended.
 #[derive(Clone, Debug)]
@@ -68,6 +76,8 @@ struct World {
     tick_timeout: Duration,
     /// Robots the transport reported gone, and since when; lost once silence confirms it.
     reported_gone: BTreeMap<usize, Instant>,
+    /// Every peer the transport has reported gone.
+    gone: BTreeSet<Peer>,
 }
 
 /// Runs the world until the run ends.
@@ -137,6 +147,7 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         commands,
         tick_timeout: Duration::from_millis(args.tick_timeout_ms.max(1)),
         reported_gone: BTreeMap::new(),
+        gone: BTreeSet::new(),
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -146,20 +157,39 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         Err(error) => format!("the world failed: {error}"),
     };
     let last_tick = result.as_ref().map_or(0, |outcome| outcome.steps);
-    let _ = world.link.send(
-        world.control,
-        last_tick,
-        &Message::Control(Control {
-            kind: ControlKind::Stop,
-            reason,
-        }),
-    );
-    // Let the Stop reach everyone before the publisher goes away.
-    let _ = world.link.wait(Duration::from_millis(50));
+    world.stop(last_tick, &reason);
     result
 }
 
 impl World {
+    /// Sends the Stop and stays until the live robots and the observer have left (or
+    /// [`STOP_LINGER`]), repeating it for anyone who missed it.
+    fn stop(&mut self, last_tick: u64, reason: &str) {
+        let stop = Message::Control(Control {
+            kind: ControlKind::Stop,
+            reason: reason.to_string(),
+        });
+        let deadline = Instant::now() + STOP_LINGER;
+        let mut listeners: Vec<Peer> = self.live().map(|id| Peer::Robot(id as u32)).collect();
+        listeners.push(Peer::Observer);
+        loop {
+            let _ = self.link.send(self.control, last_tick, &stop);
+            let repeat = Instant::now() + STOP_REPEAT;
+            while Instant::now() < repeat.min(deadline) {
+                let _ = self.link.wait(Duration::from_millis(20));
+                self.departed();
+                listeners.retain(|peer| !self.gone.contains(peer));
+                if listeners.is_empty() {
+                    return;
+                }
+            }
+            if Instant::now() >= deadline {
+                tracing::debug!("stopping with {} peers still there: {listeners:?}", listeners.len());
+                return;
+            }
+        }
+    }
+
     fn run(&mut self, join_timeout: Duration) -> Result<Outcome, String> {
         self.join(join_timeout)?;
         self.publish_truth(0)?;
@@ -214,6 +244,8 @@ impl World {
         if self.robots.iter().all(|robot| robot.lost) {
             return Err(format!("no robot joined within {timeout:?}"));
         }
+        // Who is there now: departures are told against this.
+        self.departed();
         Ok(())
     }
 
@@ -352,7 +384,10 @@ impl World {
     /// can make listing fail) is logged and tried again later: the tick's timeout still holds.
     fn departed(&mut self) -> Vec<Peer> {
         match self.link.departed() {
-            Ok(peers) => peers,
+            Ok(peers) => {
+                self.gone.extend(peers.iter().copied());
+                peers
+            }
             Err(error) => {
                 tracing::debug!("cannot tell which peers are gone yet: {error}");
                 Vec::new()
