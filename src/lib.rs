@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod commands;
+pub mod experiments;
 pub mod launch;
 pub mod link;
 pub mod options;

@@ -42,6 +42,11 @@ enum Command {
     Agent(orca_swarm::commands::AgentCommand),
     /// Start the observer of a run on this machine (start it before the world).
     Observer(orca_swarm::commands::ObserverCommand),
+    /// The paper's Table III: five experiments x vmax 10, 20, 30 x ORCA and ORCA-FL, each run
+    /// as the swarm over seeds of the sensing noise, the paper's numbers beside ours.
+    Table(orca_swarm::experiments::table::TableCommand),
+    /// Collisions against vmax for ORCA and ORCA-FL on one scenario, plotted.
+    Sweep(orca_swarm::experiments::sweep::SweepCommand),
     /// Measurements of the whole system.
     Bench {
         #[command(subcommand)]
@@ -516,6 +521,8 @@ fn main() -> ExitCode {
     orca_swarm::commands::init_logging();
     let result = match cli.command {
         Command::Run(command) => return command.execute(),
+        Command::Table(command) => return command.execute(),
+        Command::Sweep(command) => return command.execute(),
         Command::World(command) => return command.execute(),
         Command::Agents(command) => return command.execute(),
         Command::Agent(command) => return command.execute(),

@@ -1,0 +1,311 @@
+//! Experiments made of many swarm runs: the paper's Table III (`swarm table`) and collisions
+//! against speed (`swarm sweep`). Each configuration runs as the multi-process swarm once per
+//! seed of the sensing noise; the reports are summarised over the seeds.
+
+pub mod paper;
+pub mod stats;
+pub mod sweep;
+pub mod table;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::launch::{self, Launch};
+use crate::options::{AlgorithmArg, LinkArgs, RunArgs, TransportKind};
+use stats::Summary;
+
+/// One configuration: a scenario, a speed and an algorithm.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Config {
+    /// A built-in scenario name or a .toml path.
+    pub scenario: String,
+    /// Speed limit and preferred speed (m/s).
+    pub vmax: f32,
+    /// The controller.
+    pub algorithm: AlgorithmArg,
+}
+
+/// What every run of an experiment shares.
+#[derive(Clone, Debug)]
+pub struct Batch {
+    /// The seeds of the sensing noise, one run each.
+    pub seeds: Vec<u64>,
+    /// Stop each run after this many steps at the latest, instead of the scenario's.
+    pub max_steps: Option<u64>,
+    /// The transport.
+    pub transport: TransportKind,
+    /// Where the runs' reports are written while they are read.
+    pub scratch: PathBuf,
+}
+
+impl Batch {
+    /// A batch over seeds `1..=seeds`, with a scratch directory of its own.
+    pub fn new(seeds: u64, max_steps: Option<u64>, transport: TransportKind) -> Result<Batch, String> {
+        if seeds == 0 {
+            return Err("--seeds must be at least 1".into());
+        }
+        let scratch = std::env::temp_dir().join(format!("orca-swarm-{}", launch::fresh_run_id().as_str()));
+        std::fs::create_dir_all(&scratch).map_err(|error| format!("cannot create {}: {error}", scratch.display()))?;
+        Ok(Batch {
+            seeds: (1..=seeds).collect(),
+            max_steps,
+            transport,
+            scratch,
+        })
+    }
+}
+
+impl Drop for Batch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.scratch);
+    }
+}
+
+/// What a run's report says that experiments summarise (a part of the observer's JSON).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+pub struct RunResult {
+    /// The seed of the run.
+    #[serde(default)]
+    pub seed: u64,
+    /// Robots in the scenario.
+    pub robots: usize,
+    /// Steps taken.
+    pub steps: u64,
+    /// Simulated time (s).
+    pub sim_time_s: f32,
+    /// Wall-clock time of the run (s).
+    pub wall_time_s: f64,
+    /// Collision events.
+    pub collisions: CollisionCount,
+    /// Robots that arrived at some step.
+    pub arrived: usize,
+    /// The first step at which every live robot had arrived at once.
+    pub all_arrived_step: Option<u64>,
+    /// Robots oscillating at their goals.
+    pub oscillating: usize,
+    /// Highest robot speed (m/s).
+    pub max_speed_seen: f32,
+    /// Highest acceleration (m/s²).
+    pub max_accel_seen: f32,
+    /// Robots lost.
+    pub lost: usize,
+}
+
+/// The collision counts of a report.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+pub struct CollisionCount {
+    /// Robot pairs.
+    pub robot_robot: u64,
+    /// Robots and obstacles, movers included.
+    pub robot_obstacle: u64,
+    /// Both.
+    pub total: u64,
+}
+
+/// Why a run of an experiment gave no result.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum RunError {
+    /// The swarm could not run (the launcher's message).
+    Launch(String),
+    /// The report is missing or not the observer's JSON.
+    Report(String),
+    /// Ctrl-C or SIGTERM.
+    Interrupted,
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Launch(message) => write!(f, "the run failed: {message}"),
+            RunError::Report(message) => write!(f, "no usable report: {message}"),
+            RunError::Interrupted => write!(f, "interrupted"),
+        }
+    }
+}
+
+/// Runs `config` once as the multi-process swarm, with `seed`, and reads its report. A run
+/// that fails is tried once more (a fresh run id), so that one bad start does not leave a hole.
+pub fn run_once(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunError> {
+    let mut last = None;
+    for _attempt in 0..2 {
+        if launch::interrupted() {
+            return Err(RunError::Interrupted);
+        }
+        match try_run(config, seed, batch) {
+            Ok(result) => return Ok(result),
+            Err(RunError::Interrupted) => return Err(RunError::Interrupted),
+            Err(error) => {
+                tracing::warn!("{} at {} m/s, {:?}, seed {seed}: {error}", config.scenario, config.vmax, config.algorithm);
+                last = Some(error);
+            }
+        }
+    }
+    Err(last.unwrap_or(RunError::Interrupted))
+}
+
+fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunError> {
+    let run_id = launch::fresh_run_id();
+    let report = batch.scratch.join(format!("{}.json", run_id.as_str()));
+    let options = Launch {
+        run: RunArgs {
+            algorithm: config.algorithm,
+            vmax: Some(config.vmax),
+            seed: Some(seed),
+            max_steps: batch.max_steps,
+            ..run_args(&config.scenario)?
+        },
+        link: LinkArgs {
+            run_id: Some(run_id.as_str().to_string()),
+            transport: batch.transport,
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: false,
+        },
+        report: Some(report.clone()),
+        trace: None,
+        plot: None,
+        quiet: true,
+    };
+    let ended = launch::launch(&options);
+    if launch::interrupted() {
+        return Err(RunError::Interrupted);
+    }
+    let ended = ended.map_err(RunError::Launch)?;
+    if !ended.failed_agents.is_empty() {
+        tracing::warn!("agents {:?} ended abnormally", ended.failed_agents);
+    }
+    let result = read_report(&report, seed);
+    let _ = std::fs::remove_file(&report);
+    result
+}
+
+/// Reads the part of a run's JSON report that experiments use.
+pub fn read_report(path: &Path, seed: u64) -> Result<RunResult, RunError> {
+    let text = std::fs::read_to_string(path).map_err(|error| RunError::Report(format!("{}: {error}", path.display())))?;
+    let mut result: RunResult =
+        serde_json::from_str(&text).map_err(|error| RunError::Report(format!("{}: {error}", path.display())))?;
+    result.seed = seed;
+    Ok(result)
+}
+
+/// A configuration summarised over its seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Outcome {
+    /// Robots in the scenario.
+    pub robots: usize,
+    /// Runs that gave a report.
+    pub runs: usize,
+    /// Runs that failed twice (no report).
+    pub runs_failed: usize,
+    /// Runs in which every robot arrived.
+    pub runs_all_arrived: usize,
+    /// Steps until every robot had arrived, over the runs where they did; `None` when in no
+    /// run they did (the paper's "-").
+    pub steps: Option<Summary>,
+    /// Simulated time until then (s).
+    pub sim_time_s: Option<f64>,
+    /// Wall-clock time of a run (s), every run.
+    pub wall_time_s: Summary,
+    /// Collision events per run.
+    pub collisions: Summary,
+    /// Robot-robot collision events per run.
+    pub robot_robot: Summary,
+    /// Robots that arrived, per run.
+    pub arrived: Summary,
+    /// Robots oscillating at their goals, per run.
+    pub oscillating: Summary,
+    /// Robots lost, per run.
+    pub lost: Summary,
+    /// Highest robot speed in any run (m/s).
+    pub max_speed_seen: f32,
+    /// Highest acceleration in any run (m/s²).
+    pub max_accel_seen: f32,
+    /// Each run.
+    pub per_seed: Vec<RunResult>,
+}
+
+impl Outcome {
+    /// The summary of `results` (the runs that gave a report), with `failed` runs that did not.
+    pub fn of(results: Vec<RunResult>, failed: usize, dt: f32) -> Outcome {
+        let values = |pick: &dyn Fn(&RunResult) -> f64| Summary::of(&results.iter().map(pick).collect::<Vec<_>>());
+        let arrival_steps: Vec<f64> = results
+            .iter()
+            .filter_map(|result| result.all_arrived_step.map(|step| step as f64))
+            .collect();
+        let steps = (!arrival_steps.is_empty()).then(|| Summary::of(&arrival_steps));
+        Outcome {
+            robots: results.first().map_or(0, |result| result.robots),
+            runs: results.len(),
+            runs_failed: failed,
+            runs_all_arrived: arrival_steps.len(),
+            sim_time_s: steps.map(|steps| steps.mean * f64::from(dt)),
+            steps,
+            wall_time_s: values(&|result| result.wall_time_s),
+            collisions: values(&|result| result.collisions.total as f64),
+            robot_robot: values(&|result| result.collisions.robot_robot as f64),
+            arrived: values(&|result| result.arrived as f64),
+            oscillating: values(&|result| result.oscillating as f64),
+            lost: values(&|result| result.lost as f64),
+            max_speed_seen: results.iter().map(|result| result.max_speed_seen).fold(0.0, f32::max),
+            max_accel_seen: results.iter().map(|result| result.max_accel_seen).fold(0.0, f32::max),
+            per_seed: results,
+        }
+    }
+}
+
+/// Runs `config` over every seed of `batch`; `after_run` is told of each run's end.
+pub fn run_config(config: &Config, batch: &Batch, mut after_run: impl FnMut()) -> Result<Outcome, RunError> {
+    let dt = world::scenario::Scenario::load(&config.scenario)
+        .map_err(|error| RunError::Launch(error.to_string()))?
+        .dt;
+    let mut results = Vec::new();
+    let mut failed = 0;
+    for &seed in &batch.seeds {
+        match run_once(config, seed, batch) {
+            Ok(result) => results.push(result),
+            Err(RunError::Interrupted) => return Err(RunError::Interrupted),
+            Err(error) => {
+                tracing::error!("{} at {} m/s, seed {seed}: {error}", config.scenario, config.vmax);
+                failed += 1;
+            }
+        }
+        after_run();
+    }
+    Ok(Outcome::of(results, failed, dt))
+}
+
+/// `swarm run SCENARIO`'s flags, every one at its default (clap's, so that they agree).
+fn run_args(scenario: &str) -> Result<RunArgs, RunError> {
+    #[derive(clap::Parser)]
+    struct Defaults {
+        #[command(flatten)]
+        run: RunArgs,
+    }
+    use clap::Parser as _;
+    Defaults::try_parse_from(["swarm", "--", scenario])
+        .map(|defaults| defaults.run)
+        .map_err(|error| RunError::Launch(error.to_string()))
+}
+
+/// The algorithm's name on the command line and in the JSON.
+pub fn algorithm_name(algorithm: AlgorithmArg) -> &'static str {
+    match algorithm {
+        AlgorithmArg::Orca => "orca",
+        AlgorithmArg::OrcaFl => "orca-fl",
+    }
+}
+
+/// A progress bar over `runs` runs on a terminal, else nothing.
+pub fn progress(runs: u64) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(runs);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] run {pos}/{len} {msg} (eta {eta})")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar
+    })
+}
