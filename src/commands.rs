@@ -2,13 +2,12 @@
 //! `observer` binaries.
 
 use std::io::Write;
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
 
 use crate::launch;
-use crate::options::{LinkArgs, RunArgs, SizingArgs};
+use crate::options::{LinkArgs, OutputArgs, RunArgs, SizingArgs};
 
 /// Logs to stderr; `RUST_LOG` chooses the level (default: our warnings, zenoh's errors).
 pub fn init_logging() {
@@ -87,34 +86,15 @@ pub struct ObserverCommand {
     pub outputs: OutputArgs,
 }
 
-/// What the observer writes at the end of a run.
-#[derive(Args, Clone, Debug, Default)]
-pub struct OutputArgs {
-    /// Write the JSON report here.
-    #[arg(long)]
-    pub report: Option<PathBuf>,
-    /// Write the trace CSV here (`tick,time,id,x,y,vx,vy`).
-    #[arg(long)]
-    pub trace: Option<PathBuf>,
-    /// Draw the trajectories here (.svg or .png).
-    #[arg(long)]
-    pub plot: Option<PathBuf>,
-}
-
 impl ObserverCommand {
     /// Runs it: prints `ready` once listening, the summary table at the end.
     pub fn execute(&self) -> ExitCode {
-        let outputs = crate::roles::observer::Outputs {
-            report: self.outputs.report.clone(),
-            trace: self.outputs.trace.clone(),
-            plot: self.outputs.plot.clone(),
-        };
         let ready = || {
             let mut out = std::io::stdout();
             let _ = writeln!(out, "ready");
             let _ = out.flush();
         };
-        match crate::roles::observer::run(&self.link, self.sizing.sizing(), &outputs, ready) {
+        match crate::roles::observer::run(&self.link, self.sizing.sizing(), &self.outputs, ready) {
             Ok(report) => {
                 print!("{}", report.summary_table());
                 ExitCode::SUCCESS
@@ -148,9 +128,7 @@ impl RunCommand {
         let options = launch::Launch {
             run: self.run.clone(),
             link: self.link.clone(),
-            report: self.outputs.report.clone(),
-            trace: self.outputs.trace.clone(),
-            plot: self.outputs.plot.clone(),
+            outputs: self.outputs.clone(),
             quiet: self.quiet,
         };
         match launch::launch(&options) {

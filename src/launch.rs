@@ -14,7 +14,7 @@ use proto::message::{MediumMode, Message, Peer};
 use proto::{RunId, Sizing, Subscription};
 
 use crate::link::Link;
-use crate::options::{LinkArgs, RunArgs, SizingArgs, TransportKind};
+use crate::options::{LinkArgs, OutputArgs, RunArgs, SizingArgs, TransportKind};
 
 /// Set by SIGINT / SIGTERM.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -83,12 +83,8 @@ pub struct Launch {
     pub run: RunArgs,
     /// Transport flags.
     pub link: LinkArgs,
-    /// Report JSON path.
-    pub report: Option<PathBuf>,
-    /// Trace CSV path.
-    pub trace: Option<PathBuf>,
-    /// Plot path.
-    pub plot: Option<PathBuf>,
+    /// What the observer writes, and how it counts.
+    pub outputs: OutputArgs,
     /// No progress bar.
     pub quiet: bool,
 }
@@ -179,6 +175,7 @@ fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
 /// Runs a whole swarm on this machine.
 pub fn launch(options: &Launch) -> Result<Ended, String> {
     let scenario = options.run.scenario()?;
+    options.outputs.settings()?;
     let run = match &options.link.run_id {
         Some(name) => RunId::new(name).map_err(|error| error.to_string())?,
         None => fresh_run_id(),
@@ -217,11 +214,7 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         .args(observer_link.to_args(&run))
         .stdin(Stdio::null())
         .stdout(Stdio::piped());
-    for (flag, path) in [("--report", &options.report), ("--trace", &options.trace), ("--plot", &options.plot)] {
-        if let Some(path) = path {
-            observer.arg(flag).arg(path);
-        }
-    }
+    observer.args(options.outputs.to_args());
     let mut observer = observer.spawn().map_err(|error| format!("cannot start the observer: {error}"))?;
     let mut observer_out = BufReader::new(observer.stdout.take().ok_or("no observer stdout")?);
     children.observer = Some(observer);

@@ -2,6 +2,7 @@
 //! `observer`), so that the launcher hands each child exactly the flags it understands.
 
 use std::ffi::OsString;
+use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use proto::message::{Algorithm, Clock, MediumMode};
@@ -252,6 +253,52 @@ impl SizingArgs {
         let mut args: Vec<OsString> = vec!["--robots".into(), self.robots.to_string().into()];
         if self.direct {
             args.push("--direct".into());
+        }
+        args
+    }
+}
+
+/// What the observer writes at the end of a run, and how it counts collisions.
+#[derive(Args, Clone, Debug, Default)]
+pub struct OutputArgs {
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Write the trace CSV here (`tick,time,id,x,y,vx,vy`).
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Draw the trajectories here (.svg or .png).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Overlaps shallower than this are contact, not collision (m; default 0.0001). A larger
+    /// value counts only the deeper collisions (sensing noise makes many shallow grazes).
+    #[arg(long)]
+    pub contact_tolerance: Option<f32>,
+}
+
+impl OutputArgs {
+    /// How the observer detects collisions, checked.
+    pub fn settings(&self) -> Result<observer::metrics::Settings, String> {
+        let mut settings = observer::metrics::Settings::default();
+        if let Some(tolerance) = self.contact_tolerance {
+            if !(tolerance.is_finite() && tolerance >= 0.0) {
+                return Err(format!("--contact-tolerance must be a number of metres >= 0, not {tolerance}"));
+            }
+            settings.tolerance = tolerance;
+        }
+        Ok(settings)
+    }
+
+    /// The flags again, for the observer child.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut args = Vec::new();
+        for (flag, path) in [("--report", &self.report), ("--trace", &self.trace), ("--plot", &self.plot)] {
+            if let Some(path) = path {
+                args.extend([OsString::from(flag), path.into()]);
+            }
+        }
+        if let Some(tolerance) = self.contact_tolerance {
+            args.extend(["--contact-tolerance".into(), tolerance.to_string().into()]);
         }
         args
     }

@@ -335,4 +335,98 @@ mod swarm_run {
             "shared memory left behind: {leftovers:?}"
         );
     }
+
+    #[test]
+    fn table_quick_fills_all_thirty_cells_with_the_papers_numbers_beside() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch("table");
+        let (json, markdown) = (dir.join("table.json"), dir.join("table.md"));
+        // Capped runs: every cell must run as a swarm and be filled; the real table is long.
+        let output = swarm(
+            &["table", "--quick", "--max-steps", "12", "--json", json.to_str().unwrap(), "--out", markdown.to_str().unwrap()],
+            "",
+        );
+        assert!(output.status.success(), "{}", stderr(&output));
+        let rows: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(rows.len(), 30);
+        for experiment in 1..=5 {
+            for vmax in [10.0, 20.0, 30.0] {
+                for algorithm in ["orca", "orca-fl"] {
+                    let cell: Vec<_> = rows
+                        .iter()
+                        .filter(|row| row["experiment"] == experiment && row["vmax"] == vmax && row["algorithm"] == algorithm)
+                        .collect();
+                    assert_eq!(cell.len(), 1, "experiment {experiment} {vmax} {algorithm}");
+                    let row = cell[0];
+                    assert_eq!(row["outcome"]["runs"], 1, "{row}");
+                    assert_eq!(row["outcome"]["per_seed"][0]["steps"], 12, "{row}");
+                    assert!(row["collisions"].is_number() && row["paper_collisions"].is_number(), "{row}");
+                    // Nobody arrives within 12 steps: the paper's "-".
+                    assert!(row["steps"].is_null(), "{row}");
+                }
+            }
+        }
+        let blocks = rows.iter().find(|row| row["experiment"] == 2 && row["vmax"] == 10.0 && row["algorithm"] == "orca-fl").unwrap();
+        assert_eq!((blocks["paper_collisions"].as_u64(), blocks["paper_steps"].as_u64()), (Some(104), Some(408)));
+        let printed = stdout(&output);
+        assert_eq!(printed, std::fs::read_to_string(&markdown).unwrap());
+        assert_eq!(printed.lines().filter(|line| line.starts_with("| ") && !line.starts_with("| exp")).count(), 30, "{printed}");
+    }
+
+    #[test]
+    fn sweep_runs_every_speed_and_algorithm_over_its_seeds_and_plots() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch("sweep");
+        let (json, plot) = (dir.join("sweep.json"), dir.join("sweep.svg"));
+        let output = swarm(
+            &[
+                "sweep", "moving-disc", "--vmax", "10,30", "--seeds", "2", "--max-steps", "12", "--json",
+                json.to_str().unwrap(), "--plot", plot.to_str().unwrap(),
+            ],
+            "",
+        );
+        assert!(output.status.success(), "{}", stderr(&output));
+        let points: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let seen: Vec<(f64, &str)> =
+            points.iter().map(|point| (point["vmax"].as_f64().unwrap(), point["algorithm"].as_str().unwrap())).collect();
+        assert_eq!(seen, [(10.0, "orca"), (10.0, "orca-fl"), (30.0, "orca"), (30.0, "orca-fl")]);
+        for point in &points {
+            let seeds: Vec<u64> = point["outcome"]["per_seed"].as_array().unwrap().iter().map(|run| run["seed"].as_u64().unwrap()).collect();
+            assert_eq!(seeds, [1, 2], "{point}");
+            assert!(point["outcome"]["collisions"]["ci95"].is_number(), "{point}");
+        }
+        assert!(std::fs::read_to_string(&plot).unwrap().contains("<svg"));
+    }
+
+    #[test]
+    fn table_and_sweep_refuse_bad_arguments_before_running() {
+        for args in [
+            &["table", "--seeds", "0"][..],
+            &["sweep", "circle", "--vmax", "40:5:5"],
+            &["sweep", "circle", "--vmax", "5:40:0"],
+            &["sweep", "no-such-scenario"],
+        ] {
+            let output = swarm(args, "");
+            assert!(!output.status.success(), "{args:?} succeeded");
+            let errors = stderr(&output);
+            assert!(errors.contains("swarm table:") || errors.contains("swarm sweep:"), "{args:?}: {errors}");
+            assert!(!errors.contains("panicked"), "{args:?}: {errors}");
+        }
+    }
+
+    #[test]
+    fn contact_tolerance_reaches_the_observer_and_a_bad_one_is_refused() {
+        let args = ["--algorithm", "orca", "--max-steps", "130"];
+        let (_, default) = run("tolerance-default", "circle", &args);
+        let deep_only: Vec<&str> = args.iter().copied().chain(["--contact-tolerance", "0.5"]).collect();
+        let (_, deep) = run("tolerance-deep", "circle", &deep_only);
+        let (default, deep) = (report(&default), report(&deep));
+        assert_eq!(deep["contact_tolerance"], 0.5);
+        let count = |report: &serde_json::Value| report["collisions"]["total"].as_u64().unwrap();
+        // The crossing at the centre overlaps robots, by less than 0.5 m mostly.
+        assert!(count(&default) > count(&deep), "{} vs {}", count(&default), count(&deep));
+        let refused = swarm(&["run", "circle", "--quiet", "--contact-tolerance=-1"], "");
+        assert!(!refused.status.success());
+        assert!(stderr(&refused).contains("--contact-tolerance"), "{}", stderr(&refused));
+    }
 }

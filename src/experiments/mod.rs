@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::launch::{self, Launch};
-use crate::options::{AlgorithmArg, LinkArgs, RunArgs, TransportKind};
+use crate::options::{AlgorithmArg, LinkArgs, OutputArgs, RunArgs, SensingArg, TransportKind};
 use stats::Summary;
 
 /// One configuration: a scenario, a speed and an algorithm.
@@ -35,22 +35,39 @@ pub struct Batch {
     pub max_steps: Option<u64>,
     /// The transport.
     pub transport: TransportKind,
+    /// Sensing noise: the scenario's, or none.
+    pub sensing: SensingArg,
+    /// The observer's contact tolerance (m), instead of its default.
+    pub contact_tolerance: Option<f32>,
     /// Where the runs' reports are written while they are read.
     pub scratch: PathBuf,
 }
 
 impl Batch {
     /// A batch over seeds `1..=seeds`, with a scratch directory of its own.
-    pub fn new(seeds: u64, max_steps: Option<u64>, transport: TransportKind) -> Result<Batch, String> {
+    pub fn new(
+        seeds: u64,
+        max_steps: Option<u64>,
+        transport: TransportKind,
+        sensing: SensingArg,
+        contact_tolerance: Option<f32>,
+    ) -> Result<Batch, String> {
         if seeds == 0 {
             return Err("--seeds must be at least 1".into());
         }
+        OutputArgs {
+            contact_tolerance,
+            ..OutputArgs::default()
+        }
+        .settings()?;
         let scratch = std::env::temp_dir().join(format!("orca-swarm-{}", launch::fresh_run_id().as_str()));
         std::fs::create_dir_all(&scratch).map_err(|error| format!("cannot create {}: {error}", scratch.display()))?;
         Ok(Batch {
             seeds: (1..=seeds).collect(),
             max_steps,
             transport,
+            sensing,
+            contact_tolerance,
             scratch,
         })
     }
@@ -153,6 +170,7 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
             vmax: Some(config.vmax),
             seed: Some(seed),
             max_steps: batch.max_steps,
+            sensing: batch.sensing,
             ..run_args(&config.scenario)?
         },
         link: LinkArgs {
@@ -162,9 +180,11 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
             connect: Vec::new(),
             multicast_scouting: false,
         },
-        report: Some(report.clone()),
-        trace: None,
-        plot: None,
+        outputs: OutputArgs {
+            report: Some(report.clone()),
+            contact_tolerance: batch.contact_tolerance,
+            ..OutputArgs::default()
+        },
         quiet: true,
     };
     let ended = launch::launch(&options);

@@ -11,7 +11,7 @@ use serde::Serialize;
 
 use super::{Batch, Config, Outcome, RunError, algorithm_name, progress, run_config};
 use crate::launch;
-use crate::options::{AlgorithmArg, TransportKind};
+use crate::options::{AlgorithmArg, SensingArg, TransportKind};
 
 /// `swarm sweep`.
 #[derive(Args, Clone, Debug)]
@@ -42,6 +42,14 @@ pub struct SweepCommand {
     /// The transport of the runs.
     #[arg(long, value_enum, default_value_t = TransportKind::Ipc)]
     pub transport: TransportKind,
+    /// `noisy` (the scenario's sensing noise) or `ideal` (none: the seeds then differ only
+    /// where the scenario has radio loss).
+    #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
+    pub sensing: SensingArg,
+    /// Overlaps shallower than this are contact, not collision (m; the observer's default
+    /// 0.0001 otherwise).
+    #[arg(long)]
+    pub contact_tolerance: Option<f32>,
 }
 
 /// One point of the sweep.
@@ -113,7 +121,7 @@ impl SweepCommand {
         if self.plot.is_some() {
             observer::plot::register_font().map_err(|error| error.to_string())?;
         }
-        let batch = Batch::new(self.seeds, self.max_steps, self.transport)?;
+        let batch = Batch::new(self.seeds, self.max_steps, self.transport, self.sensing, self.contact_tolerance)?;
         let bar = progress((speeds.len() * self.algorithms.len()) as u64 * self.seeds);
         let mut points = Vec::new();
         for &vmax in &speeds {
@@ -149,7 +157,10 @@ impl SweepCommand {
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
-        let table = markdown(&self.scenario, &points, self.seeds);
+        let mut table = markdown(&self.scenario, &points, self.seeds);
+        if self.sensing == SensingArg::Ideal {
+            table.push_str("Ideal sensing: no noise.\n");
+        }
         print!("{table}");
         if let Some(path) = &self.out {
             std::fs::write(path, &table).map_err(|error| format!("cannot write {}: {error}", path.display()))?;

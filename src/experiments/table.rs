@@ -12,7 +12,7 @@ use serde::Serialize;
 use super::paper::{PaperCell, table_iii};
 use super::{Batch, Config, Outcome, RunError, algorithm_name, progress, run_config};
 use crate::launch;
-use crate::options::TransportKind;
+use crate::options::{SensingArg, TransportKind};
 
 /// The speeds of the table (m/s).
 pub const SPEEDS: [f32; 3] = [10.0, 20.0, 30.0];
@@ -39,6 +39,14 @@ pub struct TableCommand {
     /// The transport of the runs.
     #[arg(long, value_enum, default_value_t = TransportKind::Ipc)]
     pub transport: TransportKind,
+    /// `noisy` (the scenario's sensing noise) or `ideal` (none: the seeds then differ only
+    /// where the scenario has radio loss).
+    #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
+    pub sensing: SensingArg,
+    /// Overlaps shallower than this are contact, not collision (m; the observer's default
+    /// 0.0001 otherwise).
+    #[arg(long)]
+    pub contact_tolerance: Option<f32>,
 }
 
 /// One row of the table: one cell of the paper's, ours beside it.
@@ -106,10 +114,10 @@ impl TableCommand {
 
     fn run(&self) -> Result<Vec<Row>, String> {
         let seeds = if self.quick { 1 } else { self.seeds };
-        let batch = Batch::new(seeds, self.max_steps, self.transport)?;
+        let batch = Batch::new(seeds, self.max_steps, self.transport, self.sensing, self.contact_tolerance)?;
         let mut cells = table_iii()?;
         // Experiment by experiment, as the paper's table reads.
-        cells.sort_by(|a, b| (a.experiment, a.vmax as u32, a.algorithm as u8).cmp(&(b.experiment, b.vmax as u32, b.algorithm as u8)));
+        cells.sort_by_key(|cell| (cell.experiment, cell.vmax as u32, cell.algorithm as u8));
         let bar = progress(cells.len() as u64 * seeds);
         let mut rows = Vec::new();
         for cell in &cells {
@@ -139,7 +147,10 @@ impl TableCommand {
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
-        let markdown = markdown(&rows, seeds);
+        let mut markdown = markdown(&rows, seeds);
+        if self.sensing == SensingArg::Ideal {
+            markdown.push_str("Ideal sensing: no noise.\n");
+        }
         print!("{markdown}");
         if let Some(path) = &self.out {
             std::fs::write(path, &markdown).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
@@ -264,7 +275,7 @@ mod tests {
     fn no_run_arriving_is_a_dash_and_failures_are_shown() {
         let row = Row::new(&cell(), Outcome::of(vec![result(1, 3, None)], 1, 0.1));
         assert_eq!(row.steps, None);
-        let table = markdown(&[row.clone()], 2);
+        let table = markdown(std::slice::from_ref(&row), 2);
         assert!(table.contains("| 4 | moving-disc | 20 | orca-fl | - | - |"), "{table}");
         assert!(table.contains("3.0 (1 runs failed)"), "{table}");
         let json = serde_json::to_value(&row).unwrap();

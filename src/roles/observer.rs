@@ -4,7 +4,6 @@
 
 use std::fs::File;
 use std::io::Write;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use observer::metrics::Tally;
@@ -16,25 +15,15 @@ use proto::{Sizing, Subscription};
 use world::physics::Body;
 
 use crate::link::Link;
-use crate::options::LinkArgs;
-
-/// Where the observer writes.
-#[derive(Clone, Debug, Default)]
-pub struct Outputs {
-    /// The JSON report.
-    pub report: Option<PathBuf>,
-    /// The trace CSV.
-    pub trace: Option<PathBuf>,
-    /// The trajectory plot (SVG or PNG).
-    pub plot: Option<PathBuf>,
-}
+use crate::options::{LinkArgs, OutputArgs};
 
 /// After the world's Stop, how long to wait for Truth still under way.
 const STRAGGLER_PATIENCE: Duration = Duration::from_secs(5);
 
 /// Observes one run; `ready` is called once subscribed (the launcher starts the world only
 /// then, so that no Truth is missed).
-pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &Outputs, ready: impl FnOnce()) -> Result<Report, String> {
+pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: impl FnOnce()) -> Result<Report, String> {
+    let settings = outputs.settings()?;
     let mut link = Link::connect(link_args, Peer::Observer, sizing)?;
     let setup_subscriber = link.subscribe(Subscription::Setup)?;
     let truth_subscriber = link.subscribe(Subscription::Truth)?;
@@ -66,7 +55,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &Outputs, ready: impl 
             })?;
             if let Some(setup) = &setup {
                 link.set_roster(&setup.scenario);
-                tally = Some(Tally::new(&setup.scenario));
+                tally = Some(Tally::with_settings(&setup.scenario, settings));
                 paths = Some(Paths::new(&setup.scenario));
                 if let Some(path) = &outputs.trace {
                     let file = File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
