@@ -143,3 +143,29 @@ proptest! {
         prop_assert!(ours <= best + 1e-3, "largest violation {ours}, a sample reaches {best}");
     }
 }
+
+/// Obstacle lines can leave no room at all (a fast robot pushed into a corner): the 2-D
+/// program then fails on a hard line, before any robot line. The fallback must still answer,
+/// as RVO2 does, with a velocity inside the speed disc. It panicked at 40 m/s in `pillars`.
+#[test]
+fn fallback_answers_when_the_obstacle_lines_themselves_conflict() {
+    let line = |x: f32, y: f32, dx: f32, dy: f32| Line {
+        point: Vec2::new(x, y),
+        direction: Vec2::new(dx, dy),
+    };
+    let lines = [
+        // Hard: y > 1 and y < -1 at once.
+        line(0.0, 1.0, 1.0, 0.0),
+        line(0.0, -1.0, -1.0, 0.0),
+        // Soft: robots on either side.
+        line(0.5, 0.0, 0.0, 1.0),
+        line(-0.5, 0.0, 0.0, -1.0),
+        line(0.0, 0.3, 0.6, 0.8),
+    ];
+    let max_speed = 2.0;
+    assert_eq!(linear_program_2(&lines, max_speed, Vec2::new(1.0, 0.5)).failed_line, Some(1));
+    let mut projected = Vec::new();
+    let (v, used_fallback) = solve(&lines, 2, max_speed, Vec2::new(1.0, 0.5), &mut projected);
+    assert!(used_fallback);
+    assert!(v.is_finite() && v.length() <= max_speed * (1.0 + 1e-4), "{v:?}");
+}

@@ -192,7 +192,8 @@ pub fn linear_program_3(
         }
         projected.clear();
         projected.extend_from_slice(&lines[..hard_lines]);
-        for other in &lines[hard_lines..index] {
+        // A failed hard line (obstacles leaving no room) projects no soft line, as in RVO2.
+        for other in &lines[hard_lines.min(index)..index] {
             let determinant = det(line.direction, other.direction);
             if determinant.abs() <= EPSILON && line.direction.dot(other.direction) > 0.0 {
                 // Same direction: the other line adds nothing at equal depth.
