@@ -5,7 +5,9 @@ use glam::Vec2;
 use world::scenario::GoalApproach;
 
 /// The highest speed from which a robot that loses at most `max_accel * dt` of speed per step,
-/// and moves each step with its new velocity, stops within `distance`.
+/// and moves each step with its new velocity, stops within `distance`, give or take
+/// `max_accel dt² / 8` (the last step's share of a whole `max_accel dt`). Driven by
+/// [`preferred_velocity`], which also caps the speed at `distance / dt`, it stops on the goal.
 ///
 /// Braking from `v` covers about `v² / (2 a)` plus half a step at `v` (the step is taken at
 /// the speed already reached): solving `distance = v² / (2 a) + v dt / 2` for `v`.
@@ -81,7 +83,8 @@ mod tests {
     fn braking_stops_at_the_goal_at_every_paper_speed() {
         for speed in [10.0, 20.0, 30.0] {
             let (overshoot, left) = approach_goal(GoalApproach::Brake, speed, 400);
-            assert!(overshoot < 0.25, "{speed} m/s: {overshoot} m past the goal");
+            // Within the a dt² / 8 that whole steps of speed change leave (2.5 cm here).
+            assert!(overshoot < 0.026, "{speed} m/s: {overshoot} m past the goal");
             assert!(left < 1e-3, "{speed} m/s: ended {left} m from the goal");
         }
     }
@@ -103,7 +106,7 @@ mod tests {
                 speed = (speed - max_accel * dt).max(0.0);
                 travelled += speed * dt;
             }
-            assert!(travelled <= distance + max_accel * dt * dt, "{distance} m: stopped after {travelled} m");
+            assert!(travelled <= distance + max_accel * dt * dt / 8.0 + 1e-4, "{distance} m: stopped after {travelled} m");
         }
         assert_eq!(stopping_speed(3.0, f32::INFINITY, dt), f32::INFINITY);
     }

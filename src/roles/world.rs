@@ -31,8 +31,9 @@ const DEPARTURE_GRACE: Duration = Duration::from_secs(2);
 
 /// After the Stop, how long the world stays at most for its robots and observer to leave: a
 /// transport may drop what a departed publisher sent and was not read yet (iceoryx2 does), so
-/// the world keeps its publishers, and repeats the Stop, until they are gone.
-const STOP_LINGER: Duration = Duration::from_secs(3);
+/// the world keeps its publishers, and repeats the Stop, until they are gone. Longer than the
+/// observer waits for Truth still under way, so that a lagging observer reads it all.
+const STOP_LINGER: Duration = Duration::from_secs(6);
 
 /// How often the Stop is repeated while lingering.
 const STOP_REPEAT: Duration = Duration::from_millis(250);
@@ -176,6 +177,12 @@ impl World {
             let _ = self.link.send(self.control, last_tick, &stop);
             let repeat = Instant::now() + STOP_REPEAT;
             while Instant::now() < repeat.min(deadline) {
+                // Late commands and states are of no use now; left unread, they would make
+                // every wait return at once and this loop spin.
+                let _ = self.link.receive(self.commands, |_| {});
+                if let Some(states) = self.states {
+                    let _ = self.link.receive(states, |_| {});
+                }
                 let _ = self.link.wait(Duration::from_millis(20));
                 self.departed();
                 listeners.retain(|peer| !self.gone.contains(peer));
@@ -244,8 +251,8 @@ impl World {
         if self.robots.iter().all(|robot| robot.lost) {
             return Err(format!("no robot joined within {timeout:?}"));
         }
-        // Who is there now: departures are told against this.
-        self.departed();
+        // Who is there now: departures are told against this (and one seen already counts).
+        self.note_departures(Instant::now());
         Ok(())
     }
 
