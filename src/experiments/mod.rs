@@ -8,6 +8,9 @@ pub mod sweep;
 pub mod table;
 
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::Args;
 
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +29,77 @@ pub struct Config {
     pub algorithm: AlgorithmArg,
 }
 
+/// The most runs per configuration: more is a mistake, not an experiment.
+pub const MAX_SEEDS: u64 = 10_000;
+
+/// The flags `swarm table` and `swarm sweep` share.
+#[derive(Args, Clone, Debug)]
+pub struct BatchArgs {
+    /// Runs per configuration, one per seed of the sensing noise: seeds 1..=K (default: 10
+    /// for `table`, 5 for `sweep`).
+    #[arg(long)]
+    pub seeds: Option<u64>,
+    /// Stop each run after this many steps at the latest (a short check: the numbers are then
+    /// not the experiment's).
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// The transport of the runs.
+    #[arg(long, value_enum, default_value_t = TransportKind::Ipc)]
+    pub transport: TransportKind,
+    /// `noisy` (the scenario's sensing noise) or `ideal` (none: the seeds then differ only
+    /// where the scenario has radio loss).
+    #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
+    pub sensing: SensingArg,
+    /// Overlaps shallower than this are contact, not collision (m; the observer's default
+    /// 0.0001 otherwise).
+    #[arg(long)]
+    pub contact_tolerance: Option<f32>,
+    /// Write the table as Markdown here too.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+impl BatchArgs {
+    /// Prints the Markdown table (with a line on the sensing when ideal) and writes it and the
+    /// JSON of `results` where asked.
+    pub fn write(&self, mut markdown: String, results: &impl Serialize) -> Result<(), String> {
+        if self.sensing == SensingArg::Ideal {
+            markdown.push_str("Ideal sensing: no noise.\n");
+        }
+        print!("{markdown}");
+        if let Some(path) = &self.out {
+            std::fs::write(path, &markdown).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+        }
+        if let Some(path) = &self.json {
+            let json = serde_json::to_string_pretty(results).map_err(|error| error.to_string())?;
+            std::fs::write(path, json + "\n").map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+        }
+        Ok(())
+    }
+}
+
+/// The exit of `swarm table` or `swarm sweep`: 0 when every run gave a report.
+pub fn exit_code(command: &str, result: Result<Vec<Outcome>, String>) -> ExitCode {
+    match result {
+        Ok(outcomes) => {
+            let failed: usize = outcomes.iter().map(|outcome| outcome.runs_failed).sum();
+            if failed == 0 {
+                ExitCode::SUCCESS
+            } else {
+                eprintln!("swarm {command}: {failed} runs failed (see runs_failed)");
+                ExitCode::FAILURE
+            }
+        }
+        Err(error) => {
+            eprintln!("swarm {command}: {error}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 /// What every run of an experiment shares.
 #[derive(Clone, Debug)]
 pub struct Batch {
@@ -37,39 +111,76 @@ pub struct Batch {
     pub transport: TransportKind,
     /// Sensing noise: the scenario's, or none.
     pub sensing: SensingArg,
-    /// The observer's contact tolerance (m), instead of its default.
-    pub contact_tolerance: Option<f32>,
+    /// How the observer counts (the report path is set per run).
+    pub observer: OutputArgs,
     /// Where the runs' reports are written while they are read.
     pub scratch: PathBuf,
 }
 
 impl Batch {
-    /// A batch over seeds `1..=seeds`, with a scratch directory of its own.
-    pub fn new(
-        seeds: u64,
-        max_steps: Option<u64>,
-        transport: TransportKind,
-        sensing: SensingArg,
-        contact_tolerance: Option<f32>,
-    ) -> Result<Batch, String> {
-        if seeds == 0 {
-            return Err("--seeds must be at least 1".into());
+    /// A batch of `args` over seeds `1..=seeds`, with a scratch directory of its own.
+    pub fn new(args: &BatchArgs, seeds: u64) -> Result<Batch, String> {
+        if !(1..=MAX_SEEDS).contains(&seeds) {
+            return Err(format!("--seeds must be between 1 and {MAX_SEEDS}, not {seeds}"));
         }
-        OutputArgs {
-            contact_tolerance,
+        let observer = OutputArgs {
+            contact_tolerance: args.contact_tolerance,
             ..OutputArgs::default()
-        }
-        .settings()?;
+        };
+        observer.settings()?;
         let scratch = std::env::temp_dir().join(format!("orca-swarm-{}", launch::fresh_run_id().as_str()));
         std::fs::create_dir_all(&scratch).map_err(|error| format!("cannot create {}: {error}", scratch.display()))?;
         Ok(Batch {
             seeds: (1..=seeds).collect(),
-            max_steps,
-            transport,
-            sensing,
-            contact_tolerance,
+            max_steps: args.max_steps,
+            transport: args.transport,
+            sensing: args.sensing,
+            observer,
             scratch,
         })
+    }
+
+    /// Runs every configuration over the seeds, showing progress; stops at Ctrl-C. Every
+    /// scenario is loaded first, so that a bad one is an error before any run.
+    pub fn run_all(&self, configs: &[Config]) -> Result<Vec<Outcome>, String> {
+        let mut time_steps = Vec::new();
+        for config in configs {
+            let scenario = world::scenario::Scenario::load(&config.scenario)
+                .map_err(|error| format!("scenario {}: {error}", config.scenario))?;
+            time_steps.push(scenario.dt);
+        }
+        let bar = progress(configs.len() as u64 * self.seeds.len() as u64);
+        let mut outcomes = Vec::new();
+        for (config, dt) in configs.iter().zip(time_steps) {
+            let label = format!("{} {} m/s {}", config.scenario, config.vmax, algorithm_name(config.algorithm));
+            if let Some(bar) = &bar {
+                bar.set_message(label.clone());
+            }
+            let mut results = Vec::new();
+            let mut failed = 0;
+            for &seed in &self.seeds {
+                match run_once(config, seed, self) {
+                    Ok(result) => results.push(result),
+                    Err(RunError::Interrupted) => return Err("interrupted".into()),
+                    Err(error) => {
+                        tracing::error!("{label}, seed {seed}: {error}");
+                        failed += 1;
+                    }
+                }
+                if let Some(bar) = &bar {
+                    bar.inc(1);
+                }
+            }
+            let outcome = Outcome::of(results, failed, dt);
+            if bar.is_none() {
+                eprintln!("{label}: {} collisions", outcome.collisions.display(1));
+            }
+            outcomes.push(outcome);
+        }
+        if let Some(bar) = &bar {
+            bar.finish_and_clear();
+        }
+        Ok(outcomes)
     }
 }
 
@@ -182,8 +293,7 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
         },
         outputs: OutputArgs {
             report: Some(report.clone()),
-            contact_tolerance: batch.contact_tolerance,
-            ..OutputArgs::default()
+            ..batch.observer.clone()
         },
         quiet: true,
     };
@@ -272,27 +382,6 @@ impl Outcome {
             per_seed: results,
         }
     }
-}
-
-/// Runs `config` over every seed of `batch`; `after_run` is told of each run's end.
-pub fn run_config(config: &Config, batch: &Batch, mut after_run: impl FnMut()) -> Result<Outcome, RunError> {
-    let dt = world::scenario::Scenario::load(&config.scenario)
-        .map_err(|error| RunError::Launch(error.to_string()))?
-        .dt;
-    let mut results = Vec::new();
-    let mut failed = 0;
-    for &seed in &batch.seeds {
-        match run_once(config, seed, batch) {
-            Ok(result) => results.push(result),
-            Err(RunError::Interrupted) => return Err(RunError::Interrupted),
-            Err(error) => {
-                tracing::error!("{} at {} m/s, seed {seed}: {error}", config.scenario, config.vmax);
-                failed += 1;
-            }
-        }
-        after_run();
-    }
-    Ok(Outcome::of(results, failed, dt))
 }
 
 /// `swarm run SCENARIO`'s flags, every one at its default (clap's, so that they agree).

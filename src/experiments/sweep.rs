@@ -9,9 +9,9 @@ use clap::Args;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::{Batch, Config, Outcome, RunError, algorithm_name, progress, run_config};
+use super::{Batch, BatchArgs, Config, Outcome, algorithm_name, exit_code};
 use crate::launch;
-use crate::options::{AlgorithmArg, SensingArg, TransportKind};
+use crate::options::AlgorithmArg;
 
 /// `swarm sweep`.
 #[derive(Args, Clone, Debug)]
@@ -21,35 +21,14 @@ pub struct SweepCommand {
     /// The speeds (m/s): `start:stop:step` (stop included) or a list `10,20,30`.
     #[arg(long, default_value = "5:40:5")]
     pub vmax: String,
-    /// Runs per speed and algorithm, one per seed of the sensing noise (seeds 1..=K).
-    #[arg(long, default_value_t = 5)]
-    pub seeds: u64,
     /// The algorithms compared.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "orca,orca-fl")]
     pub algorithms: Vec<AlgorithmArg>,
     /// Draw collisions against vmax here (.svg or .png).
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Write the points as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Write the table as Markdown here too.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Stop each run after this many steps at the latest.
-    #[arg(long)]
-    pub max_steps: Option<u64>,
-    /// The transport of the runs.
-    #[arg(long, value_enum, default_value_t = TransportKind::Ipc)]
-    pub transport: TransportKind,
-    /// `noisy` (the scenario's sensing noise) or `ideal` (none: the seeds then differ only
-    /// where the scenario has radio loss).
-    #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
-    pub sensing: SensingArg,
-    /// Overlaps shallower than this are contact, not collision (m; the observer's default
-    /// 0.0001 otherwise).
-    #[arg(long)]
-    pub contact_tolerance: Option<f32>,
+    #[command(flatten)]
+    pub batch: BatchArgs,
 }
 
 /// One point of the sweep.
@@ -62,6 +41,9 @@ pub struct Point {
     /// Everything measured.
     pub outcome: Outcome,
 }
+
+/// The most speeds a sweep takes.
+pub const MAX_SPEEDS: usize = 1000;
 
 /// Parses `5:40:5` (stop included) or `10,20,30` into speeds.
 pub fn parse_speeds(text: &str) -> Result<Vec<f32>, String> {
@@ -79,11 +61,13 @@ pub fn parse_speeds(text: &str) -> Result<Vec<f32>, String> {
             if stop < start {
                 return Err(format!("`{text}`: the range is empty"));
             }
-            let count = ((stop - start) / step + 1e-4).floor() as usize + 1;
-            if count > 1000 {
-                return Err(format!("`{text}`: {count} speeds is too many"));
+            let (start, stop, step) = (f64::from(start), f64::from(stop), f64::from(step));
+            let steps = ((stop - start) / step + 1e-4).floor();
+            if !(steps < MAX_SPEEDS as f64) {
+                return Err(format!("`{text}`: more than {MAX_SPEEDS} speeds"));
             }
-            (0..count).map(|i| start + step * i as f32).collect()
+            // Computed in f64 and rounded to 1e-4 m/s, so that 0.1 steps read 0.7, not 0.70000005.
+            (0..=steps as usize).map(|i| ((start + step * i as f64) * 1e4).round() as f32 / 1e4).collect()
         }
         [_] => text.split(',').map(number).collect::<Result<Vec<_>, _>>()?,
         _ => return Err(format!("`{text}`: expected start:stop:step or a list a,b,c")),
@@ -98,81 +82,45 @@ impl SweepCommand {
     /// Runs it.
     pub fn execute(&self) -> ExitCode {
         launch::catch_interrupts();
-        match self.run() {
-            Ok(points) if points.iter().all(|point| point.outcome.runs_failed == 0) => ExitCode::SUCCESS,
-            Ok(_) => {
-                eprintln!("swarm sweep: some runs failed (see runs_failed)");
-                ExitCode::FAILURE
-            }
-            Err(error) => {
-                eprintln!("swarm sweep: {error}");
-                ExitCode::FAILURE
-            }
-        }
+        exit_code("sweep", self.run())
     }
 
-    fn run(&self) -> Result<Vec<Point>, String> {
+    fn run(&self) -> Result<Vec<Outcome>, String> {
         let speeds = parse_speeds(&self.vmax)?;
         if self.algorithms.is_empty() {
             return Err("no algorithms".into());
         }
-        // A bad scenario or an unusable font is an error now, not after an hour of runs.
-        world::scenario::Scenario::load(&self.scenario).map_err(|error| error.to_string())?;
+        // An unusable font is an error now, not after an hour of runs.
         if self.plot.is_some() {
             observer::plot::register_font().map_err(|error| error.to_string())?;
         }
-        let batch = Batch::new(self.seeds, self.max_steps, self.transport, self.sensing, self.contact_tolerance)?;
-        let bar = progress((speeds.len() * self.algorithms.len()) as u64 * self.seeds);
-        let mut points = Vec::new();
-        for &vmax in &speeds {
-            for &algorithm in &self.algorithms {
-                let label = format!("{vmax} m/s {}", algorithm_name(algorithm));
-                if let Some(bar) = &bar {
-                    bar.set_message(label.clone());
-                }
-                let config = Config {
+        let seeds = self.batch.seeds.unwrap_or(5);
+        let batch = Batch::new(&self.batch, seeds)?;
+        let configs: Vec<Config> = speeds
+            .iter()
+            .flat_map(|&vmax| {
+                self.algorithms.iter().map(move |&algorithm| Config {
                     scenario: self.scenario.clone(),
                     vmax,
                     algorithm,
-                };
-                let outcome = run_config(&config, &batch, || {
-                    if let Some(bar) = &bar {
-                        bar.inc(1);
-                    }
                 })
-                .map_err(|error| match error {
-                    RunError::Interrupted => "interrupted".to_string(),
-                    other => format!("{label}: {other}"),
-                })?;
-                if bar.is_none() {
-                    eprintln!("{label}: {} collisions", outcome.collisions.display(1));
-                }
-                points.push(Point {
-                    vmax,
-                    algorithm: algorithm_name(algorithm).to_string(),
-                    outcome,
-                });
-            }
-        }
-        if let Some(bar) = &bar {
-            bar.finish_and_clear();
-        }
-        let mut table = markdown(&self.scenario, &points, self.seeds);
-        if self.sensing == SensingArg::Ideal {
-            table.push_str("Ideal sensing: no noise.\n");
-        }
-        print!("{table}");
-        if let Some(path) = &self.out {
-            std::fs::write(path, &table).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
-        }
-        if let Some(path) = &self.json {
-            let json = serde_json::to_string_pretty(&points).map_err(|error| error.to_string())?;
-            std::fs::write(path, json + "\n").map_err(|error| format!("cannot write {}: {error}", path.display()))?;
-        }
+            })
+            .collect();
+        let outcomes = batch.run_all(&configs)?;
+        let points: Vec<Point> = configs
+            .iter()
+            .zip(outcomes.iter().cloned())
+            .map(|(config, outcome)| Point {
+                vmax: config.vmax,
+                algorithm: algorithm_name(config.algorithm).to_string(),
+                outcome,
+            })
+            .collect();
+        self.batch.write(markdown(&self.scenario, &points, seeds), &points)?;
         if let Some(path) = &self.plot {
-            plot(path, &self.scenario, &points, self.seeds)?;
+            plot(path, &self.scenario, &points, seeds)?;
         }
-        Ok(points)
+        Ok(outcomes)
     }
 }
 
@@ -187,9 +135,14 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
             || "-".to_string(),
             |steps| format!("{:.0} ({}/{} runs)", steps.mean, outcome.runs_all_arrived, outcome.runs),
         );
+        let failed = if outcome.runs_failed > 0 {
+            format!(" ({} runs failed)", outcome.runs_failed)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             out,
-            "| {scenario} | {} | {} | {} | {} | {steps} | {:.1}/{} | {:.1} |",
+            "| {scenario} | {} | {} | {}{failed} | {} | {steps} | {:.1}/{} | {:.1} |",
             point.vmax,
             point.algorithm,
             outcome.collisions.display(1),
@@ -206,6 +159,12 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
 /// Collisions against vmax, a line per algorithm, with the 95% intervals as bars.
 pub fn plot(path: &Path, scenario: &str, points: &[Point], seeds: u64) -> Result<(), String> {
     observer::plot::register_font().map_err(|error| error.to_string())?;
+    // A point whose every run failed has nothing to show (its zeros are not a measurement).
+    let points: Vec<Point> = points.iter().filter(|point| point.outcome.runs > 0).cloned().collect();
+    if points.is_empty() {
+        return Err("no run gave a report: nothing to plot".into());
+    }
+    let points = points.as_slice();
     let size = (800, 500);
     let is_png = path.extension().is_some_and(|extension| extension.eq_ignore_ascii_case("png"));
     let result = if is_png {
@@ -248,7 +207,6 @@ where
         .draw()
         .map_err(|error| failed(&error))?;
     let mut algorithms: Vec<&str> = points.iter().map(|point| point.algorithm.as_str()).collect();
-    algorithms.dedup();
     algorithms.sort_unstable();
     algorithms.dedup();
     for (index, algorithm) in algorithms.iter().enumerate() {
@@ -292,11 +250,12 @@ mod tests {
         assert_eq!(parse_speeds("10,20,30").unwrap(), vec![10.0, 20.0, 30.0]);
         assert_eq!(parse_speeds("0.5:1.5:0.5").unwrap(), vec![0.5, 1.0, 1.5]);
         assert_eq!(parse_speeds("12").unwrap(), vec![12.0]);
+        assert_eq!(parse_speeds("0.1:0.7:0.1").unwrap(), vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]);
     }
 
     #[test]
     fn bad_speeds_are_errors() {
-        for text in ["", "40:5:5", "5:40:0", "5:40", "a,b", "-5", "5:1e9:0.001", "NaN"] {
+        for text in ["", "40:5:5", "5:40:0", "5:40", "a,b", "-5", "5:1e9:0.001", "1:1e30:1", "1:3e38:1e-30", "NaN"] {
             assert!(parse_speeds(text).is_err(), "{text:?} accepted");
         }
     }

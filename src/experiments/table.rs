@@ -3,16 +3,14 @@
 //! paper's numbers beside ours.
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
 use serde::Serialize;
 
 use super::paper::{PaperCell, table_iii};
-use super::{Batch, Config, Outcome, RunError, algorithm_name, progress, run_config};
+use super::{Batch, BatchArgs, Config, Outcome, algorithm_name, exit_code};
 use crate::launch;
-use crate::options::{SensingArg, TransportKind};
 
 /// The speeds of the table (m/s).
 pub const SPEEDS: [f32; 3] = [10.0, 20.0, 30.0];
@@ -20,33 +18,11 @@ pub const SPEEDS: [f32; 3] = [10.0, 20.0, 30.0];
 /// `swarm table`.
 #[derive(Args, Clone, Debug)]
 pub struct TableCommand {
-    /// Runs per cell, one per seed of the sensing noise (seeds 1..=K).
-    #[arg(long, default_value_t = 10)]
-    pub seeds: u64,
     /// One seed per cell (`--seeds 1`).
     #[arg(long)]
     pub quick: bool,
-    /// Write the table as Markdown here too.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Write the rows as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Stop each run after this many steps at the latest (a short check; the table is then
-    /// not the paper's).
-    #[arg(long)]
-    pub max_steps: Option<u64>,
-    /// The transport of the runs.
-    #[arg(long, value_enum, default_value_t = TransportKind::Ipc)]
-    pub transport: TransportKind,
-    /// `noisy` (the scenario's sensing noise) or `ideal` (none: the seeds then differ only
-    /// where the scenario has radio loss).
-    #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
-    pub sensing: SensingArg,
-    /// Overlaps shallower than this are contact, not collision (m; the observer's default
-    /// 0.0001 otherwise).
-    #[arg(long)]
-    pub contact_tolerance: Option<f32>,
+    #[command(flatten)]
+    pub batch: BatchArgs,
 }
 
 /// One row of the table: one cell of the paper's, ours beside it.
@@ -99,67 +75,27 @@ impl TableCommand {
     /// Runs it.
     pub fn execute(&self) -> ExitCode {
         launch::catch_interrupts();
-        match self.run() {
-            Ok(rows) if rows.iter().all(|row| row.outcome.runs_failed == 0) => ExitCode::SUCCESS,
-            Ok(_) => {
-                eprintln!("swarm table: some runs failed (see runs_failed)");
-                ExitCode::FAILURE
-            }
-            Err(error) => {
-                eprintln!("swarm table: {error}");
-                ExitCode::FAILURE
-            }
-        }
+        exit_code("table", self.run())
     }
 
-    fn run(&self) -> Result<Vec<Row>, String> {
-        let seeds = if self.quick { 1 } else { self.seeds };
-        let batch = Batch::new(seeds, self.max_steps, self.transport, self.sensing, self.contact_tolerance)?;
+    fn run(&self) -> Result<Vec<Outcome>, String> {
+        let seeds = if self.quick { 1 } else { self.batch.seeds.unwrap_or(10) };
+        let batch = Batch::new(&self.batch, seeds)?;
         let mut cells = table_iii()?;
         // Experiment by experiment, as the paper's table reads.
         cells.sort_by_key(|cell| (cell.experiment, cell.vmax as u32, cell.algorithm as u8));
-        let bar = progress(cells.len() as u64 * seeds);
-        let mut rows = Vec::new();
-        for cell in &cells {
-            let config = Config {
+        let configs: Vec<Config> = cells
+            .iter()
+            .map(|cell| Config {
                 scenario: cell.scenario.clone(),
                 vmax: cell.vmax,
                 algorithm: cell.algorithm,
-            };
-            let label = format!("{} {} m/s {}", cell.scenario, cell.vmax, algorithm_name(cell.algorithm));
-            if let Some(bar) = &bar {
-                bar.set_message(label.clone());
-            }
-            let outcome = run_config(&config, &batch, || {
-                if let Some(bar) = &bar {
-                    bar.inc(1);
-                }
             })
-            .map_err(|error| match error {
-                RunError::Interrupted => "interrupted".to_string(),
-                other => format!("{label}: {other}"),
-            })?;
-            if bar.is_none() {
-                eprintln!("{label}: {} collisions", outcome.collisions.display(1));
-            }
-            rows.push(Row::new(cell, outcome));
-        }
-        if let Some(bar) = &bar {
-            bar.finish_and_clear();
-        }
-        let mut markdown = markdown(&rows, seeds);
-        if self.sensing == SensingArg::Ideal {
-            markdown.push_str("Ideal sensing: no noise.\n");
-        }
-        print!("{markdown}");
-        if let Some(path) = &self.out {
-            std::fs::write(path, &markdown).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
-        }
-        if let Some(path) = &self.json {
-            let json = serde_json::to_string_pretty(&rows).map_err(|error| error.to_string())?;
-            std::fs::write(path, json + "\n").map_err(|error| format!("cannot write {}: {error}", path.display()))?;
-        }
-        Ok(rows)
+            .collect();
+        let outcomes = batch.run_all(&configs)?;
+        let rows: Vec<Row> = cells.iter().zip(outcomes.iter().cloned()).map(|(cell, outcome)| Row::new(cell, outcome)).collect();
+        self.batch.write(markdown(&rows, seeds), &rows)?;
+        Ok(outcomes)
     }
 }
 
