@@ -202,6 +202,9 @@ pub enum DecodeError {
         /// The claimed sender.
         sender: Peer,
     },
+    /// A Sense places a robot in range as lost that its lost set does not hold.
+    #[error("robot {0} sensed as lost but not in the lost set")]
+    NotLost(u32),
     /// Another kind of message than the channel carries.
     #[error("expected {expected:?}, got {found:?}")]
     WrongKind {
@@ -226,6 +229,7 @@ impl DecodeError {
             DecodeError::Unordered(_) => "unordered",
             DecodeError::WrongSender { .. } => "wrong-sender",
             DecodeError::WrongKind { .. } => "wrong-kind",
+            DecodeError::NotLost(_) => "not-lost",
         }
     }
 }
@@ -392,14 +396,19 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
                 finite_vec("mover velocity", mover.velocity)?;
             }
             ascending("sensed movers", sense.movers.iter().map(|mover| mover.index))?;
-            at_most("lost robots", sense.lost.len(), roster)?;
-            for lost in &sense.lost {
-                known("lost robot", lost.robot, accept.robots)?;
-                if let Some(position) = lost.position {
-                    finite_vec("lost robot position", position)?;
-                }
+            at_most("lost robot bitmap bytes", sense.lost.byte_len(), roster.div_ceil(8))?;
+            for robot in sense.lost.iter() {
+                known("lost robot", robot, accept.robots)?;
             }
-            ascending("lost robots", sense.lost.iter().map(|lost| lost.robot))?;
+            at_most("lost robots in range", sense.lost_in_range.len(), roster)?;
+            for lost in &sense.lost_in_range {
+                known("lost robot in range", lost.robot, accept.robots)?;
+                if !sense.lost.contains(lost.robot) {
+                    return Err(DecodeError::NotLost(lost.robot));
+                }
+                finite_vec("lost robot position", lost.position)?;
+            }
+            ascending("lost robots in range", sense.lost_in_range.iter().map(|lost| lost.robot))?;
         }
         Message::State(state) => {
             from_robot(MessageKind::State, sender, state.robot)?;

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -131,18 +131,58 @@ pub struct Sense {
     pub velocity: Vec2,
     /// Moving obstacles within sensor range.
     pub movers: Vec<SensedMover>,
-    /// Every robot declared lost so far (stopped obstacles now), ascending.
-    pub lost: Vec<LostRobot>,
+    /// Every robot declared lost so far: no broadcast will come from them.
+    pub lost: LostSet,
+    /// The lost robots within sensor range, ascending: stopped discs to avoid.
+    pub lost_in_range: Vec<LostRobot>,
 }
 
-/// A robot declared lost: no broadcast will come from it; within sensor range it is
-/// sensed as a stopped disc to avoid.
+/// A set of robots as a bitmap: robot `id` is bit `id % 8` of byte `id / 8`. A thousand robots
+/// take 125 bytes, whoever is in the set (a list of ids grew with every robot lost, in every
+/// robot's Sense of every tick).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LostSet(Vec<u8>);
+
+impl LostSet {
+    /// The empty set for a roster of `robots`.
+    pub fn new(robots: usize) -> LostSet {
+        LostSet(vec![0; robots.div_ceil(8)])
+    }
+
+    /// Adds `robot` (the set grows if the roster was given too small).
+    pub fn insert(&mut self, robot: u32) {
+        let byte = robot as usize / 8;
+        if byte >= self.0.len() {
+            self.0.resize(byte + 1, 0);
+        }
+        self.0[byte] |= 1 << (robot % 8);
+    }
+
+    /// Whether `robot` is in the set.
+    pub fn contains(&self, robot: u32) -> bool {
+        self.0.get(robot as usize / 8).is_some_and(|byte| byte & (1 << (robot % 8)) != 0)
+    }
+
+    /// The robots in the set, ascending.
+    pub fn iter(&self) -> impl Iterator<Item = u32> + '_ {
+        self.0.iter().enumerate().flat_map(|(index, &byte)| {
+            (0..8).filter(move |bit| byte & (1 << bit) != 0).map(move |bit| (index * 8 + bit) as u32)
+        })
+    }
+
+    /// The bitmap's length in bytes.
+    pub fn byte_len(&self) -> usize {
+        self.0.len()
+    }
+}
+
+/// A lost robot within sensor range, as sensed.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LostRobot {
     /// Its id.
     pub robot: u32,
-    /// Its sensed position (m), when within sensor range.
-    pub position: Option<Vec2>,
+    /// Its sensed position (m).
+    pub position: Vec2,
 }
 
 /// What a robot believes of itself and broadcasts.

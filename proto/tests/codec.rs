@@ -47,8 +47,16 @@ fn frame(count: u32) -> Message {
 fn lost(robot: u32) -> msg::LostRobot {
     msg::LostRobot {
         robot,
-        position: Some(Vec2::new(robot as f32, 0.0)),
+        position: Vec2::new(robot as f32, 0.0),
     }
+}
+
+fn lost_set(robots: &[u32]) -> msg::LostSet {
+    let mut set = msg::LostSet::new(8);
+    for &robot in robots {
+        set.insert(robot);
+    }
+    set
 }
 
 fn sense() -> Message {
@@ -61,7 +69,8 @@ fn sense() -> Message {
             position: Vec2::ZERO,
             velocity: Vec2::X,
         }],
-        lost: vec![lost(0), lost(5)],
+        lost: lost_set(&[0, 2, 5]),
+        lost_in_range: vec![lost(0), lost(5)],
     })
 }
 
@@ -112,9 +121,34 @@ fn broadcast_from_the_future_is_rejected() {
 #[test]
 fn unordered_lost_list_is_rejected() {
     let Message::Sense(mut sensed) = sense() else { unreachable!() };
-    sensed.lost = vec![lost(5), lost(0)];
+    sensed.lost_in_range = vec![lost(5), lost(0)];
     let bytes = codec::encode(header(1, Peer::World), &Message::Sense(sensed)).unwrap();
-    assert_eq!(codec::decode(&bytes, &accept()), Err(DecodeError::Unordered("lost robots")));
+    assert_eq!(codec::decode(&bytes, &accept()), Err(DecodeError::Unordered("lost robots in range")));
+}
+
+#[test]
+fn a_lost_set_beyond_the_roster_or_a_lost_robot_outside_it_is_rejected() {
+    let Message::Sense(mut sensed) = sense() else { unreachable!() };
+    // The roster has 8 robots: one byte; a second byte is too long, bit 8 unknown.
+    sensed.lost.insert(8);
+    let bytes = codec::encode(header(1, Peer::World), &Message::Sense(sensed)).unwrap();
+    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::TooMany { .. })));
+
+    let Message::Sense(mut sensed) = sense() else { unreachable!() };
+    sensed.lost_in_range.push(lost(6));
+    let bytes = codec::encode(header(1, Peer::World), &Message::Sense(sensed)).unwrap();
+    assert_eq!(codec::decode(&bytes, &accept()), Err(DecodeError::NotLost(6)));
+}
+
+#[test]
+fn lost_set_holds_and_lists_its_robots() {
+    let set = lost_set(&[0, 2, 5, 7]);
+    assert_eq!(set.byte_len(), 1);
+    assert_eq!(set.iter().collect::<Vec<_>>(), [0, 2, 5, 7]);
+    assert!(set.contains(5) && !set.contains(4) && !set.contains(1000));
+    let mut grown = msg::LostSet::new(0);
+    grown.insert(1000);
+    assert_eq!((grown.byte_len(), grown.iter().collect::<Vec<_>>()), (126, vec![1000]));
 }
 
 #[test]

@@ -323,8 +323,9 @@ impl Robot {
                 }
                 let heard = self.heard.get(&wanted);
                 let robots = self.setup.scenario.robots.len() as u32;
-                let lost = |robot: u32| sensed.lost.iter().any(|lost| lost.robot == robot);
-                (0..robots).all(|robot| robot == self.id || lost(robot) || heard.is_some_and(|h| h.contains_key(&robot)))
+                (0..robots).all(|robot| {
+                    robot == self.id || sensed.lost.contains(robot) || heard.is_some_and(|h| h.contains_key(&robot))
+                })
             }
         }
     }
@@ -405,9 +406,9 @@ impl Robot {
                     radius: shape.bounding_radius(),
                 })
             })
-            .chain(sensed.lost.iter().filter_map(|lost| {
+            .chain(sensed.lost_in_range.iter().filter_map(|lost| {
                 Some(PerceivedMover {
-                    position: lost.position?,
+                    position: lost.position,
                     velocity: Vec2::ZERO,
                     radius: scenario.robots.get(lost.robot as usize)?.params.radius,
                 })

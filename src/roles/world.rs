@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use glam::Vec2;
 use proto::message::{
-    Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, MediumMode, Message, Peer, Sense, SensedMover,
+    Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense, SensedMover,
     Setup, State, TrueMover, TrueRobot, Truth,
 };
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
@@ -281,6 +281,10 @@ impl World {
             .filter(|(_, robot)| robot.lost)
             .map(|(id, robot)| (id as u32, robot.body.position))
             .collect();
+        let mut lost_set = LostSet::new(self.robots.len());
+        for &(id, _) in &lost_positions {
+            lost_set.insert(id);
+        }
         let live: Vec<usize> = self.live().collect();
         for id in live {
             let truth = self.robots[id].body;
@@ -297,23 +301,24 @@ impl World {
                 }
             }
             let radius = self.scenario.robots[id].params.radius;
-            let mut lost = Vec::new();
+            let mut lost_in_range = Vec::new();
             for &(other, position) in &lost_positions {
-                let position = sensing::in_range(truth.position, position, radius, sensing.range).then(|| {
-                    if self.ideal {
+                if sensing::in_range(truth.position, position, radius, sensing.range) {
+                    let position = if self.ideal {
                         position
                     } else {
                         sensing::perturb(position, sensing.position_sigma, &mut self.rng)
-                    }
-                });
-                lost.push(LostRobot { robot: other, position });
+                    };
+                    lost_in_range.push(LostRobot { robot: other, position });
+                }
             }
             let message = Message::Sense(Sense {
                 robot: id as u32,
                 position: own.position,
                 velocity: own.velocity,
                 movers,
-                lost,
+                lost: lost_set.clone(),
+                lost_in_range,
             });
             self.link.send(self.sense[id], tick, &message)?;
         }
