@@ -96,6 +96,8 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         own_tick: 0,
         previous_velocity: BTreeMap::new(),
         heard: BTreeMap::new(),
+        last_position: spec.start,
+        kept_reach_sq: kept_reach(&spec.params, scenario).powi(2),
         neighbors: Vec::new(),
         motions: Vec::new(),
         candidates: Vec::new(),
@@ -161,6 +163,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             // decided, in realtime).
             started = true;
             let own = robot.believe(tick, &sensed);
+            robot.last_position = own.position;
             link.send(
                 state_publisher,
                 tick,
@@ -178,15 +181,19 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                 since: Instant::now(),
             });
         }
-        let heard = &mut robot.heard;
+        let (heard, here, reach_sq) = (&mut robot.heard, robot.last_position, robot.kept_reach_sq);
         link.receive(broadcasts, |envelope| {
             let tick = envelope.header.tick;
             match envelope.message {
                 Message::Frame(frame) => {
                     // The Frame came, even if empty.
                     heard.entry(tick).or_default();
+                    // Only robots that can matter are kept: with hundreds of robots, keeping
+                    // every broadcast of the Frame was most of an agent's time.
                     for broadcast in frame.broadcasts {
-                        heard.entry(broadcast.sent).or_default().insert(broadcast.state.robot, broadcast.state);
+                        if broadcast.state.position.distance_squared(here) <= reach_sq {
+                            heard.entry(broadcast.sent).or_default().insert(broadcast.state.robot, broadcast.state);
+                        }
                     }
                 }
                 Message::State(state) => {
@@ -254,6 +261,15 @@ fn wait_for_setup(
     }
 }
 
+/// How far from itself a robot keeps relayed broadcasts: the tracking reach, plus what it and
+/// the other robot can move (both at the fastest robot's speed) while a broadcast is delayed,
+/// plus a step of slack. A noisy own position errs by centimetres; this errs by metres.
+fn kept_reach(params: &world::scenario::RobotParams, scenario: &world::scenario::Scenario) -> f32 {
+    let fastest = scenario.robots.iter().map(|robot| robot.params.max_speed).fold(0.0, f32::max);
+    let ticks = (scenario.medium.delay_ticks + 2) as f32;
+    TRACKING_REACH * params.neighbor_dist + 2.0 * fastest * scenario.dt * ticks + params.radius
+}
+
 struct Robot {
     id: u32,
     spec: world::scenario::RobotSpec,
@@ -270,6 +286,11 @@ struct Robot {
     previous_velocity: BTreeMap<u32, (u64, Vec2)>,
     /// Broadcasts heard, by the tick they were sent in.
     heard: BTreeMap<u64, BTreeMap<u32, State>>,
+    /// Where the robot last believed it was.
+    last_position: Vec2,
+    /// Relayed broadcasts from farther than this (squared, m²) from `last_position` are not
+    /// kept: they are beyond the tracking reach even after the medium's delay.
+    kept_reach_sq: f32,
     neighbors: Vec<Neighbor>,
     motions: Vec<Motion>,
     candidates: Vec<State>,
@@ -338,10 +359,15 @@ impl Robot {
         let scenario = &self.setup.scenario;
         let dt = scenario.dt;
         let heard_tick = self.heard_tick(tick);
+        // Only robots within the tracking reach matter: neighbours are nearer, and a robot
+        // is tracked before it becomes one.
+        let params = &self.spec.params;
+        let tracked_sq = (TRACKING_REACH * params.neighbor_dist).powi(2);
         self.candidates.clear();
         if let Some(states) = self.heard.get(&heard_tick) {
             for state in states.values() {
                 if state.robot != self.id
+                    && (own.position - state.position).length_squared() <= tracked_sq
                     && proto::medium::receives(
                         &scenario.medium,
                         scenario.seed,
@@ -356,18 +382,14 @@ impl Robot {
                 }
             }
         }
-        // Track the robots within twice the neighbour distance, so that a robot's acceleration
-        // is known by the time it becomes a neighbour; farther ones cost filter updates for
-        // nothing (with 100 robots they were most of an agent's time).
-        let params = &self.spec.params;
-        let tracked_sq = (TRACKING_REACH * params.neighbor_dist).powi(2);
+        // Track the candidates (within twice the neighbour distance), so that a robot's
+        // acceleration is known by the time it becomes a neighbour; farther ones cost filter
+        // updates for nothing (with 100 robots they were most of an agent's time).
         if !self.setup.ideal_sensing {
             for state in &self.candidates {
-                if (own.position - state.position).length_squared() <= tracked_sq {
-                    let _ = self
-                        .estimator
-                        .observe(state.robot, heard_tick, dt, state.position, Some(state.velocity));
-                }
+                let _ = self
+                    .estimator
+                    .observe(state.robot, heard_tick, dt, state.position, Some(state.velocity));
             }
             self.estimator.forget_older_than(heard_tick, FORGET_AFTER_TICKS);
         }
