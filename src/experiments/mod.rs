@@ -356,6 +356,15 @@ pub struct Outcome {
 }
 
 impl Outcome {
+    /// ` (N runs failed)`, or nothing when none did: for the Markdown tables.
+    pub fn failed_note(&self) -> String {
+        if self.runs_failed > 0 {
+            format!(" ({} runs failed)", self.runs_failed)
+        } else {
+            String::new()
+        }
+    }
+
     /// The summary of `results` (the runs that gave a report), with `failed` runs that did not.
     pub fn of(results: Vec<RunResult>, failed: usize, dt: f32) -> Outcome {
         let values = |pick: &dyn Fn(&RunResult) -> f64| Summary::of(&results.iter().map(pick).collect::<Vec<_>>());

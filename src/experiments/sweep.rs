@@ -135,11 +135,7 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
             || "-".to_string(),
             |steps| format!("{:.0} ({}/{} runs)", steps.mean, outcome.runs_all_arrived, outcome.runs),
         );
-        let failed = if outcome.runs_failed > 0 {
-            format!(" ({} runs failed)", outcome.runs_failed)
-        } else {
-            String::new()
-        };
+        let failed = outcome.failed_note();
         let _ = writeln!(
             out,
             "| {scenario} | {} | {} | {}{failed} | {} | {steps} | {:.1}/{} | {:.1} |",

@@ -121,11 +121,7 @@ pub fn markdown(rows: &[Row], seeds: u64) -> String {
             }
             Some(steps) => format!("{:.0}", steps.mean),
         };
-        let failed = if outcome.runs_failed > 0 {
-            format!(" ({} runs failed)", outcome.runs_failed)
-        } else {
-            String::new()
-        };
+        let failed = outcome.failed_note();
         let _ = writeln!(
             out,
             "| {} | {} | {} | {} | {steps} | {} | {} | {:.2} | {} | {}{failed} | {} | {:.1}/{} | {:.1} | {:.1} | {:.1} |",
