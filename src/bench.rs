@@ -82,12 +82,12 @@ pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Resu
     // The world first: with zenoh it listens, and the robot connects to it.
     let mut world = connect(kind, &run, Peer::World, port)?;
     let answers = world.subscribe(Subscription::States).map_err(|error| error.to_string())?;
-    let frames = world.advertise(Topic::Sense(0)).map_err(|error| error.to_string())?;
+    let frames = world.advertise(Topic::Frame).map_err(|error| error.to_string())?;
     std::thread::scope(|scope| {
         let robot_run = run.clone();
         let echo = scope.spawn(move || -> Result<(), String> {
             let mut robot = connect(kind, &robot_run, Peer::Robot(0), port)?;
-            let frames = robot.subscribe(Subscription::Sense(0)).map_err(|error| error.to_string())?;
+            let frames = robot.subscribe(Subscription::Frame).map_err(|error| error.to_string())?;
             let answers = robot.advertise(Topic::State(0)).map_err(|error| error.to_string())?;
             let _ = ready_sender.send(());
             let answer = [0u8; 16];

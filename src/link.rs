@@ -3,6 +3,7 @@
 
 use std::time::Duration;
 
+use proto::batch::BatchBuilder;
 use proto::codec::{self, Acceptance};
 use proto::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
 use proto::transport::WaitError;
@@ -76,14 +77,33 @@ impl Link {
 
     /// Encodes and publishes `message` for `tick`.
     pub fn send(&mut self, publisher: PublisherId, tick: u64, message: &Message) -> Result<(), String> {
-        let header = Header {
+        let payload = codec::encode(self.header(tick), message).map_err(|error| error.to_string())?;
+        self.transport.publish(publisher, &payload).map_err(|error| error.to_string())
+    }
+
+    /// Encodes each robot's message for `tick` into one batch of a run of `robots` robots
+    /// (see `proto::batch`), in increasing robot id, and publishes it.
+    pub fn send_batch(&mut self, publisher: PublisherId, tick: u64, robots: usize, messages: &[(u32, Message)]) -> Result<(), String> {
+        let header = self.header(tick);
+        let mut batch = BatchBuilder::new(robots);
+        for (robot, message) in messages {
+            let payload = codec::encode(header, message).map_err(|error| error.to_string())?;
+            if !batch.push(*robot, &payload) {
+                return Err(format!("robot {robot} out of order or outside a batch of {robots}"));
+            }
+        }
+        self.transport
+            .publish(publisher, &batch.to_bytes())
+            .map_err(|error| error.to_string())
+    }
+
+    fn header(&self, tick: u64) -> Header {
+        Header {
             version: PROTOCOL_VERSION,
             run: self.run.token(),
             tick,
             sender: self.transport.peer(),
-        };
-        let payload = codec::encode(header, message).map_err(|error| error.to_string())?;
-        self.transport.publish(publisher, &payload).map_err(|error| error.to_string())
+        }
     }
 
     /// Hands every valid message waiting on `subscriber` to `deliver`; invalid ones are

@@ -175,6 +175,31 @@ mod swarm_run {
         std::fs::read_to_string(dir.join("trace.csv")).unwrap()
     }
 
+    /// Asserts that two runs gave the same trace; if not, shows where they part and what
+    /// both runs logged (a robot declared lost shows there), not just two long strings.
+    fn assert_same_trace(what: &str, (first_output, first): (&Output, &Path), (second_output, second): (&Output, &Path)) {
+        let (first_trace, second_trace) = (trace(first), trace(second));
+        if first_trace == second_trace {
+            return;
+        }
+        let parted = first_trace
+            .lines()
+            .zip(second_trace.lines())
+            .enumerate()
+            .find(|(_, (a, b))| a != b)
+            .map_or_else(
+                || format!("one trace is a prefix of the other ({} and {} lines)", first_trace.lines().count(), second_trace.lines().count()),
+                |(line, (a, b))| format!("line {}: {a}\n     vs: {b}", line + 1),
+            );
+        panic!(
+            "{what} differ at {parted}\nlost: {} and {}\n--- first run's log:\n{}\n--- second run's log:\n{}",
+            report(first)["lost"],
+            report(second)["lost"],
+            stderr(first_output),
+            stderr(second_output)
+        );
+    }
+
     fn report(dir: &Path) -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
     }
@@ -198,21 +223,21 @@ mod swarm_run {
     #[test]
     fn same_seed_gives_the_same_trace_and_relay_equals_direct() {
         let args = ["--algorithm", "orca-fl", "--max-steps", "150"];
-        let (_, first) = run("same-seed-1", "circle", &args);
-        let (_, second) = run("same-seed-2", "circle", &args);
-        assert_eq!(trace(&first), trace(&second), "two runs of one seed differ");
+        let first = run("same-seed-1", "circle", &args);
+        let second = run("same-seed-2", "circle", &args);
+        assert_same_trace("two runs of one seed", (&first.0, &first.1), (&second.0, &second.1));
         let direct: Vec<&str> = args.iter().copied().chain(["--medium", "direct"]).collect();
-        let (_, direct) = run("same-seed-direct", "circle", &direct);
-        assert_eq!(trace(&first), trace(&direct), "relay and direct differ");
+        let direct = run("same-seed-direct", "circle", &direct);
+        assert_same_trace("relay and direct", (&first.0, &first.1), (&direct.0, &direct.1));
     }
 
     #[test]
     fn zenoh_gives_the_same_trace_as_ipc() {
         let args = ["--algorithm", "orca-fl", "--max-steps", "60", "--seed", "3"];
-        let (_, ipc) = run("backend-ipc", "moving-disc", &args);
+        let ipc = run("backend-ipc", "moving-disc", &args);
         let zenoh: Vec<&str> = args.iter().copied().chain(["--transport", "zenoh"]).collect();
-        let (_, zenoh) = run("backend-zenoh", "moving-disc", &zenoh);
-        assert_eq!(trace(&ipc), trace(&zenoh), "ipc and zenoh differ");
+        let zenoh = run("backend-zenoh", "moving-disc", &zenoh);
+        assert_same_trace("ipc and zenoh", (&ipc.0, &ipc.1), (&zenoh.0, &zenoh.1));
     }
 
     #[test]

@@ -5,6 +5,7 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
+use crate::batch::Batch;
 use crate::message::Peer;
 use crate::transport::{
     OpenError, PublisherId, ReceiveError, SendError, Sizing, Subscription, SubscriberId, Topic, Transport, WaitError,
@@ -139,12 +140,26 @@ impl Transport for Endpoint {
             .publishers
             .get(publisher.0)
             .ok_or(SendError::UnknownPublisher(publisher))?;
+        let batch = match topic {
+            Topic::Senses => Some(Batch::open(payload)?),
+            _ => None,
+        };
         let mut state = lock(&self.shared);
         let queue_limit = state.sizing.map_or(16, |sizing| sizing.queue.max(1));
         if topic == Topic::Setup {
             state.setup = Some(payload.to_vec());
         }
         for queue in state.subscribers.iter_mut().filter(|queue| topic.matches(queue.subscription)) {
+            // A batch is split here: each robot gets its own record (a bad one as an empty
+            // payload, for the codec to reject).
+            let payload = match (batch, queue.subscription) {
+                (Some(batch), Subscription::Sense(robot)) => match batch.record(robot) {
+                    Ok([]) => continue,
+                    Ok(record) => record,
+                    Err(_) => &[],
+                },
+                _ => payload,
+            };
             // Keep at most `queue_limit` per sender topic: the oldest goes first, as in a
             // shared-memory queue with overflow.
             let from_this = queue.payloads.iter().filter(|(from, _)| *from == topic).count();

@@ -1,14 +1,23 @@
 //! iceoryx2 0.10: zero-copy shared memory between the processes of one machine.
 //!
-//! Every topic is a publish-subscribe service of `[u8]` slices (the codec's bytes) plus an
-//! event service of the same name: a publisher sends a sample, then notifies; a subscriber's
-//! listener wakes the waiting process (its descriptors are polled in one call, as a WaitSet
-//! does, without building a WaitSet on every wait). A subscriber reads each sample in place
-//! ([`Transport::drain`] hands out the shared-memory slice itself), so the Frame of a tick is
-//! one sample that every agent reads without a copy.
+//! Topics travel on a few publish-subscribe services of `[u8]` slices (the codec's bytes),
+//! each with an event service of the same name: a publisher sends a sample, then notifies; a
+//! subscriber's listener wakes the waiting process (its descriptors are polled in one call,
+//! as a WaitSet does, without building a WaitSet on every wait). A subscriber reads each
+//! sample in place ([`Transport::drain`] hands out the shared-memory slice itself), so the
+//! Frame of a tick is one sample that every agent reads without a copy, and so is the Sense
+//! batch of a tick, of which each agent reads only its own record.
 //!
-//! Names: services `orca-swarm/<run>/<message>` (`.../sense/<id>` per robot), nodes
-//! `<run>/<peer>`, all under the file prefix `orca_swarm_`, so that runs never meet.
+//! Channels: topics that go the same way between the same peers share one service, the
+//! sample's user header (a byte naming the message kind) telling them apart. The world then
+//! holds four connections per agent (Setup, Control, the downlink of Senses and Frames, the
+//! uplink of States and Commands), each a few file descriptors, instead of one service per
+//! topic and robot: with 1000 agents that was more descriptors than a process may have. A
+//! sample that arrives for another subscription of the same endpoint than the one being
+//! drained is held (zero-copy, a few at most; copied beyond that) until that one is drained.
+//!
+//! Names: services `orca-swarm/<run>/<channel>`, nodes `<run>/<peer>`, all under the file
+//! prefix `orca_swarm_`, so that runs never meet.
 //!
 //! Sizing: every limit (publishers, subscribers, nodes, queue depth) comes from [`Sizing`];
 //! every peer of a run must connect with the same sizing, or opening a service fails with a
@@ -16,18 +25,22 @@
 //! are switched off (with 1000 agents they cost minutes and gigabytes): dead peers are found
 //! by [`Transport::departed`], which also removes their stale resources.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, VecDeque};
+use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::LoanError;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
+use crate::batch::Batch;
 use crate::codec::{DEFAULT_MAX_PAYLOAD, RunId};
 use crate::message::{MessageKind, Peer};
 use crate::transport::{
@@ -44,21 +57,121 @@ const OPEN_PATIENCE: Duration = Duration::from_secs(10);
 /// it the retained Setup.
 const JOINED: EventId = EventId::new(1);
 
-type PubSub = publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
-type Event = event::PortFactory<ipc::Service>;
+/// The user header of every sample: which kind of message it carries.
+type Tag = u8;
 
-struct OpenPublisher {
-    topic: Topic,
-    publisher: Publisher<ipc::Service, [u8], ()>,
+type PubSub = publish_subscribe::PortFactory<ipc::Service, [u8], Tag>;
+type Event = event::PortFactory<ipc::Service>;
+type ReceivedSample = Sample<ipc::Service, [u8], Tag>;
+
+/// The services of a run; see the module doc.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Channel {
+    /// Setup, world to all, retained for late joiners.
+    Setup,
+    /// Run control, world and launcher to all.
+    Control,
+    /// World to agents: Sense batches and Frames.
+    Downlink,
+    /// Agents to the world (and to each other, with the direct medium): States and Commands.
+    Uplink,
+    /// World to observer.
+    Truth,
+}
+
+impl Channel {
+    fn of(kind: MessageKind) -> Channel {
+        match kind {
+            MessageKind::Setup => Channel::Setup,
+            MessageKind::Control => Channel::Control,
+            MessageKind::Sense | MessageKind::Frame => Channel::Downlink,
+            MessageKind::State | MessageKind::Command => Channel::Uplink,
+            MessageKind::Truth => Channel::Truth,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Channel::Setup => "setup",
+            Channel::Control => "control",
+            Channel::Downlink => "downlink",
+            Channel::Uplink => "uplink",
+            Channel::Truth => "truth",
+        }
+    }
+}
+
+fn tag(kind: MessageKind) -> Tag {
+    kind as Tag
+}
+
+/// A channel this endpoint publishes on (shared by its topics there).
+struct ChannelPublisher {
+    channel: Channel,
+    publisher: Publisher<ipc::Service, [u8], Tag>,
     notifier: Notifier<ipc::Service>,
     // Ports keep their services alive; the factories are kept for update_connections.
     _services: (PubSub, Event),
 }
 
-struct OpenSubscriber {
-    subscriber: Subscriber<ipc::Service, [u8], ()>,
+/// A channel this endpoint receives from (shared by its subscriptions there).
+struct ChannelSubscriber {
+    channel: Channel,
+    subscriber: Subscriber<ipc::Service, [u8], Tag>,
     listener: Listener<ipc::Service>,
+    /// Samples that may be held for other subscriptions at once (below iceoryx2's borrow limit,
+    /// so that receiving never fails for it).
+    hold_limit: usize,
     _services: (PubSub, Event),
+}
+
+/// A payload received for a subscription while another was being drained.
+#[derive(Clone)]
+enum Held {
+    /// The shared-memory sample itself.
+    Sample(Rc<ReceivedSample>),
+    /// A copy, once enough samples are held.
+    Copy(Rc<[u8]>),
+}
+
+impl Held {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            Held::Sample(sample) => sample.payload(),
+            Held::Copy(bytes) => bytes,
+        }
+    }
+}
+
+struct OpenSubscription {
+    subscription: Subscription,
+    /// Index into the endpoint's channel subscribers.
+    channel: usize,
+    /// Received for this subscription, not yet drained, oldest first.
+    held: VecDeque<Held>,
+}
+
+/// Hands `payload` (a sample of `subscription`'s kind) to `deliver`, a Sense batch as this
+/// robot's record only; returns how many payloads were handed on.
+fn deliver_to(subscription: Subscription, payload: &[u8], deliver: &mut dyn FnMut(&[u8])) -> usize {
+    match subscription {
+        Subscription::Sense(robot) => match Batch::open(payload).and_then(|batch| batch.record(robot)) {
+            Ok([]) => 0,
+            Ok(record) => {
+                deliver(record);
+                1
+            }
+            // For the codec to reject and the receiver to count.
+            Err(_) => {
+                deliver(&[]);
+                1
+            }
+        },
+        _ => {
+            deliver(payload);
+            1
+        }
+    }
 }
 
 /// One peer's connection to a run over shared memory.
@@ -68,8 +181,12 @@ pub struct Endpoint {
     sizing: Sizing,
     node: Node<ipc::Service>,
     config: Config,
-    publishers: Vec<OpenPublisher>,
-    subscribers: Vec<OpenSubscriber>,
+    /// Per [`PublisherId`]: its topic and its channel publisher.
+    publishers: Vec<(Topic, usize)>,
+    channel_publishers: Vec<ChannelPublisher>,
+    /// Per [`SubscriberId`].
+    subscriptions: Vec<OpenSubscription>,
+    channel_subscribers: Vec<ChannelSubscriber>,
     /// Hears late Setup subscribers (only where Setup is published).
     joiners: Option<Listener<ipc::Service>>,
     /// Peers seen alive by `departed`, to notice the ones that left cleanly.
@@ -121,7 +238,7 @@ pub fn run_config() -> Result<Config, OpenError> {
     Ok(config)
 }
 
-/// Limits of one topic's services.
+/// Limits of one channel's services.
 #[derive(Clone, Copy, Debug)]
 struct Limits {
     publishers: usize,
@@ -129,6 +246,7 @@ struct Limits {
     nodes: usize,
     history: usize,
     buffer: usize,
+    borrowed: usize,
     initial_slice: usize,
 }
 
@@ -136,7 +254,30 @@ struct Limits {
 /// listens in.
 const SPARE: usize = 4;
 
-fn limits(kind: MessageKind, sizing: &Sizing) -> Limits {
+/// Downlink samples an agent may have queued: about four ticks of Sense and Frame.
+const DOWNLINK_BUFFER: usize = 8;
+
+/// Subscribers of a broadcast channel assumed to hold on to different samples at once; see
+/// [`preallocated_samples`].
+const STRAGGLERS: usize = 32;
+
+/// How long `publish` waits for a subscriber to give back a sample when the pool is empty.
+const POOL_PATIENCE: Duration = Duration::from_secs(2);
+
+/// Samples a publisher on `channel` preallocates. iceoryx2 reserves, per publisher,
+/// subscribers x (buffer + borrowed) samples, and every connection's queues are as long: for
+/// a channel that every agent subscribes to, that grows as N² (8 GiB of shared memory with
+/// 1000 agents). But a broadcast sample goes to every subscriber at once: the queues all
+/// hold the same, most recent `buffer` samples, and only a subscriber that stalls while
+/// borrowing keeps older ones. So broadcast channels reserve for [`STRAGGLERS`] such
+/// subscribers; beyond that `publish` waits a little for samples to come back.
+fn preallocated_samples(limits: &Limits, worst_case: usize) -> usize {
+    let loans = 2;
+    let bounded = limits.buffer + limits.history + limits.borrowed * limits.subscribers.min(STRAGGLERS) + loans;
+    bounded.min(worst_case)
+}
+
+fn limits(channel: Channel, sizing: &Sizing) -> Limits {
     let robots = sizing.robots.max(1);
     let everyone = robots + SPARE;
     let queue = sizing.queue.max(1);
@@ -146,76 +287,73 @@ fn limits(kind: MessageKind, sizing: &Sizing) -> Limits {
         nodes: everyone,
         history: 0,
         buffer: queue,
+        borrowed: 2,
         initial_slice: 256,
     };
-    match kind {
-        MessageKind::Setup => Limits {
+    match channel {
+        Channel::Setup => Limits {
             subscribers: everyone,
             history: 1,
             buffer: 2,
             initial_slice: 4096 + 128 * robots,
             ..base
         },
-        MessageKind::Sense => Limits { nodes: SPARE, ..base },
-        MessageKind::State => Limits {
+        Channel::Control => Limits {
+            publishers: SPARE,
+            subscribers: everyone,
+            ..base
+        },
+        Channel::Downlink => Limits {
+            subscribers: everyone,
+            // Read within a tick or two: a short queue keeps the pool small (it holds
+            // subscribers x (buffer + borrowed) samples, though only those in use are touched).
+            buffer: DOWNLINK_BUFFER,
+            // An agent drains Sense and Frame one after the other: one held, one received.
+            borrowed: 4,
+            // The larger of a Frame (48 bytes a broadcast) and a Sense batch (an offset, the
+            // pose, the lost-robot bitmap and a few movers a robot).
+            initial_slice: 64 + robots * (96 + robots.div_ceil(8)).max(48),
+            ..base
+        },
+        Channel::Uplink => Limits {
             publishers: robots,
             subscribers: if sizing.direct { everyone } else { SPARE },
             initial_slice: 64,
             ..base
         },
-        MessageKind::Frame => Limits {
-            subscribers: everyone,
-            // A frame is read within its tick: a short queue keeps the pool small (the pool
-            // holds subscribers x (buffer + borrowed) samples).
-            buffer: 2,
-            initial_slice: 64 + 48 * robots,
-            ..base
-        },
-        MessageKind::Command => Limits {
-            publishers: robots,
-            initial_slice: 64,
-            ..base
-        },
-        MessageKind::Truth => Limits {
+        Channel::Truth => Limits {
             // The observer must see every tick: a deep queue lets it fall behind for a while.
             buffer: queue.max(256),
             initial_slice: 64 + 24 * robots,
-            ..base
-        },
-        MessageKind::Control => Limits {
-            publishers: SPARE,
-            subscribers: everyone,
             ..base
         },
     }
 }
 
 impl Endpoint {
-    fn service_name(&self, kind: MessageKind, robot: Option<u32>) -> Result<ServiceName, OpenError> {
-        let name = match robot {
-            Some(id) => format!("orca-swarm/{}/{}/{id}", self.run, kind.name()),
-            None => format!("orca-swarm/{}/{}", self.run, kind.name()),
-        };
+    fn service_name(&self, channel: Channel) -> Result<ServiceName, OpenError> {
+        let name = format!("orca-swarm/{}/{}", self.run, channel.name());
         ServiceName::new(&name).map_err(|error| backend_error(name, error))
     }
 
-    /// Opens (or creates) the pair of services of a topic, retrying while another process is
+    /// Opens (or creates) the pair of services of a channel, retrying while another process is
     /// halfway through creating them.
-    fn open_services(&self, kind: MessageKind, robot: Option<u32>) -> Result<(PubSub, Event), OpenError> {
-        let name = self.service_name(kind, robot)?;
-        let limits = limits(kind, &self.sizing);
+    fn open_services(&self, channel: Channel) -> Result<(PubSub, Event), OpenError> {
+        let name = self.service_name(channel)?;
+        let limits = limits(channel, &self.sizing);
         let deadline = Instant::now() + OPEN_PATIENCE;
         let pubsub = loop {
             let result = self
                 .node
                 .service_builder(&name)
                 .publish_subscribe::<[u8]>()
+                .user_header::<Tag>()
                 .max_publishers(limits.publishers)
                 .max_subscribers(limits.subscribers)
                 .max_nodes(limits.nodes)
                 .history_size(limits.history)
                 .subscriber_max_buffer_size(limits.buffer)
-                .subscriber_max_borrowed_samples(2)
+                .subscriber_max_borrowed_samples(limits.borrowed)
                 .enable_safe_overflow(true)
                 .open_or_create();
             match result {
@@ -226,9 +364,9 @@ impl Endpoint {
                 Err(error) => return Err(backend_error(format!("service {}", name.as_str()), error)),
             }
         };
-        let notifiers = match kind {
+        let notifiers = match channel {
             // Setup subscribers notify too (JOINED).
-            MessageKind::Setup => limits.publishers + limits.subscribers,
+            Channel::Setup => limits.publishers + limits.subscribers,
             _ => limits.publishers,
         };
         let event = loop {
@@ -250,6 +388,86 @@ impl Endpoint {
             }
         };
         Ok((pubsub, event))
+    }
+
+    /// This endpoint's publisher on `channel`, opened on first use.
+    fn channel_publisher(&mut self, channel: Channel) -> Result<usize, OpenError> {
+        if let Some(index) = self.channel_publishers.iter().position(|open| open.channel == channel) {
+            return Ok(index);
+        }
+        let (pubsub, event) = self.open_services(channel)?;
+        let limits = limits(channel, &self.sizing);
+        let publisher = pubsub
+            .publisher_builder()
+            .override_sample_preallocation(move |worst_case| preallocated_samples(&limits, worst_case))
+            .initial_max_slice_len(limits.initial_slice)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|error| backend_error(format!("publisher on {}", channel.name()), error))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|error| backend_error(format!("notifier on {}", channel.name()), error))?;
+        if channel == Channel::Setup && self.joiners.is_none() {
+            let listener = event
+                .listener_builder()
+                .create()
+                .map_err(|error| backend_error("listener for Setup joiners", error))?;
+            self.joiners = Some(listener);
+        }
+        self.channel_publishers.push(ChannelPublisher {
+            channel,
+            publisher,
+            notifier,
+            _services: (pubsub, event),
+        });
+        Ok(self.channel_publishers.len() - 1)
+    }
+
+    /// This endpoint's subscriber on `channel`, opened on first use.
+    fn channel_subscriber(&mut self, channel: Channel) -> Result<usize, OpenError> {
+        if let Some(index) = self.channel_subscribers.iter().position(|open| open.channel == channel) {
+            return Ok(index);
+        }
+        let (pubsub, event) = self.open_services(channel)?;
+        let limits = limits(channel, &self.sizing);
+        let mut builder = pubsub.subscriber_builder().buffer_size(limits.buffer);
+        if limits.history > 0 {
+            builder = builder.history_request(limits.history);
+        }
+        let subscriber = builder
+            .create()
+            .map_err(|error| backend_error(format!("subscriber on {}", channel.name()), error))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|error| backend_error(format!("listener on {}", channel.name()), error))?;
+        if channel == Channel::Setup {
+            // Tell the world's endpoint that someone wants the retained Setup.
+            let notifier = event
+                .notifier_builder()
+                .create()
+                .map_err(|error| backend_error("notifier for Setup", error))?;
+            // Nobody listening yet is fine: the world sends history when it connects.
+            let _ = notifier.notify_with_custom_event_id(JOINED);
+        }
+        self.channel_subscribers.push(ChannelSubscriber {
+            channel,
+            subscriber,
+            listener,
+            hold_limit: limits.borrowed.saturating_sub(1),
+            _services: (pubsub, event),
+        });
+        Ok(self.channel_subscribers.len() - 1)
+    }
+
+    /// Samples held for the subscriptions on channel subscriber `channel`.
+    fn held_samples(&self, channel: usize) -> usize {
+        self.subscriptions
+            .iter()
+            .filter(|open| open.channel == channel)
+            .map(|open| open.held.iter().filter(|held| matches!(held, Held::Sample(_))).count())
+            .sum()
     }
 }
 
@@ -283,7 +501,9 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
         node,
         config,
         publishers: Vec::new(),
-        subscribers: Vec::new(),
+        channel_publishers: Vec::new(),
+        subscriptions: Vec::new(),
+        channel_subscribers: Vec::new(),
         joiners: None,
         alive: BTreeSet::new(),
         poll_fds: Vec::new(),
@@ -326,71 +546,19 @@ impl Transport for Endpoint {
         if !may_publish(self.peer, topic) {
             return Err(OpenError::NotAllowed { peer: self.peer, topic });
         }
-        let robot = match topic {
-            Topic::Sense(id) => Some(id),
-            _ => None,
-        };
-        let (pubsub, event) = self.open_services(topic.kind(), robot)?;
-        let limits = limits(topic.kind(), &self.sizing);
-        let publisher = pubsub
-            .publisher_builder()
-            .initial_max_slice_len(limits.initial_slice)
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
-            .create()
-            .map_err(|error| backend_error(format!("publisher {topic:?}"), error))?;
-        let notifier = event
-            .notifier_builder()
-            .create()
-            .map_err(|error| backend_error(format!("notifier {topic:?}"), error))?;
-        if topic == Topic::Setup && self.joiners.is_none() {
-            let listener = event
-                .listener_builder()
-                .create()
-                .map_err(|error| backend_error("listener for Setup joiners", error))?;
-            self.joiners = Some(listener);
-        }
-        self.publishers.push(OpenPublisher {
-            topic,
-            publisher,
-            notifier,
-            _services: (pubsub, event),
-        });
+        let channel = self.channel_publisher(Channel::of(topic.kind()))?;
+        self.publishers.push((topic, channel));
         Ok(PublisherId(self.publishers.len() - 1))
     }
 
     fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError> {
-        let robot = match subscription {
-            Subscription::Sense(id) => Some(id),
-            _ => None,
-        };
-        let (pubsub, event) = self.open_services(subscription.kind(), robot)?;
-        let limits = limits(subscription.kind(), &self.sizing);
-        let mut builder = pubsub.subscriber_builder().buffer_size(limits.buffer);
-        if limits.history > 0 {
-            builder = builder.history_request(limits.history);
-        }
-        let subscriber = builder
-            .create()
-            .map_err(|error| backend_error(format!("subscriber {subscription:?}"), error))?;
-        let listener = event
-            .listener_builder()
-            .create()
-            .map_err(|error| backend_error(format!("listener {subscription:?}"), error))?;
-        if subscription == Subscription::Setup {
-            // Tell the world's endpoint that someone wants the retained Setup.
-            let notifier = event
-                .notifier_builder()
-                .create()
-                .map_err(|error| backend_error("notifier for Setup", error))?;
-            // Nobody listening yet is fine: the world sends history when it connects.
-            let _ = notifier.notify_with_custom_event_id(JOINED);
-        }
-        self.subscribers.push(OpenSubscriber {
-            subscriber,
-            listener,
-            _services: (pubsub, event),
+        let channel = self.channel_subscriber(Channel::of(subscription.kind()))?;
+        self.subscriptions.push(OpenSubscription {
+            subscription,
+            channel,
+            held: VecDeque::new(),
         });
-        Ok(SubscriberId(self.subscribers.len() - 1))
+        Ok(SubscriberId(self.subscriptions.len() - 1))
     }
 
     fn publish(&mut self, publisher: PublisherId, payload: &[u8]) -> Result<(), SendError> {
@@ -400,18 +568,31 @@ impl Transport for Endpoint {
                 max: DEFAULT_MAX_PAYLOAD,
             });
         }
-        let open = self
+        let &(topic, channel) = self
             .publishers
             .get(publisher.0)
             .ok_or(SendError::UnknownPublisher(publisher))?;
+        if topic == Topic::Senses {
+            // Its agents each read only their record: refuse here what none could read.
+            Batch::open(payload)?;
+        }
+        let open = &self.channel_publishers[channel];
         let failed = |error: &dyn std::fmt::Debug| SendError::Backend {
             backend: BACKEND,
-            message: format!("{:?}: {error:?}", open.topic),
+            message: format!("{topic:?}: {error:?}"),
         };
-        let sample = open
-            .publisher
-            .loan_slice_uninit(payload.len())
-            .map_err(|error| failed(&error))?;
+        let deadline = Instant::now() + POOL_PATIENCE;
+        let mut sample = loop {
+            match open.publisher.loan_slice_uninit(payload.len()) {
+                Ok(sample) => break sample,
+                // Every sample is held by some subscriber (see `preallocated_samples`).
+                Err(LoanError::OutOfMemory) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(error) => return Err(failed(&error)),
+            }
+        };
+        *sample.user_header_mut() = tag(topic.kind());
         sample.write_from_slice(payload).send().map_err(|error| failed(&error))?;
         open.notifier.notify().map_err(|error| failed(&error))?;
         Ok(())
@@ -419,22 +600,56 @@ impl Transport for Endpoint {
 
     fn drain(&mut self, subscriber: SubscriberId, deliver: &mut dyn FnMut(&[u8])) -> Result<usize, ReceiveError> {
         let open = self
-            .subscribers
-            .get(subscriber.0)
+            .subscriptions
+            .get_mut(subscriber.0)
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
+        let (subscription, channel) = (open.subscription, open.channel);
         let mut count = 0;
+        // What arrived earlier, while another subscription of the channel was drained.
+        for held in std::mem::take(&mut open.held) {
+            count += deliver_to(subscription, held.bytes(), deliver);
+        }
+        let wanted = tag(subscription.kind());
+        let mut held_samples = self.held_samples(channel);
         loop {
-            match open.subscriber.receive() {
-                Ok(Some(sample)) => {
-                    deliver(sample.payload());
-                    count += 1;
-                }
+            let sample = match self.channel_subscribers[channel].subscriber.receive() {
+                Ok(Some(sample)) => sample,
                 Ok(None) => return Ok(count),
                 Err(error) => {
                     return Err(ReceiveError::Backend {
                         backend: BACKEND,
                         message: format!("{error:?}"),
                     });
+                }
+            };
+            let kind = *sample.user_header();
+            let others = self
+                .subscriptions
+                .iter()
+                .enumerate()
+                .filter(|(index, other)| {
+                    *index != subscriber.0 && other.channel == channel && tag(other.subscription.kind()) == kind
+                })
+                .count();
+            if others == 0 {
+                // Nobody else here wants it: read in place and let go (or just let go).
+                if kind == wanted {
+                    count += deliver_to(subscription, sample.payload(), deliver);
+                }
+                continue;
+            }
+            let held = if held_samples < self.channel_subscribers[channel].hold_limit {
+                held_samples += 1;
+                Held::Sample(Rc::new(sample))
+            } else {
+                Held::Copy(Rc::from(sample.payload()))
+            };
+            if kind == wanted {
+                count += deliver_to(subscription, held.bytes(), deliver);
+            }
+            for (index, other) in self.subscriptions.iter_mut().enumerate() {
+                if index != subscriber.0 && other.channel == channel && tag(other.subscription.kind()) == kind {
+                    other.held.push_back(held.clone());
                 }
             }
         }
@@ -445,17 +660,22 @@ impl Transport for Endpoint {
             backend: BACKEND,
             message: format!("{error:?}"),
         };
-        // Samples may already be waiting (sent before this subscriber's listener existed, or
-        // history): do not sleep on them.
-        let pending = self
-            .subscribers
-            .iter()
-            .any(|open| open.subscriber.has_samples().unwrap_or(false));
+        // Samples may already be waiting (held for a subscription, sent before this
+        // subscriber's listener existed, or history): do not sleep on them.
+        let pending = self.subscriptions.iter().any(|open| !open.held.is_empty())
+            || self
+                .channel_subscribers
+                .iter()
+                .any(|open| open.subscriber.has_samples().unwrap_or(false));
         if !pending {
             // The listeners' descriptors, polled in one system call: what a WaitSet does,
             // without building one (and opening /proc) on every wait.
             self.poll_fds.clear();
-            let listeners = self.subscribers.iter().map(|open| &open.listener).chain(self.joiners.iter());
+            let listeners = self
+                .channel_subscribers
+                .iter()
+                .map(|open| &open.listener)
+                .chain(self.joiners.iter());
             for listener in listeners {
                 // SAFETY: the descriptor stays owned by the listener, which outlives the poll.
                 let fd = unsafe { listener.file_descriptor().native_handle() };
@@ -485,7 +705,7 @@ impl Transport for Endpoint {
             }
         }
         // Consume the notifications: the samples themselves are drained by `drain`.
-        for open in &self.subscribers {
+        for open in &self.channel_subscribers {
             let _ = open.listener.try_wait(|_| {});
         }
         let mut joined = false;
@@ -493,10 +713,9 @@ impl Transport for Endpoint {
             let _ = listener.try_wait(|activation| joined |= activation.id == JOINED);
         }
         // A late Setup subscriber: connect it, which hands it the retained Setup, and wake it.
-        // Only then: the other publishers connect new subscribers when they send, and
-        // updating a thousand Sense publishers on every wake-up starved the agents starting.
+        // Only then: the other publishers connect new subscribers when they send.
         if joined {
-            for open in self.publishers.iter().filter(|open| open.topic == Topic::Setup) {
+            for open in self.channel_publishers.iter().filter(|open| open.channel == Channel::Setup) {
                 let _ = open.publisher.update_connections();
                 let _ = open.notifier.notify();
             }
@@ -563,4 +782,42 @@ pub fn remove_stale_resources() -> Result<u64, OpenError> {
     })
     .map_err(|error| backend_error("listing nodes", error))?;
     Ok(cleaned)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::batch::BatchBuilder;
+
+    #[test]
+    fn a_robot_gets_its_record_nothing_or_for_a_corrupt_batch_an_empty_payload() {
+        let mut batch = BatchBuilder::new(3);
+        assert!(batch.push(1, b"one"));
+        let bytes = batch.to_bytes();
+        let got = |subscription, payload: &[u8]| {
+            let mut got = Vec::new();
+            let count = deliver_to(subscription, payload, &mut |record| got.push(record.to_vec()));
+            assert_eq!(count, got.len());
+            got
+        };
+        assert_eq!(got(Subscription::Sense(1), &bytes), vec![b"one".to_vec()]);
+        assert!(got(Subscription::Sense(0), &bytes).is_empty());
+        // Not a batch: handed on empty, so that the codec rejects it and it is counted.
+        assert_eq!(got(Subscription::Sense(1), &bytes[..6]), vec![Vec::<u8>::new()]);
+        // Other kinds go through whole.
+        assert_eq!(got(Subscription::Frame, &bytes), vec![bytes.clone()]);
+    }
+
+    #[test]
+    fn broadcast_pools_stay_small_with_many_subscribers() {
+        let sizing = Sizing::new(1000);
+        for channel in [Channel::Setup, Channel::Control, Channel::Downlink, Channel::Uplink, Channel::Truth] {
+            let limits = limits(channel, &sizing);
+            let worst_case = limits.subscribers * (limits.buffer + limits.borrowed) + limits.history + 2;
+            let reserved = preallocated_samples(&limits, worst_case);
+            assert!(reserved <= worst_case);
+            assert!(reserved <= 300, "{channel:?} reserves {reserved} samples");
+            assert!(reserved >= limits.buffer + limits.history + limits.borrowed, "{channel:?}");
+        }
+    }
 }

@@ -6,8 +6,10 @@
 //!   [`DecodeError`](codec::DecodeError), never a panic.
 //! - [`transport`]: the [`Transport`] trait, and its backends [`inproc`] (channels, for
 //!   tests), [`ipc`] (iceoryx2 shared memory, one machine) and [`zenoh`] (across machines).
+//! - [`batch`]: one payload per robot carried as one (the world's Sense of a tick).
 //! - [`medium`]: the simulated radio (range, loss, delay), on top of any backend.
 
+pub mod batch;
 pub mod codec;
 pub mod inproc;
 pub mod ipc;

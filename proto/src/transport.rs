@@ -2,7 +2,8 @@
 //! codec's bytes) between peers of one run; it never looks inside them.
 //!
 //! The model is publish-subscribe on a fixed set of topics (one per message kind, some per
-//! robot). A process opens its publishers and subscriptions once, then loops: `wait` until
+//! robot; the world's Sense of a tick goes out as one [`batch`](crate::batch) of a record per
+//! robot, each robot receiving only its own). A process opens its publishers and subscriptions once, then loops: `wait` until
 //! something may have arrived, `drain` each subscription (everything waiting, oldest first),
 //! `publish`. Waiting blocks in the OS (no busy polling); a wake-up may be spurious.
 
@@ -15,8 +16,9 @@ use crate::message::{MessageKind, Peer};
 pub enum Topic {
     /// The run's Setup, kept for late joiners (world).
     Setup,
-    /// Sense for one robot (world).
-    Sense(u32),
+    /// Sense for every robot (world): each payload is a [`batch`](crate::batch) whose record
+    /// `i` goes to robot `i`'s [`Subscription::Sense`].
+    Senses,
     /// One robot's State broadcast (that robot).
     State(u32),
     /// The medium's Frame (world).
@@ -34,7 +36,7 @@ pub enum Topic {
 pub enum Subscription {
     /// The Setup: the last one published, even if published before subscribing.
     Setup,
-    /// Sense for one robot.
+    /// Sense for one robot: its record of each [`Topic::Senses`] batch.
     Sense(u32),
     /// Every robot's State broadcasts.
     States,
@@ -53,7 +55,7 @@ impl Topic {
     pub fn kind(self) -> MessageKind {
         match self {
             Topic::Setup => MessageKind::Setup,
-            Topic::Sense(_) => MessageKind::Sense,
+            Topic::Senses => MessageKind::Sense,
             Topic::State(_) => MessageKind::State,
             Topic::Frame => MessageKind::Frame,
             Topic::Command(_) => MessageKind::Command,
@@ -65,23 +67,24 @@ impl Topic {
     /// The robot it belongs to, for per-robot topics.
     pub fn robot(self) -> Option<u32> {
         match self {
-            Topic::Sense(id) | Topic::State(id) | Topic::Command(id) => Some(id),
+            Topic::State(id) | Topic::Command(id) => Some(id),
             _ => None,
         }
     }
 
-    /// Whether a subscription receives what is published here.
+    /// Whether a subscription receives what is published here (for [`Topic::Senses`]: its
+    /// robot's record of it).
     pub fn matches(self, subscription: Subscription) -> bool {
-        match (self, subscription) {
+        matches!(
+            (self, subscription),
             (Topic::Setup, Subscription::Setup)
-            | (Topic::State(_), Subscription::States)
-            | (Topic::Frame, Subscription::Frame)
-            | (Topic::Command(_), Subscription::Commands)
-            | (Topic::Truth, Subscription::Truth)
-            | (Topic::Control, Subscription::Control) => true,
-            (Topic::Sense(published), Subscription::Sense(wanted)) => published == wanted,
-            _ => false,
-        }
+                | (Topic::Senses, Subscription::Sense(_))
+                | (Topic::State(_), Subscription::States)
+                | (Topic::Frame, Subscription::Frame)
+                | (Topic::Command(_), Subscription::Commands)
+                | (Topic::Truth, Subscription::Truth)
+                | (Topic::Control, Subscription::Control)
+        )
     }
 }
 
@@ -160,6 +163,9 @@ pub enum SendError {
     /// No such publisher.
     #[error("no publisher {0:?}")]
     UnknownPublisher(PublisherId),
+    /// A [`Topic::Senses`] payload that is not a readable batch.
+    #[error("not a batch: {0}")]
+    Batch(#[from] crate::batch::BatchError),
     /// Larger than the backend carries.
     #[error("payload of {len} bytes, at most {max}")]
     Oversized {
@@ -225,11 +231,14 @@ pub trait Transport {
     fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError>;
 
     /// Publishes one payload (to every current subscriber; for [`Topic::Setup`] also to
-    /// later ones).
+    /// later ones; for [`Topic::Senses`] a batch, each record to its robot, an empty record to
+    /// nobody).
     fn publish(&mut self, publisher: PublisherId, payload: &[u8]) -> Result<(), SendError>;
 
     /// Hands every payload waiting on `subscriber` to `deliver`, oldest first per sender;
     /// returns how many. The slice may be the shared-memory sample itself: read it in place.
+    /// A batch that cannot be read is handed on as an empty payload, which the codec rejects
+    /// (and the receiver counts).
     fn drain(&mut self, subscriber: SubscriberId, deliver: &mut dyn FnMut(&[u8])) -> Result<usize, ReceiveError>;
 
     /// Blocks until something may have arrived on any subscription, or `timeout` passes.
@@ -244,7 +253,7 @@ pub trait Transport {
 pub fn may_publish(peer: Peer, topic: Topic) -> bool {
     match (peer, topic) {
         (Peer::Robot(me), Topic::State(id) | Topic::Command(id)) => me == id,
-        (Peer::World, Topic::Setup | Topic::Sense(_) | Topic::Frame | Topic::Truth | Topic::Control) => true,
+        (Peer::World, Topic::Setup | Topic::Senses | Topic::Frame | Topic::Truth | Topic::Control) => true,
         (Peer::Launcher, Topic::Control) => true,
         _ => false,
     }

@@ -129,6 +129,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::{ConsolidationMode, Query, QueryTarget, Queryable, Reply};
 use zenoh::sample::{Locality, Sample, SampleKind};
 
+use crate::batch::Batch;
 use crate::codec::{DEFAULT_MAX_PAYLOAD, MAX_ROBOTS, RunId};
 use crate::message::{MessageKind, Peer};
 use crate::transport::{
@@ -266,9 +267,22 @@ pub struct Endpoint {
     session: zenoh::Session,
 }
 
-struct Outlet {
-    topic: Topic,
-    publisher: Publisher<'static>,
+enum Outlet {
+    /// One key.
+    Key { topic: Topic, publisher: Publisher<'static> },
+    /// [`Topic::Senses`]: a batch is split into `sense/<robot>` keys, a publisher for each,
+    /// declared at its robot's first record.
+    PerRobot { publishers: HashMap<u32, Publisher<'static>> },
+}
+
+fn declare_publisher(session: &zenoh::Session, key: String) -> Result<Publisher<'static>, OpenError> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::Data)
+        .encoding(Encoding::APPLICATION_OCTET_STREAM)
+        .wait()
+        .map_err(|error| open_error(&format!("a publisher on {key}"), error))
 }
 
 impl Endpoint {
@@ -324,15 +338,14 @@ impl Transport for Endpoint {
         if !may_publish(self.peer, topic) {
             return Err(OpenError::NotAllowed { peer: self.peer, topic });
         }
+        if topic == Topic::Senses {
+            self.publishers.push(Outlet::PerRobot {
+                publishers: HashMap::new(),
+            });
+            return Ok(PublisherId(self.publishers.len() - 1));
+        }
         let key = topic_key(&self.prefix, topic, self.peer);
-        let publisher = self
-            .session
-            .declare_publisher(key.clone())
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::Data)
-            .encoding(Encoding::APPLICATION_OCTET_STREAM)
-            .wait()
-            .map_err(|error| open_error(&format!("a publisher on {key}"), error))?;
+        let publisher = declare_publisher(&self.session, key.clone())?;
         if topic == Topic::Setup && self.setup_queryable.is_none() {
             let retained = Arc::clone(&self.retained_setup);
             let reply_key = publisher.key_expr().clone();
@@ -344,7 +357,7 @@ impl Transport for Endpoint {
                 .map_err(|error| open_error(&format!("the Setup queryable on {key}"), error))?;
             self.setup_queryable = Some(queryable);
         }
-        self.publishers.push(Outlet { topic, publisher });
+        self.publishers.push(Outlet::Key { topic, publisher });
         Ok(PublisherId(self.publishers.len() - 1))
     }
 
@@ -387,23 +400,47 @@ impl Transport for Endpoint {
     fn publish(&mut self, publisher: PublisherId, payload: &[u8]) -> Result<(), SendError> {
         let outlet = self
             .publishers
-            .get(publisher.0)
+            .get_mut(publisher.0)
             .ok_or(SendError::UnknownPublisher(publisher))?;
-        if payload.len() > DEFAULT_MAX_PAYLOAD {
-            return Err(SendError::Oversized {
-                len: payload.len(),
-                max: DEFAULT_MAX_PAYLOAD,
-            });
+        let put = |publisher: &Publisher<'static>, payload: &[u8]| {
+            if payload.len() > DEFAULT_MAX_PAYLOAD {
+                return Err(SendError::Oversized {
+                    len: payload.len(),
+                    max: DEFAULT_MAX_PAYLOAD,
+                });
+            }
+            publisher.put(ZBytes::from(payload)).wait().map_err(|error| SendError::Backend {
+                backend: BACKEND,
+                message: error.to_string(),
+            })
+        };
+        match outlet {
+            Outlet::Key { topic, publisher } => {
+                if *topic == Topic::Setup {
+                    // Retained before it is sent, so that a query racing the put still finds it.
+                    *lock(&self.retained_setup) = Some(ZBytes::from(payload));
+                }
+                put(publisher, payload)
+            }
+            Outlet::PerRobot { publishers } => {
+                let batch = Batch::open(payload)?;
+                for (robot, record) in batch.records() {
+                    let record = record?;
+                    let publisher = match publishers.entry(robot) {
+                        std::collections::hash_map::Entry::Occupied(entry) => entry.into_mut(),
+                        std::collections::hash_map::Entry::Vacant(entry) => {
+                            let key = sense_key(&self.prefix, robot);
+                            entry.insert(declare_publisher(&self.session, key).map_err(|error| SendError::Backend {
+                                backend: BACKEND,
+                                message: error.to_string(),
+                            })?)
+                        }
+                    };
+                    put(publisher, record)?;
+                }
+                Ok(())
+            }
         }
-        let bytes = ZBytes::from(payload);
-        if outlet.topic == Topic::Setup {
-            // Retained before it is sent, so that a query racing the put still finds it.
-            *lock(&self.retained_setup) = Some(bytes.clone());
-        }
-        outlet.publisher.put(bytes).wait().map_err(|error| SendError::Backend {
-            backend: BACKEND,
-            message: error.to_string(),
-        })
     }
 
     fn drain(&mut self, subscriber: SubscriberId, deliver: &mut dyn FnMut(&[u8])) -> Result<usize, ReceiveError> {
@@ -654,11 +691,16 @@ fn topic_key(prefix: &str, topic: Topic, peer: Peer) -> String {
     }
 }
 
+/// The key robot `robot`'s Sense is published on.
+fn sense_key(prefix: &str, robot: u32) -> String {
+    format!("{prefix}{}/{robot}", MessageKind::Sense.name())
+}
+
 /// The key expression a subscription listens on.
 fn subscription_key(prefix: &str, subscription: Subscription) -> String {
     let kind = subscription.kind().name();
     match subscription {
-        Subscription::Sense(id) => format!("{prefix}{kind}/{id}"),
+        Subscription::Sense(id) => sense_key(prefix, id),
         _ => format!("{prefix}{kind}/*"),
     }
 }
@@ -668,7 +710,8 @@ fn subscription_key(prefix: &str, subscription: Subscription) -> String {
 fn parse_topic_key(prefix: &str, key: &str) -> Option<Sender> {
     let (kind, rest) = key.strip_prefix(prefix)?.split_once('/')?;
     let sender = match kind {
-        "sense" => (Topic::Sense(parse_robot(rest)?), Peer::World),
+        // Which robot's is checked by zenoh itself: a Sense subscription names its key whole.
+        "sense" => parse_robot(rest).map(|_| (Topic::Senses, Peer::World))?,
         "state" => {
             let id = parse_robot(rest)?;
             (Topic::State(id), Peer::Robot(id))
@@ -837,10 +880,7 @@ mod tests {
             topic_key(PREFIX, Topic::Command(17), Peer::Robot(17)),
             "orca-swarm/r1/command/17"
         );
-        assert_eq!(
-            topic_key(PREFIX, Topic::Sense(17), Peer::World),
-            "orca-swarm/r1/sense/17"
-        );
+        assert_eq!(sense_key(PREFIX, 17), "orca-swarm/r1/sense/17");
         assert_eq!(
             topic_key(PREFIX, Topic::Setup, Peer::World),
             "orca-swarm/r1/setup/world"
@@ -874,7 +914,6 @@ mod tests {
         for (topic, peer) in [
             (Topic::State(3), Peer::Robot(3)),
             (Topic::Command(0), Peer::Robot(0)),
-            (Topic::Sense(9), Peer::World),
             (Topic::Setup, Peer::World),
             (Topic::Frame, Peer::World),
             (Topic::Truth, Peer::World),
@@ -886,10 +925,15 @@ mod tests {
                 Some((topic, peer))
             );
         }
+        assert_eq!(
+            parse_topic_key(PREFIX, &sense_key(PREFIX, 9)),
+            Some((Topic::Senses, Peer::World))
+        );
         for stranger in [
             "orca-swarm/r2/state/3",
             "orca-swarm/r1/state/+3",
             "orca-swarm/r1/state/x",
+            "orca-swarm/r1/sense/world",
             "orca-swarm/r1/state/3/extra",
             "orca-swarm/r1/state/99999999999",
             "orca-swarm/r1/frame/launcher",

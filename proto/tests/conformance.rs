@@ -7,6 +7,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use glam::Vec2;
+use proto::batch::BatchBuilder;
 use proto::codec::{self, Acceptance};
 use proto::message::{self as msg, Header, Message, PROTOCOL_VERSION, Peer};
 use proto::{Rejections, RunId, Sizing, Subscription, Topic, Transport};
@@ -176,6 +177,74 @@ pub fn fan_out(backend: &dyn Backend) {
     }
 }
 
+pub fn each_robot_gets_its_record_of_a_batch(backend: &dyn Backend) {
+    const AGENTS: u32 = 4;
+    let mut world = backend.connect(Peer::World);
+    let mut agents: Vec<_> = (0..AGENTS).map(|id| backend.connect(Peer::Robot(id))).collect();
+    let subscribers: Vec<_> = agents
+        .iter_mut()
+        .enumerate()
+        .map(|(id, agent)| agent.subscribe(Subscription::Sense(id as u32)).unwrap())
+        .collect();
+    let publisher = world.advertise(Topic::Senses).unwrap();
+    // Robot 2 gets nothing this tick; the others their own, of different lengths.
+    let record = |robot: u32, tick: u8| vec![tick; 8 + robot as usize * 100];
+    for tick in 1..=2u8 {
+        let mut batch = BatchBuilder::new(AGENTS as usize);
+        for robot in [0, 1, 3] {
+            assert!(batch.push(robot, &record(robot, tick)));
+        }
+        world.publish(publisher, &batch.to_bytes()).unwrap();
+    }
+    // A marker every robot gets, so that robot 2 knows nothing else is coming.
+    let mut last = BatchBuilder::new(AGENTS as usize);
+    for robot in 0..AGENTS {
+        assert!(last.push(robot, b"last"));
+    }
+    world.publish(publisher, &last.to_bytes()).unwrap();
+    for (robot, (agent, subscriber)) in agents.iter_mut().zip(subscribers).enumerate() {
+        let robot = robot as u32;
+        let expected = match robot {
+            2 => vec![b"last".to_vec()],
+            _ => vec![record(robot, 1), record(robot, 2), b"last".to_vec()],
+        };
+        assert_eq!(collect(agent.as_mut(), subscriber, expected.len()), expected, "robot {robot}");
+    }
+    // Bytes that are no batch are refused before they go anywhere.
+    assert!(matches!(world.publish(publisher, &[1, 0]), Err(proto::transport::SendError::Batch(_))));
+}
+
+pub fn kinds_from_one_sender_stay_apart(backend: &dyn Backend) {
+    // One sender publishing two kinds, one receiver subscribed to both: each subscription
+    // gets its own kind, in order, whichever is drained first.
+    let mut world = backend.connect(Peer::World);
+    let mut robot = backend.connect(Peer::Robot(1));
+    let states = world.subscribe(Subscription::States).unwrap();
+    let commands = world.subscribe(Subscription::Commands).unwrap();
+    let sense = robot.subscribe(Subscription::Sense(1)).unwrap();
+    let frames = robot.subscribe(Subscription::Frame).unwrap();
+    let state_publisher = robot.advertise(Topic::State(1)).unwrap();
+    let command_publisher = robot.advertise(Topic::Command(1)).unwrap();
+    let sense_publisher = world.advertise(Topic::Senses).unwrap();
+    let frame_publisher = world.advertise(Topic::Frame).unwrap();
+    // Three ticks: within the shortest queue of any backend (ipc's downlink holds four).
+    const TICKS: u8 = 3;
+    for tick in 0..TICKS {
+        robot.publish(state_publisher, &[b's', tick]).unwrap();
+        robot.publish(command_publisher, &[b'c', tick]).unwrap();
+        let mut batch = BatchBuilder::new(2);
+        assert!(batch.push(1, &[b'n', tick]));
+        world.publish(sense_publisher, &batch.to_bytes()).unwrap();
+        world.publish(frame_publisher, &[b'f', tick]).unwrap();
+    }
+    let expect = |letter: u8| (0..TICKS).map(|tick| vec![letter, tick]).collect::<Vec<_>>();
+    // Commands first, though States were sent first.
+    assert_eq!(collect(world.as_mut(), commands, TICKS.into()), expect(b'c'));
+    assert_eq!(collect(world.as_mut(), states, TICKS.into()), expect(b's'));
+    assert_eq!(collect(robot.as_mut(), frames, TICKS.into()), expect(b'f'));
+    assert_eq!(collect(robot.as_mut(), sense, TICKS.into()), expect(b'n'));
+}
+
 pub fn late_joiner_gets_setup(backend: &dyn Backend) {
     let mut world = backend.connect(Peer::World);
     let publisher = world.advertise(Topic::Setup).unwrap();
@@ -321,6 +390,14 @@ macro_rules! conformance {
             #[test]
             fn fan_out() {
                 super::fan_out(&backend("fanout"));
+            }
+            #[test]
+            fn each_robot_gets_its_record_of_a_batch() {
+                super::each_robot_gets_its_record_of_a_batch(&backend("batch"));
+            }
+            #[test]
+            fn kinds_from_one_sender_stay_apart() {
+                super::kinds_from_one_sender_stay_apart(&backend("apart"));
             }
             #[test]
             fn late_joiner_gets_setup() {

@@ -68,7 +68,7 @@ struct World {
     movers: Vec<Body>,
     mover_distance: Vec<f64>,
     rng: ChaCha8Rng,
-    sense: Vec<PublisherId>,
+    sense: PublisherId,
     frame: Option<PublisherId>,
     truth: PublisherId,
     control: PublisherId,
@@ -98,9 +98,7 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         MediumMode::Direct => None,
     };
     let setup_publisher = link.advertise(Topic::Setup)?;
-    let sense = (0..scenario.robots.len() as u32)
-        .map(|id| link.advertise(Topic::Sense(id)))
-        .collect::<Result<Vec<_>, _>>()?;
+    let sense = link.advertise(Topic::Senses)?;
     let frame = match medium {
         MediumMode::Relay => Some(link.advertise(Topic::Frame)?),
         MediumMode::Direct => None,
@@ -286,6 +284,7 @@ impl World {
             lost_set.insert(id);
         }
         let live: Vec<usize> = self.live().collect();
+        let mut senses = Vec::with_capacity(live.len());
         for id in live {
             let truth = self.robots[id].body;
             let sensing = self.scenario.sensing;
@@ -312,17 +311,19 @@ impl World {
                     lost_in_range.push(LostRobot { robot: other, position });
                 }
             }
-            let message = Message::Sense(Sense {
-                robot: id as u32,
-                position: own.position,
-                velocity: own.velocity,
-                movers,
-                lost: lost_set.clone(),
-                lost_in_range,
-            });
-            self.link.send(self.sense[id], tick, &message)?;
+            senses.push((
+                id as u32,
+                Message::Sense(Sense {
+                    robot: id as u32,
+                    position: own.position,
+                    velocity: own.velocity,
+                    movers,
+                    lost: lost_set.clone(),
+                    lost_in_range,
+                }),
+            ));
         }
-        Ok(())
+        self.link.send_batch(self.sense, tick, self.robots.len(), &senses)
     }
 
     /// Collects one message of `tick` from every live robot on `subscriber` until all came
