@@ -1453,3 +1453,33 @@ spacing = 2.0
     assert_eq!((e.line, e.key.as_str()), (9, "grid[0]"));
     assert!(e.message.contains("goal"), "{e}");
 }
+
+#[test]
+fn a_word_outside_its_choices_is_an_error_naming_them_at_its_line() {
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[defaults]
+approach = "glide"
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+    assert_error(&e, 6, "defaults.approach", r#"expected "brake" or "rvo2", found "glide""#);
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+orca = "fixed"
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+    assert_error(&e, 4, "orca", r#"expected "rvo2" or "corrected", found "fixed""#);
+}

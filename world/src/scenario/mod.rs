@@ -471,18 +471,8 @@ fn read_params(table: &mut Table<'_>, base: ParamsRead) -> reader::Result<Params
     if let Some(v) = table.number_or_inf("arrival_speed", Bound::NonNegative)? {
         params.arrival_speed = float(v);
     }
-    if let Some((text, span)) = table.string("approach")? {
-        params.approach = match text.as_str() {
-            "brake" => GoalApproach::Brake,
-            "rvo2" => GoalApproach::Rvo2,
-            other => {
-                return Err(Complaint {
-                    span,
-                    key: table.key_path("approach"),
-                    message: format!("expected \"brake\" or \"rvo2\", found \"{other}\""),
-                });
-            }
-        };
+    if let Some(approach) = table.choice("approach", &[("brake", GoalApproach::Brake), ("rvo2", GoalApproach::Rvo2)])? {
+        params.approach = approach;
     }
     Ok(ParamsRead {
         params,
@@ -506,20 +496,9 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
     let max_steps = root.integer("max_steps")?;
     let max_steps = root.required("max_steps", max_steps)?;
     let seed = root.integer("seed")?.unwrap_or(0);
-    let orca = match root.string("orca")? {
-        None => OrcaVariant::default(),
-        Some((text, span)) => match text.as_str() {
-            "rvo2" => OrcaVariant::Rvo2,
-            "corrected" => OrcaVariant::Corrected,
-            other => {
-                return Err(Complaint {
-                    span,
-                    key: "orca".into(),
-                    message: format!("expected \"rvo2\" or \"corrected\", found \"{other}\""),
-                });
-            }
-        },
-    };
+    let orca = root
+        .choice("orca", &[("rvo2", OrcaVariant::Rvo2), ("corrected", OrcaVariant::Corrected)])?
+        .unwrap_or_default();
 
     let builtin_defaults = ParamsRead {
         params: RobotParams::DEFAULT,
@@ -615,18 +594,8 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         if let Some(v) = table.number("density_per_neighbor", Bound::NonNegative)? {
             fuzzy.density_per_neighbor = v as f32;
         }
-        if let Some((text, span)) = table.string("neighbors")? {
-            fuzzy.neighbors = match text.as_str() {
-                "nearest" => FuzzyNeighbors::Nearest,
-                "all" => FuzzyNeighbors::All,
-                other => {
-                    return Err(Complaint {
-                        span,
-                        key: table.key_path("neighbors"),
-                        message: format!("expected \"nearest\" or \"all\", found \"{other}\""),
-                    });
-                }
-            };
+        if let Some(neighbors) = table.choice("neighbors", &[("nearest", FuzzyNeighbors::Nearest), ("all", FuzzyNeighbors::All)])? {
+            fuzzy.neighbors = neighbors;
         }
         table.finish()?;
     }
@@ -823,20 +792,9 @@ fn read_mover(table: &mut Table<'_>) -> reader::Result<Mover> {
     }
     let speed = table.number("speed", Bound::NonNegative)?;
     let speed = table.required("speed", speed)? as f32;
-    let motion = match table.string("motion")? {
-        None => Motion::BackAndForth,
-        Some((text, span)) => match text.as_str() {
-            "loop" => Motion::Loop,
-            "back-and-forth" => Motion::BackAndForth,
-            other => {
-                return Err(Complaint {
-                    span,
-                    key: table.key_path("motion"),
-                    message: format!("expected \"loop\" or \"back-and-forth\", found \"{other}\""),
-                });
-            }
-        },
-    };
+    let motion = table
+        .choice("motion", &[("loop", Motion::Loop), ("back-and-forth", Motion::BackAndForth)])?
+        .unwrap_or(Motion::BackAndForth);
     Ok(Mover {
         shape,
         waypoints,

@@ -182,6 +182,25 @@ impl<'a> Table<'a> {
         }
     }
 
+    /// An optional string that must name one of `choices`, read as that choice's value.
+    pub fn choice<T: Copy>(&mut self, key: &str, choices: &[(&str, T)]) -> Result<Option<T>> {
+        let Some((text, span)) = self.string(key)? else {
+            return Ok(None);
+        };
+        match choices.iter().find(|(name, _)| *name == text) {
+            Some((_, value)) => Ok(Some(*value)),
+            None => {
+                let names: Vec<String> = choices.iter().map(|(name, _)| format!("\"{name}\"")).collect();
+                let expected = match names.as_slice() {
+                    [only] => only.clone(),
+                    [init @ .., last] => format!("{} or {last}", init.join(", ")),
+                    [] => "nothing".into(),
+                };
+                Err(self.wrong(key, span, format!("expected {expected}, found \"{text}\"")))
+            }
+        }
+    }
+
     /// An optional point `[x, y]` of finite numbers.
     pub fn point(&mut self, key: &str) -> Result<Option<(Vec2, Range<usize>)>> {
         let Some(value) = self.take(key) else {
