@@ -101,8 +101,17 @@ impl Channel {
     }
 }
 
+/// A sample's user header, written out so that it stays put whatever the enum's order.
 fn tag(kind: MessageKind) -> Tag {
-    kind as Tag
+    match kind {
+        MessageKind::Setup => 0,
+        MessageKind::Sense => 1,
+        MessageKind::State => 2,
+        MessageKind::Frame => 3,
+        MessageKind::Command => 4,
+        MessageKind::Truth => 5,
+        MessageKind::Control => 6,
+    }
 }
 
 /// A channel this endpoint publishes on (shared by its topics there).
