@@ -131,6 +131,13 @@ struct ChannelSubscriber {
     /// Samples that may be held for other subscriptions at once (below iceoryx2's borrow limit,
     /// so that receiving never fails for it).
     hold_limit: usize,
+    /// Whether samples may be waiting: since it opened (history, samples sent before its
+    /// listener existed) or since its listener was notified, until a drain empties it or
+    /// iceoryx2 says there are none (a notification without a sample: the world wakes Setup
+    /// subscribers whenever one joins). `wait` asks iceoryx2 only then: it checks every
+    /// connection, and with a thousand publishers on the uplink that was a scan of a thousand
+    /// shared-memory segments on every wake-up of the world.
+    may_have_samples: bool,
     _services: (PubSub, Event),
 }
 
@@ -465,6 +472,7 @@ impl Endpoint {
             subscriber,
             listener,
             hold_limit: limits.borrowed.saturating_sub(1),
+            may_have_samples: true,
             _services: (pubsub, event),
         });
         Ok(self.channel_subscribers.len() - 1)
@@ -623,7 +631,10 @@ impl Transport for Endpoint {
         loop {
             let sample = match self.channel_subscribers[channel].subscriber.receive() {
                 Ok(Some(sample)) => sample,
-                Ok(None) => return Ok(count),
+                Ok(None) => {
+                    self.channel_subscribers[channel].may_have_samples = false;
+                    return Ok(count);
+                }
                 Err(error) => {
                     return Err(ReceiveError::Backend {
                         backend: BACKEND,
@@ -670,12 +681,13 @@ impl Transport for Endpoint {
             message: format!("{error:?}"),
         };
         // Samples may already be waiting (held for a subscription, sent before this
-        // subscriber's listener existed, or history): do not sleep on them.
+        // subscriber's listener existed, history, or notified and not yet drained): do not
+        // sleep on them.
+        for open in self.channel_subscribers.iter_mut().filter(|open| open.may_have_samples) {
+            open.may_have_samples = open.subscriber.has_samples().unwrap_or(false);
+        }
         let pending = self.subscriptions.iter().any(|open| !open.held.is_empty())
-            || self
-                .channel_subscribers
-                .iter()
-                .any(|open| open.subscriber.has_samples().unwrap_or(false));
+            || self.channel_subscribers.iter().any(|open| open.may_have_samples);
         if !pending {
             // The listeners' descriptors, polled in one system call: what a WaitSet does,
             // without building one (and opening /proc) on every wait.
@@ -714,8 +726,10 @@ impl Transport for Endpoint {
             }
         }
         // Consume the notifications: the samples themselves are drained by `drain`.
-        for open in &self.channel_subscribers {
-            let _ = open.listener.try_wait(|_| {});
+        for open in &mut self.channel_subscribers {
+            let mut notified = false;
+            let _ = open.listener.try_wait(|_| notified = true);
+            open.may_have_samples |= notified;
         }
         let mut joined = false;
         if let Some(listener) = &self.joiners {
