@@ -73,18 +73,23 @@ enum Channel {
     Control,
     /// World to agents: Sense batches and Frames.
     Downlink,
-    /// Agents to the world (and to each other, with the direct medium): States and Commands.
+    /// Agents to the world (and to each other, with the direct medium): States, and
+    /// Commands unless the medium is direct.
     Uplink,
+    /// Agents to the world: Commands, with the direct medium (every agent listens to the
+    /// uplink then, and would wake for every other robot's Command).
+    Commands,
     /// World to observer.
     Truth,
 }
 
 impl Channel {
-    fn of(kind: MessageKind) -> Channel {
+    fn of(kind: MessageKind, sizing: &Sizing) -> Channel {
         match kind {
             MessageKind::Setup => Channel::Setup,
             MessageKind::Control => Channel::Control,
             MessageKind::Sense | MessageKind::Frame => Channel::Downlink,
+            MessageKind::Command if sizing.direct => Channel::Commands,
             MessageKind::State | MessageKind::Command => Channel::Uplink,
             MessageKind::Truth => Channel::Truth,
         }
@@ -96,6 +101,7 @@ impl Channel {
             Channel::Control => "control",
             Channel::Downlink => "downlink",
             Channel::Uplink => "uplink",
+            Channel::Commands => "commands",
             Channel::Truth => "truth",
         }
     }
@@ -337,6 +343,11 @@ fn limits(channel: Channel, sizing: &Sizing) -> Limits {
             initial_slice: 64,
             ..base
         },
+        Channel::Commands => Limits {
+            publishers: robots,
+            initial_slice: 64,
+            ..base
+        },
         Channel::Truth => Limits {
             // The observer must see every tick: a deep queue lets it fall behind for a while.
             buffer: queue.max(256),
@@ -563,13 +574,13 @@ impl Transport for Endpoint {
         if !may_publish(self.peer, topic) {
             return Err(OpenError::NotAllowed { peer: self.peer, topic });
         }
-        let channel = self.channel_publisher(Channel::of(topic.kind()))?;
+        let channel = self.channel_publisher(Channel::of(topic.kind(), &self.sizing))?;
         self.publishers.push((topic, channel));
         Ok(PublisherId(self.publishers.len() - 1))
     }
 
     fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError> {
-        let channel = self.channel_subscriber(Channel::of(subscription.kind()))?;
+        let channel = self.channel_subscriber(Channel::of(subscription.kind(), &self.sizing))?;
         self.subscriptions.push(OpenSubscription {
             subscription,
             channel,
@@ -834,7 +845,7 @@ mod tests {
     #[test]
     fn broadcast_pools_stay_small_with_many_subscribers() {
         let sizing = Sizing::new(1000);
-        for channel in [Channel::Setup, Channel::Control, Channel::Downlink, Channel::Uplink, Channel::Truth] {
+        for channel in [Channel::Setup, Channel::Control, Channel::Downlink, Channel::Uplink, Channel::Commands, Channel::Truth] {
             let limits = limits(channel, &sizing);
             let worst_case = limits.subscribers * (limits.buffer + limits.borrowed) + limits.history + 2;
             let reserved = preallocated_samples(&limits, worst_case);
