@@ -306,26 +306,45 @@ mod swarm_run {
         (status, std::fs::read_to_string(dir.join("stderr")).unwrap_or_default())
     }
 
-    #[test]
-    fn a_hundred_robot_processes_run() {
+    /// Runs `scenario` (a file in tests/scenarios/ of `robots` robots) for `steps` steps and
+    /// checks that every agent process was up at once, that the run ticked with none lost,
+    /// and that no agent outlived it.
+    fn robot_processes_run(name: &str, file: &str, robots: usize, steps: u64, start_patience: Duration) {
+        // The world waits as long for the agents to join (a debug build on two cores).
+        let join_timeout = start_patience.as_millis().to_string();
         let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-        let dir = scratch("hundred");
-        let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/scenarios/hundred.toml");
-        let background = start("hundred", scenario, &["--algorithm", "orca-fl", "--max-steps", "30"], &dir);
-        let deadline = Instant::now() + Duration::from_secs(120);
+        let dir = scratch(name);
+        let scenario = format!("{}/tests/scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
+        let steps_arg = steps.to_string();
+        let args = ["--algorithm", "orca-fl", "--max-steps", &steps_arg, "--join-timeout-ms", &join_timeout];
+        let background = start(name, &scenario, &args, &dir);
+        let deadline = Instant::now() + start_patience;
         let mut most = 0;
-        while most < 100 && Instant::now() < deadline {
-            most = most.max(agents_of(&run_id("hundred")).len());
-            std::thread::sleep(Duration::from_millis(200));
+        while most < robots && Instant::now() < deadline {
+            most = most.max(agents_of(&run_id(name)).len());
+            std::thread::sleep(Duration::from_millis(500));
         }
-        assert_eq!(most, 100, "ps showed at most {most} agent processes");
+        assert_eq!(most, robots, "ps showed at most {most} agent processes");
         let (status, errors) = finish(background, &dir, Duration::from_secs(600));
         assert!(status.success(), "{errors}");
         let report = report(&dir);
-        assert_eq!(report["robots"], 100);
-        assert_eq!(report["steps"], 30);
-        assert_eq!(report["lost"], 0);
-        assert!(agents_of(&run_id("hundred")).is_empty(), "agent processes outlived the run");
+        assert_eq!(report["robots"], robots);
+        assert_eq!(report["steps"], steps);
+        assert_eq!(report["lost"], 0, "{errors}");
+        assert_eq!(report["rejected_messages"], 0, "{errors}");
+        assert!(agents_of(&run_id(name)).is_empty(), "agent processes outlived the run");
+    }
+
+    #[test]
+    fn a_hundred_robot_processes_run() {
+        robot_processes_run("hundred", "hundred.toml", 100, 30, Duration::from_secs(120));
+    }
+
+    /// Guards what a service per topic and robot broke: the world held about 20 descriptors
+    /// per agent and ran out at 20,000, and iceoryx2's default pools took gigabytes.
+    #[test]
+    fn a_thousand_robot_processes_run() {
+        robot_processes_run("thousand", "thousand.toml", 1000, 10, Duration::from_secs(400));
     }
 
     #[test]
