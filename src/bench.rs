@@ -2,9 +2,10 @@
 //! endpoints of one run in two threads of this process (each its own iceoryx2 node or zenoh
 //! session), every wake-up through the backend's wait.
 //!
-//! Latency: the world publishes a Sense (a queue of 16), the robot answers with a State as soon as it wakes;
-//! one-way latency is half of that round trip. Rate: the world sends windows of 8 payloads and
-//! waits for the robot's one State per 8 received, so every message counted arrived.
+//! Latency: the world publishes a Frame (what every agent reads each tick), the robot answers
+//! with a State as soon as it wakes; one-way latency is half of that round trip. Rate: the
+//! world sends windows of 8 payloads (as many as ipc's downlink queue holds) and waits for the
+//! robot's one State per 8 received, so every message counted arrived.
 
 use std::time::{Duration, Instant};
 
