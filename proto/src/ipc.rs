@@ -25,11 +25,12 @@
 //! are switched off (with 1000 agents they cost minutes and gigabytes): dead peers are found
 //! by [`Transport::departed`], which also removes their stale resources.
 
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
-use iceoryx2::node::NodeView;
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::{NodeDetails, NodeView};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::LoanError;
@@ -213,6 +214,8 @@ pub struct Endpoint {
     joiners: Option<Listener<ipc::Service>>,
     /// Peers seen alive by `departed`, to notice the ones that left cleanly.
     alive: BTreeSet<Peer>,
+    /// The peer of every node `departed` has read the details of.
+    known_nodes: HashMap<UniqueNodeId, Peer>,
     /// Scratch of `wait`.
     poll_fds: Vec<libc::pollfd>,
 }
@@ -534,6 +537,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
         channel_subscribers: Vec::new(),
         joiners: None,
         alive: BTreeSet::new(),
+        known_nodes: HashMap::new(),
         poll_fds: Vec::new(),
     })
 }
@@ -764,24 +768,47 @@ impl Transport for Endpoint {
     fn departed(&mut self) -> Result<Vec<Peer>, WaitError> {
         let mut now_alive = BTreeSet::new();
         let mut dead = Vec::new();
+        let (run, known) = (&self.run, &mut self.known_nodes);
+        // A node whose details cannot be read this time (being written, or momentarily
+        // inaccessible) is the peer it was at the last listing: not a departure.
+        let mut peer_of_node = |id: &UniqueNodeId, details: Option<&NodeDetails>| {
+            match details.and_then(|details| peer_of(run, details.name().as_str())) {
+                Some(peer) => {
+                    known.insert(*id, peer);
+                    Some(peer)
+                }
+                None => known.get(id).copied(),
+            }
+        };
         let listed = Node::<ipc::Service>::list(&self.config, |state| {
             match state {
                 NodeState::Alive(view) => {
-                    if let Some(peer) = view.details().as_ref().and_then(|details| peer_of(&self.run, details.name().as_str())) {
+                    if let Some(peer) = peer_of_node(view.id(), view.details().as_ref()) {
                         now_alive.insert(peer);
                     }
                 }
                 NodeState::Dead(view) => {
-                    if let Some(peer) = view.details().as_ref().and_then(|details| peer_of(&self.run, details.name().as_str())) {
-                        dead.push(peer);
+                    if let Some(peer) = peer_of_node(view.id(), view.details().as_ref()) {
+                        dead.push((*view.id(), peer));
                     }
                     // The world cleans up after the dead (the agents do not scan).
                     let _ = view.try_remove_stale_resources();
                 }
-                NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+                NodeState::Inaccessible(id) | NodeState::Undefined(id) => {
+                    if let Some(peer) = peer_of_node(&id, None) {
+                        now_alive.insert(peer);
+                    }
+                }
             }
             CallbackProgression::Continue
         });
+        let dead: Vec<Peer> = dead
+            .into_iter()
+            .map(|(id, peer)| {
+                self.known_nodes.remove(&id);
+                peer
+            })
+            .collect();
         listed.map_err(|error| WaitError::Backend {
             backend: BACKEND,
             message: format!("listing nodes: {error:?}"),
