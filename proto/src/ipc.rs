@@ -771,7 +771,9 @@ impl Transport for Endpoint {
         let (run, known) = (&self.run, &mut self.known_nodes);
         // A node whose details cannot be read this time (being written, or momentarily
         // inaccessible) is the peer it was at the last listing: not a departure.
+        let mut listed_ids = Vec::new();
         let mut peer_of_node = |id: &UniqueNodeId, details: Option<&NodeDetails>| {
+            listed_ids.push(*id);
             match details.and_then(|details| peer_of(run, details.name().as_str())) {
                 Some(peer) => {
                     known.insert(*id, peer);
@@ -802,6 +804,9 @@ impl Transport for Endpoint {
             }
             CallbackProgression::Continue
         });
+        // Forget the nodes that are gone from the list, and the dead (cleaned up just now).
+        let listed_ids: std::collections::HashSet<UniqueNodeId> = listed_ids.into_iter().collect();
+        self.known_nodes.retain(|id, _| listed_ids.contains(id));
         let dead: Vec<Peer> = dead
             .into_iter()
             .map(|(id, peer)| {
