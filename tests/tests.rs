@@ -134,7 +134,7 @@ mod simulate {
 /// per robot. Each test has its own run id; runs are serialised (two cores).
 mod swarm_run {
     use std::path::{Path, PathBuf};
-    use std::process::{Child, Command, Output};
+    use std::process::{Child, Command, Output, Stdio};
     use std::sync::Mutex;
     use std::time::{Duration, Instant};
 
@@ -345,6 +345,24 @@ mod swarm_run {
     #[test]
     fn a_thousand_robot_processes_run() {
         robot_processes_run("thousand", "thousand.toml", 1000, 10, Duration::from_secs(400));
+    }
+
+    /// Guards a silent hang: with ipc, an agent started without `--direct` in a direct run
+    /// would publish its Commands where the world never listens.
+    #[test]
+    fn an_agent_started_for_the_wrong_medium_says_so() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let run_id = run_id("wrong-medium");
+        let world = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["world", "circle", "--medium", "direct", "--run-id", &run_id, "--join-timeout-ms", "20000"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("swarm world starts");
+        let _world = Background(world);
+        let output = swarm(&["agents", "--ids", "0", "--robots", "16", "--run-id", &run_id], "");
+        assert!(!output.status.success(), "the agent ran: {}", stderr(&output));
+        assert!(stderr(&output).contains("start the agent with --direct"), "{}", stderr(&output));
     }
 
     #[test]

@@ -65,6 +65,15 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         .get(id as usize)
         .ok_or_else(|| format!("robot {id} is not in the scenario of {} robots", scenario.robots.len()))?;
     link.set_roster(scenario);
+    if (setup.medium == MediumMode::Direct) != sizing.direct {
+        // The transport lays out its services by the medium (ipc puts Commands elsewhere for
+        // a direct run): a mismatch would never reach the world.
+        let (medium, flag) = match setup.medium {
+            MediumMode::Direct => ("direct", "with"),
+            MediumMode::Relay => ("relay", "without"),
+        };
+        return Err(format!("this run's medium is {medium}: start the agent {flag} --direct"));
+    }
     let policy = match setup.algorithm {
         Algorithm::Orca => Policy::Orca,
         Algorithm::OrcaFl => Policy::OrcaFl(
