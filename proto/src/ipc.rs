@@ -14,7 +14,8 @@
 //! uplink of States and Commands), each a few file descriptors, instead of one service per
 //! topic and robot: with 1000 agents that was more descriptors than a process may have. A
 //! sample that arrives for another subscription of the same endpoint than the one being
-//! drained is held (zero-copy, a few at most; copied beyond that) until that one is drained.
+//! drained is held (zero-copy, a few at most; copied beyond that; of a Sense batch only the
+//! robot's record, copied) until that one is drained.
 //!
 //! Names: services `orca-swarm/<run>/<channel>`, nodes `<run>/<peer>`, all under the file
 //! prefix `orca_swarm_`, so that runs never meet.
@@ -155,15 +156,8 @@ enum Held {
     Sample(Rc<ReceivedSample>),
     /// A copy, once enough samples are held.
     Copy(Rc<[u8]>),
-}
-
-impl Held {
-    fn bytes(&self) -> &[u8] {
-        match self {
-            Held::Sample(sample) => sample.payload(),
-            Held::Copy(bytes) => bytes,
-        }
-    }
+    /// A robot's record of a Sense batch, copied out of it (empty if the batch is corrupt).
+    Record(Box<[u8]>),
 }
 
 struct OpenSubscription {
@@ -639,7 +633,14 @@ impl Transport for Endpoint {
         let mut count = 0;
         // What arrived earlier, while another subscription of the channel was drained.
         for held in std::mem::take(&mut open.held) {
-            count += deliver_to(subscription, held.bytes(), deliver);
+            count += match &held {
+                Held::Sample(sample) => deliver_to(subscription, sample.payload(), deliver),
+                Held::Copy(bytes) => deliver_to(subscription, bytes, deliver),
+                Held::Record(record) => {
+                    deliver(record);
+                    1
+                }
+            };
         }
         let wanted = tag(subscription.kind());
         let mut held_samples = self.held_samples(channel);
@@ -673,6 +674,25 @@ impl Transport for Endpoint {
                 }
                 continue;
             }
+            if kind == tag(MessageKind::Sense) {
+                // Only the robot's own record is kept, as a copy: a few hundred bytes, and no
+                // batch stays pinned in the world's pool while this process decides.
+                for (index, other) in self.subscriptions.iter_mut().enumerate() {
+                    let Subscription::Sense(robot) = other.subscription else { continue };
+                    if index == subscriber.0 || other.channel != channel {
+                        continue;
+                    }
+                    match Batch::open(sample.payload()).and_then(|batch| batch.record(robot)) {
+                        Ok([]) => {}
+                        Ok(record) => other.held.push_back(Held::Record(record.into())),
+                        Err(_) => other.held.push_back(Held::Record(Box::default())),
+                    }
+                }
+                if kind == wanted {
+                    count += deliver_to(subscription, sample.payload(), deliver);
+                }
+                continue;
+            }
             let held = if held_samples < self.channel_subscribers[channel].hold_limit {
                 held_samples += 1;
                 Held::Sample(Rc::new(sample))
@@ -680,7 +700,12 @@ impl Transport for Endpoint {
                 Held::Copy(Rc::from(sample.payload()))
             };
             if kind == wanted {
-                count += deliver_to(subscription, held.bytes(), deliver);
+                let bytes = match &held {
+                    Held::Sample(sample) => sample.payload(),
+                    Held::Copy(bytes) => bytes,
+                    Held::Record(record) => record,
+                };
+                count += deliver_to(subscription, bytes, deliver);
             }
             for (index, other) in self.subscriptions.iter_mut().enumerate() {
                 if index != subscriber.0 && other.channel == channel && tag(other.subscription.kind()) == kind {
