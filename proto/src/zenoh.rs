@@ -59,6 +59,11 @@
 //! arrives both ways, the copy equal byte for byte to the last Setup received on that
 //! subscription is dropped, so a late joiner sees it once.
 //!
+//! A peer whose session opened before it could reach the world (an agent started first, its
+//! link to the world coming up later) finds no queryable to answer and may miss the put too.
+//! So until a Setup arrives, the subscription asks again every [`SETUP_ASK_AGAIN`], from
+//! `wait`.
+//!
 //! # Subscriptions take effect before `subscribe` returns
 //!
 //! zenoh spreads a subscriber's declaration asynchronously: a peer that publishes right after
@@ -162,6 +167,9 @@ const BARRIER_TIMEOUT: Duration = Duration::from_secs(3);
 /// How long the late joiner's Setup query stays open.
 const SETUP_QUERY_TIMEOUT: Duration = Duration::from_secs(10);
 
+/// How often a Setup subscription that has no Setup yet asks for it again.
+const SETUP_ASK_AGAIN: Duration = Duration::from_secs(1);
+
 /// Where a peer listens when given nothing to listen on and only loopback peers to connect to.
 const LOOPBACK_LISTEN: &str = "tcp/127.0.0.1:0";
 
@@ -238,6 +246,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
         _sync: sync,
         setup_queryable: None,
         retained_setup: Arc::new(Mutex::new(None)),
+        unanswered_setup: Vec::new(),
         subscribers: Vec::new(),
         publishers: Vec::new(),
         inbox,
@@ -258,6 +267,8 @@ pub struct Endpoint {
     setup_queryable: Option<Queryable<()>>,
     /// The last Setup published, which the queryable replies with.
     retained_setup: Arc<Mutex<Option<ZBytes>>>,
+    /// Setup subscriptions that have received no Setup yet.
+    unanswered_setup: Vec<SetupAsk>,
     subscribers: Vec<Subscriber<()>>,
     publishers: Vec<Outlet>,
     inbox: Arc<Inbox>,
@@ -265,6 +276,13 @@ pub struct Endpoint {
     prefix: Arc<str>,
     peer: Peer,
     session: zenoh::Session,
+}
+
+/// A Setup subscription still waiting for its Setup, and when to ask for it again.
+struct SetupAsk {
+    key: String,
+    deliver: Delivery,
+    again: Instant,
 }
 
 enum Outlet {
@@ -286,6 +304,21 @@ fn declare_publisher(session: &zenoh::Session, key: String) -> Result<Publisher<
 }
 
 impl Endpoint {
+    /// Forgets the Setup subscriptions that have their Setup and asks again for the others
+    /// that are due; returns when the next is due.
+    fn ask_for_setup_again(&mut self) -> Option<Instant> {
+        let inbox = Arc::clone(&self.inbox);
+        self.unanswered_setup.retain(|ask| !inbox.has_setup(ask.deliver.queue));
+        let now = Instant::now();
+        for ask in self.unanswered_setup.iter_mut().filter(|ask| ask.again <= now) {
+            if let Err(error) = ask_for_setup(&self.session, &ask.key, &ask.deliver) {
+                tracing::warn!("zenoh: cannot ask again for the Setup on {}: {error}", ask.key);
+            }
+            ask.again = now + SETUP_ASK_AGAIN;
+        }
+        self.unanswered_setup.iter().map(|ask| ask.again).min()
+    }
+
     /// Waits until the peers that may publish to `subscription` know of it (see the module
     /// doc); gives up after [`BARRIER_TIMEOUT`].
     fn barrier(&self, subscription: Subscription) {
@@ -379,18 +412,13 @@ impl Transport for Endpoint {
                 .map_err(|error| open_error(&format!("a subscriber on {key}"), error))?
         };
         if subscription == Subscription::Setup {
-            self.session
-                .get(key.clone())
-                .target(QueryTarget::All)
-                .consolidation(ConsolidationMode::None)
-                .timeout(SETUP_QUERY_TIMEOUT)
-                .callback(move |reply: Reply| {
-                    if let Ok(sample) = reply.result() {
-                        deliver.sample(sample);
-                    }
-                })
-                .wait()
+            ask_for_setup(&self.session, &key, &deliver)
                 .map_err(|error| open_error(&format!("the Setup query on {key}"), error))?;
+            self.unanswered_setup.push(SetupAsk {
+                key,
+                deliver,
+                again: Instant::now() + SETUP_ASK_AGAIN,
+            });
         }
         self.barrier(subscription);
         self.subscribers.push(subscriber);
@@ -455,6 +483,10 @@ impl Transport for Endpoint {
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
+        let timeout = match self.ask_for_setup_again() {
+            Some(again) => timeout.min(again.saturating_duration_since(Instant::now())),
+            None => timeout,
+        };
         self.inbox.wait(timeout);
         Ok(())
     }
@@ -462,6 +494,22 @@ impl Transport for Endpoint {
     fn departed(&mut self) -> Result<Vec<Peer>, WaitError> {
         Ok(self.inbox.departed())
     }
+}
+
+/// Asks every peer's Setup queryable (the world's) for the Setup; replies go to `deliver`.
+fn ask_for_setup(session: &zenoh::Session, key: &str, deliver: &Delivery) -> zenoh::Result<()> {
+    let deliver = deliver.clone();
+    session
+        .get(key)
+        .target(QueryTarget::All)
+        .consolidation(ConsolidationMode::None)
+        .timeout(SETUP_QUERY_TIMEOUT)
+        .callback(move |reply: Reply| {
+            if let Ok(sample) = reply.result() {
+                deliver.sample(sample);
+            }
+        })
+        .wait()
 }
 
 /// The world's Setup queryable: replies with the last Setup, if any.
@@ -597,6 +645,11 @@ impl Inbox {
         queue.payloads.push_back((sender, payload.to_vec()));
         drop(guard);
         self.changed.notify_all();
+    }
+
+    /// Whether a Setup subscription has received a Setup.
+    fn has_setup(&self, queue: usize) -> bool {
+        lock(&self.state).queues.get(queue).is_some_and(|queue| queue.last_setup.is_some())
     }
 
     fn stray(&self, key: &str) {
@@ -966,6 +1019,36 @@ mod tests {
         assert_eq!(inbox.take(setup).unwrap().len(), 1);
         inbox.push(setup, world, b"setup");
         assert_eq!(inbox.take(setup).unwrap().len(), 0);
+    }
+
+    /// The launcher starts agents right after the world, and on another machine they may
+    /// start first: an agent whose session opened before the world listened still gets the
+    /// Setup the world published before their link came up.
+    #[test]
+    fn a_robot_that_started_before_the_world_listened_still_gets_the_setup() {
+        let run = RunId::new(&format!("early-agent-{}", std::process::id())).unwrap();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|listener| listener.local_addr())
+            .unwrap()
+            .port();
+        let world_endpoint = format!("tcp/127.0.0.1:{port}");
+        let options = |listen: &[&String], connect: &[&String]| ZenohOptions {
+            listen: listen.iter().map(|endpoint| endpoint.to_string()).collect(),
+            connect: connect.iter().map(|endpoint| endpoint.to_string()).collect(),
+            multicast_scouting: false,
+        };
+        let mut agent = connect(&run, Peer::Robot(0), Sizing::new(1), &options(&[], &[&world_endpoint])).unwrap();
+        let setup = agent.subscribe(Subscription::Setup).unwrap();
+        let mut world = connect(&run, Peer::World, Sizing::new(1), &options(&[&world_endpoint], &[])).unwrap();
+        let publisher = world.advertise(Topic::Setup).unwrap();
+        world.publish(publisher, b"the setup").unwrap();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut got = Vec::new();
+        while got.is_empty() && Instant::now() < deadline {
+            agent.wait(Duration::from_millis(100)).unwrap();
+            agent.drain(setup, &mut |payload| got.push(payload.to_vec())).unwrap();
+        }
+        assert_eq!(got, vec![b"the setup".to_vec()]);
     }
 
     #[test]
