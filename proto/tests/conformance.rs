@@ -264,6 +264,25 @@ pub fn late_joiner_gets_setup(backend: &dyn Backend) {
     assert_eq!(got, vec![setup]);
 }
 
+pub fn early_subscriber_gets_setup(backend: &dyn Backend) {
+    // An agent may start before the world: it subscribes first, and the world's one Setup
+    // must still reach it.
+    let mut agent = backend.connect(Peer::Robot(0));
+    let subscriber = agent.subscribe(Subscription::Setup).unwrap();
+    let mut world = backend.connect(Peer::World);
+    let publisher = world.advertise(Topic::Setup).unwrap();
+    let setup = b"the run's setup".to_vec();
+    world.publish(publisher, &setup).unwrap();
+    let deadline = Instant::now() + SOON;
+    let mut got = Vec::new();
+    while got.is_empty() && Instant::now() < deadline {
+        world.wait(Duration::from_millis(20)).unwrap();
+        agent.wait(Duration::from_millis(20)).unwrap();
+        agent.drain(subscriber, &mut |payload| got.push(payload.to_vec())).unwrap();
+    }
+    assert_eq!(got, vec![setup]);
+}
+
 pub fn waiting_receiver_wakes_soon(backend: &dyn Backend) {
     let mut observer = backend.connect(Peer::Observer);
     let subscriber = observer.subscribe(Subscription::Truth).unwrap();
@@ -402,6 +421,10 @@ macro_rules! conformance {
             #[test]
             fn late_joiner_gets_setup() {
                 super::late_joiner_gets_setup(&backend("late"));
+            }
+            #[test]
+            fn early_subscriber_gets_setup() {
+                super::early_subscriber_gets_setup(&backend("early"));
             }
             #[test]
             fn waiting_receiver_wakes_soon() {
