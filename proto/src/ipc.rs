@@ -160,6 +160,21 @@ enum Held {
     Record(Box<[u8]>),
 }
 
+impl Held {
+    /// Hands this payload to `deliver` as [`deliver_to`] does; returns how many were handed on.
+    fn deliver(&self, subscription: Subscription, deliver: &mut dyn FnMut(&[u8])) -> usize {
+        match self {
+            Held::Sample(sample) => deliver_to(subscription, sample.payload(), deliver),
+            Held::Copy(bytes) => deliver_to(subscription, bytes, deliver),
+            // Already this robot's record.
+            Held::Record(record) => {
+                deliver(record);
+                1
+            }
+        }
+    }
+}
+
 struct OpenSubscription {
     subscription: Subscription,
     /// Index into the endpoint's channel subscribers.
@@ -633,14 +648,7 @@ impl Transport for Endpoint {
         let mut count = 0;
         // What arrived earlier, while another subscription of the channel was drained.
         for held in std::mem::take(&mut open.held) {
-            count += match &held {
-                Held::Sample(sample) => deliver_to(subscription, sample.payload(), deliver),
-                Held::Copy(bytes) => deliver_to(subscription, bytes, deliver),
-                Held::Record(record) => {
-                    deliver(record);
-                    1
-                }
-            };
+            count += held.deliver(subscription, deliver);
         }
         let wanted = tag(subscription.kind());
         let mut held_samples = self.held_samples(channel);
@@ -700,12 +708,7 @@ impl Transport for Endpoint {
                 Held::Copy(Rc::from(sample.payload()))
             };
             if kind == wanted {
-                let bytes = match &held {
-                    Held::Sample(sample) => sample.payload(),
-                    Held::Copy(bytes) => bytes,
-                    Held::Record(record) => record,
-                };
-                count += deliver_to(subscription, bytes, deliver);
+                count += held.deliver(subscription, deliver);
             }
             for (index, other) in self.subscriptions.iter_mut().enumerate() {
                 if index != subscriber.0 && other.channel == channel && tag(other.subscription.kind()) == kind {
@@ -724,7 +727,9 @@ impl Transport for Endpoint {
         // subscriber's listener existed, history, or notified and not yet drained): do not
         // sleep on them.
         for open in self.channel_subscribers.iter_mut().filter(|open| open.may_have_samples) {
-            open.may_have_samples = open.subscriber.has_samples().unwrap_or(false);
+            // If iceoryx2 cannot tell, do not sleep: the next drain finds out (and reports
+            // what fails), and clears the flag if there was nothing.
+            open.may_have_samples = open.subscriber.has_samples().unwrap_or(true);
         }
         let pending = self.subscriptions.iter().any(|open| !open.held.is_empty())
             || self.channel_subscribers.iter().any(|open| open.may_have_samples);
