@@ -491,4 +491,24 @@ mod swarm_run {
         assert!(!refused.status.success());
         assert!(stderr(&refused).contains("--contact-tolerance"), "{}", stderr(&refused));
     }
+
+    /// With a delayed medium an agent decides on older broadcasts without waiting for the
+    /// tick's Frame, so its Command may reach the world while it still gathers States: it
+    /// must count for the tick, or every robot misses its ticks and is declared lost.
+    #[test]
+    fn commands_that_come_before_the_frame_count() {
+        let scenario = scratch("delayed-medium-scenario").join("delayed.toml");
+        std::fs::write(
+            &scenario,
+            "name = \"delayed\"\ndt = 0.1\nmax_steps = 500\nseed = 2\n\n\
+             [defaults]\nradius = 1.0\nmax_speed = 5.0\n\n\
+             [[circle]]\ncount = 8\nradius = 20.0\n\n\
+             [medium]\ndelay_ticks = 2\n",
+        )
+        .unwrap();
+        let (_, dir) = run("delayed-medium", scenario.to_str().unwrap(), &["--algorithm", "orca", "--max-steps", "60"]);
+        let report = report(&dir);
+        assert_eq!(report["steps"], 60, "{report}");
+        assert_eq!(report["lost"], 0, "{report}");
+    }
 }

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use glam::Vec2;
 use proto::message::{
-    Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense, SensedMover,
+    Broadcast, Clock, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense, SensedMover,
     Setup, State, TrueMover, TrueRobot, Truth,
 };
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
@@ -49,6 +49,20 @@ pub struct Outcome {
     pub lost: Vec<u32>,
     /// Messages rejected by the world.
     pub rejected: u64,
+}
+
+/// What came up from the robots during one tick, by robot.
+#[derive(Default)]
+struct Uplink {
+    states: BTreeMap<u32, State>,
+    commands: BTreeMap<u32, Vec2>,
+}
+
+/// Which of the uplink's kinds a tick waits for.
+#[derive(Clone, Copy)]
+enum Wanted {
+    States,
+    Commands,
 }
 
 struct Robot {
@@ -326,44 +340,54 @@ impl World {
         self.link.send_batch(self.sense, tick, self.robots.len(), &senses)
     }
 
-    /// Collects one message of `tick` from every live robot on `subscriber` until all came
-    /// or the tick's timeout passed. Returns what came, by robot.
-    fn gather<T>(
-        &mut self,
-        subscriber: SubscriberId,
-        tick: u64,
-        pick: impl Fn(&Message) -> Option<(u32, T)>,
-    ) -> Result<BTreeMap<u32, T>, String> {
-        let mut got = BTreeMap::new();
-        let expected = self.live().count();
+    /// Reads what came up from the robots for `tick`, States and Commands both: whichever the
+    /// tick waits for, the other is read too, so that it neither waits unread (making every
+    /// wait return at once) nor is lost (with a delayed medium a robot decides on older
+    /// broadcasts, and its Command may come before the Frame went out).
+    fn receive_uplink(&mut self, tick: u64, uplink: &mut Uplink) -> Result<(), String> {
+        if let Some(states) = self.states {
+            self.link.receive(states, |envelope| {
+                if let (Message::State(state), true) = (envelope.message, envelope.header.tick == tick) {
+                    uplink.states.insert(state.robot, state);
+                }
+            })?;
+        }
+        self.link.receive(self.commands, |envelope| {
+            if let (Message::Command(command), true) = (&envelope.message, envelope.header.tick == tick) {
+                uplink.commands.insert(command.robot, command.velocity);
+            }
+        })?;
+        Ok(())
+    }
+
+    /// Reads the uplink until every live robot's message of `tick` of the `wanted` kind came
+    /// or the tick's timeout passed.
+    fn gather(&mut self, tick: u64, uplink: &mut Uplink, wanted: Wanted) -> Result<(), String> {
         let deadline = Instant::now() + self.tick_timeout;
         let mut next_departure_check = Instant::now() + DEPARTURE_CHECK;
         loop {
-            self.link.receive(subscriber, |envelope| {
-                if envelope.header.tick == tick
-                    && let Some((robot, value)) = pick(&envelope.message)
-                {
-                    got.insert(robot, value);
-                }
-            })?;
+            self.receive_uplink(tick, uplink)?;
+            let spoke = |id: u32| match wanted {
+                Wanted::States => uplink.states.contains_key(&id),
+                Wanted::Commands => uplink.commands.contains_key(&id),
+            };
             // A robot reported gone that speaks was not gone (a transport's report can flap).
-            self.reported_gone.retain(|id, _| !got.contains_key(&(*id as u32)));
-            let missing = self.live().filter(|id| !got.contains_key(&(*id as u32))).count();
-            if got.len() >= expected || missing == 0 {
-                return Ok(got);
+            self.reported_gone.retain(|id, _| !spoke(*id as u32));
+            if self.live().all(|id| spoke(id as u32)) {
+                return Ok(());
             }
             let now = Instant::now();
             if now >= deadline {
-                return Ok(got);
+                return Ok(());
             }
             // A slow tick: see whether someone died rather than wait out the timeout.
             if now >= next_departure_check {
                 next_departure_check = now + DEPARTURE_CHECK;
                 self.note_departures(now);
             }
-            self.confirm_departures(now, |id| got.contains_key(&id));
-            if self.live().all(|id| got.contains_key(&(id as u32))) {
-                return Ok(got);
+            self.confirm_departures(now, spoke);
+            if self.live().all(|id| spoke(id as u32)) {
+                return Ok(());
             }
             self.wait((deadline - now).min(DEPARTURE_CHECK))?;
         }
@@ -431,18 +455,14 @@ impl World {
 
     fn lockstep_tick(&mut self, tick: u64) -> Result<(), String> {
         self.send_senses(tick)?;
-        if let Some(states) = self.states {
-            let received = self.gather(states, tick, |message| match message {
-                Message::State(state) => Some((state.robot, *state)),
-                _ => None,
-            })?;
-            self.relay(tick, received)?;
+        let mut uplink = Uplink::default();
+        if self.states.is_some() {
+            self.gather(tick, &mut uplink, Wanted::States)?;
+            // States that come later missed the Frame: they are read and dropped.
+            self.relay(tick, std::mem::take(&mut uplink.states))?;
         }
-        let commands = self.gather(self.commands, tick, |message| match message {
-            Message::Command(Command { robot, velocity }) => Some((*robot, *velocity)),
-            _ => None,
-        })?;
-        self.apply_commands(&commands);
+        self.gather(tick, &mut uplink, Wanted::Commands)?;
+        self.apply_commands(&uplink.commands);
         Ok(())
     }
 
