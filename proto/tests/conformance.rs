@@ -214,6 +214,34 @@ pub fn each_robot_gets_its_record_of_a_batch(backend: &dyn Backend) {
     assert!(matches!(world.publish(publisher, &[1, 0]), Err(proto::transport::SendError::Batch(_))));
 }
 
+pub fn a_bad_record_of_a_batch_reaches_its_robot_empty(backend: &dyn Backend) {
+    const AGENTS: u32 = 4;
+    let mut world = backend.connect(Peer::World);
+    let mut agents: Vec<_> = (0..AGENTS).map(|id| backend.connect(Peer::Robot(id))).collect();
+    let subscribers: Vec<_> = agents
+        .iter_mut()
+        .enumerate()
+        .map(|(id, agent)| agent.subscribe(Subscription::Sense(id as u32)).unwrap())
+        .collect();
+    let publisher = world.advertise(Topic::Senses).unwrap();
+    let mut batch = BatchBuilder::new(AGENTS as usize);
+    for robot in 0..AGENTS {
+        assert!(batch.push(robot, &[b'0' + robot as u8; 4]));
+    }
+    let mut bytes = batch.to_bytes();
+    // Robot 1's end offset (the table follows the count) points past the records: robots 1
+    // and 2, whose records it bounds, cannot be read; 0 and 3 can.
+    bytes[8..12].copy_from_slice(&u32::MAX.to_le_bytes());
+    world.publish(publisher, &bytes).unwrap();
+    for (robot, (agent, subscriber)) in agents.iter_mut().zip(subscribers).enumerate() {
+        let expected = match robot {
+            1 | 2 => Vec::new(),
+            _ => vec![b'0' + robot as u8; 4],
+        };
+        assert_eq!(collect(agent.as_mut(), subscriber, 1), vec![expected], "robot {robot}");
+    }
+}
+
 pub fn kinds_from_one_sender_stay_apart(backend: &dyn Backend) {
     // One sender publishing two kinds, one receiver subscribed to both: each subscription
     // gets its own kind, in order, whichever is drained first.
@@ -413,6 +441,10 @@ macro_rules! conformance {
             #[test]
             fn each_robot_gets_its_record_of_a_batch() {
                 super::each_robot_gets_its_record_of_a_batch(&backend("batch"));
+            }
+            #[test]
+            fn a_bad_record_of_a_batch_reaches_its_robot_empty() {
+                super::a_bad_record_of_a_batch_reaches_its_robot_empty(&backend("badrecord"));
             }
             #[test]
             fn kinds_from_one_sender_stay_apart() {
