@@ -245,8 +245,10 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         return Err("the observer failed: no report".into());
     }
     let mut failed_agents = Vec::new();
+    // One deadline for them all: a thousand agents stuck would otherwise cost 10 s each.
+    let agents_deadline = Instant::now() + Duration::from_secs(10);
     for (id, child) in &mut children.agents {
-        match wait_child(Some(child), Duration::from_secs(10)) {
+        match wait_child(Some(child), agents_deadline.saturating_duration_since(Instant::now())) {
             Some(status) if status.success() => {}
             _ => failed_agents.push(*id),
         }
