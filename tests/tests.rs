@@ -365,6 +365,52 @@ mod swarm_run {
         assert!(stderr(&output).contains("start the agent with --direct"), "{}", stderr(&output));
     }
 
+    /// Guards a hang: agents and observer started on their own (as on other machines) waited
+    /// forever for a world that had died. They hear its heartbeat while it waits, and end with
+    /// an error once it has been silent for long.
+    #[test]
+    fn a_world_that_dies_is_noticed_by_its_agents_and_observer() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch("world-dies");
+        let run_id = run_id("world-dies");
+        let role = |args: &[&str], name: &str| {
+            let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+                .args(args)
+                .args(["--run-id", &run_id])
+                .stdout(Stdio::null())
+                .stderr(std::fs::File::create(dir.join(name)).unwrap())
+                .spawn()
+                .expect("swarm starts");
+            Background(child)
+        };
+        let report = dir.join("report.json");
+        let mut observer = role(&["observer", "--robots", "16", "--report", report.to_str().unwrap()], "observer.log");
+        std::thread::sleep(Duration::from_secs(1));
+        // Sixteen robots, one agent: the world waits for the others to join.
+        let mut world = role(&["world", "circle", "--join-timeout-ms", "300000"], "world.log");
+        let mut agent = role(&["agents", "--ids", "0", "--robots", "16"], "agent.log");
+        // Longer than the silence they tolerate: the heartbeat keeps them.
+        std::thread::sleep(proto::message::WORLD_SILENCE + Duration::from_secs(3));
+        let log = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap_or_default();
+        assert!(agent.0.try_wait().unwrap().is_none(), "the agent ended: {}", log("agent.log"));
+        assert!(observer.0.try_wait().unwrap().is_none(), "the observer ended: {}", log("observer.log"));
+        world.0.kill().unwrap();
+        world.0.wait().unwrap();
+        let deadline = Instant::now() + proto::message::WORLD_SILENCE + Duration::from_secs(20);
+        for (child, name) in [(&mut agent, "agent.log"), (&mut observer, "observer.log")] {
+            let status = loop {
+                if let Some(status) = child.0.try_wait().unwrap() {
+                    break status;
+                }
+                assert!(Instant::now() < deadline, "{name}: still running: {}", log(name));
+                std::thread::sleep(Duration::from_millis(200));
+            };
+            assert!(!status.success(), "{name}: {}", log(name));
+            assert!(log(name).contains("heard nothing from the world"), "{name}: {}", log(name));
+        }
+        assert!(report.exists(), "the observer reported nothing of what it saw");
+    }
+
     #[test]
     fn a_killed_agent_is_reported_lost_and_the_run_finishes() {
         let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());

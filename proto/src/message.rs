@@ -1,12 +1,14 @@
 //! The messages of the swarm. Every one travels as an [`Envelope`]: a [`Header`] (protocol
 //! version, run, tick, sender) and one [`Message`], postcard-encoded (see `codec`).
 
+use std::time::Duration;
+
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -264,7 +266,17 @@ pub enum ControlKind {
     Stop,
     /// Exit now.
     Shutdown,
+    /// The world is still there: sent every [`WORLD_HEARTBEAT`] while it waits, so that a
+    /// world that says nothing for long can be told gone, whatever the transport.
+    Alive,
 }
+
+/// How often the world says it is still there while it waits ([`ControlKind::Alive`]).
+pub const WORLD_HEARTBEAT: Duration = Duration::from_secs(1);
+
+/// Having heard the world once, how long a process may hear nothing from it before it takes
+/// the world for gone: many heartbeats, for a world starved of CPU for a while is not gone.
+pub const WORLD_SILENCE: Duration = Duration::from_secs(15);
 
 /// Run control, with a reason for the logs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -10,7 +10,7 @@ use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
 use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
-use proto::message::{Algorithm, Clock, Command, ControlKind, MediumMode, Message, Peer, Sense, Setup, State};
+use proto::message::{Algorithm, Clock, Command, ControlKind, MediumMode, Message, Peer, Sense, Setup, State, WORLD_SILENCE};
 use proto::{Sizing, Subscription, Topic};
 use world::physics::Body;
 
@@ -120,6 +120,8 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
     let mut decided_tick = 0;
     let mut decided = 0;
     let lockstep = setup.clock == Clock::Lockstep;
+    // The Setup came from the world just now.
+    let mut heard_world = Instant::now();
     loop {
         if !started && last_hello.is_none_or(|at| at.elapsed() >= HELLO_EVERY) {
             // Ready: a Command of tick 0. Repeated until the world starts, in case the world's
@@ -143,7 +145,9 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             });
         }
         let mut stop = None;
+        let mut world_spoke = false;
         link.receive(control, |envelope| {
+            world_spoke |= envelope.header.sender == Peer::World;
             if let Message::Control(control) = envelope.message
                 && matches!(control.kind, ControlKind::Stop | ControlKind::Shutdown)
             {
@@ -167,6 +171,13 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                 newest = Some((envelope.header.tick, sensed));
             }
         })?;
+        if world_spoke || newest.is_some() {
+            heard_world = Instant::now();
+        } else if heard_world.elapsed() >= WORLD_SILENCE {
+            return Err(format!(
+                "heard nothing from the world for {WORLD_SILENCE:?}: it is gone, or the link to it is"
+            ));
+        }
         if let Some((tick, sensed)) = newest {
             // A new tick: believe and broadcast once (a newer Sense replaces a tick not yet
             // decided, in realtime).
@@ -258,7 +269,7 @@ fn wait_for_setup(
         }
         let mut stopped = false;
         link.receive(control, |envelope| {
-            stopped |= matches!(&envelope.message, Message::Control(control) if control.kind != ControlKind::Start);
+            stopped |= matches!(&envelope.message, Message::Control(control) if matches!(control.kind, ControlKind::Stop | ControlKind::Shutdown));
         })?;
         if stopped {
             return Ok(None);

@@ -10,7 +10,7 @@ use observer::metrics::Tally;
 use observer::plot::{Paths, PlotOptions};
 use observer::report::{Report, RunInfo};
 use observer::trace::TraceWriter;
-use proto::message::{ControlKind, Message, Peer, Setup};
+use proto::message::{ControlKind, Message, Peer, Setup, WORLD_SILENCE};
 use proto::{Sizing, Subscription};
 use world::physics::Body;
 
@@ -43,6 +43,9 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
     let mut movers = Vec::new();
     let mut lost = Vec::new();
     let mut pending_truths = Vec::new();
+    // Since the Setup: when the world last spoke.
+    let mut heard_world: Option<Instant> = None;
+    let mut world_gone = None;
     loop {
         if let Err(error) = link.wait(Duration::from_millis(200)) {
             return Err(format!("observer interrupted: {error}"));
@@ -54,6 +57,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 }
             })?;
             if let Some(setup) = &setup {
+                heard_world = Some(Instant::now());
                 link.set_roster(&setup.scenario);
                 tally = Some(Tally::with_settings(&setup.scenario, settings));
                 paths = Some(Paths::new(&setup.scenario));
@@ -63,7 +67,9 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 }
             }
         }
+        let mut world_spoke = false;
         link.receive(control, |envelope| {
+            world_spoke |= envelope.header.sender == Peer::World;
             if let Message::Control(control) = &envelope.message
                 && matches!(control.kind, ControlKind::Stop | ControlKind::Shutdown)
                 && stop.is_none()
@@ -74,9 +80,21 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
         // Truth before Setup cannot be tallied yet: keep it.
         link.receive(truth_subscriber, |envelope| {
             if let Message::Truth(truth) = envelope.message {
+                world_spoke = true;
                 pending_truths.push((envelope.header.tick, truth));
             }
         })?;
+        if let Some(heard) = heard_world.as_mut() {
+            if world_spoke {
+                *heard = Instant::now();
+            } else if stop.is_none() && heard.elapsed() >= WORLD_SILENCE {
+                // What came is still reported; the exit says it is not the whole run.
+                world_gone = Some(format!(
+                    "heard nothing from the world for {WORLD_SILENCE:?} (it is gone, or the link to it is): the report covers ticks 0..{next_tick} only"
+                ));
+                break;
+            }
+        }
         if let Some(tally) = tally.as_mut() {
             for (tick, truth) in pending_truths.drain(..) {
                 if tick < next_tick {
@@ -145,5 +163,8 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
         observer::plot::register_font().map_err(|error| error.to_string())?;
         observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default()).map_err(|error| error.to_string())?;
     }
-    Ok(report)
+    match world_gone {
+        Some(error) => Err(error),
+        None => Ok(report),
+    }
 }

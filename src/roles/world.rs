@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use glam::Vec2;
 use proto::message::{
     Broadcast, Clock, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense, SensedMover,
-    Setup, State, TrueMover, TrueRobot, Truth,
+    Setup, State, TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
 };
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
 use rand::SeedableRng;
@@ -93,6 +93,8 @@ struct World {
     reported_gone: BTreeMap<usize, Instant>,
     /// Every peer the transport has reported gone.
     gone: BTreeSet<Peer>,
+    /// When the world last said it is still there.
+    last_heartbeat: Instant,
 }
 
 /// Runs the world until the run ends.
@@ -161,6 +163,7 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         tick_timeout: Duration::from_millis(args.tick_timeout_ms.max(1)),
         reported_gone: BTreeMap::new(),
         gone: BTreeSet::new(),
+        last_heartbeat: Instant::now(),
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -268,8 +271,20 @@ impl World {
         Ok(())
     }
 
+    /// Waits for the robots, saying now and then that the world is still there.
     fn wait(&mut self, timeout: Duration) -> Result<(), String> {
-        self.link.wait(timeout).map_err(|error| error.to_string())
+        if self.last_heartbeat.elapsed() >= WORLD_HEARTBEAT {
+            self.last_heartbeat = Instant::now();
+            let alive = Message::Control(Control {
+                kind: ControlKind::Alive,
+                reason: String::new(),
+            });
+            // Only a heartbeat: if it cannot go out now, the next one may.
+            if let Err(error) = self.link.send(self.control, 0, &alive) {
+                tracing::debug!("cannot say the world is still there: {error}");
+            }
+        }
+        self.link.wait(timeout.min(WORLD_HEARTBEAT)).map_err(|error| error.to_string())
     }
 
     fn live(&self) -> impl Iterator<Item = usize> + '_ {
