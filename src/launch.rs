@@ -232,7 +232,7 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
     children.agents = spawn_agents(0..scenario.robots.len() as u32, &link_args, &run, &sizing)?;
 
     let progress = (!options.quiet && std::io::stderr().is_terminal())
-        .then(|| Progress::new(&link_args, &run, sizing.sizing_for(&options.run), scenario.max_steps))
+        .then(|| Progress::new(&link_args, &run, sizing.sizing(), scenario.max_steps))
         .transpose()?;
     let world_status = supervise(&mut children, progress)?;
     if !world_status.success() {
@@ -263,15 +263,6 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         run,
         failed_agents,
     })
-}
-
-impl SizingArgs {
-    fn sizing_for(&self, run: &RunArgs) -> Sizing {
-        Sizing {
-            direct: run.medium() == MediumMode::Direct,
-            ..Sizing::new(self.robots)
-        }
-    }
 }
 
 fn free_port() -> Result<u16, String> {
