@@ -19,6 +19,9 @@ pub enum TransportKind {
     Zenoh,
 }
 
+/// How long (s) agents and observer hear nothing from the world before they take it for gone.
+pub const DEFAULT_WORLD_SILENCE_S: u64 = 60;
+
 /// How to reach the run: every role takes these.
 #[derive(Args, Clone, Debug)]
 pub struct LinkArgs {
@@ -37,9 +40,19 @@ pub struct LinkArgs {
     /// zenoh: find peers by multicast scouting too.
     #[arg(long)]
     pub multicast_scouting: bool,
+    /// Agents and observer: having heard the world once, how long (s) they may hear nothing
+    /// from it (it says it is alive every second while it waits) before they take it for
+    /// gone and end with an error.
+    #[arg(long, default_value_t = DEFAULT_WORLD_SILENCE_S, value_parser = clap::value_parser!(u64).range(3..=86_400))]
+    pub world_silence_s: u64,
 }
 
 impl LinkArgs {
+    /// How long a silent world is still taken for alive.
+    pub fn world_silence(&self) -> std::time::Duration {
+        std::time::Duration::from_secs(self.world_silence_s)
+    }
+
     /// The run id given, checked.
     pub fn run(&self) -> Result<RunId, String> {
         let name = self.run_id.as_deref().ok_or("--run-id is required")?;
@@ -63,6 +76,7 @@ impl LinkArgs {
         if self.multicast_scouting {
             args.push("--multicast-scouting".into());
         }
+        args.extend(["--world-silence-s".into(), self.world_silence_s.to_string().into()]);
         args
     }
 }

@@ -384,19 +384,22 @@ mod swarm_run {
             Background(child)
         };
         let report = dir.join("report.json");
-        let mut observer = role(&["observer", "--robots", "16", "--report", report.to_str().unwrap()], "observer.log");
+        // Five seconds of silence, not the default minute, for a short test.
+        let silence = Duration::from_secs(5);
+        let observer_args = ["observer", "--robots", "16", "--world-silence-s", "5", "--report", report.to_str().unwrap()];
+        let mut observer = role(&observer_args, "observer.log");
         std::thread::sleep(Duration::from_secs(1));
         // Sixteen robots, one agent: the world waits for the others to join.
         let mut world = role(&["world", "circle", "--join-timeout-ms", "300000"], "world.log");
-        let mut agent = role(&["agents", "--ids", "0", "--robots", "16"], "agent.log");
+        let mut agent = role(&["agents", "--ids", "0", "--robots", "16", "--world-silence-s", "5"], "agent.log");
         // Longer than the silence they tolerate: the heartbeat keeps them.
-        std::thread::sleep(proto::message::WORLD_SILENCE + Duration::from_secs(3));
+        std::thread::sleep(silence + Duration::from_secs(5));
         let log = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap_or_default();
         assert!(agent.0.try_wait().unwrap().is_none(), "the agent ended: {}", log("agent.log"));
         assert!(observer.0.try_wait().unwrap().is_none(), "the observer ended: {}", log("observer.log"));
         world.0.kill().unwrap();
         world.0.wait().unwrap();
-        let deadline = Instant::now() + proto::message::WORLD_SILENCE + Duration::from_secs(20);
+        let deadline = Instant::now() + silence + Duration::from_secs(20);
         for (child, name) in [(&mut agent, "agent.log"), (&mut observer, "observer.log")] {
             let status = loop {
                 if let Some(status) = child.0.try_wait().unwrap() {
@@ -504,6 +507,47 @@ mod swarm_run {
             assert!(point["outcome"]["collisions"]["ci95"].is_number(), "{point}");
         }
         assert!(std::fs::read_to_string(&plot).unwrap().contains("<svg"));
+    }
+
+    /// Guards lost work: Ctrl-C during `swarm table` threw away the cells that had run.
+    #[test]
+    fn an_interrupted_table_still_writes_the_cells_that_ran() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch("table-interrupted");
+        let (json, markdown, errors) = (dir.join("table.json"), dir.join("table.md"), dir.join("stderr"));
+        let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["table", "--quick", "--max-steps", "12", "--json", json.to_str().unwrap(), "--out", markdown.to_str().unwrap()])
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&errors).unwrap())
+            .spawn()
+            .expect("swarm starts");
+        let mut table = Background(child);
+        // Without a terminal, each cell says when it is done: interrupt after the second.
+        let deadline = Instant::now() + Duration::from_secs(300);
+        let cells_done = || std::fs::read_to_string(&errors).unwrap_or_default().matches("collisions").count();
+        while cells_done() < 2 {
+            assert!(Instant::now() < deadline, "no two cells in 300 s");
+            assert!(table.0.try_wait().unwrap().is_none(), "the table ended early");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let signal = Command::new("kill").args(["-INT", &table.0.id().to_string()]).status().unwrap();
+        assert!(signal.success());
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let status = loop {
+            if let Some(status) = table.0.try_wait().unwrap() {
+                break status;
+            }
+            assert!(Instant::now() < deadline, "the table did not stop within 60 s of Ctrl-C");
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        let errors = std::fs::read_to_string(&errors).unwrap();
+        assert!(!status.success(), "{errors}");
+        assert!(errors.contains("interrupted after"), "{errors}");
+        let rows: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert!((2..30).contains(&rows.len()), "{} rows", rows.len());
+        assert!(rows.iter().all(|row| row["outcome"]["runs"] == 1), "{rows:?}");
+        let written = std::fs::read_to_string(&markdown).unwrap();
+        assert!(written.contains(&format!("Interrupted: {} of 30 configurations ran", rows.len())), "{written}");
     }
 
     #[test]

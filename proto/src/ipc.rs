@@ -295,6 +295,12 @@ const DOWNLINK_BUFFER: usize = 8;
 /// [`preallocated_samples`].
 const STRAGGLERS: usize = 32;
 
+/// The longest one `drain` goes on: under a steady stream (a thousand agents saying hello
+/// while the world is short of CPU) it would otherwise never return, and the caller never
+/// get to its other work (the world's heartbeat). What is left waits for the next drain, and
+/// `wait` returns at once for it.
+const DRAIN_SLICE: Duration = Duration::from_millis(50);
+
 /// How long `publish` waits for a subscriber to give back a sample when the pool is empty.
 const POOL_PATIENCE: Duration = Duration::from_secs(2);
 
@@ -652,7 +658,13 @@ impl Transport for Endpoint {
         }
         let wanted = tag(subscription.kind());
         let mut held_samples = self.held_samples(channel);
+        let until = Instant::now() + DRAIN_SLICE;
         loop {
+            if Instant::now() >= until {
+                // More may be there: the next `wait` must not sleep on it.
+                self.channel_subscribers[channel].may_have_samples = true;
+                return Ok(count);
+            }
             let sample = match self.channel_subscribers[channel].subscriber.receive() {
                 Ok(Some(sample)) => sample,
                 Ok(None) => {

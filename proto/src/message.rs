@@ -271,12 +271,10 @@ pub enum ControlKind {
     Alive,
 }
 
-/// How often the world says it is still there while it waits ([`ControlKind::Alive`]).
+/// How often the world says it is still there while it waits ([`ControlKind::Alive`]). Those
+/// who listen should allow many times as long (a world starved of CPU for a while, or held
+/// in a long drain, is not gone).
 pub const WORLD_HEARTBEAT: Duration = Duration::from_secs(1);
-
-/// Having heard the world once, how long a process may hear nothing from it before it takes
-/// the world for gone: many heartbeats, for a world starved of CPU for a while is not gone.
-pub const WORLD_SILENCE: Duration = Duration::from_secs(15);
 
 /// Run control, with a reason for the logs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

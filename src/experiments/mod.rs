@@ -63,11 +63,18 @@ pub struct BatchArgs {
 }
 
 impl BatchArgs {
-    /// Prints the Markdown table (with a line on the sensing when ideal) and writes it and the
-    /// JSON of `results` where asked.
-    pub fn write(&self, mut markdown: String, results: &impl Serialize) -> Result<(), String> {
+    /// Prints the Markdown table (with a line on the sensing when ideal, and one on what did
+    /// not run if interrupted) and writes it and the JSON of `results` where asked.
+    pub fn write(&self, mut markdown: String, results: &impl Serialize, finished: &Finished) -> Result<(), String> {
         if self.sensing == SensingArg::Ideal {
             markdown.push_str("Ideal sensing: no noise.\n");
+        }
+        if finished.interrupted {
+            markdown.push_str(&format!(
+                "Interrupted: {} of {} configurations ran; the others are missing.\n",
+                finished.outcomes.len(),
+                finished.configurations
+            ));
         }
         print!("{markdown}");
         if let Some(path) = &self.out {
@@ -78,6 +85,33 @@ impl BatchArgs {
             std::fs::write(path, json + "\n").map_err(|error| format!("cannot write {}: {error}", path.display()))?;
         }
         Ok(())
+    }
+}
+
+/// What [`Batch::run_all`] finished: an outcome per configuration, in order; fewer than the
+/// configurations if it was interrupted.
+#[derive(Clone, Debug)]
+pub struct Finished {
+    /// One per configuration that ran over all its seeds.
+    pub outcomes: Vec<Outcome>,
+    /// Whether Ctrl-C (or SIGTERM) stopped it before the last configuration.
+    pub interrupted: bool,
+    /// How many configurations there were.
+    pub configurations: usize,
+}
+
+impl Finished {
+    /// The outcomes, or after an interruption the error to end with (once what ran is
+    /// written).
+    pub fn into_result(self) -> Result<Vec<Outcome>, String> {
+        if self.interrupted {
+            return Err(format!(
+                "interrupted after {} of {} configurations (what ran is written)",
+                self.outcomes.len(),
+                self.configurations
+            ));
+        }
+        Ok(self.outcomes)
     }
 }
 
@@ -140,9 +174,10 @@ impl Batch {
         })
     }
 
-    /// Runs every configuration over the seeds, showing progress; stops at Ctrl-C. Every
-    /// scenario is loaded first, so that a bad one is an error before any run.
-    pub fn run_all(&self, configs: &[Config]) -> Result<Vec<Outcome>, String> {
+    /// Runs every configuration over the seeds, showing progress; stops at Ctrl-C, keeping
+    /// the configurations that ran over all their seeds. Every scenario is loaded first, so
+    /// that a bad one is an error before any run.
+    pub fn run_all(&self, configs: &[Config]) -> Result<Finished, String> {
         let mut time_steps = Vec::new();
         for config in configs {
             let scenario = world::scenario::Scenario::load(&config.scenario)
@@ -151,7 +186,8 @@ impl Batch {
         }
         let bar = progress(configs.len() as u64 * self.seeds.len() as u64);
         let mut outcomes = Vec::new();
-        for (config, dt) in configs.iter().zip(time_steps) {
+        let mut interrupted = false;
+        'configs: for (config, dt) in configs.iter().zip(time_steps) {
             let label = format!("{} {} m/s {}", config.scenario, config.vmax, algorithm_name(config.algorithm));
             if let Some(bar) = &bar {
                 bar.set_message(label.clone());
@@ -161,7 +197,10 @@ impl Batch {
             for &seed in &self.seeds {
                 match run_once(config, seed, self) {
                     Ok(result) => results.push(result),
-                    Err(RunError::Interrupted) => return Err("interrupted".into()),
+                    Err(RunError::Interrupted) => {
+                        interrupted = true;
+                        break 'configs;
+                    }
                     Err(error) => {
                         tracing::error!("{label}, seed {seed}: {error}");
                         failed += 1;
@@ -180,7 +219,11 @@ impl Batch {
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
-        Ok(outcomes)
+        Ok(Finished {
+            outcomes,
+            interrupted,
+            configurations: configs.len(),
+        })
     }
 }
 
@@ -290,6 +333,7 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
             listen: Vec::new(),
             connect: Vec::new(),
             multicast_scouting: false,
+            world_silence_s: crate::options::DEFAULT_WORLD_SILENCE_S,
         },
         outputs: OutputArgs {
             report: Some(report.clone()),

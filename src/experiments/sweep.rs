@@ -106,21 +106,24 @@ impl SweepCommand {
                 })
             })
             .collect();
-        let outcomes = batch.run_all(&configs)?;
+        let finished = batch.run_all(&configs)?;
         let points: Vec<Point> = configs
             .iter()
-            .zip(outcomes.iter().cloned())
+            .zip(finished.outcomes.iter().cloned())
             .map(|(config, outcome)| Point {
                 vmax: config.vmax,
                 algorithm: algorithm_name(config.algorithm).to_string(),
                 outcome,
             })
             .collect();
-        self.batch.write(markdown(&self.scenario, &points, seeds), &points)?;
-        if let Some(path) = &self.plot {
+        self.batch.write(markdown(&self.scenario, &points, seeds), &points, &finished)?;
+        // Interrupted before the first point: nothing to draw.
+        if let Some(path) = &self.plot
+            && !points.is_empty()
+        {
             plot(path, &self.scenario, &points, seeds)?;
         }
-        Ok(outcomes)
+        finished.into_result()
     }
 }
 

@@ -92,10 +92,14 @@ impl TableCommand {
                 algorithm: cell.algorithm,
             })
             .collect();
-        let outcomes = batch.run_all(&configs)?;
-        let rows: Vec<Row> = cells.iter().zip(outcomes.iter().cloned()).map(|(cell, outcome)| Row::new(cell, outcome)).collect();
-        self.batch.write(markdown(&rows, seeds), &rows)?;
-        Ok(outcomes)
+        let finished = batch.run_all(&configs)?;
+        let rows: Vec<Row> = cells
+            .iter()
+            .zip(finished.outcomes.iter().cloned())
+            .map(|(cell, outcome)| Row::new(cell, outcome))
+            .collect();
+        self.batch.write(markdown(&rows, seeds), &rows, &finished)?;
+        finished.into_result()
     }
 }
 

@@ -10,7 +10,7 @@ use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
 use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
-use proto::message::{Algorithm, Clock, Command, ControlKind, MediumMode, Message, Peer, Sense, Setup, State, WORLD_SILENCE};
+use proto::message::{Algorithm, Clock, Command, ControlKind, MediumMode, Message, Peer, Sense, Setup, State};
 use proto::{Sizing, Subscription, Topic};
 use world::physics::Body;
 
@@ -20,8 +20,13 @@ use crate::options::LinkArgs;
 /// How long an agent waits for the run's Setup.
 pub const SETUP_PATIENCE: Duration = Duration::from_secs(120);
 
-/// How often an agent repeats that it is ready until the first Sense comes.
-const HELLO_EVERY: Duration = Duration::from_millis(500);
+/// How soon an agent first repeats that it is ready, until the first Sense comes; each repeat
+/// waits twice as long as the last, up to [`HELLO_AT_MOST`]: a thousand agents saying hello
+/// twice a second kept a world short of CPU busy reading hellos.
+const HELLO_FIRST: Duration = Duration::from_millis(500);
+
+/// The longest an agent waits between two hellos.
+const HELLO_AT_MOST: Duration = Duration::from_secs(4);
 
 /// Direct medium, lockstep: how long to wait for the other robots' States of a tick.
 const DIRECT_PATIENCE: Duration = Duration::from_secs(2);
@@ -114,6 +119,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
     };
 
     let mut last_hello = None::<Instant>;
+    let mut hello_every = HELLO_FIRST;
     let mut started = false;
     // The tick being worked on: sensed, believed and broadcast, not yet decided.
     let mut current: Option<Current> = None;
@@ -123,7 +129,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
     // The Setup came from the world just now.
     let mut heard_world = Instant::now();
     loop {
-        if !started && last_hello.is_none_or(|at| at.elapsed() >= HELLO_EVERY) {
+        if !started && last_hello.is_none_or(|at| at.elapsed() >= hello_every) {
             // Ready: a Command of tick 0. Repeated until the world starts, in case the world's
             // subscription was not connected yet.
             link.send(
@@ -134,10 +140,12 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                     velocity: Vec2::ZERO,
                 }),
             )?;
+            if last_hello.is_some() {
+                hello_every = (hello_every * 2).min(HELLO_AT_MOST);
+            }
             last_hello = Some(Instant::now());
         }
-        let timeout = if started { Duration::from_millis(500) } else { HELLO_EVERY };
-        if link.wait(timeout).is_err() {
+        if link.wait(Duration::from_millis(500)).is_err() {
             return Ok(Outcome {
                 decided,
                 rejected: link.rejected(),
@@ -173,9 +181,10 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         })?;
         if world_spoke || newest.is_some() {
             heard_world = Instant::now();
-        } else if heard_world.elapsed() >= WORLD_SILENCE {
+        } else if heard_world.elapsed() >= link_args.world_silence() {
             return Err(format!(
-                "heard nothing from the world for {WORLD_SILENCE:?}: it is gone, or the link to it is"
+                "heard nothing from the world for {:?}: it is gone, or the link to it is",
+                link_args.world_silence()
             ));
         }
         if let Some((tick, sensed)) = newest {

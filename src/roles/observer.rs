@@ -10,7 +10,7 @@ use observer::metrics::Tally;
 use observer::plot::{Paths, PlotOptions};
 use observer::report::{Report, RunInfo};
 use observer::trace::TraceWriter;
-use proto::message::{ControlKind, Message, Peer, Setup, WORLD_SILENCE};
+use proto::message::{ControlKind, Message, Peer, Setup};
 use proto::{Sizing, Subscription};
 use world::physics::Body;
 
@@ -87,10 +87,11 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
         if let Some(heard) = heard_world.as_mut() {
             if world_spoke {
                 *heard = Instant::now();
-            } else if stop.is_none() && heard.elapsed() >= WORLD_SILENCE {
+            } else if stop.is_none() && heard.elapsed() >= link_args.world_silence() {
                 // What came is still reported; the exit says it is not the whole run.
                 world_gone = Some(format!(
-                    "heard nothing from the world for {WORLD_SILENCE:?} (it is gone, or the link to it is): the report covers ticks 0..{next_tick} only"
+                    "heard nothing from the world for {:?} (it is gone, or the link to it is): the report covers ticks 0..{next_tick} only",
+                    link_args.world_silence()
                 ));
                 break;
             }
