@@ -93,8 +93,9 @@ struct World {
     reported_gone: BTreeMap<usize, Instant>,
     /// Every peer the transport has reported gone.
     gone: BTreeSet<Peer>,
-    /// When the world last said it is still there.
-    last_heartbeat: Instant,
+    /// When the world last said something every agent and the observer hear (a Sense batch
+    /// or a heartbeat): a heartbeat is due only [`WORLD_HEARTBEAT`] after it.
+    last_spoke: Instant,
 }
 
 /// Runs the world until the run ends.
@@ -163,7 +164,7 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         tick_timeout: Duration::from_millis(args.tick_timeout_ms.max(1)),
         reported_gone: BTreeMap::new(),
         gone: BTreeSet::new(),
-        last_heartbeat: Instant::now(),
+        last_spoke: Instant::now(),
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -273,8 +274,8 @@ impl World {
 
     /// Waits for the robots, saying now and then that the world is still there.
     fn wait(&mut self, timeout: Duration) -> Result<(), String> {
-        if self.last_heartbeat.elapsed() >= WORLD_HEARTBEAT {
-            self.last_heartbeat = Instant::now();
+        if self.last_spoke.elapsed() >= WORLD_HEARTBEAT {
+            self.last_spoke = Instant::now();
             let alive = Message::Control(Control {
                 kind: ControlKind::Alive,
                 reason: String::new(),
@@ -352,7 +353,10 @@ impl World {
                 }),
             ));
         }
-        self.link.send_batch(self.sense, tick, self.robots.len(), &senses)
+        self.link.send_batch(self.sense, tick, self.robots.len(), &senses)?;
+        // Ticking is saying it is alive: no heartbeat wakes the agents while ticks come.
+        self.last_spoke = Instant::now();
+        Ok(())
     }
 
     /// Reads what came up from the robots for `tick`, States and Commands both: whichever the
