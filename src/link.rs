@@ -75,6 +75,11 @@ impl Link {
         Ok(id)
     }
 
+    /// Closes a subscription (see [`proto::Transport::unsubscribe`]).
+    pub fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), String> {
+        self.transport.unsubscribe(subscriber).map_err(|error| error.to_string())
+    }
+
     /// Encodes and publishes `message` for `tick`.
     pub fn send(&mut self, publisher: PublisherId, tick: u64, message: &Message) -> Result<(), String> {
         let payload = codec::encode(self.header(tick), message).map_err(|error| error.to_string())?;

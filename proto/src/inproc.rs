@@ -40,6 +40,8 @@ struct State {
 struct Queue {
     endpoint: usize,
     subscription: Subscription,
+    /// Unsubscribed: nothing more is queued here.
+    closed: bool,
     /// Per sender topic, so that one flooding sender cannot push out another's payloads.
     payloads: VecDeque<(Topic, Vec<u8>)>,
 }
@@ -96,8 +98,8 @@ pub struct Endpoint {
     index: usize,
     peer: Peer,
     publishers: Vec<Topic>,
-    /// Indices into the network's queues.
-    subscribers: Vec<usize>,
+    /// Indices into the network's queues; `None` once unsubscribed.
+    subscribers: Vec<Option<usize>>,
     seen_generation: u64,
 }
 
@@ -129,9 +131,10 @@ impl Transport for Endpoint {
         state.subscribers.push(Queue {
             endpoint: self.index,
             subscription,
+            closed: false,
             payloads,
         });
-        self.subscribers.push(state.subscribers.len() - 1);
+        self.subscribers.push(Some(state.subscribers.len() - 1));
         Ok(SubscriberId(self.subscribers.len() - 1))
     }
 
@@ -149,7 +152,7 @@ impl Transport for Endpoint {
         if topic == Topic::Setup {
             state.setup = Some(payload.to_vec());
         }
-        for queue in state.subscribers.iter_mut().filter(|queue| topic.matches(queue.subscription)) {
+        for queue in state.subscribers.iter_mut().filter(|queue| !queue.closed && topic.matches(queue.subscription)) {
             // A batch is split here: each robot gets its own record (a bad one as an empty
             // payload, for the codec to reject).
             let payload = match (batch, queue.subscription) {
@@ -177,9 +180,11 @@ impl Transport for Endpoint {
     }
 
     fn drain(&mut self, subscriber: SubscriberId, deliver: &mut dyn FnMut(&[u8])) -> Result<usize, ReceiveError> {
-        let queue_index = *self
+        let queue_index = self
             .subscribers
             .get(subscriber.0)
+            .copied()
+            .flatten()
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
         let payloads = std::mem::take(&mut lock(&self.shared).subscribers[queue_index].payloads);
         let count = payloads.len();
@@ -189,6 +194,19 @@ impl Transport for Endpoint {
         Ok(count)
     }
 
+    fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), ReceiveError> {
+        let queue_index = self
+            .subscribers
+            .get_mut(subscriber.0)
+            .and_then(Option::take)
+            .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
+        let mut state = lock(&self.shared);
+        let queue = &mut state.subscribers[queue_index];
+        queue.closed = true;
+        queue.payloads.clear();
+        Ok(())
+    }
+
     fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
         let deadline = Instant::now() + timeout;
         let mut state = lock(&self.shared);
@@ -196,6 +214,7 @@ impl Transport for Endpoint {
             let pending = self
                 .subscribers
                 .iter()
+                .flatten()
                 .any(|&queue| !state.subscribers[queue].payloads.is_empty());
             if pending || state.generation != self.seen_generation && self.has_departure(&state) {
                 self.seen_generation = state.generation;

@@ -206,6 +206,93 @@ fn deliver_to(subscription: Subscription, payload: &[u8], deliver: &mut dyn FnMu
     }
 }
 
+/// Receives from one channel until it is empty (or [`DRAIN_SLICE`] is over): what is for
+/// subscription `me` goes to `deliver`, what the endpoint's other subscriptions of the
+/// channel want is held for them. Returns how many payloads `deliver` got.
+fn receive_into(
+    receiver: &mut ChannelSubscriber,
+    subscriptions: &mut [Option<OpenSubscription>],
+    me: usize,
+    deliver: &mut dyn FnMut(&[u8]),
+) -> Result<usize, ReceiveError> {
+    let Some(subscription) = subscriptions.get(me).and_then(Option::as_ref).map(|open| open.subscription) else {
+        return Ok(0);
+    };
+    let channel = subscriptions[me].as_ref().map_or(usize::MAX, |open| open.channel);
+    let wanted = tag(subscription.kind());
+    let mut held_samples: usize = subscriptions
+        .iter()
+        .flatten()
+        .filter(|open| open.channel == channel)
+        .map(|open| open.held.iter().filter(|held| matches!(held, Held::Sample(_))).count())
+        .sum();
+    let mut count = 0;
+    let until = Instant::now() + DRAIN_SLICE;
+    loop {
+        if Instant::now() >= until {
+            // More may be there: the next `wait` must not sleep on it.
+            receiver.may_have_samples = true;
+            return Ok(count);
+        }
+        let sample = match receiver.subscriber.receive() {
+            Ok(Some(sample)) => sample,
+            Ok(None) => {
+                receiver.may_have_samples = false;
+                return Ok(count);
+            }
+            Err(error) => {
+                return Err(ReceiveError::Backend {
+                    backend: BACKEND,
+                    message: format!("{error:?}"),
+                });
+            }
+        };
+        let kind = *sample.user_header();
+        let mut others = subscriptions
+            .iter_mut()
+            .enumerate()
+            .filter_map(|(index, open)| Some((index, open.as_mut()?)))
+            .filter(|(index, other)| *index != me && other.channel == channel && tag(other.subscription.kind()) == kind)
+            .map(|(_, other)| other)
+            .peekable();
+        if others.peek().is_none() {
+            // Nobody else here wants it: read in place and let go (or just let go).
+            if kind == wanted {
+                count += deliver_to(subscription, sample.payload(), deliver);
+            }
+            continue;
+        }
+        if kind == tag(MessageKind::Sense) {
+            // Only the robot's own record is kept, as a copy: a few hundred bytes, and no
+            // batch stays pinned in the world's pool while this process decides.
+            for other in others {
+                let Subscription::Sense(robot) = other.subscription else { continue };
+                match Batch::open(sample.payload()).and_then(|batch| batch.record(robot)) {
+                    Ok([]) => {}
+                    Ok(record) => other.held.push_back(Held::Record(record.into())),
+                    Err(_) => other.held.push_back(Held::Record(Box::default())),
+                }
+            }
+            if kind == wanted {
+                count += deliver_to(subscription, sample.payload(), deliver);
+            }
+            continue;
+        }
+        let held = if held_samples < receiver.hold_limit {
+            held_samples += 1;
+            Held::Sample(Rc::new(sample))
+        } else {
+            Held::Copy(Rc::from(sample.payload()))
+        };
+        for other in others {
+            other.held.push_back(held.clone());
+        }
+        if kind == wanted {
+            count += held.deliver(subscription, deliver);
+        }
+    }
+}
+
 /// One peer's connection to a run over shared memory.
 pub struct Endpoint {
     peer: Peer,
@@ -216,9 +303,10 @@ pub struct Endpoint {
     /// Per [`PublisherId`]: its topic and its channel publisher.
     publishers: Vec<(Topic, usize)>,
     channel_publishers: Vec<ChannelPublisher>,
-    /// Per [`SubscriberId`].
-    subscriptions: Vec<OpenSubscription>,
-    channel_subscribers: Vec<ChannelSubscriber>,
+    /// Per [`SubscriberId`]; `None` once unsubscribed.
+    subscriptions: Vec<Option<OpenSubscription>>,
+    /// `None` once the last subscription of its channel closed.
+    channel_subscribers: Vec<Option<ChannelSubscriber>>,
     /// Hears late Setup subscribers (only where Setup is published).
     joiners: Option<Listener<ipc::Service>>,
     /// Peers seen alive by `departed`, to notice the ones that left cleanly.
@@ -471,7 +559,11 @@ impl Endpoint {
 
     /// This endpoint's subscriber on `channel`, opened on first use.
     fn channel_subscriber(&mut self, channel: Channel) -> Result<usize, OpenError> {
-        if let Some(index) = self.channel_subscribers.iter().position(|open| open.channel == channel) {
+        if let Some(index) = self
+            .channel_subscribers
+            .iter()
+            .position(|open| open.as_ref().is_some_and(|open| open.channel == channel))
+        {
             return Ok(index);
         }
         let (pubsub, event) = self.open_services(channel)?;
@@ -496,24 +588,15 @@ impl Endpoint {
             // Nobody listening yet is fine: the world sends history when it connects.
             let _ = notifier.notify_with_custom_event_id(JOINED);
         }
-        self.channel_subscribers.push(ChannelSubscriber {
+        self.channel_subscribers.push(Some(ChannelSubscriber {
             channel,
             subscriber,
             listener,
             hold_limit: limits.borrowed.saturating_sub(1),
             may_have_samples: true,
             _services: (pubsub, event),
-        });
+        }));
         Ok(self.channel_subscribers.len() - 1)
-    }
-
-    /// Samples held for the subscriptions on channel subscriber `channel`.
-    fn held_samples(&self, channel: usize) -> usize {
-        self.subscriptions
-            .iter()
-            .filter(|open| open.channel == channel)
-            .map(|open| open.held.iter().filter(|held| matches!(held, Held::Sample(_))).count())
-            .sum()
     }
 }
 
@@ -600,11 +683,11 @@ impl Transport for Endpoint {
 
     fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError> {
         let channel = self.channel_subscriber(Channel::of(subscription.kind(), &self.sizing))?;
-        self.subscriptions.push(OpenSubscription {
+        self.subscriptions.push(Some(OpenSubscription {
             subscription,
             channel,
             held: VecDeque::new(),
-        });
+        }));
         Ok(SubscriberId(self.subscriptions.len() - 1))
     }
 
@@ -649,6 +732,7 @@ impl Transport for Endpoint {
         let open = self
             .subscriptions
             .get_mut(subscriber.0)
+            .and_then(Option::as_mut)
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
         let (subscription, channel) = (open.subscription, open.channel);
         let mut count = 0;
@@ -656,78 +740,28 @@ impl Transport for Endpoint {
         for held in std::mem::take(&mut open.held) {
             count += held.deliver(subscription, deliver);
         }
-        let wanted = tag(subscription.kind());
-        let mut held_samples = self.held_samples(channel);
-        let until = Instant::now() + DRAIN_SLICE;
-        loop {
-            if Instant::now() >= until {
-                // More may be there: the next `wait` must not sleep on it.
-                self.channel_subscribers[channel].may_have_samples = true;
-                return Ok(count);
-            }
-            let sample = match self.channel_subscribers[channel].subscriber.receive() {
-                Ok(Some(sample)) => sample,
-                Ok(None) => {
-                    self.channel_subscribers[channel].may_have_samples = false;
-                    return Ok(count);
-                }
-                Err(error) => {
-                    return Err(ReceiveError::Backend {
-                        backend: BACKEND,
-                        message: format!("{error:?}"),
-                    });
-                }
-            };
-            let kind = *sample.user_header();
-            let others = self
-                .subscriptions
-                .iter()
-                .enumerate()
-                .filter(|(index, other)| {
-                    *index != subscriber.0 && other.channel == channel && tag(other.subscription.kind()) == kind
-                })
-                .count();
-            if others == 0 {
-                // Nobody else here wants it: read in place and let go (or just let go).
-                if kind == wanted {
-                    count += deliver_to(subscription, sample.payload(), deliver);
-                }
-                continue;
-            }
-            if kind == tag(MessageKind::Sense) {
-                // Only the robot's own record is kept, as a copy: a few hundred bytes, and no
-                // batch stays pinned in the world's pool while this process decides.
-                for (index, other) in self.subscriptions.iter_mut().enumerate() {
-                    let Subscription::Sense(robot) = other.subscription else { continue };
-                    if index == subscriber.0 || other.channel != channel {
-                        continue;
-                    }
-                    match Batch::open(sample.payload()).and_then(|batch| batch.record(robot)) {
-                        Ok([]) => {}
-                        Ok(record) => other.held.push_back(Held::Record(record.into())),
-                        Err(_) => other.held.push_back(Held::Record(Box::default())),
-                    }
-                }
-                if kind == wanted {
-                    count += deliver_to(subscription, sample.payload(), deliver);
-                }
-                continue;
-            }
-            let held = if held_samples < self.channel_subscribers[channel].hold_limit {
-                held_samples += 1;
-                Held::Sample(Rc::new(sample))
-            } else {
-                Held::Copy(Rc::from(sample.payload()))
-            };
-            if kind == wanted {
-                count += held.deliver(subscription, deliver);
-            }
-            for (index, other) in self.subscriptions.iter_mut().enumerate() {
-                if index != subscriber.0 && other.channel == channel && tag(other.subscription.kind()) == kind {
-                    other.held.push_back(held.clone());
-                }
-            }
+        // Out of its slot while the subscriptions are filled from it; put back below.
+        let Some(mut receiver) = self.channel_subscribers.get_mut(channel).and_then(Option::take) else {
+            return Err(ReceiveError::UnknownSubscriber(subscriber));
+        };
+        let received = receive_into(&mut receiver, &mut self.subscriptions, subscriber.0, deliver);
+        self.channel_subscribers[channel] = Some(receiver);
+        Ok(count + received?)
+    }
+
+    fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), ReceiveError> {
+        let closed = self
+            .subscriptions
+            .get_mut(subscriber.0)
+            .and_then(Option::take)
+            .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
+        // The last subscription of its channel closes the channel's subscriber and listener
+        // too: no more wake-ups from there, and the publishers let go of their connections.
+        let channel_in_use = self.subscriptions.iter().flatten().any(|open| open.channel == closed.channel);
+        if !channel_in_use && let Some(slot) = self.channel_subscribers.get_mut(closed.channel) {
+            *slot = None;
         }
+        Ok(())
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
@@ -738,13 +772,13 @@ impl Transport for Endpoint {
         // Samples may already be waiting (held for a subscription, sent before this
         // subscriber's listener existed, history, or notified and not yet drained): do not
         // sleep on them.
-        for open in self.channel_subscribers.iter_mut().filter(|open| open.may_have_samples) {
+        for open in self.channel_subscribers.iter_mut().flatten().filter(|open| open.may_have_samples) {
             // If iceoryx2 cannot tell, do not sleep: the next drain finds out (and reports
             // what fails), and clears the flag if there was nothing.
             open.may_have_samples = open.subscriber.has_samples().unwrap_or(true);
         }
-        let pending = self.subscriptions.iter().any(|open| !open.held.is_empty())
-            || self.channel_subscribers.iter().any(|open| open.may_have_samples);
+        let pending = self.subscriptions.iter().flatten().any(|open| !open.held.is_empty())
+            || self.channel_subscribers.iter().flatten().any(|open| open.may_have_samples);
         if !pending {
             // The listeners' descriptors, polled in one system call: what a WaitSet does,
             // without building one (and opening /proc) on every wait.
@@ -752,6 +786,7 @@ impl Transport for Endpoint {
             let listeners = self
                 .channel_subscribers
                 .iter()
+                .flatten()
                 .map(|open| &open.listener)
                 .chain(self.joiners.iter());
             for listener in listeners {
@@ -783,7 +818,7 @@ impl Transport for Endpoint {
             }
         }
         // Consume the notifications: the samples themselves are drained by `drain`.
-        for open in &mut self.channel_subscribers {
+        for open in self.channel_subscribers.iter_mut().flatten() {
             let mut notified = false;
             let _ = open.listener.try_wait(|_| notified = true);
             open.may_have_samples |= notified;

@@ -241,6 +241,11 @@ pub trait Transport {
     /// (and the receiver counts).
     fn drain(&mut self, subscriber: SubscriberId, deliver: &mut dyn FnMut(&[u8])) -> Result<usize, ReceiveError>;
 
+    /// Closes a subscription: nothing more arrives on it and what waits there is dropped; its
+    /// id is unknown afterwards. (An agent closes its Setup subscription once it has the Setup:
+    /// on ipc, every later joiner would wake it otherwise.)
+    fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), ReceiveError>;
+
     /// Blocks until something may have arrived on any subscription, or `timeout` passes.
     fn wait(&mut self, timeout: Duration) -> Result<(), WaitError>;
 

@@ -247,7 +247,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
         setup_queryable: None,
         retained_setup: Arc::new(Mutex::new(None)),
         unanswered_setup: Vec::new(),
-        subscribers: Vec::new(),
+        subscribers: HashMap::new(),
         publishers: Vec::new(),
         inbox,
         prefix,
@@ -269,7 +269,8 @@ pub struct Endpoint {
     retained_setup: Arc<Mutex<Option<ZBytes>>>,
     /// Setup subscriptions that have received no Setup yet.
     unanswered_setup: Vec<SetupAsk>,
-    subscribers: Vec<Subscriber<()>>,
+    /// By queue ([`SubscriberId`]).
+    subscribers: HashMap<usize, Subscriber<()>>,
     publishers: Vec<Outlet>,
     inbox: Arc<Inbox>,
     /// `orca-swarm/<run>/`.
@@ -421,7 +422,7 @@ impl Transport for Endpoint {
             });
         }
         self.barrier(subscription);
-        self.subscribers.push(subscriber);
+        self.subscribers.insert(queue, subscriber);
         Ok(SubscriberId(queue))
     }
 
@@ -486,6 +487,20 @@ impl Transport for Endpoint {
             deliver(payload);
         }
         Ok(payloads.len())
+    }
+
+    fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), ReceiveError> {
+        let declared = self
+            .subscribers
+            .remove(&subscriber.0)
+            .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
+        self.unanswered_setup.retain(|ask| ask.deliver.queue != subscriber.0);
+        // The queue goes first: what the callback still delivers is dropped.
+        self.inbox.close_queue(subscriber.0);
+        if let Err(error) = declared.undeclare().wait() {
+            tracing::debug!("zenoh: cannot undeclare a subscriber: {error}");
+        }
+        Ok(())
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
@@ -582,6 +597,8 @@ struct InboxState {
 
 struct Queue {
     subscription: Subscription,
+    /// Unsubscribed: nothing more is queued here, and `take` knows it no more.
+    closed: bool,
     payloads: VecDeque<(Sender, Vec<u8>)>,
     /// How many of `payloads` each sender has.
     held: HashMap<Sender, usize>,
@@ -613,6 +630,7 @@ impl Inbox {
         let mut state = lock(&self.state);
         state.queues.push(Queue {
             subscription,
+            closed: false,
             payloads: VecDeque::new(),
             held: HashMap::new(),
             last_setup: None,
@@ -623,7 +641,7 @@ impl Inbox {
     fn push(&self, queue: usize, sender: Sender, payload: &[u8]) {
         let mut guard = lock(&self.state);
         let state = &mut *guard;
-        let Some(queue) = state.queues.get_mut(queue) else {
+        let Some(queue) = state.queues.get_mut(queue).filter(|queue| !queue.closed) else {
             return;
         };
         if queue.subscription == Subscription::Setup {
@@ -653,6 +671,14 @@ impl Inbox {
         self.changed.notify_all();
     }
 
+    fn close_queue(&self, queue: usize) {
+        if let Some(queue) = lock(&self.state).queues.get_mut(queue) {
+            queue.closed = true;
+            queue.payloads.clear();
+            queue.held.clear();
+        }
+    }
+
     /// Whether a Setup subscription has received a Setup.
     fn has_setup(&self, queue: usize) -> bool {
         lock(&self.state).queues.get(queue).is_some_and(|queue| queue.last_setup.is_some())
@@ -671,7 +697,7 @@ impl Inbox {
 
     fn take(&self, queue: usize) -> Option<VecDeque<(Sender, Vec<u8>)>> {
         let mut state = lock(&self.state);
-        let queue = state.queues.get_mut(queue)?;
+        let queue = state.queues.get_mut(queue).filter(|queue| !queue.closed)?;
         queue.held.clear();
         Some(std::mem::take(&mut queue.payloads))
     }

@@ -311,6 +311,35 @@ pub fn early_subscriber_gets_setup(backend: &dyn Backend) {
     assert_eq!(got, vec![setup]);
 }
 
+pub fn a_closed_subscription_gets_nothing_more(backend: &dyn Backend) {
+    let mut world = backend.connect(Peer::World);
+    let setup_publisher = world.advertise(Topic::Setup).unwrap();
+    let control_publisher = world.advertise(Topic::Control).unwrap();
+    let mut agent = backend.connect(Peer::Robot(0));
+    let setup = agent.subscribe(Subscription::Setup).unwrap();
+    let control = agent.subscribe(Subscription::Control).unwrap();
+    world.publish(setup_publisher, b"first setup").unwrap();
+    assert_eq!(collect(agent.as_mut(), setup, 1), vec![b"first setup".to_vec()]);
+    agent.unsubscribe(setup).unwrap();
+    world.publish(setup_publisher, b"second setup").unwrap();
+    world.publish(control_publisher, b"control").unwrap();
+    // The other subscription goes on; the closed one is unknown now.
+    assert_eq!(collect(agent.as_mut(), control, 1), vec![b"control".to_vec()]);
+    assert!(matches!(agent.drain(setup, &mut |_| {}), Err(proto::transport::ReceiveError::UnknownSubscriber(_))));
+    assert!(matches!(agent.unsubscribe(setup), Err(proto::transport::ReceiveError::UnknownSubscriber(_))));
+    // Subscribing again is a late joiner: the retained Setup comes (the world keeps waiting,
+    // as its loop does).
+    let again = agent.subscribe(Subscription::Setup).unwrap();
+    let deadline = Instant::now() + SOON;
+    let mut got = Vec::new();
+    while got.is_empty() && Instant::now() < deadline {
+        world.wait(Duration::from_millis(20)).unwrap();
+        agent.wait(Duration::from_millis(20)).unwrap();
+        agent.drain(again, &mut |payload| got.push(payload.to_vec())).unwrap();
+    }
+    assert_eq!(got, vec![b"second setup".to_vec()]);
+}
+
 pub fn waiting_receiver_wakes_soon(backend: &dyn Backend) {
     let mut observer = backend.connect(Peer::Observer);
     let subscriber = observer.subscribe(Subscription::Truth).unwrap();
@@ -457,6 +486,10 @@ macro_rules! conformance {
             #[test]
             fn early_subscriber_gets_setup() {
                 super::early_subscriber_gets_setup(&backend("early"));
+            }
+            #[test]
+            fn a_closed_subscription_gets_nothing_more() {
+                super::a_closed_subscription_gets_nothing_more(&backend("closed"));
             }
             #[test]
             fn waiting_receiver_wakes_soon() {

@@ -57,6 +57,8 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
     let setup_subscriber = link.subscribe(Subscription::Setup)?;
     let control = link.subscribe(Subscription::Control)?;
     let setup = wait_for_setup(&mut link, setup_subscriber, control)?;
+    // One Setup a run: on ipc every later joiner would wake this agent otherwise.
+    link.unsubscribe(setup_subscriber)?;
     let Some(setup) = setup else {
         return Ok(Outcome {
             decided: 0,
