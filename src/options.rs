@@ -40,17 +40,20 @@ pub struct LinkArgs {
     /// zenoh: find peers by multicast scouting too.
     #[arg(long)]
     pub multicast_scouting: bool,
-    /// Agents and observer: having heard the world once, how long (s) they may hear nothing
-    /// from it (it says it is alive every second while it waits) before they take it for
-    /// gone and end with an error.
+    /// Agents and observer: once the world ticks, how long (s) they may hear nothing from it
+    /// (it says it is alive every second while it waits) before they take it for gone and end
+    /// with an error; five times as long before its first tick.
     #[arg(long, default_value_t = DEFAULT_WORLD_SILENCE_S, value_parser = clap::value_parser!(u64).range(3..=86_400))]
     pub world_silence_s: u64,
 }
 
 impl LinkArgs {
-    /// How long a silent world is still taken for alive.
-    pub fn world_silence(&self) -> std::time::Duration {
-        std::time::Duration::from_secs(self.world_silence_s)
+    /// How long a silent world is still taken for alive: `--world-silence-s` once it ticks,
+    /// and until its first tick, while it waits for everyone to join, five times as long (a
+    /// debug build starting 1000 agents measured gaps of 10 s between its heartbeats).
+    pub fn world_patience(&self, ticking: bool) -> std::time::Duration {
+        let silence = std::time::Duration::from_secs(self.world_silence_s);
+        if ticking { silence } else { silence * 5 }
     }
 
     /// The run id given, checked.

@@ -366,8 +366,9 @@ mod swarm_run {
     }
 
     /// Guards a hang: agents and observer started on their own (as on other machines) waited
-    /// forever for a world that had died. They hear its heartbeat while it waits, and end with
-    /// an error once it has been silent for long.
+    /// forever for a world that had died. They hear its heartbeat while it waits for everyone
+    /// to join, and while it ticks without them (their robot lost), and end with an error once
+    /// it has been silent for long.
     #[test]
     fn a_world_that_dies_is_noticed_by_its_agents_and_observer() {
         let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
@@ -376,31 +377,43 @@ mod swarm_run {
         let role = |args: &[&str], name: &str| {
             let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
                 .args(args)
-                .args(["--run-id", &run_id])
+                .args(["--run-id", &run_id, "--world-silence-s", "3"])
                 .stdout(Stdio::null())
                 .stderr(std::fs::File::create(dir.join(name)).unwrap())
                 .spawn()
                 .expect("swarm starts");
             Background(child)
         };
-        let report = dir.join("report.json");
-        // Five seconds of silence, not the default minute, for a short test.
-        let silence = Duration::from_secs(5);
-        let observer_args = ["observer", "--robots", "16", "--world-silence-s", "5", "--report", report.to_str().unwrap()];
-        let mut observer = role(&observer_args, "observer.log");
-        std::thread::sleep(Duration::from_secs(1));
-        // Sixteen robots, one agent: the world waits for the others to join.
-        let mut world = role(&["world", "circle", "--join-timeout-ms", "300000"], "world.log");
-        let mut agent = role(&["agents", "--ids", "0", "--robots", "16", "--world-silence-s", "5"], "agent.log");
-        // Longer than the silence they tolerate: the heartbeat keeps them.
-        std::thread::sleep(silence + Duration::from_secs(5));
         let log = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap_or_default();
-        assert!(agent.0.try_wait().unwrap().is_none(), "the agent ended: {}", log("agent.log"));
-        assert!(observer.0.try_wait().unwrap().is_none(), "the observer ended: {}", log("observer.log"));
+        let running = |child: &mut Background, name: &str| {
+            assert!(child.0.try_wait().unwrap().is_none(), "{name} ended: {}", log(name));
+        };
+        let report = dir.join("report.json");
+        let mut observer = role(&["observer", "--robots", "16", "--report", report.to_str().unwrap()], "observer.log");
+        std::thread::sleep(Duration::from_secs(1));
+        // Sixteen robots, two agents: the world waits 20 s for the others (longer than the 15 s
+        // of silence allowed before the first tick), then ticks in real time without them.
+        let world_args = ["world", "circle", "--clock", "realtime", "--join-timeout-ms", "20000", "--max-steps", "100000"];
+        let mut world = role(&world_args, "world.log");
+        let mut agents = role(&["agents", "--ids", "0-1", "--robots", "16"], "agents.log");
+        std::thread::sleep(Duration::from_secs(24));
+        running(&mut agents, "agents.log");
+        running(&mut observer, "observer.log");
+        // Robot 1's agent stops answering: lost, it gets no Sense, yet must not think the
+        // world gone.
+        let pids = agents_of(&run_id);
+        let (robot_1, _) = pids.iter().find(|(_, line)| line.contains("--id 1 ")).expect("agent 1 runs");
+        assert!(Command::new("kill").args(["-STOP", &robot_1.to_string()]).status().unwrap().success());
+        std::thread::sleep(Duration::from_millis(2500));
+        assert!(Command::new("kill").args(["-CONT", &robot_1.to_string()]).status().unwrap().success());
+        std::thread::sleep(Duration::from_secs(6));
+        assert_eq!(agents_of(&run_id).len(), 2, "an agent ended: {}", log("agents.log"));
+        running(&mut observer, "observer.log");
+        assert!(log("world.log").contains("robot 1 is lost"), "{}", log("world.log"));
         world.0.kill().unwrap();
         world.0.wait().unwrap();
-        let deadline = Instant::now() + silence + Duration::from_secs(20);
-        for (child, name) in [(&mut agent, "agent.log"), (&mut observer, "observer.log")] {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        for (child, name) in [(&mut agents, "agents.log"), (&mut observer, "observer.log")] {
             let status = loop {
                 if let Some(status) = child.0.try_wait().unwrap() {
                     break status;
@@ -411,6 +424,7 @@ mod swarm_run {
             assert!(!status.success(), "{name}: {}", log(name));
             assert!(log(name).contains("heard nothing from the world"), "{name}: {}", log(name));
         }
+        assert_eq!(log("agents.log").matches("heard nothing from the world").count(), 2, "{}", log("agents.log"));
         assert!(report.exists(), "the observer reported nothing of what it saw");
     }
 

@@ -773,9 +773,8 @@ impl Transport for Endpoint {
         // subscriber's listener existed, history, or notified and not yet drained): do not
         // sleep on them.
         for open in self.channel_subscribers.iter_mut().flatten().filter(|open| open.may_have_samples) {
-            // If iceoryx2 cannot tell, do not sleep: the next drain finds out (and reports
-            // what fails), and clears the flag if there was nothing.
-            open.may_have_samples = open.subscriber.has_samples().unwrap_or(true);
+            // If iceoryx2 cannot tell, its receive fails too: the next drain reports that.
+            open.may_have_samples = open.subscriber.has_samples().unwrap_or(false);
         }
         let pending = self.subscriptions.iter().flatten().any(|open| !open.held.is_empty())
             || self.channel_subscribers.iter().flatten().any(|open| open.may_have_samples);

@@ -117,11 +117,14 @@ impl SweepCommand {
             })
             .collect();
         self.batch.write(markdown(&self.scenario, &points, seeds), &points, &finished)?;
-        // Interrupted before the first point: nothing to draw.
         if let Some(path) = &self.plot
-            && !points.is_empty()
+            && let Err(error) = plot(path, &self.scenario, &points, seeds)
         {
-            plot(path, &self.scenario, &points, seeds)?;
+            // Interrupted early there may be nothing to draw: the interruption is the error then.
+            if !finished.interrupted {
+                return Err(error);
+            }
+            tracing::warn!("no plot: {error}");
         }
         finished.into_result()
     }

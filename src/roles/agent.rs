@@ -183,10 +183,10 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         })?;
         if world_spoke || newest.is_some() {
             heard_world = Instant::now();
-        } else if heard_world.elapsed() >= link_args.world_silence() {
+        } else if heard_world.elapsed() >= link_args.world_patience(started) {
             return Err(format!(
                 "heard nothing from the world for {:?}: it is gone, or the link to it is",
-                link_args.world_silence()
+                link_args.world_patience(started)
             ));
         }
         if let Some((tick, sensed)) = newest {

@@ -87,11 +87,11 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
         if let Some(heard) = heard_world.as_mut() {
             if world_spoke {
                 *heard = Instant::now();
-            } else if stop.is_none() && heard.elapsed() >= link_args.world_silence() {
+            } else if stop.is_none() && heard.elapsed() >= link_args.world_patience(started.is_some()) {
                 // What came is still reported; the exit says it is not the whole run.
                 world_gone = Some(format!(
                     "heard nothing from the world for {:?} (it is gone, or the link to it is): the report covers ticks 0..{next_tick} only",
-                    link_args.world_silence()
+                    link_args.world_patience(started.is_some())
                 ));
                 break;
             }

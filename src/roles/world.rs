@@ -93,8 +93,8 @@ struct World {
     reported_gone: BTreeMap<usize, Instant>,
     /// Every peer the transport has reported gone.
     gone: BTreeSet<Peer>,
-    /// When the world last said something every agent and the observer hear (a Sense batch
-    /// or a heartbeat): a heartbeat is due only [`WORLD_HEARTBEAT`] after it.
+    /// When the world last said something every agent and the observer hear (a tick, while no
+    /// robot is lost, or a heartbeat): a heartbeat is due [`WORLD_HEARTBEAT`] after it.
     last_spoke: Instant,
 }
 
@@ -274,6 +274,13 @@ impl World {
 
     /// Waits for the robots, saying now and then that the world is still there.
     fn wait(&mut self, timeout: Duration) -> Result<(), String> {
+        self.heartbeat_if_due();
+        let next_heartbeat = WORLD_HEARTBEAT.saturating_sub(self.last_spoke.elapsed());
+        self.link.wait(timeout.min(next_heartbeat)).map_err(|error| error.to_string())
+    }
+
+    /// Says the world is still there if it has said nothing to everyone for a while.
+    fn heartbeat_if_due(&mut self) {
         if self.last_spoke.elapsed() >= WORLD_HEARTBEAT {
             self.last_spoke = Instant::now();
             let alive = Message::Control(Control {
@@ -285,7 +292,6 @@ impl World {
                 tracing::debug!("cannot say the world is still there: {error}");
             }
         }
-        self.link.wait(timeout.min(WORLD_HEARTBEAT)).map_err(|error| error.to_string())
     }
 
     fn live(&self) -> impl Iterator<Item = usize> + '_ {
@@ -354,8 +360,14 @@ impl World {
             ));
         }
         self.link.send_batch(self.sense, tick, self.robots.len(), &senses)?;
-        // Ticking is saying it is alive: no heartbeat wakes the agents while ticks come.
-        self.last_spoke = Instant::now();
+        // Ticking is saying it is alive (the observer gets the tick's Truth): no heartbeat
+        // wakes the agents while ticks come. Except that a lost robot's agent, which may still
+        // be there, gets no Sense: then the heartbeat goes on.
+        if self.robots.iter().all(|robot| !robot.lost) {
+            self.last_spoke = Instant::now();
+        }
+        // A tick that never waits must still say it.
+        self.heartbeat_if_due();
         Ok(())
     }
 
