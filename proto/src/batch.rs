@@ -152,18 +152,15 @@ impl<'a> Batch<'a> {
         Ok(&self.records[start..end])
     }
 
-    /// Every robot's non-empty record, in id order; stops at the first bad offset.
-    pub fn records(&self) -> impl Iterator<Item = (u32, Result<&'a [u8], BatchError>)> + '_ {
-        let mut failed = false;
-        (0..self.robots() as u32).map_while(move |robot| {
-            if failed {
-                return None;
-            }
-            let record = self.record(robot);
-            failed = record.is_err();
-            Some((robot, record))
-        })
-        .filter(|(_, record)| record.as_ref().map_or(true, |bytes| !bytes.is_empty()))
+    /// What robot `robot` is handed, as every backend does it: nothing if its record is empty,
+    /// an empty payload if the record cannot be read (for the codec to reject and the receiver
+    /// to count), else the record.
+    pub fn delivery(&self, robot: u32) -> Option<&'a [u8]> {
+        match self.record(robot) {
+            Ok([]) => None,
+            Ok(record) => Some(record),
+            Err(_) => Some(&[]),
+        }
     }
 
     fn end(&self, index: usize) -> usize {
@@ -199,8 +196,8 @@ mod tests {
         assert_eq!(batch.record(3).unwrap(), b"");
         assert_eq!(batch.record(4).unwrap(), b"");
         assert_eq!(batch.record(99).unwrap(), b"");
-        let listed: Vec<(u32, &[u8])> = batch.records().map(|(robot, record)| (robot, record.unwrap())).collect();
-        assert_eq!(listed, vec![(0, &b"zero"[..]), (2, &b"two!"[..])]);
+        let handed: Vec<Option<&[u8]>> = (0..5).map(|robot| batch.delivery(robot)).collect();
+        assert_eq!(handed, vec![Some(&b"zero"[..]), None, Some(&b"two!"[..]), None, None]);
     }
 
     #[test]
@@ -231,7 +228,7 @@ mod tests {
         let batch = Batch::open(&past).unwrap();
         assert_eq!(batch.record(0).unwrap(), b"abc");
         assert!(matches!(batch.record(1), Err(BatchError::BadOffset { robot: 1, .. })));
-        assert_eq!(batch.records().count(), 2, "the bad record is listed, and nothing after it");
+        assert_eq!(batch.delivery(1), Some(&[][..]), "handed on empty, for the codec to reject");
         // Robot 1 ends before robot 0.
         let mut backwards = good;
         backwards[8..12].copy_from_slice(&1u32.to_le_bytes());

@@ -156,10 +156,9 @@ impl Transport for Endpoint {
             // A batch is split here: each robot gets its own record (a bad one as an empty
             // payload, for the codec to reject).
             let payload = match (batch, queue.subscription) {
-                (Some(batch), Subscription::Sense(robot)) => match batch.record(robot) {
-                    Ok([]) => continue,
-                    Ok(record) => record,
-                    Err(_) => &[],
+                (Some(batch), Subscription::Sense(robot)) => match batch.delivery(robot) {
+                    Some(record) => record,
+                    None => continue,
                 },
                 _ => payload,
             };

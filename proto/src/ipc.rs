@@ -183,21 +183,25 @@ struct OpenSubscription {
     held: VecDeque<Held>,
 }
 
+/// What `robot` is handed of a Sense batch ([`Batch::delivery`]); a batch that cannot be read
+/// at all, an empty payload.
+fn record_of(payload: &[u8], robot: u32) -> Option<&[u8]> {
+    match Batch::open(payload) {
+        Ok(batch) => batch.delivery(robot),
+        Err(_) => Some(&[]),
+    }
+}
+
 /// Hands `payload` (a sample of `subscription`'s kind) to `deliver`, a Sense batch as this
 /// robot's record only; returns how many payloads were handed on.
 fn deliver_to(subscription: Subscription, payload: &[u8], deliver: &mut dyn FnMut(&[u8])) -> usize {
     match subscription {
-        Subscription::Sense(robot) => match Batch::open(payload).and_then(|batch| batch.record(robot)) {
-            Ok([]) => 0,
-            Ok(record) => {
+        Subscription::Sense(robot) => match record_of(payload, robot) {
+            Some(record) => {
                 deliver(record);
                 1
             }
-            // For the codec to reject and the receiver to count.
-            Err(_) => {
-                deliver(&[]);
-                1
-            }
+            None => 0,
         },
         _ => {
             deliver(payload);
@@ -267,10 +271,8 @@ fn receive_into(
             // batch stays pinned in the world's pool while this process decides.
             for other in others {
                 let Subscription::Sense(robot) = other.subscription else { continue };
-                match Batch::open(sample.payload()).and_then(|batch| batch.record(robot)) {
-                    Ok([]) => {}
-                    Ok(record) => other.held.push_back(Held::Record(record.into())),
-                    Err(_) => other.held.push_back(Held::Record(Box::default())),
+                if let Some(record) = record_of(sample.payload(), robot) {
+                    other.held.push_back(Held::Record(record.into()));
                 }
             }
             if kind == wanted {

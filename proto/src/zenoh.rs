@@ -456,11 +456,7 @@ impl Transport for Endpoint {
                 for robot in 0..batch.robots() as u32 {
                     // As on every backend, a record that cannot be read reaches its robot
                     // empty, for the codec to reject; the others go out all the same.
-                    let record = match batch.record(robot) {
-                        Ok([]) => continue,
-                        Ok(record) => record,
-                        Err(_) => &[],
-                    };
+                    let Some(record) = batch.delivery(robot) else { continue };
                     let publisher = match publishers.entry(robot) {
                         std::collections::hash_map::Entry::Occupied(entry) => entry.into_mut(),
                         std::collections::hash_map::Entry::Vacant(entry) => {
