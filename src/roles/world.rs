@@ -371,20 +371,25 @@ impl World {
         Ok(())
     }
 
-    /// Reads what came up from the robots for `tick`, States and Commands both: whichever the
-    /// tick waits for, the other is read too, so that it neither waits unread (making every
-    /// wait return at once) nor is lost (with a delayed medium a robot decides on older
-    /// broadcasts, and its Command may come before the Frame went out).
-    fn receive_uplink(&mut self, tick: u64, uplink: &mut Uplink) -> Result<(), String> {
+    /// Reads what came up from the robots (of `tick` only, if given), States and Commands
+    /// both: whichever a tick waits for, the other is read too, so that it neither waits
+    /// unread (making every wait return at once) nor is lost (with a delayed medium a robot
+    /// decides on older broadcasts, and its Command may come before the Frame went out).
+    fn receive_uplink(&mut self, tick: Option<u64>, uplink: &mut Uplink) -> Result<(), String> {
+        let wanted = |envelope: &proto::message::Envelope| tick.is_none_or(|tick| envelope.header.tick == tick);
         if let Some(states) = self.states {
             self.link.receive(states, |envelope| {
-                if let (Message::State(state), true) = (envelope.message, envelope.header.tick == tick) {
+                if wanted(&envelope)
+                    && let Message::State(state) = envelope.message
+                {
                     uplink.states.insert(state.robot, state);
                 }
             })?;
         }
         self.link.receive(self.commands, |envelope| {
-            if let (Message::Command(command), true) = (&envelope.message, envelope.header.tick == tick) {
+            if wanted(&envelope)
+                && let Message::Command(command) = envelope.message
+            {
                 uplink.commands.insert(command.robot, command.velocity);
             }
         })?;
@@ -397,7 +402,7 @@ impl World {
         let deadline = Instant::now() + self.tick_timeout;
         let mut next_departure_check = Instant::now() + DEPARTURE_CHECK;
         loop {
-            self.receive_uplink(tick, uplink)?;
+            self.receive_uplink(Some(tick), uplink)?;
             let spoke = |id: u32| match wanted {
                 Wanted::States => uplink.states.contains_key(&id),
                 Wanted::Commands => uplink.commands.contains_key(&id),
@@ -503,26 +508,15 @@ impl World {
         let start = Instant::now();
         let period = Duration::from_secs_f64(f64::from(self.scenario.dt) / f64::from(speed));
         self.send_senses(tick)?;
-        let mut states = BTreeMap::new();
-        let mut commands = BTreeMap::new();
+        // The newest of each robot, whatever its tick: in real time, late is still news.
+        let mut uplink = Uplink::default();
         let mut relayed = false;
         loop {
             let elapsed = start.elapsed();
-            if let Some(subscriber) = self.states {
-                self.link.receive(subscriber, |envelope| {
-                    if let Message::State(state) = envelope.message {
-                        states.insert(state.robot, state);
-                    }
-                })?;
-            }
-            self.link.receive(self.commands, |envelope| {
-                if let Message::Command(command) = envelope.message {
-                    commands.insert(command.robot, command.velocity);
-                }
-            })?;
+            self.receive_uplink(None, &mut uplink)?;
             if !relayed && elapsed >= period / 2 {
                 relayed = true;
-                self.relay(tick, std::mem::take(&mut states))?;
+                self.relay(tick, std::mem::take(&mut uplink.states))?;
             }
             if elapsed >= period {
                 break;
@@ -530,6 +524,7 @@ impl World {
             let next = if relayed { period } else { period / 2 };
             self.wait(next.saturating_sub(elapsed))?;
         }
+        let commands = uplink.commands;
         // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
         let silent_ticks = (1.0 / period.as_secs_f64()).ceil().max(f64::from(LOST_AFTER_MISSED_TICKS)) as u32;
         for id in self.live().collect::<Vec<_>>() {
