@@ -1,7 +1,7 @@
 //! A role's connection to its run: a transport chosen by the command line, with the codec
 //! on top (typed send, checked receive, rejections counted and logged now and then).
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use proto::batch::BatchBuilder;
 use proto::codec::{self, Acceptance};
@@ -11,6 +11,38 @@ use proto::{PublisherId, Rejections, RunId, Sizing, SubscriberId, Subscription, 
 use world::scenario::Scenario;
 
 use crate::options::{LinkArgs, TransportKind};
+
+/// Tells a world that is gone from one that is only quiet: when it was last heard, against
+/// [`LinkArgs::world_patience`].
+#[derive(Clone, Copy, Debug)]
+pub struct WorldWatch {
+    heard: Instant,
+}
+
+impl Default for WorldWatch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl WorldWatch {
+    /// The world was heard just now.
+    pub fn new() -> Self {
+        Self { heard: Instant::now() }
+    }
+
+    /// Notes whether the world `spoke` since the last call; if it did not and has been silent
+    /// beyond patience (`ticking`: whether it has ticked yet), what to say about it.
+    pub fn silent_too_long(&mut self, spoke: bool, link_args: &LinkArgs, ticking: bool) -> Option<String> {
+        if spoke {
+            self.heard = Instant::now();
+            return None;
+        }
+        let patience = link_args.world_patience(ticking);
+        (self.heard.elapsed() >= patience)
+            .then(|| format!("heard nothing from the world for {patience:?}: it is gone, or the link to it is"))
+    }
+}
 
 /// A connection with the codec on top.
 pub struct Link {

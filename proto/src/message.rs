@@ -271,6 +271,13 @@ pub enum ControlKind {
     Alive,
 }
 
+impl ControlKind {
+    /// Whether it ends the run for whoever hears it (Stop or Shutdown).
+    pub fn ends_run(self) -> bool {
+        matches!(self, ControlKind::Stop | ControlKind::Shutdown)
+    }
+}
+
 /// How often the world says it is still there while it waits ([`ControlKind::Alive`]). Those
 /// who listen should allow many times as long (a world starved of CPU for a while, or held
 /// in a long drain, is not gone).

@@ -10,11 +10,11 @@ use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
 use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
-use proto::message::{Algorithm, Clock, Command, ControlKind, MediumMode, Message, Peer, Sense, Setup, State};
+use proto::message::{Algorithm, Clock, Command, MediumMode, Message, Peer, Sense, Setup, State};
 use proto::{Sizing, Subscription, Topic};
 use world::physics::Body;
 
-use crate::link::Link;
+use crate::link::{Link, WorldWatch};
 use crate::options::LinkArgs;
 
 /// How long an agent waits for the run's Setup.
@@ -129,7 +129,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
     let mut decided = 0;
     let lockstep = setup.clock == Clock::Lockstep;
     // The Setup came from the world just now.
-    let mut heard_world = Instant::now();
+    let mut world_watch = WorldWatch::new();
     loop {
         if !started && last_hello.is_none_or(|at| at.elapsed() >= hello_every) {
             // Ready: a Command of tick 0. Repeated until the world starts, in case the world's
@@ -159,7 +159,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         link.receive(control, |envelope| {
             world_spoke |= envelope.header.sender == Peer::World;
             if let Message::Control(control) = envelope.message
-                && matches!(control.kind, ControlKind::Stop | ControlKind::Shutdown)
+                && control.kind.ends_run()
             {
                 stop = Some(control.reason);
             }
@@ -181,13 +181,8 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                 newest = Some((envelope.header.tick, sensed));
             }
         })?;
-        if world_spoke || newest.is_some() {
-            heard_world = Instant::now();
-        } else if heard_world.elapsed() >= link_args.world_patience(started) {
-            return Err(format!(
-                "heard nothing from the world for {:?}: it is gone, or the link to it is",
-                link_args.world_patience(started)
-            ));
+        if let Some(gone) = world_watch.silent_too_long(world_spoke || newest.is_some(), link_args, started) {
+            return Err(gone);
         }
         if let Some((tick, sensed)) = newest {
             // A new tick: believe and broadcast once (a newer Sense replaces a tick not yet
@@ -280,7 +275,7 @@ fn wait_for_setup(
         }
         let mut stopped = false;
         link.receive(control, |envelope| {
-            stopped |= matches!(&envelope.message, Message::Control(control) if matches!(control.kind, ControlKind::Stop | ControlKind::Shutdown));
+            stopped |= matches!(&envelope.message, Message::Control(control) if control.kind.ends_run());
         })?;
         if stopped {
             return Ok(None);

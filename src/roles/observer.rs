@@ -10,11 +10,11 @@ use observer::metrics::Tally;
 use observer::plot::{Paths, PlotOptions};
 use observer::report::{Report, RunInfo};
 use observer::trace::TraceWriter;
-use proto::message::{ControlKind, Message, Peer, Setup};
+use proto::message::{Message, Peer, Setup};
 use proto::{Sizing, Subscription};
 use world::physics::Body;
 
-use crate::link::Link;
+use crate::link::{Link, WorldWatch};
 use crate::options::{LinkArgs, OutputArgs};
 
 /// After the world's Stop, how long to wait for Truth still under way.
@@ -44,7 +44,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
     let mut lost = Vec::new();
     let mut pending_truths = Vec::new();
     // Since the Setup: when the world last spoke.
-    let mut heard_world: Option<Instant> = None;
+    let mut world_watch: Option<WorldWatch> = None;
     let mut world_gone = None;
     loop {
         if let Err(error) = link.wait(Duration::from_millis(200)) {
@@ -57,7 +57,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 }
             })?;
             if let Some(setup) = &setup {
-                heard_world = Some(Instant::now());
+                world_watch = Some(WorldWatch::new());
                 link.set_roster(&setup.scenario);
                 tally = Some(Tally::with_settings(&setup.scenario, settings));
                 paths = Some(Paths::new(&setup.scenario));
@@ -71,7 +71,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
         link.receive(control, |envelope| {
             world_spoke |= envelope.header.sender == Peer::World;
             if let Message::Control(control) = &envelope.message
-                && matches!(control.kind, ControlKind::Stop | ControlKind::Shutdown)
+                && control.kind.ends_run()
                 && stop.is_none()
             {
                 stop = Some((envelope.header.tick, Instant::now()));
@@ -84,17 +84,13 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 pending_truths.push((envelope.header.tick, truth));
             }
         })?;
-        if let Some(heard) = heard_world.as_mut() {
-            if world_spoke {
-                *heard = Instant::now();
-            } else if stop.is_none() && heard.elapsed() >= link_args.world_patience(started.is_some()) {
-                // What came is still reported; the exit says it is not the whole run.
-                world_gone = Some(format!(
-                    "heard nothing from the world for {:?} (it is gone, or the link to it is): the report covers ticks 0..{next_tick} only",
-                    link_args.world_patience(started.is_some())
-                ));
-                break;
-            }
+        if let Some(watch) = world_watch.as_mut()
+            && stop.is_none()
+            && let Some(gone) = watch.silent_too_long(world_spoke, link_args, started.is_some())
+        {
+            // What came is still reported; the exit says it is not the whole run.
+            world_gone = Some(format!("{gone}: the report covers ticks 0..{next_tick} only"));
+            break;
         }
         if let Some(tally) = tally.as_mut() {
             for (tick, truth) in pending_truths.drain(..) {
