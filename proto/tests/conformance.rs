@@ -120,6 +120,20 @@ fn collect(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId, enough
     got
 }
 
+/// What first arrives on the agent's `subscriber` (within [`SOON`]), the world waiting too
+/// meanwhile, as its loop does (on ipc it hands a late Setup subscriber the retained Setup
+/// from its wait).
+fn first_arrival(world: &mut dyn Transport, agent: &mut dyn Transport, subscriber: proto::SubscriberId) -> Vec<Vec<u8>> {
+    let deadline = Instant::now() + SOON;
+    let mut got = Vec::new();
+    while got.is_empty() && Instant::now() < deadline {
+        world.wait(Duration::from_millis(20)).unwrap();
+        agent.wait(Duration::from_millis(20)).unwrap();
+        agent.drain(subscriber, &mut |payload| got.push(payload.to_vec())).unwrap();
+    }
+    got
+}
+
 pub fn delivery(backend: &dyn Backend) {
     let mut world = backend.connect(Peer::World);
     let mut observer = backend.connect(Peer::Observer);
@@ -282,14 +296,7 @@ pub fn late_joiner_gets_setup(backend: &dyn Backend) {
     // Joins after the Setup was published; the world keeps waiting (as its loop does).
     let mut agent = backend.connect(Peer::Robot(0));
     let subscriber = agent.subscribe(Subscription::Setup).unwrap();
-    let deadline = Instant::now() + SOON;
-    let mut got = Vec::new();
-    while got.is_empty() && Instant::now() < deadline {
-        world.wait(Duration::from_millis(20)).unwrap();
-        agent.wait(Duration::from_millis(20)).unwrap();
-        agent.drain(subscriber, &mut |payload| got.push(payload.to_vec())).unwrap();
-    }
-    assert_eq!(got, vec![setup]);
+    assert_eq!(first_arrival(world.as_mut(), agent.as_mut(), subscriber), vec![setup]);
 }
 
 pub fn early_subscriber_gets_setup(backend: &dyn Backend) {
@@ -301,14 +308,7 @@ pub fn early_subscriber_gets_setup(backend: &dyn Backend) {
     let publisher = world.advertise(Topic::Setup).unwrap();
     let setup = b"the run's setup".to_vec();
     world.publish(publisher, &setup).unwrap();
-    let deadline = Instant::now() + SOON;
-    let mut got = Vec::new();
-    while got.is_empty() && Instant::now() < deadline {
-        world.wait(Duration::from_millis(20)).unwrap();
-        agent.wait(Duration::from_millis(20)).unwrap();
-        agent.drain(subscriber, &mut |payload| got.push(payload.to_vec())).unwrap();
-    }
-    assert_eq!(got, vec![setup]);
+    assert_eq!(first_arrival(world.as_mut(), agent.as_mut(), subscriber), vec![setup]);
 }
 
 pub fn a_closed_subscription_gets_nothing_more(backend: &dyn Backend) {
@@ -330,14 +330,7 @@ pub fn a_closed_subscription_gets_nothing_more(backend: &dyn Backend) {
     // Subscribing again is a late joiner: the retained Setup comes (the world keeps waiting,
     // as its loop does).
     let again = agent.subscribe(Subscription::Setup).unwrap();
-    let deadline = Instant::now() + SOON;
-    let mut got = Vec::new();
-    while got.is_empty() && Instant::now() < deadline {
-        world.wait(Duration::from_millis(20)).unwrap();
-        agent.wait(Duration::from_millis(20)).unwrap();
-        agent.drain(again, &mut |payload| got.push(payload.to_vec())).unwrap();
-    }
-    assert_eq!(got, vec![b"second setup".to_vec()]);
+    assert_eq!(first_arrival(world.as_mut(), agent.as_mut(), again), vec![b"second setup".to_vec()]);
 }
 
 pub fn waiting_receiver_wakes_soon(backend: &dyn Backend) {
