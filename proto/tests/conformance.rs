@@ -191,16 +191,26 @@ pub fn fan_out(backend: &dyn Backend) {
     }
 }
 
-pub fn each_robot_gets_its_record_of_a_batch(backend: &dyn Backend) {
-    const AGENTS: u32 = 4;
+/// A world publishing Sense batches and `robots` agents, each subscribed to its own Sense.
+#[allow(clippy::type_complexity)]
+fn sensed_swarm(
+    backend: &dyn Backend,
+    robots: u32,
+) -> (Box<dyn Transport>, proto::PublisherId, Vec<Box<dyn Transport>>, Vec<proto::SubscriberId>) {
     let mut world = backend.connect(Peer::World);
-    let mut agents: Vec<_> = (0..AGENTS).map(|id| backend.connect(Peer::Robot(id))).collect();
-    let subscribers: Vec<_> = agents
+    let mut agents: Vec<_> = (0..robots).map(|id| backend.connect(Peer::Robot(id))).collect();
+    let subscribers = agents
         .iter_mut()
         .enumerate()
         .map(|(id, agent)| agent.subscribe(Subscription::Sense(id as u32)).unwrap())
         .collect();
     let publisher = world.advertise(Topic::Senses).unwrap();
+    (world, publisher, agents, subscribers)
+}
+
+pub fn each_robot_gets_its_record_of_a_batch(backend: &dyn Backend) {
+    const AGENTS: u32 = 4;
+    let (mut world, publisher, mut agents, subscribers) = sensed_swarm(backend, AGENTS);
     // Robot 2 gets nothing this tick; the others their own, of different lengths.
     let record = |robot: u32, tick: u8| vec![tick; 8 + robot as usize * 100];
     for tick in 1..=2u8 {
@@ -230,14 +240,7 @@ pub fn each_robot_gets_its_record_of_a_batch(backend: &dyn Backend) {
 
 pub fn a_bad_record_of_a_batch_reaches_its_robot_empty(backend: &dyn Backend) {
     const AGENTS: u32 = 4;
-    let mut world = backend.connect(Peer::World);
-    let mut agents: Vec<_> = (0..AGENTS).map(|id| backend.connect(Peer::Robot(id))).collect();
-    let subscribers: Vec<_> = agents
-        .iter_mut()
-        .enumerate()
-        .map(|(id, agent)| agent.subscribe(Subscription::Sense(id as u32)).unwrap())
-        .collect();
-    let publisher = world.advertise(Topic::Senses).unwrap();
+    let (mut world, publisher, mut agents, subscribers) = sensed_swarm(backend, AGENTS);
     let mut batch = BatchBuilder::new(AGENTS as usize);
     for robot in 0..AGENTS {
         assert!(batch.push(robot, &[b'0' + robot as u8; 4]));
