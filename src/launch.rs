@@ -104,6 +104,11 @@ struct Children {
     observer: Option<Child>,
     world: Option<Child>,
     agents: Vec<(u32, Child)>,
+    /// Whether the run is on ipc, where a process that had to be stopped may leave shared
+    /// memory behind.
+    ipc: bool,
+    /// Whether some child was still running when stopped (signalled).
+    signalled: bool,
 }
 
 impl Children {
@@ -116,14 +121,17 @@ impl Children {
 
     /// SIGTERM to everyone still running, SIGKILL after `grace`.
     fn stop_all(&mut self, grace: Duration) {
+        let mut signalled = false;
         for child in self.all() {
             if matches!(child.try_wait(), Ok(None)) {
+                signalled = true;
                 // SAFETY: kill only sends a signal to our own child.
                 unsafe {
                     libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
                 }
             }
         }
+        self.signalled |= signalled;
         let deadline = Instant::now() + grace;
         for child in self.all() {
             while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
@@ -139,8 +147,15 @@ impl Children {
 
 impl Drop for Children {
     fn drop(&mut self) {
-        // Whatever way the launcher leaves, it leaves no process behind.
+        // Whatever way the launcher leaves, it leaves no process behind, nor (on ipc) what
+        // the ones it had to stop may have left in shared memory (a Ctrl-C mid-run did).
         self.stop_all(Duration::from_secs(2));
+        if self.ipc
+            && self.signalled
+            && let Err(error) = proto::ipc::remove_stale_resources()
+        {
+            tracing::warn!("cannot remove what stopped processes left behind: {error}");
+        }
     }
 }
 
@@ -200,6 +215,8 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         observer: None,
         world: None,
         agents: Vec::new(),
+        ipc: link_args.transport == TransportKind::Ipc,
+        signalled: false,
     };
 
     // The observer first: it must be subscribed before the world's first Truth.

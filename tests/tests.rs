@@ -269,13 +269,17 @@ mod swarm_run {
             .collect()
     }
 
-    /// Starts `swarm run` in the background; killed on drop.
+    /// A process in the background (`swarm run`, or one role); killed on drop, and what a
+    /// killed process leaves in shared memory removed.
     struct Background(Child);
 
     impl Drop for Background {
         fn drop(&mut self) {
-            let _ = self.0.kill();
+            if matches!(self.0.try_wait(), Ok(None)) {
+                let _ = self.0.kill();
+            }
             let _ = self.0.wait();
+            let _ = proto::ipc::remove_stale_resources();
         }
     }
 
