@@ -211,18 +211,15 @@ fn deliver_to(subscription: Subscription, payload: &[u8], deliver: &mut dyn FnMu
 }
 
 /// Receives from one channel until it is empty (or [`DRAIN_SLICE`] is over): what is for
-/// subscription `me` goes to `deliver`, what the endpoint's other subscriptions of the
-/// channel want is held for them. Returns how many payloads `deliver` got.
+/// subscription `me` (its index, what it is, its channel's index) goes to `deliver`, what the
+/// endpoint's other subscriptions of the channel want is held for them. Returns how many
+/// payloads `deliver` got.
 fn receive_into(
     receiver: &mut ChannelSubscriber,
     subscriptions: &mut [Option<OpenSubscription>],
-    me: usize,
+    (me, subscription, channel): (usize, Subscription, usize),
     deliver: &mut dyn FnMut(&[u8]),
 ) -> Result<usize, ReceiveError> {
-    let Some(subscription) = subscriptions.get(me).and_then(Option::as_ref).map(|open| open.subscription) else {
-        return Ok(0);
-    };
-    let channel = subscriptions[me].as_ref().map_or(usize::MAX, |open| open.channel);
     let wanted = tag(subscription.kind());
     let mut held_samples: usize = subscriptions
         .iter()
@@ -746,7 +743,8 @@ impl Transport for Endpoint {
         let Some(mut receiver) = self.channel_subscribers.get_mut(channel).and_then(Option::take) else {
             return Err(ReceiveError::UnknownSubscriber(subscriber));
         };
-        let received = receive_into(&mut receiver, &mut self.subscriptions, subscriber.0, deliver);
+        let me = (subscriber.0, subscription, channel);
+        let received = receive_into(&mut receiver, &mut self.subscriptions, me, deliver);
         self.channel_subscribers[channel] = Some(receiver);
         Ok(count + received?)
     }

@@ -195,10 +195,7 @@ impl World {
             while Instant::now() < repeat.min(deadline) {
                 // Late commands and states are of no use now; left unread, they would make
                 // every wait return at once and this loop spin.
-                let _ = self.link.receive(self.commands, |_| {});
-                if let Some(states) = self.states {
-                    let _ = self.link.receive(states, |_| {});
-                }
+                let _ = self.receive_uplink(None, &mut Uplink::default());
                 let _ = self.link.wait(Duration::from_millis(20));
                 self.departed();
                 listeners.retain(|peer| !self.gone.contains(peer));
@@ -248,14 +245,13 @@ impl World {
         let deadline = Instant::now() + timeout;
         while self.robots.iter().any(|robot| !robot.joined) && Instant::now() < deadline {
             self.wait(Duration::from_millis(100))?;
-            let robots = &mut self.robots;
-            self.link.receive(self.commands, |envelope| {
-                if let (Message::Command(command), 0) = (&envelope.message, envelope.header.tick) {
-                    robots[command.robot as usize].joined = true;
+            // A robot is ready when its Command of tick 0 comes.
+            let mut hellos = Uplink::default();
+            self.receive_uplink(Some(0), &mut hellos)?;
+            for id in hellos.commands.keys() {
+                if let Some(robot) = self.robots.get_mut(*id as usize) {
+                    robot.joined = true;
                 }
-            })?;
-            if let Some(states) = self.states {
-                self.link.receive(states, |_| {})?;
             }
         }
         for (id, robot) in self.robots.iter_mut().enumerate() {
