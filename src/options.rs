@@ -84,14 +84,19 @@ impl LinkArgs {
     }
 }
 
-/// `orca` or `orca-fl`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+/// `orca`, `orca-fl` (the paper's two) or their robust presets.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, ValueEnum)]
 pub enum AlgorithmArg {
-    /// ORCA.
+    /// ORCA, with the scenario's `[avoidance]` settings.
     Orca,
-    /// ORCA-FL.
+    /// ORCA-FL as the paper reads, with the scenario's `[fuzzy]` and `[avoidance]`.
     #[default]
     OrcaFl,
+    /// ORCA that respects the acceleration limit, the sensing uncertainty and a physical
+    /// neighbour horizon.
+    OrcaRobust,
+    /// ORCA-FL with reciprocal shares and reachable predictions, over orca-robust.
+    OrcaFlRobust,
 }
 
 impl From<AlgorithmArg> for Algorithm {
@@ -99,7 +104,16 @@ impl From<AlgorithmArg> for Algorithm {
         match value {
             AlgorithmArg::Orca => Algorithm::Orca,
             AlgorithmArg::OrcaFl => Algorithm::OrcaFl,
+            AlgorithmArg::OrcaRobust => Algorithm::OrcaRobust,
+            AlgorithmArg::OrcaFlRobust => Algorithm::OrcaFlRobust,
         }
+    }
+}
+
+impl AlgorithmArg {
+    /// Its name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        Algorithm::from(self).name()
     }
 }
 
@@ -176,6 +190,8 @@ impl RunArgs {
     /// The scenario with the overrides applied.
     pub fn scenario(&self) -> Result<Scenario, String> {
         let mut scenario = Scenario::load(&self.scenario).map_err(|error| error.to_string())?;
+        // The robust presets turn their parts on for this run (after --vmax, on which the
+        // physical horizon depends).
         if let Some(vmax) = self.vmax {
             if !(vmax.is_finite() && vmax > 0.0) {
                 return Err(format!("--vmax must be a positive number, not {vmax}"));
@@ -188,6 +204,7 @@ impl RunArgs {
         if let Some(max_steps) = self.max_steps {
             scenario.max_steps = max_steps;
         }
+        let scenario = Algorithm::from(self.algorithm).configure(scenario).map_err(|error| error.to_string())?;
         if !(self.speed.is_finite() && self.speed > 0.0) {
             return Err(format!("--speed must be a positive number, not {}", self.speed));
         }

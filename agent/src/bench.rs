@@ -42,6 +42,7 @@ pub fn rvo2_circle(robots: usize) -> Scenario {
         sensing: Sensing::default(),
         medium: Medium::default(),
         fuzzy: Default::default(),
+        avoidance: Default::default(),
     }
 }
 

@@ -3,7 +3,7 @@
 
 use glam::Vec2;
 use world::physics::Body;
-use world::scenario::{OrcaVariant, RobotSpec};
+use world::scenario::{Avoidance, OrcaVariant, RobotSpec, Scenario};
 
 use crate::goal::preferred_velocity;
 use crate::orca::{self, Decision, Neighbor, ObstacleSet, Robot, Workspace, select_obstacle_neighbors};
@@ -18,6 +18,33 @@ pub struct PerceivedMover {
     pub velocity: Vec2,
     /// The radius ORCA avoids (m): the disc around its shape.
     pub radius: f32,
+    /// Standard deviation of the sensed position (m); 0 when sensing is ideal.
+    pub position_sigma: f32,
+}
+
+/// The parts of a scenario every decision of the run uses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rules {
+    /// Which ORCA rules decide.
+    pub variant: OrcaVariant,
+    /// The time step (s).
+    pub dt: f32,
+    /// What ORCA takes into account beyond RVO2.
+    pub avoidance: Avoidance,
+    /// How old a neighbour's broadcast is when it is used (s): the medium's delay.
+    pub delay: f32,
+}
+
+impl Rules {
+    /// The rules of `scenario`.
+    pub fn of(scenario: &Scenario) -> Self {
+        Self {
+            variant: scenario.orca,
+            dt: scenario.dt,
+            avoidance: scenario.avoidance,
+            delay: scenario.medium.delay_ticks as f32 * scenario.dt,
+        }
+    }
 }
 
 /// Scratch for [`Decider::decide`], kept so that deciding allocates nothing.
@@ -26,39 +53,52 @@ pub struct Decider {
     obstacle_neighbors: Vec<(f32, usize)>,
     edges: Vec<usize>,
     neighbors: Vec<Neighbor>,
+    mover_sigmas: Vec<f32>,
     workspace: Workspace,
 }
 
 /// What [`Decider::decide`] chose, and from what.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Choice {
-    /// The robot as ORCA saw it (its preferred velocity included).
+    /// The robot as ORCA saw it (its preferred velocity included; its radius without margin).
     pub robot: Robot,
     /// ORCA's decision.
     pub decision: Decision,
+}
+
+/// How far a robot heard `delay` seconds ago may be from where it is extrapolated at its
+/// broadcast velocity: it may have accelerated all along (at most twice its speed limit).
+fn delay_margin(motion: &Motion, delay: f32) -> f32 {
+    if delay <= 0.0 {
+        return 0.0;
+    }
+    (0.5 * motion.max_accel * delay * delay).min(2.0 * motion.max_speed * delay)
 }
 
 impl Decider {
     /// Chooses a velocity for the robot `spec` in state `body`.
     ///
     /// `robot_neighbors` are the robots it considers, nearest first, with the reciprocal
-    /// share; `motions` their estimated motion (same order). `movers` are the moving
-    /// obstacles it senses: they do not avoid, so the robot takes all of the avoidance on
-    /// itself. The policy then shapes the robot neighbours (ORCA-FL).
+    /// share; `motions` what it knows of each (same order), `own` of itself. `movers` are the
+    /// moving obstacles it senses: they do not avoid, so the robot takes all of the avoidance
+    /// on itself. The policy then shapes the neighbours (ORCA-FL), and the robust parts the
+    /// rules turn on apply: the reachable velocities, the uncertainty margins.
     #[allow(clippy::too_many_arguments)]
     pub fn decide(
         &mut self,
         spec: &RobotSpec,
-        variant: OrcaVariant,
-        dt: f32,
+        rules: &Rules,
         obstacles: &ObstacleSet,
         body: Body,
+        own: &Motion,
         robot_neighbors: &[Neighbor],
         motions: &[Motion],
         movers: impl IntoIterator<Item = PerceivedMover>,
         policy: &Policy,
     ) -> Choice {
         let params = &spec.params;
+        let dt = rules.dt;
+        let avoidance = &rules.avoidance;
         let robot = Robot {
             position: body.position,
             velocity: body.velocity,
@@ -74,25 +114,59 @@ impl Decider {
             max_speed: params.max_speed,
             time_horizon: params.time_horizon,
             time_horizon_obst: params.time_horizon_obst,
-            variant,
+            variant: rules.variant,
+            velocity_reach: (avoidance.acceleration && params.max_accel.is_finite()).then_some(params.max_accel * dt),
         };
-        select_obstacle_neighbors(obstacles, body.position, params.obstacle_range(), &mut self.obstacle_neighbors);
-        self.edges.clear();
-        self.edges.extend(self.obstacle_neighbors.iter().map(|&(_, edge)| edge));
 
         self.neighbors.clear();
         self.neighbors.extend_from_slice(robot_neighbors);
+        self.mover_sigmas.clear();
         for mover in movers {
             self.neighbors.push(Neighbor {
                 responsibility: 1.0,
                 ..Neighbor::reciprocal(mover.position, mover.velocity, mover.radius)
             });
+            self.mover_sigmas.push(mover.position_sigma);
         }
+        let robots = robot_neighbors.len();
         if let Policy::OrcaFl(orca_fl) = policy {
-            orca_fl.shape(&robot, params.max_accel, dt, &mut self.neighbors, robot_neighbors.len(), motions);
+            orca_fl.shape(&robot, own, dt, dt + rules.delay, &mut self.neighbors, robots, motions);
         }
+
+        // Margins after the controllers: their distance input is the gap as broadcast, the
+        // same for both robots of a pair.
+        let mut deciding = robot;
+        if avoidance.clearance > 0.0 || avoidance.clearance_steps > 0.0 {
+            // Half on each disc of a pair, each by its own top speed; a robot keeps its half
+            // from obstacles and movers too.
+            let share = |max_speed: f32| 0.5 * (avoidance.clearance + avoidance.clearance_steps * dt * max_speed);
+            deciding.radius += share(params.max_speed);
+            for (neighbor, motion) in self.neighbors[..robots].iter_mut().zip(motions) {
+                // A neighbour of unknown limits is taken to be as fast as this robot.
+                let max_speed = if motion.max_speed.is_finite() { motion.max_speed } else { params.max_speed };
+                neighbor.radius += share(max_speed);
+            }
+            for mover in &mut self.neighbors[robots..] {
+                mover.radius += share(params.max_speed);
+            }
+        }
+        if avoidance.uncertainty {
+            let sigmas = avoidance.margin_sigmas;
+            deciding.radius += sigmas * own.position_sigma;
+            for (neighbor, motion) in self.neighbors[..robots].iter_mut().zip(motions) {
+                neighbor.position += neighbor.velocity * rules.delay;
+                neighbor.radius += sigmas * motion.position_sigma + delay_margin(motion, rules.delay);
+            }
+            for (mover, sigma) in self.neighbors[robots..].iter_mut().zip(&self.mover_sigmas) {
+                mover.radius += sigmas * sigma;
+            }
+        }
+
+        select_obstacle_neighbors(obstacles, body.position, params.obstacle_range(), &mut self.obstacle_neighbors);
+        self.edges.clear();
+        self.edges.extend(self.obstacle_neighbors.iter().map(|&(_, edge)| edge));
         let decision =
-            orca::compute_new_velocity(&robot, obstacles, &self.edges, &self.neighbors, dt, &mut self.workspace);
+            orca::compute_new_velocity(&deciding, obstacles, &self.edges, &self.neighbors, dt, &mut self.workspace);
         Choice { robot, decision }
     }
 }

@@ -4,18 +4,59 @@
 //! predicted velocity. Pure: plain values in, shaped neighbours out.
 
 use glam::Vec2;
-use world::scenario::{Fuzzy, FuzzyNeighbors};
+use world::scenario::{Fuzzy, FuzzyNeighbors, Inputs, Prediction, Scaling, Shares};
 
 use std::cell::RefCell;
 
 use crate::fuzzy::{CompiledFis, Fis, Resolution, Scratch};
 use crate::orca::{Neighbor, Robot};
 
-/// What the robot knows of a neighbour's motion beyond its state (from its estimator).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// What the robot knows of a robot's motion beyond its state: its acceleration (from its
+/// estimator, or from consecutive broadcasts), its limits, and how crowded it is.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Motion {
     /// Its acceleration (m/s²).
     pub acceleration: Vec2,
+    /// Its speed limit (m/s).
+    pub max_speed: f32,
+    /// Its acceleration limit (m/s²; infinite: none).
+    pub max_accel: f32,
+    /// Robots within its `neighbor_dist` (the reciprocal FLC2's density input).
+    pub density: usize,
+    /// Standard deviation of its position as known (m); 0 when sensing is ideal.
+    pub position_sigma: f32,
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Self::accelerating(Vec2::ZERO)
+    }
+}
+
+impl Motion {
+    /// A robot of unknown limits accelerating at `acceleration`.
+    pub fn accelerating(acceleration: Vec2) -> Self {
+        Self {
+            acceleration,
+            max_speed: f32::INFINITY,
+            max_accel: f32::INFINITY,
+            density: 0,
+            position_sigma: 0.0,
+        }
+    }
+}
+
+/// The velocity a robot can reach toward `target` within `lead` seconds: moved by at most
+/// `max_accel * lead`, no faster than `max_speed`.
+pub fn reachable_velocity(velocity: Vec2, target: Vec2, max_speed: f32, max_accel: f32, lead: f32) -> Vec2 {
+    let change = target - velocity;
+    let most = max_accel * lead;
+    let moved = if most.is_finite() && change.length() > most {
+        velocity + change.normalize_or_zero() * most
+    } else {
+        target
+    };
+    moved.clamp_length_max(max_speed)
 }
 
 /// A controller that does not have 3 inputs and 1 output.
@@ -46,11 +87,18 @@ impl std::error::Error for ShapeError {}
 pub struct OrcaFl {
     flc1: CompiledFis,
     flc2: CompiledFis,
+    /// The universes of FLC1's and FLC2's inputs, for clamped scaling.
+    flc1_ranges: [[f64; 2]; 3],
+    flc2_ranges: [[f64; 2]; 3],
     settings: Fuzzy,
     sensor_range: f32,
     /// Reused by every evaluation, so that deciding allocates nothing.
     scratch: RefCell<(Scratch, Vec<f64>)>,
 }
+
+/// The controllers' fallback when an input is unusable or no rule fires at all: ORCA's
+/// half and the velocity as known.
+const ORCA_DEFAULTS: (f32, f32) = (0.5, 1.0);
 
 impl OrcaFl {
     /// ORCA-FL with these controllers (see [`crate::controllers`] to load them);
@@ -65,7 +113,10 @@ impl OrcaFl {
                 });
             }
         }
+        let ranges = |fis: &Fis| [fis.inputs[0].range, fis.inputs[1].range, fis.inputs[2].range];
         Ok(Self {
+            flc1_ranges: ranges(&flc1),
+            flc2_ranges: ranges(&flc2),
             flc1: CompiledFis::new(&flc1),
             flc2: CompiledFis::new(&flc2),
             settings: settings.clone(),
@@ -74,8 +125,81 @@ impl OrcaFl {
         })
     }
 
-    /// FLC1 and FLC2 for one neighbour: (responsibility, factor on its velocity).
-    /// `max_accel` is the robot's limit (infinite: `max_speed / dt` is used as the scale).
+    /// The settings it runs with.
+    pub fn settings(&self) -> &Fuzzy {
+        &self.settings
+    }
+
+    /// The speed and acceleration inputs of a robot moving at `velocity` and accelerating at
+    /// `acceleration`, scaled by its limits (relative inputs) or the fixed references.
+    fn motion_inputs(&self, velocity: Vec2, acceleration: Vec2, max_speed: f32, max_accel: f32, dt: f32) -> (f64, f64) {
+        let s = &self.settings;
+        let speed_value = velocity.length();
+        // Acceleration along the robot's motion: speeding up is positive.
+        let along = if speed_value > 1e-6 {
+            acceleration.dot(velocity / speed_value)
+        } else {
+            acceleration.length()
+        };
+        let (speed_reference, accel_reference) = match s.inputs {
+            Inputs::Relative => (max_speed, if max_accel.is_finite() { max_accel } else { max_speed / dt }),
+            Inputs::Absolute => (s.absolute_speed, s.absolute_accel),
+        };
+        (
+            f64::from(speed_value / speed_reference * s.speed_at_limit),
+            f64::from(along / accel_reference * s.accel_at_limit),
+        )
+    }
+
+    /// Evaluates one controller's only output; `None` when an input is unusable.
+    fn run(&self, fis: &CompiledFis, ranges: &[[f64; 2]; 3], mut inputs: [f64; 3]) -> Option<f32> {
+        if !inputs.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        if self.settings.scaling == Scaling::Clamped {
+            for (input, [low, high]) in inputs.iter_mut().zip(ranges) {
+                *input = input.clamp(*low, *high);
+            }
+        }
+        let mut guard = self.scratch.borrow_mut();
+        let (scratch, outputs) = &mut *guard;
+        fis.evaluate_with(&inputs, Resolution::Exact, scratch, outputs).ok()?;
+        Some(outputs[0] as f32)
+    }
+
+    /// FLC1: the share of the avoidance that a robot `gap` metres (between surfaces) from
+    /// another one moving as given should take.
+    fn flc1(&self, gap: f32, velocity: Vec2, acceleration: Vec2, max_speed: f32, max_accel: f32, dt: f32) -> f32 {
+        let distance = f64::from(gap.max(0.0) / self.sensor_range * self.settings.distance_at_range);
+        let (speed, accel) = self.motion_inputs(velocity, acceleration, max_speed, max_accel, dt);
+        self.run(&self.flc1, &self.flc1_ranges, [distance, speed, accel])
+            .map_or(ORCA_DEFAULTS.0, |share| share.clamp(0.0, 1.0))
+    }
+
+    /// FLC2: the factor on the velocity of a robot moving as given, `density` robots around.
+    fn flc2(&self, velocity: Vec2, acceleration: Vec2, max_speed: f32, max_accel: f32, dt: f32, density: usize) -> f32 {
+        let (speed, accel) = self.motion_inputs(velocity, acceleration, max_speed, max_accel, dt);
+        let density = density as f64 * f64::from(self.settings.density_per_neighbor);
+        self.run(&self.flc2, &self.flc2_ranges, [speed, density, accel])
+            .map_or(ORCA_DEFAULTS.1, |factor| factor.max(0.0))
+    }
+
+    /// The velocity FLC2 says a robot moving as given will have, as far as it can reach it
+    /// within `lead`: its velocity moved by what FLC2 makes of its acceleration, i.e. by the
+    /// factor at that acceleration less the factor at none. Our FLC2's rules scale a slow
+    /// robot down even when it holds its speed; taken as it is, that bias, applied by every
+    /// robot to itself and its neighbours alike, slowed a crossing into a deadlock.
+    #[allow(clippy::too_many_arguments)]
+    fn predict(&self, velocity: Vec2, acceleration: Vec2, max_speed: f32, max_accel: f32, dt: f32, lead: f32, density: usize) -> Vec2 {
+        let factor = self.flc2(velocity, acceleration, max_speed, max_accel, dt, density);
+        let steady = self.flc2(velocity, Vec2::ZERO, max_speed, max_accel, dt, density);
+        let target = velocity * (1.0 + factor - steady);
+        reachable_velocity(velocity, target, max_speed, max_accel, lead)
+    }
+
+    /// FLC1 and FLC2 for one neighbour as the paper reads them: (responsibility, factor on
+    /// its velocity), the neighbour's speed and acceleration scaled by the deciding robot's
+    /// limits. `max_accel` is the robot's limit (infinite: `max_speed / dt` is the scale).
     pub fn evaluate(
         &self,
         robot: &Robot,
@@ -85,60 +209,96 @@ impl OrcaFl {
         motion: Motion,
         density: usize,
     ) -> (f32, f32) {
-        let s = &self.settings;
-        let gap = (neighbor.position.distance(robot.position) - robot.radius - neighbor.radius).max(0.0);
-        let distance = f64::from(gap / self.sensor_range * s.distance_at_range);
-        let speed_value = neighbor.velocity.length();
-        let speed = f64::from(speed_value / robot.max_speed * s.speed_at_limit);
-        // Acceleration along the neighbour's motion: speeding up is positive.
-        let along = if speed_value > 1e-6 {
-            motion.acceleration.dot(neighbor.velocity / speed_value)
-        } else {
-            motion.acceleration.length()
-        };
-        let accel_limit = if max_accel.is_finite() { max_accel } else { robot.max_speed / dt };
-        let acceleration = f64::from(along / accel_limit * s.accel_at_limit);
-        let density = density as f64 * f64::from(s.density_per_neighbor);
-        let inputs_ok = [distance, speed, acceleration, density].iter().all(|x| x.is_finite());
-        if !inputs_ok {
-            // Unusable inputs: ORCA's defaults.
-            return (0.5, 1.0);
+        let gap = neighbor.position.distance(robot.position) - robot.radius - neighbor.radius;
+        if !gap.is_finite() {
+            return ORCA_DEFAULTS;
         }
-        let mut guard = self.scratch.borrow_mut();
-        let (scratch, outputs) = &mut *guard;
-        let Ok(()) = self.flc1.evaluate_with(&[distance, speed, acceleration], Resolution::Exact, scratch, outputs) else {
-            return (0.5, 1.0);
-        };
-        let responsibility = (outputs[0] as f32).clamp(0.0, 1.0);
-        let Ok(()) = self.flc2.evaluate_with(&[speed, density, acceleration], Resolution::Exact, scratch, outputs) else {
-            return (0.5, 1.0);
-        };
-        (responsibility, (outputs[0] as f32).max(0.0))
+        (
+            self.flc1(gap, neighbor.velocity, motion.acceleration, robot.max_speed, max_accel, dt),
+            self.flc2(neighbor.velocity, motion.acceleration, robot.max_speed, max_accel, dt, density),
+        )
     }
 
-    /// Shapes the robot neighbours (`neighbors[..robots]`, nearest first; the rest, movers,
-    /// keep taking the whole avoidance on the robot): responsibility from FLC1, predicted
-    /// velocity from FLC2, for the nearest only or for all, as the settings say. `motions`
-    /// is parallel to the robot neighbours.
+    /// Shapes the neighbours (`neighbors[..robots]` are robots, nearest first, with `motions`
+    /// parallel to them; the rest are movers): each robot's share from FLC1 and its predicted
+    /// velocity from FLC2, for the nearest only or for all, as the settings say; the movers
+    /// too when the settings say so. `own` is the deciding robot's motion as its neighbours
+    /// see it (for reciprocal shares and predictions); `lead` how far ahead a prediction
+    /// reaches (s): one step plus the medium's delay.
     #[allow(clippy::too_many_arguments)]
     pub fn shape(
         &self,
         robot: &Robot,
-        max_accel: f32,
+        own: &Motion,
         dt: f32,
+        lead: f32,
         neighbors: &mut [Neighbor],
         robots: usize,
         motions: &[Motion],
     ) {
-        let density = robots;
-        let count = match self.settings.neighbors {
+        let s = &self.settings;
+        let count = match s.neighbors {
             FuzzyNeighbors::Nearest => robots.min(1),
             FuzzyNeighbors::All => robots,
         };
-        for (neighbor, &motion) in neighbors[..count].iter_mut().zip(motions) {
-            let (responsibility, factor) = self.evaluate(robot, max_accel, dt, neighbor, motion, density);
-            neighbor.responsibility = responsibility;
-            neighbor.predicted_velocity = Some(neighbor.velocity * factor);
+        // The deciding robot as its neighbours predict it, the same for every pair.
+        let own_predicted = (s.prediction == Prediction::Reachable)
+            .then(|| self.predict(robot.velocity, own.acceleration, own.max_speed, own.max_accel, dt, lead, own.density));
+        for (neighbor, motion) in neighbors[..count].iter_mut().zip(motions) {
+            let gap = neighbor.position.distance(robot.position) - robot.radius - neighbor.radius;
+            if !gap.is_finite() {
+                continue;
+            }
+            // The paper's inputs scale by the deciding robot's limits; the reciprocal ones by
+            // each robot's own, so that both robots of a pair compute the same numbers.
+            let (max_speed, max_accel, density) = match (s.shares, s.prediction) {
+                (Shares::Paper, Prediction::Paper) => (robot.max_speed, own.max_accel, robots),
+                _ => (motion.max_speed, motion.max_accel, motion.density),
+            };
+            neighbor.responsibility = match s.shares {
+                Shares::Paper => self.flc1(gap, neighbor.velocity, motion.acceleration, robot.max_speed, own.max_accel, dt),
+                Shares::Half => 0.5,
+                Shares::Reciprocal => {
+                    let mine = self.flc1(gap, neighbor.velocity, motion.acceleration, max_speed, max_accel, dt);
+                    let theirs = self.flc1(gap, robot.velocity, own.acceleration, own.max_speed, own.max_accel, dt);
+                    0.5 + 0.5 * (mine - theirs)
+                }
+            };
+            match s.prediction {
+                Prediction::Paper => {
+                    let factor = self.flc2(neighbor.velocity, motion.acceleration, robot.max_speed, own.max_accel, dt, robots);
+                    neighbor.predicted_velocity = Some(neighbor.velocity * factor);
+                }
+                Prediction::Reachable => {
+                    neighbor.predicted_velocity =
+                        Some(self.predict(neighbor.velocity, motion.acceleration, max_speed, max_accel, dt, lead, density));
+                    neighbor.own_velocity = own_predicted;
+                }
+                Prediction::Off => {}
+            }
+        }
+        if s.movers {
+            // A mover does not avoid: its share as the paper's FLC1 says (no reciprocity to
+            // keep), its velocity predicted with the deciding robot's limits (a mover's are
+            // unknown).
+            for mover in &mut neighbors[robots..] {
+                let gap = mover.position.distance(robot.position) - robot.radius - mover.radius;
+                if !gap.is_finite() {
+                    continue;
+                }
+                mover.responsibility = match s.shares {
+                    Shares::Half => mover.responsibility,
+                    _ => self.flc1(gap, mover.velocity, Vec2::ZERO, robot.max_speed, own.max_accel, dt),
+                };
+                mover.predicted_velocity = match s.prediction {
+                    Prediction::Paper => {
+                        Some(mover.velocity * self.flc2(mover.velocity, Vec2::ZERO, robot.max_speed, own.max_accel, dt, robots))
+                    }
+                    // A mover's acceleration is not estimated: it holds its velocity.
+                    Prediction::Reachable => Some(mover.velocity),
+                    Prediction::Off => None,
+                };
+            }
         }
     }
 }

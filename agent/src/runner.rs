@@ -6,9 +6,9 @@
 
 use glam::Vec2;
 use world::physics::{self, Body};
-use world::scenario::Scenario;
+use world::scenario::{Prediction, Scenario};
 
-use crate::decide::{Choice, Decider, PerceivedMover};
+use crate::decide::{Choice, Decider, PerceivedMover, Rules};
 use crate::orca::{Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet};
 use crate::policy::{Motion, Policy};
 
@@ -52,6 +52,9 @@ pub struct Runner {
     nearest: NearestNeighbors,
     neighbors: Vec<Neighbor>,
     motions: Vec<Motion>,
+    /// Robots within each robot's `neighbor_dist` this step (the reciprocal FLC2's density).
+    densities: Vec<usize>,
+    rules: Rules,
     decider: Decider,
 }
 
@@ -79,10 +82,8 @@ impl Runner {
             .collect();
         // A third of the widest neighbour distance: small enough that a crowded query skips
         // most cells once its nearest are found, large enough that a sparse one visits few.
-        let cell_size = scenario
-            .robots
-            .iter()
-            .map(|robot| robot.params.neighbor_dist / CELLS_PER_RANGE)
+        let cell_size = (0..scenario.robots.len())
+            .map(|index| scenario.neighbor_limits(index).0 / CELLS_PER_RANGE)
             .fold(1.0e-3, f32::max);
         Self {
             policy,
@@ -100,6 +101,8 @@ impl Runner {
             cell_size,
             nearest: NearestNeighbors::default(),
             neighbors: Vec::new(),
+            densities: Vec::new(),
+            rules: Rules::of(scenario),
             decider: Decider::default(),
             scenario: scenario.clone(),
         }
@@ -161,13 +164,14 @@ impl Runner {
         self.positions.extend(self.bodies.iter().map(|body| body.position));
         self.grid.rebuild_adaptive(&self.positions, self.cell_size, CELL_CROWDING);
         self.last_step.clear();
+        self.count_densities();
 
         for id in 0..self.bodies.len() {
             let spec = &self.scenario.robots[id];
-            let params = &spec.params;
             let body = self.bodies[id];
 
-            self.nearest.reset(params.max_neighbors, params.neighbor_dist);
+            let (range, count) = self.scenario.neighbor_limits(id);
+            self.nearest.reset(count, range);
             self.grid.query(body.position, id, &mut self.nearest);
             self.neighbors.clear();
             self.motions.clear();
@@ -178,11 +182,9 @@ impl Runner {
                     other_body.velocity,
                     self.scenario.robots[other].params.radius,
                 ));
-                // Without noise the true change of velocity is the acceleration.
-                self.motions.push(Motion {
-                    acceleration: (other_body.velocity - self.previous_velocities[other]) / dt,
-                });
+                self.motions.push(self.motion_of(other));
             }
+            let own = self.motion_of(id);
             let sensing_range = self.scenario.sensing.range;
             let movers = self.scenario.movers.iter().zip(&self.movers).filter_map(|(mover, mover_body)| {
                 let radius = mover.shape.bounding_radius();
@@ -190,14 +192,15 @@ impl Runner {
                     position: mover_body.position,
                     velocity: mover_body.velocity,
                     radius,
+                    position_sigma: 0.0,
                 })
             });
             let Choice { robot, decision } = self.decider.decide(
                 spec,
-                self.scenario.orca,
-                dt,
+                &self.rules,
                 &self.obstacles,
                 body,
+                &own,
                 &self.neighbors,
                 &self.motions,
                 movers,
@@ -229,6 +232,35 @@ impl Runner {
             self.movers[index] = physics::mover_pose(mover, self.mover_distance[index]);
         }
         self.tick += 1;
+    }
+
+    /// What every robot knows of robot `id`'s motion: without noise, the true change of its
+    /// velocity over the last step is its acceleration.
+    fn motion_of(&self, id: usize) -> Motion {
+        let params = &self.scenario.robots[id].params;
+        Motion {
+            acceleration: (self.bodies[id].velocity - self.previous_velocities[id]) / self.scenario.dt,
+            max_speed: params.max_speed,
+            max_accel: params.max_accel,
+            density: self.densities.get(id).copied().unwrap_or(0),
+            position_sigma: 0.0,
+        }
+    }
+
+    /// Counts the robots within each robot's `neighbor_dist`, when a reachable prediction
+    /// needs them (as the agents count them from the broadcasts).
+    fn count_densities(&mut self) {
+        self.densities.clear();
+        let needed = matches!(&self.policy, Policy::OrcaFl(orca_fl) if orca_fl.settings().prediction == Prediction::Reachable);
+        if !needed {
+            return;
+        }
+        for id in 0..self.bodies.len() {
+            let params = &self.scenario.robots[id].params;
+            self.nearest.reset(usize::MAX, params.neighbor_dist);
+            self.grid.query(self.bodies[id].position, id, &mut self.nearest);
+            self.densities.push(self.nearest.ids().count());
+        }
     }
 
     /// Steps until [`Runner::finished`], calling `observe` after every step.

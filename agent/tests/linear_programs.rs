@@ -1,6 +1,6 @@
 //! Properties of the linear programs, checked against brute force.
 
-use agent::orca::linear_program::{Line, linear_program_2, solve};
+use agent::orca::linear_program::{Disc, Line, Region, linear_program_2, linear_program_2_in, solve};
 use glam::Vec2;
 use proptest::prelude::*;
 
@@ -115,7 +115,7 @@ proptest! {
         prop_assume!(program.failed_line.is_some());
 
         let mut projected = Vec::new();
-        let (v, used_fallback) = solve(&lines, hard.len(), max_speed, Vec2::ZERO, &mut projected);
+        let (v, used_fallback) = solve(&lines, hard.len(), Region::speed(max_speed), Vec2::ZERO, &mut projected);
         prop_assert!(used_fallback);
         // Nearly opposite soft lines meet thousands of m/s away, where f32 keeps only ~1e-4
         // m/s; hence looser tolerances than for the 2-D program.
@@ -144,6 +144,96 @@ proptest! {
     }
 }
 
+/// Whether `v` lies in the speed disc and the reachable disc, within `tolerance`.
+fn in_region(max_speed: f32, disc: Disc, v: Vec2, tolerance: f32) -> bool {
+    v.length() <= max_speed + tolerance && v.distance(disc.center) <= disc.radius + tolerance
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: 1000,
+        max_global_rejects: 100_000,
+        ..ProptestConfig::default()
+    })]
+
+    /// With a reachable disc, the 2-D program's result lies in both discs and every
+    /// half-plane, and a dense search of the region finds no feasible point nearer the target.
+    #[test]
+    fn program_in_a_reachable_disc_finds_the_closest_reachable_point(
+        lines in prop::collection::vec(line_strategy(), 0..5),
+        target in (-4.0f32..4.0, -4.0f32..4.0),
+        max_speed in 0.5f32..3.0,
+        center in (-3.0f32..3.0, -3.0f32..3.0),
+        reach in 0.1f32..2.0,
+    ) {
+        let target = Vec2::new(target.0, target.1);
+        let disc = Disc { center: Vec2::new(center.0, center.1), radius: reach };
+        let region = Region::new(max_speed, Some(disc));
+        prop_assume!(region.reachable().is_some());
+        let program = linear_program_2_in(&lines, region, target);
+        let steps = 240;
+        let spacing = 2.0 * max_speed / steps as f32;
+        let mut best: Option<Vec2> = None;
+        for i in 0..=steps {
+            for j in 0..=steps {
+                let sample = Vec2::new(i as f32 * spacing - max_speed, j as f32 * spacing - max_speed);
+                if in_region(max_speed, disc, sample, 0.0) && lines.iter().all(|l| l.violation(sample) <= 0.0)
+                    && best.is_none_or(|b| sample.distance(target) < b.distance(target))
+                {
+                    best = Some(sample);
+                }
+            }
+        }
+        if program.failed_line.is_none() {
+            let v = program.velocity;
+            prop_assert!(in_region(max_speed, disc, v, 1e-4), "{v:?} leaves the region");
+            prop_assert!(lines.iter().all(|l| l.violation(v) <= FEASIBILITY), "{v:?} breaks a line");
+            if let Some(best) = best {
+                // The grid is within one spacing of any point of the region.
+                prop_assert!(v.distance(target) <= best.distance(target) + 1e-4,
+                    "{v:?} is {} from the target, the sample {best:?} {}", v.distance(target), best.distance(target));
+            }
+        } else {
+            prop_assert!(best.is_none(), "reported infeasible, but {best:?} is feasible");
+        }
+    }
+
+    /// The fallback, given a reachable disc, stays inside it: the least bad velocity the robot
+    /// can actually take.
+    #[test]
+    fn fallback_stays_reachable(
+        lines in prop::collection::vec(line_strategy(), 2..7),
+        max_speed in 0.5f32..3.0,
+        center in (-1.0f32..1.0, -1.0f32..1.0),
+        reach in 0.1f32..1.0,
+    ) {
+        let disc = Disc { center: Vec2::new(center.0, center.1), radius: reach };
+        let region = Region::new(max_speed, Some(disc));
+        prop_assume!(region.reachable().is_some());
+        prop_assume!(linear_program_2_in(&lines, region, Vec2::ZERO).failed_line.is_some());
+        let mut projected = Vec::new();
+        let (v, used_fallback) = solve(&lines, 0, region, Vec2::ZERO, &mut projected);
+        prop_assert!(used_fallback);
+        prop_assert!(in_region(max_speed, disc, v, 1e-3), "{v:?} leaves the region");
+    }
+}
+
+/// Without a reachable disc the region is RVO2's speed disc, to the bit.
+#[test]
+fn region_without_a_reachable_disc_is_the_speed_disc() {
+    let lines = [
+        Line { point: Vec2::new(0.2, 0.1), direction: Vec2::new(0.6, 0.8) },
+        Line { point: Vec2::new(-0.3, 0.4), direction: Vec2::new(-1.0, 0.0) },
+    ];
+    for target in [Vec2::new(3.0, 1.0), Vec2::new(-0.2, 0.1), Vec2::new(0.0, -5.0)] {
+        assert_eq!(linear_program_2(&lines, 2.0, target), linear_program_2_in(&lines, Region::speed(2.0), target));
+        // A reachable disc that holds the whole speed disc changes nothing either.
+        let huge = Region::new(2.0, Some(Disc { center: Vec2::new(0.1, 0.0), radius: 10.0 }));
+        assert!(huge.reachable().is_none());
+        assert_eq!(linear_program_2(&lines, 2.0, target), linear_program_2_in(&lines, huge, target));
+    }
+}
+
 /// Obstacle lines can leave no room at all (a fast robot pushed into a corner): the 2-D
 /// program then fails on a hard line, before any robot line. The fallback must still answer,
 /// as RVO2 does, with a velocity inside the speed disc. It panicked at 40 m/s in `pillars`.
@@ -165,7 +255,7 @@ fn fallback_answers_when_the_obstacle_lines_themselves_conflict() {
     let max_speed = 2.0;
     assert_eq!(linear_program_2(&lines, max_speed, Vec2::new(1.0, 0.5)).failed_line, Some(1));
     let mut projected = Vec::new();
-    let (v, used_fallback) = solve(&lines, 2, max_speed, Vec2::new(1.0, 0.5), &mut projected);
+    let (v, used_fallback) = solve(&lines, 2, Region::speed(max_speed), Vec2::new(1.0, 0.5), &mut projected);
     assert!(used_fallback);
     assert!(v.is_finite() && v.length() <= max_speed * (1.0 + 1e-4), "{v:?}");
 }

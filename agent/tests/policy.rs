@@ -43,6 +43,18 @@ fn robot() -> Robot {
         time_horizon: 2.0,
         time_horizon_obst: 2.0,
         variant: Variant::Corrected,
+        velocity_reach: None,
+    }
+}
+
+/// The robot of [`robot`] as its neighbours see it: at rest in acceleration, 10 m/s and
+/// 20 m/s² limits, two robots around it.
+fn own() -> Motion {
+    Motion {
+        max_speed: 10.0,
+        max_accel: 20.0,
+        density: 2,
+        ..Motion::default()
     }
 }
 
@@ -51,7 +63,7 @@ fn near_fast_accelerating_neighbour_gets_more_than_half() {
     let orca_fl = controllers::orca_fl(&Fuzzy::default(), 15.0).unwrap();
     // 1 m between surfaces, at 9 of 10 m/s, speeding up at 15 of 20 m/s².
     let near = Neighbor::reciprocal(Vec2::new(5.0, 0.0), Vec2::new(-9.0, 0.0), 2.0);
-    let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &near, Motion { acceleration: Vec2::new(-15.0, 0.0) }, 3);
+    let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &near, Motion::accelerating(Vec2::new(-15.0, 0.0)), 3);
     assert!(s > 0.5, "responsibility {s}");
     assert!(y > 1.0, "an accelerating neighbour is predicted faster: {y}");
 }
@@ -61,7 +73,7 @@ fn far_slow_neighbour_gets_less_than_half() {
     let orca_fl = controllers::orca_fl(&Fuzzy::default(), 15.0).unwrap();
     // 14 m between surfaces (near the sensor range), at 1 of 10 m/s, slowing down.
     let far = Neighbor::reciprocal(Vec2::new(18.0, 0.0), Vec2::new(-1.0, 0.0), 2.0);
-    let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &far, Motion { acceleration: Vec2::new(5.0, 0.0) }, 1);
+    let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &far, Motion::accelerating(Vec2::new(5.0, 0.0)), 1);
     assert!(s < 0.5, "responsibility {s}");
     assert!(y < 1.0, "a decelerating neighbour is predicted slower: {y}");
 }
@@ -74,12 +86,12 @@ fn nearest_only_shapes_one_neighbour() {
         Neighbor::reciprocal(Vec2::new(8.0, 3.0), Vec2::new(-5.0, 0.0), 2.0),
     ];
     let motions = [Motion::default(); 2];
-    controllers::orca_fl(&settings, 15.0).unwrap().shape(&robot(), 20.0, 0.1, &mut neighbors, 2, &motions);
+    controllers::orca_fl(&settings, 15.0).unwrap().shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 2, &motions);
     assert!(neighbors[0].predicted_velocity.is_some());
     assert_eq!(neighbors[1].responsibility, 0.5);
     assert_eq!(neighbors[1].predicted_velocity, None);
     settings.neighbors = FuzzyNeighbors::All;
-    controllers::orca_fl(&settings, 15.0).unwrap().shape(&robot(), 20.0, 0.1, &mut neighbors, 2, &motions);
+    controllers::orca_fl(&settings, 15.0).unwrap().shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 2, &motions);
     assert!(neighbors[1].predicted_velocity.is_some());
 }
 
@@ -118,7 +130,7 @@ fn orca_fl_evaluation_allocates_nothing_once_warm() {
             let position = Vec2::new(4.0 + 14.0 * t, 3.0 * (7.0 * t).sin());
             let neighbor = Neighbor::reciprocal(position, Vec2::new(-10.0 * (1.0 - t), 1.0), 2.0);
             let acceleration = Vec2::new(20.0 * (11.0 * t).cos(), 0.0);
-            (neighbor, Motion { acceleration })
+            (neighbor, Motion::accelerating(acceleration))
         })
         .collect();
     let evaluate_all = || {

@@ -556,6 +556,14 @@ fn check_scenario(scenario: &Scenario) -> Result<(), DecodeError> {
     ] {
         finite(field, value)?;
     }
+    positive("absolute_speed", fuzzy.absolute_speed)?;
+    positive("absolute_accel", fuzzy.absolute_accel)?;
+    finite("margin_sigmas", scenario.avoidance.margin_sigmas)?;
+    not_negative("margin_sigmas", scenario.avoidance.margin_sigmas)?;
+    finite("clearance", scenario.avoidance.clearance)?;
+    not_negative("clearance", scenario.avoidance.clearance)?;
+    finite("clearance_steps", scenario.avoidance.clearance_steps)?;
+    not_negative("clearance_steps", scenario.avoidance.clearance_steps)?;
     Ok(())
 }
 

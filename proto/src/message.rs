@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -47,25 +47,8 @@ pub struct Header {
     pub sender: Peer,
 }
 
-/// Which controller the robots run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Algorithm {
-    /// ORCA, each robot taking half of the avoidance.
-    Orca,
-    /// ORCA-FL: fuzzy responsibility (FLC1) and neighbour prediction (FLC2).
-    #[default]
-    OrcaFl,
-}
-
-impl Algorithm {
-    /// The name used on the command line and in reports.
-    pub fn name(self) -> &'static str {
-        match self {
-            Algorithm::Orca => "orca",
-            Algorithm::OrcaFl => "orca-fl",
-        }
-    }
-}
+/// Which controller the robots run (see [`world::scenario::Algorithm`]).
+pub use world::scenario::Algorithm;
 
 /// How the world advances time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use world::scenario::{BUILTIN, OrcaVariant, Scenario};
+use orca_swarm::options::AlgorithmArg;
 
 #[derive(Parser)]
 #[command(name = "swarm", version, about = "Decentralized multi-robot collision avoidance (ORCA, ORCA-FL)")]
@@ -72,9 +73,10 @@ enum Command {
     Simulate {
         /// Built-in name or path to a .toml file.
         scenario: String,
-        /// `orca` or `orca-fl` (the paper's fuzzy responsibility and prediction).
-        #[arg(long, default_value = "orca-fl", value_parser = ["orca", "orca-fl"])]
-        algorithm: String,
+        /// `orca`, `orca-fl` (the paper's fuzzy responsibility and prediction), or their
+        /// robust presets `orca-robust` and `orca-fl-robust`.
+        #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaFl)]
+        algorithm: AlgorithmArg,
         /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
         #[arg(long)]
         vmax: Option<f32>,
@@ -375,16 +377,17 @@ fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, String> {
     }
 }
 
-fn policy(algorithm: &str, scenario: &Scenario) -> Result<agent::policy::Policy, String> {
-    match algorithm {
-        "orca" => Ok(agent::policy::Policy::Orca),
-        _ => agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
-            .map(agent::policy::Policy::OrcaFl)
-            .map_err(|error| error.to_string()),
+fn policy(algorithm: AlgorithmArg, scenario: &Scenario) -> Result<agent::policy::Policy, String> {
+    if !proto::message::Algorithm::from(algorithm).uses_fuzzy() {
+        return Ok(agent::policy::Policy::Orca);
     }
+    agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
+        .map(agent::policy::Policy::OrcaFl)
+        .map_err(|error| error.to_string())
 }
 
-fn simulate(scenario: &Scenario, algorithm: &str, trace: Option<&std::path::Path>) -> Result<(), String> {
+fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::path::Path>) -> Result<(), String> {
+    let algorithm_name = algorithm.name();
     let mut runner = agent::runner::Runner::with_policy(scenario, policy(algorithm, scenario)?);
     let mut trace = match trace {
         Some(path) => {
@@ -439,7 +442,7 @@ fn simulate(scenario: &Scenario, algorithm: &str, trace: Option<&std::path::Path
     let robot_steps = runner.tick() as f64 * scenario.robots.len() as f64;
     let gap = if min_gap.is_finite() { format!("{min_gap:.3} m") } else { "-".into() };
     print(&format!(
-        "scenario          {}\nalgorithm         {algorithm}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
+        "scenario          {}\nalgorithm         {algorithm_name}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
          arrived           {arrived} of {}\nclosest robots    {gap} between surfaces (negative: overlap)\n\
          fallback choices  {} robot-steps\nwall time         {wall:.3} s ({:.0} ns per robot-step)\n",
         scenario.name,
@@ -585,7 +588,8 @@ fn main() -> ExitCode {
             if let Some(limit) = max_steps {
                 s.max_steps = limit;
             }
-            simulate(&s, &algorithm, trace.as_deref())
+            let s = proto::message::Algorithm::from(algorithm).configure(s).map_err(|error| error.to_string())?;
+            simulate(&s, algorithm, trace.as_deref())
         }),
         Command::StepLog {
             scenario,

@@ -452,10 +452,7 @@ fn run_args(scenario: &str) -> Result<RunArgs, RunError> {
 
 /// The algorithm's name on the command line and in the JSON.
 pub fn algorithm_name(algorithm: AlgorithmArg) -> &'static str {
-    match algorithm {
-        AlgorithmArg::Orca => "orca",
-        AlgorithmArg::OrcaFl => "orca-fl",
-    }
+    algorithm.name()
 }
 
 /// A progress bar over `runs` runs on a terminal, else nothing.

@@ -5,12 +5,12 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use agent::decide::{Decider, PerceivedMover};
+use agent::decide::{Decider, PerceivedMover, Rules};
 use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
 use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
-use proto::message::{Algorithm, Clock, Command, MediumMode, Message, Peer, Sense, Setup, State};
+use proto::message::{Clock, Command, MediumMode, Message, Peer, Sense, Setup, State};
 use proto::{Sizing, Subscription, Topic};
 use world::physics::Body;
 
@@ -81,12 +81,14 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         };
         return Err(format!("this run's medium is {medium}: start the agent {flag} --direct"));
     }
-    let policy = match setup.algorithm {
-        Algorithm::Orca => Policy::Orca,
-        Algorithm::OrcaFl => Policy::OrcaFl(
+    // The robust presets arrive already applied to the scenario's settings.
+    let policy = if setup.algorithm.uses_fuzzy() {
+        Policy::OrcaFl(
             agent::controllers::orca_fl_from_texts(&setup.flc1, &setup.flc2, &scenario.fuzzy, scenario.sensing.range)
                 .map_err(|error| error.to_string())?,
-        ),
+        )
+    } else {
+        Policy::Orca
     };
     let sense = link.subscribe(Subscription::Sense(id))?;
     let broadcasts = match setup.medium {
@@ -110,10 +112,12 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         }),
         own_track: None,
         own_tick: 0,
+        own_previous: None,
+        rules: Rules::of(scenario),
         previous_velocity: BTreeMap::new(),
         heard: BTreeMap::new(),
         last_position: spec.start,
-        kept_reach_sq: kept_reach(&spec.params, scenario).powi(2),
+        kept_reach_sq: kept_reach(id as usize, scenario).powi(2),
         neighbors: Vec::new(),
         motions: Vec::new(),
         candidates: Vec::new(),
@@ -290,10 +294,10 @@ fn wait_for_setup(
 /// How far from itself a robot keeps relayed broadcasts: the tracking reach, plus what it and
 /// the other robot can move (both at the fastest robot's speed) while a broadcast is delayed,
 /// plus a step of slack. A noisy own position errs by centimetres; this errs by metres.
-fn kept_reach(params: &world::scenario::RobotParams, scenario: &world::scenario::Scenario) -> f32 {
+fn kept_reach(id: usize, scenario: &world::scenario::Scenario) -> f32 {
     let fastest = scenario.robots.iter().map(|robot| robot.params.max_speed).fold(0.0, f32::max);
     let ticks = (scenario.medium.delay_ticks + 2) as f32;
-    TRACKING_REACH * params.neighbor_dist + 2.0 * fastest * scenario.dt * ticks + params.radius
+    TRACKING_REACH * scenario.neighbor_limits(id).0 + 2.0 * fastest * scenario.dt * ticks + scenario.robots[id].params.radius
 }
 
 struct Robot {
@@ -307,6 +311,10 @@ struct Robot {
     estimator: NeighborEstimator,
     own_track: Option<KalmanTrack>,
     own_tick: u64,
+    /// The velocity the robot broadcast last, and its tick: its acceleration as its
+    /// neighbours compute it.
+    own_previous: Option<(u64, Vec2)>,
+    rules: Rules,
     /// Each neighbour's last broadcast velocity and its tick (ideal sensing: exact
     /// accelerations by differences).
     previous_velocity: BTreeMap<u32, (u64, Vec2)>,
@@ -388,7 +396,8 @@ impl Robot {
         // Only robots within the tracking reach matter: neighbours are nearer, and a robot
         // is tracked before it becomes one.
         let params = &self.spec.params;
-        let tracked_sq = (TRACKING_REACH * params.neighbor_dist).powi(2);
+        let (range, count) = scenario.neighbor_limits(self.id as usize);
+        let tracked_sq = (TRACKING_REACH * range).powi(2);
         self.candidates.clear();
         if let Some(states) = self.heard.get(&heard_tick) {
             for state in states.values() {
@@ -419,7 +428,29 @@ impl Robot {
             }
             self.estimator.forget_older_than(heard_tick, FORGET_AFTER_TICKS);
         }
-        self.nearest.reset(params.max_neighbors, params.neighbor_dist);
+        // The reciprocal controllers need what both robots of a pair compute alike: the
+        // accelerations from consecutive broadcasts (an estimator's are each robot's own), and
+        // the robots around each robot as broadcast.
+        let fuzzy = &scenario.fuzzy;
+        let from_broadcasts = self.setup.ideal_sensing
+            || fuzzy.shares == world::scenario::Shares::Reciprocal
+            || fuzzy.prediction == world::scenario::Prediction::Reachable;
+        let count_density = fuzzy.prediction == world::scenario::Prediction::Reachable;
+        let density_sq = params.neighbor_dist * params.neighbor_dist;
+        let me = (self.id, own.position);
+        // Robots within `neighbor_dist` of `subject`, itself not counted: the candidates (every
+        // robot heard but this one) and this one.
+        let density_around = |subject: (u32, Vec2), candidates: &[State]| {
+            let (subject_id, at) = subject;
+            let near = |position: Vec2| (position - at).length_squared() < density_sq;
+            candidates.iter().filter(|other| other.robot != subject_id && near(other.position)).count()
+                + usize::from(subject_id != me.0 && near(me.1))
+        };
+        // A robot's own position error; its neighbours' broadcasts err alike (same sensors,
+        // same filter), so theirs is taken to be the same.
+        let position_sigma = self.own_track.as_ref().map_or(0.0, |track| track.position_std().max_element());
+        let position_sigma = if self.setup.ideal_sensing { 0.0 } else { position_sigma };
+        self.nearest.reset(count, range);
         for (index, state) in self.candidates.iter().enumerate() {
             self.nearest.offer((own.position - state.position).length_squared(), index);
         }
@@ -428,7 +459,7 @@ impl Robot {
         for index in self.nearest.ids() {
             let state = self.candidates[index];
             self.neighbors.push(Neighbor::reciprocal(state.position, state.velocity, state.radius));
-            let acceleration = if self.setup.ideal_sensing {
+            let acceleration = if from_broadcasts {
                 match self.previous_velocity.get(&state.robot) {
                     Some(&(previous_tick, previous)) if previous_tick + 1 == heard_tick => (state.velocity - previous) / dt,
                     _ => Vec2::ZERO,
@@ -438,11 +469,31 @@ impl Robot {
                     .get(state.robot)
                     .map_or(Vec2::ZERO, |track| track.acceleration())
             };
-            self.motions.push(Motion { acceleration });
+            let limits = scenario.robots.get(state.robot as usize).map_or(params, |robot| &robot.params);
+            self.motions.push(Motion {
+                acceleration,
+                max_speed: limits.max_speed,
+                max_accel: limits.max_accel,
+                density: if count_density { density_around((state.robot, state.position), &self.candidates) } else { 0 },
+                position_sigma,
+            });
         }
         for state in &self.candidates {
             self.previous_velocity.insert(state.robot, (heard_tick, state.velocity));
         }
+        let own_acceleration = match self.own_previous {
+            Some((previous_tick, previous)) if previous_tick + 1 == tick => (own.velocity - previous) / dt,
+            _ => Vec2::ZERO,
+        };
+        self.own_previous = Some((tick, own.velocity));
+        let own_motion = Motion {
+            acceleration: own_acceleration,
+            max_speed: params.max_speed,
+            max_accel: params.max_accel,
+            density: if count_density { density_around(me, &self.candidates) } else { 0 },
+            position_sigma,
+        };
+        let sensed_sigma = if self.setup.ideal_sensing { 0.0 } else { scenario.sensing.position_sigma };
         let movers = sensed
             .movers
             .iter()
@@ -452,6 +503,7 @@ impl Robot {
                     position: mover.position,
                     velocity: mover.velocity,
                     radius: shape.bounding_radius(),
+                    position_sigma: sensed_sigma,
                 })
             })
             .chain(sensed.lost_in_range.iter().filter_map(|lost| {
@@ -459,14 +511,15 @@ impl Robot {
                     position: lost.position,
                     velocity: Vec2::ZERO,
                     radius: scenario.robots.get(lost.robot as usize)?.params.radius,
+                    position_sigma: sensed_sigma,
                 })
             }));
         let choice = self.decider.decide(
             &self.spec,
-            scenario.orca,
-            dt,
+            &self.rules,
             &self.obstacles,
             own,
+            &own_motion,
             &self.neighbors,
             &self.motions,
             movers,

@@ -38,6 +38,125 @@ pub fn det(a: Vec2, b: Vec2) -> f32 {
     a.x * b.y - a.y * b.x
 }
 
+/// A disc of velocities.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Disc {
+    /// Its centre (m/s).
+    pub center: Vec2,
+    /// Its radius (m/s).
+    pub radius: f32,
+}
+
+impl Disc {
+    #[inline]
+    fn contains(&self, velocity: Vec2) -> bool {
+        (velocity - self.center).length_squared() <= self.radius * self.radius
+    }
+}
+
+/// Where the chosen velocity may lie besides the half-planes: the speed disc around the
+/// origin (RVO2's), and, when ORCA honours the acceleration limit, the disc of velocities the
+/// robot can reach before it decides again. Convex, so the incremental programs stay exact:
+/// the optimum of a convex region cut by a new half-plane, when the old optimum violates it,
+/// lies on that half-plane's boundary.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Region {
+    /// The speed limit (m/s).
+    pub max_speed: f32,
+    /// The reachable disc, when it cuts the speed disc.
+    reachable: Option<Disc>,
+}
+
+impl Region {
+    /// The speed disc alone, as in RVO2.
+    pub fn speed(max_speed: f32) -> Self {
+        Self {
+            max_speed,
+            reachable: None,
+        }
+    }
+
+    /// The speed disc cut by `reachable`. A reachable disc that holds the whole speed disc
+    /// adds nothing; one that misses it (a robot already faster than its limit by more than
+    /// it can brake in a step) is dropped too: no velocity obeys both, and the speed limit
+    /// is the one the robot can be asked to head for.
+    pub fn new(max_speed: f32, reachable: Option<Disc>) -> Self {
+        let reachable = reachable.filter(|disc| {
+            let distance = disc.center.length();
+            disc.radius.is_finite()
+                && disc.center.is_finite()
+                && distance + max_speed > disc.radius
+                && distance - disc.radius <= max_speed
+        });
+        Self { max_speed, reachable }
+    }
+
+    /// The reachable disc, if it constrains.
+    pub fn reachable(&self) -> Option<Disc> {
+        self.reachable
+    }
+
+    #[inline]
+    fn in_speed_disc(&self, velocity: Vec2) -> bool {
+        velocity.length_squared() <= self.max_speed * self.max_speed
+    }
+
+    /// The two points where the speed circle and the reachable circle cross.
+    fn corners(&self, disc: Disc) -> [Vec2; 2] {
+        let distance = disc.center.length();
+        let along = (self.max_speed * self.max_speed - disc.radius * disc.radius + distance * distance)
+            / (2.0 * distance);
+        let across = (self.max_speed * self.max_speed - along * along).max(0.0).sqrt();
+        let unit = disc.center / distance;
+        let base = unit * along;
+        let normal = Vec2::new(-unit.y, unit.x) * across;
+        [base + normal, base - normal]
+    }
+
+    /// The point of the region nearest `target`.
+    fn closest_to(&self, target: Vec2) -> Vec2 {
+        let on_speed_disc = if self.in_speed_disc(target) {
+            target
+        } else {
+            target.normalize() * self.max_speed
+        };
+        let Some(disc) = self.reachable else {
+            return on_speed_disc;
+        };
+        if disc.contains(on_speed_disc) {
+            return on_speed_disc;
+        }
+        let offset = target - disc.center;
+        let on_reachable = if disc.contains(target) {
+            target
+        } else {
+            disc.center + offset.normalize_or_zero() * disc.radius
+        };
+        if self.in_speed_disc(on_reachable) {
+            return on_reachable;
+        }
+        let [a, b] = self.corners(disc);
+        if a.distance_squared(target) <= b.distance_squared(target) { a } else { b }
+    }
+
+    /// The point of the region farthest along the unit vector `direction`.
+    fn farthest(&self, direction: Vec2) -> Vec2 {
+        let on_speed_disc = direction * self.max_speed;
+        let Some(disc) = self.reachable else {
+            return on_speed_disc;
+        };
+        if disc.contains(on_speed_disc) {
+            return on_speed_disc;
+        }
+        let on_reachable = disc.center + direction * disc.radius;
+        if self.in_speed_disc(on_reachable) {
+            return on_reachable;
+        }
+        let [a, b] = self.corners(disc);
+        if a.dot(direction) >= b.dot(direction) { a } else { b }
+    }
+}
+
 /// What to optimise: the point closest to a target, or the farthest point in a unit direction.
 #[derive(Clone, Copy, Debug)]
 enum Objective {
@@ -46,13 +165,14 @@ enum Objective {
 }
 
 /// Optimises on the boundary of `lines[line_index]`, subject to the lines before it and the
-/// speed disc. `None` when that segment is empty.
+/// region. `None` when that segment is empty.
 fn linear_program_1(
     lines: &[Line],
     line_index: usize,
-    max_speed: f32,
+    region: Region,
     objective: Objective,
 ) -> Option<Vec2> {
+    let max_speed = region.max_speed;
     let line = lines[line_index];
     let dot = line.point.dot(line.direction);
     // RVO2 computes dot² + r² - |p|², which cancels catastrophically when the point is far
@@ -68,6 +188,22 @@ fn linear_program_1(
     let root = discriminant.sqrt();
     let mut t_left = -dot - root;
     let mut t_right = -dot + root;
+    if let Some(disc) = region.reachable {
+        // The same chord for the reachable disc, about its own centre.
+        let from_center = line.point - disc.center;
+        let offset = det(line.direction, from_center);
+        let discriminant = disc.radius * disc.radius - offset * offset;
+        if discriminant < 0.0 {
+            return None;
+        }
+        let root = discriminant.sqrt();
+        let dot = from_center.dot(line.direction);
+        t_left = t_left.max(-dot - root);
+        t_right = t_right.min(-dot + root);
+        if t_left > t_right {
+            return None;
+        }
+    }
 
     for earlier in &lines[..line_index] {
         let denominator = det(line.direction, earlier.direction);
@@ -133,21 +269,15 @@ pub struct Program2 {
     pub failed_line: Option<usize>,
 }
 
-fn linear_program_2_with(lines: &[Line], max_speed: f32, objective: Objective) -> Program2 {
+fn linear_program_2_with(lines: &[Line], region: Region, objective: Objective) -> Program2 {
     let mut velocity = match objective {
         // The direction is a unit vector here.
-        Objective::Direction(direction) => direction * max_speed,
-        Objective::ClosestTo(target) => {
-            if target.length_squared() > max_speed * max_speed {
-                target.normalize() * max_speed
-            } else {
-                target
-            }
-        }
+        Objective::Direction(direction) => region.farthest(direction),
+        Objective::ClosestTo(target) => region.closest_to(target),
     };
     for (index, line) in lines.iter().enumerate() {
         if line.violation(velocity) > 0.0 {
-            match linear_program_1(lines, index, max_speed, objective) {
+            match linear_program_1(lines, index, region, objective) {
                 Some(better) => velocity = better,
                 None => {
                     return Program2 {
@@ -167,7 +297,12 @@ fn linear_program_2_with(lines: &[Line], max_speed: f32, objective: Objective) -
 /// The velocity inside every half-plane and the speed disc closest to `preferred`, or, when
 /// that set is empty, the partial result and the first line that could not be met.
 pub fn linear_program_2(lines: &[Line], max_speed: f32, preferred: Vec2) -> Program2 {
-    linear_program_2_with(lines, max_speed, Objective::ClosestTo(preferred))
+    linear_program_2_in(lines, Region::speed(max_speed), preferred)
+}
+
+/// [`linear_program_2`] within a region (the speed disc, cut by what the robot can reach).
+pub fn linear_program_2_in(lines: &[Line], region: Region, preferred: Vec2) -> Program2 {
+    linear_program_2_with(lines, region, Objective::ClosestTo(preferred))
 }
 
 /// The fallback when the 2-D program is infeasible: keeps the first `hard_lines` lines (the
@@ -179,10 +314,11 @@ pub fn linear_program_3(
     lines: &[Line],
     hard_lines: usize,
     first_failed: usize,
-    max_speed: f32,
+    region: Region,
     mut velocity: Vec2,
     projected: &mut Vec<Line>,
 ) -> Vec2 {
+    let max_speed = region.max_speed;
     let far_sq = (FAR_ANCHOR * max_speed).powi(2);
     let mut depth = 0.0_f32;
     for index in first_failed..lines.len() {
@@ -221,7 +357,7 @@ pub fn linear_program_3(
         }
         let before = velocity;
         let inward = Vec2::new(-line.direction.y, line.direction.x);
-        let result = linear_program_2_with(projected, max_speed, Objective::Direction(inward));
+        let result = linear_program_2_with(projected, region, Objective::Direction(inward));
         // By construction the current velocity is feasible here, so a failure can only be
         // rounding; keep the current velocity then, as RVO2 does.
         velocity = if result.failed_line.is_some() {
@@ -234,20 +370,22 @@ pub fn linear_program_3(
     velocity
 }
 
-/// The velocity ORCA takes: the 2-D program, and the 3-D fallback when it is infeasible.
+/// The velocity ORCA takes: the 2-D program, and the 3-D fallback when it is infeasible,
+/// both within `region` (with a reachable disc, the fallback minimises the largest violation
+/// among the velocities the robot can reach: the least bad it can actually do).
 /// Returns the velocity and whether the fallback was needed.
 pub fn solve(
     lines: &[Line],
     hard_lines: usize,
-    max_speed: f32,
+    region: Region,
     preferred: Vec2,
     projected: &mut Vec<Line>,
 ) -> (Vec2, bool) {
-    let program = linear_program_2(lines, max_speed, preferred);
+    let program = linear_program_2_in(lines, region, preferred);
     match program.failed_line {
         None => (program.velocity, false),
         Some(failed) => (
-            linear_program_3(lines, hard_lines, failed, max_speed, program.velocity, projected),
+            linear_program_3(lines, hard_lines, failed, region, program.velocity, projected),
             true,
         ),
     }

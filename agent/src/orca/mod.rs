@@ -42,6 +42,10 @@ pub struct Robot {
     pub time_horizon_obst: f32,
     /// RVO2's corner-case rules or the corrected ones.
     pub variant: Variant,
+    /// How far its velocity can change before it decides again (m/s): the acceleration
+    /// limit times the step. `None` chooses as RVO2 does, as if any velocity in the speed
+    /// disc could be taken at once.
+    pub velocity_reach: Option<f32>,
 }
 
 /// A neighbouring robot (or a moving obstacle), as the deciding robot knows it.
@@ -58,6 +62,10 @@ pub struct Neighbor {
     pub responsibility: f32,
     /// A velocity to assume for the neighbour instead of `velocity` (ORCA-FL's prediction).
     pub predicted_velocity: Option<Vec2>,
+    /// A velocity to assume for the deciding robot itself in this pair instead of its current
+    /// one: the prediction its neighbour makes of it, so that both robots of a pair build the
+    /// same velocity obstacle from the same two velocities (reciprocal ORCA-FL).
+    pub own_velocity: Option<Vec2>,
 }
 
 impl Neighbor {
@@ -69,6 +77,7 @@ impl Neighbor {
             radius,
             responsibility: 0.5,
             predicted_velocity: None,
+            own_velocity: None,
         }
     }
 
@@ -102,7 +111,8 @@ pub struct Decision {
 /// The robot's ORCA half-plane for one neighbour; `None` when the geometry gives no direction.
 pub fn robot_line(robot: &Robot, other: &Neighbor, time_step: f32) -> Option<Line> {
     let relative_position = other.position - robot.position;
-    let relative_velocity = robot.velocity - other.assumed_velocity();
+    let own_velocity = other.own_velocity.unwrap_or(robot.velocity);
+    let relative_velocity = own_velocity - other.assumed_velocity();
     let dist_sq = relative_position.length_squared();
     let combined_radius = robot.radius + other.radius;
     let combined_radius_sq = combined_radius * combined_radius;
@@ -159,7 +169,7 @@ pub fn robot_line(robot: &Robot, other: &Neighbor, time_step: f32) -> Option<Lin
         )
     };
     let line = Line {
-        point: robot.velocity + other.responsibility * u,
+        point: own_velocity + other.responsibility * u,
         direction,
     };
     (line.point.is_finite() && line.direction.is_finite()).then_some(line)
@@ -389,10 +399,14 @@ pub fn compute_new_velocity(
             None => degenerate_lines += 1,
         }
     }
+    let reachable = robot.velocity_reach.map(|radius| linear_program::Disc {
+        center: robot.velocity,
+        radius,
+    });
     let (velocity, used_fallback) = linear_program::solve(
         lines,
         hard_lines,
-        robot.max_speed,
+        linear_program::Region::new(robot.max_speed, reachable),
         robot.preferred_velocity,
         &mut workspace.projected,
     );
@@ -417,6 +431,7 @@ mod tests {
             time_horizon: horizon,
             time_horizon_obst: horizon,
             variant,
+            velocity_reach: None,
         }
     }
 

@@ -232,6 +232,139 @@ impl Default for Medium {
     }
 }
 
+/// Which robots a robot considers as neighbours.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Horizon {
+    /// RVO2's: the `max_neighbors` nearest within `neighbor_dist`.
+    #[default]
+    Fixed,
+    /// Every robot that could reach it within the time horizon plus both robots' braking
+    /// (see [`Scenario::neighbor_limits`]), as far as the medium carries.
+    Physical,
+}
+
+/// What ORCA takes into account beyond RVO2 and the paper: the robot's acceleration limit,
+/// what it does not know, and which neighbours physics says can matter. All off by default,
+/// and never allowed with `orca = "rvo2"`, so that RVO2 agreement stays exact.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Avoidance {
+    /// The chosen velocity must be reachable within one step (|v - v_now| <= max_accel dt).
+    pub acceleration: bool,
+    /// Each disc grows by what the robot does not know of positions: its estimator's standard
+    /// deviation times `margin_sigmas`, and what a neighbour can do during the medium's delay.
+    /// Zero with ideal sensing and no delay.
+    pub uncertainty: bool,
+    /// Standard deviations the uncertainty margin covers.
+    pub margin_sigmas: f32,
+    /// A distance kept between the discs of two robots, and between a robot and an
+    /// obstacle, beyond the uncertainty margin (m): room for what the 3-D fallback gives up
+    /// when the half-planes have no common point (dense symmetric crossings).
+    pub clearance: f32,
+    /// More clearance, in steps of travel at top speed: each robot of a pair adds half of
+    /// `clearance_steps * dt * max_speed` of its own. The 3-D fallback gives up more the
+    /// faster robots go; one step's travel is what a robot covers before it can correct.
+    pub clearance_steps: f32,
+    /// Which neighbours are considered.
+    pub horizon: Horizon,
+}
+
+impl Default for Avoidance {
+    fn default() -> Self {
+        Self {
+            acceleration: false,
+            uncertainty: false,
+            margin_sigmas: Self::DEFAULT_MARGIN_SIGMAS,
+            clearance: 0.0,
+            clearance_steps: 0.0,
+            horizon: Horizon::Fixed,
+        }
+    }
+}
+
+impl Avoidance {
+    /// The margin's standard deviations when none is given: 3, so that a pair's margin
+    /// covers both robots' position errors but in about 1 in 400 ticks.
+    pub const DEFAULT_MARGIN_SIGMAS: f32 = 3.0;
+
+    /// The clearance of the robust presets (m).
+    pub const ROBUST_CLEARANCE: f32 = 0.1;
+
+    /// The speed-scaled clearance of the robust presets (steps of travel at top speed).
+    pub const ROBUST_CLEARANCE_STEPS: f32 = 1.0;
+
+    /// Every robust part on (the `orca-robust` preset).
+    pub fn robust() -> Self {
+        Self {
+            acceleration: true,
+            uncertainty: true,
+            margin_sigmas: Self::DEFAULT_MARGIN_SIGMAS,
+            clearance: Self::ROBUST_CLEARANCE,
+            clearance_steps: Self::ROBUST_CLEARANCE_STEPS,
+            horizon: Horizon::Physical,
+        }
+    }
+
+    /// Whether any part is on.
+    pub fn any(&self) -> bool {
+        self.acceleration || self.uncertainty || self.clearance > 0.0 || self.clearance_steps > 0.0 || self.horizon == Horizon::Physical
+    }
+}
+
+/// How ORCA-FL sets a robot's share of the avoidance (FLC1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Shares {
+    /// The paper's: FLC1 on the robot's own view of its neighbour. The two shares of a pair
+    /// need not add up to one.
+    #[default]
+    Paper,
+    /// s_AB = 1/2 + (f(A, B) - f(B, A)) / 2 from the pair's broadcast states, so that each
+    /// robot takes the complement of the other's share without asking it.
+    Reciprocal,
+    /// FLC1 off: ORCA's reciprocal half.
+    Half,
+}
+
+/// How ORCA-FL predicts a neighbour's velocity (FLC2).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Prediction {
+    /// The paper's: FLC2's factor times the neighbour's velocity (up to 2x, past any limit).
+    #[default]
+    Paper,
+    /// The velocity moved toward FLC2's by at most what the neighbour's acceleration limit
+    /// allows within one step plus the medium's delay, within its speed limit; the deciding
+    /// robot predicts itself alike, so that both robots of a pair use the same two velocities.
+    Reachable,
+    /// FLC2 off: the velocity as known.
+    Off,
+}
+
+/// How physical values outside a controller's universe are fed to it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scaling {
+    /// As they come: past the edge of a universe no rule fires and the controller falls back
+    /// to ORCA's values (the paper's reading, kept for comparison).
+    #[default]
+    Paper,
+    /// Clamped into each input's universe, so that a saturated input fires its edge terms.
+    Clamped,
+}
+
+/// What the speed and acceleration inputs are relative to.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Inputs {
+    /// The robot's own limits: the controllers answer alike at every vmax.
+    #[default]
+    Relative,
+    /// Fixed physical references (`absolute_speed`, `absolute_accel`), so that a speed
+    /// threshold can appear.
+    Absolute,
+}
+
 /// Which neighbours ORCA-FL's controllers shape.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -261,6 +394,46 @@ pub struct Fuzzy {
     pub density_per_neighbor: f32,
     /// Which neighbours the controllers shape.
     pub neighbors: FuzzyNeighbors,
+    /// How the robot's share is set.
+    pub shares: Shares,
+    /// How the neighbour's velocity is predicted.
+    pub prediction: Prediction,
+    /// What happens to inputs outside a universe.
+    pub scaling: Scaling,
+    /// What speeds and accelerations are relative to.
+    pub inputs: Inputs,
+    /// With absolute inputs: the speed (m/s) that maps to `speed_at_limit`.
+    pub absolute_speed: f32,
+    /// With absolute inputs: the acceleration (m/s²) that maps to `accel_at_limit`.
+    pub absolute_accel: f32,
+    /// Whether the controllers shape the moving obstacles too (their share stays whole
+    /// otherwise: a mover does not avoid).
+    pub movers: bool,
+}
+
+impl Fuzzy {
+    /// The `orca-fl-robust` preset over these settings: reciprocal shares, reachable
+    /// predictions, clamped inputs with |a| = a_max on the peak of the Dcc and Acc terms,
+    /// and every neighbour shaped (a pair's shares only add up to one when both shape it).
+    pub fn robust(&self) -> Self {
+        Self {
+            shares: Shares::Reciprocal,
+            prediction: Prediction::Reachable,
+            scaling: Scaling::Clamped,
+            accel_at_limit: 250.0,
+            neighbors: FuzzyNeighbors::All,
+            ..self.clone()
+        }
+    }
+
+    /// Whether any setting differs from the paper's reading.
+    pub fn departs_from_paper(&self) -> bool {
+        self.shares != Shares::Paper
+            || self.prediction != Prediction::Paper
+            || self.scaling != Scaling::Paper
+            || self.inputs != Inputs::Relative
+            || self.movers
+    }
 }
 
 impl Default for Fuzzy {
@@ -275,6 +448,14 @@ impl Default for Fuzzy {
             accel_at_limit: 500.0,
             density_per_neighbor: 1.0,
             neighbors: FuzzyNeighbors::Nearest,
+            shares: Shares::Paper,
+            prediction: Prediction::Paper,
+            scaling: Scaling::Paper,
+            inputs: Inputs::Relative,
+            // The paper's fastest runs, and its acceleration limit.
+            absolute_speed: 30.0,
+            absolute_accel: 20.0,
+            movers: false,
         }
     }
 }
@@ -306,7 +487,115 @@ pub struct Scenario {
     pub medium: Medium,
     /// ORCA-FL's settings.
     pub fuzzy: Fuzzy,
+    /// What ORCA takes into account beyond RVO2.
+    pub avoidance: Avoidance,
 }
+
+/// Which controller the robots run: the two of the paper, and each with the robust parts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Algorithm {
+    /// ORCA, each robot taking half of the avoidance, with the scenario's `[avoidance]`.
+    Orca,
+    /// ORCA-FL as the paper reads: fuzzy responsibility (FLC1) and prediction (FLC2), with
+    /// the scenario's `[fuzzy]` and `[avoidance]`.
+    #[default]
+    OrcaFl,
+    /// ORCA that respects the robot's limits: `[avoidance]` all on.
+    OrcaRobust,
+    /// ORCA-FL that keeps reciprocity, over robust ORCA: `[avoidance]` all on and
+    /// [`Fuzzy::robust`].
+    OrcaFlRobust,
+}
+
+impl Algorithm {
+    /// Every algorithm, in the order tables list them.
+    pub const ALL: [Algorithm; 4] = [Algorithm::Orca, Algorithm::OrcaFl, Algorithm::OrcaRobust, Algorithm::OrcaFlRobust];
+
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Orca => "orca",
+            Algorithm::OrcaFl => "orca-fl",
+            Algorithm::OrcaRobust => "orca-robust",
+            Algorithm::OrcaFlRobust => "orca-fl-robust",
+        }
+    }
+
+    /// The algorithm of that name.
+    pub fn from_name(name: &str) -> Option<Algorithm> {
+        Self::ALL.into_iter().find(|algorithm| algorithm.name() == name)
+    }
+
+    /// Whether the robots run the fuzzy controllers.
+    pub fn uses_fuzzy(self) -> bool {
+        matches!(self, Algorithm::OrcaFl | Algorithm::OrcaFlRobust)
+    }
+
+    /// Whether the preset turns the robust parts on.
+    pub fn is_robust(self) -> bool {
+        matches!(self, Algorithm::OrcaRobust | Algorithm::OrcaFlRobust)
+    }
+
+    /// The scenario as this algorithm runs it: the robust presets turn their parts on over
+    /// the scenario's settings; `orca` and `orca-fl` leave them as written (ablations set
+    /// single knobs in the file). A robust preset on an `orca = "rvo2"` scenario is an error.
+    pub fn configure(self, mut scenario: Scenario) -> Result<Scenario, PresetError> {
+        if !self.is_robust() {
+            return Ok(scenario);
+        }
+        if scenario.orca == OrcaVariant::Rvo2 {
+            return Err(PresetError::Rvo2Scenario {
+                algorithm: self,
+                scenario: scenario.name,
+            });
+        }
+        // The scenario's own margin and clearances stay, where it sets them (ablations).
+        let written = scenario.avoidance;
+        let robust = Avoidance::robust();
+        let given = |value: f32, default: f32| if value > 0.0 { value } else { default };
+        scenario.avoidance = Avoidance {
+            margin_sigmas: written.margin_sigmas,
+            clearance: given(written.clearance, robust.clearance),
+            clearance_steps: given(written.clearance_steps, robust.clearance_steps),
+            ..robust
+        };
+        if self == Algorithm::OrcaFlRobust {
+            scenario.fuzzy = scenario.fuzzy.robust();
+        }
+        Ok(scenario)
+    }
+}
+
+impl fmt::Display for Algorithm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why an algorithm cannot run a scenario.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PresetError {
+    /// A robust preset was asked of a scenario that must decide exactly as RVO2.
+    Rvo2Scenario {
+        /// The preset.
+        algorithm: Algorithm,
+        /// The scenario's name.
+        scenario: String,
+    },
+}
+
+impl fmt::Display for PresetError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            PresetError::Rvo2Scenario { algorithm, scenario } => write!(
+                f,
+                "--algorithm {algorithm}: `{scenario}` sets orca = \"rvo2\" (RVO2's rules exactly), which the robust parts would change; use orca or orca-fl"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for PresetError {}
 
 /// Why a scenario could not be loaded.
 #[derive(Debug)]
@@ -414,6 +703,35 @@ impl Scenario {
             robot.params.pref_speed = vmax;
         }
         self
+    }
+
+    /// How far and how many neighbours robot `index` considers: its `neighbor_dist` and
+    /// `max_neighbors`, or with the physical horizon every robot within
+    /// r_a + r_b + (v_a + v_b) tau + v_a²/(2 a_a) + v_b²/(2 a_b) (the other taken at the
+    /// scenario's largest radius, speed and braking distance): nothing farther can come into
+    /// contact within the time horizon, even if both only start braking at its end. Bounded
+    /// by the medium's range, the farthest a robot can hear.
+    pub fn neighbor_limits(&self, index: usize) -> (f32, usize) {
+        let params = &self.robots[index].params;
+        if self.avoidance.horizon == Horizon::Fixed {
+            return (params.neighbor_dist, params.max_neighbors);
+        }
+        let braking = |p: &RobotParams| {
+            if p.max_accel.is_finite() {
+                p.max_speed * p.max_speed / (2.0 * p.max_accel)
+            } else {
+                0.0
+            }
+        };
+        let (widest, fastest, longest_braking) = self.robots.iter().fold((0.0_f32, 0.0_f32, 0.0_f32), |(r, v, b), robot| {
+            (r.max(robot.params.radius), v.max(robot.params.max_speed), b.max(braking(&robot.params)))
+        });
+        let reach = params.radius
+            + widest
+            + (params.max_speed + fastest) * params.time_horizon
+            + braking(params)
+            + longest_braking;
+        (reach.min(self.medium.range), self.robots.len().saturating_sub(1))
     }
 
     /// The static obstacles as the polygons ORCA avoids.
@@ -597,6 +915,68 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         if let Some(neighbors) = table.choice("neighbors", &[("nearest", FuzzyNeighbors::Nearest), ("all", FuzzyNeighbors::All)])? {
             fuzzy.neighbors = neighbors;
         }
+        if let Some(shares) = table.choice(
+            "shares",
+            &[("paper", Shares::Paper), ("reciprocal", Shares::Reciprocal), ("half", Shares::Half)],
+        )? {
+            fuzzy.shares = shares;
+        }
+        if let Some(prediction) = table.choice(
+            "prediction",
+            &[("paper", Prediction::Paper), ("reachable", Prediction::Reachable), ("off", Prediction::Off)],
+        )? {
+            fuzzy.prediction = prediction;
+        }
+        if let Some(scaling) = table.choice("scaling", &[("paper", Scaling::Paper), ("clamped", Scaling::Clamped)])? {
+            fuzzy.scaling = scaling;
+        }
+        if let Some(inputs) = table.choice("inputs", &[("relative", Inputs::Relative), ("absolute", Inputs::Absolute)])? {
+            fuzzy.inputs = inputs;
+        }
+        if let Some(v) = table.number("absolute_speed", Bound::Positive)? {
+            fuzzy.absolute_speed = v as f32;
+        }
+        if let Some(v) = table.number("absolute_accel", Bound::Positive)? {
+            fuzzy.absolute_accel = v as f32;
+        }
+        if let Some(movers) = table.boolean("movers")? {
+            fuzzy.movers = movers;
+        }
+        table.finish()?;
+    }
+    let mut avoidance = Avoidance::default();
+    if let Some(mut table) = root.table("avoidance")? {
+        // Every knob here changes RVO2's decisions: an `orca = "rvo2"` scenario may not turn one on.
+        let rvo2 = |table: &Table<'_>, key: &str, on: bool| {
+            if on && orca == OrcaVariant::Rvo2 {
+                Err(table.complaint_about(key, "not with orca = \"rvo2\", which decides exactly as RVO2".to_string()))
+            } else {
+                Ok(())
+            }
+        };
+        if let Some(on) = table.boolean("acceleration")? {
+            rvo2(&table, "acceleration", on)?;
+            avoidance.acceleration = on;
+        }
+        if let Some(on) = table.boolean("uncertainty")? {
+            rvo2(&table, "uncertainty", on)?;
+            avoidance.uncertainty = on;
+        }
+        if let Some(v) = table.number("margin_sigmas", Bound::NonNegative)? {
+            avoidance.margin_sigmas = v as f32;
+        }
+        if let Some(v) = table.number("clearance", Bound::NonNegative)? {
+            rvo2(&table, "clearance", v > 0.0)?;
+            avoidance.clearance = v as f32;
+        }
+        if let Some(v) = table.number("clearance_steps", Bound::NonNegative)? {
+            rvo2(&table, "clearance_steps", v > 0.0)?;
+            avoidance.clearance_steps = v as f32;
+        }
+        if let Some(horizon) = table.choice("horizon", &[("fixed", Horizon::Fixed), ("physical", Horizon::Physical)])? {
+            rvo2(&table, "horizon", horizon == Horizon::Physical)?;
+            avoidance.horizon = horizon;
+        }
         table.finish()?;
     }
     let root_span = root.span();
@@ -624,6 +1004,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         sensing,
         medium,
         fuzzy,
+        avoidance,
     })
 }
 

@@ -182,6 +182,17 @@ impl<'a> Table<'a> {
         }
     }
 
+    /// An optional boolean.
+    pub fn boolean(&mut self, key: &str) -> Result<Option<bool>> {
+        let Some(value) = self.take(key) else {
+            return Ok(None);
+        };
+        match value.get_ref() {
+            DeValue::Boolean(on) => Ok(Some(*on)),
+            _ => Err(self.wrong(key, value.span(), format!("expected true or false, found {}", kind(value)))),
+        }
+    }
+
     /// An optional string that must name one of `choices`, read as that choice's value.
     pub fn choice<T: Copy>(&mut self, key: &str, choices: &[(&str, T)]) -> Result<Option<T>> {
         let Some((text, span)) = self.string(key)? else {
