@@ -256,6 +256,37 @@ mod swarm_run {
         assert_eq!(trace(&dir), std::fs::read_to_string(reference).unwrap());
     }
 
+    /// Every preset decides alike in the robot processes and in the in-process runner: the
+    /// robust parts (reachable velocities, physical horizon, clearance, reciprocal shares and
+    /// predictions from broadcasts) have one implementation, shared by both.
+    #[test]
+    fn ideal_swarm_equals_the_in_process_runner_for_every_preset() {
+        for algorithm in ["orca", "orca-fl", "orca-robust", "orca-fl-robust"] {
+            let name = format!("preset-equals-runner-{algorithm}");
+            let (_, dir) = run(&name, "circle", &["--algorithm", algorithm, "--sensing", "ideal", "--max-steps", "110"]);
+            let reference = dir.join("runner.csv");
+            let output = swarm(
+                &["simulate", "circle", "--algorithm", algorithm, "--max-steps", "110", "--trace", reference.to_str().unwrap()],
+                "",
+            );
+            assert!(output.status.success(), "{}", stderr(&output));
+            assert_eq!(trace(&dir), std::fs::read_to_string(reference).unwrap(), "{algorithm}");
+            assert_eq!(report(&dir)["algorithm"], algorithm);
+        }
+    }
+
+    /// A robust preset asked of a scenario that must decide exactly as RVO2 is refused, by
+    /// the flag, before anything starts.
+    #[test]
+    fn a_robust_preset_on_an_rvo2_scenario_is_refused_by_its_flag() {
+        for command in [&["run", "rvo2-circle", "--algorithm", "orca-robust"][..], &["simulate", "rvo2-blocks", "--algorithm", "orca-fl-robust"]] {
+            let output = swarm(command, "");
+            assert!(!output.status.success(), "{command:?}");
+            let message = stderr(&output);
+            assert!(message.contains("--algorithm") && message.contains("rvo2"), "{message}");
+        }
+    }
+
     /// The pids of the agent processes of a run (their command lines carry its id).
     fn agents_of(run_id: &str) -> Vec<(u32, String)> {
         let output = Command::new("ps").args(["-eo", "pid=,args="]).output().expect("ps runs");
@@ -499,7 +530,11 @@ mod swarm_run {
         assert_eq!((blocks["paper_collisions"].as_u64(), blocks["paper_steps"].as_u64()), (Some(104), Some(408)));
         let printed = stdout(&output);
         assert_eq!(printed, std::fs::read_to_string(&markdown).unwrap());
-        assert_eq!(printed.lines().filter(|line| line.starts_with("| ") && !line.starts_with("| exp")).count(), 30, "{printed}");
+        // The main table, then the paired differences (orca-fl - orca, one per cell).
+        let main = printed.lines().take_while(|line| !line.starts_with("| scenario"));
+        assert_eq!(main.filter(|line| line.starts_with("| ") && !line.starts_with("| exp")).count(), 30, "{printed}");
+        let paired = printed.lines().skip_while(|line| !line.starts_with("| scenario")).skip(2);
+        assert_eq!(paired.filter(|line| line.starts_with("| ") && line.contains("orca-fl - orca")).count(), 15, "{printed}");
     }
 
     #[test]

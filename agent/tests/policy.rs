@@ -144,3 +144,101 @@ fn orca_fl_evaluation_allocates_nothing_once_warm() {
     evaluate_all();
     assert_eq!(ALLOCATIONS.with(Cell::get) - before, 0);
 }
+
+/// Robot `a` deciding about `b`: its ORCA-FL neighbour after shaping, and its ORCA line.
+fn shaped(orca_fl: &agent::policy::OrcaFl, a: (Robot, Motion), b: (Robot, Motion)) -> (Neighbor, agent::orca::Line) {
+    let (robot, own) = a;
+    let (other, motion) = b;
+    let mut neighbors = [Neighbor::reciprocal(other.position, other.velocity, other.radius)];
+    orca_fl.shape(&robot, &own, 0.1, 0.1, &mut neighbors, 1, &[motion]);
+    let line = agent::orca::robot_line(&robot, &neighbors[0], 0.1).expect("a line");
+    (neighbors[0], line)
+}
+
+fn pair_member(position: Vec2, velocity: Vec2, acceleration: Vec2) -> (Robot, Motion) {
+    (
+        Robot {
+            position,
+            velocity,
+            ..robot()
+        },
+        Motion {
+            acceleration,
+            ..own()
+        },
+    )
+}
+
+thread_local! {
+    /// The robust controllers, compiled once per thread.
+    static ROBUST: agent::policy::OrcaFl = controllers::orca_fl(&Fuzzy::default().robust(), 15.0).unwrap();
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+
+    /// The reciprocal reading: both robots of a pair, each from the same broadcast states,
+    /// take shares that add up to one and assume the same two velocities, so that their ORCA
+    /// lines are the two halves of one avoidance (RVO2's guarantee with unequal shares).
+    #[test]
+    fn reciprocal_shares_add_up_to_one_and_both_robots_build_one_velocity_obstacle(
+        ax in -20.0f32..20.0, ay in -20.0f32..20.0, bx in -20.0f32..20.0, by in -20.0f32..20.0,
+        avx in -7.0f32..7.0, avy in -7.0f32..7.0, bvx in -7.0f32..7.0, bvy in -7.0f32..7.0,
+        aax in -20.0f32..20.0, bax in -20.0f32..20.0,
+    ) {
+        let a = pair_member(Vec2::new(ax, ay), Vec2::new(avx, avy), Vec2::new(aax, 0.0));
+        let b = pair_member(Vec2::new(bx, by), Vec2::new(bvx, bvy), Vec2::new(0.0, bax));
+        proptest::prop_assume!(a.0.position.distance(b.0.position) > 4.5);
+        let orca_fl = ROBUST.with(|orca_fl| orca_fl.clone());
+        let (b_seen_by_a, line_a) = shaped(&orca_fl, a, b);
+        let (a_seen_by_b, line_b) = shaped(&orca_fl, b, a);
+        proptest::prop_assert!((b_seen_by_a.responsibility + a_seen_by_b.responsibility - 1.0).abs() < 1e-5);
+        // Each robot assumes for itself what the other predicts of it.
+        proptest::prop_assert_eq!(b_seen_by_a.own_velocity, a_seen_by_b.predicted_velocity);
+        proptest::prop_assert_eq!(a_seen_by_b.own_velocity, b_seen_by_a.predicted_velocity);
+        // Opposite boundaries, and the two shifts add up to one whole u.
+        proptest::prop_assert!((line_a.direction + line_b.direction).length() < 1e-4, "{:?} {:?}", line_a, line_b);
+        let u_a = (line_a.point - b_seen_by_a.own_velocity.unwrap()) / b_seen_by_a.responsibility.max(1e-6);
+        let u_b = (line_b.point - a_seen_by_b.own_velocity.unwrap()) / a_seen_by_b.responsibility.max(1e-6);
+        if b_seen_by_a.responsibility > 0.05 && a_seen_by_b.responsibility > 0.05 {
+            proptest::prop_assert!((u_a + u_b).length() < 1e-3 * (1.0 + u_a.length()), "{:?} {:?}", u_a, u_b);
+        }
+    }
+}
+
+/// The paper's reading shares unequally: FLC1 on each robot's own view of the other gives
+/// a pair shares that need not add up to one (why `shares = "reciprocal"` exists).
+#[test]
+fn paper_shares_of_a_pair_need_not_add_up_to_one() {
+    let orca_fl = controllers::orca_fl(&Fuzzy::default(), 15.0).unwrap();
+    let a = pair_member(Vec2::ZERO, Vec2::new(9.0, 0.0), Vec2::ZERO);
+    let b = pair_member(Vec2::new(6.0, 0.0), Vec2::new(-9.0, 0.0), Vec2::ZERO);
+    let (b_seen_by_a, _) = shaped(&orca_fl, a, b);
+    let (a_seen_by_b, _) = shaped(&orca_fl, b, a);
+    let sum = b_seen_by_a.responsibility + a_seen_by_b.responsibility;
+    assert!((sum - 1.0).abs() > 0.1, "shares {sum}");
+}
+
+/// A reachable prediction moves the neighbour's velocity by no more than its acceleration
+/// limit allows within the lead, and never past its speed limit; the paper's does both.
+#[test]
+fn reachable_prediction_stays_within_the_neighbours_limits() {
+    let near = Neighbor::reciprocal(Vec2::new(6.0, 0.0), Vec2::new(-6.0, 0.0), 2.0);
+    // 12 of 20 m/s²: the paper's scaling puts 20 on the foot of the Acc term, where no rule
+    // fires and FLC2 answers 1.
+    let speeding_up = Motion {
+        acceleration: Vec2::new(-12.0, 0.0),
+        ..own()
+    };
+    let shape = |fuzzy: &Fuzzy| {
+        let mut neighbors = [near];
+        controllers::orca_fl(fuzzy, 15.0).unwrap().shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 1, &[speeding_up]);
+        neighbors[0].predicted_velocity.unwrap()
+    };
+    let paper = shape(&Fuzzy::default());
+    let reachable = shape(&Fuzzy::default().robust());
+    assert!((paper - near.velocity).length() > 20.0 * 0.1 + 0.5, "the paper's: {paper}");
+    assert!((reachable - near.velocity).length() <= 20.0 * 0.1 + 1e-4, "{reachable}");
+    assert!(reachable.length() <= 10.0 + 1e-4, "{reachable}");
+    assert!(reachable.x < near.velocity.x, "an accelerating neighbour is predicted faster: {reachable}");
+}

@@ -43,10 +43,12 @@ enum Command {
     Agent(orca_swarm::commands::AgentCommand),
     /// Start the observer of a run on this machine (start it before the world).
     Observer(orca_swarm::commands::ObserverCommand),
-    /// The paper's Table III: five experiments x vmax 10, 20, 30 x ORCA and ORCA-FL, each run
-    /// as the swarm over seeds of the sensing noise, the paper's numbers beside ours.
+    /// The paper's Table III: five experiments x vmax 10, 20, 30 x the algorithms (ORCA and
+    /// ORCA-FL unless --algorithms says otherwise), each run as the swarm over seeds of the
+    /// sensing noise, the paper's numbers beside ours, each arm paired with the first by seed.
     Table(orca_swarm::experiments::table::TableCommand),
-    /// Collisions against vmax for ORCA and ORCA-FL on one scenario, plotted.
+    /// Collisions against vmax for the algorithms on one scenario, plotted, each arm paired
+    /// with the first by seed.
     Sweep(orca_swarm::experiments::sweep::SweepCommand),
     /// Measurements of the whole system.
     Bench {

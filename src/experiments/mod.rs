@@ -7,6 +7,8 @@ pub mod stats;
 pub mod sweep;
 pub mod table;
 
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -193,7 +195,7 @@ impl Batch {
                 bar.set_message(label.clone());
             }
             let mut results = Vec::new();
-            let mut failed = 0;
+            let mut failed_seeds = Vec::new();
             for &seed in &self.seeds {
                 match run_once(config, seed, self) {
                     Ok(result) => results.push(result),
@@ -203,14 +205,14 @@ impl Batch {
                     }
                     Err(error) => {
                         tracing::error!("{label}, seed {seed}: {error}");
-                        failed += 1;
+                        failed_seeds.push(seed);
                     }
                 }
                 if let Some(bar) = &bar {
                     bar.inc(1);
                 }
             }
-            let outcome = Outcome::of(results, failed, dt);
+            let outcome = Outcome::of(results, failed_seeds, dt);
             if bar.is_none() {
                 eprintln!("{label}: {} collisions", outcome.collisions.display(1));
             }
@@ -372,6 +374,8 @@ pub struct Outcome {
     pub runs: usize,
     /// Runs that failed twice (no report).
     pub runs_failed: usize,
+    /// The seeds of those runs.
+    pub failed_seeds: Vec<u64>,
     /// Runs in which every robot arrived.
     pub runs_all_arrived: usize,
     /// Steps until every robot had arrived, over the runs where they did; `None` when in no
@@ -395,7 +399,7 @@ pub struct Outcome {
     pub max_speed_seen: f32,
     /// Highest acceleration in any run (m/s²).
     pub max_accel_seen: f32,
-    /// Each run.
+    /// Each run that gave a report, with its seed.
     pub per_seed: Vec<RunResult>,
 }
 
@@ -409,8 +413,9 @@ impl Outcome {
         }
     }
 
-    /// The summary of `results` (the runs that gave a report), with `failed` runs that did not.
-    pub fn of(results: Vec<RunResult>, failed: usize, dt: f32) -> Outcome {
+    /// The summary of `results` (the runs that gave a report), with the seeds of the runs that
+    /// did not.
+    pub fn of(results: Vec<RunResult>, failed_seeds: Vec<u64>, dt: f32) -> Outcome {
         let values = |pick: &dyn Fn(&RunResult) -> f64| Summary::of(&results.iter().map(pick).collect::<Vec<_>>());
         let arrival_steps: Vec<f64> = results
             .iter()
@@ -420,7 +425,8 @@ impl Outcome {
         Outcome {
             robots: results.first().map_or(0, |result| result.robots),
             runs: results.len(),
-            runs_failed: failed,
+            runs_failed: failed_seeds.len(),
+            failed_seeds,
             runs_all_arrived: arrival_steps.len(),
             sim_time_s: steps.map(|steps| steps.mean * f64::from(dt)),
             steps,
@@ -435,6 +441,149 @@ impl Outcome {
             per_seed: results,
         }
     }
+
+    /// Collision events of each run that gave a report, by seed.
+    pub fn collisions_by_seed(&self) -> BTreeMap<u64, f64> {
+        self.per_seed.iter().map(|result| (result.seed, result.collisions.total as f64)).collect()
+    }
+
+    /// The step at which every robot had arrived, by seed, for the runs where they did.
+    pub fn arrival_steps_by_seed(&self) -> BTreeMap<u64, f64> {
+        self.per_seed
+            .iter()
+            .filter_map(|result| result.all_arrived_step.map(|step| (result.seed, step as f64)))
+            .collect()
+    }
+}
+
+/// One algorithm against the baseline (the first of `--algorithms`) in one cell (scenario,
+/// vmax), paired over the seeds: for each seed where both runs gave a report, `arm - baseline`.
+/// In the JSON it is the `paired` field of the arm's row (table) or point (sweep), `null` for the
+/// baseline's own:
+///
+/// `{"scenario", "vmax", "baseline", "algorithm", "pairs", "seeds", "collisions_difference",
+/// "collisions_below_zero", "steps_pairs", "steps_difference"}`, the differences being
+/// [`Summary`]s (`{"count", "mean", "ci95", "min", "max"}`, `ci95` Student's t over the pairs).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Paired {
+    /// The cell's scenario.
+    pub scenario: String,
+    /// The cell's speed (m/s).
+    pub vmax: f32,
+    /// The baseline's name.
+    pub baseline: String,
+    /// The arm's name.
+    pub algorithm: String,
+    /// Seeds where both runs gave a report.
+    pub pairs: usize,
+    /// Those seeds, in order.
+    pub seeds: Vec<u64>,
+    /// Collision events per run, the arm's minus the baseline's, over the pairs; `null` with none.
+    pub collisions_difference: Option<Summary>,
+    /// Whether the upper end of its 95% interval is below zero (the arm collides less); `null`
+    /// with fewer than two pairs.
+    pub collisions_below_zero: Option<bool>,
+    /// Seeds where every robot arrived in both runs.
+    pub steps_pairs: usize,
+    /// Steps until every robot had arrived, the arm's minus the baseline's, over those seeds;
+    /// `null` with none.
+    pub steps_difference: Option<Summary>,
+}
+
+impl Paired {
+    /// `arm` against `baseline` in the cell `scenario` at `vmax`.
+    pub fn of(scenario: &str, vmax: f32, baseline: (AlgorithmArg, &Outcome), arm: (AlgorithmArg, &Outcome)) -> Paired {
+        let (seeds, collisions) = stats::paired_differences(&baseline.1.collisions_by_seed(), &arm.1.collisions_by_seed());
+        let (_, steps) = stats::paired_differences(&baseline.1.arrival_steps_by_seed(), &arm.1.arrival_steps_by_seed());
+        let summary = |values: &[f64]| (!values.is_empty()).then(|| Summary::of(values));
+        let collisions_difference = summary(&collisions);
+        Paired {
+            scenario: scenario.to_string(),
+            vmax,
+            baseline: algorithm_name(baseline.0).to_string(),
+            algorithm: algorithm_name(arm.0).to_string(),
+            pairs: seeds.len(),
+            seeds,
+            collisions_below_zero: collisions_difference
+                .and_then(|difference| difference.ci95.map(|half| difference.mean + half < 0.0)),
+            collisions_difference,
+            steps_pairs: steps.len(),
+            steps_difference: summary(&steps),
+        }
+    }
+}
+
+/// For each configuration that ran (`outcomes[i]` is `configs[i]`'s), its paired difference
+/// against the baseline, the first of `algorithms`, in the same scenario and speed: `None` for
+/// the baseline's own and where the baseline did not run.
+pub fn pair_with_baseline(configs: &[Config], outcomes: &[Outcome], algorithms: &[AlgorithmArg]) -> Vec<Option<Paired>> {
+    let ran: Vec<(&Config, &Outcome)> = configs.iter().zip(outcomes).collect();
+    let Some(&baseline) = algorithms.first() else {
+        return vec![None; ran.len()];
+    };
+    ran.iter()
+        .map(|&(config, outcome)| {
+            if config.algorithm == baseline {
+                return None;
+            }
+            let &(_, base) = ran.iter().find(|(other, _)| {
+                other.algorithm == baseline && other.scenario == config.scenario && other.vmax == config.vmax
+            })?;
+            Some(Paired::of(&config.scenario, config.vmax, (baseline, base), (config.algorithm, outcome)))
+        })
+        .collect()
+}
+
+/// The paired differences as a Markdown table (with a line on how to read it); nothing when
+/// there are none.
+pub fn paired_markdown<'a>(paired: impl IntoIterator<Item = &'a Paired>) -> String {
+    let mut out = String::new();
+    for (index, pair) in paired.into_iter().enumerate() {
+        if index == 0 {
+            let _ = writeln!(
+                out,
+                "| scenario | vmax | arm - baseline | pairs | collisions difference (mean ± 95%) | interval below zero |"
+            );
+            let _ = writeln!(out, "|---|---|---|---|---|---|");
+        }
+        let below = match pair.collisions_below_zero {
+            Some(true) => "yes",
+            Some(false) => "no",
+            None => "-",
+        };
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} - {} | {} | {} | {below} |",
+            pair.scenario,
+            pair.vmax,
+            pair.algorithm,
+            pair.baseline,
+            pair.pairs,
+            pair.collisions_difference.map_or_else(|| "-".to_string(), |difference| difference.display(2)),
+        );
+    }
+    if !out.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nPaired by seed: per seed where both runs gave a report, the arm's collisions minus the baseline's; \
+             mean ± half the 95% interval (Student's t over the pairs). interval below zero: yes when its upper end \
+             is below zero (the arm collides less), - with fewer than two pairs."
+        );
+    }
+    out
+}
+
+/// `--algorithms`: at least one, none twice (the first is the baseline of the paired differences).
+pub fn check_algorithms(algorithms: &[AlgorithmArg]) -> Result<(), String> {
+    if algorithms.is_empty() {
+        return Err("no algorithms".into());
+    }
+    for (index, algorithm) in algorithms.iter().enumerate() {
+        if algorithms[..index].contains(algorithm) {
+            return Err(format!("--algorithms: {} is listed twice", algorithm_name(*algorithm)));
+        }
+    }
+    Ok(())
 }
 
 /// `swarm run SCENARIO`'s flags, every one at its default (clap's, so that they agree).
@@ -467,4 +616,134 @@ pub fn progress(runs: u64) -> Option<indicatif::ProgressBar> {
         );
         bar
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run of `seed` with `collisions`, every robot arrived at `arrived` if some.
+    pub(crate) fn result(seed: u64, collisions: u64, arrived: Option<u64>) -> RunResult {
+        RunResult {
+            seed,
+            robots: 10,
+            steps: arrived.unwrap_or(2000),
+            sim_time_s: 0.0,
+            wall_time_s: 1.0,
+            collisions: CollisionCount {
+                robot_robot: collisions,
+                robot_obstacle: 0,
+                total: collisions,
+            },
+            arrived: 10,
+            all_arrived_step: arrived,
+            oscillating: 0,
+            max_speed_seen: 10.0,
+            max_accel_seen: 20.0,
+            lost: 0,
+        }
+    }
+
+    fn outcome(collisions: &[(u64, u64)], failed_seeds: Vec<u64>) -> Outcome {
+        Outcome::of(collisions.iter().map(|&(seed, count)| result(seed, count, None)).collect(), failed_seeds, 0.1)
+    }
+
+    #[test]
+    fn paired_difference_of_known_values() {
+        let baseline = outcome(&[(1, 3), (2, 5), (3, 4)], vec![]);
+        let arm = outcome(&[(1, 1), (2, 2), (3, 2)], vec![]);
+        let paired = Paired::of("circle", 20.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaRobust, &arm));
+        assert_eq!((paired.pairs, paired.seeds.clone()), (3, vec![1, 2, 3]));
+        let difference = paired.collisions_difference.unwrap();
+        // Differences -2, -3, -2: mean -7/3; sample variance ((1/3)² + (2/3)² + (1/3)²) / 2 = 1/3,
+        // standard error sqrt(1/3 / 3) = 1/3, t(2) = 4.303.
+        assert!((difference.mean + 7.0 / 3.0).abs() < 1e-12, "{difference:?}");
+        assert!((difference.ci95.unwrap() - 4.303 / 3.0).abs() < 1e-12, "{difference:?}");
+        assert_eq!((difference.min, difference.max), (-3.0, -2.0));
+        // Upper end -2.333 + 1.434 = -0.899.
+        assert_eq!(paired.collisions_below_zero, Some(true));
+        assert_eq!((paired.baseline.as_str(), paired.algorithm.as_str()), ("orca", "orca-robust"));
+        assert_eq!((paired.steps_pairs, paired.steps_difference), (0, None));
+        let table = paired_markdown([&paired]);
+        assert!(table.starts_with(
+            "| scenario | vmax | arm - baseline | pairs | collisions difference (mean ± 95%) | interval below zero |\n|---|---|---|---|---|---|\n"
+        ));
+        assert!(table.contains("| circle | 20 | orca-robust - orca | 3 | -2.33 ± 1.43 | yes |"), "{table}");
+    }
+
+    #[test]
+    fn seeds_that_failed_in_one_arm_are_left_out_of_the_pairs() {
+        let baseline = outcome(&[(1, 3), (2, 5), (4, 4)], vec![3]);
+        let arm = outcome(&[(1, 4), (3, 2), (4, 6)], vec![2]);
+        let paired = Paired::of("blocks", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaFl, &arm));
+        assert_eq!(baseline.failed_seeds, [3]);
+        assert_eq!(baseline.runs_failed, 1);
+        assert_eq!((paired.pairs, paired.seeds.clone()), (2, vec![1, 4]));
+        let difference = paired.collisions_difference.unwrap();
+        assert_eq!((difference.count, difference.mean), (2, 1.5));
+        // Differences 1 and 2: the interval 1.5 ± 12.706 * 0.5 is not below zero.
+        assert_eq!(paired.collisions_below_zero, Some(false));
+        assert!(paired_markdown([&paired]).contains("| blocks | 10 | orca-fl - orca | 2 | 1.50 ± 6.35 | no |"));
+        // One pair: no interval; none: no difference.
+        let lone = outcome(&[(2, 9)], vec![1, 3, 4]);
+        let one = Paired::of("blocks", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaFl, &lone));
+        assert_eq!((one.pairs, one.collisions_below_zero), (1, None));
+        assert!(paired_markdown([&one]).contains("| orca-fl - orca | 1 | 4.00 | - |"));
+        let none = Paired::of("blocks", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaFl, &outcome(&[], vec![1])));
+        assert_eq!((none.pairs, none.collisions_difference, none.collisions_below_zero), (0, None, None));
+        assert!(paired_markdown([&none]).contains("| orca-fl - orca | 0 | - | - |"));
+        assert_eq!(paired_markdown([]), "");
+    }
+
+    #[test]
+    fn steps_are_paired_where_both_arrived() {
+        let baseline = Outcome::of(vec![result(1, 0, Some(100)), result(2, 0, None), result(3, 0, Some(120))], vec![], 0.1);
+        let arm = Outcome::of(vec![result(1, 0, Some(90)), result(2, 0, Some(80)), result(3, 0, Some(100))], vec![], 0.1);
+        let paired = Paired::of("circle", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaFl, &arm));
+        assert_eq!((paired.pairs, paired.steps_pairs), (3, 2));
+        assert_eq!(paired.steps_difference.unwrap().mean, -15.0);
+        let difference = paired.collisions_difference.unwrap();
+        assert_eq!((difference.mean, difference.ci95), (0.0, Some(0.0)));
+        assert_eq!(paired.collisions_below_zero, Some(false));
+    }
+
+    #[test]
+    fn every_arm_is_paired_with_the_first_algorithm_in_its_cell() {
+        let config = |vmax, algorithm| Config {
+            scenario: "circle".into(),
+            vmax,
+            algorithm,
+        };
+        let algorithms = [AlgorithmArg::OrcaFl, AlgorithmArg::Orca, AlgorithmArg::OrcaRobust];
+        let configs: Vec<Config> = [10.0, 20.0]
+            .into_iter()
+            .flat_map(|vmax| algorithms.map(|algorithm| config(vmax, algorithm)))
+            .collect();
+        // Interrupted: the second cell's baseline and one arm ran.
+        let outcomes: Vec<Outcome> = (0..5).map(|index| outcome(&[(1, index), (2, 2 * index)], vec![])).collect();
+        let paired = pair_with_baseline(&configs, &outcomes, &algorithms);
+        assert_eq!(paired.len(), 5);
+        assert!(paired[0].is_none() && paired[3].is_none());
+        let robust_10 = paired[2].as_ref().unwrap();
+        assert_eq!((robust_10.vmax, robust_10.baseline.as_str(), robust_10.algorithm.as_str()), (10.0, "orca-fl", "orca-robust"));
+        // Seed 1: 2 - 0, seed 2: 4 - 0.
+        assert_eq!(robust_10.collisions_difference.unwrap().mean, 3.0);
+        let orca_20 = paired[4].as_ref().unwrap();
+        assert_eq!((orca_20.vmax, orca_20.algorithm.as_str()), (20.0, "orca"));
+        // Seed 1: 4 - 3, seed 2: 8 - 6.
+        assert_eq!(orca_20.collisions_difference.unwrap().mean, 1.5);
+        let json = serde_json::to_value(orca_20).unwrap();
+        for key in ["scenario", "vmax", "baseline", "algorithm", "pairs", "seeds", "collisions_difference", "collisions_below_zero"] {
+            assert!(json.get(key).is_some(), "{key} missing");
+        }
+        assert!(json["collisions_difference"]["mean"].is_number() && json["collisions_difference"]["ci95"].is_number());
+    }
+
+    #[test]
+    fn algorithms_must_be_distinct_and_some() {
+        assert!(check_algorithms(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFlRobust]).is_ok());
+        assert!(check_algorithms(&[]).is_err());
+        let twice = check_algorithms(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFl, AlgorithmArg::Orca]).unwrap_err();
+        assert!(twice.contains("orca is listed twice"), "{twice}");
+    }
 }

@@ -1,5 +1,7 @@
 //! Means and 95% confidence intervals over the seeds of an experiment.
 
+use std::collections::BTreeMap;
+
 use serde::Serialize;
 
 /// Values summarised.
@@ -73,6 +75,14 @@ pub fn student_t_975(degrees: usize) -> f64 {
     }
 }
 
+/// The paired differences `arm - baseline` over the keys (seeds) both have, in key order: the
+/// keys and the differences. A key only one side has (a run that failed) is left out.
+pub fn paired_differences(baseline: &BTreeMap<u64, f64>, arm: &BTreeMap<u64, f64>) -> (Vec<u64>, Vec<f64>) {
+    arm.iter()
+        .filter_map(|(key, value)| baseline.get(key).map(|base| (*key, value - base)))
+        .unzip()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -96,6 +106,14 @@ mod tests {
         assert_eq!(one.display(0), "3");
         let none = Summary::of(&[]);
         assert_eq!((none.count, none.mean, none.ci95), (0, 0.0, None));
+    }
+
+    #[test]
+    fn paired_differences_take_the_keys_both_have() {
+        let baseline = BTreeMap::from([(1, 3.0), (2, 5.0), (3, 4.0), (5, 1.0)]);
+        let arm = BTreeMap::from([(1, 1.0), (2, 2.0), (3, 2.0), (4, 7.0)]);
+        assert_eq!(paired_differences(&baseline, &arm), (vec![1, 2, 3], vec![-2.0, -3.0, -2.0]));
+        assert_eq!(paired_differences(&baseline, &BTreeMap::new()), (vec![], vec![]));
     }
 
     #[test]

@@ -1,5 +1,9 @@
-//! `swarm sweep`: collisions against vmax for ORCA and ORCA-FL, to find the speed above which
-//! one beats the other (the paper's "threshold").
+//! `swarm sweep`: collisions against vmax for ORCA and ORCA-FL (or the `--algorithms`), to find
+//! the speed above which one beats the other (the paper's "threshold"); each algorithm after the
+//! first is paired by seed against the first at every speed.
+//!
+//! The JSON is an array of [`Point`]s; a point's `paired` is its difference against the
+//! baseline (see [`Paired`]).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -9,7 +13,10 @@ use clap::Args;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::{Batch, BatchArgs, Config, Outcome, algorithm_name, exit_code};
+use super::{
+    Batch, BatchArgs, Config, Outcome, Paired, algorithm_name, check_algorithms, exit_code, pair_with_baseline,
+    paired_markdown,
+};
 use crate::launch;
 use crate::options::AlgorithmArg;
 
@@ -21,7 +28,8 @@ pub struct SweepCommand {
     /// The speeds (m/s): `start:stop:step` (stop included) or a list `10,20,30`.
     #[arg(long, default_value = "5:40:5")]
     pub vmax: String,
-    /// The algorithms compared.
+    /// The algorithms compared; the first is the baseline the others are paired against, seed
+    /// by seed.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "orca,orca-fl")]
     pub algorithms: Vec<AlgorithmArg>,
     /// Draw collisions against vmax here (.svg or .png).
@@ -36,10 +44,13 @@ pub struct SweepCommand {
 pub struct Point {
     /// m/s.
     pub vmax: f32,
-    /// `orca` or `orca-fl`.
+    /// The algorithm's name.
     pub algorithm: String,
     /// Everything measured.
     pub outcome: Outcome,
+    /// This algorithm against the first of `--algorithms` at this speed, paired by seed;
+    /// `null` for the first itself.
+    pub paired: Option<Paired>,
 }
 
 /// The most speeds a sweep takes.
@@ -87,9 +98,7 @@ impl SweepCommand {
 
     fn run(&self) -> Result<Vec<Outcome>, String> {
         let speeds = parse_speeds(&self.vmax)?;
-        if self.algorithms.is_empty() {
-            return Err("no algorithms".into());
-        }
+        check_algorithms(&self.algorithms)?;
         // An unusable font is an error now, not after an hour of runs.
         if self.plot.is_some() {
             observer::plot::register_font().map_err(|error| error.to_string())?;
@@ -107,13 +116,16 @@ impl SweepCommand {
             })
             .collect();
         let finished = batch.run_all(&configs)?;
+        let paired = pair_with_baseline(&configs, &finished.outcomes, &self.algorithms);
         let points: Vec<Point> = configs
             .iter()
             .zip(finished.outcomes.iter().cloned())
-            .map(|(config, outcome)| Point {
+            .zip(paired)
+            .map(|((config, outcome), paired)| Point {
                 vmax: config.vmax,
                 algorithm: algorithm_name(config.algorithm).to_string(),
                 outcome,
+                paired,
             })
             .collect();
         self.batch.write(markdown(&self.scenario, &points, seeds), &points, &finished)?;
@@ -130,7 +142,7 @@ impl SweepCommand {
     }
 }
 
-/// The sweep as a Markdown table.
+/// The sweep as a Markdown table, then the paired differences.
 pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "| scenario | vmax | algorithm | collisions | robot-robot | steps | arrived | oscillating |");
@@ -155,6 +167,10 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
         );
     }
     let _ = writeln!(out, "\n{seeds} seed(s) per point; collisions: mean ± half the 95% interval over seeds.");
+    let paired = paired_markdown(points.iter().filter_map(|point| point.paired.as_ref()));
+    if !paired.is_empty() {
+        let _ = write!(out, "\n{paired}");
+    }
     out
 }
 
@@ -253,6 +269,61 @@ mod tests {
         assert_eq!(parse_speeds("0.5:1.5:0.5").unwrap(), vec![0.5, 1.0, 1.5]);
         assert_eq!(parse_speeds("12").unwrap(), vec![12.0]);
         assert_eq!(parse_speeds("0.1:0.7:0.1").unwrap(), vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]);
+    }
+
+    #[test]
+    fn the_markdown_has_the_paired_table_after_the_points() {
+        use crate::experiments::{CollisionCount, RunResult};
+        let run = |seed, collisions| RunResult {
+            seed,
+            robots: 4,
+            steps: 100,
+            sim_time_s: 10.0,
+            wall_time_s: 1.0,
+            collisions: CollisionCount {
+                robot_robot: collisions,
+                robot_obstacle: 0,
+                total: collisions,
+            },
+            arrived: 4,
+            all_arrived_step: None,
+            oscillating: 0,
+            max_speed_seen: 1.0,
+            max_accel_seen: 1.0,
+            lost: 0,
+        };
+        let configs: Vec<Config> = [AlgorithmArg::Orca, AlgorithmArg::OrcaFl]
+            .map(|algorithm| Config {
+                scenario: "circle".into(),
+                vmax: 15.0,
+                algorithm,
+            })
+            .to_vec();
+        let outcomes = vec![
+            Outcome::of(vec![run(1, 3), run(2, 5), run(3, 4)], vec![], 0.1),
+            Outcome::of(vec![run(1, 1), run(2, 2), run(3, 2), run(4, 0)], vec![], 0.1),
+        ];
+        let paired = pair_with_baseline(&configs, &outcomes, &[AlgorithmArg::Orca, AlgorithmArg::OrcaFl]);
+        let points: Vec<Point> = configs
+            .iter()
+            .zip(outcomes)
+            .zip(paired)
+            .map(|((config, outcome), paired)| Point {
+                vmax: config.vmax,
+                algorithm: algorithm_name(config.algorithm).to_string(),
+                outcome,
+                paired,
+            })
+            .collect();
+        assert!(points[0].paired.is_none());
+        assert_eq!(points[1].paired.as_ref().unwrap().seeds, [1, 2, 3]);
+        let table = markdown("circle", &points, 3);
+        let (main, second) = table.split_once("| scenario | vmax | arm - baseline |").expect("the paired table");
+        assert!(main.contains("| circle | 15 | orca-fl |"), "{table}");
+        assert!(second.contains("| circle | 15 | orca-fl - orca | 3 | -2.33 ± 1.43 | yes |"), "{table}");
+        let json = serde_json::to_value(&points).unwrap();
+        assert!(json[0]["paired"].is_null());
+        assert_eq!(json[1]["paired"]["collisions_below_zero"], true);
     }
 
     #[test]

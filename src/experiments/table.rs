@@ -1,6 +1,10 @@
-//! `swarm table`: the paper's Table III, reproduced. Five experiments x vmax 10, 20, 30 x ORCA
-//! and ORCA-FL, each run as the multi-process swarm over seeds of the sensing noise, with the
-//! paper's numbers beside ours.
+//! `swarm table`: the paper's Table III, reproduced. Five experiments x vmax 10, 20, 30 x the
+//! algorithms (ORCA and ORCA-FL unless `--algorithms` says otherwise), each run as the
+//! multi-process swarm over seeds of the sensing noise, with the paper's numbers beside ours
+//! where it has them, and each algorithm after the first paired by seed against the first.
+//!
+//! The JSON is an array of [`Row`]s; a row's `paired` is its difference against the baseline
+//! (see [`Paired`]).
 
 use std::fmt::Write as _;
 use std::process::ExitCode;
@@ -9,8 +13,12 @@ use clap::Args;
 use serde::Serialize;
 
 use super::paper::{PaperCell, table_iii};
-use super::{Batch, BatchArgs, Config, Outcome, algorithm_name, exit_code};
+use super::{
+    Batch, BatchArgs, Config, Outcome, Paired, algorithm_name, check_algorithms, exit_code, pair_with_baseline,
+    paired_markdown,
+};
 use crate::launch;
+use crate::options::AlgorithmArg;
 
 /// The speeds of the table (m/s).
 pub const SPEEDS: [f32; 3] = [10.0, 20.0, 30.0];
@@ -21,11 +29,55 @@ pub struct TableCommand {
     /// One seed per cell (`--seeds 1`).
     #[arg(long)]
     pub quick: bool,
+    /// The algorithms run in every cell; the first is the baseline the others are paired
+    /// against, seed by seed.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "orca,orca-fl")]
+    pub algorithms: Vec<AlgorithmArg>,
     #[command(flatten)]
     pub batch: BatchArgs,
 }
 
-/// One row of the table: one cell of the paper's, ours beside it.
+/// One configuration of the table: the paper's experiment, what runs, and the paper's cell for
+/// it if the paper ran that algorithm.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Planned {
+    /// The paper's experiment number (1-5).
+    pub experiment: u8,
+    /// What runs.
+    pub config: Config,
+    /// The paper's numbers; `None` for an algorithm it did not run.
+    pub paper: Option<PaperCell>,
+}
+
+/// Every configuration of the table: experiment by experiment, speed by speed as the paper's
+/// table reads, and in each the `algorithms` in their order.
+pub fn plan(algorithms: &[AlgorithmArg]) -> Result<Vec<Planned>, String> {
+    let cells = table_iii()?;
+    let mut experiments: Vec<(u8, f32, String)> =
+        cells.iter().map(|cell| (cell.experiment, cell.vmax, cell.scenario.clone())).collect();
+    experiments.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap_or(std::cmp::Ordering::Equal));
+    experiments.dedup();
+    Ok(experiments
+        .into_iter()
+        .flat_map(|(experiment, vmax, scenario)| {
+            let cells = &cells;
+            algorithms.iter().map(move |&algorithm| Planned {
+                experiment,
+                config: Config {
+                    scenario: scenario.clone(),
+                    vmax,
+                    algorithm,
+                },
+                paper: cells
+                    .iter()
+                    .find(|cell| cell.experiment == experiment && cell.vmax == vmax && cell.algorithm == algorithm)
+                    .cloned(),
+            })
+        })
+        .collect())
+}
+
+/// One row of the table: one configuration, the paper's numbers beside ours where it has them.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Row {
     /// The paper's experiment number (1-5).
@@ -34,7 +86,7 @@ pub struct Row {
     pub scenario: String,
     /// m/s.
     pub vmax: f32,
-    /// `orca` or `orca-fl`.
+    /// The algorithm's name (`orca`, `orca-fl`, `orca-robust`, `orca-fl-robust`).
     pub algorithm: String,
     /// Mean steps until every robot had arrived, over the runs where they did; `null` when
     /// in none (the paper's "-").
@@ -43,30 +95,39 @@ pub struct Row {
     pub collisions: f64,
     /// Half the 95% confidence interval of `collisions` (`null` with one seed).
     pub collisions_ci95: Option<f64>,
-    /// The paper's steps (`null`: its "-").
+    /// Whether the paper ran this algorithm here (`orca`, `orca-fl`); if not, every `paper_`
+    /// field is `null`.
+    pub in_paper: bool,
+    /// The paper's steps (`null`: its "-", or not in the paper).
     pub paper_steps: Option<u32>,
     /// The paper's "elapsed time" (s), its simulator's wall-clock time.
     pub paper_elapsed_s: Option<f64>,
-    /// The paper's collisions.
-    pub paper_collisions: u32,
+    /// The paper's collisions (`null`: not in the paper).
+    pub paper_collisions: Option<u32>,
     /// Everything measured.
     pub outcome: Outcome,
+    /// This algorithm against the first of `--algorithms`, paired by seed; `null` for the first
+    /// itself.
+    pub paired: Option<Paired>,
 }
 
 impl Row {
-    fn new(cell: &PaperCell, outcome: Outcome) -> Row {
+    fn new(planned: &Planned, outcome: Outcome, paired: Option<Paired>) -> Row {
+        let paper = planned.paper.as_ref();
         Row {
-            experiment: cell.experiment,
-            scenario: cell.scenario.clone(),
-            vmax: cell.vmax,
-            algorithm: algorithm_name(cell.algorithm).to_string(),
+            experiment: planned.experiment,
+            scenario: planned.config.scenario.clone(),
+            vmax: planned.config.vmax,
+            algorithm: algorithm_name(planned.config.algorithm).to_string(),
             steps: outcome.steps.map(|steps| steps.mean),
             collisions: outcome.collisions.mean,
             collisions_ci95: outcome.collisions.ci95,
-            paper_steps: cell.steps,
-            paper_elapsed_s: cell.elapsed_s,
-            paper_collisions: cell.collisions,
+            in_paper: paper.is_some(),
+            paper_steps: paper.and_then(|cell| cell.steps),
+            paper_elapsed_s: paper.and_then(|cell| cell.elapsed_s),
+            paper_collisions: paper.map(|cell| cell.collisions),
             outcome,
+            paired,
         }
     }
 }
@@ -80,23 +141,17 @@ impl TableCommand {
 
     fn run(&self) -> Result<Vec<Outcome>, String> {
         let seeds = if self.quick { 1 } else { self.batch.seeds.unwrap_or(10) };
+        check_algorithms(&self.algorithms)?;
+        let planned = plan(&self.algorithms)?;
         let batch = Batch::new(&self.batch, seeds)?;
-        let mut cells = table_iii()?;
-        // Experiment by experiment, as the paper's table reads.
-        cells.sort_by_key(|cell| (cell.experiment, cell.vmax as u32, cell.algorithm as u8));
-        let configs: Vec<Config> = cells
-            .iter()
-            .map(|cell| Config {
-                scenario: cell.scenario.clone(),
-                vmax: cell.vmax,
-                algorithm: cell.algorithm,
-            })
-            .collect();
+        let configs: Vec<Config> = planned.iter().map(|planned| planned.config.clone()).collect();
         let finished = batch.run_all(&configs)?;
-        let rows: Vec<Row> = cells
+        let paired = pair_with_baseline(&configs, &finished.outcomes, &self.algorithms);
+        let rows: Vec<Row> = planned
             .iter()
             .zip(finished.outcomes.iter().cloned())
-            .map(|(cell, outcome)| Row::new(cell, outcome))
+            .zip(paired)
+            .map(|((planned, outcome), paired)| Row::new(planned, outcome, paired))
             .collect();
         self.batch.write(markdown(&rows, seeds), &rows, &finished)?;
         finished.into_result()
@@ -108,7 +163,7 @@ fn or_dash<T>(value: Option<T>, show: impl Fn(T) -> String) -> String {
     value.map_or_else(|| "-".to_string(), show)
 }
 
-/// The rows as a Markdown table, ours beside the paper's.
+/// The rows as a Markdown table, ours beside the paper's, then the paired differences.
 pub fn markdown(rows: &[Row], seeds: u64) -> String {
     let mut out = String::new();
     let _ = writeln!(
@@ -138,7 +193,7 @@ pub fn markdown(rows: &[Row], seeds: u64) -> String {
             outcome.wall_time_s.mean,
             or_dash(row.paper_elapsed_s, |elapsed| format!("{elapsed:.1}")),
             outcome.collisions.display(1),
-            row.paper_collisions,
+            or_dash(row.paper_collisions, |collisions| collisions.to_string()),
             outcome.arrived.mean,
             outcome.robots,
             outcome.oscillating.mean,
@@ -152,6 +207,13 @@ pub fn markdown(rows: &[Row], seeds: u64) -> String {
          collisions: mean ± half the 95% interval over seeds. arrived, oscillating: robots per run (mean). \
          wall: our wall-clock time per run; the paper's elapsed time reads as its simulator's wall-clock time."
     );
+    if rows.iter().any(|row| !row.in_paper) {
+        let _ = writeln!(out, "paper columns: - for an algorithm the paper did not run.");
+    }
+    let paired = paired_markdown(rows.iter().filter_map(|row| row.paired.as_ref()));
+    if !paired.is_empty() {
+        let _ = write!(out, "\n{paired}");
+    }
     out
 }
 
@@ -182,22 +244,41 @@ mod tests {
         }
     }
 
-    fn cell() -> PaperCell {
-        PaperCell {
+    fn cell() -> Planned {
+        Planned {
             experiment: 4,
-            scenario: "moving-disc".into(),
-            algorithm: AlgorithmArg::OrcaFl,
-            vmax: 20.0,
-            steps: None,
-            elapsed_s: None,
-            collisions: 5,
+            config: Config {
+                scenario: "moving-disc".into(),
+                vmax: 20.0,
+                algorithm: AlgorithmArg::OrcaFl,
+            },
+            paper: Some(PaperCell {
+                experiment: 4,
+                scenario: "moving-disc".into(),
+                algorithm: AlgorithmArg::OrcaFl,
+                vmax: 20.0,
+                steps: None,
+                elapsed_s: None,
+                collisions: 5,
+            }),
         }
+    }
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        table: TableCommand,
+    }
+
+    fn parse(args: &[&str]) -> Result<Vec<AlgorithmArg>, clap::Error> {
+        use clap::Parser as _;
+        Cli::try_parse_from(std::iter::once("table").chain(args.iter().copied())).map(|cli| cli.table.algorithms)
     }
 
     #[test]
     fn steps_count_only_runs_where_every_robot_arrived() {
-        let outcome = Outcome::of(vec![result(1, 2, Some(100)), result(2, 4, None), result(3, 6, Some(120))], 0, 0.1);
-        let row = Row::new(&cell(), outcome);
+        let outcome = Outcome::of(vec![result(1, 2, Some(100)), result(2, 4, None), result(3, 6, Some(120))], vec![], 0.1);
+        let row = Row::new(&cell(), outcome, None);
         assert_eq!(row.steps, Some(110.0));
         assert_eq!(row.outcome.runs_all_arrived, 2);
         assert!((row.outcome.sim_time_s.unwrap() - 11.0).abs() < 1e-5);
@@ -209,7 +290,7 @@ mod tests {
 
     #[test]
     fn no_run_arriving_is_a_dash_and_failures_are_shown() {
-        let row = Row::new(&cell(), Outcome::of(vec![result(1, 3, None)], 1, 0.1));
+        let row = Row::new(&cell(), Outcome::of(vec![result(1, 3, None)], vec![2], 0.1), None);
         assert_eq!(row.steps, None);
         let table = markdown(std::slice::from_ref(&row), 2);
         assert!(table.contains("| 4 | moving-disc | 20 | orca-fl | - | - |"), "{table}");
@@ -219,5 +300,70 @@ mod tests {
             assert!(json.get(key).is_some(), "{key} missing");
         }
         assert!(json["steps"].is_null());
+        assert_eq!((json["paper_collisions"].as_u64(), json["in_paper"].as_bool()), (Some(5), Some(true)));
+        assert!(json["paired"].is_null());
+        assert_eq!(json["outcome"]["failed_seeds"], serde_json::json!([2]));
+    }
+
+    #[test]
+    fn algorithms_parse_as_a_list_defaulting_to_the_papers() {
+        assert_eq!(parse(&[]).unwrap(), [AlgorithmArg::Orca, AlgorithmArg::OrcaFl]);
+        assert_eq!(
+            parse(&["--algorithms", "orca-robust,orca,orca-fl-robust"]).unwrap(),
+            [AlgorithmArg::OrcaRobust, AlgorithmArg::Orca, AlgorithmArg::OrcaFlRobust]
+        );
+        assert_eq!(parse(&["--algorithms", "orca-fl", "--quick"]).unwrap(), [AlgorithmArg::OrcaFl]);
+        assert!(parse(&["--algorithms", "orca,fast"]).is_err());
+    }
+
+    #[test]
+    fn the_default_plan_is_the_papers_table_in_its_order() {
+        let planned = plan(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFl]).unwrap();
+        assert_eq!(planned.len(), 30);
+        assert!(planned.iter().all(|planned| planned.paper.as_ref().is_some_and(|cell| cell.algorithm == planned.config.algorithm
+            && cell.vmax == planned.config.vmax
+            && cell.scenario == planned.config.scenario)));
+        let order: Vec<(u8, f32, AlgorithmArg)> =
+            planned.iter().take(4).map(|planned| (planned.experiment, planned.config.vmax, planned.config.algorithm)).collect();
+        assert_eq!(
+            order,
+            [(1, 10.0, AlgorithmArg::Orca), (1, 10.0, AlgorithmArg::OrcaFl), (1, 20.0, AlgorithmArg::Orca), (1, 20.0, AlgorithmArg::OrcaFl)]
+        );
+        assert_eq!(planned[29].experiment, 5);
+    }
+
+    #[test]
+    fn a_row_for_orca_robust_has_no_paper_numbers() {
+        let planned = plan(&[AlgorithmArg::Orca, AlgorithmArg::OrcaRobust]).unwrap();
+        assert_eq!(planned.len(), 30);
+        for pair in planned.chunks(2) {
+            assert_eq!((pair[0].config.algorithm, pair[1].config.algorithm), (AlgorithmArg::Orca, AlgorithmArg::OrcaRobust));
+            assert!(pair[0].paper.is_some() && pair[1].paper.is_none());
+            assert_eq!((&pair[0].config.scenario, pair[0].config.vmax), (&pair[1].config.scenario, pair[1].config.vmax));
+        }
+        let blocks: Vec<&Planned> = planned
+            .iter()
+            .filter(|planned| planned.config.scenario == "blocks" && planned.config.vmax == 10.0)
+            .collect();
+        let baseline = Outcome::of(vec![result(1, 3, None), result(2, 5, None), result(3, 4, None)], vec![], 0.1);
+        let arm = Outcome::of(vec![result(1, 1, None), result(2, 2, None), result(3, 2, None)], vec![], 0.1);
+        let paired = Paired::of("blocks", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaRobust, &arm));
+        let rows = [Row::new(blocks[0], baseline, None), Row::new(blocks[1], arm, Some(paired))];
+        let robust = &rows[1];
+        assert_eq!((robust.algorithm.as_str(), robust.in_paper), ("orca-robust", false));
+        assert_eq!((robust.paper_steps, robust.paper_elapsed_s, robust.paper_collisions), (None, None, None));
+        let json = serde_json::to_value(robust).unwrap();
+        for key in ["paper_steps", "paper_elapsed_s", "paper_collisions"] {
+            assert!(json[key].is_null(), "{key}: {json}");
+        }
+        assert_eq!(json["paired"]["baseline"], "orca");
+        assert_eq!(json["paired"]["pairs"], 3);
+        let table = markdown(&rows, 3);
+        assert!(table.contains("| 2 | blocks | 10 | orca | - | 313 |"), "{table}");
+        assert!(table.contains("| 2 | blocks | 10 | orca-robust | - | - | - |"), "{table}");
+        assert!(table.contains(" | 98 | "), "{table}");
+        assert!(table.contains("paper columns: - for an algorithm the paper did not run."), "{table}");
+        let second = table.split("| scenario | vmax | arm - baseline |").nth(1).expect("the paired table");
+        assert!(second.contains("| blocks | 10 | orca-robust - orca | 3 | -2.33 ± 1.43 | yes |"), "{table}");
     }
 }

@@ -1483,3 +1483,176 @@ goal = [5.0, 0.0]
     );
     assert_error(&e, 4, "orca", r#"expected "rvo2" or "corrected", found "fixed""#);
 }
+
+#[test]
+fn avoidance_and_fuzzy_knobs_load_and_are_off_by_default() {
+    let plain = load(MINIMAL);
+    assert_eq!(plain.avoidance, world::scenario::Avoidance::default());
+    assert!(!plain.avoidance.any());
+    assert!(!plain.fuzzy.departs_from_paper());
+    let tuned = load(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[avoidance]
+acceleration = true
+uncertainty = true
+margin_sigmas = 2.5
+clearance = 0.2
+clearance_steps = 0.5
+horizon = "physical"
+
+[fuzzy]
+shares = "reciprocal"
+prediction = "off"
+scaling = "clamped"
+inputs = "absolute"
+absolute_speed = 25.0
+movers = true
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+    let a = tuned.avoidance;
+    assert!(a.acceleration && a.uncertainty);
+    assert_eq!((a.margin_sigmas, a.clearance, a.clearance_steps), (2.5, 0.2, 0.5));
+    assert_eq!(a.horizon, world::scenario::Horizon::Physical);
+    assert_eq!(tuned.fuzzy.shares, world::scenario::Shares::Reciprocal);
+    assert_eq!(tuned.fuzzy.prediction, world::scenario::Prediction::Off);
+    assert_eq!(tuned.fuzzy.inputs, world::scenario::Inputs::Absolute);
+    assert_eq!(tuned.fuzzy.absolute_speed, 25.0);
+    assert!(tuned.fuzzy.movers && tuned.fuzzy.departs_from_paper());
+}
+
+#[test]
+fn a_robust_knob_in_an_rvo2_scenario_is_an_error_at_its_line() {
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+orca = "rvo2"
+
+[avoidance]
+margin_sigmas = 2.0
+acceleration = true
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+    assert_error(&e, 8, "avoidance.acceleration", "rvo2");
+    // Turning a knob off stays allowed.
+    load(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+orca = "rvo2"
+
+[avoidance]
+horizon = "fixed"
+acceleration = false
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+}
+
+#[test]
+fn a_negative_margin_or_unknown_knob_is_an_error_at_its_line() {
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[avoidance]
+margin_sigmas = -1.0
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+    assert_error(&e, 6, "avoidance.margin_sigmas", "negative");
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[avoidance]
+acceleration = "yes"
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+    assert_error(&e, 6, "avoidance.acceleration", "true or false");
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[fuzzy]
+shares = "fair"
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+    assert_error(&e, 6, "fuzzy.shares", r#"expected "paper", "reciprocal" or "half", found "fair""#);
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[avoidance]
+brakes = true
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+"#,
+    );
+    assert_eq!((e.line, e.key.as_str()), (6, "avoidance.brakes"), "{e}");
+}
+
+#[test]
+fn robust_presets_turn_their_parts_on_and_refuse_rvo2_scenarios() {
+    use world::scenario::{Algorithm, Avoidance, Prediction, PresetError, Shares};
+    let circle = Scenario::load("circle").unwrap();
+    assert_eq!(Algorithm::Orca.configure(circle.clone()).unwrap(), circle);
+    assert_eq!(Algorithm::OrcaFl.configure(circle.clone()).unwrap(), circle);
+    let robust = Algorithm::OrcaRobust.configure(circle.clone()).unwrap();
+    assert_eq!(robust.avoidance, Avoidance::robust());
+    assert_eq!(robust.fuzzy, circle.fuzzy);
+    let fl = Algorithm::OrcaFlRobust.configure(circle.clone()).unwrap();
+    assert_eq!((fl.fuzzy.shares, fl.fuzzy.prediction), (Shares::Reciprocal, Prediction::Reachable));
+    let rvo2 = Scenario::load("rvo2-circle").unwrap();
+    let refused = Algorithm::OrcaRobust.configure(rvo2).unwrap_err();
+    assert!(matches!(refused, PresetError::Rvo2Scenario { .. }));
+    assert!(refused.to_string().contains("--algorithm orca-robust"), "{refused}");
+    for algorithm in Algorithm::ALL {
+        assert_eq!(Algorithm::from_name(algorithm.name()), Some(algorithm));
+    }
+}
+
+#[test]
+fn the_physical_horizon_covers_both_robots_closing_and_braking() {
+    let mut circle = Scenario::load("circle").unwrap();
+    assert_eq!(circle.neighbor_limits(0), (15.0, 10));
+    circle.avoidance.horizon = world::scenario::Horizon::Physical;
+    // 2 + 2 m of radii, 2 s at 10 + 10 m/s, 2.5 m of braking each (10²/(2 x 20)).
+    let (range, count) = circle.neighbor_limits(0);
+    assert!((range - 49.0).abs() < 1e-4, "{range}");
+    assert_eq!(count, circle.robots.len() - 1);
+    // Never beyond what the medium carries.
+    circle.medium.range = 30.0;
+    assert_eq!(circle.neighbor_limits(0).0, 30.0);
+}

@@ -538,6 +538,23 @@ mod tests {
         assert_ne!(robot_line(&me, &predicted, 0.1), robot_line(&me, &known, 0.1));
     }
 
+    /// With a velocity reach, the robot is only offered what it can take in one step, even
+    /// when avoiding would want more: head-on at 10 m/s, at most 2 m/s of change.
+    #[test]
+    fn a_velocity_reach_keeps_the_choice_within_one_steps_acceleration() {
+        let me = Robot {
+            velocity_reach: Some(2.0),
+            ..robot(Vec2::ZERO, Vec2::new(10.0, 0.0), Vec2::new(10.0, 0.0), 2.0, 10.0, 2.0, Variant::Corrected)
+        };
+        let oncoming = Neighbor::reciprocal(Vec2::new(12.0, 0.5), Vec2::new(-10.0, 0.0), 2.0);
+        let mut workspace = Workspace::default();
+        let free = compute_new_velocity(&Robot { velocity_reach: None, ..me }, &ObstacleSet::default(), &[], &[oncoming], 0.1, &mut workspace);
+        assert!((free.velocity - me.velocity).length() > 2.5, "RVO2 asks for more than a step: {free:?}");
+        let reachable = compute_new_velocity(&me, &ObstacleSet::default(), &[], &[oncoming], 0.1, &mut workspace);
+        assert!((reachable.velocity - me.velocity).length() <= 2.0 + 1e-4, "{reachable:?}");
+        assert!(reachable.velocity.length() <= 10.0 + 1e-4, "{reachable:?}");
+    }
+
     #[test]
     fn coincident_robots_give_a_degenerate_line_not_nan() {
         let me = robot(Vec2::ONE, Vec2::ZERO, Vec2::new(1.0, 0.0), 0.5, 2.0, 5.0, Variant::Rvo2);
