@@ -137,17 +137,18 @@ impl Decider {
         // same for both robots of a pair.
         let mut deciding = robot;
         if avoidance.clearance > 0.0 || avoidance.clearance_steps > 0.0 {
-            // Half on each disc of a pair, each by its own top speed; a robot keeps its half
-            // from obstacles and movers too.
-            let share = |max_speed: f32| 0.5 * (avoidance.clearance + avoidance.clearance_steps * dt * max_speed);
-            deciding.radius += share(params.max_speed);
-            for (neighbor, motion) in self.neighbors[..robots].iter_mut().zip(motions) {
-                // A neighbour of unknown limits is taken to be as fast as this robot.
-                let max_speed = if motion.max_speed.is_finite() { motion.max_speed } else { params.max_speed };
-                neighbor.radius += share(max_speed);
-            }
-            for mover in &mut self.neighbors[robots..] {
-                mover.radius += share(params.max_speed);
+            // Room for what the 3-D fallback gives up: `clearance` plus `clearance_steps` steps
+            // of travel. A pair keeps that at the faster robot's speed, from the velocities as
+            // broadcast, so that both robots compute the same; robots at rest at their goals
+            // need no room for a fast step. Half at the robot's own speed is its own share (it
+            // keeps that from obstacles and movers too), the rest of the pair's goes on the
+            // neighbour.
+            let room = |speed: f32| avoidance.clearance + avoidance.clearance_steps * dt * speed;
+            let own_speed = robot.velocity.length();
+            let own_half = 0.5 * room(own_speed);
+            deciding.radius += own_half;
+            for neighbor in &mut self.neighbors {
+                neighbor.radius += room(own_speed.max(neighbor.velocity.length())) - own_half;
             }
         }
         if avoidance.uncertainty {

@@ -261,8 +261,8 @@ pub struct Avoidance {
     /// obstacle, beyond the uncertainty margin (m): room for what the 3-D fallback gives up
     /// when the half-planes have no common point (dense symmetric crossings).
     pub clearance: f32,
-    /// More clearance, in steps of travel at top speed: each robot of a pair adds half of
-    /// `clearance_steps * dt * max_speed` of its own. The 3-D fallback gives up more the
+    /// More clearance, in steps of travel: each robot of a pair adds half of
+    /// `clearance_steps * dt * |v|` at its own speed. The 3-D fallback gives up more the
     /// faster robots go; one step's travel is what a robot covers before it can correct.
     pub clearance_steps: f32,
     /// Which neighbours are considered.
@@ -288,9 +288,9 @@ impl Avoidance {
     pub const DEFAULT_MARGIN_SIGMAS: f32 = 3.0;
 
     /// The clearance of the robust presets (m).
-    pub const ROBUST_CLEARANCE: f32 = 0.1;
+    pub const ROBUST_CLEARANCE: f32 = 0.3;
 
-    /// The speed-scaled clearance of the robust presets (steps of travel at top speed).
+    /// The speed-scaled clearance of the robust presets (steps of travel).
     pub const ROBUST_CLEARANCE_STEPS: f32 = 1.0;
 
     /// Every robust part on (the `orca-robust` preset).
