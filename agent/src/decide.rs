@@ -76,6 +76,12 @@ fn delay_margin(motion: &Motion, delay: f32) -> f32 {
 }
 
 impl Decider {
+    /// The neighbours of the last decision as ORCA took them (robots first, nearest first,
+    /// then movers): their shares and predicted velocities, their discs grown by the margins.
+    pub fn shaped_neighbors(&self) -> &[Neighbor] {
+        &self.neighbors
+    }
+
     /// Chooses a velocity for the robot `spec` in state `body`.
     ///
     /// `robot_neighbors` are the robots it considers, nearest first, with the reciprocal

@@ -21,6 +21,7 @@ fn scenario(dt: f32, robots: Vec<RobotSpec>, obstacles: Vec<Obstacle>, max_steps
         sensing: Sensing::default(),
         medium: Medium::default(),
         fuzzy: Default::default(),
+        avoidance: Default::default(),
     }
 }
 

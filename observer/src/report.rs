@@ -5,6 +5,7 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
+use crate::causes::{CauseCounts, Diagnosis};
 use crate::metrics::{CollisionEvent, Collisions, OverlapTicks, Separation, Tally, tick_time};
 
 /// The report lists at most this many collision events; the rest are counted.
@@ -21,6 +22,21 @@ pub struct RunInfo {
     pub lost: usize,
     /// Messages refused: undecodable, from another run or protocol version.
     pub rejected_messages: u64,
+    /// Collision events by cause ([`crate::causes::Classifier::counts`]).
+    pub causes: CauseCounts,
+    /// The cause of each of the tally's events, in its order (as many as were classified).
+    pub diagnoses: Vec<Diagnosis>,
+}
+
+/// A collision event as the report lists it: what happened, and why.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ListedEvent {
+    /// The event.
+    #[serde(flatten)]
+    pub event: CollisionEvent,
+    /// Its cause, where it was classified.
+    #[serde(flatten)]
+    pub diagnosis: Option<Diagnosis>,
 }
 
 /// One robot's outcome.
@@ -92,8 +108,10 @@ pub struct Report {
     pub invalid_states: u64,
     /// Overlaps shallower than this were contact, not collision (m).
     pub contact_tolerance: f32,
-    /// The first collision events.
-    pub collision_events: Vec<CollisionEvent>,
+    /// Collision events by cause (see [`crate::causes`]).
+    pub collision_causes: CauseCounts,
+    /// The first collision events, each with its cause.
+    pub collision_events: Vec<ListedEvent>,
     /// Events beyond [`MAX_REPORTED_EVENTS`], not listed.
     pub collision_events_not_listed: usize,
     /// Each robot.
@@ -153,7 +171,16 @@ impl Report {
             rejected_messages: run.rejected_messages,
             invalid_states: tally.invalid_states(),
             contact_tolerance: tally.tolerance(),
-            collision_events: events.iter().take(MAX_REPORTED_EVENTS).copied().collect(),
+            collision_causes: run.causes,
+            collision_events: events
+                .iter()
+                .take(MAX_REPORTED_EVENTS)
+                .enumerate()
+                .map(|(index, &event)| ListedEvent {
+                    event,
+                    diagnosis: run.diagnoses.get(index).copied(),
+                })
+                .collect(),
             collision_events_not_listed: events.len().saturating_sub(MAX_REPORTED_EVENTS),
             per_robot,
         }
@@ -184,7 +211,7 @@ impl Report {
             ),
             None => "-".to_string(),
         };
-        let rows: [(&str, String); 15] = [
+        let rows: [(&str, String); 16] = [
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("robots", self.robots.to_string()),
@@ -206,6 +233,7 @@ impl Report {
                     self.collisions.robot_obstacle
                 ),
             ),
+            ("collision causes", self.collision_causes.display()),
             (
                 "overlap pair-ticks",
                 format!(

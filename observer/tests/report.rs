@@ -31,6 +31,7 @@ fn report() -> Report {
             wall_time_s: 1.25,
             lost: 0,
             rejected_messages: 3,
+            ..RunInfo::default()
         },
     )
 }

@@ -432,6 +432,7 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
             from_robot(MessageKind::Command, sender, command.robot)?;
             known("robot", command.robot, accept.robots)?;
             finite_vec("commanded velocity", command.velocity)?;
+            check_share(command.nearest, accept)?;
         }
         Message::Truth(truth) => {
             from_world(MessageKind::Truth, sender)?;
@@ -449,6 +450,12 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
             for robot in &truth.robots {
                 finite_vec("true position", robot.position)?;
                 finite_vec("true velocity", robot.velocity)?;
+                finite_vec("commanded velocity", robot.commanded)?;
+                check_share(robot.nearest, accept)?;
+                if let Some(error) = robot.belief_error {
+                    finite("belief error", error)?;
+                    not_negative("belief error", error)?;
+                }
             }
             for mover in &truth.movers {
                 finite_vec("mover position", mover.position)?;
@@ -466,6 +473,14 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
         }
     }
     Ok(())
+}
+
+fn check_share(share: Option<crate::message::Share>, accept: &Acceptance) -> Result<(), DecodeError> {
+    let Some(share) = share else {
+        return Ok(());
+    };
+    known("neighbour of a share", share.neighbor, accept.robots)?;
+    probability("share", share.share)
 }
 
 fn check_state(state: &crate::message::State, accept: &Acceptance) -> Result<(), DecodeError> {

@@ -456,7 +456,8 @@ fn limits(channel: Channel, sizing: &Sizing) -> Limits {
         Channel::Truth => Limits {
             // The observer must see every tick: a deep queue lets it fall behind for a while.
             buffer: queue.max(256),
-            initial_slice: 64 + 24 * robots,
+            // A robot's truth: its state and what its last decision reported, at most 48 bytes.
+            initial_slice: 64 + 48 * robots,
             ..base
         },
     }

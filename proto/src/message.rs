@@ -200,13 +200,39 @@ pub struct Frame {
     pub broadcasts: Vec<Broadcast>,
 }
 
-/// The velocity a robot chose for this tick.
+/// A robot's share of the avoidance toward one neighbour.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Share {
+    /// The neighbour.
+    pub neighbor: u32,
+    /// The robot's share, 0 to 1 (ORCA's is 1/2).
+    pub share: f32,
+}
+
+/// The velocity a robot chose for this tick, and how it came to it (for the observer's
+/// diagnosis of collisions; the world passes it on in Truth).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Command {
     /// The robot.
     pub robot: u32,
     /// Chosen velocity (m/s); the world limits the acceleration toward it.
     pub velocity: Vec2,
+    /// Whether its half-planes had no common point, so that ORCA's 3-D fallback chose.
+    pub fallback: bool,
+    /// Its share toward its nearest robot neighbour, if it had one.
+    pub nearest: Option<Share>,
+}
+
+impl Command {
+    /// A command that says only a velocity (a hello, a stop).
+    pub fn velocity(robot: u32, velocity: Vec2) -> Self {
+        Self {
+            robot,
+            velocity,
+            fallback: false,
+            nearest: None,
+        }
+    }
 }
 
 /// One robot's true state.
@@ -218,6 +244,15 @@ pub struct TrueRobot {
     pub velocity: Vec2,
     /// Declared lost: stopped, and no longer commanded.
     pub lost: bool,
+    /// The velocity commanded for the step that led here (m/s).
+    pub commanded: Vec2,
+    /// Whether ORCA's 3-D fallback chose that command.
+    pub fallback: bool,
+    /// The robot's share toward its nearest robot neighbour in that decision.
+    pub nearest: Option<Share>,
+    /// How far the position the robot broadcast at the step's start was from its true one
+    /// (m); `None` when the world did not see a broadcast (direct medium, or none came).
+    pub belief_error: Option<f32>,
 }
 
 /// One mover's true state.

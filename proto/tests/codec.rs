@@ -84,6 +84,8 @@ fn valid_messages_round_trip() {
             Message::Command(msg::Command {
                 robot: 4,
                 velocity: Vec2::new(1.0, 0.0),
+                fallback: true,
+                nearest: Some(msg::Share { neighbor: 2, share: 0.25 }),
             }),
         ),
         (
@@ -195,5 +197,50 @@ proptest! {
         }
         bytes.truncate(cut % (bytes.len() + 1));
         let _ = codec::decode(&bytes, &accept());
+    }
+}
+
+/// A Command's report is checked as its velocity is: a share outside 0..1, a NaN one, or one
+/// toward a robot outside the roster is a counted rejection, never passed on to the Truth.
+#[test]
+fn a_command_with_a_hostile_share_is_rejected() {
+    let command = |neighbor: u32, share: f32| {
+        Message::Command(msg::Command {
+            robot: 4,
+            velocity: Vec2::ZERO,
+            fallback: false,
+            nearest: Some(msg::Share { neighbor, share }),
+        })
+    };
+    for (neighbor, share) in [(2, 1.5), (2, -0.1), (2, f32::NAN), (9, 0.5)] {
+        let bytes = codec::encode(header(3, Peer::Robot(4)), &command(neighbor, share)).unwrap();
+        assert!(codec::decode(&bytes, &accept()).is_err(), "{neighbor} {share}");
+    }
+}
+
+/// A Truth whose diagnosis is not a number (or a negative distance) is rejected whole.
+#[test]
+fn a_truth_with_a_bad_belief_error_is_rejected() {
+    let truth = |belief_error: Option<f32>| {
+        let robot = msg::TrueRobot {
+            position: Vec2::ZERO,
+            velocity: Vec2::ZERO,
+            lost: false,
+            commanded: Vec2::ZERO,
+            fallback: false,
+            nearest: None,
+            belief_error,
+        };
+        Message::Truth(msg::Truth {
+            robots: vec![robot; 8],
+            movers: vec![msg::TrueMover { position: Vec2::ZERO, velocity: Vec2::ZERO }; 2],
+            rejected_messages: 0,
+        })
+    };
+    let ok = codec::encode(header(3, Peer::World), &truth(Some(0.02))).unwrap();
+    assert!(codec::decode(&ok, &accept()).is_ok());
+    for bad in [Some(-1.0), Some(f32::NAN), Some(f32::INFINITY)] {
+        let bytes = codec::encode(header(3, Peer::World), &truth(bad)).unwrap();
+        assert!(codec::decode(&bytes, &accept()).is_err(), "{bad:?}");
     }
 }

@@ -370,7 +370,7 @@ pub fn hostile_payloads_are_rejected_and_counted(backend: &dyn Backend) {
     let subscriber = world.subscribe(Subscription::Commands).unwrap();
     let mut robot = backend.connect(Peer::Robot(2));
     let publisher = robot.advertise(Topic::Command(2)).unwrap();
-    let command = |_claimed: Peer, robot: u32, velocity: Vec2| Message::Command(msg::Command { robot, velocity });
+    let command = |_claimed: Peer, robot: u32, velocity: Vec2| Message::Command(msg::Command::velocity(robot, velocity));
     let valid = codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 2, Vec2::X)).unwrap();
     let other_run = RunId::new("someone-else").unwrap();
     let hostile: Vec<Vec<u8>> = vec![

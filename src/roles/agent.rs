@@ -10,7 +10,7 @@ use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
 use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
-use proto::message::{Clock, Command, MediumMode, Message, Peer, Sense, Setup, State};
+use proto::message::{Clock, Command, MediumMode, Message, Peer, Sense, Setup, Share, State};
 use proto::{Sizing, Subscription, Topic};
 use world::physics::Body;
 
@@ -141,10 +141,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             link.send(
                 command_publisher,
                 0,
-                &Message::Command(Command {
-                    robot: id,
-                    velocity: Vec2::ZERO,
-                }),
+                &Message::Command(Command::velocity(id, Vec2::ZERO)),
             )?;
             if last_hello.is_some() {
                 hello_every = (hello_every * 2).min(HELLO_AT_MOST);
@@ -245,8 +242,8 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             current = Some(Current { tick, sensed, own, since });
             continue;
         }
-        let velocity = robot.decide(tick, own, &sensed);
-        link.send(command_publisher, tick, &Message::Command(Command { robot: id, velocity }))?;
+        let command = robot.decide(tick, own, &sensed);
+        link.send(command_publisher, tick, &Message::Command(command))?;
         decided_tick = tick;
         decided += 1;
         robot.forget_before(tick.saturating_sub(KEPT_TICKS));
@@ -389,7 +386,8 @@ impl Robot {
         self.heard = self.heard.split_off(&tick);
     }
 
-    fn decide(&mut self, tick: u64, own: Body, sensed: &Sense) -> Vec2 {
+    /// The robot's Command for `tick`: its velocity, and what it reports of its decision.
+    fn decide(&mut self, tick: u64, own: Body, sensed: &Sense) -> Command {
         let scenario = &self.setup.scenario;
         let dt = scenario.dt;
         let heard_tick = self.heard_tick(tick);
@@ -525,6 +523,15 @@ impl Robot {
             movers,
             &self.policy,
         );
-        choice.decision.velocity
+        let nearest = self.nearest.ids().next().zip(self.decider.shaped_neighbors().first()).map(|(index, neighbor)| Share {
+            neighbor: self.candidates[index].robot,
+            share: neighbor.responsibility,
+        });
+        Command {
+            robot: self.id,
+            velocity: choice.decision.velocity,
+            fallback: choice.decision.used_fallback,
+            nearest,
+        }
     }
 }

@@ -6,6 +6,7 @@ use std::fs::File;
 use std::io::Write;
 use std::time::{Duration, Instant};
 
+use observer::causes::{Classifier, Diagnosis, Reported};
 use observer::metrics::Tally;
 use observer::plot::{Paths, PlotOptions};
 use observer::report::{Report, RunInfo};
@@ -32,6 +33,9 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
 
     let mut setup: Option<Setup> = None;
     let mut tally: Option<Tally> = None;
+    let mut classifier: Option<Classifier> = None;
+    let mut diagnoses: Vec<Diagnosis> = Vec::new();
+    let mut reported = Vec::new();
     let mut trace = None;
     let mut paths: Option<Paths> = None;
     let mut next_tick = 0u64;
@@ -60,6 +64,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 world_watch = Some(WorldWatch::new());
                 link.set_roster(&setup.scenario);
                 tally = Some(Tally::with_settings(&setup.scenario, settings));
+                classifier = Some(Classifier::new(&setup.scenario));
                 paths = Some(Paths::new(&setup.scenario));
                 if let Some(path) = &outputs.trace {
                     let file = File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
@@ -92,7 +97,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
             world_gone = Some(format!("{gone}: the report covers ticks 0..{next_tick} only"));
             break;
         }
-        if let Some(tally) = tally.as_mut() {
+        if let (Some(tally), Some(classifier)) = (tally.as_mut(), classifier.as_mut()) {
             for (tick, truth) in pending_truths.drain(..) {
                 if tick < next_tick {
                     continue;
@@ -114,9 +119,21 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                     position: mover.position,
                     velocity: mover.velocity,
                 }));
+                reported.clear();
+                reported.extend(truth.robots.iter().map(|robot| Reported {
+                    commanded: robot.commanded,
+                    fallback: robot.fallback,
+                    nearest: robot.nearest.map(|share| (share.neighbor as usize, share.share)),
+                    belief_error: robot.belief_error,
+                    lost: robot.lost,
+                }));
+                classifier.record(&bodies, &reported);
                 if let Err(error) = tally.observe(tick, &bodies, &lost, &movers) {
                     tracing::warn!("observer: tick {tick}: {error}");
                 }
+                // The tick's new events, classified while their ticks are in the history.
+                let events = tally.events();
+                diagnoses.extend(events[diagnoses.len().min(events.len())..].iter().map(|event| classifier.classify(event)));
                 if let Some(trace) = trace.as_mut() {
                     trace.write_tick(tick, &bodies).map_err(|error| format!("trace: {error}"))?;
                 }
@@ -148,6 +165,8 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
         wall_time_s: started.map_or(0.0, |at| at.elapsed().as_secs_f64()),
         lost: tally.lost_count(),
         rejected_messages: world_rejected + link.rejected(),
+        causes: classifier.as_ref().map(Classifier::counts).unwrap_or_default(),
+        diagnoses,
     };
     let report = Report::new(&tally, info);
     if let Some(trace) = trace {

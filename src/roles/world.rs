@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use glam::Vec2;
 use proto::message::{
-    Broadcast, Clock, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense, SensedMover,
+    Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense, SensedMover,
     Setup, State, TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
 };
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
@@ -55,7 +55,7 @@ pub struct Outcome {
 #[derive(Default)]
 struct Uplink {
     states: BTreeMap<u32, State>,
-    commands: BTreeMap<u32, Vec2>,
+    commands: BTreeMap<u32, Command>,
 }
 
 /// Which of the uplink's kinds a tick waits for.
@@ -67,7 +67,10 @@ enum Wanted {
 
 struct Robot {
     body: Body,
-    command: Vec2,
+    /// The command it acts on, with what the robot reported of its decision.
+    command: Command,
+    /// How far its broadcast position of this tick was from the truth (relay only).
+    belief_error: Option<f32>,
     missed: u32,
     lost: bool,
     joined: bool,
@@ -137,12 +140,14 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         robots: scenario
             .robots
             .iter()
-            .map(|spec| Robot {
+            .enumerate()
+            .map(|(id, spec)| Robot {
                 body: Body {
                     position: spec.start,
                     velocity: Vec2::ZERO,
                 },
-                command: Vec2::ZERO,
+                command: Command::velocity(id as u32, Vec2::ZERO),
+                belief_error: None,
                 missed: 0,
                 lost: false,
                 joined: false,
@@ -386,7 +391,7 @@ impl World {
             if wanted(&envelope)
                 && let Message::Command(command) = envelope.message
             {
-                uplink.commands.insert(command.robot, command.velocity);
+                uplink.commands.insert(command.robot, command);
             }
         })?;
         Ok(())
@@ -470,11 +475,20 @@ impl World {
         {
             tracing::warn!("robot {id} is lost: {why}; it stops and stays as an obstacle");
             robot.lost = true;
-            robot.command = Vec2::ZERO;
+            robot.command = Command::velocity(id as u32, Vec2::ZERO);
         }
     }
 
     fn relay(&mut self, tick: u64, states: BTreeMap<u32, State>) -> Result<(), String> {
+        // The bodies are still those of the tick's start, which the States describe.
+        for robot in &mut self.robots {
+            robot.belief_error = None;
+        }
+        for state in states.values() {
+            if let Some(robot) = self.robots.get_mut(state.robot as usize) {
+                robot.belief_error = Some(state.position.distance(robot.body.position));
+            }
+        }
         if let Some(frame) = self.frame {
             let broadcasts = states
                 .into_values()
@@ -524,8 +538,8 @@ impl World {
         // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
         let silent_ticks = (1.0 / period.as_secs_f64()).ceil().max(f64::from(LOST_AFTER_MISSED_TICKS)) as u32;
         for id in self.live().collect::<Vec<_>>() {
-            if let Some(&velocity) = commands.get(&(id as u32)) {
-                self.robots[id].command = velocity;
+            if let Some(&command) = commands.get(&(id as u32)) {
+                self.robots[id].command = command;
                 self.robots[id].missed = 0;
             } else {
                 self.robots[id].missed += 1;
@@ -543,11 +557,11 @@ impl World {
         Ok(())
     }
 
-    fn apply_commands(&mut self, commands: &BTreeMap<u32, Vec2>) {
+    fn apply_commands(&mut self, commands: &BTreeMap<u32, Command>) {
         for id in self.live().collect::<Vec<_>>() {
             match commands.get(&(id as u32)) {
-                Some(&velocity) => {
-                    self.robots[id].command = velocity;
+                Some(&command) => {
+                    self.robots[id].command = command;
                     self.robots[id].missed = 0;
                 }
                 None => {
@@ -565,7 +579,7 @@ impl World {
     fn integrate(&mut self) {
         let dt = self.scenario.dt;
         for (robot, spec) in self.robots.iter_mut().zip(&self.scenario.robots) {
-            let command = if robot.lost { Vec2::ZERO } else { robot.command };
+            let command = if robot.lost { Vec2::ZERO } else { robot.command.velocity };
             robot.body = physics::step_body(robot.body, command, spec.params.max_accel, dt);
         }
         for (index, mover) in self.scenario.movers.iter().enumerate() {
@@ -583,6 +597,10 @@ impl World {
                     position: robot.body.position,
                     velocity: robot.body.velocity,
                     lost: robot.lost,
+                    commanded: if robot.lost { Vec2::ZERO } else { robot.command.velocity },
+                    fallback: robot.command.fallback && !robot.lost,
+                    nearest: robot.command.nearest.filter(|_| !robot.lost),
+                    belief_error: robot.belief_error,
                 })
                 .collect(),
             movers: self

@@ -36,6 +36,7 @@ pub fn scenario(radii: &[f32], obstacles: Vec<Obstacle>, movers: Vec<Mover>) -> 
         sensing: Sensing::default(),
         medium: Medium::default(),
         fuzzy: Fuzzy::default(),
+        avoidance: Default::default(),
     }
 }
 

@@ -1,0 +1,438 @@
+//! Why each collision happened: every collision event is put in one class by what preceded
+//! it in the pair's last ticks, from the true states and what each robot reported of its
+//! decisions (passed on by the world in Truth). Pure: plain data in, classes out.
+//!
+//! The classes, in the order they are tried (the first that fits is the event's):
+//!
+//! 1. `lost`: one of the two had been declared lost (a stopped disc that avoids no one);
+//! 2. `mover`: the robot met a moving obstacle (it does not avoid);
+//! 3. `unavoidable`: when the other robot came within the robot's neighbour range, the gap
+//!    between them was shorter than the distance both need to brake, closing as they were;
+//! 4. `infeasible`: ORCA's half-planes had no common point for one of them (3-D fallback);
+//! 5. `unreached`: one of them did not reach its commanded velocity (acceleration limit);
+//! 6. `sensing`: the positions they broadcast were off the true ones by more than the margin
+//!    their avoidance allowed for;
+//! 7. `shares`: each other's nearest, their shares of the avoidance added up to less than one;
+//! 8. `unexplained`: none of these.
+
+use std::collections::VecDeque;
+
+use glam::Vec2;
+use serde::Serialize;
+use world::physics::Body;
+use world::scenario::Scenario;
+
+use crate::collide::Other;
+use crate::metrics::CollisionEvent;
+
+/// The ticks before an event (the event's own included) that are looked at.
+pub const WINDOW_TICKS: usize = 5;
+
+/// How far back a pair's entry into range is looked for (ticks).
+const HISTORY_TICKS: usize = 400;
+
+/// Why a collision happened (see the module's documentation for the order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cause {
+    /// One of the two had been declared lost.
+    Lost,
+    /// A moving obstacle.
+    Mover,
+    /// Came into range closer than both robots' braking distance.
+    Unavoidable,
+    /// The linear program was infeasible for one of them (3-D fallback).
+    Infeasible,
+    /// One of them did not reach its commanded velocity.
+    Unreached,
+    /// Their broadcast positions were off by more than the margin.
+    Sensing,
+    /// Their shares of the avoidance added up to less than one.
+    Shares,
+    /// None of the above.
+    Unexplained,
+}
+
+impl Cause {
+    /// Every class, in the order they are tried.
+    pub const ALL: [Cause; 8] = [
+        Cause::Lost,
+        Cause::Mover,
+        Cause::Unavoidable,
+        Cause::Infeasible,
+        Cause::Unreached,
+        Cause::Sensing,
+        Cause::Shares,
+        Cause::Unexplained,
+    ];
+
+    /// Its name in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Cause::Lost => "lost",
+            Cause::Mover => "mover",
+            Cause::Unavoidable => "unavoidable",
+            Cause::Infeasible => "infeasible",
+            Cause::Unreached => "unreached",
+            Cause::Sensing => "sensing",
+            Cause::Shares => "shares",
+            Cause::Unexplained => "unexplained",
+        }
+    }
+}
+
+/// Collision events by class.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct CauseCounts {
+    /// [`Cause::Lost`].
+    pub lost: u64,
+    /// [`Cause::Mover`].
+    pub mover: u64,
+    /// [`Cause::Unavoidable`].
+    pub unavoidable: u64,
+    /// [`Cause::Infeasible`].
+    pub infeasible: u64,
+    /// [`Cause::Unreached`].
+    pub unreached: u64,
+    /// [`Cause::Sensing`].
+    pub sensing: u64,
+    /// [`Cause::Shares`].
+    pub shares: u64,
+    /// [`Cause::Unexplained`].
+    pub unexplained: u64,
+}
+
+impl CauseCounts {
+    fn slot(&mut self, cause: Cause) -> &mut u64 {
+        match cause {
+            Cause::Lost => &mut self.lost,
+            Cause::Mover => &mut self.mover,
+            Cause::Unavoidable => &mut self.unavoidable,
+            Cause::Infeasible => &mut self.infeasible,
+            Cause::Unreached => &mut self.unreached,
+            Cause::Sensing => &mut self.sensing,
+            Cause::Shares => &mut self.shares,
+            Cause::Unexplained => &mut self.unexplained,
+        }
+    }
+
+    /// The count of one class.
+    pub fn get(&self, cause: Cause) -> u64 {
+        let mut copy = *self;
+        *copy.slot(cause)
+    }
+
+    /// `infeasible 3, sensing 1`: the classes that occurred, in order; `-` for none.
+    pub fn display(&self) -> String {
+        let parts: Vec<String> = Cause::ALL
+            .iter()
+            .filter(|&&cause| self.get(cause) > 0)
+            .map(|&cause| format!("{} {}", cause.name(), self.get(cause)))
+            .collect();
+        if parts.is_empty() { "-".to_string() } else { parts.join(", ") }
+    }
+}
+
+/// What a robot reported of the decision behind one step, as the world passed it on.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Reported {
+    /// The velocity it commanded (m/s).
+    pub commanded: Vec2,
+    /// Whether ORCA's 3-D fallback chose it.
+    pub fallback: bool,
+    /// Its nearest robot neighbour and its share toward it.
+    pub nearest: Option<(usize, f32)>,
+    /// How far its broadcast position was from the truth (m), if the world saw it.
+    pub belief_error: Option<f32>,
+    /// Declared lost.
+    pub lost: bool,
+}
+
+/// One classified event.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Diagnosis {
+    /// Its class.
+    pub cause: Cause,
+    /// For `unavoidable`: the gap between the two discs when the other came into range (m).
+    pub entry_gap: Option<f32>,
+    /// For `unavoidable`: the distance both needed to brake then, closing as they were (m).
+    pub braking_distance: Option<f32>,
+}
+
+#[derive(Clone, Debug)]
+struct Record {
+    bodies: Vec<Body>,
+    reported: Vec<Reported>,
+}
+
+/// Classifies collision events; feed it every tick's truth with [`Classifier::record`], then
+/// the tick's new events to [`Classifier::classify`].
+#[derive(Clone, Debug)]
+pub struct Classifier {
+    radius: Vec<f32>,
+    max_accel: Vec<f32>,
+    range: Vec<f32>,
+    /// The position error a robot's avoidance allowed for (m).
+    margin: Vec<f32>,
+    /// A commanded velocity missed by more than this counts as not reached (m/s).
+    unreached: Vec<f32>,
+    history: VecDeque<Record>,
+    counts: CauseCounts,
+}
+
+impl Classifier {
+    /// A classifier for `scenario` as run (its `[avoidance]` resolved by the preset).
+    pub fn new(scenario: &Scenario) -> Classifier {
+        let robots = &scenario.robots;
+        let avoidance = &scenario.avoidance;
+        let sigma = scenario.sensing.position_sigma;
+        Classifier {
+            radius: robots.iter().map(|robot| robot.params.radius).collect(),
+            max_accel: robots.iter().map(|robot| robot.params.max_accel).collect(),
+            range: (0..robots.len()).map(|index| scenario.neighbor_limits(index).0).collect(),
+            margin: robots
+                .iter()
+                .map(|_| if avoidance.uncertainty { avoidance.margin_sigmas * sigma } else { 0.0 })
+                .collect(),
+            // A tenth of a step's change: what belief noise makes of a reachable command.
+            unreached: robots
+                .iter()
+                .map(|robot| (0.1 * robot.params.max_accel * scenario.dt).max(1e-3))
+                .collect(),
+            history: VecDeque::with_capacity(HISTORY_TICKS),
+            counts: CauseCounts::default(),
+        }
+    }
+
+    /// Records one tick: the true states and what each robot reported of the step to them.
+    /// Slices of the wrong length are ignored (the tally reports those).
+    pub fn record(&mut self, bodies: &[Body], reported: &[Reported]) {
+        if bodies.len() != self.radius.len() || reported.len() != self.radius.len() {
+            return;
+        }
+        let mut record = if self.history.len() == HISTORY_TICKS {
+            self.history.pop_front().unwrap_or_else(|| Record { bodies: Vec::new(), reported: Vec::new() })
+        } else {
+            Record {
+                bodies: Vec::with_capacity(bodies.len()),
+                reported: Vec::with_capacity(bodies.len()),
+            }
+        };
+        record.bodies.clear();
+        record.bodies.extend_from_slice(bodies);
+        record.reported.clear();
+        record.reported.extend_from_slice(reported);
+        self.history.push_back(record);
+    }
+
+    /// Events by class so far.
+    pub fn counts(&self) -> CauseCounts {
+        self.counts
+    }
+
+    /// Classifies `event`, which the tally found in the tick recorded last, and counts it.
+    pub fn classify(&mut self, event: &CollisionEvent) -> Diagnosis {
+        let diagnosis = self.diagnose(event);
+        *self.counts.slot(diagnosis.cause) += 1;
+        diagnosis
+    }
+
+    fn diagnose(&self, event: &CollisionEvent) -> Diagnosis {
+        let plain = |cause| Diagnosis {
+            cause,
+            entry_gap: None,
+            braking_distance: None,
+        };
+        let robot = event.robot;
+        if robot >= self.radius.len() || self.history.is_empty() {
+            return plain(Cause::Unexplained);
+        }
+        let other = match event.with {
+            Other::Robot(other) if other < self.radius.len() => Some(other),
+            Other::Mover(_) => return plain(Cause::Mover),
+            _ => None,
+        };
+        let window = self.history.iter().rev().take(WINDOW_TICKS);
+        let pair: Vec<usize> = std::iter::once(robot).chain(other).collect();
+        if window.clone().any(|record| pair.iter().any(|&id| record.reported[id].lost)) {
+            return plain(Cause::Lost);
+        }
+        if let Some(other) = other
+            && let Some((entry_gap, braking_distance)) = self.entry(robot, other)
+            && entry_gap < braking_distance
+        {
+            return Diagnosis {
+                cause: Cause::Unavoidable,
+                entry_gap: Some(entry_gap),
+                braking_distance: Some(braking_distance),
+            };
+        }
+        if window.clone().any(|record| pair.iter().any(|&id| record.reported[id].fallback)) {
+            return plain(Cause::Infeasible);
+        }
+        let missed = |record: &Record, id: usize| {
+            (record.reported[id].commanded - record.bodies[id].velocity).length() > self.unreached[id]
+        };
+        if window.clone().any(|record| pair.iter().any(|&id| missed(record, id))) {
+            return plain(Cause::Unreached);
+        }
+        let off = |record: &Record| {
+            let error: f32 = pair.iter().map(|&id| record.reported[id].belief_error.unwrap_or(0.0)).sum();
+            let margin: f32 = pair.iter().map(|&id| self.margin[id]).sum();
+            error > margin
+        };
+        if window.clone().any(off) {
+            return plain(Cause::Sensing);
+        }
+        if let Some(other) = other {
+            let short = |record: &Record| match (record.reported[robot].nearest, record.reported[other].nearest) {
+                (Some((a_nearest, a_share)), Some((b_nearest, b_share))) => {
+                    a_nearest == other && b_nearest == robot && a_share + b_share < 1.0 - 1e-3
+                }
+                _ => false,
+            };
+            if window.clone().any(short) {
+                return plain(Cause::Shares);
+            }
+        }
+        plain(Cause::Unexplained)
+    }
+
+    /// When `other` last came within `robot`'s neighbour range (within the history): the
+    /// gap between their discs then, and the distance both needed to stop closing in, each
+    /// braking at its limit from the speed at which it approached the other.
+    fn entry(&self, robot: usize, other: usize) -> Option<(f32, f32)> {
+        let range = self.range[robot].max(self.range[other]);
+        let mut entered = None;
+        for record in self.history.iter().rev() {
+            let (a, b) = (record.bodies[robot], record.bodies[other]);
+            if a.position.distance(b.position) >= range {
+                break;
+            }
+            entered = Some(record);
+        }
+        let record = entered?;
+        // In range for the whole history (or from the start): it came in long ago.
+        if std::ptr::eq(record, &self.history[0]) {
+            return None;
+        }
+        let (a, b) = (record.bodies[robot], record.bodies[other]);
+        let toward = (b.position - a.position).normalize_or_zero();
+        let brake = |speed: f32, max_accel: f32| {
+            if max_accel.is_finite() { speed.max(0.0).powi(2) / (2.0 * max_accel) } else { 0.0 }
+        };
+        let gap = a.position.distance(b.position) - self.radius[robot] - self.radius[other];
+        let braking = brake(a.velocity.dot(toward), self.max_accel[robot]) + brake(-b.velocity.dot(toward), self.max_accel[other]);
+        Some((gap, braking))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(text_avoidance: &str) -> Scenario {
+        let text = format!(
+            "name = \"t\"\ndt = 0.1\nmax_steps = 100\n{text_avoidance}\n[defaults]\nradius = 1.0\nmax_speed = 10.0\nmax_accel = 10.0\nneighbor_dist = 15.0\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [50.0, 0.0]\n\n[[agents]]\nstart = [40.0, 0.0]\ngoal = [-10.0, 0.0]\n"
+        );
+        Scenario::from_toml(&text, "t.toml").unwrap()
+    }
+
+    fn body(x: f32, vx: f32) -> Body {
+        Body {
+            position: Vec2::new(x, 0.0),
+            velocity: Vec2::new(vx, 0.0),
+        }
+    }
+
+    fn event() -> CollisionEvent {
+        CollisionEvent {
+            tick: 9,
+            time_s: 0.9,
+            robot: 0,
+            with: Other::Robot(1),
+        }
+    }
+
+    /// Two robots closing at 10 m/s each from 40 m apart: feeds the history, with `report`
+    /// saying what each robot reported at each tick.
+    fn approach(classifier: &mut Classifier, ticks: usize, gap_at: impl Fn(usize) -> f32, report: impl Fn(usize) -> [Reported; 2]) {
+        for tick in 0..ticks {
+            let half = (gap_at(tick) + 2.0) / 2.0;
+            let bodies = [body(20.0 - half, 10.0), body(20.0 + half, -10.0)];
+            let reported = report(tick).map(|mut reported| {
+                // Commanded what they have, unless a test says otherwise.
+                if reported.commanded == Vec2::ZERO {
+                    reported.commanded = Vec2::new(10.0, 0.0);
+                }
+                reported
+            });
+            let reported = [reported[0], Reported { commanded: -reported[1].commanded, ..reported[1] }];
+            classifier.record(&bodies, &reported);
+        }
+    }
+
+    #[test]
+    fn a_neighbour_entering_range_inside_both_braking_distances_is_unavoidable() {
+        // 15 m range; at 10 m/s and 10 m/s² each needs 5 m to stop: in range at a 9 m gap.
+        let mut classifier = Classifier::new(&scenario(""));
+        approach(&mut classifier, 8, |tick| 39.0 - 5.0 * tick as f32, |_| [Reported::default(); 2]);
+        let diagnosis = classifier.classify(&event());
+        assert_eq!(diagnosis.cause, Cause::Unavoidable, "{diagnosis:?}");
+        assert_eq!((diagnosis.entry_gap, diagnosis.braking_distance), (Some(9.0), Some(10.0)), "{diagnosis:?}");
+        assert_eq!(classifier.counts().unavoidable, 1);
+    }
+
+    #[test]
+    fn a_fallback_in_the_window_is_infeasible_when_physics_allowed_braking() {
+        // A physical horizon: in range from 49 m, far enough to brake.
+        let mut classifier = Classifier::new(&scenario("[avoidance]\nhorizon = \"physical\"\n"));
+        let fallback_at_the_end = |tick| {
+            let fallback = tick >= 8;
+            [Reported { fallback, ..Reported::default() }, Reported::default()]
+        };
+        approach(&mut classifier, 14, |tick| 52.0 - 4.0 * tick as f32, fallback_at_the_end);
+        assert_eq!(classifier.classify(&event()).cause, Cause::Infeasible);
+    }
+
+    #[test]
+    fn classes_are_tried_in_order() {
+        let horizon = "[avoidance]\nhorizon = \"physical\"\n";
+        let gap = |tick: usize| 52.0 - 4.0 * tick as f32;
+        // A command not reached.
+        let mut classifier = Classifier::new(&scenario(horizon));
+        approach(&mut classifier, 14, gap, |_| [Reported { commanded: Vec2::new(4.0, 0.0), ..Reported::default() }, Reported::default()]);
+        assert_eq!(classifier.classify(&event()).cause, Cause::Unreached);
+        // Positions off by more than no margin.
+        let mut classifier = Classifier::new(&scenario(horizon));
+        approach(&mut classifier, 14, gap, |_| [Reported { belief_error: Some(0.05), ..Reported::default() }, Reported::default()]);
+        assert_eq!(classifier.classify(&event()).cause, Cause::Sensing);
+        // Within the margin (3 x 5 cm each), it is no sensing failure.
+        let mut classifier = Classifier::new(&scenario("[avoidance]\nhorizon = \"physical\"\nuncertainty = true\n"));
+        approach(&mut classifier, 14, gap, |_| [Reported { belief_error: Some(0.05), ..Reported::default() }, Reported::default()]);
+        assert_eq!(classifier.classify(&event()).cause, Cause::Unexplained);
+        // Each other's nearest with shares of 0.3 and 0.4.
+        let mut classifier = Classifier::new(&scenario(horizon));
+        approach(&mut classifier, 14, gap, |_| {
+            [
+                Reported { nearest: Some((1, 0.3)), ..Reported::default() },
+                Reported { nearest: Some((0, 0.4)), ..Reported::default() },
+            ]
+        });
+        assert_eq!(classifier.classify(&event()).cause, Cause::Shares);
+        // A lost robot comes first of all.
+        let mut classifier = Classifier::new(&scenario(""));
+        approach(&mut classifier, 10, |tick| 38.0 - 4.0 * tick as f32, |_| [Reported::default(), Reported { lost: true, ..Reported::default() }]);
+        assert_eq!(classifier.classify(&event()).cause, Cause::Lost);
+        let mover = CollisionEvent { with: Other::Mover(0), ..event() };
+        assert_eq!(classifier.classify(&mover).cause, Cause::Mover);
+        assert_eq!(classifier.counts().display(), "lost 1, mover 1");
+    }
+
+    #[test]
+    fn robots_in_range_from_the_start_did_not_come_in_too_close() {
+        let mut classifier = Classifier::new(&scenario(""));
+        approach(&mut classifier, 3, |tick| 12.0 - 4.0 * tick as f32, |_| [Reported::default(); 2]);
+        assert_eq!(classifier.classify(&event()).cause, Cause::Unexplained);
+    }
+}
