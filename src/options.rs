@@ -90,10 +90,10 @@ pub enum AlgorithmArg {
     /// ORCA, with the scenario's `[avoidance]` settings.
     Orca,
     /// ORCA-FL as the paper reads, with the scenario's `[fuzzy]` and `[avoidance]`.
-    #[default]
     OrcaFl,
     /// ORCA that respects the acceleration limit, the sensing uncertainty and a physical
-    /// neighbour horizon.
+    /// neighbour horizon (the default: in the measured runs it collided least).
+    #[default]
     OrcaRobust,
     /// ORCA-FL with reciprocal shares and reachable predictions, over orca-robust.
     OrcaFlRobust,
@@ -153,7 +153,7 @@ pub struct RunArgs {
     /// A built-in scenario name (`swarm scenarios`) or a .toml path.
     pub scenario: String,
     /// The controller every robot runs.
-    #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaFl)]
+    #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaRobust)]
     pub algorithm: AlgorithmArg,
     /// Speed limit and preferred speed of every robot (m/s), instead of the scenario's.
     #[arg(long)]

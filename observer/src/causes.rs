@@ -82,7 +82,7 @@ impl Cause {
 }
 
 /// Collision events by class.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct CauseCounts {
     /// [`Cause::Lost`].
     pub lost: u64,
@@ -113,6 +113,13 @@ impl CauseCounts {
             Cause::Sensing => &mut self.sensing,
             Cause::Shares => &mut self.shares,
             Cause::Unexplained => &mut self.unexplained,
+        }
+    }
+
+    /// Both counts added, class by class.
+    pub fn add(&mut self, other: &CauseCounts) {
+        for cause in Cause::ALL {
+            *self.slot(cause) += other.get(cause);
         }
     }
 

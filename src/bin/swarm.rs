@@ -77,7 +77,7 @@ enum Command {
         scenario: String,
         /// `orca`, `orca-fl` (the paper's fuzzy responsibility and prediction), or their
         /// robust presets `orca-robust` and `orca-fl-robust`.
-        #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaFl)]
+        #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaRobust)]
         algorithm: AlgorithmArg,
         /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
         #[arg(long)]

@@ -263,6 +263,9 @@ pub struct RunResult {
     pub max_accel_seen: f32,
     /// Robots lost.
     pub lost: usize,
+    /// Collision events by cause.
+    #[serde(default)]
+    pub collision_causes: observer::causes::CauseCounts,
 }
 
 /// The collision counts of a report.
@@ -401,6 +404,8 @@ pub struct Outcome {
     pub max_accel_seen: f32,
     /// Each run that gave a report, with its seed.
     pub per_seed: Vec<RunResult>,
+    /// Collision events by cause, summed over the runs.
+    pub collision_causes: observer::causes::CauseCounts,
 }
 
 impl Outcome {
@@ -438,6 +443,10 @@ impl Outcome {
             lost: values(&|result| result.lost as f64),
             max_speed_seen: results.iter().map(|result| result.max_speed_seen).fold(0.0, f32::max),
             max_accel_seen: results.iter().map(|result| result.max_accel_seen).fold(0.0, f32::max),
+            collision_causes: results.iter().fold(observer::causes::CauseCounts::default(), |mut sum, result| {
+                sum.add(&result.collision_causes);
+                sum
+            }),
             per_seed: results,
         }
     }

@@ -145,8 +145,8 @@ impl SweepCommand {
 /// The sweep as a Markdown table, then the paired differences.
 pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "| scenario | vmax | algorithm | collisions | robot-robot | steps | arrived | oscillating |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "| scenario | vmax | algorithm | collisions | robot-robot | causes (all runs) | steps | arrived | oscillating |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
     for point in points {
         let outcome = &point.outcome;
         let steps = outcome.steps.map_or_else(
@@ -156,17 +156,21 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
         let failed = outcome.failed_note();
         let _ = writeln!(
             out,
-            "| {scenario} | {} | {} | {}{failed} | {} | {steps} | {:.1}/{} | {:.1} |",
+            "| {scenario} | {} | {} | {}{failed} | {} | {} | {steps} | {:.1}/{} | {:.1} |",
             point.vmax,
             point.algorithm,
             outcome.collisions.display(1),
             outcome.robot_robot.display(1),
+            outcome.collision_causes.display(),
             outcome.arrived.mean,
             outcome.robots,
             outcome.oscillating.mean,
         );
     }
-    let _ = writeln!(out, "\n{seeds} seed(s) per point; collisions: mean ± half the 95% interval over seeds.");
+    let _ = writeln!(
+        out,
+        "\n{seeds} seed(s) per point; collisions: mean ± half the 95% interval over seeds; causes: the observer's class of each collision event, summed over the runs."
+    );
     let paired = paired_markdown(points.iter().filter_map(|point| point.paired.as_ref()));
     if !paired.is_empty() {
         let _ = write!(out, "\n{paired}");

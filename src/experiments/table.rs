@@ -168,9 +168,9 @@ pub fn markdown(rows: &[Row], seeds: u64) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "| exp | scenario | vmax | algorithm | steps | paper steps | sim time (s) | wall (s) | paper elapsed (s) | collisions | paper collisions | arrived | oscillating | max speed | max accel |"
+        "| exp | scenario | vmax | algorithm | steps | paper steps | sim time (s) | wall (s) | paper elapsed (s) | collisions | paper collisions | causes (all runs) | arrived | oscillating | max speed | max accel |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for row in rows {
         let outcome = &row.outcome;
         let steps = match outcome.steps {
@@ -183,7 +183,7 @@ pub fn markdown(rows: &[Row], seeds: u64) -> String {
         let failed = outcome.failed_note();
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {steps} | {} | {} | {:.2} | {} | {}{failed} | {} | {:.1}/{} | {:.1} | {:.1} | {:.1} |",
+            "| {} | {} | {} | {} | {steps} | {} | {} | {:.2} | {} | {}{failed} | {} | {} | {:.1}/{} | {:.1} | {:.1} | {:.1} |",
             row.experiment,
             row.scenario,
             row.vmax,
@@ -194,6 +194,7 @@ pub fn markdown(rows: &[Row], seeds: u64) -> String {
             or_dash(row.paper_elapsed_s, |elapsed| format!("{elapsed:.1}")),
             outcome.collisions.display(1),
             or_dash(row.paper_collisions, |collisions| collisions.to_string()),
+            outcome.collision_causes.display(),
             outcome.arrived.mean,
             outcome.robots,
             outcome.oscillating.mean,
@@ -204,7 +205,7 @@ pub fn markdown(rows: &[Row], seeds: u64) -> String {
     let _ = writeln!(
         out,
         "\n{seeds} seed(s) per cell. steps, sim time: until every robot had arrived (mean over the runs where they did; - in none). \
-         collisions: mean ± half the 95% interval over seeds. arrived, oscillating: robots per run (mean). \
+         collisions: mean ± half the 95% interval over seeds. causes: the observer's class of each collision event (docs/observer.md), summed over the runs. arrived, oscillating: robots per run (mean). \
          wall: our wall-clock time per run; the paper's elapsed time reads as its simulator's wall-clock time."
     );
     if rows.iter().any(|row| !row.in_paper) {

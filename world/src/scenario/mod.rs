@@ -498,9 +498,9 @@ pub enum Algorithm {
     Orca,
     /// ORCA-FL as the paper reads: fuzzy responsibility (FLC1) and prediction (FLC2), with
     /// the scenario's `[fuzzy]` and `[avoidance]`.
-    #[default]
     OrcaFl,
-    /// ORCA that respects the robot's limits: `[avoidance]` all on.
+    /// ORCA that respects the robot's limits: `[avoidance]` all on (the default).
+    #[default]
     OrcaRobust,
     /// ORCA-FL that keeps reciprocity, over robust ORCA: `[avoidance]` all on and
     /// [`Fuzzy::robust`].
