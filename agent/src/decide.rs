@@ -87,7 +87,7 @@ impl Decider {
     /// `robot_neighbors` are the robots it considers, nearest first, with the reciprocal
     /// share; `motions` what it knows of each (same order), `own` of itself. `movers` are the
     /// moving obstacles it senses: they do not avoid, so the robot takes all of the avoidance
-    /// on itself. The policy then shapes the neighbours (ORCA-FL), and the robust parts the
+    /// on itself (`mover_share` of it, a scenario may say). The policy then shapes the neighbours (ORCA-FL), and the robust parts the
     /// rules turn on apply: the reachable velocities, the uncertainty margins.
     #[allow(clippy::too_many_arguments)]
     pub fn decide(
@@ -129,7 +129,7 @@ impl Decider {
         self.mover_sigmas.clear();
         for mover in movers {
             self.neighbors.push(Neighbor {
-                responsibility: 1.0,
+                responsibility: rules.avoidance.mover_share,
                 ..Neighbor::reciprocal(mover.position, mover.velocity, mover.radius)
             });
             self.mover_sigmas.push(mover.position_sigma);

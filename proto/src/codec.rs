@@ -578,6 +578,12 @@ fn check_scenario(scenario: &Scenario) -> Result<(), DecodeError> {
     finite("clearance", scenario.avoidance.clearance)?;
     not_negative("clearance", scenario.avoidance.clearance)?;
     finite("clearance_steps", scenario.avoidance.clearance_steps)?;
+    if !(scenario.avoidance.mover_share > 0.0 && scenario.avoidance.mover_share <= 1.0) {
+        return Err(DecodeError::OutOfRange {
+            field: "mover_share",
+            value: f64::from(scenario.avoidance.mover_share),
+        });
+    }
     not_negative("clearance_steps", scenario.avoidance.clearance_steps)?;
     Ok(())
 }

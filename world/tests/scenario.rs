@@ -1656,3 +1656,15 @@ fn the_physical_horizon_covers_both_robots_closing_and_braking() {
     circle.medium.range = 30.0;
     assert_eq!(circle.neighbor_limits(0).0, 30.0);
 }
+
+#[test]
+fn a_mover_share_must_be_above_zero_and_at_most_one() {
+    for (value, word) in [("0.0", "more than 0"), ("1.5", "between 0 and 1")] {
+        let e = error(&format!(
+            "name = \"t\"\ndt = 0.1\nmax_steps = 10\n\n[avoidance]\nmover_share = {value}\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [5.0, 0.0]\n"
+        ));
+        assert_error(&e, 6, "avoidance.mover_share", word);
+    }
+    let half = load("name = \"t\"\ndt = 0.1\nmax_steps = 10\n\n[avoidance]\nmover_share = 0.5\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [5.0, 0.0]\n");
+    assert_eq!(half.avoidance.mover_share, 0.5);
+}

@@ -267,6 +267,10 @@ pub struct Avoidance {
     pub clearance_steps: f32,
     /// Which neighbours are considered.
     pub horizon: Horizon,
+    /// The robot's share of the avoidance of a moving obstacle: 1 (the default), since a
+    /// mover does not avoid; 0.5 treats it as a reciprocal agent, which is a hypothesis about
+    /// the paper's ORCA, kept to test it.
+    pub mover_share: f32,
 }
 
 impl Default for Avoidance {
@@ -278,6 +282,7 @@ impl Default for Avoidance {
             clearance: 0.0,
             clearance_steps: 0.0,
             horizon: Horizon::Fixed,
+            mover_share: 1.0,
         }
     }
 }
@@ -302,6 +307,7 @@ impl Avoidance {
             clearance: Self::ROBUST_CLEARANCE,
             clearance_steps: Self::ROBUST_CLEARANCE_STEPS,
             horizon: Horizon::Physical,
+            mover_share: 1.0,
         }
     }
 
@@ -555,6 +561,7 @@ impl Algorithm {
         let given = |value: f32, default: f32| if value > 0.0 { value } else { default };
         scenario.avoidance = Avoidance {
             margin_sigmas: written.margin_sigmas,
+            mover_share: written.mover_share,
             clearance: given(written.clearance, robust.clearance),
             clearance_steps: given(written.clearance_steps, robust.clearance_steps),
             ..robust
@@ -972,6 +979,12 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         if let Some(v) = table.number("clearance_steps", Bound::NonNegative)? {
             rvo2(&table, "clearance_steps", v > 0.0)?;
             avoidance.clearance_steps = v as f32;
+        }
+        if let Some(v) = table.number("mover_share", Bound::Probability)? {
+            if v == 0.0 {
+                return Err(table.complaint_about("mover_share", "must be more than 0: a robot must take some of a mover's avoidance"));
+            }
+            avoidance.mover_share = v as f32;
         }
         if let Some(horizon) = table.choice("horizon", &[("fixed", Horizon::Fixed), ("physical", Horizon::Physical)])? {
             rvo2(&table, "horizon", horizon == Horizon::Physical)?;
