@@ -66,6 +66,13 @@ pub struct Choice {
     pub decision: Decision,
 }
 
+/// How many of `positions` lie strictly within `reach` of `at`: the density the reciprocal
+/// controllers take, counted alike by the robot processes and the in-process runner.
+pub fn count_within(at: Vec2, reach: f32, positions: impl IntoIterator<Item = Vec2>) -> usize {
+    let reach_sq = reach * reach;
+    positions.into_iter().filter(|position| (*position - at).length_squared() < reach_sq).count()
+}
+
 /// How far a robot heard `delay` seconds ago may be from where it is extrapolated at its
 /// broadcast velocity: it may have accelerated all along (at most twice its speed limit).
 fn delay_margin(motion: &Motion, delay: f32) -> f32 {

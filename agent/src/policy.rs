@@ -173,6 +173,7 @@ impl OrcaFl {
         let distance = f64::from(gap.max(0.0) / self.sensor_range * self.settings.distance_at_range);
         let (speed, accel) = self.motion_inputs(velocity, acceleration, max_speed, max_accel, dt);
         self.run(&self.flc1, &self.flc1_ranges, [distance, speed, accel])
+            .filter(|share| share.is_finite())
             .map_or(ORCA_DEFAULTS.0, |share| share.clamp(0.0, 1.0))
     }
 
@@ -181,6 +182,7 @@ impl OrcaFl {
         let (speed, accel) = self.motion_inputs(velocity, acceleration, max_speed, max_accel, dt);
         let density = density as f64 * f64::from(self.settings.density_per_neighbor);
         self.run(&self.flc2, &self.flc2_ranges, [speed, density, accel])
+            .filter(|factor| factor.is_finite())
             .map_or(ORCA_DEFAULTS.1, |factor| factor.max(0.0))
     }
 
@@ -209,10 +211,9 @@ impl OrcaFl {
         motion: Motion,
         density: usize,
     ) -> (f32, f32) {
-        let gap = neighbor.position.distance(robot.position) - robot.radius - neighbor.radius;
-        if !gap.is_finite() {
+        let Some(gap) = surface_gap(robot, neighbor) else {
             return ORCA_DEFAULTS;
-        }
+        };
         (
             self.flc1(gap, neighbor.velocity, motion.acceleration, robot.max_speed, max_accel, dt),
             self.flc2(neighbor.velocity, motion.acceleration, robot.max_speed, max_accel, dt, density),
@@ -245,10 +246,9 @@ impl OrcaFl {
         let own_predicted = (s.prediction == Prediction::Reachable)
             .then(|| self.predict(robot.velocity, own.acceleration, own.max_speed, own.max_accel, dt, lead, own.density));
         for (neighbor, motion) in neighbors[..count].iter_mut().zip(motions) {
-            let gap = neighbor.position.distance(robot.position) - robot.radius - neighbor.radius;
-            if !gap.is_finite() {
+            let Some(gap) = surface_gap(robot, neighbor) else {
                 continue;
-            }
+            };
             // The paper's inputs scale by the deciding robot's limits; the reciprocal ones by
             // each robot's own, so that both robots of a pair compute the same numbers.
             let (max_speed, max_accel, density) = match (s.shares, s.prediction) {
@@ -282,10 +282,9 @@ impl OrcaFl {
             // keep), its velocity predicted with the deciding robot's limits (a mover's are
             // unknown).
             for mover in &mut neighbors[robots..] {
-                let gap = mover.position.distance(robot.position) - robot.radius - mover.radius;
-                if !gap.is_finite() {
+                let Some(gap) = surface_gap(robot, mover) else {
                     continue;
-                }
+                };
                 mover.responsibility = match s.shares {
                     Shares::Half => mover.responsibility,
                     _ => self.flc1(gap, mover.velocity, Vec2::ZERO, robot.max_speed, own.max_accel, dt),
@@ -301,6 +300,12 @@ impl OrcaFl {
             }
         }
     }
+}
+
+/// The distance between the robot's disc and the neighbour's (m); `None` when not finite.
+fn surface_gap(robot: &Robot, neighbor: &Neighbor) -> Option<f32> {
+    let gap = neighbor.position.distance(robot.position) - robot.radius - neighbor.radius;
+    gap.is_finite().then_some(gap)
 }
 
 /// The decision rule a robot runs.

@@ -102,7 +102,11 @@ impl Runner {
             nearest: NearestNeighbors::default(),
             neighbors: Vec::new(),
             densities: Vec::new(),
-            rules: Rules::of(scenario),
+            // No medium here: every robot knows every state of this very step.
+            rules: Rules {
+                delay: 0.0,
+                ..Rules::of(scenario)
+            },
             decider: Decider::default(),
             scenario: scenario.clone(),
         }

@@ -259,3 +259,21 @@ fn fallback_answers_when_the_obstacle_lines_themselves_conflict() {
     assert!(used_fallback);
     assert!(v.is_finite() && v.length() <= max_speed * (1.0 + 1e-4), "{v:?}");
 }
+
+/// A fast robot that cannot turn away from an obstacle in one step: the obstacle line fails
+/// within the reachable disc. The fallback then takes the least bad reachable velocity (the
+/// hardest braking away from the wall), not the 2-D program's partial result, which ignored the
+/// obstacle and drove on toward the goal.
+#[test]
+fn an_obstacle_no_reachable_velocity_meets_is_braked_for_not_ignored() {
+    // Wall ahead: only velocities with x <= -1 are allowed (the left of a line through
+    // (-1, 0) pointing up).
+    let wall = Line { point: Vec2::new(-1.0, 0.0), direction: Vec2::new(0.0, 1.0) };
+    let current = Vec2::new(10.0, 0.0);
+    let region = Region::new(10.0, Some(Disc { center: current, radius: 2.0 }));
+    let mut projected = Vec::new();
+    let (v, used_fallback) = solve(&[wall], 1, region, Vec2::new(10.0, 0.0), &mut projected);
+    assert!(used_fallback);
+    assert!((v - current).length() <= 2.0 + 1e-4, "{v:?} is out of reach");
+    assert!((v - Vec2::new(8.0, 0.0)).length() < 1e-3, "not braking as hard as it can: {v:?}");
+}

@@ -177,9 +177,11 @@ struct Record {
 #[derive(Clone, Debug)]
 pub struct Classifier {
     radius: Vec<f32>,
-    max_accel: Vec<f32>,
+    params: Vec<world::scenario::RobotParams>,
     range: Vec<f32>,
-    /// The position error a robot's avoidance allowed for (m).
+    /// The position error a robot's avoidance allowed for (m): `margin_sigmas` times the
+    /// sensing noise's deviation. The robot's own margin is at its filter's deviation, which is
+    /// smaller: this errs toward not blaming sensing.
     margin: Vec<f32>,
     /// A commanded velocity missed by more than this counts as not reached (m/s).
     unreached: Vec<f32>,
@@ -195,7 +197,7 @@ impl Classifier {
         let sigma = scenario.sensing.position_sigma;
         Classifier {
             radius: robots.iter().map(|robot| robot.params.radius).collect(),
-            max_accel: robots.iter().map(|robot| robot.params.max_accel).collect(),
+            params: robots.iter().map(|robot| robot.params).collect(),
             range: (0..robots.len()).map(|index| scenario.neighbor_limits(index).0).collect(),
             margin: robots
                 .iter()
@@ -325,11 +327,10 @@ impl Classifier {
         }
         let (a, b) = (record.bodies[robot], record.bodies[other]);
         let toward = (b.position - a.position).normalize_or_zero();
-        let brake = |speed: f32, max_accel: f32| {
-            if max_accel.is_finite() { speed.max(0.0).powi(2) / (2.0 * max_accel) } else { 0.0 }
-        };
         let gap = a.position.distance(b.position) - self.radius[robot] - self.radius[other];
-        let braking = brake(a.velocity.dot(toward), self.max_accel[robot]) + brake(-b.velocity.dot(toward), self.max_accel[other]);
+        // Only the speed toward the other needs braking.
+        let braking = self.params[robot].braking_distance(a.velocity.dot(toward).max(0.0))
+            + self.params[other].braking_distance((-b.velocity.dot(toward)).max(0.0));
         Some((gap, braking))
     }
 }

@@ -233,6 +233,12 @@ impl Command {
             nearest: None,
         }
     }
+
+    /// The command kept for a tick the robot missed: its velocity holds, as a motor
+    /// controller would keep it, but no decision was made for that tick to report on.
+    pub fn hold(&mut self) {
+        *self = Self::velocity(self.robot, self.velocity);
+    }
 }
 
 /// One robot's true state.

@@ -650,6 +650,7 @@ mod tests {
             max_speed_seen: 10.0,
             max_accel_seen: 20.0,
             lost: 0,
+            collision_causes: Default::default(),
         }
     }
 

@@ -295,6 +295,7 @@ mod tests {
             max_speed_seen: 1.0,
             max_accel_seen: 1.0,
             lost: 0,
+            collision_causes: Default::default(),
         };
         let configs: Vec<Config> = [AlgorithmArg::Orca, AlgorithmArg::OrcaFl]
             .map(|algorithm| Config {

@@ -294,7 +294,13 @@ fn wait_for_setup(
 fn kept_reach(id: usize, scenario: &world::scenario::Scenario) -> f32 {
     let fastest = scenario.robots.iter().map(|robot| robot.params.max_speed).fold(0.0, f32::max);
     let ticks = (scenario.medium.delay_ticks + 2) as f32;
-    TRACKING_REACH * scenario.neighbor_limits(id).0 + 2.0 * fastest * scenario.dt * ticks + scenario.robots[id].params.radius
+    tracking_reach(id, scenario) + 2.0 * fastest * scenario.dt * ticks + scenario.robots[id].params.radius
+}
+
+/// How far from itself a robot tracks others: twice its neighbour range, and at least as far
+/// as the density of its farthest neighbour reaches (the reciprocal controllers count it).
+fn tracking_reach(id: usize, scenario: &world::scenario::Scenario) -> f32 {
+    (TRACKING_REACH * scenario.neighbor_limits(id).0).max(scenario.widest_neighbor_reach())
 }
 
 struct Robot {
@@ -395,7 +401,7 @@ impl Robot {
         // is tracked before it becomes one.
         let params = &self.spec.params;
         let (range, count) = scenario.neighbor_limits(self.id as usize);
-        let tracked_sq = (TRACKING_REACH * range).powi(2);
+        let tracked_sq = tracking_reach(self.id as usize, scenario).powi(2);
         self.candidates.clear();
         if let Some(states) = self.heard.get(&heard_tick) {
             for state in states.values() {
@@ -434,15 +440,18 @@ impl Robot {
             || fuzzy.shares == world::scenario::Shares::Reciprocal
             || fuzzy.prediction == world::scenario::Prediction::Reachable;
         let count_density = fuzzy.prediction == world::scenario::Prediction::Reachable;
-        let density_sq = params.neighbor_dist * params.neighbor_dist;
         let me = (self.id, own.position);
-        // Robots within `neighbor_dist` of `subject`, itself not counted: the candidates (every
-        // robot heard but this one) and this one.
+        // Robots within the subject's own `neighbor_dist` of it, itself not counted: the
+        // candidates (every robot heard but this one) and this one; as the runner counts.
         let density_around = |subject: (u32, Vec2), candidates: &[State]| {
             let (subject_id, at) = subject;
-            let near = |position: Vec2| (position - at).length_squared() < density_sq;
-            candidates.iter().filter(|other| other.robot != subject_id && near(other.position)).count()
-                + usize::from(subject_id != me.0 && near(me.1))
+            let reach = scenario.robots.get(subject_id as usize).map_or(params.neighbor_dist, |robot| robot.params.neighbor_dist);
+            let positions = candidates
+                .iter()
+                .filter(|other| other.robot != subject_id)
+                .map(|other| other.position)
+                .chain((subject_id != me.0).then_some(me.1));
+            agent::decide::count_within(at, reach, positions)
         };
         // A robot's own position error; its neighbours' broadcasts err alike (same sensors,
         // same filter), so theirs is taken to be the same.
@@ -523,10 +532,16 @@ impl Robot {
             movers,
             &self.policy,
         );
-        let nearest = self.nearest.ids().next().zip(self.decider.shaped_neighbors().first()).map(|(index, neighbor)| Share {
-            neighbor: self.candidates[index].robot,
-            share: neighbor.responsibility,
-        });
+        let nearest = self
+            .nearest
+            .ids()
+            .next()
+            .zip(self.decider.shaped_neighbors().first())
+            .filter(|(_, neighbor)| (0.0..=1.0).contains(&neighbor.responsibility))
+            .map(|(index, neighbor)| Share {
+                neighbor: self.candidates[index].robot,
+                share: neighbor.responsibility,
+            });
         Command {
             robot: self.id,
             velocity: choice.decision.velocity,

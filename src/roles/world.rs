@@ -479,8 +479,10 @@ impl World {
         }
     }
 
-    fn relay(&mut self, tick: u64, states: BTreeMap<u32, State>) -> Result<(), String> {
-        // The bodies are still those of the tick's start, which the States describe.
+    /// How far each robot's State of this tick is from its true position: the bodies are
+    /// still those of the tick's start, which the States describe. Lockstep only: in realtime
+    /// a State may be of an older tick, and the error would count its age.
+    fn note_belief_errors(&mut self, states: &BTreeMap<u32, State>) {
         for robot in &mut self.robots {
             robot.belief_error = None;
         }
@@ -489,6 +491,9 @@ impl World {
                 robot.belief_error = Some(state.position.distance(robot.body.position));
             }
         }
+    }
+
+    fn relay(&mut self, tick: u64, states: BTreeMap<u32, State>) -> Result<(), String> {
         if let Some(frame) = self.frame {
             let broadcasts = states
                 .into_values()
@@ -504,6 +509,7 @@ impl World {
         let mut uplink = Uplink::default();
         if self.states.is_some() {
             self.gather(tick, &mut uplink, Wanted::States)?;
+            self.note_belief_errors(&uplink.states);
             // States that come later missed the Frame: they are read and dropped.
             self.relay(tick, std::mem::take(&mut uplink.states))?;
         }
@@ -542,6 +548,7 @@ impl World {
                 self.robots[id].command = command;
                 self.robots[id].missed = 0;
             } else {
+                self.robots[id].command.hold();
                 self.robots[id].missed += 1;
                 if self.robots[id].missed >= silent_ticks {
                     self.declare_lost(id, "no command for a second");
@@ -566,6 +573,7 @@ impl World {
                 }
                 None => {
                     // Its last command holds, as a motor controller would keep it.
+                    self.robots[id].command.hold();
                     self.robots[id].missed += 1;
                     tracing::debug!("robot {id} missed a tick ({} in a row)", self.robots[id].missed);
                     if self.robots[id].missed >= LOST_AFTER_MISSED_TICKS {

@@ -1648,10 +1648,12 @@ fn the_physical_horizon_covers_both_robots_closing_and_braking() {
     let mut circle = Scenario::load("circle").unwrap();
     assert_eq!(circle.neighbor_limits(0), (15.0, 10));
     circle.avoidance.horizon = world::scenario::Horizon::Physical;
-    // 2 + 2 m of radii, 2 s at 10 + 10 m/s, 2.5 m of braking each (10²/(2 x 20)).
+    // 2 + 2 m of radii, 2 s at 10 + 10 m/s, 2.5 m of braking each (10²/(2 x 20)): the same
+    // for every robot.
     let (range, count) = circle.neighbor_limits(0);
     assert!((range - 49.0).abs() < 1e-4, "{range}");
     assert_eq!(count, circle.robots.len() - 1);
+    assert_eq!(circle.neighbor_limits(7), (range, count));
     // Never beyond what the medium carries.
     circle.medium.range = 30.0;
     assert_eq!(circle.neighbor_limits(0).0, 30.0);

@@ -103,7 +103,9 @@ impl Region {
 
     /// The two points where the speed circle and the reachable circle cross.
     fn corners(&self, disc: Disc) -> [Vec2; 2] {
-        let distance = disc.center.length();
+        // Concentric circles have no corners; only rounding gets here then (`new` drops a disc
+        // that holds or misses the speed disc): its nearest point on the speed circle will do.
+        let distance = disc.center.length().max(f32::MIN_POSITIVE);
         let along = (self.max_speed * self.max_speed - disc.radius * disc.radius + distance * distance)
             / (2.0 * distance);
         let across = (self.max_speed * self.max_speed - along * along).max(0.0).sqrt();
@@ -384,6 +386,15 @@ pub fn solve(
     let program = linear_program_2_in(lines, region, preferred);
     match program.failed_line {
         None => (program.velocity, false),
+        // An obstacle line that no reachable velocity meets (a fast robot that cannot turn in
+        // one step): the hard lines would fail every projected program too and leave the
+        // partial result, heading for the goal past the obstacle. Within a reachable disc the
+        // obstacle lines become soft then: the least bad reachable velocity for all lines.
+        // Without one RVO2's rule stands (its speed disc always holds a velocity for them).
+        Some(failed) if failed < hard_lines && region.reachable.is_some() => (
+            linear_program_3(lines, 0, failed, region, program.velocity, projected),
+            true,
+        ),
         Some(failed) => (
             linear_program_3(lines, hard_lines, failed, region, program.velocity, projected),
             true,

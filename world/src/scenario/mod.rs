@@ -91,6 +91,16 @@ impl RobotParams {
         approach: GoalApproach::Brake,
     };
 
+    /// How far the robot travels braking at its limit from `speed` to rest (m); 0 with an
+    /// infinite acceleration limit.
+    pub fn braking_distance(&self, speed: f32) -> f32 {
+        if self.max_accel.is_finite() {
+            speed * speed / (2.0 * self.max_accel)
+        } else {
+            0.0
+        }
+    }
+
     /// The distance within which obstacle edges are considered (RVO2's rule).
     pub fn obstacle_range(&self) -> f32 {
         self.time_horizon_obst * self.max_speed + self.radius
@@ -313,7 +323,10 @@ impl Avoidance {
 
     /// Whether any part is on.
     pub fn any(&self) -> bool {
-        self.acceleration || self.uncertainty || self.clearance > 0.0 || self.clearance_steps > 0.0 || self.horizon == Horizon::Physical
+        self.acceleration || self.uncertainty || self.clearance > 0.0
+            || self.clearance_steps > 0.0
+            || self.horizon == Horizon::Physical
+            || self.mover_share != 1.0
     }
 }
 
@@ -714,31 +727,30 @@ impl Scenario {
 
     /// How far and how many neighbours robot `index` considers: its `neighbor_dist` and
     /// `max_neighbors`, or with the physical horizon every robot within
-    /// r_a + r_b + (v_a + v_b) tau + v_a²/(2 a_a) + v_b²/(2 a_b) (the other taken at the
-    /// scenario's largest radius, speed and braking distance): nothing farther can come into
-    /// contact within the time horizon, even if both only start braking at its end. Bounded
-    /// by the medium's range, the farthest a robot can hear.
+    /// 2 r + 2 v tau + 2 v²/(2 a), at the scenario's largest radius, speed, time horizon and
+    /// braking distance: nothing farther can come into contact within the time horizon, even
+    /// if both only start braking at its end. The same for every robot, so that when one robot
+    /// of a pair considers the other, the other considers it too. Bounded by the medium's
+    /// range, the farthest a robot can hear.
     pub fn neighbor_limits(&self, index: usize) -> (f32, usize) {
         let params = &self.robots[index].params;
         if self.avoidance.horizon == Horizon::Fixed {
             return (params.neighbor_dist, params.max_neighbors);
         }
-        let braking = |p: &RobotParams| {
-            if p.max_accel.is_finite() {
-                p.max_speed * p.max_speed / (2.0 * p.max_accel)
-            } else {
-                0.0
-            }
-        };
-        let (widest, fastest, longest_braking) = self.robots.iter().fold((0.0_f32, 0.0_f32, 0.0_f32), |(r, v, b), robot| {
-            (r.max(robot.params.radius), v.max(robot.params.max_speed), b.max(braking(&robot.params)))
+        let (widest, fastest, longest, braking) = self.robots.iter().fold((0.0_f32, 0.0_f32, 0.0_f32, 0.0_f32), |(r, v, t, b), robot| {
+            let p = &robot.params;
+            (r.max(p.radius), v.max(p.max_speed), t.max(p.time_horizon), b.max(p.braking_distance(p.max_speed)))
         });
-        let reach = params.radius
-            + widest
-            + (params.max_speed + fastest) * params.time_horizon
-            + braking(params)
-            + longest_braking;
+        let reach = 2.0 * (widest + fastest * longest + braking);
         (reach.min(self.medium.range), self.robots.len().saturating_sub(1))
+    }
+
+    /// The farthest any robot looks for neighbours (m), and the largest `neighbor_dist` (the
+    /// reach of the density the reciprocal controllers count): what a robot must hear of.
+    pub fn widest_neighbor_reach(&self) -> f32 {
+        let widest = (0..self.robots.len()).map(|index| self.neighbor_limits(index).0).fold(0.0, f32::max);
+        let density = self.robots.iter().map(|robot| robot.params.neighbor_dist).fold(0.0, f32::max);
+        widest + density
     }
 
     /// The static obstacles as the polygons ORCA avoids.
@@ -981,6 +993,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
             avoidance.clearance_steps = v as f32;
         }
         if let Some(v) = table.number("mover_share", Bound::Probability)? {
+            rvo2(&table, "mover_share", v != 1.0)?;
             if v == 0.0 {
                 return Err(table.complaint_about("mover_share", "must be more than 0: a robot must take some of a mover's avoidance"));
             }
