@@ -5,9 +5,11 @@
 //! The classes, in the order they are tried (the first that fits is the event's):
 //!
 //! 1. `lost`: one of the two had been declared lost (a stopped disc that avoids no one);
-//! 2. `mover`: the robot met a moving obstacle (it does not avoid);
-//! 3. `unavoidable`: when the other robot came within the robot's neighbour range, the gap
-//!    between them was shorter than the distance both need to brake, closing as they were;
+//! 2. `unavoidable`: when the other robot came within the robot's neighbour range (a mover:
+//!    within its sensing range), the gap between them was shorter than the distance they
+//!    close in on each other while braking (a mover does not brake: it closes in for as long
+//!    as the robot brakes);
+//! 3. `mover`: the robot met a moving obstacle that it could have braked for;
 //! 4. `infeasible`: ORCA's half-planes had no common point for one of them (3-D fallback);
 //! 5. `unreached`: one of them did not reach its commanded velocity (acceleration limit);
 //! 6. `sensing`: the positions they broadcast were off the true ones by more than the margin
@@ -37,10 +39,10 @@ const HISTORY_TICKS: usize = 400;
 pub enum Cause {
     /// One of the two had been declared lost.
     Lost,
-    /// A moving obstacle.
-    Mover,
-    /// Came into range closer than both robots' braking distance.
+    /// Came into range closer than braking could stop them.
     Unavoidable,
+    /// A moving obstacle, in range early enough to brake for.
+    Mover,
     /// The linear program was infeasible for one of them (3-D fallback).
     Infeasible,
     /// One of them did not reach its commanded velocity.
@@ -57,8 +59,8 @@ impl Cause {
     /// Every class, in the order they are tried.
     pub const ALL: [Cause; 8] = [
         Cause::Lost,
-        Cause::Mover,
         Cause::Unavoidable,
+        Cause::Mover,
         Cause::Infeasible,
         Cause::Unreached,
         Cause::Sensing,
@@ -86,10 +88,10 @@ impl Cause {
 pub struct CauseCounts {
     /// [`Cause::Lost`].
     pub lost: u64,
-    /// [`Cause::Mover`].
-    pub mover: u64,
     /// [`Cause::Unavoidable`].
     pub unavoidable: u64,
+    /// [`Cause::Mover`].
+    pub mover: u64,
     /// [`Cause::Infeasible`].
     pub infeasible: u64,
     /// [`Cause::Unreached`].
@@ -170,6 +172,7 @@ pub struct Diagnosis {
 struct Record {
     bodies: Vec<Body>,
     reported: Vec<Reported>,
+    movers: Vec<Body>,
 }
 
 /// Classifies collision events; feed it every tick's truth with [`Classifier::record`], then
@@ -179,6 +182,9 @@ pub struct Classifier {
     radius: Vec<f32>,
     params: Vec<world::scenario::RobotParams>,
     range: Vec<f32>,
+    mover_radius: Vec<f32>,
+    /// How far a robot senses movers (m).
+    mover_range: f32,
     /// The position error a robot's avoidance allowed for (m): `margin_sigmas` times the
     /// sensing noise's deviation. The robot's own margin is at its filter's deviation, which is
     /// smaller: this errs toward not blaming sensing.
@@ -199,6 +205,8 @@ impl Classifier {
             radius: robots.iter().map(|robot| robot.params.radius).collect(),
             params: robots.iter().map(|robot| robot.params).collect(),
             range: (0..robots.len()).map(|index| scenario.neighbor_limits(index).0).collect(),
+            mover_radius: scenario.movers.iter().map(|mover| mover.shape.bounding_radius()).collect(),
+            mover_range: scenario.sensing.range,
             margin: robots
                 .iter()
                 .map(|_| if avoidance.uncertainty { avoidance.margin_sigmas * sigma } else { 0.0 })
@@ -213,24 +221,32 @@ impl Classifier {
         }
     }
 
-    /// Records one tick: the true states and what each robot reported of the step to them.
-    /// Slices of the wrong length are ignored (the tally reports those).
-    pub fn record(&mut self, bodies: &[Body], reported: &[Reported]) {
-        if bodies.len() != self.radius.len() || reported.len() != self.radius.len() {
+    /// Records one tick: the true states of the robots and movers, and what each robot
+    /// reported of the step to them. Slices of the wrong length are ignored (the tally
+    /// reports those).
+    pub fn record(&mut self, bodies: &[Body], reported: &[Reported], movers: &[Body]) {
+        if bodies.len() != self.radius.len() || reported.len() != self.radius.len() || movers.len() != self.mover_radius.len() {
             return;
         }
         let mut record = if self.history.len() == HISTORY_TICKS {
-            self.history.pop_front().unwrap_or_else(|| Record { bodies: Vec::new(), reported: Vec::new() })
+            self.history.pop_front().unwrap_or_else(|| Record {
+                bodies: Vec::new(),
+                reported: Vec::new(),
+                movers: Vec::new(),
+            })
         } else {
             Record {
                 bodies: Vec::with_capacity(bodies.len()),
                 reported: Vec::with_capacity(bodies.len()),
+                movers: Vec::with_capacity(movers.len()),
             }
         };
         record.bodies.clear();
         record.bodies.extend_from_slice(bodies);
         record.reported.clear();
         record.reported.extend_from_slice(reported);
+        record.movers.clear();
+        record.movers.extend_from_slice(movers);
         self.history.push_back(record);
     }
 
@@ -258,6 +274,16 @@ impl Classifier {
         }
         let other = match event.with {
             Other::Robot(other) if other < self.radius.len() => Some(other),
+            Other::Mover(mover) if mover < self.mover_radius.len() => {
+                return match self.mover_entry(robot, mover) {
+                    Some((entry_gap, braking_distance)) if entry_gap < braking_distance => Diagnosis {
+                        cause: Cause::Unavoidable,
+                        entry_gap: Some(entry_gap),
+                        braking_distance: Some(braking_distance),
+                    },
+                    _ => plain(Cause::Mover),
+                };
+            }
             Other::Mover(_) => return plain(Cause::Mover),
             _ => None,
         };
@@ -305,6 +331,32 @@ impl Classifier {
             }
         }
         plain(Cause::Unexplained)
+    }
+
+    /// When `mover` last came within the robot's sensing range (within the history): the gap
+    /// then, and how far they closed in while the robot braked at its limit from its speed
+    /// toward the mover, the mover going on as it went.
+    fn mover_entry(&self, robot: usize, mover: usize) -> Option<(f32, f32)> {
+        let reach = self.mover_range + self.mover_radius[mover];
+        let mut entered = None;
+        for record in self.history.iter().rev() {
+            if record.bodies[robot].position.distance(record.movers[mover].position) > reach {
+                break;
+            }
+            entered = Some(record);
+        }
+        let record = entered?;
+        if std::ptr::eq(record, &self.history[0]) {
+            return None;
+        }
+        let (a, m) = (record.bodies[robot], record.movers[mover]);
+        let toward = (m.position - a.position).normalize_or_zero();
+        let approach = a.velocity.dot(toward).max(0.0);
+        let params = &self.params[robot];
+        let braking_time = if params.max_accel.is_finite() { approach / params.max_accel } else { 0.0 };
+        let closing = params.braking_distance(approach) + (-m.velocity.dot(toward)).max(0.0) * braking_time;
+        let gap = a.position.distance(m.position) - self.radius[robot] - self.mover_radius[mover];
+        Some((gap, closing))
     }
 
     /// When `other` last came within `robot`'s neighbour range (within the history): the
@@ -376,7 +428,7 @@ mod tests {
                 reported
             });
             let reported = [reported[0], Reported { commanded: -reported[1].commanded, ..reported[1] }];
-            classifier.record(&bodies, &reported);
+            classifier.record(&bodies, &reported, &[]);
         }
     }
 
@@ -433,6 +485,7 @@ mod tests {
         approach(&mut classifier, 10, |tick| 38.0 - 4.0 * tick as f32, |_| [Reported::default(), Reported { lost: true, ..Reported::default() }]);
         assert_eq!(classifier.classify(&event()).cause, Cause::Lost);
         let mover = CollisionEvent { with: Other::Mover(0), ..event() };
+        // No such mover in this scenario: it is still a mover's.
         assert_eq!(classifier.classify(&mover).cause, Cause::Mover);
         assert_eq!(classifier.counts().display(), "lost 1, mover 1");
     }
@@ -442,5 +495,36 @@ mod tests {
         let mut classifier = Classifier::new(&scenario(""));
         approach(&mut classifier, 3, |tick| 12.0 - 4.0 * tick as f32, |_| [Reported::default(); 2]);
         assert_eq!(classifier.classify(&event()).cause, Cause::Unexplained);
+    }
+}
+
+#[cfg(test)]
+mod mover_tests {
+    use super::*;
+
+    /// A robot at 30 m/s (braking 22.5 m at 20 m/s²) toward a mover coming at 8 m/s that enters
+    /// the 15 m sensing range: unavoidable; the same mover sensed from 40 m away, a mover's.
+    #[test]
+    fn a_mover_sensed_inside_the_braking_distance_is_unavoidable() {
+        let text = |range: f32| {
+            format!(
+                "name = \"t\"\ndt = 0.1\nmax_steps = 100\n\n[defaults]\nradius = 1.0\nmax_speed = 30.0\nmax_accel = 20.0\n\n[sensing]\nrange = {range}\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [200.0, 0.0]\n\n[[movers]]\nradius = 2.0\nwaypoints = [[100.0, 0.0], [0.0, 0.0]]\nspeed = 8.0\n"
+            )
+        };
+        for (range, cause) in [(15.0, Cause::Unavoidable), (60.0, Cause::Mover)] {
+            let scenario = Scenario::from_toml(&text(range), "t.toml").unwrap();
+            let mut classifier = Classifier::new(&scenario);
+            // Closing at 38 m/s from 99 m apart, 3.8 m a tick.
+            for tick in 0..26 {
+                let t = tick as f32 * 0.1;
+                let robot = Body { position: Vec2::new(30.0 * t, 0.0), velocity: Vec2::new(30.0, 0.0) };
+                let mover = Body { position: Vec2::new(100.0 - 8.0 * t, 0.0), velocity: Vec2::new(-8.0, 0.0) };
+                let reported = Reported { commanded: robot.velocity, ..Reported::default() };
+                classifier.record(&[robot], &[reported], &[mover]);
+            }
+            let event = CollisionEvent { tick: 25, time_s: 2.5, robot: 0, with: Other::Mover(0) };
+            let diagnosis = classifier.classify(&event);
+            assert_eq!(diagnosis.cause, cause, "range {range}: {diagnosis:?}");
+        }
     }
 }

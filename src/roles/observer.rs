@@ -127,7 +127,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                     belief_error: robot.belief_error,
                     lost: robot.lost,
                 }));
-                classifier.record(&bodies, &reported);
+                classifier.record(&bodies, &reported, &movers);
                 if let Err(error) = tally.observe(tick, &bodies, &lost, &movers) {
                     tracing::warn!("observer: tick {tick}: {error}");
                 }
