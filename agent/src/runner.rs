@@ -54,6 +54,8 @@ pub struct Runner {
     motions: Vec<Motion>,
     /// Robots within each robot's `neighbor_dist` this step (the reciprocal FLC2's density).
     densities: Vec<usize>,
+    /// Each robot's neighbour range and count ([`Scenario::neighbor_limits`]).
+    limits: Vec<(f32, usize)>,
     rules: Rules,
     decider: Decider,
 }
@@ -82,9 +84,8 @@ impl Runner {
             .collect();
         // A third of the widest neighbour distance: small enough that a crowded query skips
         // most cells once its nearest are found, large enough that a sparse one visits few.
-        let cell_size = (0..scenario.robots.len())
-            .map(|index| scenario.neighbor_limits(index).0 / CELLS_PER_RANGE)
-            .fold(1.0e-3, f32::max);
+        let limits = scenario.all_neighbor_limits();
+        let cell_size = limits.iter().map(|&(range, _)| range / CELLS_PER_RANGE).fold(1.0e-3, f32::max);
         Self {
             policy,
             previous_velocities: vec![Vec2::ZERO; scenario.robots.len()],
@@ -102,6 +103,7 @@ impl Runner {
             nearest: NearestNeighbors::default(),
             neighbors: Vec::new(),
             densities: Vec::new(),
+            limits,
             // No medium here: every robot knows every state of this very step.
             rules: Rules {
                 delay: 0.0,
@@ -174,7 +176,7 @@ impl Runner {
             let spec = &self.scenario.robots[id];
             let body = self.bodies[id];
 
-            let (range, count) = self.scenario.neighbor_limits(id);
+            let (range, count) = self.limits[id];
             self.nearest.reset(count, range);
             self.grid.query(body.position, id, &mut self.nearest);
             self.neighbors.clear();

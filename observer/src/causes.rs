@@ -204,7 +204,7 @@ impl Classifier {
         Classifier {
             radius: robots.iter().map(|robot| robot.params.radius).collect(),
             params: robots.iter().map(|robot| robot.params).collect(),
-            range: (0..robots.len()).map(|index| scenario.neighbor_limits(index).0).collect(),
+            range: scenario.all_neighbor_limits().into_iter().map(|(range, _)| range).collect(),
             mover_radius: scenario.movers.iter().map(|mover| mover.shape.bounding_radius()).collect(),
             mover_range: scenario.sensing.range,
             margin: robots
@@ -338,17 +338,7 @@ impl Classifier {
     /// toward the mover, the mover going on as it went.
     fn mover_entry(&self, robot: usize, mover: usize) -> Option<(f32, f32)> {
         let reach = self.mover_range + self.mover_radius[mover];
-        let mut entered = None;
-        for record in self.history.iter().rev() {
-            if record.bodies[robot].position.distance(record.movers[mover].position) > reach {
-                break;
-            }
-            entered = Some(record);
-        }
-        let record = entered?;
-        if std::ptr::eq(record, &self.history[0]) {
-            return None;
-        }
+        let record = self.entered(|record| record.bodies[robot].position.distance(record.movers[mover].position) <= reach)?;
         let (a, m) = (record.bodies[robot], record.movers[mover]);
         let toward = (m.position - a.position).normalize_or_zero();
         let approach = a.velocity.dot(toward).max(0.0);
@@ -359,24 +349,20 @@ impl Classifier {
         Some((gap, closing))
     }
 
+    /// The first tick of the run of ticks, up to the newest, at which `within` holds: when
+    /// the pair last came in range. `None` when it does not hold now, or held through the
+    /// whole history (or from the start): then it came in long ago.
+    fn entered(&self, within: impl Fn(&Record) -> bool) -> Option<&Record> {
+        let inside = self.history.iter().rev().take_while(|record| within(record)).count();
+        (inside > 0 && inside < self.history.len()).then(|| &self.history[self.history.len() - inside])
+    }
+
     /// When `other` last came within `robot`'s neighbour range (within the history): the
     /// gap between their discs then, and the distance both needed to stop closing in, each
     /// braking at its limit from the speed at which it approached the other.
     fn entry(&self, robot: usize, other: usize) -> Option<(f32, f32)> {
         let range = self.range[robot].max(self.range[other]);
-        let mut entered = None;
-        for record in self.history.iter().rev() {
-            let (a, b) = (record.bodies[robot], record.bodies[other]);
-            if a.position.distance(b.position) >= range {
-                break;
-            }
-            entered = Some(record);
-        }
-        let record = entered?;
-        // In range for the whole history (or from the start): it came in long ago.
-        if std::ptr::eq(record, &self.history[0]) {
-            return None;
-        }
+        let record = self.entered(|record| record.bodies[robot].position.distance(record.bodies[other].position) < range)?;
         let (a, b) = (record.bodies[robot], record.bodies[other]);
         let toward = (b.position - a.position).normalize_or_zero();
         let gap = a.position.distance(b.position) - self.radius[robot] - self.radius[other];

@@ -118,6 +118,10 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         heard: BTreeMap::new(),
         last_position: spec.start,
         kept_reach_sq: kept_reach(id as usize, scenario).powi(2),
+        // Fixed for the run: worked out once, not at every decision (the physical horizon
+        // takes a pass over all robots).
+        limits: scenario.neighbor_limits(id as usize),
+        tracked_sq: tracking_reach(id as usize, scenario).powi(2),
         neighbors: Vec::new(),
         motions: Vec::new(),
         candidates: Vec::new(),
@@ -328,6 +332,10 @@ struct Robot {
     /// Relayed broadcasts from farther than this (squared, m²) from `last_position` are not
     /// kept: they are beyond the tracking reach even after the medium's delay.
     kept_reach_sq: f32,
+    /// Its neighbour range and count.
+    limits: (f32, usize),
+    /// Broadcasts from within this (squared, m²) are tracked and candidates.
+    tracked_sq: f32,
     neighbors: Vec<Neighbor>,
     motions: Vec<Motion>,
     candidates: Vec<State>,
@@ -400,8 +408,8 @@ impl Robot {
         // Only robots within the tracking reach matter: neighbours are nearer, and a robot
         // is tracked before it becomes one.
         let params = &self.spec.params;
-        let (range, count) = scenario.neighbor_limits(self.id as usize);
-        let tracked_sq = tracking_reach(self.id as usize, scenario).powi(2);
+        let (range, count) = self.limits;
+        let tracked_sq = self.tracked_sq;
         self.candidates.clear();
         if let Some(states) = self.heard.get(&heard_tick) {
             for state in states.values() {
@@ -453,10 +461,9 @@ impl Robot {
                 .chain((subject_id != me.0).then_some(me.1));
             agent::decide::count_within(at, reach, positions)
         };
-        // A robot's own position error; its neighbours' broadcasts err alike (same sensors,
-        // same filter), so theirs is taken to be the same.
+        // A robot's own position error (none with ideal sensing: no filter); its neighbours'
+        // broadcasts err alike (same sensors, same filter), so theirs is taken to be the same.
         let position_sigma = self.own_track.as_ref().map_or(0.0, |track| track.position_std().max_element());
-        let position_sigma = if self.setup.ideal_sensing { 0.0 } else { position_sigma };
         self.nearest.reset(count, range);
         for (index, state) in self.candidates.iter().enumerate() {
             self.nearest.offer((own.position - state.position).length_squared(), index);

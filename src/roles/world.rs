@@ -605,9 +605,10 @@ impl World {
                     position: robot.body.position,
                     velocity: robot.body.velocity,
                     lost: robot.lost,
-                    commanded: if robot.lost { Vec2::ZERO } else { robot.command.velocity },
-                    fallback: robot.command.fallback && !robot.lost,
-                    nearest: robot.command.nearest.filter(|_| !robot.lost),
+                    // A lost robot's command is a bare zero (`declare_lost`).
+                    commanded: robot.command.velocity,
+                    fallback: robot.command.fallback,
+                    nearest: robot.command.nearest,
                     belief_error: robot.belief_error,
                 })
                 .collect(),

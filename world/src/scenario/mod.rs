@@ -734,21 +734,39 @@ impl Scenario {
     /// range, the farthest a robot can hear.
     pub fn neighbor_limits(&self, index: usize) -> (f32, usize) {
         let params = &self.robots[index].params;
+        match self.physical_reach() {
+            None => (params.neighbor_dist, params.max_neighbors),
+            Some(reach) => (reach, self.robots.len().saturating_sub(1)),
+        }
+    }
+
+    /// [`Scenario::neighbor_limits`] of every robot, in order, the physical reach computed
+    /// once (it takes a pass over all robots).
+    pub fn all_neighbor_limits(&self) -> Vec<(f32, usize)> {
+        let physical = self.physical_reach();
+        let others = self.robots.len().saturating_sub(1);
+        self.robots
+            .iter()
+            .map(|robot| physical.map_or((robot.params.neighbor_dist, robot.params.max_neighbors), |reach| (reach, others)))
+            .collect()
+    }
+
+    /// The physical horizon's reach, `None` with the fixed horizon.
+    fn physical_reach(&self) -> Option<f32> {
         if self.avoidance.horizon == Horizon::Fixed {
-            return (params.neighbor_dist, params.max_neighbors);
+            return None;
         }
         let (widest, fastest, longest, braking) = self.robots.iter().fold((0.0_f32, 0.0_f32, 0.0_f32, 0.0_f32), |(r, v, t, b), robot| {
             let p = &robot.params;
             (r.max(p.radius), v.max(p.max_speed), t.max(p.time_horizon), b.max(p.braking_distance(p.max_speed)))
         });
-        let reach = 2.0 * (widest + fastest * longest + braking);
-        (reach.min(self.medium.range), self.robots.len().saturating_sub(1))
+        Some((2.0 * (widest + fastest * longest + braking)).min(self.medium.range))
     }
 
     /// The farthest any robot looks for neighbours (m), and the largest `neighbor_dist` (the
     /// reach of the density the reciprocal controllers count): what a robot must hear of.
     pub fn widest_neighbor_reach(&self) -> f32 {
-        let widest = (0..self.robots.len()).map(|index| self.neighbor_limits(index).0).fold(0.0, f32::max);
+        let widest = self.all_neighbor_limits().iter().map(|&(range, _)| range).fold(0.0, f32::max);
         let density = self.robots.iter().map(|robot| robot.params.neighbor_dist).fold(0.0, f32::max);
         widest + density
     }
