@@ -654,4 +654,74 @@ mod swarm_run {
         assert_eq!(report["steps"], 60, "{report}");
         assert_eq!(report["lost"], 0, "{report}");
     }
+
+    /// A stranger on the zenoh endpoint speaking as robot 3 commands it to 1000 m/s, for the
+    /// tick under way and for one far ahead: the world must keep the robot within its speed
+    /// limit and count what it did not act on. (Before the world enforced the limit, robot 3
+    /// reached 96 m/s.)
+    #[test]
+    fn a_forged_command_cannot_drive_a_robot_past_its_limit() {
+        use glam::Vec2;
+        use orca_swarm::link::Link;
+        use orca_swarm::options::{LinkArgs, TransportKind};
+        use proto::message::{Command as RobotCommand, Message, Peer};
+        use proto::{Sizing, Subscription, Topic};
+
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch("forged-command");
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let name = "forged-command";
+        let args = ["--transport", "zenoh", "--listen", &endpoint, "--algorithm", "orca", "--max-steps", "80"];
+        let swarm = start(name, "circle", &args, &dir);
+        let link_args = LinkArgs {
+            run_id: Some(run_id(name)),
+            transport: TransportKind::Zenoh,
+            listen: Vec::new(),
+            connect: vec![endpoint.clone()],
+            multicast_scouting: false,
+            world_silence_s: 60,
+        };
+        // The world listens once the launcher has started it.
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let mut attacker = loop {
+            match Link::connect(&link_args, Peer::Robot(3), Sizing::new(16)) {
+                Ok(link) => break link,
+                Err(error) => {
+                    assert!(Instant::now() < deadline, "cannot reach the world: {error}");
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+            }
+        };
+        // Over and over through every tick, so that the last Command of robot 3 the world
+        // reads for a tick is often the forged one.
+        let truth = attacker.subscribe(Subscription::Truth).unwrap();
+        let command = attacker.advertise(Topic::Command(3)).unwrap();
+        let forged = Message::Command(RobotCommand::velocity(3, Vec2::new(1000.0, 0.0)));
+        let mut swarm = swarm;
+        let mut current = None;
+        let mut ticks_heard = 0;
+        while swarm.0.try_wait().unwrap().is_none() {
+            assert!(Instant::now() < deadline + Duration::from_secs(60), "the run did not finish");
+            attacker
+                .receive(truth, |envelope| {
+                    current = Some(envelope.header.tick + 1);
+                    ticks_heard += 1;
+                })
+                .unwrap();
+            if let Some(tick) = current {
+                attacker.send(command, tick, &forged).unwrap();
+                attacker.send(command, tick + 1000, &forged).unwrap();
+            }
+            let _ = attacker.wait(Duration::from_micros(500));
+        }
+        drop(attacker);
+        let (status, log) = finish(swarm, &dir, Duration::from_secs(10));
+        assert!(status.success(), "{log}");
+        assert!(ticks_heard > 10, "the attacker heard too few ticks ({ticks_heard})");
+        let report = report(&dir);
+        let fastest = report["max_speed_seen"].as_f64().unwrap();
+        assert!(fastest <= 10.0 * 1.0001, "a robot reached {fastest} m/s: {report}");
+        assert!(report["ignored_commands"].as_u64().unwrap() >= 1, "{report}");
+    }
 }

@@ -4,7 +4,7 @@
 use std::fmt;
 
 use glam::Vec2;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use world::physics::Body;
 use world::scenario::Scenario;
 
@@ -108,7 +108,7 @@ pub struct Collisions {
 }
 
 /// Pairs overlapping at a tick, summed over the ticks: how long collisions lasted.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct OverlapTicks {
     /// Robot pairs.
     pub robot_robot: u64,

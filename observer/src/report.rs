@@ -22,6 +22,10 @@ pub struct RunInfo {
     pub lost: usize,
     /// Messages refused: undecodable, from another run or protocol version.
     pub rejected_messages: u64,
+    /// Commands past their robot's speed limit, cut to it by the world.
+    pub clamped_commands: u64,
+    /// Commands the world did not act on: for another tick than the current one, or not finite.
+    pub ignored_commands: u64,
     /// Collision events by cause ([`crate::causes::Classifier::counts`]).
     pub causes: CauseCounts,
     /// The cause of each of the tally's events, in its order (as many as were classified).
@@ -106,6 +110,10 @@ pub struct Report {
     pub rejected_messages: u64,
     /// Robot and mover states left out as not finite.
     pub invalid_states: u64,
+    /// Commands past their robot's speed limit, cut to it by the world.
+    pub clamped_commands: u64,
+    /// Commands the world did not act on: for another tick than the current one, or not finite.
+    pub ignored_commands: u64,
     /// Overlaps shallower than this were contact, not collision (m).
     pub contact_tolerance: f32,
     /// Collision events by cause (see [`crate::causes`]).
@@ -170,6 +178,8 @@ impl Report {
             },
             rejected_messages: run.rejected_messages,
             invalid_states: tally.invalid_states(),
+            clamped_commands: run.clamped_commands,
+            ignored_commands: run.ignored_commands,
             contact_tolerance: tally.tolerance(),
             collision_causes: run.causes,
             collision_events: events
@@ -211,7 +221,7 @@ impl Report {
             ),
             None => "-".to_string(),
         };
-        let rows: [(&str, String); 16] = [
+        let rows: [(&str, String); 17] = [
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("robots", self.robots.to_string()),
@@ -272,6 +282,13 @@ impl Report {
                 format!(
                     "{} (invalid states: {})",
                     self.rejected_messages, self.invalid_states
+                ),
+            ),
+            (
+                "commands refused",
+                format!(
+                    "{} cut to the speed limit, {} ignored (another tick, or not finite)",
+                    self.clamped_commands, self.ignored_commands
                 ),
             ),
         ];

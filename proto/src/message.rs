@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 4;
+pub const PROTOCOL_VERSION: u16 = 5;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -279,6 +279,10 @@ pub struct Truth {
     pub movers: Vec<TrueMover>,
     /// Messages the world has rejected so far.
     pub rejected_messages: u64,
+    /// Commands past their robot's speed limit that the world cut to it, so far.
+    pub clamped_commands: u64,
+    /// Commands the world did not act on (for another tick, or not finite), so far.
+    pub ignored_commands: u64,
 }
 
 /// What a Control message asks.

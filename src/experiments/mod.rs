@@ -266,6 +266,10 @@ pub struct RunResult {
     /// Collision events by cause.
     #[serde(default)]
     pub collision_causes: observer::causes::CauseCounts,
+    /// Pairs overlapping at a tick, summed over the ticks (another way to count collisions:
+    /// one that grows with how long each lasted).
+    #[serde(default)]
+    pub overlap_ticks: observer::metrics::OverlapTicks,
 }
 
 /// The collision counts of a report.
@@ -651,6 +655,7 @@ mod tests {
             max_accel_seen: 20.0,
             lost: 0,
             collision_causes: Default::default(),
+            overlap_ticks: Default::default(),
         }
     }
 

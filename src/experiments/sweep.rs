@@ -296,6 +296,7 @@ mod tests {
             max_accel_seen: 1.0,
             lost: 0,
             collision_causes: Default::default(),
+            overlap_ticks: Default::default(),
         };
         let configs: Vec<Config> = [AlgorithmArg::Orca, AlgorithmArg::OrcaFl]
             .map(|algorithm| Config {

@@ -243,6 +243,7 @@ mod tests {
             max_accel_seen: 20.0,
             lost: 0,
             collision_causes: Default::default(),
+            overlap_ticks: Default::default(),
         }
     }
 

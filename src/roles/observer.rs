@@ -41,6 +41,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
     let mut next_tick = 0u64;
     let mut missed_truths = 0u64;
     let mut world_rejected = 0u64;
+    let mut world_commands = (0u64, 0u64);
     let mut started: Option<Instant> = None;
     let mut stop: Option<(u64, Instant)> = None;
     let mut bodies = Vec::new();
@@ -141,6 +142,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                     paths.record(&bodies, &movers);
                 }
                 world_rejected = truth.rejected_messages;
+                world_commands = (truth.clamped_commands, truth.ignored_commands);
                 next_tick = tick + 1;
             }
         }
@@ -165,6 +167,8 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
         wall_time_s: started.map_or(0.0, |at| at.elapsed().as_secs_f64()),
         lost: tally.lost_count(),
         rejected_messages: world_rejected + link.rejected(),
+        clamped_commands: world_commands.0,
+        ignored_commands: world_commands.1,
         causes: classifier.as_ref().map(Classifier::counts).unwrap_or_default(),
         diagnoses,
     };

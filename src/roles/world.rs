@@ -12,7 +12,7 @@ use proto::message::{
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use world::physics::{self, Body};
+use world::physics::{self, Admitted, Body};
 use world::scenario::Scenario;
 use world::sensing;
 
@@ -99,6 +99,10 @@ struct World {
     /// When the world last said something every agent and the observer hear (a tick, while no
     /// robot is lost, or a heartbeat): a heartbeat is due [`WORLD_HEARTBEAT`] after it.
     last_spoke: Instant,
+    /// Commands past their robot's speed limit, acted on cut to it.
+    clamped_commands: u64,
+    /// Commands not acted on: for a tick other than the current one, or not finite.
+    ignored_commands: u64,
 }
 
 /// Runs the world until the run ends.
@@ -170,6 +174,8 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         reported_gone: BTreeMap::new(),
         gone: BTreeSet::new(),
         last_spoke: Instant::now(),
+        clamped_commands: 0,
+        ignored_commands: 0,
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -200,7 +206,7 @@ impl World {
             while Instant::now() < repeat.min(deadline) {
                 // Late commands and states are of no use now; left unread, they would make
                 // every wait return at once and this loop spin.
-                let _ = self.receive_uplink(None, &mut Uplink::default());
+                let _ = self.receive_uplink(u64::MAX, false, &mut Uplink::default());
                 let _ = self.link.wait(Duration::from_millis(20));
                 self.departed();
                 listeners.retain(|peer| !self.gone.contains(peer));
@@ -252,7 +258,7 @@ impl World {
             self.wait(Duration::from_millis(100))?;
             // A robot is ready when its Command of tick 0 comes.
             let mut hellos = Uplink::default();
-            self.receive_uplink(Some(0), &mut hellos)?;
+            self.receive_uplink(0, true, &mut hellos)?;
             for id in hellos.commands.keys() {
                 if let Some(robot) = self.robots.get_mut(*id as usize) {
                     robot.joined = true;
@@ -372,28 +378,43 @@ impl World {
         Ok(())
     }
 
-    /// Reads what came up from the robots (of `tick` only, if given), States and Commands
-    /// both: whichever a tick waits for, the other is read too, so that it neither waits
-    /// unread (making every wait return at once) nor is lost (with a delayed medium a robot
-    /// decides on older broadcasts, and its Command may come before the Frame went out).
-    fn receive_uplink(&mut self, tick: Option<u64>, uplink: &mut Uplink) -> Result<(), String> {
-        let wanted = |envelope: &proto::message::Envelope| tick.is_none_or(|tick| envelope.header.tick == tick);
+    /// Reads what came up from the robots during `tick`, States and Commands both: whichever
+    /// a tick waits for, the other is read too, so that it neither waits unread (making every
+    /// wait return at once) nor is lost (with a delayed medium a robot decides on older
+    /// broadcasts, and its Command may come before the Frame went out). `exact` (lockstep):
+    /// only messages of `tick` itself; else (realtime, where late is still news) any up to it.
+    /// A Command for another tick, or not finite, is ignored and counted.
+    fn receive_uplink(&mut self, tick: u64, exact: bool, uplink: &mut Uplink) -> Result<(), String> {
+        let wanted = |of: u64| if exact { of == tick } else { of <= tick };
         if let Some(states) = self.states {
             self.link.receive(states, |envelope| {
-                if wanted(&envelope)
+                if wanted(envelope.header.tick)
                     && let Message::State(state) = envelope.message
                 {
                     uplink.states.insert(state.robot, state);
                 }
             })?;
         }
+        let mut ignored = 0;
         self.link.receive(self.commands, |envelope| {
-            if wanted(&envelope)
-                && let Message::Command(command) = envelope.message
-            {
-                uplink.commands.insert(command.robot, command);
+            let of = envelope.header.tick;
+            let Message::Command(command) = envelope.message else {
+                return;
+            };
+            if !wanted(of) || !command.velocity.is_finite() {
+                // A robot's ready signals (tick 0) may still come after the start.
+                if of != 0 {
+                    ignored += 1;
+                    tracing::debug!("ignored a Command of robot {} for tick {of} at tick {tick}", command.robot);
+                }
+                return;
             }
+            uplink.commands.insert(command.robot, command);
         })?;
+        if ignored > 0 && self.ignored_commands == 0 {
+            tracing::warn!("ignored a Command for another tick than {tick}, or not finite (counted in the report)");
+        }
+        self.ignored_commands += ignored;
         Ok(())
     }
 
@@ -403,7 +424,7 @@ impl World {
         let deadline = Instant::now() + self.tick_timeout;
         let mut next_departure_check = Instant::now() + DEPARTURE_CHECK;
         loop {
-            self.receive_uplink(Some(tick), uplink)?;
+            self.receive_uplink(tick, true, uplink)?;
             let spoke = |id: u32| match wanted {
                 Wanted::States => uplink.states.contains_key(&id),
                 Wanted::Commands => uplink.commands.contains_key(&id),
@@ -514,7 +535,7 @@ impl World {
             self.relay(tick, std::mem::take(&mut uplink.states))?;
         }
         self.gather(tick, &mut uplink, Wanted::Commands)?;
-        self.apply_commands(&uplink.commands);
+        self.apply_commands(&uplink.commands, LOST_AFTER_MISSED_TICKS, "it missed its commands");
         Ok(())
     }
 
@@ -529,7 +550,7 @@ impl World {
         let mut relayed = false;
         loop {
             let elapsed = start.elapsed();
-            self.receive_uplink(None, &mut uplink)?;
+            self.receive_uplink(tick, false, &mut uplink)?;
             if !relayed && elapsed >= period / 2 {
                 relayed = true;
                 self.relay(tick, std::mem::take(&mut uplink.states))?;
@@ -543,18 +564,7 @@ impl World {
         let commands = uplink.commands;
         // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
         let silent_ticks = (1.0 / period.as_secs_f64()).ceil().max(f64::from(LOST_AFTER_MISSED_TICKS)) as u32;
-        for id in self.live().collect::<Vec<_>>() {
-            if let Some(&command) = commands.get(&(id as u32)) {
-                self.robots[id].command = command;
-                self.robots[id].missed = 0;
-            } else {
-                self.robots[id].command.hold();
-                self.robots[id].missed += 1;
-                if self.robots[id].missed >= silent_ticks {
-                    self.declare_lost(id, "no command for a second");
-                }
-            }
-        }
+        self.apply_commands(&commands, silent_ticks, "no command for a second");
         let now = Instant::now();
         if tick % 10 == 0 {
             self.note_departures(now);
@@ -564,10 +574,33 @@ impl World {
         Ok(())
     }
 
-    fn apply_commands(&mut self, commands: &BTreeMap<u32, Command>) {
+    /// Makes each live robot's Command of the tick the one it acts on, within its speed limit;
+    /// a robot without one holds its last, and is lost after `lost_after` ticks in a row (`why`).
+    fn apply_commands(&mut self, commands: &BTreeMap<u32, Command>, lost_after: u32, why: &str) {
         for id in self.live().collect::<Vec<_>>() {
             match commands.get(&(id as u32)) {
                 Some(&command) => {
+                    let max_speed = self.scenario.robots[id].params.max_speed;
+                    let mut command = command;
+                    match physics::admit_velocity(command.velocity, max_speed) {
+                        Admitted::AsCommanded(_) => {}
+                        Admitted::Clamped(velocity) => {
+                            if self.clamped_commands == 0 {
+                                tracing::warn!(
+                                    "robot {id} was commanded {:.2} m/s, past its limit of {max_speed} m/s: cut to it (counted in the report)",
+                                    command.velocity.length()
+                                );
+                            }
+                            self.clamped_commands += 1;
+                            command.velocity = velocity;
+                        }
+                        // Refused on receipt (`receive_uplink`); here for any other way in.
+                        Admitted::Refused => {
+                            self.ignored_commands += 1;
+                            command = self.robots[id].command;
+                            command.hold();
+                        }
+                    }
                     self.robots[id].command = command;
                     self.robots[id].missed = 0;
                 }
@@ -576,8 +609,8 @@ impl World {
                     self.robots[id].command.hold();
                     self.robots[id].missed += 1;
                     tracing::debug!("robot {id} missed a tick ({} in a row)", self.robots[id].missed);
-                    if self.robots[id].missed >= LOST_AFTER_MISSED_TICKS {
-                        self.declare_lost(id, "it missed its commands");
+                    if self.robots[id].missed >= lost_after {
+                        self.declare_lost(id, why);
                     }
                 }
             }
@@ -621,6 +654,8 @@ impl World {
                 })
                 .collect(),
             rejected_messages: self.link.rejected(),
+            clamped_commands: self.clamped_commands,
+            ignored_commands: self.ignored_commands,
         };
         self.link.send(self.truth, tick, &Message::Truth(truth))
     }

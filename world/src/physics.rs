@@ -21,6 +21,35 @@ pub fn limit_acceleration(current: Vec2, commanded: Vec2, max_accel: f32, dt: f3
     }
 }
 
+/// How far past its speed limit a commanded velocity may be and still be taken as it is, as a
+/// fraction of the limit: ORCA's projections onto the speed circle round by a few ulps.
+pub const SPEED_LIMIT_TOLERANCE: f32 = 1e-4;
+
+/// What the world makes of a commanded velocity: whatever it is told, a robot stays within its
+/// physics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Admitted {
+    /// Within the speed limit (or past it by rounding only): acted on as it is.
+    AsCommanded(Vec2),
+    /// Past the speed limit: cut to it, in the same direction.
+    Clamped(Vec2),
+    /// Not a finite vector: not acted on at all.
+    Refused,
+}
+
+/// Admits `commanded` for a robot whose speed limit is `max_speed`.
+pub fn admit_velocity(commanded: Vec2, max_speed: f32) -> Admitted {
+    if !commanded.is_finite() {
+        return Admitted::Refused;
+    }
+    let speed = commanded.length();
+    if speed <= max_speed * (1.0 + SPEED_LIMIT_TOLERANCE) {
+        Admitted::AsCommanded(commanded)
+    } else {
+        Admitted::Clamped(commanded * (max_speed / speed))
+    }
+}
+
 /// A robot's position and velocity.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Body {
@@ -139,5 +168,24 @@ mod tests {
         let mut m = mover(Motion::Loop);
         m.waypoints.truncate(1);
         assert_eq!(mover_pose(&m, 7.0), Body { position: Vec2::ZERO, velocity: Vec2::ZERO });
+    }
+
+    #[test]
+    fn a_command_past_the_speed_limit_is_clamped_to_it() {
+        let Admitted::Clamped(velocity) = admit_velocity(Vec2::new(1000.0, 0.0), 10.0) else {
+            panic!("not clamped");
+        };
+        assert_eq!(velocity, Vec2::new(10.0, 0.0));
+        // Rounding past the limit is taken as it is, so that ORCA's own choices pass unchanged.
+        let rounded = Vec2::new(10.0 * (1.0 + 1e-6), 0.0);
+        assert_eq!(admit_velocity(rounded, 10.0), Admitted::AsCommanded(rounded));
+        assert_eq!(admit_velocity(Vec2::new(3.0, 4.0), 5.0), Admitted::AsCommanded(Vec2::new(3.0, 4.0)));
+    }
+
+    #[test]
+    fn a_non_finite_command_is_refused() {
+        for bad in [Vec2::new(f32::NAN, 0.0), Vec2::new(0.0, f32::INFINITY), Vec2::new(f32::NEG_INFINITY, 1.0)] {
+            assert_eq!(admit_velocity(bad, 10.0), Admitted::Refused);
+        }
     }
 }
