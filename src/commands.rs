@@ -33,10 +33,14 @@ impl WorldCommand {
                 tracing::info!(
                     "world: {} steps, {}, lost {:?}, {} messages rejected",
                     outcome.steps,
-                    if outcome.all_arrived { "every robot arrived" } else { "max_steps reached" },
+                    outcome.ending.reason(),
                     outcome.lost,
                     outcome.rejected
                 );
+                if outcome.ending == crate::roles::world::Ending::AllLost {
+                    eprintln!("world: every robot was lost (tick {})", outcome.steps);
+                    return ExitCode::from(crate::roles::world::EVERY_ROBOT_LOST_EXIT);
+                }
                 ExitCode::SUCCESS
             }
             Err(error) => {
@@ -136,6 +140,10 @@ impl RunCommand {
                 print!("{}", ended.summary);
                 if !ended.failed_agents.is_empty() {
                     println!("agent processes that ended abnormally: {:?}", ended.failed_agents);
+                }
+                if ended.every_robot_lost {
+                    eprintln!("swarm run: every robot was lost");
+                    return ExitCode::FAILURE;
                 }
                 ExitCode::SUCCESS
             }

@@ -98,6 +98,8 @@ pub struct Ended {
     pub run: RunId,
     /// Agents whose process ended abnormally.
     pub failed_agents: Vec<u32>,
+    /// The world ended the run because every robot was lost.
+    pub every_robot_lost: bool,
 }
 
 struct Children {
@@ -252,7 +254,8 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         .then(|| Progress::new(&link_args, &run, sizing.sizing(), scenario.max_steps))
         .transpose()?;
     let world_status = supervise(&mut children, progress)?;
-    if !world_status.success() {
+    let every_robot_lost = world_status.code() == Some(i32::from(crate::roles::world::EVERY_ROBOT_LOST_EXIT));
+    if !world_status.success() && !every_robot_lost {
         return Err(format!("the world failed ({world_status})"));
     }
     let observer_status = wait_child(children.observer.as_mut(), Duration::from_secs(60));
@@ -279,6 +282,7 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         summary,
         run,
         failed_agents,
+        every_robot_lost,
     })
 }
 

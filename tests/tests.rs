@@ -496,6 +496,39 @@ mod swarm_run {
         );
     }
 
+    /// With every agent killed the run must end saying so, with a failure: it once ended at
+    /// once as "every robot arrived" (no live robot, so all of them at their goals) and exit 0.
+    #[test]
+    fn a_run_whose_robots_are_all_lost_fails_and_says_so() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let dir = scratch("all-lost");
+        // Realtime, where a robot silent for a second is lost whatever the transport reports
+        // of its process; a robot whose agent dies before it joins is lost when the join
+        // times out, short here.
+        let args = ["--algorithm", "orca", "--max-steps", "2000", "--clock", "realtime", "--speed", "0.2", "--join-timeout-ms", "15000"];
+        let background = start("all-lost", "moving-disc", &args, &dir);
+        let run = run_id("all-lost");
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let victims = loop {
+            let agents = agents_of(&run);
+            if agents.len() == 10 {
+                std::thread::sleep(Duration::from_millis(1000));
+                break agents;
+            }
+            assert!(Instant::now() < deadline, "the agents did not start");
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        for (pid, _) in victims {
+            let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        }
+        let (status, errors) = finish(background, &dir, Duration::from_secs(120));
+        assert!(!status.success(), "exit 0 although every robot was lost:\n{errors}");
+        assert!(errors.contains("every robot was lost"), "{errors}");
+        let report = report(&dir);
+        assert_eq!(report["lost"], 10, "{report}");
+        assert!(report["steps"].as_u64().unwrap() < 2000, "{report}");
+    }
+
     #[test]
     fn table_quick_fills_all_thirty_cells_with_the_papers_numbers_beside() {
         let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());

@@ -38,13 +38,38 @@ const STOP_LINGER: Duration = Duration::from_secs(6);
 /// How often the Stop is repeated while lingering.
 const STOP_REPEAT: Duration = Duration::from_millis(250);
 
+/// The world's exit status when every robot was lost: the run ended, but nothing was left of it.
+pub const EVERY_ROBOT_LOST_EXIT: u8 = 3;
+
+/// Why a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ending {
+    /// Every live robot was at its goal (and at least one robot was live).
+    AllArrived,
+    /// `max_steps` was reached.
+    MaxSteps,
+    /// Every robot was declared lost.
+    AllLost,
+}
+
+impl Ending {
+    /// The reason the Stop gives.
+    pub fn reason(self) -> &'static str {
+        match self {
+            Ending::AllArrived => "every robot arrived",
+            Ending::MaxSteps => "max_steps reached",
+            Ending::AllLost => "every robot was lost",
+        }
+    }
+}
+
 /// How the run ended.
 #[derive(Clone, Debug)]
 pub struct Outcome {
     /// Steps taken.
     pub steps: u64,
-    /// Whether every live robot arrived (else max_steps was reached).
-    pub all_arrived: bool,
+    /// Why it ended.
+    pub ending: Ending,
     /// Robots declared lost, ascending.
     pub lost: Vec<u32>,
     /// Messages rejected by the world.
@@ -180,8 +205,7 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
     let reason = match &result {
-        Ok(outcome) if outcome.all_arrived => "every robot arrived".to_string(),
-        Ok(_) => "max_steps reached".to_string(),
+        Ok(outcome) => outcome.ending.reason().to_string(),
         Err(error) => format!("the world failed: {error}"),
     };
     let last_tick = result.as_ref().map_or(0, |outcome| outcome.steps);
@@ -225,8 +249,16 @@ impl World {
         self.join(join_timeout)?;
         self.publish_truth(0)?;
         let mut tick = 0;
-        let mut all_arrived = self.all_arrived();
-        while tick < self.scenario.max_steps && !all_arrived {
+        let ending = loop {
+            if self.live().next().is_none() {
+                break Ending::AllLost;
+            }
+            if self.all_arrived() {
+                break Ending::AllArrived;
+            }
+            if tick >= self.scenario.max_steps {
+                break Ending::MaxSteps;
+            }
             tick += 1;
             match self.clock {
                 Clock::Lockstep => self.lockstep_tick(tick)?,
@@ -234,11 +266,13 @@ impl World {
             }
             self.integrate();
             self.publish_truth(tick)?;
-            all_arrived = self.all_arrived();
+        };
+        if ending == Ending::AllLost {
+            tracing::warn!("every robot was lost by tick {tick}: the run ends");
         }
         Ok(Outcome {
             steps: tick,
-            all_arrived,
+            ending,
             lost: self
                 .robots
                 .iter()
