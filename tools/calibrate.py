@@ -356,8 +356,9 @@ def main():
         for experiment in EXPERIMENTS:
             document = variant(experiment, best, fitted_scale[experiment])
             document["name"] = f"paper-{experiment}"
-            document["description"] = (f"{document['description']}; geometry fitted to the paper's ORCA column "
-                                       f"({describe(best)}, layout x {fitted_scale[experiment]:g})")
+            number = EXPERIMENTS.index(experiment) + 1
+            document["description"] = (f"Paper experiment {number} as `{experiment}`, its geometry fitted to the paper's "
+                                       f"ORCA column: {describe(best)}, layout x {fitted_scale[experiment]:g}")
             path = os.path.join(args.write_scenarios, f"paper-{experiment}.toml")
             with open(path, "w") as out:
                 out.write("# Written by tools/calibrate.py: see docs/scenarios.md, \"Fitted to the paper\".\n")

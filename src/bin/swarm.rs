@@ -554,10 +554,11 @@ fn main() -> ExitCode {
         } => fis_surface(&fis, &out, x, y, fixed, points),
         Command::Scenarios => {
             let mut text = String::new();
+            let width = BUILTIN.iter().map(|(name, _)| name.len()).max().unwrap_or(0);
             for (name, _) in BUILTIN {
                 match Scenario::load(name) {
-                    Ok(scenario) => text += &format!("{name:<14} {}\n", scenario.description),
-                    Err(error) => text += &format!("{name:<14} (broken: {error})\n"),
+                    Ok(scenario) => text += &format!("{name:<width$} {}\n", scenario.description),
+                    Err(error) => text += &format!("{name:<width$} (broken: {error})\n"),
                 }
             }
             print(&text)

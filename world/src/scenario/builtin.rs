@@ -1,13 +1,19 @@
 //! The scenarios that ship with orca-swarm, compiled in.
 
-/// (name, TOML text) of every built-in scenario: the paper's five experiments, then RVO2's
-/// own examples.
+/// (name, TOML text) of every built-in scenario: the paper's five experiments, the same with
+/// the geometry fitted to the paper's ORCA column (`tools/calibrate.py`), then RVO2's own
+/// examples.
 pub const BUILTIN: &[(&str, &str)] = &[
     ("circle", include_str!("../../scenarios/circle.toml")),
     ("blocks", include_str!("../../scenarios/blocks.toml")),
     ("moving-square", include_str!("../../scenarios/moving-square.toml")),
     ("moving-disc", include_str!("../../scenarios/moving-disc.toml")),
     ("pillars", include_str!("../../scenarios/pillars.toml")),
+    ("paper-circle", include_str!("../../scenarios/paper-circle.toml")),
+    ("paper-blocks", include_str!("../../scenarios/paper-blocks.toml")),
+    ("paper-moving-square", include_str!("../../scenarios/paper-moving-square.toml")),
+    ("paper-moving-disc", include_str!("../../scenarios/paper-moving-disc.toml")),
+    ("paper-pillars", include_str!("../../scenarios/paper-pillars.toml")),
     ("rvo2-circle", include_str!("../../scenarios/rvo2-circle.toml")),
     ("rvo2-blocks", include_str!("../../scenarios/rvo2-blocks.toml")),
 ];
