@@ -147,6 +147,23 @@ pub enum MediumArg {
     Direct,
 }
 
+/// The shortest and the longest wall-clock tick of a realtime run: below, no machine keeps
+/// time; above, a run of a few ticks would take hours.
+pub const REALTIME_PERIOD: std::ops::RangeInclusive<f64> = 1e-4..=60.0;
+
+/// The wall-clock length of a realtime tick, `dt / speed` seconds, if within [`REALTIME_PERIOD`].
+pub fn realtime_period(dt: f32, speed: f32) -> Result<std::time::Duration, String> {
+    let period = f64::from(dt) / f64::from(speed);
+    if !REALTIME_PERIOD.contains(&period) {
+        return Err(format!(
+            "a realtime tick would last dt / --speed = {period:.3e} s of wall-clock time (dt {dt} s, --speed {speed:e}): it must be {} to {} s",
+            REALTIME_PERIOD.start(),
+            REALTIME_PERIOD.end()
+        ));
+    }
+    Ok(std::time::Duration::from_secs_f64(period))
+}
+
 /// What the world runs: the scenario and everything that changes the simulation.
 #[derive(Args, Clone, Debug)]
 pub struct RunArgs {
@@ -156,7 +173,7 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaRobust)]
     pub algorithm: AlgorithmArg,
     /// Speed limit and preferred speed of every robot (m/s), instead of the scenario's.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub vmax: Option<f32>,
     /// Seed of the sensing noise and radio loss, instead of the scenario's.
     #[arg(long)]
@@ -168,7 +185,7 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = ClockArg::Lockstep)]
     pub clock: ClockArg,
     /// Realtime: simulated seconds per wall-clock second.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub speed: f32,
     /// `noisy` (the scenario's sensing noise) or `ideal`.
     #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
@@ -207,6 +224,9 @@ impl RunArgs {
         let scenario = Algorithm::from(self.algorithm).configure(scenario).map_err(|error| error.to_string())?;
         if !(self.speed.is_finite() && self.speed > 0.0) {
             return Err(format!("--speed must be a positive number, not {}", self.speed));
+        }
+        if self.clock == ClockArg::Realtime {
+            realtime_period(scenario.dt, self.speed)?;
         }
         Ok(scenario)
     }
@@ -306,7 +326,7 @@ pub struct OutputArgs {
     pub plot: Option<PathBuf>,
     /// Overlaps shallower than this are contact, not collision (m; default 0.0001). A larger
     /// value counts only the deeper collisions (sensing noise makes many shallow grazes).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub contact_tolerance: Option<f32>,
 }
 

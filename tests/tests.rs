@@ -132,6 +132,32 @@ mod simulate {
 
 /// The multi-process swarm: `swarm run` starting a world, an observer and one agent process
 /// per robot. Each test has its own run id; runs are serialised (two cores).
+mod run_flags {
+    use super::util::*;
+
+    /// `--speed 1e-30` once panicked in the world ("cannot convert float seconds to
+    /// Duration"); it must be refused before anything starts.
+    #[test]
+    fn a_realtime_tick_out_of_bounds_is_refused_not_a_panic() {
+        for speed in ["1e-30", "1e30"] {
+            let output = swarm(&["run", "circle", "--quiet", "--clock", "realtime", "--speed", speed], "");
+            assert!(!output.status.success());
+            let message = stderr(&output);
+            assert!(message.contains("realtime tick") && !message.contains("panicked"), "{message}");
+        }
+    }
+
+    /// clap took `-1` for a flag ("unexpected argument '-1'"); our own check must answer.
+    #[test]
+    fn negative_numbers_reach_our_own_messages() {
+        for (flag, name) in [("--speed", "--speed must be a positive number"), ("--vmax", "--vmax must be a positive number")] {
+            let output = swarm(&["run", "circle", "--quiet", flag, "-1"], "");
+            assert!(!output.status.success());
+            assert!(stderr(&output).contains(name), "{flag}: {}", stderr(&output));
+        }
+    }
+}
+
 mod swarm_run {
     use std::path::{Path, PathBuf};
     use std::process::{Child, Command, Output, Stdio};

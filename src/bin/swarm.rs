@@ -80,7 +80,7 @@ enum Command {
         #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaRobust)]
         algorithm: AlgorithmArg,
         /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         vmax: Option<f32>,
         /// Stop after this many steps at the latest, instead of the scenario's `max_steps`.
         #[arg(long)]
@@ -99,7 +99,7 @@ enum Command {
         #[arg(long)]
         steps: Option<u64>,
         /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         vmax: Option<f32>,
         /// ORCA's rules: `rvo2` (exactly RVO2's) or `corrected`, instead of the scenario's.
         #[arg(long, value_parser = ["rvo2", "corrected"])]

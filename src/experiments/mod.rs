@@ -54,7 +54,7 @@ pub struct BatchArgs {
     pub sensing: SensingArg,
     /// Overlaps shallower than this are contact, not collision (m; the observer's default
     /// 0.0001 otherwise).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub contact_tolerance: Option<f32>,
     /// Write the table as Markdown here too.
     #[arg(long)]

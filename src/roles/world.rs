@@ -577,7 +577,7 @@ impl World {
     /// middle with the broadcasts that came, and the robots' newest commands act at its end.
     fn realtime_tick(&mut self, tick: u64, speed: f32) -> Result<(), String> {
         let start = Instant::now();
-        let period = Duration::from_secs_f64(f64::from(self.scenario.dt) / f64::from(speed));
+        let period = crate::options::realtime_period(self.scenario.dt, speed)?;
         self.send_senses(tick)?;
         // The newest of each robot, whatever its tick: in real time, late is still news.
         let mut uplink = Uplink::default();
