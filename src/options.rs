@@ -222,6 +222,9 @@ impl RunArgs {
             scenario.max_steps = max_steps;
         }
         let scenario = Algorithm::from(self.algorithm).configure(scenario).map_err(|error| error.to_string())?;
+        // The controllers a scenario names are read and parsed before anything starts.
+        agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
+            .map_err(|error| format!("{}: [fuzzy]: {error}", self.scenario))?;
         if !(self.speed.is_finite() && self.speed > 0.0) {
             return Err(format!("--speed must be a positive number, not {}", self.speed));
         }

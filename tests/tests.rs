@@ -147,6 +147,41 @@ mod run_flags {
         }
     }
 
+    /// The .fis files a scenario names were not read by `check`: a missing file, /etc/passwd
+    /// or /dev/zero passed, and `swarm run` then waited out the join for agents that had
+    /// died (reading /dev/zero until memory ran out).
+    #[test]
+    fn controllers_a_scenario_names_are_read_by_check_and_run_first() {
+        let dir = scratch("fis-paths");
+        let missing = dir.join("missing.fis");
+        let too_large = dir.join("large.fis");
+        std::fs::write(&too_large, vec![b'%'; 2 << 20]).unwrap();
+        let cases = [
+            (missing.to_str().unwrap().to_string(), "cannot read"),
+            ("/etc/passwd".to_string(), "expected a section header"),
+            ("/dev/zero".to_string(), "not a regular file"),
+            (too_large.to_str().unwrap().to_string(), "larger than"),
+        ];
+        for (path, expected) in cases {
+            let scenario = dir.join("scenario.toml");
+            std::fs::write(
+                &scenario,
+                format!(
+                    "name = \"f\"\ndt = 0.1\nmax_steps = 10\n[defaults]\nradius = 1.0\nmax_speed = 1.0\n\
+                     [[agents]]\nstart = [0.0, 0.0]\ngoal = [5.0, 0.0]\n[fuzzy]\nflc2 = \"{path}\"\n"
+                ),
+            )
+            .unwrap();
+            for command in ["check", "run"] {
+                let started = std::time::Instant::now();
+                let output = swarm(&[command, scenario.to_str().unwrap(), "--quiet"][..if command == "run" { 3 } else { 2 }], "");
+                assert!(!output.status.success(), "{command} {path} passed");
+                assert!(stderr(&output).contains(expected), "{command} {path}: {}", stderr(&output));
+                assert!(started.elapsed() < std::time::Duration::from_secs(10), "{command} {path} took {:?}", started.elapsed());
+            }
+        }
+    }
+
     /// clap took `-1` for a flag ("unexpected argument '-1'"); our own check must answer.
     #[test]
     fn negative_numbers_reach_our_own_messages() {

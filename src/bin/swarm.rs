@@ -372,6 +372,8 @@ fn fis_show(name: &str) -> Result<(), String> {
 
 fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, String> {
     let scenario = Scenario::load(name).map_err(|error| error.to_string())?;
+    // The controllers it names too: a scenario that passes `check` must run.
+    agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map_err(|error| format!("{name}: [fuzzy]: {error}"))?;
     match vmax {
         Some(v) if !(v.is_finite() && v > 0.0) => Err(format!("--vmax must be a positive number, got {v}")),
         Some(v) => Ok(scenario.with_vmax(v)),
