@@ -170,8 +170,13 @@ pub struct AgentsCommand {
 /// Parses `0-15`, `3`, `0-3,8-11`.
 pub fn parse_ids(text: &str) -> Result<Vec<u32>, String> {
     let mut ids = Vec::new();
+    let largest = world::scenario::MAX_ROBOTS - 1;
     for part in text.split(',').map(str::trim).filter(|part| !part.is_empty()) {
-        let number = |s: &str| s.trim().parse::<u32>().map_err(|_| format!("`{s}` is not a robot id"));
+        let number = |s: &str| match s.trim().parse::<u32>() {
+            Ok(id) if id as usize <= largest => Ok(id),
+            Ok(id) => Err(format!("robot id {id} is beyond the largest a run may have, {largest}")),
+            Err(_) => Err(format!("`{s}` is not a robot id")),
+        };
         match part.split_once('-') {
             Some((first, last)) => {
                 let (first, last) = (number(first)?, number(last)?);
@@ -186,6 +191,11 @@ pub fn parse_ids(text: &str) -> Result<Vec<u32>, String> {
     if ids.is_empty() {
         return Err("no robot ids".into());
     }
+    let mut sorted = ids.clone();
+    sorted.sort_unstable();
+    if let Some(pair) = sorted.windows(2).find(|pair| pair[0] == pair[1]) {
+        return Err(format!("robot id {} is given twice: one process per robot", pair[0]));
+    }
     Ok(ids)
 }
 
@@ -194,6 +204,9 @@ impl AgentsCommand {
     pub fn execute(&self) -> ExitCode {
         let result = (|| {
             let ids = parse_ids(&self.ids)?;
+            if let Some(&beyond) = ids.iter().find(|&&id| id as usize >= self.sizing.robots) {
+                return Err(format!("robot id {beyond} is not in a run of {} robots (ids 0 to {})", self.sizing.robots, self.sizing.robots - 1));
+            }
             let run = self.link.run()?;
             let mut agents = launch::spawn_agents(ids, &self.link, &run, &self.sizing)?;
             let mut failed = 0;

@@ -285,11 +285,21 @@ impl RunArgs {
     }
 }
 
+/// `--robots`: a count a run may have.
+fn robot_count(text: &str) -> Result<usize, String> {
+    let limit = world::scenario::MAX_ROBOTS;
+    match text.parse::<usize>() {
+        Ok(count) if (1..=limit).contains(&count) => Ok(count),
+        Ok(count) => Err(format!("{count}: a run has 1 to {limit} robots")),
+        Err(_) => Err(format!("`{text}` is not a number of robots")),
+    }
+}
+
 /// The sizing every ipc peer of a run must agree on.
 #[derive(Args, Clone, Copy, Debug)]
 pub struct SizingArgs {
-    /// Robots in the run (sizes the shared-memory services).
-    #[arg(long)]
+    /// Robots in the run (sizes the shared-memory services): 1 to 65536.
+    #[arg(long, value_parser = robot_count)]
     pub robots: usize,
     /// Whether agents listen to each other directly (`--medium direct`).
     #[arg(long)]

@@ -182,6 +182,40 @@ mod run_flags {
         }
     }
 
+    /// `--ids 0-4294967295` once tried to allocate 17 GB, `--ids 0-99999 --robots 4` spawned
+    /// agents beyond the roster, and a circle of 100000 robots passed `check` though the
+    /// protocol caps a run at 65536: one limit, checked before anything is allocated.
+    #[test]
+    fn robot_ids_and_counts_beyond_the_roster_are_refused_first() {
+        let cases: [(&[&str], &str); 4] = [
+            (&["agents", "--ids", "0-4294967295", "--robots", "4", "--run-id", "limits"], "beyond the largest"),
+            (&["agents", "--ids", "0-9", "--robots", "4", "--run-id", "limits"], "not in a run of 4 robots"),
+            (&["agents", "--ids", "3,3", "--robots", "4", "--run-id", "limits"], "given twice"),
+            (&["observer", "--robots", "0", "--run-id", "limits"], "a run has 1 to 65536 robots"),
+        ];
+        for (args, expected) in cases {
+            let started = std::time::Instant::now();
+            let output = swarm(args, "");
+            assert!(!output.status.success(), "{args:?} passed");
+            assert!(stderr(&output).contains(expected), "{args:?}: {}", stderr(&output));
+            assert!(started.elapsed() < std::time::Duration::from_secs(5), "{args:?} took {:?}", started.elapsed());
+        }
+        let scenario = scratch("roster-limit").join("big.toml");
+        std::fs::write(&scenario, "name = \"big\"\ndt = 0.1\nmax_steps = 10\n[[circle]]\ncount = 100000\nradius = 10.0\n").unwrap();
+        let output = swarm(&["check", scenario.to_str().unwrap()], "");
+        assert!(!output.status.success());
+        assert!(stderr(&output).contains("more than the 65536"), "{}", stderr(&output));
+    }
+
+    /// An observer with no world once waited forever: before the Setup it now gives up after
+    /// five times `--world-silence-s`.
+    #[test]
+    fn an_observer_with_no_world_gives_up() {
+        let output = swarm(&["observer", "--robots", "4", "--run-id", &format!("no-world-{}", std::process::id()), "--world-silence-s", "3"], "");
+        assert!(!output.status.success());
+        assert!(stderr(&output).contains("no Setup came"), "{}", stderr(&output));
+    }
+
     /// clap took `-1` for a flag ("unexpected argument '-1'"); our own check must answer.
     #[test]
     fn negative_numbers_reach_our_own_messages() {

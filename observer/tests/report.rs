@@ -31,6 +31,8 @@ fn report() -> Report {
             wall_time_s: 1.25,
             lost: 0,
             rejected_messages: 3,
+            clamped_commands: 5,
+            ignored_commands: 2,
             ..RunInfo::default()
         },
     )
@@ -54,6 +56,8 @@ fn json_has_the_promised_fields() {
         "max_speed_seen",
         "max_accel_seen",
         "rejected_messages",
+        "clamped_commands",
+        "ignored_commands",
     ] {
         assert!(json.get(key).is_some(), "no `{key}` in {json}");
     }
@@ -66,6 +70,7 @@ fn json_has_the_promised_fields() {
     assert_eq!(json["all_arrived_step"], 4);
     assert_eq!(json["min_separation"], -1.0);
     assert_eq!(json["rejected_messages"], 3);
+    assert_eq!((json["clamped_commands"].as_u64(), json["ignored_commands"].as_u64()), (Some(5), Some(2)));
     assert_eq!(json["collision_events"][0]["with"]["robot"], 1);
     assert_eq!(json["per_robot"].as_array().unwrap().len(), 2);
 }

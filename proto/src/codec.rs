@@ -14,8 +14,8 @@ use crate::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, P
 /// Payloads larger than this are rejected before decoding (bytes).
 pub const DEFAULT_MAX_PAYLOAD: usize = 8 << 20;
 
-/// At most this many robots in a run.
-pub const MAX_ROBOTS: usize = 1 << 16;
+/// At most this many robots in a run: the scenario's limit, one for the whole project.
+pub const MAX_ROBOTS: usize = world::scenario::MAX_ROBOTS;
 
 /// At most this many movers, obstacles, or vertices per polygon.
 pub const MAX_SHAPES: usize = 1 << 16;

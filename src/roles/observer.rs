@@ -48,8 +48,9 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
     let mut movers = Vec::new();
     let mut lost = Vec::new();
     let mut pending_truths = Vec::new();
-    // Since the Setup: when the world last spoke.
-    let mut world_watch: Option<WorldWatch> = None;
+    // When the world last spoke: from the start, so that an observer with no world does not
+    // wait forever (before the Setup and the first tick, with five times the patience).
+    let mut world_watch = WorldWatch::new();
     let mut world_gone = None;
     loop {
         if let Err(error) = link.wait(Duration::from_millis(200)) {
@@ -62,7 +63,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 }
             })?;
             if let Some(setup) = &setup {
-                world_watch = Some(WorldWatch::new());
+                world_watch = WorldWatch::new();
                 link.set_roster(&setup.scenario);
                 tally = Some(Tally::with_settings(&setup.scenario, settings));
                 classifier = Some(Classifier::new(&setup.scenario));
@@ -90,10 +91,12 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 pending_truths.push((envelope.header.tick, truth));
             }
         })?;
-        if let Some(watch) = world_watch.as_mut()
-            && stop.is_none()
-            && let Some(gone) = watch.silent_too_long(world_spoke, link_args, started.is_some())
+        if stop.is_none()
+            && let Some(gone) = world_watch.silent_too_long(world_spoke, link_args, started.is_some())
         {
+            if setup.is_none() {
+                return Err(format!("{gone}; no Setup came"));
+            }
             // What came is still reported; the exit says it is not the whole run.
             world_gone = Some(format!("{gone}: the report covers ticks 0..{next_tick} only"));
             break;

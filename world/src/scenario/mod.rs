@@ -870,6 +870,9 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
 
     let mut robots: Vec<Placed> = Vec::new();
     for mut table in root.tables("agents")? {
+        if robots.len() >= MAX_ROBOTS {
+            return Err(table.complaint(format!("more than {MAX_ROBOTS} robots: a run has at most {MAX_ROBOTS}")));
+        }
         let start = table.point("start")?;
         let (start, span) = table.required("start", start)?;
         let goal = table.point("goal")?;
@@ -1052,6 +1055,22 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
     })
 }
 
+/// At most this many robots in a run (the protocol's roster, `proto::codec::MAX_ROBOTS`, is
+/// this one limit): checked while a scenario is read, before any robot is placed.
+pub const MAX_ROBOTS: usize = 1 << 16;
+
+/// How many more robots a scenario that has `robots` may place.
+fn room_for_robots(robots: &[Placed]) -> u64 {
+    MAX_ROBOTS.saturating_sub(robots.len()) as u64
+}
+
+fn too_many_robots(count: u64, robots: &[Placed]) -> String {
+    match robots.len() {
+        0 => format!("{count} robots are more than the {MAX_ROBOTS} a run may have"),
+        placed => format!("{count} robots after the {placed} before are more than the {MAX_ROBOTS} a run may have"),
+    }
+}
+
 /// `[[circle]]`: `count` robots evenly on a circle, each heading for the antipodal point.
 fn read_circle(
     table: &mut Table<'_>,
@@ -1071,8 +1090,11 @@ fn read_circle(
     if let Some(v) = table.number("robot_radius", Bound::Positive)? {
         params.radius = v as f32;
     }
-    if count > 100_000 {
-        return Err(table.complaint_about("count", format!("{count} is more than 100000")));
+    if count > room_for_robots(robots) {
+        return Err(table.complaint_about(
+            "count",
+            too_many_robots(count, robots),
+        ));
     }
     let key = table.key_path("count");
     for i in 0..count {
@@ -1116,8 +1138,8 @@ fn read_grid(
     let goal_offset = table.point("goal_offset")?.map(|(g, _)| g);
     let jitter = table.number("jitter", Bound::NonNegative)?.unwrap_or(0.0) as f32;
     let params = read_params(table, defaults)?.params;
-    if rows.saturating_mul(columns) > 100_000 {
-        return Err(table.complaint(format!("{rows} x {columns} robots is more than 100000")));
+    if rows.saturating_mul(columns) > room_for_robots(robots) {
+        return Err(table.complaint(format!("{rows} x {columns}: {}", too_many_robots(rows.saturating_mul(columns), robots))));
     }
     let goal_of = |start: Vec2| match (goal, goal_offset) {
         (Some(goal), None) => Ok(goal),
