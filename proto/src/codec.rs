@@ -562,6 +562,7 @@ fn check_scenario(scenario: &Scenario) -> Result<(), DecodeError> {
     probability("dropout", sensing.dropout)?;
     not_negative("medium range", scenario.medium.range)?;
     probability("loss", scenario.medium.loss)?;
+    at_most("delay_ticks", scenario.medium.delay_ticks as usize, world::scenario::MAX_DELAY_TICKS as usize)?;
     let fuzzy = &scenario.fuzzy;
     for (field, value) in [
         ("distance_at_range", fuzzy.distance_at_range),

@@ -297,7 +297,7 @@ fn wait_for_setup(
 /// plus a step of slack. A noisy own position errs by centimetres; this errs by metres.
 fn kept_reach(id: usize, scenario: &world::scenario::Scenario) -> f32 {
     let fastest = scenario.robots.iter().map(|robot| robot.params.max_speed).fold(0.0, f32::max);
-    let ticks = (scenario.medium.delay_ticks + 2) as f32;
+    let ticks = scenario.medium.delay_ticks as f32 + 2.0;
     tracking_reach(id, scenario) + 2.0 * fastest * scenario.dt * ticks + scenario.robots[id].params.radius
 }
 
@@ -475,7 +475,7 @@ impl Robot {
             self.neighbors.push(Neighbor::reciprocal(state.position, state.velocity, state.radius));
             let acceleration = if from_broadcasts {
                 match self.previous_velocity.get(&state.robot) {
-                    Some(&(previous_tick, previous)) if previous_tick + 1 == heard_tick => (state.velocity - previous) / dt,
+                    Some(&(previous_tick, previous)) if previous_tick.checked_add(1) == Some(heard_tick) => (state.velocity - previous) / dt,
                     _ => Vec2::ZERO,
                 }
             } else {
@@ -496,7 +496,7 @@ impl Robot {
             self.previous_velocity.insert(state.robot, (heard_tick, state.velocity));
         }
         let own_acceleration = match self.own_previous {
-            Some((previous_tick, previous)) if previous_tick + 1 == tick => (own.velocity - previous) / dt,
+            Some((previous_tick, previous)) if previous_tick.checked_add(1) == Some(tick) => (own.velocity - previous) / dt,
             _ => Vec2::ZERO,
         };
         self.own_previous = Some((tick, own.velocity));

@@ -146,14 +146,14 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 }
                 world_rejected = truth.rejected_messages;
                 world_commands = (truth.clamped_commands, truth.ignored_commands);
-                next_tick = tick + 1;
+                next_tick = tick.saturating_add(1);
             }
         }
         if let Some((last_tick, since)) = stop {
             let complete = next_tick > last_tick;
             if complete || since.elapsed() >= STRAGGLER_PATIENCE || setup.is_none() {
                 if !complete {
-                    missed_truths += (last_tick + 1).saturating_sub(next_tick);
+                    missed_truths += last_tick.saturating_add(1).saturating_sub(next_tick);
                 }
                 break;
             }

@@ -1351,7 +1351,27 @@ goal = [5.0, 0.0]
 delay_ticks = 5000000000
 "#,
     );
-    assert_error(&e, 10, "medium.delay_ticks", "too large");
+    assert_error(&e, 10, "medium.delay_ticks", "more than 36000");
+}
+
+/// `delay_ticks = 4294967295` fit a u32 and overflowed `delay_ticks + 2` in the agent: the
+/// delay is bounded where it is read.
+#[test]
+fn medium_delay_ticks_at_the_integers_end_is_refused() {
+    let e = error(
+        r#"name = "t"
+dt = 0.1
+max_steps = 10
+
+[[agents]]
+start = [0.0, 0.0]
+goal = [5.0, 0.0]
+
+[medium]
+delay_ticks = 4294967295
+"#,
+    );
+    assert_error(&e, 10, "medium.delay_ticks", "more than 36000");
 }
 
 // Narrowing to f32.

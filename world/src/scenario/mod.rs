@@ -932,7 +932,9 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         }
         if let Some(v) = table.integer("delay_ticks")? {
             medium.delay_ticks = u32::try_from(v)
-                .map_err(|_| table.complaint_about("delay_ticks", format!("{v} is too large")))?;
+                .ok()
+                .filter(|&ticks| ticks <= MAX_DELAY_TICKS)
+                .ok_or_else(|| table.complaint_about("delay_ticks", format!("{v} is more than {MAX_DELAY_TICKS}")))?;
         }
         table.finish()?;
     }
@@ -1054,6 +1056,9 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         avoidance,
     })
 }
+
+/// The longest delay of the medium (ticks): an hour at dt 0.1, and far from any integer's end.
+pub const MAX_DELAY_TICKS: u32 = 36_000;
 
 /// At most this many robots in a run (the protocol's roster, `proto::codec::MAX_ROBOTS`, is
 /// this one limit): checked while a scenario is read, before any robot is placed.
