@@ -208,19 +208,7 @@ impl AgentsCommand {
                 return Err(format!("robot id {beyond} is not in a run of {} robots (ids 0 to {})", self.sizing.robots, self.sizing.robots - 1));
             }
             let run = self.link.run()?;
-            let mut agents = launch::spawn_agents(ids, &self.link, &run, &self.sizing)?;
-            let mut failed = 0;
-            for (id, child) in &mut agents {
-                match child.wait() {
-                    Ok(status) if status.success() => {}
-                    Ok(status) => {
-                        failed += 1;
-                        eprintln!("agent {id}: {status}");
-                    }
-                    Err(error) => return Err(error.to_string()),
-                }
-            }
-            Ok(failed)
+            launch::run_agents(ids, &self.link, &run, &self.sizing)
         })();
         match result {
             Ok(0) => ExitCode::SUCCESS,

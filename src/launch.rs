@@ -67,13 +67,89 @@ pub fn role_command(role: &str) -> Command {
 /// A child gets SIGTERM when the launcher dies, even by SIGKILL: no orphans.
 fn die_with_parent(command: &mut Command) {
     use std::os::unix::process::CommandExt;
-    // SAFETY: prctl is async-signal-safe and touches no memory of the parent.
+    // SAFETY: getpid, prctl, getppid and _exit are async-signal-safe and touch no memory of
+    // the parent.
+    let parent = unsafe { libc::getpid() };
     unsafe {
-        command.pre_exec(|| {
+        command.pre_exec(move || {
             libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            // The parent may have died between the fork and the prctl: then no signal comes.
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
             Ok(())
         });
     }
+}
+
+/// How long a node directory that no listing knows must be untouched before it is taken for
+/// the leftover of a process killed while creating its node.
+pub const ORPHANED_NODE_AGE: Duration = Duration::from_secs(60);
+
+/// Removes what crashed runs left in iceoryx2's directories ([`proto::ipc::clean`]), logging
+/// what it removed; a failure is logged, not fatal (the run does not need it).
+pub fn clean_stale_nodes() {
+    match proto::ipc::clean(ORPHANED_NODE_AGE) {
+        Ok(cleaned) if cleaned != proto::ipc::Cleaned::default() => tracing::info!(
+            "removed what crashed runs left: {} dead nodes, {} orphaned node directories",
+            cleaned.dead_nodes,
+            cleaned.orphaned_directories
+        ),
+        Ok(_) => {}
+        Err(error) => tracing::warn!("cannot remove what crashed runs left: {error}"),
+    }
+}
+
+/// Starts the agents `ids` of a run on this machine and waits for them (`swarm agents`). Ctrl-C
+/// or SIGTERM, while they start or run, stops them all (and on ipc removes what they leave);
+/// returns how many ended abnormally.
+pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingArgs) -> Result<usize, String> {
+    catch_interrupts();
+    let mut children = Children {
+        observer: None,
+        world: None,
+        agents: Vec::new(),
+        ipc: link.transport == TransportKind::Ipc,
+        signalled: false,
+    };
+    if children.ipc {
+        clean_stale_nodes();
+    }
+    for id in ids {
+        if interrupted() {
+            children.stop_all(Duration::from_secs(2));
+            return Err("interrupted while starting the agents".into());
+        }
+        children.agents.extend(spawn_agents([id], link, run, sizing)?);
+    }
+    let mut failed = 0;
+    let mut running: Vec<usize> = (0..children.agents.len()).collect();
+    while !running.is_empty() {
+        if interrupted() {
+            children.stop_all(Duration::from_secs(2));
+            return Err("interrupted".into());
+        }
+        running.retain(|&index| {
+            let (id, child) = &mut children.agents[index];
+            match child.try_wait() {
+                Ok(None) => true,
+                Ok(Some(status)) => {
+                    if !status.success() {
+                        failed += 1;
+                        eprintln!("agent {id}: {status}");
+                    }
+                    false
+                }
+                Err(error) => {
+                    failed += 1;
+                    eprintln!("agent {id}: {error}");
+                    false
+                }
+            }
+        });
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(failed)
 }
 
 /// What `swarm run` needs.
@@ -152,8 +228,9 @@ impl Drop for Children {
         // Whatever way the launcher leaves, it leaves no process behind, nor (on ipc) what
         // the ones it had to stop may have left in shared memory (a Ctrl-C mid-run did).
         self.stop_all(Duration::from_secs(2));
+        let failed = self.agents.iter_mut().any(|(_, child)| child.try_wait().is_ok_and(|status| status.is_some_and(|status| !status.success())));
         if self.ipc
-            && self.signalled
+            && (self.signalled || failed)
             && let Err(error) = proto::ipc::remove_stale_resources()
         {
             tracing::warn!("cannot remove what stopped processes left behind: {error}");
@@ -192,6 +269,9 @@ fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
 /// Runs a whole swarm on this machine.
 pub fn launch(options: &Launch) -> Result<Ended, String> {
     let scenario = options.run.scenario()?;
+    if options.link.transport == TransportKind::Ipc {
+        clean_stale_nodes();
+    }
     options.outputs.settings()?;
     let run = match &options.link.run_id {
         Some(name) => RunId::new(name).map_err(|error| error.to_string())?,

@@ -67,7 +67,14 @@ impl Link {
     /// Connects `peer` to the run the arguments name.
     pub fn connect(args: &LinkArgs, peer: Peer, sizing: Sizing) -> Result<Link, String> {
         let run = args.run()?;
+        // A termination request while connecting would kill the process halfway through
+        // creating its iceoryx2 node, which then stays behind neither alive nor dead: from
+        // here on Ctrl-C and SIGTERM are noted, and end the process cleanly at its next wait.
+        crate::launch::catch_interrupts();
         let transport = connect_transport(args, &run, peer, sizing)?;
+        if crate::launch::interrupted() {
+            return Err("interrupted while connecting".into());
+        }
         Ok(Self::over(transport, run))
     }
 
@@ -167,7 +174,13 @@ impl Link {
 
     /// Blocks until something may have arrived, or `timeout`.
     pub fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
-        self.transport.wait(timeout)
+        // Whichever handler took a termination request, the transport's (iceoryx2 installs
+        // its own) or ours (`Link::connect`), the wait reports it.
+        self.transport.wait(timeout)?;
+        if crate::launch::interrupted() {
+            return Err(WaitError::Interrupted);
+        }
+        Ok(())
     }
 
     /// Peers gone since the last call.

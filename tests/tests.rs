@@ -624,6 +624,51 @@ mod swarm_run {
         assert!(report["steps"].as_u64().unwrap() < 2000, "{report}");
     }
 
+    /// SIGTERM to `swarm agents` sometimes left an agent running (orphaned) for up to 120 s,
+    /// and killing it while it spawned left node directories no later run removed. Stopped
+    /// either way, mid-start, it must leave no agent behind; stopped by SIGTERM, no node
+    /// state of the run either.
+    #[test]
+    fn stopping_swarm_agents_leaves_no_agent_behind() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        for signal in ["-TERM", "-KILL"] {
+            let run = run_id(&format!("orphans{signal}"));
+            let mut agents = Command::new(env!("CARGO_BIN_EXE_swarm"))
+                .args(["agents", "--ids", "0-39", "--robots", "40", "--run-id", &run])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap();
+            let deadline = Instant::now() + Duration::from_secs(60);
+            while agents_of(&run).len() < 5 {
+                assert!(Instant::now() < deadline, "the agents did not start");
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = Command::new("kill").args([signal, &agents.id().to_string()]).status();
+            let _ = agents.wait();
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while !agents_of(&run).is_empty() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            let left = agents_of(&run);
+            for (pid, _) in &left {
+                let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+            }
+            assert!(left.is_empty(), "{signal}: agents left running: {left:?}");
+            if signal == "-TERM" {
+                let nodes = std::path::Path::new("/tmp/iceoryx2/nodes");
+                let named: Vec<_> = std::fs::read_dir(nodes)
+                    .map(|entries| entries.filter_map(Result::ok).map(|entry| entry.path()).collect())
+                    .unwrap_or_default();
+                let of_run = named
+                    .iter()
+                    .filter(|dir| std::fs::read(dir.join("orca_swarm_node.details")).is_ok_and(|details| String::from_utf8_lossy(&details).contains(&run)))
+                    .count();
+                assert_eq!(of_run, 0, "node state of {run} left behind");
+            }
+        }
+    }
+
     #[test]
     fn table_quick_fills_all_thirty_cells_with_the_papers_numbers_beside() {
         let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());

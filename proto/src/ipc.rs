@@ -927,6 +927,78 @@ pub fn remove_stale_resources() -> Result<u64, OpenError> {
     Ok(cleaned)
 }
 
+/// What [`clean`] removed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Cleaned {
+    /// Dead nodes whose shared memory and files were removed.
+    pub dead_nodes: u64,
+    /// Node directories of no live process that iceoryx2's own cleanup leaves (a process
+    /// killed while it created its node leaves one that is neither alive nor dead to it).
+    pub orphaned_directories: u64,
+}
+
+/// Removes what orca-swarm processes that died left behind, of every run: dead nodes' shared
+/// memory and files ([`remove_stale_resources`]), then node directories of ours that are not
+/// listed as alive and that nothing has touched for `untouched_for` (a node being created now
+/// looks the same for a moment, hence the wait), with their monitor files.
+pub fn clean(untouched_for: std::time::Duration) -> Result<Cleaned, OpenError> {
+    let dead_nodes = remove_stale_resources()?;
+    let config = run_config()?;
+    // Nodes that may belong to a live process; the others (dead ones whose removal failed,
+    // undefined ones: killed halfway through their creation) are left to the age test below.
+    let mut maybe_alive = std::collections::HashSet::new();
+    Node::<ipc::Service>::list(&config, |state| {
+        if matches!(state, NodeState::Alive(_) | NodeState::Inaccessible(_)) {
+            maybe_alive.insert(state.node_id().value());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|error| backend_error("listing nodes", error))?;
+    let prefix = "orca_swarm_";
+    let node_dir = std::path::PathBuf::from(config.global.node_dir().to_string());
+    let mut orphaned_directories = 0;
+    let Ok(entries) = std::fs::read_dir(&node_dir) else {
+        return Ok(Cleaned { dead_nodes, orphaned_directories });
+    };
+    for entry in entries.filter_map(Result::ok) {
+        let path = entry.path();
+        let Some(id) = entry.file_name().to_str().and_then(|name| name.parse::<u128>().ok()) else {
+            continue;
+        };
+        if !path.is_dir() || maybe_alive.contains(&id) {
+            continue;
+        }
+        let Ok(files) = std::fs::read_dir(&path) else { continue };
+        let files: Vec<_> = files.filter_map(Result::ok).collect();
+        let ours = files.iter().all(|file| file.file_name().to_str().is_some_and(|name| name.starts_with(prefix)));
+        let untouched = |path: &std::path::Path| {
+            std::fs::metadata(path)
+                .and_then(|metadata| metadata.modified())
+                .ok()
+                .and_then(|modified| modified.elapsed().ok())
+                .is_some_and(|age| age >= untouched_for)
+        };
+        // The node's monitor files sit beside its directory, named by its id.
+        let monitors: Vec<std::path::PathBuf> = ["node_monitor", "node_monitor_context", "node_monitor_owner_lock"]
+            .iter()
+            .map(|suffix| node_dir.join(format!("{prefix}{id}.{suffix}")))
+            .filter(|monitor| monitor.exists())
+            .collect();
+        if ours
+            && untouched(&path)
+            && files.iter().all(|file| untouched(&file.path()))
+            && monitors.iter().all(|monitor| untouched(monitor))
+            && std::fs::remove_dir_all(&path).is_ok()
+        {
+            for monitor in monitors {
+                let _ = std::fs::remove_file(monitor);
+            }
+            orphaned_directories += 1;
+        }
+    }
+    Ok(Cleaned { dead_nodes, orphaned_directories })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -62,6 +62,10 @@ enum Command {
     },
     /// List the built-in scenarios.
     Scenarios,
+    /// Remove what crashed runs left in iceoryx2's shared memory and directories on this
+    /// machine (dead processes' nodes, and node directories a process killed while starting
+    /// left, once untouched for a minute); live runs are not touched.
+    Clean,
     /// Check a scenario (a built-in name or a .toml path) and summarise it.
     Check {
         /// Built-in name or path to a .toml file.
@@ -554,6 +558,14 @@ fn main() -> ExitCode {
                     points,
                 },
         } => fis_surface(&fis, &out, x, y, fixed, points),
+        Command::Clean => proto::ipc::clean(orca_swarm::launch::ORPHANED_NODE_AGE)
+            .map_err(|error| error.to_string())
+            .and_then(|cleaned| {
+                print(&format!(
+                    "removed {} dead nodes and {} orphaned node directories\n",
+                    cleaned.dead_nodes, cleaned.orphaned_directories
+                ))
+            }),
         Command::Scenarios => {
             let mut text = String::new();
             let width = BUILTIN.iter().map(|(name, _)| name.len()).max().unwrap_or(0);
