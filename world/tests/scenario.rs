@@ -1336,42 +1336,16 @@ loss = 1.5
     assert_error(&e, 10, "medium.loss", "between 0 and 1");
 }
 
+/// Too large for a u32, or fitting one but overflowing `delay_ticks + 2` in the agent (once
+/// accepted): the delay is bounded where it is read.
 #[test]
 fn medium_delay_ticks_too_large_names_its_key_and_line() {
-    let e = error(
-        r#"name = "t"
-dt = 0.1
-max_steps = 10
-
-[[agents]]
-start = [0.0, 0.0]
-goal = [5.0, 0.0]
-
-[medium]
-delay_ticks = 5000000000
-"#,
-    );
-    assert_error(&e, 10, "medium.delay_ticks", "more than 36000");
-}
-
-/// `delay_ticks = 4294967295` fit a u32 and overflowed `delay_ticks + 2` in the agent: the
-/// delay is bounded where it is read.
-#[test]
-fn medium_delay_ticks_at_the_integers_end_is_refused() {
-    let e = error(
-        r#"name = "t"
-dt = 0.1
-max_steps = 10
-
-[[agents]]
-start = [0.0, 0.0]
-goal = [5.0, 0.0]
-
-[medium]
-delay_ticks = 4294967295
-"#,
-    );
-    assert_error(&e, 10, "medium.delay_ticks", "more than 36000");
+    for ticks in ["5000000000", "4294967295", "36001"] {
+        let e = error(&format!(
+            "name = \"t\"\ndt = 0.1\nmax_steps = 10\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [5.0, 0.0]\n\n[medium]\ndelay_ticks = {ticks}\n"
+        ));
+        assert_error(&e, 10, "medium.delay_ticks", "more than 36000");
+    }
 }
 
 // Narrowing to f32.
