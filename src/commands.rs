@@ -183,9 +183,17 @@ pub fn parse_ids(text: &str) -> Result<Vec<u32>, String> {
                 if first > last {
                     return Err(format!("`{part}`: the range is empty"));
                 }
+                if ids.len() + (last - first) as usize >= world::scenario::MAX_ROBOTS {
+                    return Err(format!("more than {} robot ids", world::scenario::MAX_ROBOTS));
+                }
                 ids.extend(first..=last);
             }
-            None => ids.push(number(part)?),
+            None => {
+                if ids.len() >= world::scenario::MAX_ROBOTS {
+                    return Err(format!("more than {} robot ids", world::scenario::MAX_ROBOTS));
+                }
+                ids.push(number(part)?);
+            }
         }
     }
     if ids.is_empty() {

@@ -33,6 +33,12 @@ pub fn catch_interrupts() {
     }
 }
 
+/// Notes a termination request that another handler took (iceoryx2's), so that
+/// [`interrupted`] tells it from now on.
+pub fn note_interrupt() {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
 /// Whether Ctrl-C or SIGTERM came.
 pub fn interrupted() -> bool {
     INTERRUPTED.load(Ordering::SeqCst)
@@ -100,6 +106,10 @@ pub fn clean_stale_nodes() {
     }
 }
 
+/// How long stopped agents have to end on their own before they are killed: one still
+/// connecting on a loaded machine must get to the end of creating its node.
+const AGENTS_GRACE: Duration = Duration::from_secs(5);
+
 /// Starts the agents `ids` of a run on this machine and waits for them (`swarm agents`). Ctrl-C
 /// or SIGTERM, while they start or run, stops them all (and on ipc removes what they leave);
 /// returns how many ended abnormally.
@@ -117,7 +127,7 @@ pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingAr
     }
     for id in ids {
         if interrupted() {
-            children.stop_all(Duration::from_secs(2));
+            children.stop_all(AGENTS_GRACE);
             return Err("interrupted while starting the agents".into());
         }
         children.agents.extend(spawn_agents([id], link, run, sizing)?);
@@ -126,7 +136,7 @@ pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingAr
     let mut running: Vec<usize> = (0..children.agents.len()).collect();
     while !running.is_empty() {
         if interrupted() {
-            children.stop_all(Duration::from_secs(2));
+            children.stop_all(AGENTS_GRACE);
             return Err("interrupted".into());
         }
         running.retain(|&index| {

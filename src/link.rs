@@ -176,7 +176,13 @@ impl Link {
     pub fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
         // Whichever handler took a termination request, the transport's (iceoryx2 installs
         // its own) or ours (`Link::connect`), the wait reports it.
-        self.transport.wait(timeout)?;
+        // iceoryx2's flag is reset once read: ours keeps it for every later look.
+        if let Err(error) = self.transport.wait(timeout) {
+            if matches!(error, WaitError::Interrupted) {
+                crate::launch::note_interrupt();
+            }
+            return Err(error);
+        }
         if crate::launch::interrupted() {
             return Err(WaitError::Interrupted);
         }

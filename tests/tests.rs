@@ -133,6 +133,8 @@ mod simulate {
 /// The multi-process swarm: `swarm run` starting a world, an observer and one agent process
 /// per robot. Each test has its own run id; runs are serialised (two cores).
 mod run_flags {
+    use std::process::Command;
+
     use super::util::*;
 
     /// `--speed 1e-30` once panicked in the world ("cannot convert float seconds to
@@ -156,11 +158,15 @@ mod run_flags {
         let missing = dir.join("missing.fis");
         let too_large = dir.join("large.fis");
         std::fs::write(&too_large, vec![b'%'; 2 << 20]).unwrap();
+        // Opening a FIFO blocks until someone writes to it.
+        let fifo = dir.join("fifo.fis");
+        assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
         let cases = [
             (missing.to_str().unwrap().to_string(), "cannot read"),
             ("/etc/passwd".to_string(), "expected a section header"),
             ("/dev/zero".to_string(), "not a regular file"),
             (too_large.to_str().unwrap().to_string(), "larger than"),
+            (fifo.to_str().unwrap().to_string(), "not a regular file"),
         ];
         for (path, expected) in cases {
             let scenario = dir.join("scenario.toml");
@@ -187,10 +193,11 @@ mod run_flags {
     /// protocol caps a run at 65536: one limit, checked before anything is allocated.
     #[test]
     fn robot_ids_and_counts_beyond_the_roster_are_refused_first() {
-        let cases: [(&[&str], &str); 4] = [
+        let cases: [(&[&str], &str); 5] = [
             (&["agents", "--ids", "0-4294967295", "--robots", "4", "--run-id", "limits"], "beyond the largest"),
             (&["agents", "--ids", "0-9", "--robots", "4", "--run-id", "limits"], "not in a run of 4 robots"),
             (&["agents", "--ids", "3,3", "--robots", "4", "--run-id", "limits"], "given twice"),
+            (&["agents", "--ids", "0-65535,0-65535,0-65535", "--robots", "4", "--run-id", "limits"], "more than 65536 robot ids"),
             (&["observer", "--robots", "0", "--run-id", "limits"], "a run has 1 to 65536 robots"),
         ];
         for (args, expected) in cases {
@@ -607,7 +614,8 @@ mod swarm_run {
         let victims = loop {
             let agents = agents_of(&run);
             if agents.len() == 10 {
-                std::thread::sleep(Duration::from_millis(1000));
+                // Time to join: a run that never started ends otherwise ("no robot joined").
+                std::thread::sleep(Duration::from_millis(3000));
                 break agents;
             }
             assert!(Instant::now() < deadline, "the agents did not start");
@@ -896,5 +904,7 @@ mod swarm_run {
         let fastest = report["max_speed_seen"].as_f64().unwrap();
         assert!(fastest <= 10.0 * 1.0001, "a robot reached {fastest} m/s: {report}");
         assert!(report["ignored_commands"].as_u64().unwrap() >= 1, "{report}");
+        // And the forged Command of the tick under way was acted on, cut to the limit.
+        assert!(report["clamped_commands"].as_u64().unwrap() >= 1, "{report}");
     }
 }

@@ -20,7 +20,11 @@ steps, never to its ORCA-FL numbers, in stages, each run as the multi-process sw
 
 The misfit of a cell is the difference of log(1 + x) between ours (the mean over seeds) and the
 paper's single run; a score is the root mean square over the cells (0: equal everywhere;
-0.69: typically a factor of two, in 1 + x). Steps count where the paper has them.
+0.69: typically a factor of two, in 1 + x). Steps count where the paper has them, as the log
+of the ratio, over the runs in which every robot arrived (the step limit where none did).
+Stage 2 ranks its noisy runs together with the same combinations' ideal runs of stage 1. The
+circle's start jitter is not scaled. The cache is keyed by the scenario text, not by the
+binary: after a change of the code, use a fresh --work.
 
     python3 tools/calibrate.py --swarm target/release/swarm --seeds 3 \\
         --out docs/results/calibration.md --json docs/results/calibration.json \\
@@ -131,7 +135,8 @@ def variant(experiment, params, scale=1.0, mover_share=None):
         for section in ("circle", "grid", "agents", "obstacles", "movers"):
             for entry in document.get(section, []):
                 for key in list(entry):
-                    if key in LAYOUT_KEYS:
+                    # An [[agents]] entry's radius is the robot's, not the layout's.
+                    if key in LAYOUT_KEYS and not (section == "agents" and key == "radius"):
                         entry[key] = scaled(entry[key], scale)
     if mover_share is not None:
         document.setdefault("avoidance", {})["mover_share"] = mover_share
@@ -183,7 +188,7 @@ def misfits(paper, measured, counting, experiments):
             ours = events if counting == "events" else ticks
             collisions.append((math.log1p(ours) - math.log1p(paper_collisions)) ** 2)
             if paper_steps is not None:
-                # A run in which not every robot arrived counts as the step limit.
+                # Over the runs in which every robot arrived; the step limit where none did.
                 steps.append((math.log((our_steps or 2000.0) / paper_steps)) ** 2)
     return collisions, steps
 

@@ -73,6 +73,10 @@ pub fn read_fis(path: &str) -> Result<String, LoadError> {
         path: path.to_string(),
         source,
     };
+    // Asked before opening: opening a FIFO would block until someone writes to it.
+    if !std::fs::metadata(path).map_err(io)?.is_file() {
+        return Err(LoadError::NotAFile { path: path.to_string() });
+    }
     let file = std::fs::File::open(path).map_err(io)?;
     if !file.metadata().map_err(io)?.is_file() {
         return Err(LoadError::NotAFile { path: path.to_string() });

@@ -1,6 +1,6 @@
 //! `orca-fuzz`: the decoders under the mutation fuzzer (see the library's documentation).
 //!
-//!     cargo run --release -p fuzz -- --cases 1000000
+//!     cargo run --profile fuzz -p fuzz -- --cases 1000000
 
 use std::path::PathBuf;
 use std::process::ExitCode;

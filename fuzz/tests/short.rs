@@ -1,5 +1,5 @@
 //! A short fuzzing run of every decoder over the repository's corpus (the long run is
-//! `cargo run --release -p fuzz -- --cases 1000000`, docs/fuzzing.md).
+//! `cargo run --profile fuzz -p fuzz -- --cases 1000000`, docs/fuzzing.md).
 
 use std::path::Path;
 use std::time::Duration;

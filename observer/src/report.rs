@@ -287,7 +287,7 @@ impl Report {
             (
                 "commands refused",
                 format!(
-                    "{} cut to the speed limit, {} ignored (another tick, or not finite)",
+                    "{} cut to the speed limit, {} ignored (for another tick)",
                     self.clamped_commands, self.ignored_commands
                 ),
             ),

@@ -939,8 +939,9 @@ pub struct Cleaned {
 
 /// Removes what orca-swarm processes that died left behind, of every run: dead nodes' shared
 /// memory and files ([`remove_stale_resources`]), then node directories of ours that are not
-/// listed as alive and that nothing has touched for `untouched_for` (a node being created now
-/// looks the same for a moment, hence the wait), with their monitor files.
+/// listed as alive, have no monitor (the liveness token every live node holds) and that
+/// nothing has touched for `untouched_for` (a node being created now looks the same for a
+/// moment, hence the wait), with what is left of their monitor files.
 pub fn clean(untouched_for: std::time::Duration) -> Result<Cleaned, OpenError> {
     let dead_nodes = remove_stale_resources()?;
     let config = run_config()?;
@@ -984,7 +985,10 @@ pub fn clean(untouched_for: std::time::Duration) -> Result<Cleaned, OpenError> {
             .map(|suffix| node_dir.join(format!("{prefix}{id}.{suffix}")))
             .filter(|monitor| monitor.exists())
             .collect();
+        // A node's monitor is its liveness token, made with it: a live node always has one.
+        let has_monitor = node_dir.join(format!("{prefix}{id}.node_monitor")).exists();
         if ours
+            && !has_monitor
             && untouched(&path)
             && files.iter().all(|file| untouched(&file.path()))
             && monitors.iter().all(|monitor| untouched(monitor))

@@ -231,7 +231,10 @@ impl World {
                 // Late commands and states are of no use now; left unread, they would make
                 // every wait return at once and this loop spin.
                 let _ = self.receive_uplink(u64::MAX, false, &mut Uplink::default());
-                let _ = self.link.wait(Duration::from_millis(20));
+                if self.link.wait(Duration::from_millis(20)).is_err() {
+                    // Interrupted: every wait returns at once from now on.
+                    std::thread::sleep(Duration::from_millis(20));
+                }
                 self.departed();
                 listeners.retain(|peer| !self.gone.contains(peer));
                 if listeners.is_empty() {

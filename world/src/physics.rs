@@ -42,11 +42,13 @@ pub fn admit_velocity(commanded: Vec2, max_speed: f32) -> Admitted {
     if !commanded.is_finite() {
         return Admitted::Refused;
     }
-    let speed = commanded.length();
-    if speed <= max_speed * (1.0 + SPEED_LIMIT_TOLERANCE) {
+    // In f64: the length of a finite f32 vector may overflow f32.
+    let speed = f64::from(commanded.x).hypot(f64::from(commanded.y));
+    if speed <= f64::from(max_speed) * f64::from(1.0 + SPEED_LIMIT_TOLERANCE) {
         Admitted::AsCommanded(commanded)
     } else {
-        Admitted::Clamped(commanded * (max_speed / speed))
+        let scale = f64::from(max_speed) / speed;
+        Admitted::Clamped(Vec2::new((f64::from(commanded.x) * scale) as f32, (f64::from(commanded.y) * scale) as f32))
     }
 }
 
@@ -180,6 +182,8 @@ mod tests {
         let rounded = Vec2::new(10.0 * (1.0 + 1e-6), 0.0);
         assert_eq!(admit_velocity(rounded, 10.0), Admitted::AsCommanded(rounded));
         assert_eq!(admit_velocity(Vec2::new(3.0, 4.0), 5.0), Admitted::AsCommanded(Vec2::new(3.0, 4.0)));
+        // Its length overflows f32: still cut to the limit, in its direction.
+        assert_eq!(admit_velocity(Vec2::new(3e38, 0.0), 10.0), Admitted::Clamped(Vec2::new(10.0, 0.0)));
     }
 
     #[test]
