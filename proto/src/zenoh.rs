@@ -839,6 +839,18 @@ fn session_config(sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Confi
     if !listen.is_empty() {
         set("listen/endpoints", endpoint_list(&listen)?)?;
     }
+    // Until zenoh runs are authenticated, a listener beyond loopback is open to anyone.
+    let exposed: Vec<&str> = if listen.is_empty() {
+        vec!["every interface (zenoh's default, tcp/[::]:0)"]
+    } else {
+        listen.iter().filter(|endpoint| !on_loopback(endpoint)).map(String::as_str).collect()
+    };
+    for endpoint in exposed {
+        tracing::warn!(
+            "zenoh listens on {endpoint} without authentication or encryption: anyone who can reach it can read \
+             the run, drive its robots and stop it (unsecured zenoh is for loopback experiments)"
+        );
+    }
     set("connect/endpoints", endpoint_list(&options.connect)?)?;
     set("scouting/multicast/enabled", options.multicast_scouting.to_string())?;
     // Gossip tells every peer of the others so that they connect to each other: needed when
