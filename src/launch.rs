@@ -115,13 +115,7 @@ const AGENTS_GRACE: Duration = Duration::from_secs(5);
 /// returns how many ended abnormally.
 pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingArgs) -> Result<usize, String> {
     catch_interrupts();
-    let mut children = Children {
-        observer: None,
-        world: None,
-        agents: Vec::new(),
-        ipc: link.transport == TransportKind::Ipc,
-        signalled: false,
-    };
+    let mut children = Children::new(link.transport);
     if children.ipc {
         clean_stale_nodes();
     }
@@ -200,6 +194,17 @@ struct Children {
 }
 
 impl Children {
+    /// None yet, over `transport`.
+    fn new(transport: TransportKind) -> Self {
+        Children {
+            observer: None,
+            world: None,
+            agents: Vec::new(),
+            ipc: transport == TransportKind::Ipc,
+            signalled: false,
+        }
+    }
+
     fn all(&mut self) -> impl Iterator<Item = &mut Child> {
         self.observer
             .iter_mut()
@@ -303,13 +308,7 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         robots: scenario.robots.len(),
         direct: options.run.medium() == MediumMode::Direct,
     };
-    let mut children = Children {
-        observer: None,
-        world: None,
-        agents: Vec::new(),
-        ipc: link_args.transport == TransportKind::Ipc,
-        signalled: false,
-    };
+    let mut children = Children::new(link_args.transport);
 
     // The observer first: it must be subscribed before the world's first Truth.
     let mut observer = role_command("observer");

@@ -420,7 +420,7 @@ impl World {
     /// wait return at once) nor is lost (with a delayed medium a robot decides on older
     /// broadcasts, and its Command may come before the Frame went out). `exact` (lockstep):
     /// only messages of `tick` itself; else (realtime, where late is still news) any up to it.
-    /// A Command for another tick, or not finite, is ignored and counted.
+    /// A Command for another tick is ignored and counted.
     fn receive_uplink(&mut self, tick: u64, exact: bool, uplink: &mut Uplink) -> Result<(), String> {
         let wanted = |of: u64| if exact { of == tick } else { of <= tick };
         if let Some(states) = self.states {
@@ -438,7 +438,7 @@ impl World {
             let Message::Command(command) = envelope.message else {
                 return;
             };
-            if !wanted(of) || !command.velocity.is_finite() {
+            if !wanted(of) {
                 // A robot's ready signals (tick 0) may still come after the start.
                 if of != 0 {
                     ignored += 1;
@@ -449,7 +449,7 @@ impl World {
             uplink.commands.insert(command.robot, command);
         })?;
         if ignored > 0 && self.ignored_commands == 0 {
-            tracing::warn!("ignored a Command for another tick than {tick}, or not finite (counted in the report)");
+            tracing::warn!("ignored a Command for another tick than {tick} (counted in the report)");
         }
         self.ignored_commands += ignored;
         Ok(())
@@ -631,7 +631,7 @@ impl World {
                             self.clamped_commands += 1;
                             command.velocity = velocity;
                         }
-                        // Refused on receipt (`receive_uplink`); here for any other way in.
+                        // The decoder refuses these already; here for any other way in.
                         Admitted::Refused => {
                             self.ignored_commands += 1;
                             command = self.robots[id].command;
