@@ -43,6 +43,7 @@ fn connect(kind: &str, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<d
         listen: Vec::new(),
         connect: Vec::new(),
         multicast_scouting: false,
+        secure: None,
         world_silence_s: crate::options::DEFAULT_WORLD_SILENCE_S,
     };
     if kind == "zenoh" {

@@ -12,7 +12,7 @@ use crate::options::{LinkArgs, OutputArgs, RunArgs, SizingArgs};
 /// Logs to stderr; `RUST_LOG` chooses the level (default: our warnings, zenoh's errors).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh_transport=error"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh_transport=error,zenoh_link_tls=error"));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
 
@@ -215,6 +215,7 @@ impl AgentsCommand {
             if let Some(&beyond) = ids.iter().find(|&&id| id as usize >= self.sizing.robots) {
                 return Err(format!("robot id {beyond} is not in a run of {} robots (ids 0 to {})", self.sizing.robots, self.sizing.robots - 1));
             }
+            self.link.check_secure(self.sizing.robots)?;
             let run = self.link.run()?;
             launch::run_agents(ids, &self.link, &run, &self.sizing)
         })();

@@ -284,6 +284,7 @@ fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
 /// Runs a whole swarm on this machine.
 pub fn launch(options: &Launch) -> Result<Ended, String> {
     let scenario = options.run.scenario()?;
+    options.link.check_secure(scenario.robots.len())?;
     if options.link.transport == TransportKind::Ipc {
         clean_stale_nodes();
     }
@@ -299,10 +300,11 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
     // first, is linked before the world publishes anything.
     let mut observer_endpoint = None;
     if link_args.transport == TransportKind::Zenoh {
+        let protocol = link_args.protocol();
         if link_args.listen.is_empty() && link_args.connect.is_empty() {
-            link_args.listen.push(format!("tcp/127.0.0.1:{}", free_port()?));
+            link_args.listen.push(format!("{protocol}/127.0.0.1:{}", free_port()?));
         }
-        observer_endpoint = Some(format!("tcp/127.0.0.1:{}", free_port()?));
+        observer_endpoint = Some(format!("{protocol}/127.0.0.1:{}", free_port()?));
     }
     let sizing = SizingArgs {
         robots: scenario.robots.len(),

@@ -56,6 +56,7 @@ pub struct Link {
 /// Opens the transport the arguments name.
 pub fn connect_transport(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Result<Box<dyn Transport>, String> {
     match args.transport {
+        TransportKind::Ipc if args.secure.is_some() => Err(args.check_secure(0).unwrap_err()),
         TransportKind::Ipc => proto::ipc::connect(run, peer, sizing)
             .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
             .map_err(|error| error.to_string()),

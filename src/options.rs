@@ -40,6 +40,10 @@ pub struct LinkArgs {
     /// zenoh: find peers by multicast scouting too.
     #[arg(long)]
     pub multicast_scouting: bool,
+    /// zenoh: a secured run, with the keys and configurations `swarm secure init` wrote to
+    /// this directory (mutual TLS, access control; endpoints are `tls/...`).
+    #[arg(long, value_name = "DIR")]
+    pub secure: Option<PathBuf>,
     /// Agents and observer: once the world ticks, how long (s) they may hear nothing from it
     /// (it says it is alive every second while it waits) before they take it for gone and end
     /// with an error; five times as long before its first tick.
@@ -62,6 +66,38 @@ impl LinkArgs {
         RunId::new(name).map_err(|error| error.to_string())
     }
 
+    /// The endpoints' protocol: `tls` in a secured run, else `tcp`.
+    pub fn protocol(&self) -> &'static str {
+        if self.secure.is_some() { "tls" } else { "tcp" }
+    }
+
+    /// Checks that `--secure` goes with zenoh and names a directory holding the configuration
+    /// of every role of a run of `robots` robots.
+    pub fn check_secure(&self, robots: usize) -> Result<(), String> {
+        let Some(directory) = &self.secure else {
+            return Ok(());
+        };
+        if self.transport != TransportKind::Zenoh {
+            return Err("--secure is for --transport zenoh (ipc trusts every process of this user on the machine)".into());
+        }
+        let mut roles = proto::secure::roles(0).collect::<Vec<_>>();
+        if let Some(last) = robots.checked_sub(1) {
+            roles.push(proto::message::Peer::Robot(last as u32));
+        }
+        for peer in roles {
+            let path = proto::secure::config_path(directory, peer);
+            if !path.is_file() {
+                return Err(format!(
+                    "--secure {}: no {} (made by `swarm secure init {} --robots N` with N >= {robots}?)",
+                    directory.display(),
+                    path.display(),
+                    directory.display()
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The flags again, for a child process.
     pub fn to_args(&self, run: &RunId) -> Vec<OsString> {
         let mut args: Vec<OsString> = vec![
@@ -78,6 +114,9 @@ impl LinkArgs {
         }
         if self.multicast_scouting {
             args.push("--multicast-scouting".into());
+        }
+        if let Some(directory) = &self.secure {
+            args.extend(["--secure".into(), directory.into()]);
         }
         args.extend(["--world-silence-s".into(), self.world_silence_s.to_string().into()]);
         args

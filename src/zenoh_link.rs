@@ -12,6 +12,7 @@ pub fn connect(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Resu
         listen: args.listen.clone(),
         connect: args.connect.clone(),
         multicast_scouting: args.multicast_scouting,
+        secure: args.secure.clone(),
     };
     proto::zenoh::connect(run, peer, sizing, &options)
         .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)

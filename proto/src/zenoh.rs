@@ -170,8 +170,13 @@ const SETUP_QUERY_TIMEOUT: Duration = Duration::from_secs(10);
 /// How often a Setup subscription that has no Setup yet asks for it again.
 const SETUP_ASK_AGAIN: Duration = Duration::from_secs(1);
 
-/// Where a peer listens when given nothing to listen on and only loopback peers to connect to.
-const LOOPBACK_LISTEN: &str = "tcp/127.0.0.1:0";
+/// Where a peer listens (after `tcp/` or `tls/`) when given nothing to listen on and only
+/// loopback peers to connect to.
+const LOOPBACK_LISTEN: &str = "127.0.0.1:0";
+
+/// Where a secured peer given nothing to listen on listens (after `tls/`): zenoh's default
+/// address.
+const EVERY_INTERFACE_LISTEN: &str = "[::]:0";
 
 /// Room for zenoh's own headers above the largest payload in the defragmentation buffer.
 const FRAGMENT_SLACK: usize = 64 << 10;
@@ -187,6 +192,10 @@ pub struct ZenohOptions {
     pub connect: Vec<String>,
     /// Whether to find peers by UDP multicast scouting too.
     pub multicast_scouting: bool,
+    /// A secured run's directory (made by `swarm secure init`): the session opens with this
+    /// role's configuration from it (TLS with client certificates, the run's access-control
+    /// list; see [`crate::secure`]), and every endpoint must be a `tls/` one.
+    pub secure: Option<std::path::PathBuf>,
 }
 
 /// Opens `peer`'s zenoh session for `run`.
@@ -195,7 +204,7 @@ pub struct ZenohOptions {
 /// a large run holds a TCP connection to every peer (and in a direct run, every peer does).
 pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<Endpoint, OpenError> {
     raise_open_files_limit();
-    let config = session_config(sizing, options)?;
+    let config = session_config(peer, sizing, options)?;
     let session = zenoh::open(config)
         .wait()
         .map_err(|error| open_error("a session", error))?;
@@ -818,8 +827,11 @@ fn parse_topic_key(prefix: &str, key: &str) -> Option<Sender> {
 }
 
 /// zenoh's configuration for one peer of a run of `sizing`.
-fn session_config(sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Config, OpenError> {
-    let mut config = zenoh::Config::default();
+fn session_config(peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Config, OpenError> {
+    let mut config = match &options.secure {
+        Some(directory) => secured_config(directory, peer, options)?,
+        None => zenoh::Config::default(),
+    };
     let mut set = |key: &str, value: String| {
         config
             .insert_json5(key, &value)
@@ -832,15 +844,21 @@ fn session_config(sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Confi
     {
         // One machine: other peers reach this one where it reaches them, and zenoh does not
         // tell others of the loopback addresses it finds by itself on `[::]`.
-        vec![LOOPBACK_LISTEN.to_string()]
+        let protocol = if options.secure.is_some() { "tls" } else { "tcp" };
+        vec![format!("{protocol}/{LOOPBACK_LISTEN}")]
+    } else if options.listen.is_empty() && options.secure.is_some() {
+        // zenoh's default listener is a plain TCP one; a secured peer listens on TLS.
+        vec![format!("tls/{EVERY_INTERFACE_LISTEN}")]
     } else {
         options.listen.clone()
     };
     if !listen.is_empty() {
         set("listen/endpoints", endpoint_list(&listen)?)?;
     }
-    // Until zenoh runs are authenticated, a listener beyond loopback is open to anyone.
-    let exposed: Vec<&str> = if listen.is_empty() {
+    // An unsecured listener beyond loopback is open to anyone.
+    let exposed: Vec<&str> = if options.secure.is_some() {
+        Vec::new()
+    } else if listen.is_empty() {
         vec!["every interface (zenoh's default, tcp/[::]:0)"]
     } else {
         listen.iter().filter(|endpoint| !on_loopback(endpoint)).map(String::as_str).collect()
@@ -848,7 +866,8 @@ fn session_config(sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Confi
     for endpoint in exposed {
         tracing::warn!(
             "zenoh listens on {endpoint} without authentication or encryption: anyone who can reach it can read \
-             the run, drive its robots and stop it (unsecured zenoh is for loopback experiments)"
+             the run, drive its robots and stop it (unsecured zenoh is for loopback experiments; secure a run \
+             with `swarm secure init` and --secure)"
         );
     }
     set("connect/endpoints", endpoint_list(&options.connect)?)?;
@@ -871,6 +890,37 @@ fn session_config(sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Confi
         "transport/link/rx/max_message_size",
         (DEFAULT_MAX_PAYLOAD + FRAGMENT_SLACK).to_string(),
     )?;
+    Ok(config)
+}
+
+/// A secured role's configuration from its run's directory, checked: TLS with client
+/// certificates and an enabled access-control list, and nothing but `tls/` endpoints given.
+fn secured_config(directory: &std::path::Path, peer: Peer, options: &ZenohOptions) -> Result<zenoh::Config, OpenError> {
+    let path = crate::secure::config_path(directory, peer);
+    let what = format!("the secured configuration {}", path.display());
+    if !path.is_file() {
+        return Err(open_error(
+            &what,
+            format!(
+                "no such file: `{}` is not a directory made by `swarm secure init` for {} (its --robots too few?)",
+                directory.display(),
+                crate::secure::common_name(peer)
+            ),
+        ));
+    }
+    let config = zenoh::Config::from_file(&path).map_err(|error| open_error(&what, error))?;
+    let get = |key: &str| config.get_json(key).unwrap_or_default();
+    if get("access_control/enabled") != "true" || get("transport/link/tls/enable_mtls") != "true" {
+        return Err(open_error(&what, "it does not enable both mutual TLS and access control"));
+    }
+    for endpoint in options.listen.iter().chain(&options.connect) {
+        if !endpoint.starts_with("tls/") {
+            return Err(open_error(
+                &format!("endpoint {endpoint:?}"),
+                "a secured run takes only tls/ endpoints",
+            ));
+        }
+    }
     Ok(config)
 }
 
@@ -1076,6 +1126,7 @@ mod tests {
             listen: listen.iter().map(|endpoint| endpoint.to_string()).collect(),
             connect: connect.iter().map(|endpoint| endpoint.to_string()).collect(),
             multicast_scouting: false,
+            secure: None,
         };
         let mut agent = connect(&run, Peer::Robot(0), Sizing::new(1), &options(&[], &[&world_endpoint])).unwrap();
         let setup = agent.subscribe(Subscription::Setup).unwrap();

@@ -608,6 +608,7 @@ mod backends {
                 listen: vec![listen.clone()],
                 connect: others.to_vec(),
                 multicast_scouting: false,
+                secure: None,
             };
             match proto::zenoh::connect(run, peer, Sizing::new(16), &options) {
                 Ok(endpoint) => return (endpoint, listen),

@@ -60,6 +60,11 @@ enum Command {
         #[command(subcommand)]
         command: FisCommand,
     },
+    /// Keys and zenoh configurations for secured runs (`--secure DIR`).
+    Secure {
+        #[command(subcommand)]
+        command: SecureCommand,
+    },
     /// List the built-in scenarios.
     Scenarios,
     /// Remove what crashed runs left in iceoryx2's shared memory and directories on this
@@ -108,6 +113,25 @@ enum Command {
         /// ORCA's rules: `rvo2` (exactly RVO2's) or `corrected`, instead of the scenario's.
         #[arg(long, value_parser = ["rvo2", "corrected"])]
         orca: Option<String>,
+    },
+}
+
+#[derive(Subcommand)]
+enum SecureCommand {
+    /// Make a certificate authority and, for each role (world, observer, launcher, robot-K
+    /// for K in 0..N), a certificate, a private key and a complete zenoh configuration
+    /// (DIR/ROLE.json5: mutual TLS and the run's access-control list) that any zenoh client
+    /// opens with `Config::from_file`. Copy each machine only the files of its roles, and
+    /// keep ca-key.pem off the robots.
+    Init {
+        /// A new (or empty) directory.
+        directory: std::path::PathBuf,
+        /// The roster: robots 0..N get an identity.
+        #[arg(long)]
+        robots: u64,
+        /// How long the certificates stay valid (days).
+        #[arg(long, default_value_t = 365)]
+        days: u32,
     },
 }
 
@@ -564,6 +588,17 @@ fn main() -> ExitCode {
                 print(&format!(
                     "removed {} dead nodes and {} orphaned node directories\n",
                     cleaned.dead_nodes, cleaned.orphaned_directories
+                ))
+            }),
+        Command::Secure {
+            command: SecureCommand::Init { directory, robots, days },
+        } => proto::secure::init(&directory, robots, days)
+            .map_err(|error| error.to_string())
+            .and_then(|directory| {
+                print(&format!(
+                    "wrote a certificate authority and the keys and zenoh configurations of the world, observer, \
+                     launcher and robots 0..{robots} to {}\n",
+                    directory.display()
                 ))
             }),
         Command::Scenarios => {

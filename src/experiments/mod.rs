@@ -342,6 +342,7 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
             listen: Vec::new(),
             connect: Vec::new(),
             multicast_scouting: false,
+            secure: None,
             world_silence_s: crate::options::DEFAULT_WORLD_SILENCE_S,
         },
         outputs: OutputArgs {

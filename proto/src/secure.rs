@@ -1,0 +1,424 @@
+//! Secured zenoh runs: who each role is, what it may do, and the zenoh configuration that says
+//! so.
+//!
+//! A secured run's links are TLS with client authentication (mTLS): a session opens only with
+//! a certificate signed by the run's certificate authority, and every process knows its peers
+//! by the common name (CN) of theirs ([`common_name`]: `world`, `observer`, `launcher`,
+//! `robot-K`). Every process enforces the same access-control list ([`access_control`]) on what
+//! arrives from its peers, so a message is refused by zenoh itself, before our decoder sees
+//! it, unless its sender's role may send it:
+//!
+//! | role      | may put                                          | may subscribe to                          |
+//! |-----------|--------------------------------------------------|-------------------------------------------|
+//! | world     | `setup/world`, `sense/*`, `frame/world`, `truth/world`, `control/world` | `state/*`, `command/*` |
+//! | robot K   | `state/K`, `command/K`                           | `setup/*`, `control/*`, `sense/K`, `frame/*`, `state/*` |
+//! | observer  | nothing                                          | `setup/*`, `truth/*`, `control/*`         |
+//! | launcher  | `control/launcher`                               | `truth/*`                                 |
+//!
+//! (keys under `orca-swarm/<any run>/`). Each may also declare its own liveliness token
+//! (`alive/<peer>`) and barrier queryable (`sync/<peer>`), watch `alive/**` and query `sync/**`;
+//! the world alone may answer `setup/world` queries, which every role but the launcher may ask.
+//! A robot may subscribe to the others' States in either medium: in the relay medium the
+//! Frames carry them anyway. Everything else is denied, for a session of any other name too.
+//!
+//! The rules are written out per robot (a robot's keys cannot be named by a pattern), so a
+//! configuration file grows with the roster: about 0.5 KB per robot.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use rcgen::{
+    BasicConstraints, CertificateParams, DistinguishedName, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
+    KeyUsagePurpose,
+};
+use serde_json::{Value, json};
+
+use crate::codec::MAX_ROBOTS;
+use crate::message::Peer;
+
+/// The certificate authority's certificate in a secured run's directory.
+pub const AUTHORITY_CERTIFICATE: &str = "ca.pem";
+
+/// The certificate authority's private key: needed only to make more certificates; keep it
+/// off the robots.
+pub const AUTHORITY_KEY: &str = "ca-key.pem";
+
+/// Why `init` made no secured run directory.
+#[derive(Debug, thiserror::Error)]
+pub enum InitError {
+    /// The directory holds files already (keys are never overwritten silently).
+    #[error("{0} is not empty: make the keys in a new directory")]
+    NotEmpty(PathBuf),
+    /// The roster is empty or beyond the protocol's limit.
+    #[error("--robots must be 1 to {MAX_ROBOTS}, not {0}")]
+    Robots(u64),
+    /// The validity is zero or beyond a century.
+    #[error("--days must be 1 to 36500, not {0}")]
+    Days(u32),
+    /// A file could not be written.
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+    /// The certificate library refused.
+    #[error("cannot make the certificate of {role}: {source}")]
+    Certificate { role: String, source: rcgen::Error },
+}
+
+/// Every role of a run of `robots` robots.
+pub fn roles(robots: u32) -> impl Iterator<Item = Peer> {
+    [Peer::World, Peer::Observer, Peer::Launcher]
+        .into_iter()
+        .chain((0..robots).map(Peer::Robot))
+}
+
+/// Writes a secured run's keys and configurations into `directory` (made if missing, and
+/// refused if not empty): a certificate authority (`ca.pem`, `ca-key.pem`) and, for each
+/// role, its certificate (`ROLE.pem`), private key (`ROLE-key.pem`, readable by its owner
+/// only) and zenoh configuration (`ROLE.json5`, naming the others by absolute path). The
+/// certificates are valid from a day ago for `days` days. Returns the directory's absolute
+/// path.
+pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitError> {
+    if robots == 0 || robots > MAX_ROBOTS as u64 {
+        return Err(InitError::Robots(robots));
+    }
+    if days == 0 || days > 36_500 {
+        return Err(InitError::Days(days));
+    }
+    let write_error = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| InitError::Write { path, source }
+    };
+    std::fs::create_dir_all(directory).map_err(write_error(directory))?;
+    if std::fs::read_dir(directory).map_err(write_error(directory))?.next().is_some() {
+        return Err(InitError::NotEmpty(directory.to_path_buf()));
+    }
+    let directory = std::fs::canonicalize(directory).map_err(write_error(directory))?;
+    let robots = robots as u32;
+    let not_before = time::OffsetDateTime::now_utc() - time::Duration::days(1);
+    let not_after = not_before + time::Duration::days(i64::from(days) + 1);
+    let certificate_error = |role: &str| {
+        let role = role.to_string();
+        move |source| InitError::Certificate { role, source }
+    };
+
+    let authority_key = KeyPair::generate().map_err(certificate_error("the authority"))?;
+    let mut authority = CertificateParams::default();
+    authority.distinguished_name = distinguished_name("orca-swarm run authority");
+    authority.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
+    authority.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
+    authority.not_before = not_before;
+    authority.not_after = not_after;
+    let authority_certificate = authority.self_signed(&authority_key).map_err(certificate_error("the authority"))?;
+    let authority_path = directory.join(AUTHORITY_CERTIFICATE);
+    write_file(&authority_path, authority_certificate.pem().as_bytes(), false).map_err(write_error(&authority_path))?;
+    let key_path = directory.join(AUTHORITY_KEY);
+    write_file(&key_path, authority_key.serialize_pem().as_bytes(), true).map_err(write_error(&key_path))?;
+    let issuer = Issuer::new(authority, authority_key);
+
+    for peer in roles(robots) {
+        let name = common_name(peer);
+        let key = KeyPair::generate().map_err(certificate_error(&name))?;
+        // The name as a DNS name too, and loopback: a client that checks names can still
+        // reach a role on its own machine.
+        let mut params = CertificateParams::new(vec![name.clone(), "localhost".into(), "127.0.0.1".into(), "::1".into()])
+            .map_err(certificate_error(&name))?;
+        params.distinguished_name = distinguished_name(&name);
+        params.is_ca = IsCa::ExplicitNoCa;
+        params.key_usages = vec![KeyUsagePurpose::DigitalSignature];
+        // Every role both listens and connects.
+        params.extended_key_usages = vec![ExtendedKeyUsagePurpose::ServerAuth, ExtendedKeyUsagePurpose::ClientAuth];
+        params.not_before = not_before;
+        params.not_after = not_after;
+        let certificate = params.signed_by(&key, &issuer).map_err(certificate_error(&name))?;
+        let certificate_path = directory.join(format!("{name}.pem"));
+        write_file(&certificate_path, certificate.pem().as_bytes(), false).map_err(write_error(&certificate_path))?;
+        let private_key = directory.join(format!("{name}-key.pem"));
+        write_file(&private_key, key.serialize_pem().as_bytes(), true).map_err(write_error(&private_key))?;
+        let identity = Identity {
+            authority: &authority_path,
+            certificate: &certificate_path,
+            private_key: &private_key,
+        };
+        let config = serde_json::to_string(&role_config(&identity, robots)).unwrap_or_default();
+        let config_file = config_path(&directory, peer);
+        write_file(&config_file, config.as_bytes(), false).map_err(write_error(&config_file))?;
+    }
+    Ok(directory)
+}
+
+fn distinguished_name(common_name: &str) -> DistinguishedName {
+    let mut name = DistinguishedName::new();
+    name.push(DnType::CommonName, common_name);
+    name
+}
+
+/// Writes a new file (never over an old one); `secret`: readable by its owner only.
+fn write_file(path: &Path, contents: &[u8], secret: bool) -> std::io::Result<()> {
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.mode(if secret { 0o600 } else { 0o644 });
+    }
+    let mut file = options.open(path)?;
+    file.write_all(contents)?;
+    file.sync_all()
+}
+
+/// The first chunk of every key, then any run.
+const RUN_KEYS: &str = "orca-swarm/*";
+
+/// The certificate common name of a role: also its files' stem (`robot-3.json5`).
+pub fn common_name(peer: Peer) -> String {
+    match peer {
+        Peer::World => "world".into(),
+        Peer::Observer => "observer".into(),
+        Peer::Launcher => "launcher".into(),
+        Peer::Robot(id) => format!("robot-{id}"),
+    }
+}
+
+/// Where a role's zenoh configuration lies in a secured run's directory.
+pub fn config_path(directory: &Path, peer: Peer) -> PathBuf {
+    directory.join(format!("{}.json5", common_name(peer)))
+}
+
+/// The files of one role's identity, as absolute paths.
+#[derive(Clone, Debug)]
+pub struct Identity<'a> {
+    /// The certificate authority's certificate (PEM).
+    pub authority: &'a Path,
+    /// The role's certificate (PEM).
+    pub certificate: &'a Path,
+    /// The role's private key (PEM).
+    pub private_key: &'a Path,
+}
+
+fn keys(relative: &[&str]) -> Value {
+    Value::Array(relative.iter().map(|key| Value::String(format!("{RUN_KEYS}/{key}"))).collect())
+}
+
+/// One rule: what its subjects may send (`ingress`, checked by whoever receives it) or be
+/// sent (`egress`, checked by whoever would send it to them).
+fn rule(id: &str, flow: &str, messages: &[&str], relative_keys: &[&str]) -> Value {
+    json!({
+        "id": id,
+        "messages": messages,
+        "flows": [flow],
+        "permission": "allow",
+        "key_exprs": keys(relative_keys),
+    })
+}
+
+fn subject(id: &str, peer: Peer) -> Value {
+    json!({ "id": id, "cert_common_names": [common_name(peer)] })
+}
+
+/// The access-control list of a secured run of `robots` robots (ids `0..robots`): zenoh's
+/// `access_control` section, the same in every role's configuration.
+pub fn access_control(robots: u32) -> Value {
+    const IN: &str = "ingress";
+    const OUT: &str = "egress";
+    let mut rules = vec![
+        // Every role: watch who is alive, pass the subscription barrier, and learn of the
+        // others' declarations (which name keys, never carry data).
+        rule("everyone-liveliness", IN, &["declare_liveliness_subscriber", "liveliness_query"], &["alive/**"]),
+        rule("everyone-barrier", IN, &["query"], &["sync/**"]),
+        rule(
+            "everyone-hears-declarations",
+            OUT,
+            &["declare_subscriber", "declare_queryable", "liveliness_token", "declare_liveliness_subscriber"],
+            &["**"],
+        ),
+        rule("everyone-hears-liveliness", OUT, &["liveliness_query", "reply"], &["alive/**"]),
+        rule("everyone-hears-barrier", OUT, &["query", "reply"], &["sync/**"]),
+        rule("setup-readers", IN, &["query"], &["setup/*"]),
+        rule("setup-readers-hear", OUT, &["reply"], &["setup/world"]),
+        rule(
+            "world-put",
+            IN,
+            &["put"],
+            &["setup/world", "sense/*", "frame/world", "truth/world", "control/world"],
+        ),
+        rule("world-subscribe", IN, &["declare_subscriber"], &["state/*", "command/*"]),
+        rule("world-hears", OUT, &["put"], &["state/*", "command/*"]),
+        rule("world-hears-setup-queries", OUT, &["query"], &["setup/*"]),
+        rule("world-answer", IN, &["declare_queryable", "reply"], &["setup/world", "sync/world"]),
+        rule("world-alive", IN, &["liveliness_token"], &["alive/world"]),
+        rule(
+            "robots-subscribe",
+            IN,
+            &["declare_subscriber"],
+            &["setup/*", "control/*", "frame/*", "state/*"],
+        ),
+        rule("robots-hear", OUT, &["put"], &["setup/*", "control/*", "frame/*", "state/*"]),
+        rule("observer-subscribe", IN, &["declare_subscriber"], &["setup/*", "truth/*", "control/*"]),
+        rule("observer-hears", OUT, &["put"], &["setup/*", "truth/*", "control/*"]),
+        rule("observer-answer", IN, &["declare_queryable", "reply"], &["sync/observer"]),
+        rule("observer-alive", IN, &["liveliness_token"], &["alive/observer"]),
+        rule("launcher-put", IN, &["put"], &["control/launcher"]),
+        rule("launcher-subscribe", IN, &["declare_subscriber"], &["truth/*"]),
+        rule("launcher-hears", OUT, &["put"], &["truth/*"]),
+        rule("launcher-answer", IN, &["declare_queryable", "reply"], &["sync/launcher"]),
+        rule("launcher-alive", IN, &["liveliness_token"], &["alive/launcher"]),
+    ];
+    let everyone = ["everyone-liveliness", "everyone-barrier", "everyone-hears-declarations", "everyone-hears-liveliness", "everyone-hears-barrier"];
+    let mut subjects = vec![
+        subject("world", Peer::World),
+        subject("observer", Peer::Observer),
+        subject("launcher", Peer::Launcher),
+    ];
+    let mut policies = vec![
+        json!({ "rules": everyone, "subjects": ["world", "observer", "launcher"] }),
+        json!({ "rules": ["world-put", "world-subscribe", "world-hears", "world-hears-setup-queries", "world-answer",
+                          "world-alive"],
+                "subjects": ["world"] }),
+        json!({ "rules": ["setup-readers", "setup-readers-hear", "observer-subscribe", "observer-hears",
+                          "observer-answer", "observer-alive"],
+                "subjects": ["observer"] }),
+        json!({ "rules": ["launcher-put", "launcher-subscribe", "launcher-hears", "launcher-answer", "launcher-alive"],
+                "subjects": ["launcher"] }),
+    ];
+    let mut robot_subjects = Vec::with_capacity(robots as usize);
+    for id in 0..robots {
+        let name = format!("r{id}");
+        subjects.push(subject(&name, Peer::Robot(id)));
+        let own = [
+            format!("{name}-put"),
+            format!("{name}-sense"),
+            format!("{name}-hears-sense"),
+            format!("{name}-answer"),
+        ];
+        let sense = format!("sense/{id}");
+        rules.push(rule(&own[0], IN, &["put"], &[&format!("state/{id}"), &format!("command/{id}")]));
+        rules.push(rule(&own[1], IN, &["declare_subscriber"], &[&sense]));
+        rules.push(rule(&own[2], OUT, &["put"], &[&sense]));
+        rules.push(rule(
+            &own[3],
+            IN,
+            &["declare_queryable", "reply", "liveliness_token"],
+            &[&format!("sync/robot/{id}"), &format!("alive/robot/{id}")],
+        ));
+        policies.push(json!({ "rules": own, "subjects": [name] }));
+        robot_subjects.push(Value::String(name));
+    }
+    if robots > 0 {
+        let mut shared: Vec<&str> = everyone.to_vec();
+        shared.extend(["setup-readers", "setup-readers-hear", "robots-subscribe", "robots-hear"]);
+        policies.push(json!({ "rules": shared, "subjects": robot_subjects }));
+    }
+    json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    })
+}
+
+/// A complete zenoh configuration for one role of a secured run of `robots` robots: peer mode,
+/// TLS links with client authentication, and the run's access-control list. It names no
+/// endpoint: the process that opens it adds where to listen and connect (`tls/...` ones).
+pub fn role_config(identity: &Identity<'_>, robots: u32) -> Value {
+    let path = |path: &Path| Value::String(path.display().to_string());
+    json!({
+        "mode": "peer",
+        "listen": { "endpoints": [] },
+        "connect": { "endpoints": [] },
+        "scouting": { "multicast": { "enabled": false } },
+        "transport": {
+            "link": {
+                "protocols": ["tls"],
+                "tls": {
+                    "root_ca_certificate": path(identity.authority),
+                    "listen_certificate": path(identity.certificate),
+                    "listen_private_key": path(identity.private_key),
+                    "connect_certificate": path(identity.certificate),
+                    "connect_private_key": path(identity.private_key),
+                    "enable_mtls": true,
+                    // Identity is the certificate's common name, checked against the
+                    // authority and then by the access-control list at every receiver; the
+                    // hosts' addresses are not known when the keys are made.
+                    "verify_name_on_connect": false,
+                    "close_link_on_expiration": true,
+                },
+            },
+        },
+        "access_control": access_control(robots),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn allowed(acl: &Value, name: &str, message: &str) -> Vec<String> {
+        let subjects: Vec<&str> = acl["subjects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|subject| subject["cert_common_names"].as_array().unwrap().iter().any(|cn| cn == name))
+            .map(|subject| subject["id"].as_str().unwrap())
+            .collect();
+        let rule_ids: Vec<&str> = acl["policies"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|policy| policy["subjects"].as_array().unwrap().iter().any(|s| subjects.contains(&s.as_str().unwrap())))
+            .flat_map(|policy| policy["rules"].as_array().unwrap().iter().map(|rule| rule.as_str().unwrap()))
+            .collect();
+        let mut keys: Vec<String> = acl["rules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|rule| rule_ids.contains(&rule["id"].as_str().unwrap()))
+            .filter(|rule| rule["messages"].as_array().unwrap().iter().any(|m| m == message))
+            .flat_map(|rule| rule["key_exprs"].as_array().unwrap().iter().map(|key| key.as_str().unwrap().to_string()))
+            .collect();
+        keys.sort();
+        keys
+    }
+
+    #[test]
+    fn a_robot_may_put_only_its_own_state_and_command() {
+        let acl = access_control(8);
+        assert_eq!(allowed(&acl, "robot-3", "put"), ["orca-swarm/*/command/3", "orca-swarm/*/state/3"]);
+        assert_eq!(allowed(&acl, "robot-3", "declare_subscriber").iter().filter(|k| k.contains("sense")).count(), 1);
+        assert!(allowed(&acl, "robot-3", "declare_subscriber").contains(&"orca-swarm/*/sense/3".to_string()));
+        assert!(allowed(&acl, "observer", "put").is_empty());
+        assert!(allowed(&acl, "robot-8", "put").is_empty(), "a robot beyond the roster is nobody");
+        assert!(allowed(&acl, "stranger", "declare_subscriber").is_empty());
+    }
+
+    #[test]
+    fn ids_are_unique_and_every_policy_names_known_rules_and_subjects() {
+        let acl = access_control(5);
+        let ids = |section: &str| -> Vec<String> {
+            acl[section].as_array().unwrap().iter().map(|item| item["id"].as_str().unwrap().to_string()).collect()
+        };
+        for section in ["rules", "subjects"] {
+            let mut list = ids(section);
+            let count = list.len();
+            list.sort();
+            list.dedup();
+            assert_eq!(list.len(), count, "{section} ids repeat");
+        }
+        let (rules, subjects) = (ids("rules"), ids("subjects"));
+        for policy in acl["policies"].as_array().unwrap() {
+            for rule in policy["rules"].as_array().unwrap() {
+                assert!(rules.contains(&rule.as_str().unwrap().to_string()), "{rule}");
+            }
+            for subject in policy["subjects"].as_array().unwrap() {
+                assert!(subjects.contains(&subject.as_str().unwrap().to_string()), "{subject}");
+            }
+        }
+    }
+
+    #[test]
+    fn zenoh_takes_the_configuration() {
+        let dir = Path::new("/nonexistent");
+        let identity = Identity { authority: &dir.join("ca.pem"), certificate: &dir.join("w.pem"), private_key: &dir.join("w-key.pem") };
+        let text = serde_json::to_string(&role_config(&identity, 3)).unwrap();
+        zenoh::Config::from_json5(&text).expect("zenoh parses the role configuration");
+    }
+}
