@@ -285,6 +285,11 @@ fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
 pub fn launch(options: &Launch) -> Result<Ended, String> {
     let scenario = options.run.scenario()?;
     options.link.check_secure(scenario.robots.len())?;
+    if options.link.secure.is_some() && options.run.medium() == MediumMode::Direct {
+        return Err("--secure takes the relay medium (see docs/security.md: zenoh's TLS links stalled in the direct \
+                    medium's mesh)"
+            .into());
+    }
     if options.link.transport == TransportKind::Ipc {
         clean_stale_nodes();
     }

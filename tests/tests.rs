@@ -990,6 +990,12 @@ mod swarm_run {
             );
             assert!(!tcp.status.success());
             assert!(stderr(&tcp).contains("only tls/ endpoints"), "{}", stderr(&tcp));
+            let direct = swarm(
+                &["run", "circle", "--quiet", "--transport", "zenoh", "--medium", "direct", "--secure", dir.to_str().unwrap()],
+                "",
+            );
+            assert!(!direct.status.success());
+            assert!(stderr(&direct).contains("relay medium"), "{}", stderr(&direct));
             let few = keys("refused-few", 4);
             let short = swarm(&["run", "circle", "--quiet", "--transport", "zenoh", "--secure", few.to_str().unwrap()], "");
             assert!(!short.status.success());

@@ -352,7 +352,8 @@ pub fn role_config(identity: &Identity<'_>, robots: u32) -> Value {
 mod tests {
     use super::*;
 
-    fn allowed(acl: &Value, name: &str, message: &str) -> Vec<String> {
+    /// The keys on which the role `name` may send (`ingress`) or be sent (`egress`) `message`.
+    fn allowed(acl: &Value, name: &str, flow: &str, message: &str) -> Vec<String> {
         let subjects: Vec<&str> = acl["subjects"]
             .as_array()
             .unwrap()
@@ -372,6 +373,7 @@ mod tests {
             .unwrap()
             .iter()
             .filter(|rule| rule_ids.contains(&rule["id"].as_str().unwrap()))
+            .filter(|rule| rule["flows"].as_array().unwrap().iter().any(|f| f == flow))
             .filter(|rule| rule["messages"].as_array().unwrap().iter().any(|m| m == message))
             .flat_map(|rule| rule["key_exprs"].as_array().unwrap().iter().map(|key| key.as_str().unwrap().to_string()))
             .collect();
@@ -382,12 +384,21 @@ mod tests {
     #[test]
     fn a_robot_may_put_only_its_own_state_and_command() {
         let acl = access_control(8);
-        assert_eq!(allowed(&acl, "robot-3", "put"), ["orca-swarm/*/command/3", "orca-swarm/*/state/3"]);
-        assert_eq!(allowed(&acl, "robot-3", "declare_subscriber").iter().filter(|k| k.contains("sense")).count(), 1);
-        assert!(allowed(&acl, "robot-3", "declare_subscriber").contains(&"orca-swarm/*/sense/3".to_string()));
-        assert!(allowed(&acl, "observer", "put").is_empty());
-        assert!(allowed(&acl, "robot-8", "put").is_empty(), "a robot beyond the roster is nobody");
-        assert!(allowed(&acl, "stranger", "declare_subscriber").is_empty());
+        let sent = |name, message| allowed(&acl, name, "ingress", message);
+        let received = |name, message| allowed(&acl, name, "egress", message);
+        assert_eq!(sent("robot-3", "put"), ["orca-swarm/*/command/3", "orca-swarm/*/state/3"]);
+        let subscriptions = sent("robot-3", "declare_subscriber");
+        assert_eq!(subscriptions.iter().filter(|key| key.contains("sense")).collect::<Vec<_>>(), ["orca-swarm/*/sense/3"]);
+        assert!(!subscriptions.iter().any(|key| key.contains("truth") || key.contains("command")));
+        let puts_heard = received("robot-3", "put");
+        assert!(puts_heard.contains(&"orca-swarm/*/sense/3".to_string()));
+        assert!(!puts_heard.iter().any(|key| key.contains("sense/*") || key.contains("sense/5") || key.contains("truth")));
+        assert!(sent("observer", "put").is_empty());
+        assert!(sent("world", "put").iter().all(|key| !key.contains("state") && !key.contains("command")));
+        assert_eq!(sent("launcher", "put"), ["orca-swarm/*/control/launcher"]);
+        assert!(sent("robot-8", "put").is_empty(), "a robot beyond the roster is nobody");
+        assert!(sent("stranger", "declare_subscriber").is_empty());
+        assert!(received("stranger", "put").is_empty());
     }
 
     #[test]

@@ -828,6 +828,17 @@ fn parse_topic_key(prefix: &str, key: &str) -> Option<Sender> {
 
 /// zenoh's configuration for one peer of a run of `sizing`.
 fn session_config(peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Config, OpenError> {
+    if options.secure.is_some() && sizing.direct {
+        // Measured on one machine (docs/security.md): in the direct medium's mesh, zenoh
+        // 1.10's TLS links stalled for seconds at a time (its TLS writes are not flushed), so
+        // that robots decided without each other's States and runs took 10 to 100 times as
+        // long.
+        return Err(open_error(
+            "a secured session",
+            "secured runs take the relay medium: over the direct medium's mesh, zenoh's TLS links stalled for \
+             seconds (see docs/security.md)",
+        ));
+    }
     let mut config = match &options.secure {
         Some(directory) => secured_config(directory, peer, options)?,
         None => zenoh::Config::default(),
@@ -908,7 +919,24 @@ fn secured_config(directory: &std::path::Path, peer: Peer, options: &ZenohOption
             ),
         ));
     }
-    let config = zenoh::Config::from_file(&path).map_err(|error| open_error(&what, error))?;
+    let mut config = zenoh::Config::from_file(&path).map_err(|error| open_error(&what, error))?;
+    // The files the configuration names by absolute path, found in the directory instead:
+    // a copy of it elsewhere (on another machine) still works.
+    let name = crate::secure::common_name(peer);
+    let files = [
+        ("root_ca_certificate", crate::secure::AUTHORITY_CERTIFICATE.to_string()),
+        ("listen_certificate", format!("{name}.pem")),
+        ("listen_private_key", format!("{name}-key.pem")),
+        ("connect_certificate", format!("{name}.pem")),
+        ("connect_private_key", format!("{name}-key.pem")),
+    ];
+    for (key, file) in files {
+        let file = directory.join(file);
+        let file = std::fs::canonicalize(&file).map_err(|error| open_error(&format!("{}", file.display()), error))?;
+        config
+            .insert_json5(&format!("transport/link/tls/{key}"), &json_string(&file.display().to_string()))
+            .map_err(|error| open_error(&what, error))?;
+    }
     let get = |key: &str| config.get_json(key).unwrap_or_default();
     if get("access_control/enabled") != "true" || get("transport/link/tls/enable_mtls") != "true" {
         return Err(open_error(&what, "it does not enable both mutual TLS and access control"));
