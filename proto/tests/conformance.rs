@@ -514,10 +514,11 @@ mod backends {
     pub fn connect_by_name(name: &str, run: &RunId, peer: Peer) -> Box<dyn Transport> {
         match name {
             "ipc" => Box::new(proto::ipc::connect(run, peer, Sizing::new(16)).unwrap()),
-            "zenoh" => {
+            "zenoh" | "zenoh_secure" => {
                 let others = std::env::var(ZENOH_PEERS_ENV).expect("where the zenoh peers listen");
                 let others: Vec<String> = others.split(',').filter(|e| !e.is_empty()).map(String::from).collect();
-                Box::new(zenoh_connect(run, peer, &others).0)
+                let keys = std::env::var_os(ZENOH_KEYS_ENV).map(std::path::PathBuf::from);
+                Box::new(zenoh_connect(run, peer, &others, keys.as_deref()).0)
             }
             other => panic!("no process backend {other}"),
         }
@@ -581,21 +582,52 @@ mod backends {
         run: RunId,
         /// Where the peers connected so far listen (`tcp/127.0.0.1:<port>`).
         listening: std::sync::Mutex<Vec<String>>,
+        /// A secured run's keys (`proto::secure::init`), removed with the backend.
+        keys: Option<std::path::PathBuf>,
+    }
+
+    impl Drop for Zenoh {
+        fn drop(&mut self) {
+            if let Some(keys) = &self.keys {
+                let _ = std::fs::remove_dir_all(keys);
+            }
+        }
     }
 
     /// Where a doomed zenoh peer process finds the others: endpoints separated by `,`.
     const ZENOH_PEERS_ENV: &str = "ORCA_SWARM_ZENOH_PEERS";
 
+    /// Where a doomed secured zenoh peer finds its run's keys.
+    const ZENOH_KEYS_ENV: &str = "ORCA_SWARM_ZENOH_KEYS";
+
     pub fn zenoh(run: RunId) -> Zenoh {
         Zenoh {
             run,
             listening: std::sync::Mutex::new(Vec::new()),
+            keys: None,
         }
     }
 
-    /// Connects `peer` to `others`, listening on a free loopback port; returns the endpoint
-    /// and where it listens.
-    fn zenoh_connect(run: &RunId, peer: Peer, others: &[String]) -> (proto::zenoh::Endpoint, String) {
+    /// zenoh as a secured run: mutual TLS and the run's access-control list, over loopback.
+    pub fn zenoh_secure(run: RunId) -> Zenoh {
+        let keys = std::env::temp_dir().join(format!("orca-swarm-conformance-keys-{run}"));
+        let _ = std::fs::remove_dir_all(&keys);
+        proto::secure::init(&keys, 16, 1).expect("the run's keys");
+        Zenoh {
+            run,
+            listening: std::sync::Mutex::new(Vec::new()),
+            keys: Some(keys),
+        }
+    }
+
+    /// Connects `peer` to `others`, listening on a free loopback port (secured with `keys`,
+    /// if given); returns the endpoint and where it listens.
+    fn zenoh_connect(
+        run: &RunId,
+        peer: Peer,
+        others: &[String],
+        keys: Option<&std::path::Path>,
+    ) -> (proto::zenoh::Endpoint, String) {
         // A free port: bound, noted and released; another try if someone takes it meanwhile.
         let mut last_error = None;
         for _ in 0..5 {
@@ -603,12 +635,13 @@ mod backends {
                 .and_then(|listener| listener.local_addr())
                 .expect("a free loopback port")
                 .port();
-            let listen = format!("tcp/127.0.0.1:{port}");
+            let protocol = if keys.is_some() { "tls" } else { "tcp" };
+            let listen = format!("{protocol}/127.0.0.1:{port}");
             let options = proto::zenoh::ZenohOptions {
                 listen: vec![listen.clone()],
                 connect: others.to_vec(),
                 multicast_scouting: false,
-                secure: None,
+                secure: keys.map(std::path::Path::to_path_buf),
             };
             match proto::zenoh::connect(run, peer, Sizing::new(16), &options) {
                 Ok(endpoint) => return (endpoint, listen),
@@ -625,19 +658,22 @@ mod backends {
         fn connect(&self, peer: Peer) -> Box<dyn Transport> {
             // Held while connecting, so that peers connecting at once still see each other.
             let mut listening = self.listening.lock().unwrap();
-            let (endpoint, listen) = zenoh_connect(&self.run, peer, &listening);
+            let (endpoint, listen) = zenoh_connect(&self.run, peer, &listening, self.keys.as_deref());
             listening.push(listen);
             Box::new(endpoint)
         }
         fn doomed(&self, peer: Peer) -> Doomed {
             let Peer::Robot(robot) = peer else { panic!("doomed peers are robots") };
             // As `spawn_doomed`, plus where the others listen.
-            let child = Command::new(std::env::current_exe().expect("test binary path"))
+            let mut command = Command::new(std::env::current_exe().expect("test binary path"));
+            command
                 .args(["--exact", "doomed_peer_process", "--ignored", "--nocapture"])
                 .env(DOOMED_ENV, format!("zenoh:{}:{robot}", self.run))
-                .env(ZENOH_PEERS_ENV, self.listening.lock().unwrap().join(","))
-                .spawn()
-                .expect("spawn doomed peer");
+                .env(ZENOH_PEERS_ENV, self.listening.lock().unwrap().join(","));
+            if let Some(keys) = &self.keys {
+                command.env(ZENOH_KEYS_ENV, keys);
+            }
+            let child = command.spawn().expect("spawn doomed peer");
             Doomed::Process(child)
         }
     }
@@ -646,3 +682,4 @@ mod backends {
 conformance!(inproc);
 conformance!(ipc);
 conformance!(zenoh);
+conformance!(zenoh_secure);
