@@ -51,6 +51,8 @@ pub struct Link {
     accept: Acceptance,
     rejections: Rejections,
     subscriptions: Vec<Subscription>,
+    /// This process's incarnation (see [`Header::incarnation`]).
+    incarnation: u32,
 }
 
 /// Opens the transport the arguments name.
@@ -87,7 +89,13 @@ impl Link {
             run,
             rejections: Rejections::default(),
             subscriptions: Vec::new(),
+            incarnation: rand::random(),
         }
+    }
+
+    /// This process's incarnation, which every message it sends carries.
+    pub fn incarnation(&self) -> u32 {
+        self.incarnation
     }
 
     /// The run.
@@ -148,6 +156,7 @@ impl Link {
             run: self.run.token(),
             tick,
             sender: self.transport.peer(),
+            incarnation: self.incarnation,
         }
     }
 

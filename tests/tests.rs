@@ -598,6 +598,80 @@ mod swarm_run {
         );
     }
 
+    /// One agent process per robot, and a robot outlives its agent: in one run (realtime, so
+    /// that it lasts), on each backend, agent 3 is killed and a new one started 3 s later,
+    /// after robot 3 was declared lost; agent 5 is killed and a new one started at once; and
+    /// a second agent is started for robot 7, whose own agent lives. Robots 3 and 5 must be
+    /// taken back (a new agent 3 was once ignored, exiting 0), the second agent 7 refused with
+    /// an error naming the robot (two agents 7 once both drove it on zenoh, and on ipc a
+    /// second agent could take the uplink place of a robot's own), and the first agent 7 kept.
+    #[test]
+    fn a_restarted_agent_takes_its_robot_back_and_a_second_one_is_refused() {
+        for backend in ["ipc", "zenoh"] {
+            let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            let name = format!("claims-{backend}");
+            let dir = scratch(&name);
+            let run = run_id(&name);
+            let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+            let (listen, connect) = (format!("tcp/127.0.0.1:{port}"), format!("tcp/127.0.0.1:{port}"));
+            let mut args = vec!["--algorithm", "orca", "--clock", "realtime", "--speed", "1", "--max-steps", "100"];
+            let mut agent_link = vec!["--run-id", run.as_str(), "--robots", "16"];
+            if backend == "zenoh" {
+                args.extend(["--transport", "zenoh", "--listen", &listen]);
+                agent_link.extend(["--transport", "zenoh", "--connect", &connect]);
+            }
+            let background = start(&name, "circle", &args, &dir);
+            let deadline = Instant::now() + Duration::from_secs(60);
+            let agents = loop {
+                let agents = agents_of(&run);
+                if agents.len() == 16 {
+                    std::thread::sleep(Duration::from_millis(1000));
+                    break agents;
+                }
+                assert!(Instant::now() < deadline, "{backend}: the agents did not start");
+                std::thread::sleep(Duration::from_millis(100));
+            };
+            let pid_of = |id: u32| {
+                agents.iter().find(|(_, line)| line.contains(&format!("--id {id} "))).unwrap_or_else(|| panic!("agent {id}")).0
+            };
+            let agent = |id: &str, log: &str| {
+                let mut command = Command::new(env!("CARGO_BIN_EXE_swarm"));
+                command.args(["agent", "--id", id]).args(&agent_link);
+                command.stdout(Stdio::null()).stderr(std::fs::File::create(dir.join(log)).unwrap());
+                Background(command.spawn().expect("an agent starts"))
+            };
+            let kill = |pid: u32| assert!(Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap().success());
+
+            kill(pid_of(5));
+            std::thread::sleep(Duration::from_millis(100));
+            let mut new_5 = agent("5", "agent-5.log");
+            kill(pid_of(3));
+            let mut second_7 = agent("7", "agent-7.log");
+            std::thread::sleep(Duration::from_millis(3000));
+            let mut new_3 = agent("3", "agent-3.log");
+
+            let (status, log) = finish(background, &dir, Duration::from_secs(120));
+            assert!(status.success(), "{backend}: {log}");
+            let refused = second_7.0.wait().unwrap();
+            let refusal = std::fs::read_to_string(dir.join("agent-7.log")).unwrap();
+            assert!(!refused.success(), "{backend}: the second agent 7 was not refused: {refusal}");
+            assert!(refusal.contains("refused this process as robot 7"), "{backend}: {refusal}");
+            for (id, process) in [(3, &mut new_3), (5, &mut new_5)] {
+                let ended = process.0.wait().unwrap();
+                let own_log = std::fs::read_to_string(dir.join(format!("agent-{id}.log"))).unwrap();
+                assert!(ended.success(), "{backend}: the new agent {id} failed: {own_log}");
+            }
+            let report = report(&dir);
+            assert_eq!(report["rejoined"], 2, "{backend}: {report}\n{log}");
+            assert_eq!(report["refused_claimants"], 1, "{backend}: {report}");
+            // Robot 3 was declared lost before its new agent came; robot 5 was not.
+            assert_eq!(report["lost"], 1, "{backend}: {report}");
+            assert_eq!(report["steps"], 100, "{backend}: {report}");
+            let robot_3 = &report["per_robot"][3];
+            assert!(robot_3["path_length"].as_f64().unwrap() > 20.0, "{backend}: robot 3 did not go on: {robot_3}");
+        }
+    }
+
     /// With every agent killed the run must end saying so, with a failure: it once ended at
     /// once as "every robot arrived" (no live robot, so all of them at their goals) and exit 0.
     #[test]
@@ -1029,7 +1103,7 @@ mod swarm_run {
             args.extend(["--listen", &endpoint, "--trace", trace_path.to_str().unwrap()]);
 
             let run = proto::RunId::new(&run_id(name)).unwrap();
-            let header = |tick, sender| Header { version: PROTOCOL_VERSION, run: run.token(), tick, sender };
+            let header = |tick, sender| Header { version: PROTOCOL_VERSION, run: run.token(), tick, sender, incarnation: 7 };
             let robot = TrueRobot {
                 position: Vec2::ZERO,
                 velocity: Vec2::ZERO,
@@ -1048,6 +1122,8 @@ mod swarm_run {
                     robots: vec![robot; 16],
                     movers: Vec::new(),
                     rejected_messages: 0,
+                    rejoined: 0,
+                    refused_claimants: 0,
                     clamped_commands: 0,
                     ignored_commands: 0,
                 })),

@@ -74,6 +74,7 @@ pub fn seeds(target: Target) -> Vec<Vec<u8>> {
                     run: RunId::new(RUN).expect("a valid run id").token(),
                     tick: 7,
                     sender,
+                    incarnation: 0x5eed,
                 };
                 codec::encode(header, &message).expect("the corpus encodes")
             })

@@ -26,6 +26,10 @@ pub struct RunInfo {
     pub clamped_commands: u64,
     /// Commands the world did not act on: for another tick than the current one, or not finite.
     pub ignored_commands: u64,
+    /// Lost robots taken back by an agent process for them.
+    pub rejoined: u64,
+    /// Agent processes refused because another one drove their robot.
+    pub refused_claimants: u64,
     /// Collision events by cause ([`crate::causes::Classifier::counts`]).
     pub causes: CauseCounts,
     /// The cause of each of the tally's events, in its order (as many as were classified).
@@ -114,6 +118,11 @@ pub struct Report {
     pub clamped_commands: u64,
     /// Commands the world did not act on: for another tick than the current one, or not finite.
     pub ignored_commands: u64,
+    /// Lost robots taken back by an agent process for them (a restarted agent, or one whose
+    /// link came back).
+    pub rejoined: u64,
+    /// Agent processes refused because another one drove their robot.
+    pub refused_claimants: u64,
     /// Overlaps shallower than this were contact, not collision (m).
     pub contact_tolerance: f32,
     /// Collision events by cause (see [`crate::causes`]).
@@ -180,6 +189,8 @@ impl Report {
             invalid_states: tally.invalid_states(),
             clamped_commands: run.clamped_commands,
             ignored_commands: run.ignored_commands,
+            rejoined: run.rejoined,
+            refused_claimants: run.refused_claimants,
             contact_tolerance: tally.tolerance(),
             collision_causes: run.causes,
             collision_events: events
@@ -221,7 +232,7 @@ impl Report {
             ),
             None => "-".to_string(),
         };
-        let rows: [(&str, String); 17] = [
+        let rows: [(&str, String); 18] = [
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("robots", self.robots.to_string()),
@@ -289,6 +300,13 @@ impl Report {
                 format!(
                     "{} cut to the speed limit, {} ignored (for another tick)",
                     self.clamped_commands, self.ignored_commands
+                ),
+            ),
+            (
+                "agents",
+                format!(
+                    "{} robots taken back by a new or returning agent, {} second agents for a robot refused",
+                    self.rejoined, self.refused_claimants
                 ),
             ),
         ];

@@ -33,6 +33,8 @@ fn report() -> Report {
             rejected_messages: 3,
             clamped_commands: 5,
             ignored_commands: 2,
+            rejoined: 1,
+            refused_claimants: 4,
             ..RunInfo::default()
         },
     )
@@ -58,6 +60,8 @@ fn json_has_the_promised_fields() {
         "rejected_messages",
         "clamped_commands",
         "ignored_commands",
+        "rejoined",
+        "refused_claimants",
     ] {
         assert!(json.get(key).is_some(), "no `{key}` in {json}");
     }
@@ -71,6 +75,7 @@ fn json_has_the_promised_fields() {
     assert_eq!(json["min_separation"], -1.0);
     assert_eq!(json["rejected_messages"], 3);
     assert_eq!((json["clamped_commands"].as_u64(), json["ignored_commands"].as_u64()), (Some(5), Some(2)));
+    assert_eq!((json["rejoined"].as_u64(), json["refused_claimants"].as_u64()), (Some(1), Some(4)));
     assert_eq!(json["collision_events"][0]["with"]["robot"], 1);
     assert_eq!(json["per_robot"].as_array().unwrap().len(), 2);
 }

@@ -442,14 +442,17 @@ fn limits(channel: Channel, sizing: &Sizing) -> Limits {
             initial_slice: 64 + robots * (96 + robots.div_ceil(8)).max(48),
             ..base
         },
+        // Room for a few more agents than robots: a second process claiming a taken id (which
+        // the world refuses) or one restarted while its dead predecessor's port is not yet
+        // cleaned up must not take the place of a robot's own agent.
         Channel::Uplink => Limits {
-            publishers: robots,
+            publishers: everyone,
             subscribers: if sizing.direct { everyone } else { SPARE },
             initial_slice: 64,
             ..base
         },
         Channel::Commands => Limits {
-            publishers: robots,
+            publishers: everyone,
             initial_slice: 64,
             ..base
         },
@@ -897,12 +900,13 @@ impl Transport for Endpoint {
         })?;
         now_alive.remove(&self.peer);
         let mut gone: Vec<Peer> = self.alive.difference(&now_alive).copied().collect();
+        // A dead node is a departure even when another node of the same peer lives: a
+        // process restarted at once after a crash must be told from its predecessor.
         for peer in dead {
             if !gone.contains(&peer) {
                 gone.push(peer);
             }
         }
-        gone.retain(|peer| !now_alive.contains(peer));
         gone.sort();
         self.alive = now_alive;
         Ok(gone)

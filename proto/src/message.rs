@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 5;
+pub const PROTOCOL_VERSION: u16 = 6;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -45,6 +45,11 @@ pub struct Header {
     pub tick: u64,
     /// Who sent it.
     pub sender: Peer,
+    /// Which process of that peer: a number each process draws at random when it connects.
+    /// The world drives a robot on the messages of one incarnation at a time, so that a
+    /// second process claiming a robot is told apart and refused, and one that comes back
+    /// after its robot was lost is known as new.
+    pub incarnation: u32,
 }
 
 /// Which controller the robots run (see [`world::scenario::Algorithm`]).
@@ -279,6 +284,10 @@ pub struct Truth {
     pub movers: Vec<TrueMover>,
     /// Messages the world has rejected so far.
     pub rejected_messages: u64,
+    /// Lost robots taken back by an agent for them, so far (see `Header::incarnation`).
+    pub rejoined: u64,
+    /// Agent processes refused because another one drove their robot, so far.
+    pub refused_claimants: u64,
     /// Commands past their robot's speed limit that the world cut to it, so far.
     pub clamped_commands: u64,
     /// Commands the world did not act on (for another tick, or not finite), so far.
@@ -297,6 +306,14 @@ pub enum ControlKind {
     /// The world is still there: sent every [`WORLD_HEARTBEAT`] while it waits, so that a
     /// world that says nothing for long can be told gone, whatever the transport.
     Alive,
+    /// The world refuses this process as the agent of `robot`: another one (of another
+    /// incarnation) drives it. The process so named ends with an error; others ignore it.
+    Refused {
+        /// The robot claimed.
+        robot: u32,
+        /// The refused process's incarnation.
+        incarnation: u32,
+    },
 }
 
 impl ControlKind {

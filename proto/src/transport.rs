@@ -249,7 +249,8 @@ pub trait Transport {
     /// Blocks until something may have arrived on any subscription, or `timeout` passes.
     fn wait(&mut self, timeout: Duration) -> Result<(), WaitError>;
 
-    /// Peers of the run that have gone (exited or died) since the last call.
+    /// Peers of the run that have gone (exited or died) since the last call; a process of a
+    /// peer that died is reported even if another process of that peer has come since.
     fn departed(&mut self) -> Result<Vec<Peer>, WaitError>;
 }
 

@@ -25,6 +25,7 @@ fn header(tick: u64, sender: Peer) -> Header {
         run: run().token(),
         tick,
         sender,
+        incarnation: 1,
     }
 }
 

@@ -91,6 +91,7 @@ fn header(run: &RunId, tick: u64, sender: Peer) -> Header {
         run: run.token(),
         tick,
         sender,
+        incarnation: 1,
     }
 }
 

@@ -10,7 +10,7 @@ use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
 use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
-use proto::message::{Clock, Command, MediumMode, Message, Peer, Sense, Setup, Share, State};
+use proto::message::{Clock, Command, ControlKind, MediumMode, Message, Peer, Sense, Setup, Share, State};
 use proto::{Sizing, Subscription, Topic};
 use world::physics::Body;
 
@@ -27,6 +27,11 @@ const HELLO_FIRST: Duration = Duration::from_millis(500);
 
 /// The longest an agent waits between two hellos.
 const HELLO_AT_MOST: Duration = Duration::from_secs(4);
+
+/// Once ticking, how long an agent hears no Sense before it says it is ready again (and then
+/// every as long): its robot may have been lost (the agent was stalled, or its link down),
+/// and the world gives a lost robot back to whoever says so.
+const REJOIN_HELLO: Duration = Duration::from_secs(1);
 
 /// Direct medium, lockstep: how long to wait for the other robots' States of a tick.
 const DIRECT_PATIENCE: Duration = Duration::from_secs(2);
@@ -138,8 +143,11 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
     let lockstep = setup.clock == Clock::Lockstep;
     // The Setup came from the world just now.
     let mut world_watch = WorldWatch::new();
+    let incarnation = link.incarnation();
+    let mut last_sense = Instant::now();
     loop {
-        if !started && last_hello.is_none_or(|at| at.elapsed() >= hello_every) {
+        let rejoin = started && last_sense.elapsed() >= REJOIN_HELLO && last_hello.is_none_or(|at| at.elapsed() >= REJOIN_HELLO);
+        if rejoin || (!started && last_hello.is_none_or(|at| at.elapsed() >= hello_every)) {
             // Ready: a Command of tick 0. Repeated until the world starts, in case the world's
             // subscription was not connected yet.
             link.send(
@@ -160,15 +168,24 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             });
         }
         let mut stop = None;
+        let mut refused = false;
         let mut world_spoke = false;
         link.receive(control, |envelope| {
             world_spoke |= envelope.header.sender == Peer::World;
-            if let Message::Control(control) = envelope.message
-                && control.kind.ends_run()
-            {
-                stop = Some(control.reason);
+            if let Message::Control(control) = envelope.message {
+                if control.kind.ends_run() {
+                    stop = Some(control.reason);
+                } else if control.kind == (ControlKind::Refused { robot: id, incarnation }) && envelope.header.sender == Peer::World {
+                    refused = true;
+                }
             }
         })?;
+        if refused {
+            return Err(format!(
+                "the world refused this process as robot {id}'s agent: another agent process drives robot {id} \
+                 (one process per robot; a robot is given to a new process only once it is lost or its process gone)"
+            ));
+        }
         if let Some(reason) = stop {
             return Ok(Outcome {
                 decided,
@@ -193,6 +210,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             // A new tick: believe and broadcast once (a newer Sense replaces a tick not yet
             // decided, in realtime).
             started = true;
+            last_sense = Instant::now();
             let own = robot.believe(tick, &sensed);
             robot.last_position = own.position;
             link.send(

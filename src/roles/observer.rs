@@ -42,6 +42,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
     let mut missed_truths = 0u64;
     let mut world_rejected = 0u64;
     let mut world_commands = (0u64, 0u64);
+    let mut world_claims = (0u64, 0u64);
     let mut started: Option<Instant> = None;
     let mut stop: Option<(u64, Instant)> = None;
     let mut bodies = Vec::new();
@@ -146,6 +147,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 }
                 world_rejected = truth.rejected_messages;
                 world_commands = (truth.clamped_commands, truth.ignored_commands);
+                world_claims = (truth.rejoined, truth.refused_claimants);
                 next_tick = tick.saturating_add(1);
             }
         }
@@ -172,6 +174,8 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
         rejected_messages: world_rejected + link.rejected(),
         clamped_commands: world_commands.0,
         ignored_commands: world_commands.1,
+        rejoined: world_claims.0,
+        refused_claimants: world_claims.1,
         causes: classifier.as_ref().map(Classifier::counts).unwrap_or_default(),
         diagnoses,
     };

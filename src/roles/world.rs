@@ -12,6 +12,7 @@ use proto::message::{
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use world::claims::{Claim, Claims};
 use world::physics::{self, Admitted, Body};
 use world::scenario::Scenario;
 use world::sensing;
@@ -99,6 +100,8 @@ struct Robot {
     missed: u32,
     lost: bool,
     joined: bool,
+    /// Taken back since the tick's Senses went out: nothing is asked of it until its next.
+    awaiting_sense: bool,
 }
 
 struct World {
@@ -128,6 +131,10 @@ struct World {
     clamped_commands: u64,
     /// Commands not acted on: for a tick other than the current one, or not finite.
     ignored_commands: u64,
+    /// Which agent process drives each robot.
+    claims: Claims,
+    /// Lost robots taken back by an agent for them.
+    rejoined: u64,
 }
 
 /// Runs the world until the run ends.
@@ -165,6 +172,7 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
     };
     link.send(setup_publisher, 0, &Message::Setup(Box::new(setup)))?;
 
+    let robot_count = scenario.robots.len();
     let mut world = World {
         robots: scenario
             .robots
@@ -180,6 +188,7 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
                 missed: 0,
                 lost: false,
                 joined: false,
+                awaiting_sense: false,
             })
             .collect(),
         movers: scenario.movers.iter().map(|mover| physics::mover_pose(mover, 0.0)).collect(),
@@ -201,6 +210,8 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         last_spoke: Instant::now(),
         clamped_commands: 0,
         ignored_commands: 0,
+        claims: Claims::new(robot_count),
+        rejoined: 0,
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -342,6 +353,11 @@ impl World {
         self.robots.iter().enumerate().filter(|(_, robot)| !robot.lost).map(|(id, _)| id)
     }
 
+    /// The live robots that got this tick's Sense: those a tick waits for.
+    fn expected(&self) -> impl Iterator<Item = usize> + '_ {
+        self.live().filter(|&id| !self.robots[id].awaiting_sense)
+    }
+
     fn all_arrived(&self) -> bool {
         self.live().all(|id| {
             let spec = &self.scenario.robots[id];
@@ -364,6 +380,9 @@ impl World {
             lost_set.insert(id);
         }
         let live: Vec<usize> = self.live().collect();
+        for &id in &live {
+            self.robots[id].awaiting_sense = false;
+        }
         let mut senses = Vec::with_capacity(live.len());
         for id in live {
             let truth = self.robots[id].body;
@@ -423,36 +442,96 @@ impl World {
     /// A Command for another tick is ignored and counted.
     fn receive_uplink(&mut self, tick: u64, exact: bool, uplink: &mut Uplink) -> Result<(), String> {
         let wanted = |of: u64| if exact { of == tick } else { of <= tick };
-        if let Some(states) = self.states {
-            self.link.receive(states, |envelope| {
-                if wanted(envelope.header.tick)
-                    && let Message::State(state) = envelope.message
-                {
-                    uplink.states.insert(state.robot, state);
+        // Read first, then judged by who sent them (the claims need the world).
+        let mut states = Vec::new();
+        if let Some(subscriber) = self.states {
+            self.link.receive(subscriber, |envelope| {
+                if let Message::State(state) = envelope.message {
+                    states.push((envelope.header.incarnation, envelope.header.tick, state));
                 }
             })?;
         }
-        let mut ignored = 0;
+        let mut commands = Vec::new();
         self.link.receive(self.commands, |envelope| {
-            let of = envelope.header.tick;
-            let Message::Command(command) = envelope.message else {
-                return;
-            };
+            if let Message::Command(command) = envelope.message {
+                commands.push((envelope.header.incarnation, envelope.header.tick, command));
+            }
+        })?;
+        for (incarnation, of, state) in states {
+            if self.admit(state.robot, incarnation)? && wanted(of) {
+                uplink.states.insert(state.robot, state);
+            }
+        }
+        let mut ignored = 0;
+        for (incarnation, of, command) in commands {
+            if !self.admit(command.robot, incarnation)? {
+                continue;
+            }
             if !wanted(of) {
-                // A robot's ready signals (tick 0) may still come after the start.
+                // A robot's ready signals (tick 0) come before the start, and again from an
+                // agent that hears no Sense (its robot lost): they claim, and are not news.
                 if of != 0 {
                     ignored += 1;
                     tracing::debug!("ignored a Command of robot {} for tick {of} at tick {tick}", command.robot);
                 }
-                return;
+                continue;
             }
             uplink.commands.insert(command.robot, command);
-        })?;
+        }
         if ignored > 0 && self.ignored_commands == 0 {
             tracing::warn!("ignored a Command for another tick than {tick} (counted in the report)");
         }
         self.ignored_commands += ignored;
         Ok(())
+    }
+
+    /// Whether a message of `robot` from the agent process `incarnation` is to be acted on
+    /// (see `world::claims`): a lost robot is taken back by whoever comes for it, and a second
+    /// process claiming a driven robot is told it is refused.
+    fn admit(&mut self, robot: u32, incarnation: u32) -> Result<bool, String> {
+        let id = robot as usize;
+        let Some(lost) = self.robots.get(id).map(|robot| robot.lost) else {
+            return Ok(false);
+        };
+        let stranger = self.claims.driver(id).is_some_and(|driver| driver != incarnation);
+        if stranger && !lost && !self.reported_gone.contains_key(&id) {
+            // A new process for a live robot: restarted at once after a crash, its
+            // predecessor may be gone already though not yet seen to be. Look before refusing.
+            self.note_departures(Instant::now());
+        }
+        let gone = self.reported_gone.contains_key(&id);
+        match self.claims.claim(id, incarnation, lost, gone) {
+            Claim::Drives => Ok(true),
+            Claim::Reclaims => {
+                let robot = &mut self.robots[id];
+                robot.lost = false;
+                robot.joined = true;
+                robot.missed = 0;
+                robot.command = Command::velocity(id as u32, Vec2::ZERO);
+                robot.awaiting_sense = true;
+                self.reported_gone.remove(&id);
+                self.rejoined += 1;
+                tracing::warn!("robot {id} is taken back by an agent (process {incarnation:08x}): it goes on from where it stopped");
+                Ok(true)
+            }
+            Claim::Refused => {
+                let driver = self.claims.driver(id).unwrap_or_default();
+                tracing::warn!(
+                    "refused a second agent process for robot {id} ({incarnation:08x}): process {driver:08x} drives it"
+                );
+                let reason = format!("robot {id} is driven by another agent process");
+                self.link.send(
+                    self.control,
+                    0,
+                    &Message::Control(Control {
+                        kind: ControlKind::Refused { robot, incarnation },
+                        reason,
+                    }),
+                )?;
+                Ok(false)
+            }
+            Claim::Ignored => Ok(false),
+        }
     }
 
     /// Reads the uplink until every live robot's message of `tick` of the `wanted` kind came
@@ -468,7 +547,7 @@ impl World {
             };
             // A robot reported gone that speaks was not gone (a transport's report can flap).
             self.reported_gone.retain(|id, _| !spoke(*id as u32));
-            if self.live().all(|id| spoke(id as u32)) {
+            if self.expected().all(|id| spoke(id as u32)) {
                 return Ok(());
             }
             let now = Instant::now();
@@ -481,7 +560,7 @@ impl World {
                 self.note_departures(now);
             }
             self.confirm_departures(now, spoke);
-            if self.live().all(|id| spoke(id as u32)) {
+            if self.expected().all(|id| spoke(id as u32)) {
                 return Ok(());
             }
             self.wait((deadline - now).min(DEPARTURE_CHECK))?;
@@ -614,7 +693,7 @@ impl World {
     /// Makes each live robot's Command of the tick the one it acts on, within its speed limit;
     /// a robot without one holds its last, and is lost after `lost_after` ticks in a row (`why`).
     fn apply_commands(&mut self, commands: &BTreeMap<u32, Command>, lost_after: u32, why: &str) {
-        for id in self.live().collect::<Vec<_>>() {
+        for id in self.expected().collect::<Vec<_>>() {
             match commands.get(&(id as u32)) {
                 Some(&command) => {
                     let max_speed = self.scenario.robots[id].params.max_speed;
@@ -691,6 +770,8 @@ impl World {
                 })
                 .collect(),
             rejected_messages: self.link.rejected(),
+            rejoined: self.rejoined,
+            refused_claimants: self.claims.refused(),
             clamped_commands: self.clamped_commands,
             ignored_commands: self.ignored_commands,
         };
