@@ -112,6 +112,12 @@
 //!
 //! The bytes decode as postcard (`Envelope { header, message }`, see [`message`](crate::message)).
 //!
+//! A secured run (`--secure DIR`, see [`crate::secure`]) lets in only sessions with a
+//! certificate of its authority, and each only as far as its role may go: start from the
+//! configuration of a role that may listen to what you want, such as
+//! `zenoh.Config.from_file("DIR/observer.json5")` (Setup, Truth, Control), connect to a
+//! `tls/` endpoint, and a subscription beyond the role's keys is refused.
+//!
 //! # Threads
 //!
 //! The endpoint uses zenoh's blocking API (`.wait()`) from the caller's thread; zenoh runs its
