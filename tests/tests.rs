@@ -672,6 +672,31 @@ mod swarm_run {
         }
     }
 
+    /// On ipc a second agent for a taken id once took one of the uplink's places, one per
+    /// robot, so that the last of the real agents to connect failed
+    /// (`ExceedsMaxSupportedPublishers`) and the world waited out its 120 s join for that
+    /// robot. Started before the run, the second agent 3 must cost no robot: one of the two
+    /// agents 3 is refused, and the run goes through at once with none lost.
+    #[test]
+    fn a_second_agent_started_first_takes_no_robots_place() {
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let name = "claims-first";
+        let dir = scratch(name);
+        let run = run_id(name);
+        let mut early = Command::new(env!("CARGO_BIN_EXE_swarm"));
+        early.args(["agent", "--id", "3", "--robots", "16", "--run-id", &run]);
+        early.stdout(Stdio::null()).stderr(std::fs::File::create(dir.join("early-3.log")).unwrap());
+        let _early = Background(early.spawn().expect("an agent starts"));
+        std::thread::sleep(Duration::from_millis(500));
+        let background = start(name, "circle", &["--algorithm", "orca", "--max-steps", "60", "--join-timeout-ms", "30000"], &dir);
+        let (status, log) = finish(background, &dir, Duration::from_secs(25));
+        assert!(status.success(), "{log}");
+        let report = report(&dir);
+        assert_eq!(report["lost"], 0, "{report}\n{log}");
+        assert_eq!(report["refused_claimants"], 1, "{report}");
+        assert_eq!(report["steps"], 60, "{report}");
+    }
+
     /// With every agent killed the run must end saying so, with a failure: it once ended at
     /// once as "every robot arrived" (no live robot, so all of them at their goals) and exit 0.
     #[test]
