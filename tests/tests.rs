@@ -402,6 +402,21 @@ mod swarm_run {
             .collect()
     }
 
+    /// Waits (at most a minute) until the run's `count` agent processes are up, then `settle`
+    /// longer; their pids and command lines.
+    fn agents_up(run_id: &str, count: usize, settle: Duration) -> Vec<(u32, String)> {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let agents = agents_of(run_id);
+            if agents.len() == count {
+                std::thread::sleep(settle);
+                return agents;
+            }
+            assert!(Instant::now() < deadline, "the agents did not start ({} of {count})", agents.len());
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
     /// A process in the background (`swarm run`, or one role); killed on drop, and what a
     /// killed process leaves in shared memory removed.
     struct Background(Child);
@@ -571,17 +586,9 @@ mod swarm_run {
         let dir = scratch("killed");
         let background = start("killed", "circle", &["--algorithm", "orca", "--max-steps", "200"], &dir);
         let run = run_id("killed");
-        let deadline = Instant::now() + Duration::from_secs(60);
-        let victim = loop {
-            let agents = agents_of(&run);
-            if agents.len() == 16 {
-                // Let it run a little first.
-                std::thread::sleep(Duration::from_millis(500));
-                break agents.into_iter().find(|(_, line)| line.contains("--id 3 ")).expect("agent 3").0;
-            }
-            assert!(Instant::now() < deadline, "the agents did not start");
-            std::thread::sleep(Duration::from_millis(100));
-        };
+        // Let it run a little first.
+        let agents = agents_up(&run, 16, Duration::from_millis(500));
+        let victim = agents.into_iter().find(|(_, line)| line.contains("--id 3 ")).expect("agent 3").0;
         let killed = Command::new("kill").args(["-9", &victim.to_string()]).status().unwrap();
         assert!(killed.success());
         let (status, errors) = finish(background, &dir, Duration::from_secs(300));
@@ -621,16 +628,7 @@ mod swarm_run {
                 agent_link.extend(["--transport", "zenoh", "--connect", &connect]);
             }
             let background = start(&name, "circle", &args, &dir);
-            let deadline = Instant::now() + Duration::from_secs(60);
-            let agents = loop {
-                let agents = agents_of(&run);
-                if agents.len() == 16 {
-                    std::thread::sleep(Duration::from_millis(1000));
-                    break agents;
-                }
-                assert!(Instant::now() < deadline, "{backend}: the agents did not start");
-                std::thread::sleep(Duration::from_millis(100));
-            };
+            let agents = agents_up(&run, 16, Duration::from_millis(1000));
             let pid_of = |id: u32| {
                 agents.iter().find(|(_, line)| line.contains(&format!("--id {id} "))).unwrap_or_else(|| panic!("agent {id}")).0
             };
@@ -709,17 +707,8 @@ mod swarm_run {
         let args = ["--algorithm", "orca", "--max-steps", "2000", "--clock", "realtime", "--speed", "0.2", "--join-timeout-ms", "15000"];
         let background = start("all-lost", "moving-disc", &args, &dir);
         let run = run_id("all-lost");
-        let deadline = Instant::now() + Duration::from_secs(60);
-        let victims = loop {
-            let agents = agents_of(&run);
-            if agents.len() == 10 {
-                // Time to join: a run that never started ends otherwise ("no robot joined").
-                std::thread::sleep(Duration::from_millis(3000));
-                break agents;
-            }
-            assert!(Instant::now() < deadline, "the agents did not start");
-            std::thread::sleep(Duration::from_millis(100));
-        };
+        // Time to join: a run that never started ends otherwise ("no robot joined").
+        let victims = agents_up(&run, 10, Duration::from_millis(3000));
         for (pid, _) in victims {
             let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
         }

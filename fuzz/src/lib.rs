@@ -170,6 +170,8 @@ fn messages() -> Vec<(Peer, Message)> {
                     velocity: Vec2::new(0.0, -8.0),
                 }],
                 rejected_messages: 2,
+                rejoined: 1,
+                refused_claimants: 1,
                 clamped_commands: 1,
                 ignored_commands: 3,
             }),

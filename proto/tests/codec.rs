@@ -236,6 +236,8 @@ fn a_truth_with_a_bad_belief_error_is_rejected() {
             robots: vec![robot; 8],
             movers: vec![msg::TrueMover { position: Vec2::ZERO, velocity: Vec2::ZERO }; 2],
             rejected_messages: 0,
+            rejoined: 0,
+            refused_claimants: 0,
             clamped_commands: 2,
             ignored_commands: 1,
         })
