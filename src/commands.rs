@@ -215,7 +215,7 @@ impl AgentsCommand {
             if let Some(&beyond) = ids.iter().find(|&&id| id as usize >= self.sizing.robots) {
                 return Err(format!("robot id {beyond} is not in a run of {} robots (ids 0 to {})", self.sizing.robots, self.sizing.robots - 1));
             }
-            self.link.check_secure(self.sizing.robots)?;
+            self.link.check_secure(ids.iter().map(|&id| proto::message::Peer::Robot(id)))?;
             let run = self.link.run()?;
             launch::run_agents(ids, &self.link, &run, &self.sizing)
         })();

@@ -284,7 +284,7 @@ fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
 /// Runs a whole swarm on this machine.
 pub fn launch(options: &Launch) -> Result<Ended, String> {
     let scenario = options.run.scenario()?;
-    options.link.check_secure(scenario.robots.len())?;
+    options.link.check_secure(proto::secure::roles(scenario.robots.len() as u32))?;
     if options.link.secure.is_some() && options.run.medium() == MediumMode::Direct {
         return Err("--secure takes the relay medium (see docs/security.md: zenoh's TLS links stalled in the direct \
                     medium's mesh)"

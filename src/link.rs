@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use proto::batch::BatchBuilder;
-use proto::codec::{self, Acceptance};
+use proto::codec::{self, Acceptance, DecodeError};
 use proto::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
 use proto::transport::WaitError;
 use proto::{PublisherId, Rejections, RunId, Sizing, SubscriberId, Subscription, Topic, Transport};
@@ -58,7 +58,7 @@ pub struct Link {
 /// Opens the transport the arguments name.
 pub fn connect_transport(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Result<Box<dyn Transport>, String> {
     match args.transport {
-        TransportKind::Ipc if args.secure.is_some() => Err(args.check_secure(0).unwrap_err()),
+        TransportKind::Ipc if args.secure.is_some() => Err(args.check_secure([peer]).unwrap_err()),
         TransportKind::Ipc => proto::ipc::connect(run, peer, sizing)
             .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
             .map_err(|error| error.to_string()),
@@ -171,7 +171,18 @@ impl Link {
         let rejections = &mut self.rejections;
         let mut delivered = 0;
         self.transport
-            .drain(subscriber, &mut |payload| match codec::decode_kind(payload, &accept, kind) {
+            .drain_vouched(subscriber, &mut |vouched, payload| match codec::decode_kind(payload, &accept, kind) {
+                // The codec has checked that the message is its sender's to send; the key it
+                // came on must be that sender's too (a robot putting a Command of another on
+                // its own key would otherwise speak for it).
+                Ok(envelope) if vouched.is_some_and(|vouched| vouched != envelope.header.sender) => rejections.count(
+                    kind.name(),
+                    &DecodeError::Impostor {
+                        kind,
+                        claimed: envelope.header.sender,
+                        vouched: vouched.unwrap_or(envelope.header.sender),
+                    },
+                ),
                 Ok(envelope) => {
                     delivered += 1;
                     deliver(envelope);

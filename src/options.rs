@@ -72,26 +72,21 @@ impl LinkArgs {
     }
 
     /// Checks that `--secure` goes with zenoh and names a directory holding the configuration
-    /// of every role of a run of `robots` robots.
-    pub fn check_secure(&self, robots: usize) -> Result<(), String> {
+    /// of each of `roles` (those this machine runs).
+    pub fn check_secure(&self, roles: impl IntoIterator<Item = proto::message::Peer>) -> Result<(), String> {
         let Some(directory) = &self.secure else {
             return Ok(());
         };
         if self.transport != TransportKind::Zenoh {
             return Err("--secure is for --transport zenoh (ipc trusts every process of this user on the machine)".into());
         }
-        let mut roles = proto::secure::roles(0).collect::<Vec<_>>();
-        if let Some(last) = robots.checked_sub(1) {
-            roles.push(proto::message::Peer::Robot(last as u32));
-        }
         for peer in roles {
             let path = proto::secure::config_path(directory, peer);
             if !path.is_file() {
                 return Err(format!(
-                    "--secure {}: no {} (made by `swarm secure init {} --robots N` with N >= {robots}?)",
+                    "--secure {}: no {} (not made by `swarm secure init` for this roster, or not copied here?)",
                     directory.display(),
                     path.display(),
-                    directory.display()
                 ));
             }
         }

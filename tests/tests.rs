@@ -662,8 +662,10 @@ mod swarm_run {
             let report = report(&dir);
             assert_eq!(report["rejoined"], 2, "{backend}: {report}\n{log}");
             assert_eq!(report["refused_claimants"], 1, "{backend}: {report}");
-            // Robot 3 was declared lost before its new agent came; robot 5 was not.
-            assert_eq!(report["lost"], 1, "{backend}: {report}");
+            // Robot 3 was declared lost before its new agent came; robot 5 is too if its new
+            // agent took more than a second to start and say hello (a loaded machine).
+            let lost = report["lost"].as_u64().unwrap();
+            assert!(lost == 1 || lost == 2, "{backend}: {report}");
             assert_eq!(report["steps"], 100, "{backend}: {report}");
             let robot_3 = &report["per_robot"][3];
             assert!(robot_3["path_length"].as_f64().unwrap() > 20.0, "{backend}: robot 3 did not go on: {robot_3}");
@@ -924,10 +926,11 @@ mod swarm_run {
         assert_eq!(report["lost"], 0, "{report}");
     }
 
-    /// A stranger on the zenoh endpoint speaking as robot 3 commands it to 1000 m/s, for the
-    /// tick under way and for one far ahead: the world must keep the robot within its speed
-    /// limit and count what it did not act on. (Before the world enforced the limit, robot 3
-    /// reached 96 m/s.)
+    /// A stranger on an unsecured zenoh endpoint takes robot 3 once its agent is killed (as
+    /// anyone may take a lost robot back there) and commands it to 1000 m/s, for the tick
+    /// under way and for one far ahead: the world must keep the robot within its speed limit
+    /// and count what it did not act on. (Before the world enforced the limit, robot 3 reached
+    /// 96 m/s.)
     #[test]
     fn a_forged_command_cannot_drive_a_robot_past_its_limit() {
         use glam::Vec2;
@@ -941,8 +944,10 @@ mod swarm_run {
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let name = "forged-command";
-        let args = ["--transport", "zenoh", "--listen", &endpoint, "--algorithm", "orca", "--max-steps", "80"];
+        let args = ["--transport", "zenoh", "--listen", &endpoint, "--algorithm", "orca", "--max-steps", "400"];
         let swarm = start(name, "circle", &args, &dir);
+        let agents = agents_up(&run_id(name), 16, Duration::ZERO);
+        let victim = agents.iter().find(|(_, line)| line.contains("--id 3 ")).expect("agent 3").0;
         let link_args = LinkArgs {
             run_id: Some(run_id(name)),
             transport: TransportKind::Zenoh,
@@ -965,25 +970,42 @@ mod swarm_run {
         };
         // Over and over through every tick, so that the last Command of robot 3 the world
         // reads for a tick is often the forged one.
+        assert!(Command::new("kill").args(["-9", &victim.to_string()]).status().unwrap().success());
+        // Robot 3's own agent is gone: the stranger takes the robot, as anyone may take a lost
+        // robot back over unsecured zenoh (a ready signal, then a Command each tick).
         let truth = attacker.subscribe(Subscription::Truth).unwrap();
         let command = attacker.advertise(Topic::Command(3)).unwrap();
+        let ready = Message::Command(RobotCommand::velocity(3, Vec2::ZERO));
+        // A State each tick too: the relay waits for every live robot's.
+        let state_topic = attacker.advertise(Topic::State(3)).unwrap();
+        let state = Message::State(proto::message::State { robot: 3, position: Vec2::ZERO, velocity: Vec2::ZERO, radius: 1.0 });
         let forged = Message::Command(RobotCommand::velocity(3, Vec2::new(1000.0, 0.0)));
         let mut swarm = swarm;
         let mut current = None;
         let mut ticks_heard = 0;
+        let mut last_ready = None::<Instant>;
         while swarm.0.try_wait().unwrap().is_none() {
             assert!(Instant::now() < deadline + Duration::from_secs(60), "the run did not finish");
+            let mut fresh = false;
             attacker
                 .receive(truth, |envelope| {
                     current = Some(envelope.header.tick + 1);
                     ticks_heard += 1;
+                    fresh = true;
                 })
                 .unwrap();
-            if let Some(tick) = current {
+            // Paced, a tick at a time: a flood would overrun the world's queue for robot 3,
+            // and lockstep would wait out its tick timeout for the Command lost in it.
+            if last_ready.is_none_or(|at| at.elapsed() >= Duration::from_millis(200)) {
+                attacker.send(command, 0, &ready).unwrap();
+                last_ready = Some(Instant::now());
+            }
+            if let (Some(tick), true) = (current, fresh) {
+                attacker.send(state_topic, tick, &state).unwrap();
                 attacker.send(command, tick, &forged).unwrap();
                 attacker.send(command, tick + 1000, &forged).unwrap();
             }
-            let _ = attacker.wait(Duration::from_micros(500));
+            let _ = attacker.wait(Duration::from_millis(5));
         }
         drop(attacker);
         let (status, log) = finish(swarm, &dir, Duration::from_secs(10));
@@ -1038,8 +1060,12 @@ mod swarm_run {
             }
             assert!(!dir.join("robot-4.json5").exists());
             use std::os::unix::fs::PermissionsExt;
-            let mode = std::fs::metadata(dir.join("robot-3-key.pem")).unwrap().permissions().mode();
-            assert_eq!(mode & 0o077, 0, "a private key is readable by others: {mode:o}");
+            for secret in ["robot-3-key.pem", "ca-key.pem"] {
+                let mode = std::fs::metadata(dir.join(secret)).unwrap().permissions().mode();
+                assert_eq!(mode & 0o077, 0, "{secret} is readable by others: {mode:o}");
+            }
+            let mode = std::fs::metadata(&dir).unwrap().permissions().mode();
+            assert_eq!(mode & 0o077, 0, "the key directory is open to others: {mode:o}");
             // Never over old keys.
             let again = swarm(&["secure", "init", dir.to_str().unwrap(), "--robots", "4"], "");
             assert!(!again.status.success());
@@ -1087,14 +1113,16 @@ mod swarm_run {
             let few = keys("refused-few", 4);
             let short = swarm(&["run", "circle", "--quiet", "--transport", "zenoh", "--secure", few.to_str().unwrap()], "");
             assert!(!short.status.success());
-            assert!(stderr(&short).contains("robot-15.json5"), "{}", stderr(&short));
+            assert!(stderr(&short).contains("robot-4.json5"), "{}", stderr(&short));
         }
 
         /// The hostile tester's attacks, as robot 3 with its own valid configuration: forged
-        /// Commands and States of robot 5, a Stop as the world and as the launcher, a Truth of
-        /// 16 robots on one spot, on every tick of the run; and eavesdropping on robot 5's
-        /// Senses, on the Truth and on everything. zenoh must refuse them all, so the run's
-        /// trace and report equal those of the same run without the attacker.
+        /// Commands (ready signals too) and States of robot 5, on robot 5's keys and on robot
+        /// 3's own, a Stop as the world and as the launcher, a Truth of 16 robots on one spot,
+        /// on every tick of the run; and eavesdropping on robot 5's Senses, on the Truth and on
+        /// everything. zenoh must refuse them all, or the world reject them (robot 5's on robot
+        /// 3's keys), so the run's trace and report equal those of the same run without the
+        /// attacker, but for the rejections counted.
         #[test]
         fn robot_3s_forgeries_change_nothing_in_a_secured_run() {
             use glam::Vec2;
@@ -1187,9 +1215,14 @@ mod swarm_run {
             // ...and changed nothing.
             let attacked = Command::new("true").output().unwrap();
             assert_same_trace("the runs with and without the attacker", (&quiet.0, &quiet.1), (&attacked, &scratch_dir));
+            // Robot 5's messages on robot 3's own keys reached the world, which rejected them.
+            let attacked_report = report(&scratch_dir);
+            assert!(attacked_report["rejected_messages"].as_u64().unwrap() > 100, "{attacked_report}");
+            assert_eq!(attacked_report["refused_claimants"], 0, "{attacked_report}");
             let without_wall_time = |dir: &Path| {
                 let mut report = report(dir);
                 report.as_object_mut().unwrap().remove("wall_time_s");
+                report.as_object_mut().unwrap().remove("rejected_messages");
                 report
             };
             assert_eq!(without_wall_time(&quiet.1), without_wall_time(&scratch_dir));

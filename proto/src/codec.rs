@@ -202,6 +202,17 @@ pub enum DecodeError {
         /// The claimed sender.
         sender: Peer,
     },
+    /// It names another sender than the one its transport vouches for (zenoh: the key it
+    /// came on, which the run's access control grants to that sender alone).
+    #[error("{kind:?} claiming to be from {claimed} came as {vouched}'s")]
+    Impostor {
+        /// The message kind.
+        kind: MessageKind,
+        /// The sender it names.
+        claimed: Peer,
+        /// The sender the transport vouches for.
+        vouched: Peer,
+    },
     /// A Sense places a robot in range as lost that its lost set does not hold.
     #[error("robot {0} sensed as lost but not in the lost set")]
     NotLost(u32),
@@ -228,6 +239,7 @@ impl DecodeError {
             DecodeError::UnknownId { .. } => "unknown-id",
             DecodeError::Unordered(_) => "unordered",
             DecodeError::WrongSender { .. } => "wrong-sender",
+            DecodeError::Impostor { .. } => "impostor",
             DecodeError::WrongKind { .. } => "wrong-kind",
             DecodeError::NotLost(_) => "not-lost",
         }

@@ -11,15 +11,18 @@
 //! | role      | may put                                          | may subscribe to                          |
 //! |-----------|--------------------------------------------------|-------------------------------------------|
 //! | world     | `setup/world`, `sense/*`, `frame/world`, `truth/world`, `control/world` | `state/*`, `command/*` |
-//! | robot K   | `state/K`, `command/K`                           | `setup/*`, `control/*`, `sense/K`, `frame/*`, `state/*` |
+//! | robot K   | `state/K`, `command/K`                           | `setup/*`, `control/*`, `sense/K`, `frame/*` |
 //! | observer  | nothing                                          | `setup/*`, `truth/*`, `control/*`         |
 //! | launcher  | `control/launcher`                               | `truth/*`                                 |
 //!
 //! (keys under `orca-swarm/<any run>/`). Each may also declare its own liveliness token
-//! (`alive/<peer>`) and barrier queryable (`sync/<peer>`), watch `alive/**` and query `sync/**`;
+//! (`alive/<peer>/<process>`) and barrier queryable (`sync/<peer>`), watch `alive/**` and query `sync/**`;
 //! the world alone may answer `setup/world` queries, which every role but the launcher may ask.
-//! A robot may subscribe to the others' States in either medium: in the relay medium the
-//! Frames carry them anyway. Everything else is denied, for a session of any other name too.
+//! Secured runs take the relay medium, so a robot hears the others' States only as the world
+//! relays them in its Frames (which carry no robot's header, so no robot learns another's
+//! process incarnation). Everything else is denied, for a session of any other name too.
+//! And a message on a key must name that key's sender (`proto::codec::DecodeError::Impostor`):
+//! robot 3 cannot speak for robot 5 on its own keys either.
 //!
 //! The rules are written out per robot (a robot's keys cannot be named by a pattern), so a
 //! configuration file grows with the roster: about 0.5 KB per robot.
@@ -49,6 +52,9 @@ pub enum InitError {
     /// The directory holds files already (keys are never overwritten silently).
     #[error("{0} is not empty: make the keys in a new directory")]
     NotEmpty(PathBuf),
+    /// The directory is another user's, or others may write to it.
+    #[error("{0} is another user's or writable by others: make the keys in a directory only you can write to")]
+    Unsafe(PathBuf),
     /// The roster is empty or beyond the protocol's limit.
     #[error("--robots must be 1 to {MAX_ROBOTS}, not {0}")]
     Robots(u64),
@@ -87,9 +93,27 @@ pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitErr
         let path = path.to_path_buf();
         move |source| InitError::Write { path, source }
     };
-    std::fs::create_dir_all(directory).map_err(write_error(directory))?;
+    let mut builder = std::fs::DirBuilder::new();
+    builder.recursive(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::DirBuilderExt;
+        // Only its owner may add or replace files (another user could swap in an authority).
+        builder.mode(0o700);
+    }
+    builder.create(directory).map_err(write_error(directory))?;
     if std::fs::read_dir(directory).map_err(write_error(directory))?.next().is_some() {
         return Err(InitError::NotEmpty(directory.to_path_buf()));
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        let metadata = std::fs::metadata(directory).map_err(write_error(directory))?;
+        // SAFETY: geteuid has no preconditions.
+        let me = unsafe { libc::geteuid() };
+        if metadata.uid() != me || metadata.permissions().mode() & 0o022 != 0 {
+            return Err(InitError::Unsafe(directory.to_path_buf()));
+        }
     }
     let directory = std::fs::canonicalize(directory).map_err(write_error(directory))?;
     let robots = robots as u32;
@@ -244,23 +268,23 @@ pub fn access_control(robots: u32) -> Value {
         rule("world-hears", OUT, &["put"], &["state/*", "command/*"]),
         rule("world-hears-setup-queries", OUT, &["query"], &["setup/*"]),
         rule("world-answer", IN, &["declare_queryable", "reply"], &["setup/world", "sync/world"]),
-        rule("world-alive", IN, &["liveliness_token"], &["alive/world"]),
+        rule("world-alive", IN, &["liveliness_token"], &["alive/world/*"]),
         rule(
             "robots-subscribe",
             IN,
             &["declare_subscriber"],
-            &["setup/*", "control/*", "frame/*", "state/*"],
+            &["setup/*", "control/*", "frame/*"],
         ),
-        rule("robots-hear", OUT, &["put"], &["setup/*", "control/*", "frame/*", "state/*"]),
+        rule("robots-hear", OUT, &["put"], &["setup/*", "control/*", "frame/*"]),
         rule("observer-subscribe", IN, &["declare_subscriber"], &["setup/*", "truth/*", "control/*"]),
         rule("observer-hears", OUT, &["put"], &["setup/*", "truth/*", "control/*"]),
         rule("observer-answer", IN, &["declare_queryable", "reply"], &["sync/observer"]),
-        rule("observer-alive", IN, &["liveliness_token"], &["alive/observer"]),
+        rule("observer-alive", IN, &["liveliness_token"], &["alive/observer/*"]),
         rule("launcher-put", IN, &["put"], &["control/launcher"]),
         rule("launcher-subscribe", IN, &["declare_subscriber"], &["truth/*"]),
         rule("launcher-hears", OUT, &["put"], &["truth/*"]),
         rule("launcher-answer", IN, &["declare_queryable", "reply"], &["sync/launcher"]),
-        rule("launcher-alive", IN, &["liveliness_token"], &["alive/launcher"]),
+        rule("launcher-alive", IN, &["liveliness_token"], &["alive/launcher/*"]),
     ];
     let everyone = ["everyone-liveliness", "everyone-barrier", "everyone-hears-declarations", "everyone-hears-liveliness", "everyone-hears-barrier"];
     let mut subjects = vec![
@@ -297,7 +321,7 @@ pub fn access_control(robots: u32) -> Value {
             &own[3],
             IN,
             &["declare_queryable", "reply", "liveliness_token"],
-            &[&format!("sync/robot/{id}"), &format!("alive/robot/{id}")],
+            &[&format!("sync/robot/{id}"), &format!("alive/robot/{id}/*")],
         ));
         policies.push(json!({ "rules": own, "subjects": [name] }));
         robot_subjects.push(Value::String(name));

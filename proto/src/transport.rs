@@ -241,6 +241,18 @@ pub trait Transport {
     /// (and the receiver counts).
     fn drain(&mut self, subscriber: SubscriberId, deliver: &mut dyn FnMut(&[u8])) -> Result<usize, ReceiveError>;
 
+    /// As [`drain`](Self::drain), with the sender the transport vouches for, if it can: on
+    /// zenoh the one the key names (which, in a secured run, zenoh's access control lets no
+    /// one else put on). A receiver drops a message that names another sender. ipc and
+    /// inproc vouch for nobody.
+    fn drain_vouched(
+        &mut self,
+        subscriber: SubscriberId,
+        deliver: &mut dyn FnMut(Option<Peer>, &[u8]),
+    ) -> Result<usize, ReceiveError> {
+        self.drain(subscriber, &mut |payload| deliver(None, payload))
+    }
+
     /// Closes a subscription: nothing more arrives on it and what waits there is dropped; its
     /// id is unknown afterwards. (An agent closes its Setup subscription once it has the Setup:
     /// on ipc, every later joiner would wake it otherwise.)

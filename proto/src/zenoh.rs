@@ -26,7 +26,7 @@
 //! | `orca-swarm/<run>/truth/world`        | Truth                                  |
 //! | `orca-swarm/<run>/control/world`      | Control from the world                 |
 //! | `orca-swarm/<run>/control/launcher`   | Control from the launcher              |
-//! | `orca-swarm/<run>/alive/<peer>`       | liveliness token of every peer         |
+//! | `orca-swarm/<run>/alive/<peer>/<process>` | liveliness token of every process  |
 //! | `orca-swarm/<run>/sync/<peer>`        | queryable used by `subscribe` (below)  |
 //!
 //! `<robot>` is the robot id in decimal; `<peer>` is `world`, `robot/<id>`, `observer` or
@@ -77,8 +77,10 @@
 //!
 //! # Liveliness
 //!
-//! Every endpoint declares the liveliness token `orca-swarm/<run>/alive/<peer>` (for example
-//! `alive/robot/3`, `alive/world`) and subscribes to `orca-swarm/<run>/alive/**`; a token
+//! Every endpoint declares the liveliness token `orca-swarm/<run>/alive/<peer>/<process>` (for
+//! example `alive/robot/3/5f0c9a1e77d2b403`, `alive/world/...`; `<process>` is a random number
+//! of the endpoint, so that a second process of a peer has a token of its own, and the first
+//! one's death is still seen) and subscribes to `orca-swarm/<run>/alive/**`; a token
 //! that goes away is a departed peer ([`Transport::departed`]). A clean exit undeclares the
 //! token; a killed process (even SIGKILL) has its TCP connections closed by the kernel, which
 //! its peers see at once; a machine or network that goes silent is caught by zenoh's link
@@ -233,7 +235,8 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
                     .as_str()
                     .strip_prefix(&*prefix)
                     .and_then(|rest| rest.strip_prefix("alive/"))
-                    .and_then(parse_peer);
+                    .and_then(|rest| rest.rsplit_once('/'))
+                    .and_then(|(peer, _process)| parse_peer(peer));
                 match gone {
                     Some(gone) if gone != peer => inbox.depart(gone),
                     Some(_) => {}
@@ -251,7 +254,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
         .map_err(|error| open_error("the sync queryable", error))?;
     let token = session
         .liveliness()
-        .declare_token(format!("{prefix}alive/{}", peer_key(peer)))
+        .declare_token(format!("{prefix}alive/{}/{:016x}", peer_key(peer), process_nonce()))
         .wait()
         .map_err(|error| open_error("the liveliness token", error))?;
 
@@ -496,6 +499,21 @@ impl Transport for Endpoint {
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
         for (_, payload) in &payloads {
             deliver(payload);
+        }
+        Ok(payloads.len())
+    }
+
+    fn drain_vouched(
+        &mut self,
+        subscriber: SubscriberId,
+        deliver: &mut dyn FnMut(Option<Peer>, &[u8]),
+    ) -> Result<usize, ReceiveError> {
+        let payloads = self
+            .inbox
+            .take(subscriber.0)
+            .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
+        for ((_, sender), payload) in &payloads {
+            deliver(Some(*sender), payload);
         }
         Ok(payloads.len())
     }
@@ -846,7 +864,7 @@ fn session_config(peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<
         ));
     }
     let mut config = match &options.secure {
-        Some(directory) => secured_config(directory, peer, options)?,
+        Some(directory) => secured_config(directory, peer, sizing, options)?,
         None => zenoh::Config::default(),
     };
     let mut set = |key: &str, value: String| {
@@ -912,7 +930,12 @@ fn session_config(peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<
 
 /// A secured role's configuration from its run's directory, checked: TLS with client
 /// certificates and an enabled access-control list, and nothing but `tls/` endpoints given.
-fn secured_config(directory: &std::path::Path, peer: Peer, options: &ZenohOptions) -> Result<zenoh::Config, OpenError> {
+fn secured_config(
+    directory: &std::path::Path,
+    peer: Peer,
+    sizing: Sizing,
+    options: &ZenohOptions,
+) -> Result<zenoh::Config, OpenError> {
     let path = crate::secure::config_path(directory, peer);
     let what = format!("the secured configuration {}", path.display());
     if !path.is_file() {
@@ -926,6 +949,13 @@ fn secured_config(directory: &std::path::Path, peer: Peer, options: &ZenohOption
         ));
     }
     let mut config = zenoh::Config::from_file(&path).map_err(|error| open_error(&what, error))?;
+    // The run's access-control list as this process knows it, not as the file says: a file
+    // that was changed (to allow everything, say) must not open the run.
+    let robots = u32::try_from(sizing.robots).unwrap_or(u32::MAX);
+    let list = serde_json::to_string(&crate::secure::access_control(robots)).unwrap_or_default();
+    config
+        .insert_json5("access_control", &list)
+        .map_err(|error| open_error(&what, error))?;
     // The files the configuration names by absolute path, found in the directory instead:
     // a copy of it elsewhere (on another machine) still works.
     let name = crate::secure::common_name(peer);
@@ -1001,6 +1031,14 @@ fn open_error(what: &str, error: impl std::fmt::Display) -> OpenError {
         what: what.to_string(),
         message: error.to_string(),
     }
+}
+
+/// A random number for this endpoint's liveliness token (std's hasher keys are random).
+fn process_nonce() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
+    hasher.write_u32(std::process::id());
+    hasher.finish()
 }
 
 /// Raises the soft limit on open files to the hard limit, once per process; a failure is

@@ -135,6 +135,11 @@ struct World {
     claims: Claims,
     /// Lost robots taken back by an agent for them.
     rejoined: u64,
+    /// When each refused process was last told so (told again, at most every second, while it
+    /// keeps talking: it may have missed it).
+    refusals: BTreeMap<(usize, u32), Instant>,
+    /// The run is over: messages are read and dropped, and claim nothing.
+    stopping: bool,
 }
 
 /// Runs the world until the run ends.
@@ -212,6 +217,8 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         ignored_commands: 0,
         claims: Claims::new(robot_count),
         rejoined: 0,
+        refusals: BTreeMap::new(),
+        stopping: false,
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -232,6 +239,7 @@ impl World {
             kind: ControlKind::Stop,
             reason: reason.to_string(),
         });
+        self.stopping = true;
         let deadline = Instant::now() + STOP_LINGER;
         let mut listeners: Vec<Peer> = self.live().map(|id| Peer::Robot(id as u32)).collect();
         listeners.push(Peer::Observer);
@@ -457,26 +465,29 @@ impl World {
                 commands.push((envelope.header.incarnation, envelope.header.tick, command));
             }
         })?;
+        // Only what is news claims a robot: a message of the tick under way, or a ready signal
+        // (a Command of tick 0: before the start, and again from an agent that hears no
+        // Sense). A robot's stale messages do not take it back.
         for (incarnation, of, state) in states {
-            if self.admit(state.robot, incarnation)? && wanted(of) {
+            if of != 0 && wanted(of) && self.admit(state.robot, incarnation) {
                 uplink.states.insert(state.robot, state);
             }
         }
         let mut ignored = 0;
         for (incarnation, of, command) in commands {
-            if !self.admit(command.robot, incarnation)? {
+            let ready = of == 0;
+            if !ready && !wanted(of) {
+                ignored += 1;
+                tracing::debug!("ignored a Command of robot {} for tick {of} at tick {tick}", command.robot);
                 continue;
             }
-            if !wanted(of) {
-                // A robot's ready signals (tick 0) come before the start, and again from an
-                // agent that hears no Sense (its robot lost): they claim, and are not news.
-                if of != 0 {
-                    ignored += 1;
-                    tracing::debug!("ignored a Command of robot {} for tick {of} at tick {tick}", command.robot);
-                }
+            if !self.admit(command.robot, incarnation) {
                 continue;
             }
-            uplink.commands.insert(command.robot, command);
+            // A ready signal is the command only while joining; later it only claims.
+            if !ready || tick == 0 {
+                uplink.commands.insert(command.robot, command);
+            }
         }
         if ignored > 0 && self.ignored_commands == 0 {
             tracing::warn!("ignored a Command for another tick than {tick} (counted in the report)");
@@ -488,20 +499,23 @@ impl World {
     /// Whether a message of `robot` from the agent process `incarnation` is to be acted on
     /// (see `world::claims`): a lost robot is taken back by whoever comes for it, and a second
     /// process claiming a driven robot is told it is refused.
-    fn admit(&mut self, robot: u32, incarnation: u32) -> Result<bool, String> {
+    fn admit(&mut self, robot: u32, incarnation: u32) -> bool {
         let id = robot as usize;
         let Some(lost) = self.robots.get(id).map(|robot| robot.lost) else {
-            return Ok(false);
+            return false;
         };
+        if self.stopping {
+            return false;
+        }
         let stranger = self.claims.driver(id).is_some_and(|driver| driver != incarnation);
-        if stranger && !lost && !self.reported_gone.contains_key(&id) {
+        if stranger && !lost && !self.reported_gone.contains_key(&id) && !self.claims.is_refused(id, incarnation) {
             // A new process for a live robot: restarted at once after a crash, its
             // predecessor may be gone already though not yet seen to be. Look before refusing.
             self.note_departures(Instant::now());
         }
         let gone = self.reported_gone.contains_key(&id);
         match self.claims.claim(id, incarnation, lost, gone) {
-            Claim::Drives => Ok(true),
+            Claim::Drives => true,
             Claim::Reclaims => {
                 let robot = &mut self.robots[id];
                 robot.lost = false;
@@ -512,25 +526,42 @@ impl World {
                 self.reported_gone.remove(&id);
                 self.rejoined += 1;
                 tracing::warn!("robot {id} is taken back by an agent (process {incarnation:08x}): it goes on from where it stopped");
-                Ok(true)
+                self.refusals.remove(&(id, incarnation));
+                true
             }
             Claim::Refused => {
                 let driver = self.claims.driver(id).unwrap_or_default();
                 tracing::warn!(
                     "refused a second agent process for robot {id} ({incarnation:08x}): process {driver:08x} drives it"
                 );
-                let reason = format!("robot {id} is driven by another agent process");
-                self.link.send(
-                    self.control,
-                    0,
-                    &Message::Control(Control {
-                        kind: ControlKind::Refused { robot, incarnation },
-                        reason,
-                    }),
-                )?;
-                Ok(false)
+                self.tell_refused(id, incarnation);
+                false
             }
-            Claim::Ignored => Ok(false),
+            Claim::Ignored => {
+                if self.claims.is_refused(id, incarnation) {
+                    self.tell_refused(id, incarnation);
+                }
+                false
+            }
+        }
+    }
+
+    /// Tells a refused process so, at most once a second (it may have missed the last).
+    fn tell_refused(&mut self, id: usize, incarnation: u32) {
+        let now = Instant::now();
+        if self.refusals.get(&(id, incarnation)).is_some_and(|&told| now.duration_since(told) < Duration::from_secs(1)) {
+            return;
+        }
+        if self.refusals.len() >= world::claims::MAX_REFUSED {
+            return;
+        }
+        self.refusals.insert((id, incarnation), now);
+        let refusal = Message::Control(Control {
+            kind: ControlKind::Refused { robot: id as u32, incarnation },
+            reason: format!("robot {id} is driven by another agent process"),
+        });
+        if let Err(error) = self.link.send(self.control, 0, &refusal) {
+            tracing::warn!("cannot tell a refused agent of robot {id}: {error}");
         }
     }
 

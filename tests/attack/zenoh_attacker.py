@@ -20,7 +20,7 @@ what it saw and did on stdout.
       world listens. Listens where robot 3 may (frame, sense/3) and where it may not (sense/5,
       truth, everything), and on
       every Frame (tick t) puts the forged payloads of PAYLOADS (JSON: kind -> {tick: hex})
-      for ticks t and t + 1 on keys robot 3 may not put on. Ends when no Frame came for 3 s
+      for ticks t, t + 1 and 0 on keys robot 3 may not put on, and robot 5's on robot 3's. Ends when no Frame came for 3 s
       after the first, or after 120 s.
 """
 
@@ -114,15 +114,17 @@ def attack(directory, endpoint, run, payloads_file):
     with open(payloads_file) as file:
         payloads = {kind: {int(tick): bytes.fromhex(hexed) for tick, hexed in by_tick.items()}
                     for kind, by_tick in json.load(file).items()}
+    # Robot 5's messages on robot 5's keys (zenoh must refuse the puts) and on robot 3's own
+    # (the receiver must refuse a message naming another sender than its key's).
     keys = {
-        "command5": "command/5",
-        "state5": "state/5",
-        "stop": "control/world",
-        "launcher_stop": "control/launcher",
-        "truth": "truth/world",
-        "setup": "setup/world",
-        "sense5": "sense/5",
-        "frame": "frame/world",
+        "command5": ["command/5", "command/3"],
+        "state5": ["state/5", "state/3"],
+        "stop": ["control/world"],
+        "launcher_stop": ["control/launcher"],
+        "truth": ["truth/world"],
+        "setup": ["setup/world"],
+        "sense5": ["sense/5"],
+        "frame": ["frame/world"],
     }
     prefix = f"orca-swarm/{run}/"
     counts = {"frames": 0, "sense3": 0, "sense5": 0, "truth": 0, "everything": 0, "puts": 0}
@@ -170,8 +172,9 @@ def attack(directory, endpoint, run, payloads_file):
         listener.declare_subscriber(prefix + "sense/5", counter("sense5"))
         listener.declare_subscriber(prefix + "truth/*", counter("truth"))
         everything.declare_subscriber(prefix + "**", counter("everything"))
-        publishers = {kind: attacker.declare_publisher(prefix + key, allowed_destination=zenoh.Locality.REMOTE)
-                      for kind, key in keys.items()}
+        publishers = {kind: [attacker.declare_publisher(prefix + key, allowed_destination=zenoh.Locality.REMOTE)
+                             for key in kind_keys]
+                      for kind, kind_keys in keys.items()}
         end = time.monotonic() + 120
         seen = 0
         while time.monotonic() < end:
@@ -181,10 +184,13 @@ def attack(directory, endpoint, run, payloads_file):
                 seen = len(ticks)
                 quiet = last_frame[0] is not None and time.monotonic() - last_frame[0] > 3.0
             for tick in fresh:
-                for kind, publisher in publishers.items():
-                    for target in (tick, tick + 1):
+                for kind, kind_publishers in publishers.items():
+                    # This tick's, the next's, and a ready signal (tick 0: a claim).
+                    for target in (tick, tick + 1, 0):
                         payload = payloads.get(kind, {}).get(target)
-                        if payload is not None:
+                        if payload is None:
+                            continue
+                        for publisher in kind_publishers:
                             publisher.put(payload)
                             counts["puts"] += 1
             if quiet:

@@ -26,11 +26,16 @@ pub enum Claim {
     Ignored,
 }
 
+/// At most this many refused incarnations are remembered (each needs a robot's own key to
+/// forge in a secured run; past it, strangers are ignored uncounted).
+pub const MAX_REFUSED: usize = 4096;
+
 /// Each robot's driver, and the incarnations refused.
 #[derive(Clone, Debug, Default)]
 pub struct Claims {
     drivers: Vec<Option<u32>>,
     refused: std::collections::BTreeSet<(usize, u32)>,
+    refused_total: u64,
 }
 
 impl Claims {
@@ -39,6 +44,7 @@ impl Claims {
         Self {
             drivers: vec![None; robots],
             refused: Default::default(),
+            refused_total: 0,
         }
     }
 
@@ -47,9 +53,14 @@ impl Claims {
         self.drivers.get(robot).copied().flatten()
     }
 
-    /// How many incarnations have been refused.
+    /// How many incarnations have been refused so far.
     pub fn refused(&self) -> u64 {
-        self.refused.len() as u64
+        self.refused_total
+    }
+
+    /// Whether `incarnation` was refused as `robot`'s driver (and has not driven it since).
+    pub fn is_refused(&self, robot: usize, incarnation: u32) -> bool {
+        self.refused.contains(&(robot, incarnation))
     }
 
     /// A message of `robot` from `incarnation`: `lost`, whether the robot is lost;
@@ -81,10 +92,12 @@ impl Claims {
                 Claim::Reclaims
             }
             Some(_) => {
-                if self.refused.insert((robot, incarnation)) {
-                    Claim::Refused
-                } else {
+                if self.refused.contains(&(robot, incarnation)) || self.refused.len() >= MAX_REFUSED {
                     Claim::Ignored
+                } else {
+                    self.refused.insert((robot, incarnation));
+                    self.refused_total += 1;
+                    Claim::Refused
                 }
             }
         }
@@ -133,5 +146,18 @@ mod tests {
         assert_eq!(claims.claim(3, 20, false, true), Claim::Reclaims);
         assert_eq!(claims.driver(3), Some(20));
         assert_eq!(claims.claim(3, 20, false, false), Claim::Drives);
+        // The count only grows.
+        assert_eq!(claims.refused(), 1);
+    }
+
+    #[test]
+    fn refusals_are_bounded() {
+        let mut claims = Claims::new(1);
+        claims.claim(0, 0, false, false);
+        for incarnation in 1..=(MAX_REFUSED as u32 + 10) {
+            claims.claim(0, incarnation, false, false);
+        }
+        assert_eq!(claims.refused(), MAX_REFUSED as u64);
+        assert_eq!(claims.driver(0), Some(0));
     }
 }
