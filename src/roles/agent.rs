@@ -28,10 +28,14 @@ const HELLO_FIRST: Duration = Duration::from_millis(500);
 /// The longest an agent waits between two hellos.
 const HELLO_AT_MOST: Duration = Duration::from_secs(4);
 
-/// Once ticking, how long an agent hears no Sense before it says it is ready again (and then
-/// every as long): its robot may have been lost (the agent was stalled, or its link down),
-/// and the world gives a lost robot back to whoever says so.
+/// Once ticking, how often an agent that sees the run tick on without it (broadcasts of two
+/// ticks past its last Sense) says it is ready again: its robot was lost (the agent was
+/// stalled, or its link down), and the world gives a lost robot back to whoever says so.
 const REJOIN_HELLO: Duration = Duration::from_secs(1);
+
+/// How long a refused agent goes on asking before it gives up with an error: restarted at
+/// once after a crash, it may be refused until the world learns its predecessor is gone.
+const REFUSAL_PATIENCE: Duration = Duration::from_secs(5);
 
 /// Direct medium, lockstep: how long to wait for the other robots' States of a tick.
 const DIRECT_PATIENCE: Duration = Duration::from_secs(2);
@@ -144,9 +148,15 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
     // The Setup came from the world just now.
     let mut world_watch = WorldWatch::new();
     let incarnation = link.incarnation();
-    let mut last_sense = Instant::now();
+    // The newest tick of any broadcast heard, and of this robot's last Sense.
+    let mut newest_broadcast = 0u64;
+    let mut last_sensed = 0u64;
+    let mut first_refused = None::<Instant>;
+    let mut last_refused = Instant::now();
     loop {
-        let rejoin = started && last_sense.elapsed() >= REJOIN_HELLO && last_hello.is_none_or(|at| at.elapsed() >= REJOIN_HELLO);
+        let left_out = started && newest_broadcast > last_sensed.saturating_add(1);
+        let again = left_out || first_refused.is_some();
+        let rejoin = again && last_hello.is_none_or(|at| at.elapsed() >= REJOIN_HELLO);
         if rejoin || (!started && last_hello.is_none_or(|at| at.elapsed() >= hello_every)) {
             // Ready: a Command of tick 0. Repeated until the world starts, in case the world's
             // subscription was not connected yet.
@@ -181,6 +191,13 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             }
         })?;
         if refused {
+            first_refused.get_or_insert_with(Instant::now);
+            last_refused = Instant::now();
+        } else if last_refused.elapsed() >= 3 * REJOIN_HELLO {
+            // No longer refused, though still asking: the robot is this process's now.
+            first_refused = None;
+        }
+        if first_refused.is_some_and(|at| at.elapsed() >= REFUSAL_PATIENCE) {
             return Err(format!(
                 "the world refused this process as robot {id}'s agent: another agent process drives robot {id} \
                  (one process per robot; a robot is given to a new process only once it is lost or its process gone)"
@@ -210,7 +227,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             // A new tick: believe and broadcast once (a newer Sense replaces a tick not yet
             // decided, in realtime).
             started = true;
-            last_sense = Instant::now();
+            last_sensed = tick;
             let own = robot.believe(tick, &sensed);
             robot.last_position = own.position;
             link.send(
@@ -233,6 +250,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         let (heard, here, reach_sq) = (&mut robot.heard, robot.last_position, robot.kept_reach_sq);
         link.receive(broadcasts, |envelope| {
             let tick = envelope.header.tick;
+            newest_broadcast = newest_broadcast.max(tick);
             match envelope.message {
                 Message::Frame(frame) => {
                     // The Frame came, even if empty.
