@@ -62,14 +62,18 @@ fn connect(kind: &str, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<d
 fn await_one(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId) -> Result<usize, String> {
     let deadline = Instant::now() + PATIENCE;
     loop {
-        let got = endpoint.drain(subscriber, &mut |_| {}).map_err(|error| error.to_string())?;
+        let got = endpoint
+            .drain(subscriber, &mut |_| {})
+            .map_err(|error| error.to_string())?;
         if got > 0 {
             return Ok(got);
         }
         if Instant::now() >= deadline {
             return Err("no answer within 10 s".into());
         }
-        endpoint.wait(Duration::from_millis(100)).map_err(|error| error.to_string())?;
+        endpoint
+            .wait(Duration::from_millis(100))
+            .map_err(|error| error.to_string())?;
     }
 }
 
@@ -84,13 +88,17 @@ pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Resu
     let (ready_sender, ready_receiver) = std::sync::mpsc::channel::<()>();
     // The world first: with zenoh it listens, and the robot connects to it.
     let mut world = connect(kind, &run, Peer::World, port)?;
-    let answers = world.subscribe(Subscription::States).map_err(|error| error.to_string())?;
+    let answers = world
+        .subscribe(Subscription::States)
+        .map_err(|error| error.to_string())?;
     let frames = world.advertise(Topic::Frame).map_err(|error| error.to_string())?;
     std::thread::scope(|scope| {
         let robot_run = run.clone();
         let echo = scope.spawn(move || -> Result<(), String> {
             let mut robot = connect(kind, &robot_run, Peer::Robot(0), port)?;
-            let frames = robot.subscribe(Subscription::Frame).map_err(|error| error.to_string())?;
+            let frames = robot
+                .subscribe(Subscription::Frame)
+                .map_err(|error| error.to_string())?;
             let answers = robot.advertise(Topic::State(0)).map_err(|error| error.to_string())?;
             let _ = ready_sender.send(());
             let answer = [0u8; 16];
@@ -122,7 +130,9 @@ pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Resu
                     if got > 0 || Instant::now() >= deadline {
                         break got;
                     }
-                    robot.wait(Duration::from_millis(100)).map_err(|error| error.to_string())?;
+                    robot
+                        .wait(Duration::from_millis(100))
+                        .map_err(|error| error.to_string())?;
                 };
                 if stop || got == 0 {
                     return Ok(());
@@ -133,7 +143,9 @@ pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Resu
             }
         });
         let measured = (|| -> Result<TransportFigures, String> {
-            ready_receiver.recv_timeout(PATIENCE).map_err(|_| "the echo did not start".to_string())?;
+            ready_receiver
+                .recv_timeout(PATIENCE)
+                .map_err(|_| "the echo did not start".to_string())?;
             let mut message = vec![1u8; payload.max(2)];
             // Warm up: connections, routes, caches.
             for _ in 0..50 {

@@ -11,9 +11,13 @@ use crate::options::{LinkArgs, OutputArgs, RunArgs, SizingArgs};
 
 /// Logs to stderr; `RUST_LOG` chooses the level (default: our warnings, zenoh's errors).
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh_transport=error,zenoh_link_tls=error"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("warn,zenoh=error,zenoh_transport=error,zenoh_link_tls=error")
+    });
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
 }
 
 /// `world`: the world of a run.
@@ -68,7 +72,12 @@ impl AgentCommand {
     pub fn execute(&self) -> ExitCode {
         match crate::roles::agent::run(self.id, &self.link, self.sizing.sizing()) {
             Ok(outcome) => {
-                tracing::info!("agent {}: {} ticks decided ({})", self.id, outcome.decided, outcome.reason);
+                tracing::info!(
+                    "agent {}: {} ticks decided ({})",
+                    self.id,
+                    outcome.decided,
+                    outcome.reason
+                );
                 ExitCode::SUCCESS
             }
             Err(error) => {
@@ -213,9 +222,14 @@ impl AgentsCommand {
         let result = (|| {
             let ids = parse_ids(&self.ids)?;
             if let Some(&beyond) = ids.iter().find(|&&id| id as usize >= self.sizing.robots) {
-                return Err(format!("robot id {beyond} is not in a run of {} robots (ids 0 to {})", self.sizing.robots, self.sizing.robots - 1));
+                return Err(format!(
+                    "robot id {beyond} is not in a run of {} robots (ids 0 to {})",
+                    self.sizing.robots,
+                    self.sizing.robots - 1
+                ));
             }
-            self.link.check_secure(ids.iter().map(|&id| proto::message::Peer::Robot(id)))?;
+            self.link
+                .check_secure(ids.iter().map(|&id| proto::message::Peer::Robot(id)))?;
             let run = self.link.run()?;
             launch::run_agents(ids, &self.link, &run, &self.sizing)
         })();

@@ -243,7 +243,11 @@ impl Drop for Children {
         // Whatever way the launcher leaves, it leaves no process behind, nor (on ipc) what
         // the ones it had to stop may have left in shared memory (a Ctrl-C mid-run did).
         self.stop_all(Duration::from_secs(2));
-        let failed = self.agents.iter_mut().any(|(_, child)| child.try_wait().is_ok_and(|status| status.is_some_and(|status| !status.success())));
+        let failed = self.agents.iter_mut().any(|(_, child)| {
+            child
+                .try_wait()
+                .is_ok_and(|status| status.is_some_and(|status| !status.success()))
+        });
         if self.ipc
             && (self.signalled || failed)
             && let Err(error) = proto::ipc::remove_stale_resources()
@@ -254,7 +258,12 @@ impl Drop for Children {
 }
 
 /// Starts `ids` agent processes of a run and returns them.
-pub fn spawn_agents(ids: impl IntoIterator<Item = u32>, link: &LinkArgs, run: &RunId, sizing: &SizingArgs) -> Result<Vec<(u32, Child)>, String> {
+pub fn spawn_agents(
+    ids: impl IntoIterator<Item = u32>,
+    link: &LinkArgs,
+    run: &RunId,
+    sizing: &SizingArgs,
+) -> Result<Vec<(u32, Child)>, String> {
     let mut agents = Vec::new();
     for id in ids {
         let mut command = role_command("agent");
@@ -265,7 +274,9 @@ pub fn spawn_agents(ids: impl IntoIterator<Item = u32>, link: &LinkArgs, run: &R
             .args(link_args_for(link, run, false))
             .stdin(Stdio::null())
             .stdout(Stdio::null());
-        let child = command.spawn().map_err(|error| format!("cannot start agent {id}: {error}"))?;
+        let child = command
+            .spawn()
+            .map_err(|error| format!("cannot start agent {id}: {error}"))?;
         agents.push((id, child));
     }
     Ok(agents)
@@ -284,11 +295,15 @@ fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
 /// Runs a whole swarm on this machine.
 pub fn launch(options: &Launch) -> Result<Ended, String> {
     let scenario = options.run.scenario()?;
-    options.link.check_secure(proto::secure::roles(scenario.robots.len() as u32))?;
+    options
+        .link
+        .check_secure(proto::secure::roles(scenario.robots.len() as u32))?;
     if options.link.secure.is_some() && options.run.medium() == MediumMode::Direct {
-        return Err("--secure takes the relay medium (see docs/security.md: zenoh's TLS links stalled in the direct \
+        return Err(
+            "--secure takes the relay medium (see docs/security.md: zenoh's TLS links stalled in the direct \
                     medium's mesh)"
-            .into());
+                .into(),
+        );
     }
     if options.link.transport == TransportKind::Ipc {
         clean_stale_nodes();
@@ -330,7 +345,9 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         .stdin(Stdio::null())
         .stdout(Stdio::piped());
     observer.args(options.outputs.to_args());
-    let mut observer = observer.spawn().map_err(|error| format!("cannot start the observer: {error}"))?;
+    let mut observer = observer
+        .spawn()
+        .map_err(|error| format!("cannot start the observer: {error}"))?;
     let mut observer_out = BufReader::new(observer.stdout.take().ok_or("no observer stdout")?);
     children.observer = Some(observer);
     wait_ready(&mut observer_out, Duration::from_secs(60))?;
@@ -343,7 +360,11 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         .args(link_args_for(&world_link, &run, true))
         .stdin(Stdio::null())
         .stdout(Stdio::null());
-    children.world = Some(world.spawn().map_err(|error| format!("cannot start the world: {error}"))?);
+    children.world = Some(
+        world
+            .spawn()
+            .map_err(|error| format!("cannot start the world: {error}"))?,
+    );
     children.agents = spawn_agents(0..scenario.robots.len() as u32, &link_args, &run, &sizing)?;
 
     let progress = (!options.quiet && std::io::stderr().is_terminal())
@@ -470,7 +491,10 @@ struct Progress {
 
 impl Progress {
     fn new(link_args: &LinkArgs, run: &RunId, sizing: Sizing, max_steps: u64) -> Result<Progress, String> {
-        let mut link = Link::over(crate::link::connect_transport(link_args, run, Peer::Launcher, sizing)?, run.clone());
+        let mut link = Link::over(
+            crate::link::connect_transport(link_args, run, Peer::Launcher, sizing)?,
+            run.clone(),
+        );
         let truth = link.subscribe(Subscription::Truth)?;
         let bar = indicatif::ProgressBar::new(max_steps);
         bar.set_style(

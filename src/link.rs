@@ -56,7 +56,12 @@ pub struct Link {
 }
 
 /// Opens the transport the arguments name.
-pub fn connect_transport(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Result<Box<dyn Transport>, String> {
+pub fn connect_transport(
+    args: &LinkArgs,
+    run: &RunId,
+    peer: Peer,
+    sizing: Sizing,
+) -> Result<Box<dyn Transport>, String> {
     match args.transport {
         TransportKind::Ipc if args.secure.is_some() => Err(args.check_secure([peer]).unwrap_err()),
         TransportKind::Ipc => proto::ipc::connect(run, peer, sizing)
@@ -115,7 +120,10 @@ impl Link {
 
     /// Opens a subscription.
     pub fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, String> {
-        let id = self.transport.subscribe(subscription).map_err(|error| error.to_string())?;
+        let id = self
+            .transport
+            .subscribe(subscription)
+            .map_err(|error| error.to_string())?;
         if self.subscriptions.len() <= id.0 {
             self.subscriptions.resize(id.0 + 1, subscription);
         }
@@ -125,18 +133,28 @@ impl Link {
 
     /// Closes a subscription (see [`proto::Transport::unsubscribe`]).
     pub fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), String> {
-        self.transport.unsubscribe(subscriber).map_err(|error| error.to_string())
+        self.transport
+            .unsubscribe(subscriber)
+            .map_err(|error| error.to_string())
     }
 
     /// Encodes and publishes `message` for `tick`.
     pub fn send(&mut self, publisher: PublisherId, tick: u64, message: &Message) -> Result<(), String> {
         let payload = codec::encode(self.header(tick), message).map_err(|error| error.to_string())?;
-        self.transport.publish(publisher, &payload).map_err(|error| error.to_string())
+        self.transport
+            .publish(publisher, &payload)
+            .map_err(|error| error.to_string())
     }
 
     /// Encodes each robot's message for `tick` into one batch of a run of `robots` robots
     /// (see `proto::batch`), in increasing robot id, and publishes it.
-    pub fn send_batch(&mut self, publisher: PublisherId, tick: u64, robots: usize, messages: &[(u32, Message)]) -> Result<(), String> {
+    pub fn send_batch(
+        &mut self,
+        publisher: PublisherId,
+        tick: u64,
+        robots: usize,
+        messages: &[(u32, Message)],
+    ) -> Result<(), String> {
         let header = self.header(tick);
         let mut batch = BatchBuilder::new(robots);
         for (robot, message) in messages {
@@ -171,24 +189,28 @@ impl Link {
         let rejections = &mut self.rejections;
         let mut delivered = 0;
         self.transport
-            .drain_vouched(subscriber, &mut |vouched, payload| match codec::decode_kind(payload, &accept, kind) {
-                // The codec has checked that the message is its sender's to send; the key it
-                // came on must be that sender's too (a robot putting a Command of another on
-                // its own key would otherwise speak for it).
-                Ok(envelope) if vouched.is_some_and(|vouched| vouched != envelope.header.sender) => rejections.count(
-                    kind.name(),
-                    &DecodeError::Impostor {
-                        kind,
-                        claimed: envelope.header.sender,
-                        vouched: vouched.unwrap_or(envelope.header.sender),
-                    },
-                ),
-                Ok(envelope) => {
-                    delivered += 1;
-                    deliver(envelope);
-                }
-                Err(error) => rejections.count(kind.name(), &error),
-            })
+            .drain_vouched(
+                subscriber,
+                &mut |vouched, payload| match codec::decode_kind(payload, &accept, kind) {
+                    // The codec has checked that the message is its sender's to send; the key it
+                    // came on must be that sender's too (a robot putting a Command of another on
+                    // its own key would otherwise speak for it).
+                    Ok(envelope) if vouched.is_some_and(|vouched| vouched != envelope.header.sender) => rejections
+                        .count(
+                            kind.name(),
+                            &DecodeError::Impostor {
+                                kind,
+                                claimed: envelope.header.sender,
+                                vouched: vouched.unwrap_or(envelope.header.sender),
+                            },
+                        ),
+                    Ok(envelope) => {
+                        delivered += 1;
+                        deliver(envelope);
+                    }
+                    Err(error) => rejections.count(kind.name(), &error),
+                },
+            )
             .map_err(|error| error.to_string())?;
         Ok(delivered)
     }

@@ -78,7 +78,9 @@ impl LinkArgs {
             return Ok(());
         };
         if self.transport != TransportKind::Zenoh {
-            return Err("--secure is for --transport zenoh (ipc trusts every process of this user on the machine)".into());
+            return Err(
+                "--secure is for --transport zenoh (ipc trusts every process of this user on the machine)".into(),
+            );
         }
         for peer in roles {
             let path = proto::secure::config_path(directory, peer);
@@ -99,7 +101,9 @@ impl LinkArgs {
             "--run-id".into(),
             run.as_str().into(),
             "--transport".into(),
-            self.transport.to_possible_value().map_or("ipc".into(), |value| value.get_name().into()),
+            self.transport
+                .to_possible_value()
+                .map_or("ipc".into(), |value| value.get_name().into()),
         ];
         for endpoint in &self.listen {
             args.extend(["--listen".into(), endpoint.into()]);
@@ -255,7 +259,9 @@ impl RunArgs {
         if let Some(max_steps) = self.max_steps {
             scenario.max_steps = max_steps;
         }
-        let scenario = Algorithm::from(self.algorithm).configure(scenario).map_err(|error| error.to_string())?;
+        let scenario = Algorithm::from(self.algorithm)
+            .configure(scenario)
+            .map_err(|error| error.to_string())?;
         // The controllers a scenario names are read and parsed before anything starts.
         agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
             .map_err(|error| format!("{}: [fuzzy]: {error}", self.scenario))?;
@@ -383,7 +389,9 @@ impl OutputArgs {
         let mut settings = observer::metrics::Settings::default();
         if let Some(tolerance) = self.contact_tolerance {
             if !(tolerance.is_finite() && tolerance >= 0.0) {
-                return Err(format!("--contact-tolerance must be a number of metres >= 0, not {tolerance}"));
+                return Err(format!(
+                    "--contact-tolerance must be a number of metres >= 0, not {tolerance}"
+                ));
             }
             settings.tolerance = tolerance;
         }
@@ -393,7 +401,11 @@ impl OutputArgs {
     /// The flags again, for the observer child.
     pub fn to_args(&self) -> Vec<OsString> {
         let mut args = Vec::new();
-        for (flag, path) in [("--report", &self.report), ("--trace", &self.trace), ("--plot", &self.plot)] {
+        for (flag, path) in [
+            ("--report", &self.report),
+            ("--trace", &self.trace),
+            ("--plot", &self.plot),
+        ] {
             if let Some(path) = path {
                 args.extend([OsString::from(flag), path.into()]);
             }

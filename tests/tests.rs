@@ -77,14 +77,27 @@ mod fis {
         assert!(output.status.success(), "{}", stderr(&output));
         let text = stdout(&output);
         assert_eq!(text.lines().filter(|l| l.contains(". if ")).count(), 36);
-        assert!(text.contains("if velocity is VF and density is Low and acceleration is Acc then expected_velocity is g"));
+        assert!(
+            text.contains("if velocity is VF and density is Low and acceleration is Acc then expected_velocity is g")
+        );
     }
 
     #[test]
     fn surface_writes_an_svg() {
         let dir = scratch("surface");
         let path = dir.join("flc1.svg");
-        let output = swarm(&["fis", "surface", "flc1", "--out", path.to_str().unwrap(), "--points", "11"], "");
+        let output = swarm(
+            &[
+                "fis",
+                "surface",
+                "flc1",
+                "--out",
+                path.to_str().unwrap(),
+                "--points",
+                "11",
+            ],
+            "",
+        );
         assert!(output.status.success(), "{}", stderr(&output));
         let svg = std::fs::read_to_string(&path).unwrap();
         assert!(svg.starts_with("<svg") && svg.matches("<polygon").count() >= 100);
@@ -95,7 +108,20 @@ mod fis {
     fn surface_writes_a_png() {
         let dir = scratch("surface-png");
         let path = dir.join("flc2.png");
-        let output = swarm(&["fis", "surface", "flc2", "--out", path.to_str().unwrap(), "--x", "1", "--y", "3"], "");
+        let output = swarm(
+            &[
+                "fis",
+                "surface",
+                "flc2",
+                "--out",
+                path.to_str().unwrap(),
+                "--x",
+                "1",
+                "--y",
+                "3",
+            ],
+            "",
+        );
         assert!(output.status.success(), "{}", stderr(&output));
         let png = std::fs::read(&path).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
@@ -118,7 +144,11 @@ mod simulate {
         for algorithm in ["orca", "orca-fl"] {
             let output = swarm(&["simulate", "moving-disc", "--algorithm", algorithm], "");
             assert!(output.status.success(), "{}", stderr(&output));
-            assert!(stdout(&output).contains("arrived           10 of 10"), "{}", stdout(&output));
+            assert!(
+                stdout(&output).contains("arrived           10 of 10"),
+                "{}",
+                stdout(&output)
+            );
         }
     }
 
@@ -126,7 +156,11 @@ mod simulate {
     fn an_unknown_scenario_is_a_clear_error() {
         let output = swarm(&["simulate", "nowhere"], "");
         assert!(!output.status.success());
-        assert!(stderr(&output).contains("no scenario named `nowhere`"), "{}", stderr(&output));
+        assert!(
+            stderr(&output).contains("no scenario named `nowhere`"),
+            "{}",
+            stderr(&output)
+        );
     }
 }
 
@@ -142,10 +176,16 @@ mod run_flags {
     #[test]
     fn a_realtime_tick_out_of_bounds_is_refused_not_a_panic() {
         for speed in ["1e-30", "1e30"] {
-            let output = swarm(&["run", "circle", "--quiet", "--clock", "realtime", "--speed", speed], "");
+            let output = swarm(
+                &["run", "circle", "--quiet", "--clock", "realtime", "--speed", speed],
+                "",
+            );
             assert!(!output.status.success());
             let message = stderr(&output);
-            assert!(message.contains("realtime tick") && !message.contains("panicked"), "{message}");
+            assert!(
+                message.contains("realtime tick") && !message.contains("panicked"),
+                "{message}"
+            );
         }
     }
 
@@ -180,10 +220,21 @@ mod run_flags {
             .unwrap();
             for command in ["check", "run"] {
                 let started = std::time::Instant::now();
-                let output = swarm(&[command, scenario.to_str().unwrap(), "--quiet"][..if command == "run" { 3 } else { 2 }], "");
+                let output = swarm(
+                    &[command, scenario.to_str().unwrap(), "--quiet"][..if command == "run" { 3 } else { 2 }],
+                    "",
+                );
                 assert!(!output.status.success(), "{command} {path} passed");
-                assert!(stderr(&output).contains(expected), "{command} {path}: {}", stderr(&output));
-                assert!(started.elapsed() < std::time::Duration::from_secs(10), "{command} {path} took {:?}", started.elapsed());
+                assert!(
+                    stderr(&output).contains(expected),
+                    "{command} {path}: {}",
+                    stderr(&output)
+                );
+                assert!(
+                    started.elapsed() < std::time::Duration::from_secs(10),
+                    "{command} {path} took {:?}",
+                    started.elapsed()
+                );
             }
         }
     }
@@ -194,21 +245,52 @@ mod run_flags {
     #[test]
     fn robot_ids_and_counts_beyond_the_roster_are_refused_first() {
         let cases: [(&[&str], &str); 5] = [
-            (&["agents", "--ids", "0-4294967295", "--robots", "4", "--run-id", "limits"], "beyond the largest"),
-            (&["agents", "--ids", "0-9", "--robots", "4", "--run-id", "limits"], "not in a run of 4 robots"),
-            (&["agents", "--ids", "3,3", "--robots", "4", "--run-id", "limits"], "given twice"),
-            (&["agents", "--ids", "0-65535,0-65535,0-65535", "--robots", "4", "--run-id", "limits"], "more than 65536 robot ids"),
-            (&["observer", "--robots", "0", "--run-id", "limits"], "a run has 1 to 65536 robots"),
+            (
+                &["agents", "--ids", "0-4294967295", "--robots", "4", "--run-id", "limits"],
+                "beyond the largest",
+            ),
+            (
+                &["agents", "--ids", "0-9", "--robots", "4", "--run-id", "limits"],
+                "not in a run of 4 robots",
+            ),
+            (
+                &["agents", "--ids", "3,3", "--robots", "4", "--run-id", "limits"],
+                "given twice",
+            ),
+            (
+                &[
+                    "agents",
+                    "--ids",
+                    "0-65535,0-65535,0-65535",
+                    "--robots",
+                    "4",
+                    "--run-id",
+                    "limits",
+                ],
+                "more than 65536 robot ids",
+            ),
+            (
+                &["observer", "--robots", "0", "--run-id", "limits"],
+                "a run has 1 to 65536 robots",
+            ),
         ];
         for (args, expected) in cases {
             let started = std::time::Instant::now();
             let output = swarm(args, "");
             assert!(!output.status.success(), "{args:?} passed");
             assert!(stderr(&output).contains(expected), "{args:?}: {}", stderr(&output));
-            assert!(started.elapsed() < std::time::Duration::from_secs(5), "{args:?} took {:?}", started.elapsed());
+            assert!(
+                started.elapsed() < std::time::Duration::from_secs(5),
+                "{args:?} took {:?}",
+                started.elapsed()
+            );
         }
         let scenario = scratch("roster-limit").join("big.toml");
-        std::fs::write(&scenario, "name = \"big\"\ndt = 0.1\nmax_steps = 10\n[[circle]]\ncount = 100000\nradius = 10.0\n").unwrap();
+        std::fs::write(
+            &scenario,
+            "name = \"big\"\ndt = 0.1\nmax_steps = 10\n[[circle]]\ncount = 100000\nradius = 10.0\n",
+        )
+        .unwrap();
         let output = swarm(&["check", scenario.to_str().unwrap()], "");
         assert!(!output.status.success());
         assert!(stderr(&output).contains("more than the 65536"), "{}", stderr(&output));
@@ -218,7 +300,18 @@ mod run_flags {
     /// five times `--world-silence-s`.
     #[test]
     fn an_observer_with_no_world_gives_up() {
-        let output = swarm(&["observer", "--robots", "4", "--run-id", &format!("no-world-{}", std::process::id()), "--world-silence-s", "3"], "");
+        let output = swarm(
+            &[
+                "observer",
+                "--robots",
+                "4",
+                "--run-id",
+                &format!("no-world-{}", std::process::id()),
+                "--world-silence-s",
+                "3",
+            ],
+            "",
+        );
         assert!(!output.status.success());
         assert!(stderr(&output).contains("no Setup came"), "{}", stderr(&output));
     }
@@ -226,7 +319,10 @@ mod run_flags {
     /// clap took `-1` for a flag ("unexpected argument '-1'"); our own check must answer.
     #[test]
     fn negative_numbers_reach_our_own_messages() {
-        for (flag, name) in [("--speed", "--speed must be a positive number"), ("--vmax", "--vmax must be a positive number")] {
+        for (flag, name) in [
+            ("--speed", "--speed must be a positive number"),
+            ("--vmax", "--vmax must be a positive number"),
+        ] {
             let output = swarm(&["run", "circle", "--quiet", flag, "-1"], "");
             assert!(!output.status.success());
             assert!(stderr(&output).contains(name), "{flag}: {}", stderr(&output));
@@ -279,7 +375,11 @@ mod swarm_run {
 
     /// Asserts that two runs gave the same trace; if not, shows where they part and what
     /// both runs logged (a robot declared lost shows there), not just two long strings.
-    fn assert_same_trace(what: &str, (first_output, first): (&Output, &Path), (second_output, second): (&Output, &Path)) {
+    fn assert_same_trace(
+        what: &str,
+        (first_output, first): (&Output, &Path),
+        (second_output, second): (&Output, &Path),
+    ) {
         let (first_trace, second_trace) = (trace(first), trace(second));
         if first_trace == second_trace {
             return;
@@ -290,7 +390,13 @@ mod swarm_run {
             .enumerate()
             .find(|(_, (a, b))| a != b)
             .map_or_else(
-                || format!("one trace is a prefix of the other ({} and {} lines)", first_trace.lines().count(), second_trace.lines().count()),
+                || {
+                    format!(
+                        "one trace is a prefix of the other ({} and {} lines)",
+                        first_trace.lines().count(),
+                        second_trace.lines().count()
+                    )
+                },
                 |(line, (a, b))| format!("line {}: {a}\n     vs: {b}", line + 1),
             );
         panic!(
@@ -308,7 +414,15 @@ mod swarm_run {
 
     #[test]
     fn every_builtin_scenario_completes_with_both_algorithms() {
-        for scenario in ["circle", "blocks", "moving-square", "moving-disc", "pillars", "rvo2-circle", "rvo2-blocks"] {
+        for scenario in [
+            "circle",
+            "blocks",
+            "moving-square",
+            "moving-disc",
+            "pillars",
+            "rvo2-circle",
+            "rvo2-blocks",
+        ] {
             for algorithm in ["orca", "orca-fl"] {
                 let name = format!("all-{scenario}-{algorithm}");
                 // Capped: the full runs are what `swarm table` does; here every process must
@@ -351,7 +465,16 @@ mod swarm_run {
         );
         let reference = dir.join("runner.csv");
         let output = swarm(
-            &["simulate", "rvo2-blocks", "--algorithm", "orca", "--max-steps", "80", "--trace", reference.to_str().unwrap()],
+            &[
+                "simulate",
+                "rvo2-blocks",
+                "--algorithm",
+                "orca",
+                "--max-steps",
+                "80",
+                "--trace",
+                reference.to_str().unwrap(),
+            ],
             "",
         );
         assert!(output.status.success(), "{}", stderr(&output));
@@ -365,10 +488,23 @@ mod swarm_run {
     fn ideal_swarm_equals_the_in_process_runner_for_every_preset() {
         for algorithm in ["orca", "orca-fl", "orca-robust", "orca-fl-robust"] {
             let name = format!("preset-equals-runner-{algorithm}");
-            let (_, dir) = run(&name, "circle", &["--algorithm", algorithm, "--sensing", "ideal", "--max-steps", "110"]);
+            let (_, dir) = run(
+                &name,
+                "circle",
+                &["--algorithm", algorithm, "--sensing", "ideal", "--max-steps", "110"],
+            );
             let reference = dir.join("runner.csv");
             let output = swarm(
-                &["simulate", "circle", "--algorithm", algorithm, "--max-steps", "110", "--trace", reference.to_str().unwrap()],
+                &[
+                    "simulate",
+                    "circle",
+                    "--algorithm",
+                    algorithm,
+                    "--max-steps",
+                    "110",
+                    "--trace",
+                    reference.to_str().unwrap(),
+                ],
                 "",
             );
             assert!(output.status.success(), "{}", stderr(&output));
@@ -381,7 +517,10 @@ mod swarm_run {
     /// the flag, before anything starts.
     #[test]
     fn a_robust_preset_on_an_rvo2_scenario_is_refused_by_its_flag() {
-        for command in [&["run", "rvo2-circle", "--algorithm", "orca-robust"][..], &["simulate", "rvo2-blocks", "--algorithm", "orca-fl-robust"]] {
+        for command in [
+            &["run", "rvo2-circle", "--algorithm", "orca-robust"][..],
+            &["simulate", "rvo2-blocks", "--algorithm", "orca-fl-robust"],
+        ] {
             let output = swarm(command, "");
             assert!(!output.status.success(), "{command:?}");
             let message = stderr(&output);
@@ -391,10 +530,15 @@ mod swarm_run {
 
     /// The pids of the agent processes of a run (their command lines carry its id).
     fn agents_of(run_id: &str) -> Vec<(u32, String)> {
-        let output = Command::new("ps").args(["-eo", "pid=,args="]).output().expect("ps runs");
+        let output = Command::new("ps")
+            .args(["-eo", "pid=,args="])
+            .output()
+            .expect("ps runs");
         String::from_utf8_lossy(&output.stdout)
             .lines()
-            .filter(|line| line.contains(run_id) && line.split_whitespace().nth(1).is_some_and(|exe| exe.ends_with("agent")))
+            .filter(|line| {
+                line.contains(run_id) && line.split_whitespace().nth(1).is_some_and(|exe| exe.ends_with("agent"))
+            })
             .filter_map(|line| {
                 let mut words = line.split_whitespace();
                 Some((words.next()?.parse().ok()?, line.to_string()))
@@ -412,7 +556,11 @@ mod swarm_run {
                 std::thread::sleep(settle);
                 return agents;
             }
-            assert!(Instant::now() < deadline, "the agents did not start ({} of {count})", agents.len());
+            assert!(
+                Instant::now() < deadline,
+                "the agents did not start ({} of {count})",
+                agents.len()
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
     }
@@ -436,7 +584,15 @@ mod swarm_run {
         let run_id = run_id(name);
         let report = dir.join("report.json");
         let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
-            .args(["run", scenario, "--quiet", "--run-id", &run_id, "--report", report.to_str().unwrap()])
+            .args([
+                "run",
+                scenario,
+                "--quiet",
+                "--run-id",
+                &run_id,
+                "--report",
+                report.to_str().unwrap(),
+            ])
             .args(args)
             .stdout(std::fs::File::create(dir.join("stdout")).unwrap())
             .stderr(std::fs::File::create(dir.join("stderr")).unwrap())
@@ -468,7 +624,14 @@ mod swarm_run {
         let dir = scratch(name);
         let scenario = format!("{}/tests/scenarios/{file}", env!("CARGO_MANIFEST_DIR"));
         let steps_arg = steps.to_string();
-        let args = ["--algorithm", "orca-fl", "--max-steps", &steps_arg, "--join-timeout-ms", &join_timeout];
+        let args = [
+            "--algorithm",
+            "orca-fl",
+            "--max-steps",
+            &steps_arg,
+            "--join-timeout-ms",
+            &join_timeout,
+        ];
         let background = start(name, &scenario, &args, &dir);
         let deadline = Instant::now() + start_patience;
         let mut most = 0;
@@ -506,7 +669,16 @@ mod swarm_run {
         let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         let run_id = run_id("wrong-medium");
         let world = Command::new(env!("CARGO_BIN_EXE_swarm"))
-            .args(["world", "circle", "--medium", "direct", "--run-id", &run_id, "--join-timeout-ms", "20000"])
+            .args([
+                "world",
+                "circle",
+                "--medium",
+                "direct",
+                "--run-id",
+                &run_id,
+                "--join-timeout-ms",
+                "20000",
+            ])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -514,7 +686,11 @@ mod swarm_run {
         let _world = Background(world);
         let output = swarm(&["agents", "--ids", "0", "--robots", "16", "--run-id", &run_id], "");
         assert!(!output.status.success(), "the agent ran: {}", stderr(&output));
-        assert!(stderr(&output).contains("start the agent with --direct"), "{}", stderr(&output));
+        assert!(
+            stderr(&output).contains("start the agent with --direct"),
+            "{}",
+            stderr(&output)
+        );
     }
 
     /// Guards a hang: agents and observer started on their own (as on other machines) waited
@@ -541,11 +717,23 @@ mod swarm_run {
             assert!(child.0.try_wait().unwrap().is_none(), "{name} ended: {}", log(name));
         };
         let report = dir.join("report.json");
-        let mut observer = role(&["observer", "--robots", "16", "--report", report.to_str().unwrap()], "observer.log");
+        let mut observer = role(
+            &["observer", "--robots", "16", "--report", report.to_str().unwrap()],
+            "observer.log",
+        );
         std::thread::sleep(Duration::from_secs(1));
         // Sixteen robots, two agents: the world waits 20 s for the others (longer than the 15 s
         // of silence allowed before the first tick), then ticks in real time without them.
-        let world_args = ["world", "circle", "--clock", "realtime", "--join-timeout-ms", "20000", "--max-steps", "100000"];
+        let world_args = [
+            "world",
+            "circle",
+            "--clock",
+            "realtime",
+            "--join-timeout-ms",
+            "20000",
+            "--max-steps",
+            "100000",
+        ];
         let mut world = role(&world_args, "world.log");
         let mut agents = role(&["agents", "--ids", "0-1", "--robots", "16"], "agents.log");
         std::thread::sleep(Duration::from_secs(24));
@@ -554,10 +742,25 @@ mod swarm_run {
         // Robot 1's agent stops answering: lost, it gets no Sense, yet must not think the
         // world gone.
         let pids = agents_of(&run_id);
-        let (robot_1, _) = pids.iter().find(|(_, line)| line.contains("--id 1 ")).expect("agent 1 runs");
-        assert!(Command::new("kill").args(["-STOP", &robot_1.to_string()]).status().unwrap().success());
+        let (robot_1, _) = pids
+            .iter()
+            .find(|(_, line)| line.contains("--id 1 "))
+            .expect("agent 1 runs");
+        assert!(
+            Command::new("kill")
+                .args(["-STOP", &robot_1.to_string()])
+                .status()
+                .unwrap()
+                .success()
+        );
         std::thread::sleep(Duration::from_millis(2500));
-        assert!(Command::new("kill").args(["-CONT", &robot_1.to_string()]).status().unwrap().success());
+        assert!(
+            Command::new("kill")
+                .args(["-CONT", &robot_1.to_string()])
+                .status()
+                .unwrap()
+                .success()
+        );
         std::thread::sleep(Duration::from_secs(6));
         assert_eq!(agents_of(&run_id).len(), 2, "an agent ended: {}", log("agents.log"));
         running(&mut observer, "observer.log");
@@ -574,9 +777,18 @@ mod swarm_run {
                 std::thread::sleep(Duration::from_millis(200));
             };
             assert!(!status.success(), "{name}: {}", log(name));
-            assert!(log(name).contains("heard nothing from the world"), "{name}: {}", log(name));
+            assert!(
+                log(name).contains("heard nothing from the world"),
+                "{name}: {}",
+                log(name)
+            );
         }
-        assert_eq!(log("agents.log").matches("heard nothing from the world").count(), 2, "{}", log("agents.log"));
+        assert_eq!(
+            log("agents.log").matches("heard nothing from the world").count(),
+            2,
+            "{}",
+            log("agents.log")
+        );
         assert!(report.exists(), "the observer reported nothing of what it saw");
     }
 
@@ -588,7 +800,11 @@ mod swarm_run {
         let run = run_id("killed");
         // Let it run a little first.
         let agents = agents_up(&run, 16, Duration::from_millis(500));
-        let victim = agents.into_iter().find(|(_, line)| line.contains("--id 3 ")).expect("agent 3").0;
+        let victim = agents
+            .into_iter()
+            .find(|(_, line)| line.contains("--id 3 "))
+            .expect("agent 3")
+            .0;
         let killed = Command::new("kill").args(["-9", &victim.to_string()]).status().unwrap();
         assert!(killed.success());
         let (status, errors) = finish(background, &dir, Duration::from_secs(300));
@@ -597,10 +813,17 @@ mod swarm_run {
         assert_eq!(report["lost"], 1, "{report}");
         assert_eq!(report["steps"], 200, "{report}");
         let leftovers: Vec<_> = std::fs::read_dir("/dev/shm")
-            .map(|entries| entries.filter_map(Result::ok).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+            .map(|entries| {
+                entries
+                    .filter_map(Result::ok)
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
             .unwrap_or_default();
         assert!(
-            !leftovers.iter().any(|name| name.starts_with("orca_swarm_") && !name.ends_with(".global_mgmt") && name.contains(&run)),
+            !leftovers
+                .iter()
+                .any(|name| name.starts_with("orca_swarm_") && !name.ends_with(".global_mgmt") && name.contains(&run)),
             "shared memory left behind: {leftovers:?}"
         );
     }
@@ -619,9 +842,22 @@ mod swarm_run {
             let name = format!("claims-{backend}");
             let dir = scratch(&name);
             let run = run_id(&name);
-            let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .unwrap()
+                .local_addr()
+                .unwrap()
+                .port();
             let (listen, connect) = (format!("tcp/127.0.0.1:{port}"), format!("tcp/127.0.0.1:{port}"));
-            let mut args = vec!["--algorithm", "orca", "--clock", "realtime", "--speed", "1", "--max-steps", "100"];
+            let mut args = vec![
+                "--algorithm",
+                "orca",
+                "--clock",
+                "realtime",
+                "--speed",
+                "1",
+                "--max-steps",
+                "100",
+            ];
             let mut agent_link = vec!["--run-id", run.as_str(), "--robots", "16"];
             if backend == "zenoh" {
                 args.extend(["--transport", "zenoh", "--listen", &listen]);
@@ -630,15 +866,29 @@ mod swarm_run {
             let background = start(&name, "circle", &args, &dir);
             let agents = agents_up(&run, 16, Duration::from_millis(1000));
             let pid_of = |id: u32| {
-                agents.iter().find(|(_, line)| line.contains(&format!("--id {id} "))).unwrap_or_else(|| panic!("agent {id}")).0
+                agents
+                    .iter()
+                    .find(|(_, line)| line.contains(&format!("--id {id} ")))
+                    .unwrap_or_else(|| panic!("agent {id}"))
+                    .0
             };
             let agent = |id: &str, log: &str| {
                 let mut command = Command::new(env!("CARGO_BIN_EXE_swarm"));
                 command.args(["agent", "--id", id]).args(&agent_link);
-                command.stdout(Stdio::null()).stderr(std::fs::File::create(dir.join(log)).unwrap());
+                command
+                    .stdout(Stdio::null())
+                    .stderr(std::fs::File::create(dir.join(log)).unwrap());
                 Background(command.spawn().expect("an agent starts"))
             };
-            let kill = |pid: u32| assert!(Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap().success());
+            let kill = |pid: u32| {
+                assert!(
+                    Command::new("kill")
+                        .args(["-9", &pid.to_string()])
+                        .status()
+                        .unwrap()
+                        .success()
+                )
+            };
 
             kill(pid_of(5));
             std::thread::sleep(Duration::from_millis(100));
@@ -652,8 +902,14 @@ mod swarm_run {
             assert!(status.success(), "{backend}: {log}");
             let refused = second_7.0.wait().unwrap();
             let refusal = std::fs::read_to_string(dir.join("agent-7.log")).unwrap();
-            assert!(!refused.success(), "{backend}: the second agent 7 was not refused: {refusal}");
-            assert!(refusal.contains("refused this process as robot 7"), "{backend}: {refusal}");
+            assert!(
+                !refused.success(),
+                "{backend}: the second agent 7 was not refused: {refusal}"
+            );
+            assert!(
+                refusal.contains("refused this process as robot 7"),
+                "{backend}: {refusal}"
+            );
             for (id, process) in [(3, &mut new_3), (5, &mut new_5)] {
                 let ended = process.0.wait().unwrap();
                 let own_log = std::fs::read_to_string(dir.join(format!("agent-{id}.log"))).unwrap();
@@ -668,7 +924,10 @@ mod swarm_run {
             assert!(lost == 1 || lost == 2, "{backend}: {report}");
             assert_eq!(report["steps"], 100, "{backend}: {report}");
             let robot_3 = &report["per_robot"][3];
-            assert!(robot_3["path_length"].as_f64().unwrap() > 20.0, "{backend}: robot 3 did not go on: {robot_3}");
+            assert!(
+                robot_3["path_length"].as_f64().unwrap() > 20.0,
+                "{backend}: robot 3 did not go on: {robot_3}"
+            );
         }
     }
 
@@ -685,10 +944,17 @@ mod swarm_run {
         let run = run_id(name);
         let mut early = Command::new(env!("CARGO_BIN_EXE_swarm"));
         early.args(["agent", "--id", "3", "--robots", "16", "--run-id", &run]);
-        early.stdout(Stdio::null()).stderr(std::fs::File::create(dir.join("early-3.log")).unwrap());
+        early
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(dir.join("early-3.log")).unwrap());
         let _early = Background(early.spawn().expect("an agent starts"));
         std::thread::sleep(Duration::from_millis(500));
-        let background = start(name, "circle", &["--algorithm", "orca", "--max-steps", "60", "--join-timeout-ms", "30000"], &dir);
+        let background = start(
+            name,
+            "circle",
+            &["--algorithm", "orca", "--max-steps", "60", "--join-timeout-ms", "30000"],
+            &dir,
+        );
         let (status, log) = finish(background, &dir, Duration::from_secs(25));
         assert!(status.success(), "{log}");
         let report = report(&dir);
@@ -706,7 +972,18 @@ mod swarm_run {
         // Realtime, where a robot silent for a second is lost whatever the transport reports
         // of its process; a robot whose agent dies before it joins is lost when the join
         // times out, short here.
-        let args = ["--algorithm", "orca", "--max-steps", "2000", "--clock", "realtime", "--speed", "0.2", "--join-timeout-ms", "15000"];
+        let args = [
+            "--algorithm",
+            "orca",
+            "--max-steps",
+            "2000",
+            "--clock",
+            "realtime",
+            "--speed",
+            "0.2",
+            "--join-timeout-ms",
+            "15000",
+        ];
         let background = start("all-lost", "moving-disc", &args, &dir);
         let run = run_id("all-lost");
         // Time to join: a run that never started ends otherwise ("no robot joined").
@@ -760,7 +1037,10 @@ mod swarm_run {
                     .unwrap_or_default();
                 let of_run = named
                     .iter()
-                    .filter(|dir| std::fs::read(dir.join("orca_swarm_node.details")).is_ok_and(|details| String::from_utf8_lossy(&details).contains(&run)))
+                    .filter(|dir| {
+                        std::fs::read(dir.join("orca_swarm_node.details"))
+                            .is_ok_and(|details| String::from_utf8_lossy(&details).contains(&run))
+                    })
                     .count();
                 assert_eq!(of_run, 0, "node state of {run} left behind");
             }
@@ -774,7 +1054,16 @@ mod swarm_run {
         let (json, markdown) = (dir.join("table.json"), dir.join("table.md"));
         // Capped runs: every cell must run as a swarm and be filled; the real table is long.
         let output = swarm(
-            &["table", "--quick", "--max-steps", "12", "--json", json.to_str().unwrap(), "--out", markdown.to_str().unwrap()],
+            &[
+                "table",
+                "--quick",
+                "--max-steps",
+                "12",
+                "--json",
+                json.to_str().unwrap(),
+                "--out",
+                markdown.to_str().unwrap(),
+            ],
             "",
         );
         assert!(output.status.success(), "{}", stderr(&output));
@@ -785,27 +1074,52 @@ mod swarm_run {
                 for algorithm in ["orca", "orca-fl"] {
                     let cell: Vec<_> = rows
                         .iter()
-                        .filter(|row| row["experiment"] == experiment && row["vmax"] == vmax && row["algorithm"] == algorithm)
+                        .filter(|row| {
+                            row["experiment"] == experiment && row["vmax"] == vmax && row["algorithm"] == algorithm
+                        })
                         .collect();
                     assert_eq!(cell.len(), 1, "experiment {experiment} {vmax} {algorithm}");
                     let row = cell[0];
                     assert_eq!(row["outcome"]["runs"], 1, "{row}");
                     assert_eq!(row["outcome"]["per_seed"][0]["steps"], 12, "{row}");
-                    assert!(row["collisions"].is_number() && row["paper_collisions"].is_number(), "{row}");
+                    assert!(
+                        row["collisions"].is_number() && row["paper_collisions"].is_number(),
+                        "{row}"
+                    );
                     // Nobody arrives within 12 steps: the paper's "-".
                     assert!(row["steps"].is_null(), "{row}");
                 }
             }
         }
-        let blocks = rows.iter().find(|row| row["experiment"] == 2 && row["vmax"] == 10.0 && row["algorithm"] == "orca-fl").unwrap();
-        assert_eq!((blocks["paper_collisions"].as_u64(), blocks["paper_steps"].as_u64()), (Some(104), Some(408)));
+        let blocks = rows
+            .iter()
+            .find(|row| row["experiment"] == 2 && row["vmax"] == 10.0 && row["algorithm"] == "orca-fl")
+            .unwrap();
+        assert_eq!(
+            (blocks["paper_collisions"].as_u64(), blocks["paper_steps"].as_u64()),
+            (Some(104), Some(408))
+        );
         let printed = stdout(&output);
         assert_eq!(printed, std::fs::read_to_string(&markdown).unwrap());
         // The main table, then the paired differences (orca-fl - orca, one per cell).
         let main = printed.lines().take_while(|line| !line.starts_with("| scenario"));
-        assert_eq!(main.filter(|line| line.starts_with("| ") && !line.starts_with("| exp")).count(), 30, "{printed}");
-        let paired = printed.lines().skip_while(|line| !line.starts_with("| scenario")).skip(2);
-        assert_eq!(paired.filter(|line| line.starts_with("| ") && line.contains("orca-fl - orca")).count(), 15, "{printed}");
+        assert_eq!(
+            main.filter(|line| line.starts_with("| ") && !line.starts_with("| exp"))
+                .count(),
+            30,
+            "{printed}"
+        );
+        let paired = printed
+            .lines()
+            .skip_while(|line| !line.starts_with("| scenario"))
+            .skip(2);
+        assert_eq!(
+            paired
+                .filter(|line| line.starts_with("| ") && line.contains("orca-fl - orca"))
+                .count(),
+            15,
+            "{printed}"
+        );
     }
 
     #[test]
@@ -815,18 +1129,38 @@ mod swarm_run {
         let (json, plot) = (dir.join("sweep.json"), dir.join("sweep.svg"));
         let output = swarm(
             &[
-                "sweep", "moving-disc", "--vmax", "10,30", "--seeds", "2", "--max-steps", "12", "--json",
-                json.to_str().unwrap(), "--plot", plot.to_str().unwrap(),
+                "sweep",
+                "moving-disc",
+                "--vmax",
+                "10,30",
+                "--seeds",
+                "2",
+                "--max-steps",
+                "12",
+                "--json",
+                json.to_str().unwrap(),
+                "--plot",
+                plot.to_str().unwrap(),
             ],
             "",
         );
         assert!(output.status.success(), "{}", stderr(&output));
         let points: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-        let seen: Vec<(f64, &str)> =
-            points.iter().map(|point| (point["vmax"].as_f64().unwrap(), point["algorithm"].as_str().unwrap())).collect();
-        assert_eq!(seen, [(10.0, "orca"), (10.0, "orca-fl"), (30.0, "orca"), (30.0, "orca-fl")]);
+        let seen: Vec<(f64, &str)> = points
+            .iter()
+            .map(|point| (point["vmax"].as_f64().unwrap(), point["algorithm"].as_str().unwrap()))
+            .collect();
+        assert_eq!(
+            seen,
+            [(10.0, "orca"), (10.0, "orca-fl"), (30.0, "orca"), (30.0, "orca-fl")]
+        );
         for point in &points {
-            let seeds: Vec<u64> = point["outcome"]["per_seed"].as_array().unwrap().iter().map(|run| run["seed"].as_u64().unwrap()).collect();
+            let seeds: Vec<u64> = point["outcome"]["per_seed"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|run| run["seed"].as_u64().unwrap())
+                .collect();
             assert_eq!(seeds, [1, 2], "{point}");
             assert!(point["outcome"]["collisions"]["ci95"].is_number(), "{point}");
         }
@@ -840,7 +1174,16 @@ mod swarm_run {
         let dir = scratch("table-interrupted");
         let (json, markdown, errors) = (dir.join("table.json"), dir.join("table.md"), dir.join("stderr"));
         let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
-            .args(["table", "--quick", "--max-steps", "12", "--json", json.to_str().unwrap(), "--out", markdown.to_str().unwrap()])
+            .args([
+                "table",
+                "--quick",
+                "--max-steps",
+                "12",
+                "--json",
+                json.to_str().unwrap(),
+                "--out",
+                markdown.to_str().unwrap(),
+            ])
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(&errors).unwrap())
             .spawn()
@@ -848,20 +1191,31 @@ mod swarm_run {
         let mut table = Background(child);
         // Without a terminal, each cell says when it is done: interrupt after the second.
         let deadline = Instant::now() + Duration::from_secs(300);
-        let cells_done = || std::fs::read_to_string(&errors).unwrap_or_default().matches("collisions").count();
+        let cells_done = || {
+            std::fs::read_to_string(&errors)
+                .unwrap_or_default()
+                .matches("collisions")
+                .count()
+        };
         while cells_done() < 2 {
             assert!(Instant::now() < deadline, "no two cells in 300 s");
             assert!(table.0.try_wait().unwrap().is_none(), "the table ended early");
             std::thread::sleep(Duration::from_millis(100));
         }
-        let signal = Command::new("kill").args(["-INT", &table.0.id().to_string()]).status().unwrap();
+        let signal = Command::new("kill")
+            .args(["-INT", &table.0.id().to_string()])
+            .status()
+            .unwrap();
         assert!(signal.success());
         let deadline = Instant::now() + Duration::from_secs(60);
         let status = loop {
             if let Some(status) = table.0.try_wait().unwrap() {
                 break status;
             }
-            assert!(Instant::now() < deadline, "the table did not stop within 60 s of Ctrl-C");
+            assert!(
+                Instant::now() < deadline,
+                "the table did not stop within 60 s of Ctrl-C"
+            );
             std::thread::sleep(Duration::from_millis(100));
         };
         let errors = std::fs::read_to_string(&errors).unwrap();
@@ -871,7 +1225,10 @@ mod swarm_run {
         assert!((2..30).contains(&rows.len()), "{} rows", rows.len());
         assert!(rows.iter().all(|row| row["outcome"]["runs"] == 1), "{rows:?}");
         let written = std::fs::read_to_string(&markdown).unwrap();
-        assert!(written.contains(&format!("Interrupted: {} of 30 configurations ran", rows.len())), "{written}");
+        assert!(
+            written.contains(&format!("Interrupted: {} of 30 configurations ran", rows.len())),
+            "{written}"
+        );
     }
 
     #[test]
@@ -885,7 +1242,10 @@ mod swarm_run {
             let output = swarm(args, "");
             assert!(!output.status.success(), "{args:?} succeeded");
             let errors = stderr(&output);
-            assert!(errors.contains("swarm table:") || errors.contains("swarm sweep:"), "{args:?}: {errors}");
+            assert!(
+                errors.contains("swarm table:") || errors.contains("swarm sweep:"),
+                "{args:?}: {errors}"
+            );
             assert!(!errors.contains("panicked"), "{args:?}: {errors}");
         }
     }
@@ -900,7 +1260,12 @@ mod swarm_run {
         assert_eq!(deep["contact_tolerance"], 0.5);
         let count = |report: &serde_json::Value| report["collisions"]["total"].as_u64().unwrap();
         // The crossing at the centre overlaps robots, by less than 0.5 m mostly.
-        assert!(count(&default) > count(&deep), "{} vs {}", count(&default), count(&deep));
+        assert!(
+            count(&default) > count(&deep),
+            "{} vs {}",
+            count(&default),
+            count(&deep)
+        );
         let refused = swarm(&["run", "circle", "--quiet", "--contact-tolerance=-1"], "");
         assert!(!refused.status.success());
         assert!(stderr(&refused).contains("--contact-tolerance"), "{}", stderr(&refused));
@@ -920,7 +1285,11 @@ mod swarm_run {
              [medium]\ndelay_ticks = 2\n",
         )
         .unwrap();
-        let (_, dir) = run("delayed-medium", scenario.to_str().unwrap(), &["--algorithm", "orca", "--max-steps", "60"]);
+        let (_, dir) = run(
+            "delayed-medium",
+            scenario.to_str().unwrap(),
+            &["--algorithm", "orca", "--max-steps", "60"],
+        );
         let report = report(&dir);
         assert_eq!(report["steps"], 60, "{report}");
         assert_eq!(report["lost"], 0, "{report}");
@@ -941,13 +1310,30 @@ mod swarm_run {
 
         let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         let dir = scratch("forged-command");
-        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let name = "forged-command";
-        let args = ["--transport", "zenoh", "--listen", &endpoint, "--algorithm", "orca", "--max-steps", "400"];
+        let args = [
+            "--transport",
+            "zenoh",
+            "--listen",
+            &endpoint,
+            "--algorithm",
+            "orca",
+            "--max-steps",
+            "400",
+        ];
         let swarm = start(name, "circle", &args, &dir);
         let agents = agents_up(&run_id(name), 16, Duration::ZERO);
-        let victim = agents.iter().find(|(_, line)| line.contains("--id 3 ")).expect("agent 3").0;
+        let victim = agents
+            .iter()
+            .find(|(_, line)| line.contains("--id 3 "))
+            .expect("agent 3")
+            .0;
         let link_args = LinkArgs {
             run_id: Some(run_id(name)),
             transport: TransportKind::Zenoh,
@@ -970,7 +1356,13 @@ mod swarm_run {
         };
         // Over and over through every tick, so that the last Command of robot 3 the world
         // reads for a tick is often the forged one.
-        assert!(Command::new("kill").args(["-9", &victim.to_string()]).status().unwrap().success());
+        assert!(
+            Command::new("kill")
+                .args(["-9", &victim.to_string()])
+                .status()
+                .unwrap()
+                .success()
+        );
         // Robot 3's own agent is gone: the stranger takes the robot, as anyone may take a lost
         // robot back over unsecured zenoh (a ready signal, then a Command each tick).
         let truth = attacker.subscribe(Subscription::Truth).unwrap();
@@ -978,14 +1370,22 @@ mod swarm_run {
         let ready = Message::Command(RobotCommand::velocity(3, Vec2::ZERO));
         // A State each tick too: the relay waits for every live robot's.
         let state_topic = attacker.advertise(Topic::State(3)).unwrap();
-        let state = Message::State(proto::message::State { robot: 3, position: Vec2::ZERO, velocity: Vec2::ZERO, radius: 1.0 });
+        let state = Message::State(proto::message::State {
+            robot: 3,
+            position: Vec2::ZERO,
+            velocity: Vec2::ZERO,
+            radius: 1.0,
+        });
         let forged = Message::Command(RobotCommand::velocity(3, Vec2::new(1000.0, 0.0)));
         let mut swarm = swarm;
         let mut current = None;
         let mut ticks_heard = 0;
         let mut last_ready = None::<Instant>;
         while swarm.0.try_wait().unwrap().is_none() {
-            assert!(Instant::now() < deadline + Duration::from_secs(60), "the run did not finish");
+            assert!(
+                Instant::now() < deadline + Duration::from_secs(60),
+                "the run did not finish"
+            );
             let mut fresh = false;
             attacker
                 .receive(truth, |envelope| {
@@ -1026,7 +1426,11 @@ mod swarm_run {
 
         fn attacker(args: &[&str]) -> serde_json::Value {
             let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/attack/zenoh_attacker.py");
-            let output = Command::new("python3").arg(script).args(args).output().expect("python3 runs");
+            let output = Command::new("python3")
+                .arg(script)
+                .args(args)
+                .output()
+                .expect("python3 runs");
             assert!(
                 output.status.success(),
                 "the attacker failed (is eclipse-zenoh installed? `pip install eclipse-zenoh==1.10.2`):\n{}",
@@ -1038,25 +1442,39 @@ mod swarm_run {
         /// `swarm secure init` into a fresh directory.
         fn keys(name: &str, robots: u32) -> PathBuf {
             let dir = scratch(name).join("keys");
-            let output = swarm(&["secure", "init", dir.to_str().unwrap(), "--robots", &robots.to_string()], "");
+            let output = swarm(
+                &["secure", "init", dir.to_str().unwrap(), "--robots", &robots.to_string()],
+                "",
+            );
             assert!(output.status.success(), "{}", stderr(&output));
             dir
         }
 
         fn free_port() -> u16 {
-            std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+            std::net::TcpListener::bind("127.0.0.1:0")
+                .unwrap()
+                .local_addr()
+                .unwrap()
+                .port()
         }
 
         #[test]
         fn secure_init_writes_every_role_and_keeps_keys_private() {
             let dir = keys("secure-init", 4);
             for role in ["world", "observer", "launcher", "robot-0", "robot-3"] {
-                for file in [format!("{role}.pem"), format!("{role}-key.pem"), format!("{role}.json5")] {
+                for file in [
+                    format!("{role}.pem"),
+                    format!("{role}-key.pem"),
+                    format!("{role}.json5"),
+                ] {
                     assert!(dir.join(&file).is_file(), "no {file}");
                 }
                 let config = std::fs::read_to_string(dir.join(format!("{role}.json5"))).unwrap();
                 // Absolute paths inside: a client anywhere on this machine opens it.
-                assert!(config.contains(&format!("\"{}", dir.canonicalize().unwrap().join(format!("{role}-key.pem")).display())));
+                assert!(config.contains(&format!(
+                    "\"{}",
+                    dir.canonicalize().unwrap().join(format!("{role}-key.pem")).display()
+                )));
             }
             assert!(!dir.join("robot-4.json5").exists());
             use std::os::unix::fs::PermissionsExt;
@@ -1081,14 +1499,21 @@ mod swarm_run {
             assert_eq!(outcome["plain_tcp"], false, "{outcome}");
             assert_eq!(outcome["tls_without_certificate"], false, "{outcome}");
             assert_eq!(outcome["tls_foreign_authority"], false, "{outcome}");
-            assert_eq!(outcome["robot_3"], true, "the run's own robot could not open: {outcome}");
+            assert_eq!(
+                outcome["robot_3"], true,
+                "the run's own robot could not open: {outcome}"
+            );
         }
 
         #[test]
         fn robot_3_may_put_on_its_own_keys_only() {
             let dir = keys("acl", 8);
             let outcome = attacker(&["acl", dir.to_str().unwrap(), &free_port().to_string()]);
-            assert_eq!(outcome["received"], serde_json::json!(["command/3", "state/3"]), "{outcome}");
+            assert_eq!(
+                outcome["received"],
+                serde_json::json!(["command/3", "state/3"]),
+                "{outcome}"
+            );
         }
 
         #[test]
@@ -1096,22 +1521,57 @@ mod swarm_run {
             let dir = keys("refused", 16);
             let ipc = swarm(&["run", "circle", "--quiet", "--secure", dir.to_str().unwrap()], "");
             assert!(!ipc.status.success());
-            assert!(stderr(&ipc).contains("--secure is for --transport zenoh"), "{}", stderr(&ipc));
+            assert!(
+                stderr(&ipc).contains("--secure is for --transport zenoh"),
+                "{}",
+                stderr(&ipc)
+            );
             let tcp = swarm(
-                &["world", "circle", "--run-id", "refused", "--transport", "zenoh", "--secure", dir.to_str().unwrap(),
-                  "--listen", "tcp/127.0.0.1:7447"],
+                &[
+                    "world",
+                    "circle",
+                    "--run-id",
+                    "refused",
+                    "--transport",
+                    "zenoh",
+                    "--secure",
+                    dir.to_str().unwrap(),
+                    "--listen",
+                    "tcp/127.0.0.1:7447",
+                ],
                 "",
             );
             assert!(!tcp.status.success());
             assert!(stderr(&tcp).contains("only tls/ endpoints"), "{}", stderr(&tcp));
             let direct = swarm(
-                &["run", "circle", "--quiet", "--transport", "zenoh", "--medium", "direct", "--secure", dir.to_str().unwrap()],
+                &[
+                    "run",
+                    "circle",
+                    "--quiet",
+                    "--transport",
+                    "zenoh",
+                    "--medium",
+                    "direct",
+                    "--secure",
+                    dir.to_str().unwrap(),
+                ],
                 "",
             );
             assert!(!direct.status.success());
             assert!(stderr(&direct).contains("relay medium"), "{}", stderr(&direct));
             let few = keys("refused-few", 4);
-            let short = swarm(&["run", "circle", "--quiet", "--transport", "zenoh", "--secure", few.to_str().unwrap()], "");
+            let short = swarm(
+                &[
+                    "run",
+                    "circle",
+                    "--quiet",
+                    "--transport",
+                    "zenoh",
+                    "--secure",
+                    few.to_str().unwrap(),
+                ],
+                "",
+            );
             assert!(!short.status.success());
             assert!(stderr(&short).contains("robot-4.json5"), "{}", stderr(&short));
         }
@@ -1133,7 +1593,16 @@ mod swarm_run {
             };
 
             let dir = keys("forgeries", 16);
-            let common = ["--transport", "zenoh", "--secure", dir.to_str().unwrap(), "--algorithm", "orca", "--seed", "3"];
+            let common = [
+                "--transport",
+                "zenoh",
+                "--secure",
+                dir.to_str().unwrap(),
+                "--algorithm",
+                "orca",
+                "--seed",
+                "3",
+            ];
             let quiet = run("forgeries-quiet", "circle", &common);
 
             let name = "forgeries-attacked";
@@ -1145,7 +1614,13 @@ mod swarm_run {
             args.extend(["--listen", &endpoint, "--trace", trace_path.to_str().unwrap()]);
 
             let run = proto::RunId::new(&run_id(name)).unwrap();
-            let header = |tick, sender| Header { version: PROTOCOL_VERSION, run: run.token(), tick, sender, incarnation: 7 };
+            let header = |tick, sender| Header {
+                version: PROTOCOL_VERSION,
+                run: run.token(),
+                tick,
+                sender,
+                incarnation: 7,
+            };
             let robot = TrueRobot {
                 position: Vec2::ZERO,
                 velocity: Vec2::ZERO,
@@ -1156,19 +1631,50 @@ mod swarm_run {
                 belief_error: None,
             };
             let forgeries: Vec<(&str, Peer, Message)> = vec![
-                ("command5", Peer::Robot(5), Message::Command(RobotCommand::velocity(5, Vec2::new(1000.0, 0.0)))),
-                ("state5", Peer::Robot(5), Message::State(State { robot: 5, position: Vec2::ZERO, velocity: Vec2::ZERO, radius: 1.0 })),
-                ("stop", Peer::World, Message::Control(Control { kind: ControlKind::Stop, reason: "forged".into() })),
-                ("launcher_stop", Peer::Launcher, Message::Control(Control { kind: ControlKind::Stop, reason: "forged".into() })),
-                ("truth", Peer::World, Message::Truth(Truth {
-                    robots: vec![robot; 16],
-                    movers: Vec::new(),
-                    rejected_messages: 0,
-                    rejoined: 0,
-                    refused_claimants: 0,
-                    clamped_commands: 0,
-                    ignored_commands: 0,
-                })),
+                (
+                    "command5",
+                    Peer::Robot(5),
+                    Message::Command(RobotCommand::velocity(5, Vec2::new(1000.0, 0.0))),
+                ),
+                (
+                    "state5",
+                    Peer::Robot(5),
+                    Message::State(State {
+                        robot: 5,
+                        position: Vec2::ZERO,
+                        velocity: Vec2::ZERO,
+                        radius: 1.0,
+                    }),
+                ),
+                (
+                    "stop",
+                    Peer::World,
+                    Message::Control(Control {
+                        kind: ControlKind::Stop,
+                        reason: "forged".into(),
+                    }),
+                ),
+                (
+                    "launcher_stop",
+                    Peer::Launcher,
+                    Message::Control(Control {
+                        kind: ControlKind::Stop,
+                        reason: "forged".into(),
+                    }),
+                ),
+                (
+                    "truth",
+                    Peer::World,
+                    Message::Truth(Truth {
+                        robots: vec![robot; 16],
+                        movers: Vec::new(),
+                        rejected_messages: 0,
+                        rejoined: 0,
+                        refused_claimants: 0,
+                        clamped_commands: 0,
+                        ignored_commands: 0,
+                    }),
+                ),
             ];
             let mut payloads = serde_json::Map::new();
             for (kind, sender, message) in &forgeries {
@@ -1190,7 +1696,13 @@ mod swarm_run {
             let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/attack/zenoh_attacker.py");
             let attack = Command::new("python3")
                 .arg(script)
-                .args(["attack", dir.to_str().unwrap(), &endpoint, run.as_str(), payload_file.to_str().unwrap()])
+                .args([
+                    "attack",
+                    dir.to_str().unwrap(),
+                    &endpoint,
+                    run.as_str(),
+                    payload_file.to_str().unwrap(),
+                ])
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped())
                 .spawn()
@@ -1200,7 +1712,11 @@ mod swarm_run {
             let (status, log) = finish(swarm, &scratch_dir, Duration::from_secs(180));
             let attack = attack.wait_with_output().unwrap();
             assert!(status.success(), "{log}");
-            assert!(attack.status.success(), "the attacker failed: {}", String::from_utf8_lossy(&attack.stderr));
+            assert!(
+                attack.status.success(),
+                "the attacker failed: {}",
+                String::from_utf8_lossy(&attack.stderr)
+            );
             let seen: serde_json::Value = serde_json::from_slice(&attack.stdout).unwrap();
             eprintln!("the attacker: {seen}");
 
@@ -1214,10 +1730,17 @@ mod swarm_run {
             assert_eq!(seen["everything"], 0, "{seen}");
             // ...and changed nothing.
             let attacked = Command::new("true").output().unwrap();
-            assert_same_trace("the runs with and without the attacker", (&quiet.0, &quiet.1), (&attacked, &scratch_dir));
+            assert_same_trace(
+                "the runs with and without the attacker",
+                (&quiet.0, &quiet.1),
+                (&attacked, &scratch_dir),
+            );
             // Robot 5's messages on robot 3's own keys reached the world, which rejected them.
             let attacked_report = report(&scratch_dir);
-            assert!(attacked_report["rejected_messages"].as_u64().unwrap() > 100, "{attacked_report}");
+            assert!(
+                attacked_report["rejected_messages"].as_u64().unwrap() > 100,
+                "{attacked_report}"
+            );
             assert_eq!(attacked_report["refused_claimants"], 0, "{attacked_report}");
             let without_wall_time = |dir: &Path| {
                 let mut report = report(dir);

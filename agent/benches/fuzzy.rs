@@ -1,7 +1,7 @@
 //! Time per evaluation of the paper's controllers.
 
-use agent::fuzzy::{CompiledFis, Resolution, Scratch, fis_file};
 use agent::controllers::{FLC1, FLC2};
+use agent::fuzzy::{CompiledFis, Resolution, Scratch, fis_file};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
@@ -22,7 +22,8 @@ fn controllers(c: &mut Criterion) {
     group.bench_function("flc1", |b| {
         b.iter(|| {
             for x in &inputs {
-                flc1.evaluate_with(black_box(x), Resolution::Exact, &mut scratch, &mut outputs).unwrap();
+                flc1.evaluate_with(black_box(x), Resolution::Exact, &mut scratch, &mut outputs)
+                    .unwrap();
                 black_box(&outputs);
             }
         })
@@ -31,7 +32,8 @@ fn controllers(c: &mut Criterion) {
         b.iter(|| {
             for x in &inputs {
                 let x = [x[1], x[0] / 12.5, x[2]];
-                flc2.evaluate_with(black_box(&x), Resolution::Exact, &mut scratch, &mut outputs).unwrap();
+                flc2.evaluate_with(black_box(&x), Resolution::Exact, &mut scratch, &mut outputs)
+                    .unwrap();
                 black_box(&outputs);
             }
         })
@@ -39,7 +41,8 @@ fn controllers(c: &mut Criterion) {
     group.bench_function("flc1-matlab-101", |b| {
         b.iter(|| {
             for x in &inputs {
-                flc1.evaluate_with(black_box(x), Resolution::Samples(101), &mut scratch, &mut outputs).unwrap();
+                flc1.evaluate_with(black_box(x), Resolution::Samples(101), &mut scratch, &mut outputs)
+                    .unwrap();
                 black_box(&outputs);
             }
         })

@@ -126,6 +126,11 @@ pub fn orca_fl_from_texts(flc1: &str, flc2: &str, settings: &Fuzzy, sensor_range
             source,
         })
     };
-    OrcaFl::new(parse(flc1, "FLC1 of Setup")?, parse(flc2, "FLC2 of Setup")?, settings, sensor_range)
-        .map_err(LoadError::Shape)
+    OrcaFl::new(
+        parse(flc1, "FLC1 of Setup")?,
+        parse(flc2, "FLC2 of Setup")?,
+        settings,
+        sensor_range,
+    )
+    .map_err(LoadError::Shape)
 }

@@ -70,7 +70,10 @@ pub struct Choice {
 /// controllers take, counted alike by the robot processes and the in-process runner.
 pub fn count_within(at: Vec2, reach: f32, positions: impl IntoIterator<Item = Vec2>) -> usize {
     let reach_sq = reach * reach;
-    positions.into_iter().filter(|position| (*position - at).length_squared() < reach_sq).count()
+    positions
+        .into_iter()
+        .filter(|position| (*position - at).length_squared() < reach_sq)
+        .count()
 }
 
 /// How far a robot heard `delay` seconds ago may be from where it is extrapolated at its
@@ -176,11 +179,22 @@ impl Decider {
             }
         }
 
-        select_obstacle_neighbors(obstacles, body.position, params.obstacle_range(), &mut self.obstacle_neighbors);
+        select_obstacle_neighbors(
+            obstacles,
+            body.position,
+            params.obstacle_range(),
+            &mut self.obstacle_neighbors,
+        );
         self.edges.clear();
         self.edges.extend(self.obstacle_neighbors.iter().map(|&(_, edge)| edge));
-        let decision =
-            orca::compute_new_velocity(&deciding, obstacles, &self.edges, &self.neighbors, dt, &mut self.workspace);
+        let decision = orca::compute_new_velocity(
+            &deciding,
+            obstacles,
+            &self.edges,
+            &self.neighbors,
+            dt,
+            &mut self.workspace,
+        );
         Choice { robot, decision }
     }
 }

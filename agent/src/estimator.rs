@@ -112,11 +112,7 @@ impl Noise {
         // A non-finite sigma falls back to the default; a negative one is read as its
         // magnitude; zero is floored so that no division by zero can occur.
         let sigma = |value: f32, default: f32| -> f64 {
-            let v = if value.is_finite() {
-                value.abs()
-            } else {
-                default
-            };
+            let v = if value.is_finite() { value.abs() } else { default };
             f64::from(v).max(MIN_SIGMA)
         };
         let sp = sigma(config.position_sigma, fallback.position_sigma);
@@ -177,10 +173,7 @@ impl Axis {
                 *value += q * n;
             }
         }
-        Axis {
-            x,
-            p: symmetrised(&p),
-        }
+        Axis { x, p: symmetrised(&p) }
     }
 
     /// A scalar measurement `z` of state component `i` with variance `r`. Joseph form, so the
@@ -206,10 +199,7 @@ impl Axis {
                 *value += r * k_row * k_col;
             }
         }
-        Axis {
-            x,
-            p: symmetrised(&p),
-        }
+        Axis { x, p: symmetrised(&p) }
     }
 
     /// Finite in `f64` and, for the state, still finite once narrowed to the `f32` we expose.
@@ -313,11 +303,7 @@ impl KalmanTrack {
     ///
     /// A measurement with any NaN or infinite component is rejected as a whole: a corrupt
     /// velocity suggests a corrupt packet, so its position is not trusted either.
-    pub fn update(
-        &mut self,
-        measured_position: Vec2,
-        measured_velocity: Option<Vec2>,
-    ) -> Result<(), Rejected> {
+    pub fn update(&mut self, measured_position: Vec2, measured_velocity: Option<Vec2>) -> Result<(), Rejected> {
         if !measured_position.is_finite() {
             return Err(Rejected::NonFinitePosition);
         }
@@ -326,8 +312,7 @@ impl KalmanTrack {
         }
         let noise = self.noise;
         let axes: [Axis; 2] = std::array::from_fn(|i| {
-            let mut axis =
-                self.axes[i].updated(0, f64::from(measured_position[i]), noise.r_position);
+            let mut axis = self.axes[i].updated(0, f64::from(measured_position[i]), noise.r_position);
             if let Some(v) = measured_velocity {
                 axis = axis.updated(1, f64::from(v[i]), noise.r_velocity);
             }
@@ -348,10 +333,7 @@ impl KalmanTrack {
     }
 
     fn std_dev(&self, i: usize) -> Vec2 {
-        Vec2::new(
-            self.axes[0].p[i][i].sqrt() as f32,
-            self.axes[1].p[i][i].sqrt() as f32,
-        )
+        Vec2::new(self.axes[0].p[i][i].sqrt() as f32, self.axes[1].p[i][i].sqrt() as f32)
     }
 
     /// Estimated position (m).
@@ -570,11 +552,7 @@ mod tests {
 
     #[test]
     fn two_predictions_equal_one_of_the_summed_length() {
-        let track = KalmanTrack::new(
-            Vec2::new(1.0, 2.0),
-            Vec2::new(0.5, -0.5),
-            &KalmanConfig::default(),
-        );
+        let track = KalmanTrack::new(Vec2::new(1.0, 2.0), Vec2::new(0.5, -0.5), &KalmanConfig::default());
         let mut twice = track.clone();
         assert!(twice.predict(0.1) && twice.predict(0.1));
         let mut once = track;

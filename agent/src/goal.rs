@@ -50,7 +50,14 @@ mod tests {
 
     #[test]
     fn full_speed_when_far() {
-        let v = preferred_velocity(Vec2::ZERO, Vec2::new(30.0, 40.0), 2.0, INSTANT, GoalApproach::Brake, 0.25);
+        let v = preferred_velocity(
+            Vec2::ZERO,
+            Vec2::new(30.0, 40.0),
+            2.0,
+            INSTANT,
+            GoalApproach::Brake,
+            0.25,
+        );
         assert!((v - Vec2::new(1.2, 1.6)).length() < 1e-6);
     }
 
@@ -62,7 +69,10 @@ mod tests {
 
     #[test]
     fn zero_at_goal() {
-        assert_eq!(preferred_velocity(Vec2::ONE, Vec2::ONE, 2.0, 20.0, GoalApproach::Brake, 0.25), Vec2::ZERO);
+        assert_eq!(
+            preferred_velocity(Vec2::ONE, Vec2::ONE, 2.0, 20.0, GoalApproach::Brake, 0.25),
+            Vec2::ZERO
+        );
     }
 
     /// The farthest a robot driven by its preferred velocity gets past its goal, and where it
@@ -106,7 +116,10 @@ mod tests {
                 speed = (speed - max_accel * dt).max(0.0);
                 travelled += speed * dt;
             }
-            assert!(travelled <= distance + max_accel * dt * dt / 8.0 + 1e-4, "{distance} m: stopped after {travelled} m");
+            assert!(
+                travelled <= distance + max_accel * dt * dt / 8.0 + 1e-4,
+                "{distance} m: stopped after {travelled} m"
+            );
         }
         assert_eq!(stopping_speed(3.0, f32::INFINITY, dt), f32::INFINITY);
     }

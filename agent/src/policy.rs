@@ -142,7 +142,14 @@ impl OrcaFl {
             acceleration.length()
         };
         let (speed_reference, accel_reference) = match s.inputs {
-            Inputs::Relative => (max_speed, if max_accel.is_finite() { max_accel } else { max_speed / dt }),
+            Inputs::Relative => (
+                max_speed,
+                if max_accel.is_finite() {
+                    max_accel
+                } else {
+                    max_speed / dt
+                },
+            ),
             Inputs::Absolute => (s.absolute_speed, s.absolute_accel),
         };
         (
@@ -192,7 +199,16 @@ impl OrcaFl {
     /// robot down even when it holds its speed; taken as it is, that bias, applied by every
     /// robot to itself and its neighbours alike, slowed a crossing into a deadlock.
     #[allow(clippy::too_many_arguments)]
-    fn predict(&self, velocity: Vec2, acceleration: Vec2, max_speed: f32, max_accel: f32, dt: f32, lead: f32, density: usize) -> Vec2 {
+    fn predict(
+        &self,
+        velocity: Vec2,
+        acceleration: Vec2,
+        max_speed: f32,
+        max_accel: f32,
+        dt: f32,
+        lead: f32,
+        density: usize,
+    ) -> Vec2 {
         let factor = self.flc2(velocity, acceleration, max_speed, max_accel, dt, density);
         let steady = self.flc2(velocity, Vec2::ZERO, max_speed, max_accel, dt, density);
         let target = velocity * (1.0 + factor - steady);
@@ -215,8 +231,22 @@ impl OrcaFl {
             return ORCA_DEFAULTS;
         };
         (
-            self.flc1(gap, neighbor.velocity, motion.acceleration, robot.max_speed, max_accel, dt),
-            self.flc2(neighbor.velocity, motion.acceleration, robot.max_speed, max_accel, dt, density),
+            self.flc1(
+                gap,
+                neighbor.velocity,
+                motion.acceleration,
+                robot.max_speed,
+                max_accel,
+                dt,
+            ),
+            self.flc2(
+                neighbor.velocity,
+                motion.acceleration,
+                robot.max_speed,
+                max_accel,
+                dt,
+                density,
+            ),
         )
     }
 
@@ -243,8 +273,17 @@ impl OrcaFl {
             FuzzyNeighbors::All => robots,
         };
         // The deciding robot as its neighbours predict it, the same for every pair.
-        let own_predicted = (s.prediction == Prediction::Reachable)
-            .then(|| self.predict(robot.velocity, own.acceleration, own.max_speed, own.max_accel, dt, lead, own.density));
+        let own_predicted = (s.prediction == Prediction::Reachable).then(|| {
+            self.predict(
+                robot.velocity,
+                own.acceleration,
+                own.max_speed,
+                own.max_accel,
+                dt,
+                lead,
+                own.density,
+            )
+        });
         for (neighbor, motion) in neighbors[..count].iter_mut().zip(motions) {
             let Some(gap) = surface_gap(robot, neighbor) else {
                 continue;
@@ -256,7 +295,14 @@ impl OrcaFl {
                 _ => (motion.max_speed, motion.max_accel, motion.density),
             };
             neighbor.responsibility = match s.shares {
-                Shares::Paper => self.flc1(gap, neighbor.velocity, motion.acceleration, robot.max_speed, own.max_accel, dt),
+                Shares::Paper => self.flc1(
+                    gap,
+                    neighbor.velocity,
+                    motion.acceleration,
+                    robot.max_speed,
+                    own.max_accel,
+                    dt,
+                ),
                 Shares::Half => 0.5,
                 Shares::Reciprocal => {
                     let mine = self.flc1(gap, neighbor.velocity, motion.acceleration, max_speed, max_accel, dt);
@@ -266,12 +312,26 @@ impl OrcaFl {
             };
             match s.prediction {
                 Prediction::Paper => {
-                    let factor = self.flc2(neighbor.velocity, motion.acceleration, robot.max_speed, own.max_accel, dt, robots);
+                    let factor = self.flc2(
+                        neighbor.velocity,
+                        motion.acceleration,
+                        robot.max_speed,
+                        own.max_accel,
+                        dt,
+                        robots,
+                    );
                     neighbor.predicted_velocity = Some(neighbor.velocity * factor);
                 }
                 Prediction::Reachable => {
-                    neighbor.predicted_velocity =
-                        Some(self.predict(neighbor.velocity, motion.acceleration, max_speed, max_accel, dt, lead, density));
+                    neighbor.predicted_velocity = Some(self.predict(
+                        neighbor.velocity,
+                        motion.acceleration,
+                        max_speed,
+                        max_accel,
+                        dt,
+                        lead,
+                        density,
+                    ));
                     neighbor.own_velocity = own_predicted;
                 }
                 Prediction::Off => {}
@@ -290,9 +350,10 @@ impl OrcaFl {
                     _ => self.flc1(gap, mover.velocity, Vec2::ZERO, robot.max_speed, own.max_accel, dt),
                 };
                 mover.predicted_velocity = match s.prediction {
-                    Prediction::Paper => {
-                        Some(mover.velocity * self.flc2(mover.velocity, Vec2::ZERO, robot.max_speed, own.max_accel, dt, robots))
-                    }
+                    Prediction::Paper => Some(
+                        mover.velocity
+                            * self.flc2(mover.velocity, Vec2::ZERO, robot.max_speed, own.max_accel, dt, robots),
+                    ),
                     // A mover's acceleration is not estimated: it holds its velocity.
                     Prediction::Reachable => Some(mover.velocity),
                     Prediction::Off => None,

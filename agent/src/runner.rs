@@ -85,7 +85,10 @@ impl Runner {
         // A third of the widest neighbour distance: small enough that a crowded query skips
         // most cells once its nearest are found, large enough that a sparse one visits few.
         let limits = scenario.all_neighbor_limits();
-        let cell_size = limits.iter().map(|&(range, _)| range / CELLS_PER_RANGE).fold(1.0e-3, f32::max);
+        let cell_size = limits
+            .iter()
+            .map(|&(range, _)| range / CELLS_PER_RANGE)
+            .fold(1.0e-3, f32::max);
         Self {
             policy,
             previous_velocities: vec![Vec2::ZERO; scenario.robots.len()],
@@ -168,7 +171,8 @@ impl Runner {
         let dt = self.scenario.dt;
         self.positions.clear();
         self.positions.extend(self.bodies.iter().map(|body| body.position));
-        self.grid.rebuild_adaptive(&self.positions, self.cell_size, CELL_CROWDING);
+        self.grid
+            .rebuild_adaptive(&self.positions, self.cell_size, CELL_CROWDING);
         self.last_step.clear();
         self.count_densities();
 
@@ -192,15 +196,20 @@ impl Runner {
             }
             let own = self.motion_of(id);
             let sensing_range = self.scenario.sensing.range;
-            let movers = self.scenario.movers.iter().zip(&self.movers).filter_map(|(mover, mover_body)| {
-                let radius = mover.shape.bounding_radius();
-                (mover_body.position.distance(body.position) - radius <= sensing_range).then_some(PerceivedMover {
-                    position: mover_body.position,
-                    velocity: mover_body.velocity,
-                    radius,
-                    position_sigma: 0.0,
-                })
-            });
+            let movers = self
+                .scenario
+                .movers
+                .iter()
+                .zip(&self.movers)
+                .filter_map(|(mover, mover_body)| {
+                    let radius = mover.shape.bounding_radius();
+                    (mover_body.position.distance(body.position) - radius <= sensing_range).then_some(PerceivedMover {
+                        position: mover_body.position,
+                        velocity: mover_body.velocity,
+                        radius,
+                        position_sigma: 0.0,
+                    })
+                });
             let Choice { robot, decision } = self.decider.decide(
                 spec,
                 &self.rules,
@@ -257,7 +266,8 @@ impl Runner {
     /// needs them (as the agents count them from the broadcasts).
     fn count_densities(&mut self) {
         self.densities.clear();
-        let needed = matches!(&self.policy, Policy::OrcaFl(orca_fl) if orca_fl.settings().prediction == Prediction::Reachable);
+        let needed =
+            matches!(&self.policy, Policy::OrcaFl(orca_fl) if orca_fl.settings().prediction == Prediction::Reachable);
         if !needed {
             return;
         }

@@ -5,7 +5,7 @@ use agent::runner::Runner;
 use glam::Vec2;
 use proptest::prelude::*;
 use world::geometry::polygon_signed_distance;
-use world::scenario::{Medium, OrcaVariant, Obstacle, RobotParams, RobotSpec, Scenario, Sensing};
+use world::scenario::{Medium, Obstacle, OrcaVariant, RobotParams, RobotSpec, Scenario, Sensing};
 
 fn scenario(dt: f32, robots: Vec<RobotSpec>, obstacles: Vec<Obstacle>, max_steps: u64) -> Scenario {
     Scenario {
@@ -47,9 +47,7 @@ fn segment_distance(p0: Vec2, p1: Vec2, q0: Vec2, q1: Vec2) -> f32 {
     if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
         return 0.0;
     }
-    let to_segment = |a: Vec2, b: Vec2, p: Vec2| {
-        world::geometry::segment_distance_squared(a, b, p).sqrt()
-    };
+    let to_segment = |a: Vec2, b: Vec2, p: Vec2| world::geometry::segment_distance_squared(a, b, p).sqrt();
     to_segment(q0, q1, p0)
         .min(to_segment(q0, q1, p1))
         .min(to_segment(p0, p1, q0))
@@ -139,7 +137,6 @@ proptest! {
     }
 }
 
-
 /// The closest a robot of `radius` comes to a regular polygon it must get around.
 #[allow(clippy::too_many_arguments)]
 fn closest_to_polygon(
@@ -163,7 +160,11 @@ fn closest_to_polygon(
     let across = Vec2::new(-unit.y, unit.x) * offset * size;
     let start = -unit * (size + radius + 3.0) + across;
     let goal = unit * (size + radius + 3.0) - across;
-    let robots = vec![RobotSpec { start, goal, params: params(radius, max_speed, time_horizon) }];
+    let robots = vec![RobotSpec {
+        start,
+        goal,
+        params: params(radius, max_speed, time_horizon),
+    }];
     let setup = scenario(dt, robots, vec![Obstacle::Polygon(polygon.clone())], 3000);
     let mut runner = Runner::new(&setup);
     let mut before = runner.bodies()[0].position;
@@ -180,19 +181,29 @@ fn closest_to_polygon(
     (closest, as_toml(&setup))
 }
 
-
 /// The scenario as TOML, exact to the bit, so that a failing case can be replayed with
 /// `swarm step-log` and compared with RVO2.
 fn as_toml(scenario: &Scenario) -> String {
-    let mut text = format!("name = \"replay\"\ndt = {:?}\nmax_steps = {}\n", scenario.dt, scenario.max_steps);
+    let mut text = format!(
+        "name = \"replay\"\ndt = {:?}\nmax_steps = {}\n",
+        scenario.dt, scenario.max_steps
+    );
     for robot in &scenario.robots {
         let p = robot.params;
         text += &format!(
             "[[agents]]\nstart = [{:?}, {:?}]\ngoal = [{:?}, {:?}]\nradius = {:?}\nmax_speed = {:?}\n\
              time_horizon = {:?}\ntime_horizon_obst = {:?}\nneighbor_dist = {:?}\n\
              max_accel = \"inf\"\ngoal_tolerance = {:?}\narrival_speed = \"inf\"\n",
-            robot.start.x, robot.start.y, robot.goal.x, robot.goal.y, p.radius, p.max_speed,
-            p.time_horizon, p.time_horizon_obst, p.neighbor_dist, p.goal_tolerance
+            robot.start.x,
+            robot.start.y,
+            robot.goal.x,
+            robot.goal.y,
+            p.radius,
+            p.max_speed,
+            p.time_horizon,
+            p.time_horizon_obst,
+            p.neighbor_dist,
+            p.goal_tolerance
         );
     }
     for obstacle in scenario.obstacle_polygons() {

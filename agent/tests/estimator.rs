@@ -71,20 +71,12 @@ fn smooth(x: (f64, f64, f64, f64), y: (f64, f64, f64, f64), ticks: usize) -> Vec
 
 /// The claim's trajectory: a_x = 3 sin(0.5 t) m/s² and a_y = 2 sin(0.3 t + 1.9) m/s².
 fn claim_trajectory() -> Vec<Truth> {
-    smooth(
-        (3.0, 0.5, 0.0, 1.0),
-        (2.0, 0.3, 1.9, -0.5),
-        WARM_UP + SCORED,
-    )
+    smooth((3.0, 0.5, 0.0, 1.0), (2.0, 0.3, 1.9, -0.5), WARM_UP + SCORED)
 }
 
 /// Like the claim's, but with a faster y manoeuvre: a_y = 2 sin(0.8 t + 1.9) m/s².
 fn faster_trajectory() -> Vec<Truth> {
-    smooth(
-        (3.0, 0.5, 0.0, 1.0),
-        (2.0, 0.8, 1.9, -0.5),
-        WARM_UP + SCORED,
-    )
+    smooth((3.0, 0.5, 0.0, 1.0), (2.0, 0.8, 1.9, -0.5), WARM_UP + SCORED)
 }
 
 /// A neighbour manoeuvring like the paper's robots (acceleration limit 20 m/s²): bursts of
@@ -172,11 +164,7 @@ fn rms_errors(
         pos_diff += squared_error(ddp, t.a_one_tick_ago);
     }
     let n = (truth.len() - 1 - WARM_UP) as f64;
-    (
-        (filter / n).sqrt(),
-        (vel_diff / n).sqrt(),
-        (pos_diff / n).sqrt(),
-    )
+    ((filter / n).sqrt(), (vel_diff / n).sqrt(), (pos_diff / n).sqrt())
 }
 
 /// The claim's configuration: measurement sigmas equal to the simulated noise, and a jerk
@@ -192,11 +180,7 @@ fn smooth_config() -> KalmanConfig {
 #[test]
 fn noiseless_constant_acceleration_is_tracked() {
     let dt = 0.1f32;
-    let (p0, v0, a) = (
-        Vec2::new(1.0, -2.0),
-        Vec2::new(0.5, 1.5),
-        Vec2::new(0.8, -1.2),
-    );
+    let (p0, v0, a) = (Vec2::new(1.0, -2.0), Vec2::new(0.5, 1.5), Vec2::new(0.8, -1.2));
     let at = |t: f32| (p0 + v0 * t + 0.5 * a * t * t, v0 + a * t);
     let mut track = KalmanTrack::new(p0, v0, &KalmanConfig::default());
     for k in 1..=50 {
@@ -207,10 +191,7 @@ fn noiseless_constant_acceleration_is_tracked() {
     let (p, v) = at(50.0 * dt);
     let estimate = track.acceleration();
     eprintln!("constant acceleration: truth {a}, estimate {estimate}");
-    assert!(
-        (estimate - a).length() <= 0.01 * a.length(),
-        "{estimate} vs {a}"
-    );
+    assert!((estimate - a).length() <= 0.01 * a.length(), "{estimate} vs {a}");
     assert!((track.position() - p).length() < 1e-3);
     assert!((track.velocity() - v).length() < 1e-3);
 
@@ -229,8 +210,7 @@ fn noiseless_constant_acceleration_is_tracked() {
 
 #[test]
 fn filter_beats_finite_differences_on_a_smoothly_accelerating_neighbour() {
-    let (filter, vel_diff, pos_diff) =
-        rms_errors(&smooth_config(), &claim_trajectory(), 0.05, 0.05, 0x5eed);
+    let (filter, vel_diff, pos_diff) = rms_errors(&smooth_config(), &claim_trajectory(), 0.05, 0.05, 0x5eed);
     eprintln!(
         "a = (3 sin 0.5t, 2 sin(0.3t+1.9)) m/s², dt 0.1 s, noise 0.05 m and 0.05 m/s, {SCORED} ticks \
          after {WARM_UP}, jerk_sigma 0.5; RMS acceleration error: Kalman {filter:.3}, velocity \
@@ -249,8 +229,7 @@ fn filter_beats_finite_differences_on_a_smoothly_accelerating_neighbour() {
 
     // Other seeds tell the same story.
     for seed in 1..=4 {
-        let (filter, vel_diff, pos_diff) =
-            rms_errors(&smooth_config(), &claim_trajectory(), 0.05, 0.05, seed);
+        let (filter, vel_diff, pos_diff) = rms_errors(&smooth_config(), &claim_trajectory(), 0.05, 0.05, seed);
         assert!(
             filter * 3.0 <= vel_diff && filter * 20.0 <= pos_diff,
             "seed {seed}: {filter} {vel_diff} {pos_diff}"
@@ -259,8 +238,7 @@ fn filter_beats_finite_differences_on_a_smoothly_accelerating_neighbour() {
 
     // A faster y manoeuvre (0.8 rad/s) costs the constant-acceleration model lag: the margin
     // shrinks below 3x. Recorded here, and held to a weaker bound.
-    let (filter, vel_diff, _) =
-        rms_errors(&smooth_config(), &faster_trajectory(), 0.05, 0.05, 0x5eed);
+    let (filter, vel_diff, _) = rms_errors(&smooth_config(), &faster_trajectory(), 0.05, 0.05, 0x5eed);
     eprintln!(
         "with a_y = 2 sin(0.8t+1.9): Kalman {filter:.3}, velocity difference {vel_diff:.3} ({:.2}x)",
         vel_diff / filter
@@ -271,13 +249,7 @@ fn filter_beats_finite_differences_on_a_smoothly_accelerating_neighbour() {
     );
 
     // The default, manoeuvre-ready tuning is still better than differencing, but by less.
-    let (default_filter, vel_diff, _) = rms_errors(
-        &KalmanConfig::default(),
-        &claim_trajectory(),
-        0.05,
-        0.05,
-        0x5eed,
-    );
+    let (default_filter, vel_diff, _) = rms_errors(&KalmanConfig::default(), &claim_trajectory(), 0.05, 0.05, 0x5eed);
     eprintln!("claim trajectory with the default jerk_sigma 5: Kalman {default_filter:.3} m/s²");
     assert!(default_filter < vel_diff);
 }
@@ -299,9 +271,7 @@ fn jerk_sigma_sweep() {
                 ..smooth_config()
             };
             let (filter, vel_diff, pos_diff) = rms_errors(&config, truth, 0.05, 0.05, 0x5eed);
-            eprintln!(
-                "{name:9} jerk_sigma {jerk_sigma:5.1}: Kalman {filter:.3}, dv {vel_diff:.3}, ddp {pos_diff:.3}"
-            );
+            eprintln!("{name:9} jerk_sigma {jerk_sigma:5.1}: Kalman {filter:.3}, dv {vel_diff:.3}, ddp {pos_diff:.3}");
         }
     }
 }
@@ -362,11 +332,7 @@ fn errors_match_the_reported_covariance_on_the_model() {
             continue;
         }
         let estimates = [track.position(), track.velocity(), track.acceleration()];
-        let stds = [
-            track.position_std(),
-            track.velocity_std(),
-            track.acceleration_std(),
-        ];
+        let stds = [track.position_std(), track.velocity_std(), track.acceleration_std()];
         for i in 0..3 {
             err[i] += squared_error(estimates[i], [state[0][i], state[1][i]]);
             var[i] += f64::from(stds[i].length_squared());
@@ -386,10 +352,7 @@ fn bad_input_is_ignored() {
     for k in 1..=10 {
         assert!(track.predict(0.1));
         track
-            .update(
-                Vec2::new(1.0 + 0.03 * k as f32, 2.0),
-                Some(Vec2::new(0.3, 0.0)),
-            )
+            .update(Vec2::new(1.0 + 0.03 * k as f32, 2.0), Some(Vec2::new(0.3, 0.0)))
             .unwrap();
     }
     let before = track.clone();
@@ -414,28 +377,18 @@ fn bad_input_is_ignored() {
     // A prediction that would overflow is refused as well.
     assert!(!track.predict(f32::MAX));
     assert_eq!(track, before);
-    assert!(
-        track.position().is_finite()
-            && track.velocity().is_finite()
-            && track.acceleration().is_finite()
-    );
+    assert!(track.position().is_finite() && track.velocity().is_finite() && track.acceleration().is_finite());
     assert_eq!(track.predictions_since_update(), 0);
 
     // The track still works afterwards.
     assert!(track.predict(0.1));
     assert_eq!(track.predictions_since_update(), 1);
     assert!((track.time_since_update() - 0.1).abs() < 1e-6);
-    track
-        .update(Vec2::new(1.33, 2.0), Some(Vec2::new(0.3, 0.0)))
-        .unwrap();
+    track.update(Vec2::new(1.33, 2.0), Some(Vec2::new(0.3, 0.0))).unwrap();
     assert_eq!(track.predictions_since_update(), 0);
 
     // Construction from garbage yields a finite track that the first good measurement fixes.
-    let mut track = KalmanTrack::new(
-        Vec2::new(f32::NAN, 5.0),
-        Vec2::new(0.0, f32::INFINITY),
-        &config,
-    );
+    let mut track = KalmanTrack::new(Vec2::new(f32::NAN, 5.0), Vec2::new(0.0, f32::INFINITY), &config);
     assert!(track.position().is_finite() && track.velocity().is_finite());
     track.update(Vec2::new(3.0, 5.0), Some(Vec2::ZERO)).unwrap();
     assert!(
@@ -449,11 +402,7 @@ fn bad_input_is_ignored() {
     for _ in 0..20 {
         track.predict(0.1);
         let _ = track.update(Vec2::splat(f32::MAX), Some(Vec2::splat(-f32::MAX)));
-        assert!(
-            track.position().is_finite()
-                && track.velocity().is_finite()
-                && track.acceleration().is_finite()
-        );
+        assert!(track.position().is_finite() && track.velocity().is_finite() && track.acceleration().is_finite());
     }
 }
 
@@ -465,12 +414,7 @@ fn neighbor_estimator_bookkeeping() {
 
     // Neighbour 7 moves along +x at 1 m/s, neighbour 3 along -y at 2 m/s.
     let seven = |tick: u64| (Vec2::new(tick as f32 * dt, 0.0), Vec2::new(1.0, 0.0));
-    let three = |tick: u64| {
-        (
-            Vec2::new(5.0, 10.0 - 2.0 * tick as f32 * dt),
-            Vec2::new(0.0, -2.0),
-        )
-    };
+    let three = |tick: u64| (Vec2::new(5.0, 10.0 - 2.0 * tick as f32 * dt), Vec2::new(0.0, -2.0));
     for tick in 0..=20 {
         let (p, v) = seven(tick);
         estimator.observe(7, tick, dt, p, Some(v)).unwrap();
@@ -478,19 +422,10 @@ fn neighbor_estimator_bookkeeping() {
         estimator.observe(3, tick, dt, p, Some(v)).unwrap();
     }
     assert_eq!(estimator.len(), 2);
-    assert_eq!(
-        estimator.iter().map(|(id, _)| id).collect::<Vec<_>>(),
-        [3, 7]
-    );
+    assert_eq!(estimator.iter().map(|(id, _)| id).collect::<Vec<_>>(), [3, 7]);
     let (s, t) = (estimator.get(7).unwrap(), estimator.get(3).unwrap());
-    assert!(
-        (s.position() - seven(20).0).length() < 1e-3
-            && (s.velocity() - seven(20).1).length() < 1e-3
-    );
-    assert!(
-        (t.position() - three(20).0).length() < 1e-3
-            && (t.velocity() - three(20).1).length() < 1e-3
-    );
+    assert!((s.position() - seven(20).0).length() < 1e-3 && (s.velocity() - seven(20).1).length() < 1e-3);
+    assert!((t.position() - three(20).0).length() < 1e-3 && (t.velocity() - three(20).1).length() < 1e-3);
     assert!(estimator.get(1).is_none());
 
     // A gap of 5 ticks: the track is predicted forward before the update, so a measurement
@@ -535,10 +470,7 @@ fn neighbor_estimator_bookkeeping() {
         estimator.observe(7, 10, dt, Vec2::ZERO, None),
         Err(Rejected::OutOfOrder)
     );
-    assert_eq!(
-        estimator.observe(7, 30, 0.0, p, None),
-        Err(Rejected::InvalidDt)
-    );
+    assert_eq!(estimator.observe(7, 30, 0.0, p, None), Err(Rejected::InvalidDt));
     assert_eq!(
         estimator.observe(9, 30, dt, Vec2::NAN, None),
         Err(Rejected::NonFinitePosition)
@@ -547,9 +479,7 @@ fn neighbor_estimator_bookkeeping() {
 
     // A newcomer, then forgetting: at tick 30 with a 5-tick horizon, 3 (last seen 20) goes,
     // 7 (26) and 9 (30) stay.
-    estimator
-        .observe(9, 30, dt, Vec2::new(-1.0, -1.0), None)
-        .unwrap();
+    estimator.observe(9, 30, dt, Vec2::new(-1.0, -1.0), None).unwrap();
     assert_eq!(estimator.forget_older_than(30, 5), 1);
     assert!(estimator.get(3).is_none());
     assert!(estimator.get(7).is_some() && estimator.get(9).is_some());

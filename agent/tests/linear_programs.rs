@@ -55,7 +55,12 @@ fn worst_violation(lines: &[Line], hard: usize, v: Vec2, tolerance: f32) -> Opti
     if lines[..hard].iter().any(|l| l.violation(v) > tolerance) {
         return None;
     }
-    Some(lines[hard..].iter().map(|l| l.violation(v)).fold(f32::NEG_INFINITY, f32::max))
+    Some(
+        lines[hard..]
+            .iter()
+            .map(|l| l.violation(v))
+            .fold(f32::NEG_INFINITY, f32::max),
+    )
 }
 
 proptest! {
@@ -222,15 +227,33 @@ proptest! {
 #[test]
 fn region_without_a_reachable_disc_is_the_speed_disc() {
     let lines = [
-        Line { point: Vec2::new(0.2, 0.1), direction: Vec2::new(0.6, 0.8) },
-        Line { point: Vec2::new(-0.3, 0.4), direction: Vec2::new(-1.0, 0.0) },
+        Line {
+            point: Vec2::new(0.2, 0.1),
+            direction: Vec2::new(0.6, 0.8),
+        },
+        Line {
+            point: Vec2::new(-0.3, 0.4),
+            direction: Vec2::new(-1.0, 0.0),
+        },
     ];
     for target in [Vec2::new(3.0, 1.0), Vec2::new(-0.2, 0.1), Vec2::new(0.0, -5.0)] {
-        assert_eq!(linear_program_2(&lines, 2.0, target), linear_program_2_in(&lines, Region::speed(2.0), target));
+        assert_eq!(
+            linear_program_2(&lines, 2.0, target),
+            linear_program_2_in(&lines, Region::speed(2.0), target)
+        );
         // A reachable disc that holds the whole speed disc changes nothing either.
-        let huge = Region::new(2.0, Some(Disc { center: Vec2::new(0.1, 0.0), radius: 10.0 }));
+        let huge = Region::new(
+            2.0,
+            Some(Disc {
+                center: Vec2::new(0.1, 0.0),
+                radius: 10.0,
+            }),
+        );
         assert!(huge.reachable().is_none());
-        assert_eq!(linear_program_2(&lines, 2.0, target), linear_program_2_in(&lines, huge, target));
+        assert_eq!(
+            linear_program_2(&lines, 2.0, target),
+            linear_program_2_in(&lines, huge, target)
+        );
     }
 }
 
@@ -253,7 +276,10 @@ fn fallback_answers_when_the_obstacle_lines_themselves_conflict() {
         line(0.0, 0.3, 0.6, 0.8),
     ];
     let max_speed = 2.0;
-    assert_eq!(linear_program_2(&lines, max_speed, Vec2::new(1.0, 0.5)).failed_line, Some(1));
+    assert_eq!(
+        linear_program_2(&lines, max_speed, Vec2::new(1.0, 0.5)).failed_line,
+        Some(1)
+    );
     let mut projected = Vec::new();
     let (v, used_fallback) = solve(&lines, 2, Region::speed(max_speed), Vec2::new(1.0, 0.5), &mut projected);
     assert!(used_fallback);
@@ -268,12 +294,24 @@ fn fallback_answers_when_the_obstacle_lines_themselves_conflict() {
 fn an_obstacle_no_reachable_velocity_meets_is_braked_for_not_ignored() {
     // Wall ahead: only velocities with x <= -1 are allowed (the left of a line through
     // (-1, 0) pointing up).
-    let wall = Line { point: Vec2::new(-1.0, 0.0), direction: Vec2::new(0.0, 1.0) };
+    let wall = Line {
+        point: Vec2::new(-1.0, 0.0),
+        direction: Vec2::new(0.0, 1.0),
+    };
     let current = Vec2::new(10.0, 0.0);
-    let region = Region::new(10.0, Some(Disc { center: current, radius: 2.0 }));
+    let region = Region::new(
+        10.0,
+        Some(Disc {
+            center: current,
+            radius: 2.0,
+        }),
+    );
     let mut projected = Vec::new();
     let (v, used_fallback) = solve(&[wall], 1, region, Vec2::new(10.0, 0.0), &mut projected);
     assert!(used_fallback);
     assert!((v - current).length() <= 2.0 + 1e-4, "{v:?} is out of reach");
-    assert!((v - Vec2::new(8.0, 0.0)).length() < 1e-3, "not braking as hard as it can: {v:?}");
+    assert!(
+        (v - Vec2::new(8.0, 0.0)).length() < 1e-3,
+        "not braking as hard as it can: {v:?}"
+    );
 }

@@ -1,7 +1,7 @@
 //! ORCA-FL acting as designed, and running every built-in scenario.
 
-use agent::orca::{Neighbor, Robot, Variant};
 use agent::controllers;
+use agent::orca::{Neighbor, Robot, Variant};
 use agent::policy::{Motion, Policy};
 use agent::runner::Runner;
 use glam::Vec2;
@@ -63,7 +63,14 @@ fn near_fast_accelerating_neighbour_gets_more_than_half() {
     let orca_fl = controllers::orca_fl(&Fuzzy::default(), 15.0).unwrap();
     // 1 m between surfaces, at 9 of 10 m/s, speeding up at 15 of 20 m/s².
     let near = Neighbor::reciprocal(Vec2::new(5.0, 0.0), Vec2::new(-9.0, 0.0), 2.0);
-    let (s, y) = orca_fl.evaluate(&robot(), 20.0, 0.1, &near, Motion::accelerating(Vec2::new(-15.0, 0.0)), 3);
+    let (s, y) = orca_fl.evaluate(
+        &robot(),
+        20.0,
+        0.1,
+        &near,
+        Motion::accelerating(Vec2::new(-15.0, 0.0)),
+        3,
+    );
     assert!(s > 0.5, "responsibility {s}");
     assert!(y > 1.0, "an accelerating neighbour is predicted faster: {y}");
 }
@@ -86,12 +93,16 @@ fn nearest_only_shapes_one_neighbour() {
         Neighbor::reciprocal(Vec2::new(8.0, 3.0), Vec2::new(-5.0, 0.0), 2.0),
     ];
     let motions = [Motion::default(); 2];
-    controllers::orca_fl(&settings, 15.0).unwrap().shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 2, &motions);
+    controllers::orca_fl(&settings, 15.0)
+        .unwrap()
+        .shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 2, &motions);
     assert!(neighbors[0].predicted_velocity.is_some());
     assert_eq!(neighbors[1].responsibility, 0.5);
     assert_eq!(neighbors[1].predicted_velocity, None);
     settings.neighbors = FuzzyNeighbors::All;
-    controllers::orca_fl(&settings, 15.0).unwrap().shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 2, &motions);
+    controllers::orca_fl(&settings, 15.0)
+        .unwrap()
+        .shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 2, &motions);
     assert!(neighbors[1].predicted_velocity.is_some());
 }
 
@@ -162,10 +173,7 @@ fn pair_member(position: Vec2, velocity: Vec2, acceleration: Vec2) -> (Robot, Mo
             velocity,
             ..robot()
         },
-        Motion {
-            acceleration,
-            ..own()
-        },
+        Motion { acceleration, ..own() },
     )
 }
 
@@ -232,13 +240,21 @@ fn reachable_prediction_stays_within_the_neighbours_limits() {
     };
     let shape = |fuzzy: &Fuzzy| {
         let mut neighbors = [near];
-        controllers::orca_fl(fuzzy, 15.0).unwrap().shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 1, &[speeding_up]);
+        controllers::orca_fl(fuzzy, 15.0)
+            .unwrap()
+            .shape(&robot(), &own(), 0.1, 0.1, &mut neighbors, 1, &[speeding_up]);
         neighbors[0].predicted_velocity.unwrap()
     };
     let paper = shape(&Fuzzy::default());
     let reachable = shape(&Fuzzy::default().robust());
-    assert!((paper - near.velocity).length() > 20.0 * 0.1 + 0.5, "the paper's: {paper}");
+    assert!(
+        (paper - near.velocity).length() > 20.0 * 0.1 + 0.5,
+        "the paper's: {paper}"
+    );
     assert!((reachable - near.velocity).length() <= 20.0 * 0.1 + 1e-4, "{reachable}");
     assert!(reachable.length() <= 10.0 + 1e-4, "{reachable}");
-    assert!(reachable.x < near.velocity.x, "an accelerating neighbour is predicted faster: {reachable}");
+    assert!(
+        reachable.x < near.velocity.x,
+        "an accelerating neighbour is predicted faster: {reachable}"
+    );
 }

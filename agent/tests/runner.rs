@@ -14,7 +14,10 @@ fn every_builtin_scenario_runs_to_its_end() {
         assert!(runner.tick() > 0, "{name}");
         for (spec, body) in scenario.robots.iter().zip(runner.bodies()) {
             assert!(body.position.is_finite() && body.velocity.is_finite(), "{name}");
-            assert!(body.position.distance(spec.start) > 1.0, "{name}: a robot never left its start");
+            assert!(
+                body.position.distance(spec.start) > 1.0,
+                "{name}: a robot never left its start"
+            );
         }
     }
 }
@@ -22,11 +25,22 @@ fn every_builtin_scenario_runs_to_its_end() {
 /// The paper's experiments at 10 m/s and RVO2's circle end with every robot at its goal.
 #[test]
 fn circle_and_paper_experiments_arrive() {
-    for name in ["circle", "blocks", "pillars", "moving-square", "moving-disc", "rvo2-circle"] {
+    for name in [
+        "circle",
+        "blocks",
+        "pillars",
+        "moving-square",
+        "moving-disc",
+        "rvo2-circle",
+    ] {
         let scenario = Scenario::load(name).unwrap();
         let mut runner = Runner::new(&scenario);
         runner.run(|_| {});
-        assert!(runner.all_arrived(), "{name}: not all arrived in {} steps", runner.tick());
+        assert!(
+            runner.all_arrived(),
+            "{name}: not all arrived in {} steps",
+            runner.tick()
+        );
     }
 }
 
@@ -37,7 +51,13 @@ fn runs_are_bit_identical() {
     let trace = |scenario: &Scenario| {
         let mut runner = Runner::new(scenario);
         let mut states = Vec::new();
-        runner.run(|r| states.extend(r.bodies().iter().map(|b| (b.position.to_array(), b.velocity.to_array()))));
+        runner.run(|r| {
+            states.extend(
+                r.bodies()
+                    .iter()
+                    .map(|b| (b.position.to_array(), b.velocity.to_array())),
+            )
+        });
         states
     };
     assert_eq!(trace(&scenario), trace(&scenario));

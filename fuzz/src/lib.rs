@@ -11,13 +11,13 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use glam::Vec2;
+use proto::RunId;
 use proto::batch::{Batch, BatchBuilder};
 use proto::codec::{self, Acceptance};
 use proto::message::{
-    Algorithm, Broadcast, Clock, Command, Control, ControlKind, Frame, Header, LostSet, MediumMode, Message, PROTOCOL_VERSION, Peer,
-    Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
+    Algorithm, Broadcast, Clock, Command, Control, ControlKind, Frame, Header, LostSet, MediumMode, Message,
+    PROTOCOL_VERSION, Peer, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
 };
-use proto::RunId;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use world::scenario::Scenario;
@@ -88,8 +88,14 @@ pub fn seeds(target: Target) -> Vec<Vec<u8>> {
             empty.push(2, b"");
             vec![batch.to_bytes(), empty.to_bytes(), BatchBuilder::new(0).to_bytes()]
         }
-        Target::Fis => vec![agent::controllers::FLC1.as_bytes().to_vec(), agent::controllers::FLC2.as_bytes().to_vec()],
-        Target::Scenario => world::scenario::BUILTIN.iter().map(|(_, text)| text.as_bytes().to_vec()).collect(),
+        Target::Fis => vec![
+            agent::controllers::FLC1.as_bytes().to_vec(),
+            agent::controllers::FLC2.as_bytes().to_vec(),
+        ],
+        Target::Scenario => world::scenario::BUILTIN
+            .iter()
+            .map(|(_, text)| text.as_bytes().to_vec())
+            .collect(),
     }
 }
 
@@ -111,7 +117,10 @@ fn messages() -> Vec<(Peer, Message)> {
         lost: false,
         commanded: Vec2::new(-1.0, 0.5),
         fallback: true,
-        nearest: Some(proto::message::Share { neighbor: 2, share: 0.5 }),
+        nearest: Some(proto::message::Share {
+            neighbor: 2,
+            share: 0.5,
+        }),
         belief_error: Some(0.03),
     };
     vec![
@@ -134,7 +143,10 @@ fn messages() -> Vec<(Peer, Message)> {
                 robot: 3,
                 velocity: Vec2::new(2.0, -1.0),
                 fallback: false,
-                nearest: Some(proto::message::Share { neighbor: 4, share: 0.25 }),
+                nearest: Some(proto::message::Share {
+                    neighbor: 4,
+                    share: 0.25,
+                }),
             }),
         ),
         (
@@ -158,7 +170,12 @@ fn messages() -> Vec<(Peer, Message)> {
         (
             Peer::World,
             Message::Frame(Frame {
-                broadcasts: (0..robots as u32).map(|robot| Broadcast { sent: 6, state: State { robot, ..state } }).collect(),
+                broadcasts: (0..robots as u32)
+                    .map(|robot| Broadcast {
+                        sent: 6,
+                        state: State { robot, ..state },
+                    })
+                    .collect(),
             }),
         ),
         (

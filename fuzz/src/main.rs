@@ -59,7 +59,10 @@ fn main() -> ExitCode {
             }
         },
     };
-    let corpus_dir = args.corpus.clone().unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("corpus"));
+    let corpus_dir = args
+        .corpus
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("corpus"));
     let mut failed = false;
     println!("| target | corpus | cases | accepted | panics | slowest (us) | took (s) |");
     println!("|---|---|---|---|---|---|---|");
@@ -71,7 +74,9 @@ fn main() -> ExitCode {
                 return ExitCode::FAILURE;
             }
         };
-        let outcome = fuzz::fuzz(target, &corpus, args.cases, args.seed, |done| eprint!("\r{}: {done}", target.name()));
+        let outcome = fuzz::fuzz(target, &corpus, args.cases, args.seed, |done| {
+            eprint!("\r{}: {done}", target.name())
+        });
         eprint!("\r");
         println!(
             "| {} | {} | {} | {} | {} | {} | {:.1} |",
@@ -98,7 +103,12 @@ fn main() -> ExitCode {
             let path = args.crashes.join(format!("{}-slowest", target.name()));
             let _ = std::fs::create_dir_all(&args.crashes);
             let _ = std::fs::write(&path, &outcome.slowest.1);
-            eprintln!("orca-fuzz: {} took {:?} on {}", target.name(), outcome.slowest.0, path.display());
+            eprintln!(
+                "orca-fuzz: {} took {:?} on {}",
+                target.name(),
+                outcome.slowest.0,
+                path.display()
+            );
         }
     }
     if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS }

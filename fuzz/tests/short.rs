@@ -12,8 +12,19 @@ fn every_decoder_survives_a_short_fuzzing_run() {
     for target in Target::ALL {
         let corpus = fuzz::corpus(target, Some(&corpus_dir)).unwrap();
         let outcome = fuzz::fuzz(target, &corpus, 5_000, 7, |_| {});
-        assert!(outcome.panics.is_empty(), "{}: {} panics, the first on {:?}", target.name(), outcome.panics.len(), outcome.panics[0]);
-        assert!(outcome.slowest.0 < Duration::from_secs(2), "{}: a decode took {:?}", target.name(), outcome.slowest.0);
+        assert!(
+            outcome.panics.is_empty(),
+            "{}: {} panics, the first on {:?}",
+            target.name(),
+            outcome.panics.len(),
+            outcome.panics[0]
+        );
+        assert!(
+            outcome.slowest.0 < Duration::from_secs(2),
+            "{}: a decode took {:?}",
+            target.name(),
+            outcome.slowest.0
+        );
         // Mutations must reach past the first check: some inputs decode.
         assert!(outcome.accepted > 0, "{}: nothing decoded", target.name());
     }
@@ -27,7 +38,11 @@ fn the_corpus_holds_the_built_in_seeds() {
     for target in Target::ALL {
         let corpus = fuzz::corpus(target, Some(&corpus_dir)).unwrap();
         for (index, seed) in fuzz::seeds(target).iter().enumerate() {
-            assert!(corpus.contains(seed), "{}: seed {index} is not in the corpus: run `orca-fuzz --write-corpus fuzz/corpus`", target.name());
+            assert!(
+                corpus.contains(seed),
+                "{}: seed {index} is not in the corpus: run `orca-fuzz --write-corpus fuzz/corpus`",
+                target.name()
+            );
         }
     }
 }

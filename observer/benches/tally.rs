@@ -41,10 +41,7 @@ fn tally(c: &mut Criterion) {
     for (name, from) in [("circle-1000-start", 0), ("circle-1000-halfway", 400)] {
         let (scenario, ticks) = circle(1000, from, 20);
         group.throughput(Throughput::Elements(ticks.len() as u64));
-        for (label, broad_phase) in [
-            ("grid", BroadPhase::Grid),
-            ("all-pairs", BroadPhase::AllPairs),
-        ] {
+        for (label, broad_phase) in [("grid", BroadPhase::Grid), ("all-pairs", BroadPhase::AllPairs)] {
             group.bench_function(format!("{name}/{label}"), |b| {
                 b.iter_batched(
                     || {

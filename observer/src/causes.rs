@@ -138,7 +138,11 @@ impl CauseCounts {
             .filter(|&&cause| self.get(cause) > 0)
             .map(|&cause| format!("{} {}", cause.name(), self.get(cause)))
             .collect();
-        if parts.is_empty() { "-".to_string() } else { parts.join(", ") }
+        if parts.is_empty() {
+            "-".to_string()
+        } else {
+            parts.join(", ")
+        }
     }
 }
 
@@ -204,12 +208,26 @@ impl Classifier {
         Classifier {
             radius: robots.iter().map(|robot| robot.params.radius).collect(),
             params: robots.iter().map(|robot| robot.params).collect(),
-            range: scenario.all_neighbor_limits().into_iter().map(|(range, _)| range).collect(),
-            mover_radius: scenario.movers.iter().map(|mover| mover.shape.bounding_radius()).collect(),
+            range: scenario
+                .all_neighbor_limits()
+                .into_iter()
+                .map(|(range, _)| range)
+                .collect(),
+            mover_radius: scenario
+                .movers
+                .iter()
+                .map(|mover| mover.shape.bounding_radius())
+                .collect(),
             mover_range: scenario.sensing.range,
             margin: robots
                 .iter()
-                .map(|_| if avoidance.uncertainty { avoidance.margin_sigmas * sigma } else { 0.0 })
+                .map(|_| {
+                    if avoidance.uncertainty {
+                        avoidance.margin_sigmas * sigma
+                    } else {
+                        0.0
+                    }
+                })
                 .collect(),
             // A tenth of a step's change: what belief noise makes of a reachable command.
             unreached: robots
@@ -225,7 +243,10 @@ impl Classifier {
     /// reported of the step to them. Slices of the wrong length are ignored (the tally
     /// reports those).
     pub fn record(&mut self, bodies: &[Body], reported: &[Reported], movers: &[Body]) {
-        if bodies.len() != self.radius.len() || reported.len() != self.radius.len() || movers.len() != self.mover_radius.len() {
+        if bodies.len() != self.radius.len()
+            || reported.len() != self.radius.len()
+            || movers.len() != self.mover_radius.len()
+        {
             return;
         }
         let mut record = if self.history.len() == HISTORY_TICKS {
@@ -289,7 +310,10 @@ impl Classifier {
         };
         let window = self.history.iter().rev().take(WINDOW_TICKS);
         let pair: Vec<usize> = std::iter::once(robot).chain(other).collect();
-        if window.clone().any(|record| pair.iter().any(|&id| record.reported[id].lost)) {
+        if window
+            .clone()
+            .any(|record| pair.iter().any(|&id| record.reported[id].lost))
+        {
             return plain(Cause::Lost);
         }
         if let Some(other) = other
@@ -302,7 +326,10 @@ impl Classifier {
                 braking_distance: Some(braking_distance),
             };
         }
-        if window.clone().any(|record| pair.iter().any(|&id| record.reported[id].fallback)) {
+        if window
+            .clone()
+            .any(|record| pair.iter().any(|&id| record.reported[id].fallback))
+        {
             return plain(Cause::Infeasible);
         }
         let missed = |record: &Record, id: usize| {
@@ -312,7 +339,10 @@ impl Classifier {
             return plain(Cause::Unreached);
         }
         let off = |record: &Record| {
-            let error: f32 = pair.iter().map(|&id| record.reported[id].belief_error.unwrap_or(0.0)).sum();
+            let error: f32 = pair
+                .iter()
+                .map(|&id| record.reported[id].belief_error.unwrap_or(0.0))
+                .sum();
             let margin: f32 = pair.iter().map(|&id| self.margin[id]).sum();
             error > margin
         };
@@ -338,12 +368,17 @@ impl Classifier {
     /// toward the mover, the mover going on as it went.
     fn mover_entry(&self, robot: usize, mover: usize) -> Option<(f32, f32)> {
         let reach = self.mover_range + self.mover_radius[mover];
-        let record = self.entered(|record| record.bodies[robot].position.distance(record.movers[mover].position) <= reach)?;
+        let record =
+            self.entered(|record| record.bodies[robot].position.distance(record.movers[mover].position) <= reach)?;
         let (a, m) = (record.bodies[robot], record.movers[mover]);
         let toward = (m.position - a.position).normalize_or_zero();
         let approach = a.velocity.dot(toward).max(0.0);
         let params = &self.params[robot];
-        let braking_time = if params.max_accel.is_finite() { approach / params.max_accel } else { 0.0 };
+        let braking_time = if params.max_accel.is_finite() {
+            approach / params.max_accel
+        } else {
+            0.0
+        };
         let closing = params.braking_distance(approach) + (-m.velocity.dot(toward)).max(0.0) * braking_time;
         let gap = a.position.distance(m.position) - self.radius[robot] - self.mover_radius[mover];
         Some((gap, closing))
@@ -362,7 +397,8 @@ impl Classifier {
     /// braking at its limit from the speed at which it approached the other.
     fn entry(&self, robot: usize, other: usize) -> Option<(f32, f32)> {
         let range = self.range[robot].max(self.range[other]);
-        let record = self.entered(|record| record.bodies[robot].position.distance(record.bodies[other].position) < range)?;
+        let record =
+            self.entered(|record| record.bodies[robot].position.distance(record.bodies[other].position) < range)?;
         let (a, b) = (record.bodies[robot], record.bodies[other]);
         let toward = (b.position - a.position).normalize_or_zero();
         let gap = a.position.distance(b.position) - self.radius[robot] - self.radius[other];
@@ -402,7 +438,12 @@ mod tests {
 
     /// Two robots closing at 10 m/s each from 40 m apart: feeds the history, with `report`
     /// saying what each robot reported at each tick.
-    fn approach(classifier: &mut Classifier, ticks: usize, gap_at: impl Fn(usize) -> f32, report: impl Fn(usize) -> [Reported; 2]) {
+    fn approach(
+        classifier: &mut Classifier,
+        ticks: usize,
+        gap_at: impl Fn(usize) -> f32,
+        report: impl Fn(usize) -> [Reported; 2],
+    ) {
         for tick in 0..ticks {
             let half = (gap_at(tick) + 2.0) / 2.0;
             let bodies = [body(20.0 - half, 10.0), body(20.0 + half, -10.0)];
@@ -413,7 +454,13 @@ mod tests {
                 }
                 reported
             });
-            let reported = [reported[0], Reported { commanded: -reported[1].commanded, ..reported[1] }];
+            let reported = [
+                reported[0],
+                Reported {
+                    commanded: -reported[1].commanded,
+                    ..reported[1]
+                },
+            ];
             classifier.record(&bodies, &reported, &[]);
         }
     }
@@ -422,10 +469,19 @@ mod tests {
     fn a_neighbour_entering_range_inside_both_braking_distances_is_unavoidable() {
         // 15 m range; at 10 m/s and 10 m/s² each needs 5 m to stop: in range at a 9 m gap.
         let mut classifier = Classifier::new(&scenario(""));
-        approach(&mut classifier, 8, |tick| 39.0 - 5.0 * tick as f32, |_| [Reported::default(); 2]);
+        approach(
+            &mut classifier,
+            8,
+            |tick| 39.0 - 5.0 * tick as f32,
+            |_| [Reported::default(); 2],
+        );
         let diagnosis = classifier.classify(&event());
         assert_eq!(diagnosis.cause, Cause::Unavoidable, "{diagnosis:?}");
-        assert_eq!((diagnosis.entry_gap, diagnosis.braking_distance), (Some(9.0), Some(10.0)), "{diagnosis:?}");
+        assert_eq!(
+            (diagnosis.entry_gap, diagnosis.braking_distance),
+            (Some(9.0), Some(10.0)),
+            "{diagnosis:?}"
+        );
         assert_eq!(classifier.counts().unavoidable, 1);
     }
 
@@ -435,9 +491,20 @@ mod tests {
         let mut classifier = Classifier::new(&scenario("[avoidance]\nhorizon = \"physical\"\n"));
         let fallback_at_the_end = |tick| {
             let fallback = tick >= 8;
-            [Reported { fallback, ..Reported::default() }, Reported::default()]
+            [
+                Reported {
+                    fallback,
+                    ..Reported::default()
+                },
+                Reported::default(),
+            ]
         };
-        approach(&mut classifier, 14, |tick| 52.0 - 4.0 * tick as f32, fallback_at_the_end);
+        approach(
+            &mut classifier,
+            14,
+            |tick| 52.0 - 4.0 * tick as f32,
+            fallback_at_the_end,
+        );
         assert_eq!(classifier.classify(&event()).cause, Cause::Infeasible);
     }
 
@@ -447,30 +514,76 @@ mod tests {
         let gap = |tick: usize| 52.0 - 4.0 * tick as f32;
         // A command not reached.
         let mut classifier = Classifier::new(&scenario(horizon));
-        approach(&mut classifier, 14, gap, |_| [Reported { commanded: Vec2::new(4.0, 0.0), ..Reported::default() }, Reported::default()]);
+        approach(&mut classifier, 14, gap, |_| {
+            [
+                Reported {
+                    commanded: Vec2::new(4.0, 0.0),
+                    ..Reported::default()
+                },
+                Reported::default(),
+            ]
+        });
         assert_eq!(classifier.classify(&event()).cause, Cause::Unreached);
         // Positions off by more than no margin.
         let mut classifier = Classifier::new(&scenario(horizon));
-        approach(&mut classifier, 14, gap, |_| [Reported { belief_error: Some(0.05), ..Reported::default() }, Reported::default()]);
+        approach(&mut classifier, 14, gap, |_| {
+            [
+                Reported {
+                    belief_error: Some(0.05),
+                    ..Reported::default()
+                },
+                Reported::default(),
+            ]
+        });
         assert_eq!(classifier.classify(&event()).cause, Cause::Sensing);
         // Within the margin (3 x 5 cm each), it is no sensing failure.
         let mut classifier = Classifier::new(&scenario("[avoidance]\nhorizon = \"physical\"\nuncertainty = true\n"));
-        approach(&mut classifier, 14, gap, |_| [Reported { belief_error: Some(0.05), ..Reported::default() }, Reported::default()]);
+        approach(&mut classifier, 14, gap, |_| {
+            [
+                Reported {
+                    belief_error: Some(0.05),
+                    ..Reported::default()
+                },
+                Reported::default(),
+            ]
+        });
         assert_eq!(classifier.classify(&event()).cause, Cause::Unexplained);
         // Each other's nearest with shares of 0.3 and 0.4.
         let mut classifier = Classifier::new(&scenario(horizon));
         approach(&mut classifier, 14, gap, |_| {
             [
-                Reported { nearest: Some((1, 0.3)), ..Reported::default() },
-                Reported { nearest: Some((0, 0.4)), ..Reported::default() },
+                Reported {
+                    nearest: Some((1, 0.3)),
+                    ..Reported::default()
+                },
+                Reported {
+                    nearest: Some((0, 0.4)),
+                    ..Reported::default()
+                },
             ]
         });
         assert_eq!(classifier.classify(&event()).cause, Cause::Shares);
         // A lost robot comes first of all.
         let mut classifier = Classifier::new(&scenario(""));
-        approach(&mut classifier, 10, |tick| 38.0 - 4.0 * tick as f32, |_| [Reported::default(), Reported { lost: true, ..Reported::default() }]);
+        approach(
+            &mut classifier,
+            10,
+            |tick| 38.0 - 4.0 * tick as f32,
+            |_| {
+                [
+                    Reported::default(),
+                    Reported {
+                        lost: true,
+                        ..Reported::default()
+                    },
+                ]
+            },
+        );
         assert_eq!(classifier.classify(&event()).cause, Cause::Lost);
-        let mover = CollisionEvent { with: Other::Mover(0), ..event() };
+        let mover = CollisionEvent {
+            with: Other::Mover(0),
+            ..event()
+        };
         // No such mover in this scenario: it is still a mover's.
         assert_eq!(classifier.classify(&mover).cause, Cause::Mover);
         assert_eq!(classifier.counts().display(), "lost 1, mover 1");
@@ -479,7 +592,12 @@ mod tests {
     #[test]
     fn robots_in_range_from_the_start_did_not_come_in_too_close() {
         let mut classifier = Classifier::new(&scenario(""));
-        approach(&mut classifier, 3, |tick| 12.0 - 4.0 * tick as f32, |_| [Reported::default(); 2]);
+        approach(
+            &mut classifier,
+            3,
+            |tick| 12.0 - 4.0 * tick as f32,
+            |_| [Reported::default(); 2],
+        );
         assert_eq!(classifier.classify(&event()).cause, Cause::Unexplained);
     }
 }
@@ -503,12 +621,26 @@ mod mover_tests {
             // Closing at 38 m/s from 99 m apart, 3.8 m a tick.
             for tick in 0..26 {
                 let t = tick as f32 * 0.1;
-                let robot = Body { position: Vec2::new(30.0 * t, 0.0), velocity: Vec2::new(30.0, 0.0) };
-                let mover = Body { position: Vec2::new(100.0 - 8.0 * t, 0.0), velocity: Vec2::new(-8.0, 0.0) };
-                let reported = Reported { commanded: robot.velocity, ..Reported::default() };
+                let robot = Body {
+                    position: Vec2::new(30.0 * t, 0.0),
+                    velocity: Vec2::new(30.0, 0.0),
+                };
+                let mover = Body {
+                    position: Vec2::new(100.0 - 8.0 * t, 0.0),
+                    velocity: Vec2::new(-8.0, 0.0),
+                };
+                let reported = Reported {
+                    commanded: robot.velocity,
+                    ..Reported::default()
+                };
                 classifier.record(&[robot], &[reported], &[mover]);
             }
-            let event = CollisionEvent { tick: 25, time_s: 2.5, robot: 0, with: Other::Mover(0) };
+            let event = CollisionEvent {
+                tick: 25,
+                time_s: 2.5,
+                robot: 0,
+                with: Other::Mover(0),
+            };
             let diagnosis = classifier.classify(&event);
             assert_eq!(diagnosis.cause, cause, "range {range}: {diagnosis:?}");
         }

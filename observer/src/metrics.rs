@@ -227,16 +227,8 @@ impl Tally {
             dt: scenario.dt,
             tolerance: settings.tolerance.max(0.0),
             goals: scenario.robots.iter().map(|r| r.goal).collect(),
-            goal_tolerance: scenario
-                .robots
-                .iter()
-                .map(|r| r.params.goal_tolerance)
-                .collect(),
-            arrival_speed: scenario
-                .robots
-                .iter()
-                .map(|r| r.params.arrival_speed)
-                .collect(),
+            goal_tolerance: scenario.robots.iter().map(|r| r.params.goal_tolerance).collect(),
+            arrival_speed: scenario.robots.iter().map(|r| r.params.arrival_speed).collect(),
             mover_count: scenario.movers.len(),
             detector: Detector::new(scenario, settings.tolerance, settings.broad_phase),
             previous: None,
@@ -298,11 +290,7 @@ impl Tally {
 
         let robot_valid: Vec<bool> = robots.iter().map(valid).collect();
         let mover_valid: Vec<bool> = movers.iter().map(valid).collect();
-        self.invalid_states += robot_valid
-            .iter()
-            .chain(&mover_valid)
-            .filter(|v| !**v)
-            .count() as u64;
+        self.invalid_states += robot_valid.iter().chain(&mover_valid).filter(|v| !**v).count() as u64;
 
         // Collisions.
         let travel = |now: &Body, now_valid: bool, before: Option<(&Body, bool)>| {
@@ -318,18 +306,11 @@ impl Tally {
         self.robot_travel.clear();
         self.mover_travel.clear();
         for id in 0..count {
-            let before = self
-                .previous
-                .as_ref()
-                .map(|p| (&p.robots[id], p.robot_valid[id]));
-            self.robot_travel
-                .push(travel(&robots[id], robot_valid[id], before));
+            let before = self.previous.as_ref().map(|p| (&p.robots[id], p.robot_valid[id]));
+            self.robot_travel.push(travel(&robots[id], robot_valid[id], before));
         }
         for index in 0..movers.len() {
-            let before = self
-                .previous
-                .as_ref()
-                .map(|p| (&p.movers[index], p.mover_valid[index]));
+            let before = self.previous.as_ref().map(|p| (&p.movers[index], p.mover_valid[index]));
             self.mover_travel
                 .push(travel(&movers[index], mover_valid[index], before));
         }
@@ -341,17 +322,11 @@ impl Tally {
                     .zip(&robot_valid)
                     .map(|(body, ok)| ok.then_some(body.position))
                     .collect();
-                self.detector
-                    .closest_gap(&positions)
-                    .map_or(0.0, |c| c.gap.max(0.0))
+                self.detector.closest_gap(&positions).map_or(0.0, |c| c.gap.max(0.0))
             }
         };
-        self.detector.sweep(
-            &self.robot_travel,
-            &self.mover_travel,
-            reach,
-            &mut self.contacts,
-        );
+        self.detector
+            .sweep(&self.robot_travel, &self.mover_travel, reach, &mut self.contacts);
 
         let last_tick = self.previous.as_ref().map_or(tick, |p| p.tick);
         let span = (tick - last_tick) as f64;
@@ -550,17 +525,12 @@ impl Tally {
 
     /// Whether robot `id` is oscillating at its goal (see [`OSCILLATION_EXITS`]).
     pub fn is_oscillating(&self, id: usize) -> bool {
-        self.goal_exits
-            .get(id)
-            .is_some_and(|&exits| exits >= OSCILLATION_EXITS)
+        self.goal_exits.get(id).is_some_and(|&exits| exits >= OSCILLATION_EXITS)
     }
 
     /// Robots oscillating at their goals.
     pub fn oscillating_count(&self) -> usize {
-        self.goal_exits
-            .iter()
-            .filter(|&&e| e >= OSCILLATION_EXITS)
-            .count()
+        self.goal_exits.iter().filter(|&&e| e >= OSCILLATION_EXITS).count()
     }
 
     /// Distance each robot travelled (m), summed over the ticks.

@@ -54,18 +54,15 @@ pub fn register_font() -> Result<(), FontError> {
     static REGISTERED: OnceLock<Result<(), FontError>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {
-            let path =
-                std::env::var("ORCA_SWARM_FONT").unwrap_or_else(|_| DEFAULT_FONT.to_string());
+            let path = std::env::var("ORCA_SWARM_FONT").unwrap_or_else(|_| DEFAULT_FONT.to_string());
             let bytes = std::fs::read(&path).map_err(|error| FontError {
                 path: path.clone(),
                 reason: format!("cannot read it: {error}"),
             })?;
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| {
-                FontError {
-                    path,
-                    reason: "not a usable TrueType font".into(),
-                }
+            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| FontError {
+                path,
+                reason: "not a usable TrueType font".into(),
             })
         })
         .clone()
@@ -118,9 +115,11 @@ impl Paths {
             }
         }
         for (path, mover) in paths.movers.iter_mut().zip(&scenario.movers) {
-            path.extend(ticks.iter().map(|&(_, time)| {
-                mover_pose(mover, f64::from(mover.speed) * f64::from(time)).position
-            }));
+            path.extend(
+                ticks
+                    .iter()
+                    .map(|&(_, time)| mover_pose(mover, f64::from(mover.speed) * f64::from(time)).position),
+            );
         }
         paths
     }
@@ -178,16 +177,8 @@ impl Default for PlotOptions {
 }
 
 /// Draws the trajectories to `out`, SVG or PNG by its extension.
-pub fn draw(
-    scenario: &Scenario,
-    paths: &Paths,
-    out: &Path,
-    options: &PlotOptions,
-) -> Result<(), PlotError> {
-    let extension = out
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
+pub fn draw(scenario: &Scenario, paths: &Paths, out: &Path, options: &PlotOptions) -> Result<(), PlotError> {
+    let extension = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let png = match extension.as_deref() {
         Some("svg") => false,
         Some("png") => true,
@@ -195,10 +186,7 @@ pub fn draw(
     };
     register_font().map_err(PlotError::Font)?;
     let layout = Layout::new(scenario, paths, options.width);
-    let title = options
-        .title
-        .clone()
-        .unwrap_or_else(|| scenario.name.clone());
+    let title = options.title.clone().unwrap_or_else(|| scenario.name.clone());
     let size = (layout.width, layout.height);
     if png {
         draw_on(
@@ -240,11 +228,7 @@ impl Layout {
     fn new(scenario: &Scenario, paths: &Paths, width: u32) -> Layout {
         let width = width.clamp(200, 8000);
         let mut points: Vec<Vec2> = Vec::new();
-        let largest_radius = scenario
-            .robots
-            .iter()
-            .map(|r| r.params.radius)
-            .fold(0.0, f32::max);
+        let largest_radius = scenario.robots.iter().map(|r| r.params.radius).fold(0.0, f32::max);
         points.extend(scenario.robots.iter().flat_map(|r| [r.start, r.goal]));
         points.extend(paths.robots.iter().flatten());
         for obstacle in &scenario.obstacles {
@@ -303,9 +287,7 @@ fn thinned(path: &[Vec2], resolution: f32) -> Vec<(f64, f64)> {
             kept.push(p);
         }
     }
-    kept.iter()
-        .map(|p| (f64::from(p.x), f64::from(p.y)))
-        .collect()
+    kept.iter().map(|p| (f64::from(p.x), f64::from(p.y))).collect()
 }
 
 fn disc_points(center: Vec2, radius: f32) -> Vec<(f64, f64)> {
@@ -373,10 +355,7 @@ fn draw_on<DB: DrawingBackend>(
                 .map_err(failed)?;
         } else {
             chart
-                .draw_series(std::iter::once(Polygon::new(
-                    outline,
-                    obstacle_fill.filled(),
-                )))
+                .draw_series(std::iter::once(Polygon::new(outline, obstacle_fill.filled())))
                 .map_err(failed)?;
         }
     }
@@ -390,11 +369,7 @@ fn draw_on<DB: DrawingBackend>(
                 mover_color.mix(0.6).stroke_width(1),
             )))
             .map_err(failed)?;
-        let Some(last) = path
-            .last()
-            .copied()
-            .or_else(|| mover.waypoints.first().copied())
-        else {
+        let Some(last) = path.last().copied().or_else(|| mover.waypoints.first().copied()) else {
             continue;
         };
         let shape = match &mover.shape {
@@ -405,10 +380,7 @@ fn draw_on<DB: DrawingBackend>(
                 .collect(),
         };
         chart
-            .draw_series(std::iter::once(Polygon::new(
-                shape,
-                mover_color.mix(0.45).filled(),
-            )))
+            .draw_series(std::iter::once(Polygon::new(shape, mover_color.mix(0.45).filled())))
             .map_err(failed)?;
     }
 
@@ -416,10 +388,7 @@ fn draw_on<DB: DrawingBackend>(
         let color = Palette99::pick(id).to_rgba();
         let line = thinned(path, layout.resolution);
         chart
-            .draw_series(std::iter::once(PathElement::new(
-                line,
-                color.stroke_width(1),
-            )))
+            .draw_series(std::iter::once(PathElement::new(line, color.stroke_width(1))))
             .map_err(failed)?;
         let start = (f64::from(spec.start.x), f64::from(spec.start.y));
         let goal = (f64::from(spec.goal.x), f64::from(spec.goal.y));

@@ -153,11 +153,7 @@ impl Report {
             .collect();
         let succeeded = per_robot.iter().filter(|r| r.at_goal && !r.lost).count();
         let share = |count: usize| {
-            if robots == 0 {
-                0.0
-            } else {
-                count as f64 / robots as f64
-            }
+            if robots == 0 { 0.0 } else { count as f64 / robots as f64 }
         };
         let events = tally.events();
         Report {
@@ -210,8 +206,7 @@ impl Report {
     /// The report as pretty JSON.
     pub fn to_json(&self) -> String {
         // A struct of numbers, strings and options: serialising it cannot fail.
-        serde_json::to_string_pretty(self)
-            .unwrap_or_else(|error| format!("{{\"error\": \"{error}\"}}"))
+        serde_json::to_string_pretty(self).unwrap_or_else(|error| format!("{{\"error\": \"{error}\"}}"))
     }
 
     /// The summary table printed on stdout: one quantity a line, names aligned.
@@ -249,9 +244,7 @@ impl Report {
                 "collisions",
                 format!(
                     "{} ({} robot-robot, {} robot-obstacle)",
-                    self.collisions.total,
-                    self.collisions.robot_robot,
-                    self.collisions.robot_obstacle
+                    self.collisions.total, self.collisions.robot_robot, self.collisions.robot_obstacle
                 ),
             ),
             ("collision causes", self.collision_causes.display()),
@@ -269,10 +262,7 @@ impl Report {
                     self.arrived, self.robots, self.at_goal
                 ),
             ),
-            (
-                "success rate",
-                format!("{}%", human(100.0 * self.success_rate)),
-            ),
+            ("success rate", format!("{}%", human(100.0 * self.success_rate))),
             ("lost", self.lost.to_string()),
             ("oscillating", self.oscillating.to_string()),
             ("min separation", separation),
@@ -284,16 +274,10 @@ impl Report {
                 "max accel seen",
                 format!("{} m/s²", human(f64::from(self.max_accel_seen))),
             ),
-            (
-                "mean path length",
-                format!("{} m", human(self.mean_path_length)),
-            ),
+            ("mean path length", format!("{} m", human(self.mean_path_length))),
             (
                 "rejected messages",
-                format!(
-                    "{} (invalid states: {})",
-                    self.rejected_messages, self.invalid_states
-                ),
+                format!("{} (invalid states: {})", self.rejected_messages, self.invalid_states),
             ),
             (
                 "commands refused",
@@ -321,11 +305,7 @@ impl Report {
     /// The header and separator lines of a Markdown table of reports.
     pub fn markdown_header() -> String {
         let header = MARKDOWN_COLUMNS.join(" | ");
-        let rule = MARKDOWN_COLUMNS
-            .iter()
-            .map(|_| "---")
-            .collect::<Vec<_>>()
-            .join(" | ");
+        let rule = MARKDOWN_COLUMNS.iter().map(|_| "---").collect::<Vec<_>>().join(" | ");
         format!("| {header} |\n| {rule} |\n")
     }
 

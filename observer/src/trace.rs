@@ -33,20 +33,14 @@ impl<W: Write> TraceWriter<W> {
         let time = tick_time(tick, self.dt);
         for (id, body) in bodies.iter().enumerate() {
             let (p, v) = (body.position, body.velocity);
-            writeln!(
-                self.out,
-                "{tick},{time},{id},{},{},{},{}",
-                p.x, p.y, v.x, v.y
-            )?;
+            writeln!(self.out, "{tick},{time},{id},{},{},{},{}", p.x, p.y, v.x, v.y)?;
         }
         Ok(())
     }
 
     /// Flushes the buffer and gives the writer back.
     pub fn finish(self) -> io::Result<W> {
-        self.out
-            .into_inner()
-            .map_err(io::IntoInnerError::into_error)
+        self.out.into_inner().map_err(io::IntoInnerError::into_error)
     }
 }
 
@@ -96,11 +90,7 @@ impl std::error::Error for TraceError {}
 /// Reads a trace written by [`TraceWriter`].
 pub fn read_trace(input: impl BufRead) -> Result<Vec<TraceRow>, TraceError> {
     let mut lines = input.lines();
-    let header = lines
-        .next()
-        .transpose()
-        .map_err(TraceError::Io)?
-        .unwrap_or_default();
+    let header = lines.next().transpose().map_err(TraceError::Io)?.unwrap_or_default();
     if header.trim_end() != HEADER {
         return Err(TraceError::Header(header));
     }
@@ -111,10 +101,7 @@ pub fn read_trace(input: impl BufRead) -> Result<Vec<TraceRow>, TraceError> {
         if line.trim().is_empty() {
             continue;
         }
-        rows.push(parse_row(&line).map_err(|message| TraceError::Row {
-            line: number,
-            message,
-        })?);
+        rows.push(parse_row(&line).map_err(|message| TraceError::Row { line: number, message })?);
     }
     Ok(rows)
 }

@@ -116,12 +116,8 @@ fn sparse_robots_far_apart_have_their_true_separation() {
     // Two robots a kilometre apart: the closest pair is found by widening the reach.
     let s = scenario(&[0.5, 1.0], vec![], vec![]);
     let mut tally = Tally::new(&s);
-    tally
-        .observe(0, &[at(0.0, 0.0), at(1000.0, 0.0)], &[], &[])
-        .unwrap();
-    tally
-        .observe(1, &[at(0.0, 0.0), at(900.0, 0.0)], &[], &[])
-        .unwrap();
+    tally.observe(0, &[at(0.0, 0.0), at(1000.0, 0.0)], &[], &[]).unwrap();
+    tally.observe(1, &[at(0.0, 0.0), at(900.0, 0.0)], &[], &[]).unwrap();
     assert_eq!(tally.min_separation().unwrap().gap, 898.5);
 }
 

@@ -8,8 +8,8 @@ mod common;
 use common::*;
 use glam::{DVec2, Vec2};
 use observer::collide::{
-    BroadPhase, CONTACT_TOLERANCE, Detector, PairSweep, Segment, Shape, TickContacts, Travel,
-    polygon_signed_distance, sweep_disc_shape, sweep_discs,
+    BroadPhase, CONTACT_TOLERANCE, Detector, PairSweep, Segment, Shape, TickContacts, Travel, polygon_signed_distance,
+    sweep_disc_shape, sweep_discs,
 };
 use proptest::prelude::*;
 
@@ -33,16 +33,10 @@ fn reports_overlap(sweep: &PairSweep) -> bool {
 
 fn check(sweep: PairSweep, sampled: f64) -> Result<(), TestCaseError> {
     if sampled < -DEEP {
-        prop_assert!(
-            reports_overlap(&sweep),
-            "sampled overlap {sampled}, detector {sweep:?}"
-        );
+        prop_assert!(reports_overlap(&sweep), "sampled overlap {sampled}, detector {sweep:?}");
     }
     if !reports_overlap(&sweep) {
-        prop_assert!(
-            sampled >= -tolerance() - 1e-9,
-            "detector saw none, sampled {sampled}"
-        );
+        prop_assert!(sampled >= -tolerance() - 1e-9, "detector saw none, sampled {sampled}");
     }
     Ok(())
 }

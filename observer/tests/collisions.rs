@@ -19,9 +19,7 @@ fn run(scenario: &Scenario, ticks: &[Vec<Body>]) -> Tally {
             .iter()
             .map(|m| mover_pose(m, tick as f64 * f64::from(m.speed) * f64::from(scenario.dt)))
             .collect();
-        tally
-            .observe(tick as u64, robots, &[], &movers)
-            .expect("valid tick");
+        tally.observe(tick as u64, robots, &[], &movers).expect("valid tick");
     }
     tally
 }
@@ -54,16 +52,9 @@ fn robots_tunnelling_through_each_other_count_one_collision() {
         ],
     );
     assert_eq!(tally.collisions(), robot_robot(1));
-    assert_eq!(
-        tally.overlap_ticks().robot_robot,
-        0,
-        "never overlapping at a tick"
-    );
+    assert_eq!(tally.overlap_ticks().robot_robot, 0, "never overlapping at a tick");
     let event = tally.events()[0];
-    assert_eq!(
-        (event.tick, event.robot, event.with),
-        (1, 0, Other::Robot(1))
-    );
+    assert_eq!((event.tick, event.robot, event.with), (1, 0, Other::Robot(1)));
     // They meet when 1 m apart (less the tolerance): 4.5 m of the 10 m each way, 0.45 of the tick.
     assert!((event.time_s - 0.045).abs() < 1e-5, "{event:?}");
     let separation = tally.min_separation().unwrap();
@@ -108,19 +99,11 @@ fn separating_and_overlapping_again_counts_two() {
 
 #[test]
 fn a_fast_robot_crossing_a_thin_wall_counts_one_obstacle_collision() {
-    let slab = Obstacle::Polygon(polygon(&[
-        (0.0, -5.0),
-        (0.05, -5.0),
-        (0.05, 5.0),
-        (0.0, 5.0),
-    ]));
+    let slab = Obstacle::Polygon(polygon(&[(0.0, -5.0), (0.05, -5.0), (0.05, 5.0), (0.0, 5.0)]));
     let wall = Obstacle::Polygon(polygon(&[(0.0, -5.0), (0.0, 5.0)]));
     for obstacle in [slab, wall] {
         let s = scenario(&[0.2], vec![obstacle.clone()], vec![]);
-        let tally = run(
-            &s,
-            &[vec![at(-3.0, 0.0)], vec![at(3.0, 0.0)], vec![at(9.0, 0.0)]],
-        );
+        let tally = run(&s, &[vec![at(-3.0, 0.0)], vec![at(3.0, 0.0)], vec![at(9.0, 0.0)]]);
         assert_eq!(tally.collisions(), robot_obstacle(1), "{obstacle:?}");
         assert_eq!(tally.events()[0].with, Other::Obstacle(0));
         assert_eq!(tally.overlap_ticks().robot_obstacle, 0);
@@ -129,16 +112,9 @@ fn a_fast_robot_crossing_a_thin_wall_counts_one_obstacle_collision() {
 
 #[test]
 fn a_robot_inside_an_obstacle_for_many_ticks_counts_one_collision() {
-    let block = Obstacle::Polygon(polygon(&[
-        (0.0, 0.0),
-        (10.0, 0.0),
-        (10.0, 10.0),
-        (0.0, 10.0),
-    ]));
+    let block = Obstacle::Polygon(polygon(&[(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)]));
     let s = scenario(&[0.5], vec![block], vec![]);
-    let ticks: Vec<Vec<Body>> = (0..8)
-        .map(|k| vec![at(-2.0 + 2.0 * k as f32, 5.0)])
-        .collect();
+    let ticks: Vec<Vec<Body>> = (0..8).map(|k| vec![at(-2.0 + 2.0 * k as f32, 5.0)]).collect();
     let tally = run(&s, &ticks);
     assert_eq!(tally.collisions(), robot_obstacle(1));
     // Overlapping from x = 0 (the centre 0.5 from the face is inside reach) to x = 10.
@@ -152,10 +128,7 @@ fn touching_within_the_tolerance_counts_zero() {
     let ticks: Vec<Vec<Body>> = (0..5)
         .map(|k| {
             let y = k as f32;
-            vec![
-                at(0.0, y),
-                at(if k % 2 == 0 { 1.0 } else { 1.0 - 0.5e-4 }, y),
-            ]
+            vec![at(0.0, y), at(if k % 2 == 0 { 1.0 } else { 1.0 - 0.5e-4 }, y)]
         })
         .collect();
     let tally = run(&s, &ticks);
@@ -208,14 +181,7 @@ fn a_moving_disc_running_over_a_robot_between_ticks_counts_one() {
     // 10 m per tick: at y = -10 at tick 1 and y = 0 at tick 2, past the robot at y = -5.
     let mover = disc_mover(1.0, &[(0.0, -20.0), (0.0, 20.0)], 100.0);
     let s = scenario(&[0.5], vec![], vec![mover]);
-    let tally = run(
-        &s,
-        &[
-            vec![at(0.0, -5.0)],
-            vec![at(0.0, -5.0)],
-            vec![at(0.0, -5.0)],
-        ],
-    );
+    let tally = run(&s, &[vec![at(0.0, -5.0)], vec![at(0.0, -5.0)], vec![at(0.0, -5.0)]]);
     assert_eq!(tally.collisions(), robot_obstacle(1));
     assert_eq!(tally.events()[0].with, Other::Mover(0));
     assert_eq!(tally.events()[0].tick, 2);
@@ -264,12 +230,8 @@ fn lost_robots_stand_still_and_still_collide() {
     let s = scenario(&[0.5, 0.5], vec![], vec![]);
     let mut tally = Tally::new(&s);
     let lost = [true, false];
-    tally
-        .observe(0, &[at(0.0, 0.0), at(-5.0, 0.0)], &lost, &[])
-        .unwrap();
-    tally
-        .observe(1, &[at(0.0, 0.0), at(5.0, 0.0)], &lost, &[])
-        .unwrap();
+    tally.observe(0, &[at(0.0, 0.0), at(-5.0, 0.0)], &lost, &[]).unwrap();
+    tally.observe(1, &[at(0.0, 0.0), at(5.0, 0.0)], &lost, &[]).unwrap();
     assert_eq!(tally.collisions(), robot_robot(1));
     assert_eq!(tally.lost_count(), 1);
 }
@@ -282,24 +244,16 @@ fn invalid_states_are_counted_and_left_out() {
         position: glam::Vec2::new(f32::NAN, 0.0),
         velocity: glam::Vec2::ZERO,
     };
-    tally
-        .observe(0, &[at(0.0, 0.0), at(5.0, 0.0)], &[], &[])
-        .unwrap();
+    tally.observe(0, &[at(0.0, 0.0), at(5.0, 0.0)], &[], &[]).unwrap();
     tally.observe(1, &[at(0.0, 0.0), nan], &[], &[]).unwrap();
     // Back, and overlapping: seen for the first time again, so it is a collision.
-    tally
-        .observe(2, &[at(0.0, 0.0), at(0.5, 0.0)], &[], &[])
-        .unwrap();
+    tally.observe(2, &[at(0.0, 0.0), at(0.5, 0.0)], &[], &[]).unwrap();
     tally
         .observe(3, &[at(0.0, 0.0), at(0.5, f32::INFINITY)], &[], &[])
         .unwrap();
     assert_eq!(tally.invalid_states(), 2);
     assert_eq!(tally.collisions(), robot_robot(1));
-    assert_eq!(
-        tally.path_lengths()[1],
-        0.0,
-        "no path is made up across the gap"
-    );
+    assert_eq!(tally.path_lengths()[1], 0.0, "no path is made up across the gap");
     assert!(tally.max_speed().is_finite() && tally.max_accel().is_finite());
 }
 
@@ -308,10 +262,7 @@ fn a_robot_starting_in_an_overlap_counts_it_at_tick_zero() {
     let s = scenario(&[0.5, 0.5], vec![], vec![]);
     let tally = run(
         &s,
-        &[
-            vec![at(0.0, 0.0), at(0.5, 0.0)],
-            vec![at(0.0, 0.0), at(0.5, 0.0)],
-        ],
+        &[vec![at(0.0, 0.0), at(0.5, 0.0)], vec![at(0.0, 0.0), at(0.5, 0.0)]],
     );
     assert_eq!(tally.collisions(), robot_robot(1));
     assert_eq!(tally.events()[0].tick, 0);
@@ -325,29 +276,18 @@ fn bad_input_is_an_error_and_changes_nothing() {
     let mut tally = Tally::new(&s);
     assert_eq!(
         tally.observe(0, &[at(0.0, 0.0)], &[], &[]),
-        Err(ObserveError::RobotCount {
-            expected: 2,
-            got: 1
-        })
+        Err(ObserveError::RobotCount { expected: 2, got: 1 })
     );
     assert_eq!(
         tally.observe(0, &[at(0.0, 0.0), at(5.0, 0.0)], &[true], &[]),
-        Err(ObserveError::LostCount {
-            expected: 2,
-            got: 1
-        })
+        Err(ObserveError::LostCount { expected: 2, got: 1 })
     );
     assert_eq!(
         tally.observe(0, &[at(0.0, 0.0), at(5.0, 0.0)], &[], &[at(0.0, 0.0)]),
-        Err(ObserveError::MoverCount {
-            expected: 0,
-            got: 1
-        })
+        Err(ObserveError::MoverCount { expected: 0, got: 1 })
     );
     assert_eq!(tally.last_tick(), None);
-    tally
-        .observe(4, &[at(0.0, 0.0), at(5.0, 0.0)], &[], &[])
-        .unwrap();
+    tally.observe(4, &[at(0.0, 0.0), at(5.0, 0.0)], &[], &[]).unwrap();
     assert_eq!(
         tally.observe(4, &[at(0.0, 0.0), at(5.0, 0.0)], &[], &[]),
         Err(ObserveError::TickNotAfter { last: 4, got: 4 })

@@ -22,10 +22,7 @@ fn one_robot(xs: &[f32], vxs: &[f32]) -> Tally {
 
 #[test]
 fn arrival_is_the_first_tick_near_the_goal_and_slow() {
-    let tally = one_robot(
-        &[0.0, 3.0, 6.0, 9.5, 9.8, 9.8],
-        &[0.0, 30.0, 30.0, 35.0, 0.3, 0.0],
-    );
+    let tally = one_robot(&[0.0, 3.0, 6.0, 9.5, 9.8, 9.8], &[0.0, 30.0, 30.0, 35.0, 0.3, 0.0]);
     // At tick 3 it is within 1 m but fast; at tick 4 within and slow.
     assert_eq!(tally.arrival_ticks(), &[Some(4)]);
     assert_eq!(tally.all_arrived_tick(), Some(4));
@@ -38,12 +35,8 @@ fn arrival_is_the_first_tick_near_the_goal_and_slow() {
 fn an_infinite_arrival_speed_is_position_only() {
     let s = with_goals(&[Vec2::new(10.0, 0.0)], 0.5, 1.0, f32::INFINITY);
     let mut tally = Tally::new(&s);
-    tally
-        .observe(0, &[moving(0.0, 0.0, 0.0, 0.0)], &[], &[])
-        .unwrap();
-    tally
-        .observe(1, &[moving(9.5, 0.0, 95.0, 0.0)], &[], &[])
-        .unwrap();
+    tally.observe(0, &[moving(0.0, 0.0, 0.0, 0.0)], &[], &[]).unwrap();
+    tally.observe(1, &[moving(9.5, 0.0, 95.0, 0.0)], &[], &[]).unwrap();
     assert_eq!(tally.arrival_ticks(), &[Some(1)]);
 }
 
@@ -95,12 +88,7 @@ fn all_arrived_needs_every_live_robot_at_once() {
     ];
     let mut all = Vec::new();
     for (tick, robots) in ticks.iter().enumerate() {
-        all.push(
-            tally
-                .observe(tick as u64, robots, &[], &[])
-                .unwrap()
-                .all_arrived,
-        );
+        all.push(tally.observe(tick as u64, robots, &[], &[]).unwrap().all_arrived);
     }
     assert_eq!(all, [false, false, false, true]);
     assert_eq!(tally.arrival_ticks(), &[Some(1), Some(2)]);
@@ -113,19 +101,9 @@ fn lost_robots_do_not_hold_up_all_arrived_but_all_lost_is_not_arrival() {
     let s = with_goals(&goals, 0.5, 1.0, 0.5);
     let mut tally = Tally::new(&s);
     let robots = [at(0.0, 0.0), at(50.0, 0.0)];
-    assert!(
-        tally
-            .observe(0, &robots, &[false, true], &[])
-            .unwrap()
-            .all_arrived
-    );
+    assert!(tally.observe(0, &robots, &[false, true], &[]).unwrap().all_arrived);
     let mut tally = Tally::new(&s);
-    assert!(
-        !tally
-            .observe(0, &robots, &[true, true], &[])
-            .unwrap()
-            .all_arrived
-    );
+    assert!(!tally.observe(0, &robots, &[true, true], &[]).unwrap().all_arrived);
 }
 
 #[test]
@@ -133,26 +111,14 @@ fn path_length_speed_and_acceleration() {
     let s = with_goals(&[Vec2::new(100.0, 0.0)], 0.5, 1.0, 0.5);
     let mut tally = Tally::new(&s);
     // 3-4-5 steps; velocity from 0 to (30, 40) in one tick: 500 m/s².
-    tally
-        .observe(0, &[moving(0.0, 0.0, 0.0, 0.0)], &[], &[])
-        .unwrap();
-    tally
-        .observe(1, &[moving(3.0, 4.0, 30.0, 40.0)], &[], &[])
-        .unwrap();
-    tally
-        .observe(2, &[moving(6.0, 8.0, 30.0, 40.0)], &[], &[])
-        .unwrap();
+    tally.observe(0, &[moving(0.0, 0.0, 0.0, 0.0)], &[], &[]).unwrap();
+    tally.observe(1, &[moving(3.0, 4.0, 30.0, 40.0)], &[], &[]).unwrap();
+    tally.observe(2, &[moving(6.0, 8.0, 30.0, 40.0)], &[], &[]).unwrap();
     assert!((tally.path_lengths()[0] - 10.0).abs() < 1e-6);
     assert_eq!(tally.max_speed(), 50.0);
-    assert!(
-        (tally.max_accel() - 500.0).abs() < 1e-2,
-        "{}",
-        tally.max_accel()
-    );
+    assert!((tally.max_accel() - 500.0).abs() < 1e-2, "{}", tally.max_accel());
     // A skipped tick spreads the change of velocity over both.
-    tally
-        .observe(4, &[moving(6.0, 8.0, 0.0, 0.0)], &[], &[])
-        .unwrap();
+    tally.observe(4, &[moving(6.0, 8.0, 0.0, 0.0)], &[], &[]).unwrap();
     assert!((tally.max_accel() - 500.0).abs() < 1e-2);
     assert_eq!(tally.steps(), 4);
     assert!((tally.sim_time_s() - 0.4).abs() < 1e-6);
@@ -162,12 +128,8 @@ fn path_length_speed_and_acceleration() {
 fn the_stop_of_a_lost_robot_is_not_its_acceleration() {
     let s = with_goals(&[Vec2::new(100.0, 0.0)], 0.5, 1.0, 0.5);
     let mut tally = Tally::new(&s);
-    tally
-        .observe(0, &[moving(0.0, 0.0, 10.0, 0.0)], &[false], &[])
-        .unwrap();
-    tally
-        .observe(1, &[moving(1.0, 0.0, 10.0, 0.0)], &[false], &[])
-        .unwrap();
+    tally.observe(0, &[moving(0.0, 0.0, 10.0, 0.0)], &[false], &[]).unwrap();
+    tally.observe(1, &[moving(1.0, 0.0, 10.0, 0.0)], &[false], &[]).unwrap();
     tally
         .observe(
             2,

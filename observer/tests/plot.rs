@@ -48,10 +48,7 @@ fn the_plot_writes_a_non_empty_svg() {
         let out = scratch(&format!("{name}.svg"));
         draw(&scenario, &paths, &out, &PlotOptions::default()).unwrap();
         let svg = std::fs::read_to_string(&out).unwrap();
-        assert!(
-            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
-            "{name}"
-        );
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{name}");
         assert!(
             svg.contains("<polygon"),
             "{name}: obstacles or robots are filled polygons"
@@ -77,12 +74,7 @@ fn the_plot_writes_a_png_and_refuses_other_formats() {
     .unwrap();
     let bytes = std::fs::read(&out).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
-    let refused = draw(
-        &scenario,
-        &paths,
-        &scratch("x.bmp"),
-        &PlotOptions::default(),
-    );
+    let refused = draw(&scenario, &paths, &scratch("x.bmp"), &PlotOptions::default());
     assert!(matches!(refused, Err(PlotError::Format(_))), "{refused:?}");
 }
 

@@ -16,12 +16,7 @@ fn report() -> Report {
         let x = -10.0 + 5.0 * tick as f32;
         let v = if tick < 4 { 50.0 } else { 0.0 };
         tally
-            .observe(
-                tick,
-                &[moving(x, 0.0, v, 0.0), moving(-x, 0.0, -v, 0.0)],
-                &[],
-                &[],
-            )
+            .observe(tick, &[moving(x, 0.0, v, 0.0), moving(-x, 0.0, -v, 0.0)], &[], &[])
             .unwrap();
     }
     Report::new(
@@ -74,8 +69,14 @@ fn json_has_the_promised_fields() {
     assert_eq!(json["all_arrived_step"], 4);
     assert_eq!(json["min_separation"], -1.0);
     assert_eq!(json["rejected_messages"], 3);
-    assert_eq!((json["clamped_commands"].as_u64(), json["ignored_commands"].as_u64()), (Some(5), Some(2)));
-    assert_eq!((json["rejoined"].as_u64(), json["refused_claimants"].as_u64()), (Some(1), Some(4)));
+    assert_eq!(
+        (json["clamped_commands"].as_u64(), json["ignored_commands"].as_u64()),
+        (Some(5), Some(2))
+    );
+    assert_eq!(
+        (json["rejoined"].as_u64(), json["refused_claimants"].as_u64()),
+        (Some(1), Some(4))
+    );
     assert_eq!(json["collision_events"][0]["with"]["robot"], 1);
     assert_eq!(json["per_robot"].as_array().unwrap().len(), 2);
 }
@@ -94,10 +95,7 @@ fn summary_table_is_aligned() {
         assert_eq!(column(line), first, "misaligned: {line:?}\n{text}");
     }
     assert!(text.contains("collisions"));
-    assert!(
-        text.contains("1 (1 robot-robot, 0 robot-obstacle)"),
-        "{text}"
-    );
+    assert!(text.contains("1 (1 robot-robot, 0 robot-obstacle)"), "{text}");
 }
 
 #[test]
@@ -106,15 +104,7 @@ fn markdown_rows_fit_the_header() {
     let lines: Vec<&str> = table.lines().collect();
     assert_eq!(lines.len(), 4);
     for line in &lines {
-        assert_eq!(
-            line.matches('|').count(),
-            MARKDOWN_COLUMNS.len() + 1,
-            "{line}"
-        );
+        assert_eq!(line.matches('|').count(), MARKDOWN_COLUMNS.len() + 1, "{line}");
     }
-    assert!(
-        lines[2].starts_with("| test | orca-fl | 2 | 4 |"),
-        "{}",
-        lines[2]
-    );
+    assert!(lines[2].starts_with("| test | orca-fl | 2 | 4 |"), "{}", lines[2]);
 }

@@ -20,32 +20,21 @@ fn same_bits(a: f32, b: f32) -> bool {
 fn header_then_one_row_per_robot_per_tick() {
     let mut writer = TraceWriter::new(Vec::new(), 0.1).unwrap();
     writer
-        .write_tick(
-            0,
-            &[body([0.0, 1.0, 0.0, 0.0]), body([2.5, -3.0, 0.0, 0.0])],
-        )
+        .write_tick(0, &[body([0.0, 1.0, 0.0, 0.0]), body([2.5, -3.0, 0.0, 0.0])])
         .unwrap();
     writer
-        .write_tick(
-            3,
-            &[body([0.1, 1.0, 1.0, 0.0]), body([2.5, -3.0, 0.0, -0.5])],
-        )
+        .write_tick(3, &[body([0.1, 1.0, 1.0, 0.0]), body([2.5, -3.0, 0.0, -0.5])])
         .unwrap();
     let text = String::from_utf8(writer.finish().unwrap()).unwrap();
     assert_eq!(
         text,
-        format!(
-            "{HEADER}\n0,0,0,0,1,0,0\n0,0,1,2.5,-3,0,0\n3,0.3,0,0.1,1,1,0\n3,0.3,1,2.5,-3,0,-0.5\n"
-        )
+        format!("{HEADER}\n0,0,0,0,1,0,0\n0,0,1,2.5,-3,0,0\n3,0.3,0,0.1,1,1,0\n3,0.3,1,2.5,-3,0,-0.5\n")
     );
 }
 
 #[test]
 fn a_wrong_header_or_row_is_an_error_with_its_line() {
-    assert!(matches!(
-        read_trace("tick,x\n".as_bytes()),
-        Err(TraceError::Header(_))
-    ));
+    assert!(matches!(read_trace("tick,x\n".as_bytes()), Err(TraceError::Header(_))));
     let text = format!("{HEADER}\n0,0,0,1,2,3,4\n1,0.1,0,1,2,x,4\n");
     match read_trace(text.as_bytes()) {
         Err(TraceError::Row { line, message }) => {

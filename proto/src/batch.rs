@@ -228,7 +228,11 @@ mod tests {
         let batch = Batch::open(&past).unwrap();
         assert_eq!(batch.record(0).unwrap(), b"abc");
         assert!(matches!(batch.record(1), Err(BatchError::BadOffset { robot: 1, .. })));
-        assert_eq!(batch.delivery(1), Some(&[][..]), "handed on empty, for the codec to reject");
+        assert_eq!(
+            batch.delivery(1),
+            Some(&[][..]),
+            "handed on empty, for the codec to reject"
+        );
         // Robot 1 ends before robot 0.
         let mut backwards = good;
         backwards[8..12].copy_from_slice(&1u32.to_le_bytes());

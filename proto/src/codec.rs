@@ -45,7 +45,10 @@ impl RunId {
         if name.is_empty() || name.len() > 64 {
             return Err(RunIdError::Length(name.len()));
         }
-        if let Some(bad) = name.chars().find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-')) {
+        if let Some(bad) = name
+            .chars()
+            .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-'))
+        {
             return Err(RunIdError::Character(bad));
         }
         Ok(Self(name.to_string()))
@@ -266,7 +269,10 @@ pub fn decode(payload: &[u8], accept: &Acceptance) -> Result<Envelope, DecodeErr
     let (envelope, rest) =
         postcard::take_from_bytes::<Envelope>(payload).map_err(|error| DecodeError::Malformed(error.to_string()))?;
     if !rest.is_empty() {
-        return Err(DecodeError::Malformed(format!("{} bytes after the message", rest.len())));
+        return Err(DecodeError::Malformed(format!(
+            "{} bytes after the message",
+            rest.len()
+        )));
     }
     check(&envelope, accept)?;
     Ok(envelope)
@@ -401,7 +407,11 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
             known("robot", sense.robot, accept.robots)?;
             finite_vec("sensed position", sense.position)?;
             finite_vec("sensed velocity", sense.velocity)?;
-            at_most("sensed movers", sense.movers.len(), accept.movers.map_or(MAX_SHAPES, |m| m as usize))?;
+            at_most(
+                "sensed movers",
+                sense.movers.len(),
+                accept.movers.map_or(MAX_SHAPES, |m| m as usize),
+            )?;
             for mover in &sense.movers {
                 known("mover", mover.index, Some(accept.movers.unwrap_or(MAX_SHAPES as u32)))?;
                 finite_vec("mover position", mover.position)?;
@@ -420,7 +430,10 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
                 }
                 finite_vec("lost robot position", lost.position)?;
             }
-            ascending("lost robots in range", sense.lost_in_range.iter().map(|lost| lost.robot))?;
+            ascending(
+                "lost robots in range",
+                sense.lost_in_range.iter().map(|lost| lost.robot),
+            )?;
         }
         Message::State(state) => {
             from_robot(MessageKind::State, sender, state.robot)?;
@@ -458,7 +471,11 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
                     max: robots as usize,
                 });
             }
-            at_most("movers", truth.movers.len(), accept.movers.map_or(MAX_SHAPES, |m| m as usize))?;
+            at_most(
+                "movers",
+                truth.movers.len(),
+                accept.movers.map_or(MAX_SHAPES, |m| m as usize),
+            )?;
             for robot in &truth.robots {
                 finite_vec("true position", robot.position)?;
                 finite_vec("true velocity", robot.velocity)?;
@@ -574,7 +591,11 @@ fn check_scenario(scenario: &Scenario) -> Result<(), DecodeError> {
     probability("dropout", sensing.dropout)?;
     not_negative("medium range", scenario.medium.range)?;
     probability("loss", scenario.medium.loss)?;
-    at_most("delay_ticks", scenario.medium.delay_ticks as usize, world::scenario::MAX_DELAY_TICKS as usize)?;
+    at_most(
+        "delay_ticks",
+        scenario.medium.delay_ticks as usize,
+        world::scenario::MAX_DELAY_TICKS as usize,
+    )?;
     let fuzzy = &scenario.fuzzy;
     for (field, value) in [
         ("distance_at_range", fuzzy.distance_at_range),

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use crate::batch::Batch;
 use crate::message::Peer;
 use crate::transport::{
-    OpenError, PublisherId, ReceiveError, SendError, Sizing, Subscription, SubscriberId, Topic, Transport, WaitError,
+    OpenError, PublisherId, ReceiveError, SendError, Sizing, SubscriberId, Subscription, Topic, Transport, WaitError,
     may_publish,
 };
 
@@ -152,7 +152,11 @@ impl Transport for Endpoint {
         if topic == Topic::Setup {
             state.setup = Some(payload.to_vec());
         }
-        for queue in state.subscribers.iter_mut().filter(|queue| !queue.closed && topic.matches(queue.subscription)) {
+        for queue in state
+            .subscribers
+            .iter_mut()
+            .filter(|queue| !queue.closed && topic.matches(queue.subscription))
+        {
             // A batch is split here: each robot gets its own record (a bad one as an empty
             // payload, for the codec to reject).
             let payload = match (batch, queue.subscription) {

@@ -32,9 +32,9 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::node::{NodeDetails, NodeView};
+use iceoryx2::port::LoanError;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::LoanError;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -46,7 +46,7 @@ use crate::batch::Batch;
 use crate::codec::{DEFAULT_MAX_PAYLOAD, RunId};
 use crate::message::{MessageKind, Peer};
 use crate::transport::{
-    OpenError, PublisherId, ReceiveError, SendError, Sizing, Subscription, SubscriberId, Topic, Transport, WaitError,
+    OpenError, PublisherId, ReceiveError, SendError, Sizing, SubscriberId, Subscription, Topic, Transport, WaitError,
     may_publish,
 };
 
@@ -267,7 +267,9 @@ fn receive_into(
             // Only the robot's own record is kept, as a copy: a few hundred bytes, and no
             // batch stays pinned in the world's pool while this process decides.
             for other in others {
-                let Subscription::Sense(robot) = other.subscription else { continue };
+                let Subscription::Sense(robot) = other.subscription else {
+                    continue;
+                };
                 if let Some(record) = record_of(sample.payload(), robot) {
                     other.held.push_back(Held::Record(record.into()));
                 }
@@ -351,8 +353,7 @@ fn peer_of(run: &RunId, node_name: &str) -> Option<Peer> {
 /// scans.
 pub fn run_config() -> Result<Config, OpenError> {
     let mut config = Config::global_config().clone();
-    config.global.prefix =
-        FileName::new(b"orca_swarm_").map_err(|error| backend_error("the file prefix", error))?;
+    config.global.prefix = FileName::new(b"orca_swarm_").map_err(|error| backend_error("the file prefix", error))?;
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
     config.global.service.cleanup_dead_nodes_on_open = false;
@@ -605,9 +606,16 @@ impl Endpoint {
 
 /// Errors of a service that is being created or removed by another process at this moment.
 fn is_transient(error: &str) -> bool {
-    ["IsBeingCreatedByAnotherInstance", "InternalFailure", "DoesNotExist", "AlreadyExists", "ServiceInCorruptedState", "HangsInCreation"]
-        .iter()
-        .any(|name| error.contains(name))
+    [
+        "IsBeingCreatedByAnotherInstance",
+        "InternalFailure",
+        "DoesNotExist",
+        "AlreadyExists",
+        "ServiceInCorruptedState",
+        "HangsInCreation",
+    ]
+    .iter()
+    .any(|name| error.contains(name))
 }
 
 /// Connects `peer` to `run`. Every peer of the run must pass the same `sizing`.
@@ -726,7 +734,10 @@ impl Transport for Endpoint {
             }
         };
         *sample.user_header_mut() = tag(topic.kind());
-        sample.write_from_slice(payload).send().map_err(|error| failed(&error))?;
+        sample
+            .write_from_slice(payload)
+            .send()
+            .map_err(|error| failed(&error))?;
         open.notifier.notify().map_err(|error| failed(&error))?;
         Ok(())
     }
@@ -761,7 +772,11 @@ impl Transport for Endpoint {
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
         // The last subscription of its channel closes the channel's subscriber and listener
         // too: no more wake-ups from there, and the publishers let go of their connections.
-        let channel_in_use = self.subscriptions.iter().flatten().any(|open| open.channel == closed.channel);
+        let channel_in_use = self
+            .subscriptions
+            .iter()
+            .flatten()
+            .any(|open| open.channel == closed.channel);
         if !channel_in_use && let Some(slot) = self.channel_subscribers.get_mut(closed.channel) {
             *slot = None;
         }
@@ -776,12 +791,21 @@ impl Transport for Endpoint {
         // Samples may already be waiting (held for a subscription, sent before this
         // subscriber's listener existed, history, or notified and not yet drained): do not
         // sleep on them.
-        for open in self.channel_subscribers.iter_mut().flatten().filter(|open| open.may_have_samples) {
+        for open in self
+            .channel_subscribers
+            .iter_mut()
+            .flatten()
+            .filter(|open| open.may_have_samples)
+        {
             // If iceoryx2 cannot tell, its receive fails too: the next drain reports that.
             open.may_have_samples = open.subscriber.has_samples().unwrap_or(false);
         }
         let pending = self.subscriptions.iter().flatten().any(|open| !open.held.is_empty())
-            || self.channel_subscribers.iter().flatten().any(|open| open.may_have_samples);
+            || self
+                .channel_subscribers
+                .iter()
+                .flatten()
+                .any(|open| open.may_have_samples);
         if !pending {
             // The listeners' descriptors, polled in one system call: what a WaitSet does,
             // without building one (and opening /proc) on every wait.
@@ -810,7 +834,12 @@ impl Transport for Endpoint {
                 };
                 // SAFETY: the array and the timespec live across the call; no signal mask.
                 let ready = unsafe {
-                    libc::ppoll(self.poll_fds.as_mut_ptr(), self.poll_fds.len() as libc::nfds_t, &timeout, std::ptr::null())
+                    libc::ppoll(
+                        self.poll_fds.as_mut_ptr(),
+                        self.poll_fds.len() as libc::nfds_t,
+                        &timeout,
+                        std::ptr::null(),
+                    )
                 };
                 if ready < 0 {
                     let error = std::io::Error::last_os_error();
@@ -833,7 +862,11 @@ impl Transport for Endpoint {
         // A late Setup subscriber: connect it, which hands it the retained Setup, and wake it.
         // Only then: the other publishers connect new subscribers when they send.
         if joined {
-            for open in self.channel_publishers.iter().filter(|open| open.channel == Channel::Setup) {
+            for open in self
+                .channel_publishers
+                .iter()
+                .filter(|open| open.channel == Channel::Setup)
+            {
                 let _ = open.publisher.update_connections();
                 let _ = open.notifier.notify();
             }
@@ -963,7 +996,10 @@ pub fn clean(untouched_for: std::time::Duration) -> Result<Cleaned, OpenError> {
     let node_dir = std::path::PathBuf::from(config.global.node_dir().to_string());
     let mut orphaned_directories = 0;
     let Ok(entries) = std::fs::read_dir(&node_dir) else {
-        return Ok(Cleaned { dead_nodes, orphaned_directories });
+        return Ok(Cleaned {
+            dead_nodes,
+            orphaned_directories,
+        });
     };
     for entry in entries.filter_map(Result::ok) {
         let path = entry.path();
@@ -975,7 +1011,9 @@ pub fn clean(untouched_for: std::time::Duration) -> Result<Cleaned, OpenError> {
         }
         let Ok(files) = std::fs::read_dir(&path) else { continue };
         let files: Vec<_> = files.filter_map(Result::ok).collect();
-        let ours = files.iter().all(|file| file.file_name().to_str().is_some_and(|name| name.starts_with(prefix)));
+        let ours = files
+            .iter()
+            .all(|file| file.file_name().to_str().is_some_and(|name| name.starts_with(prefix)));
         let untouched = |path: &std::path::Path| {
             std::fs::metadata(path)
                 .and_then(|metadata| metadata.modified())
@@ -1004,7 +1042,10 @@ pub fn clean(untouched_for: std::time::Duration) -> Result<Cleaned, OpenError> {
             orphaned_directories += 1;
         }
     }
-    Ok(Cleaned { dead_nodes, orphaned_directories })
+    Ok(Cleaned {
+        dead_nodes,
+        orphaned_directories,
+    })
 }
 
 #[cfg(test)]
@@ -1034,13 +1075,23 @@ mod tests {
     #[test]
     fn broadcast_pools_stay_small_with_many_subscribers() {
         let sizing = Sizing::new(1000);
-        for channel in [Channel::Setup, Channel::Control, Channel::Downlink, Channel::Uplink, Channel::Commands, Channel::Truth] {
+        for channel in [
+            Channel::Setup,
+            Channel::Control,
+            Channel::Downlink,
+            Channel::Uplink,
+            Channel::Commands,
+            Channel::Truth,
+        ] {
             let limits = limits(channel, &sizing);
             let worst_case = limits.subscribers * (limits.buffer + limits.borrowed) + limits.history + 2;
             let reserved = preallocated_samples(&limits, worst_case);
             assert!(reserved <= worst_case);
             assert!(reserved <= 300, "{channel:?} reserves {reserved} samples");
-            assert!(reserved >= limits.buffer + limits.history + limits.borrowed, "{channel:?}");
+            assert!(
+                reserved >= limits.buffer + limits.history + limits.borrowed,
+                "{channel:?}"
+            );
         }
     }
 }

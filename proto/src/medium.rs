@@ -9,7 +9,15 @@ use world::scenario::Medium;
 /// Whether robot `to` at `to_position` receives the broadcast robot `from` sent from
 /// `from_position` at tick `sent`: within the medium's range, and not lost (probability
 /// `loss`, drawn from a hash of the seed, tick and pair).
-pub fn receives(medium: &Medium, seed: u64, sent: u64, from: u32, to: u32, from_position: Vec2, to_position: Vec2) -> bool {
+pub fn receives(
+    medium: &Medium,
+    seed: u64,
+    sent: u64,
+    from: u32,
+    to: u32,
+    from_position: Vec2,
+    to_position: Vec2,
+) -> bool {
     if medium.range.is_finite() && from_position.distance_squared(to_position) > medium.range * medium.range {
         return false;
     }

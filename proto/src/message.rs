@@ -150,13 +150,17 @@ impl LostSet {
 
     /// Whether `robot` is in the set.
     pub fn contains(&self, robot: u32) -> bool {
-        self.0.get(robot as usize / 8).is_some_and(|byte| byte & (1 << (robot % 8)) != 0)
+        self.0
+            .get(robot as usize / 8)
+            .is_some_and(|byte| byte & (1 << (robot % 8)) != 0)
     }
 
     /// The robots in the set, ascending.
     pub fn iter(&self) -> impl Iterator<Item = u32> + '_ {
         self.0.iter().enumerate().flat_map(|(index, &byte)| {
-            (0..8).filter(move |bit| byte & (1 << bit) != 0).map(move |bit| (index * 8 + bit) as u32)
+            (0..8)
+                .filter(move |bit| byte & (1 << bit) != 0)
+                .map(move |bit| (index * 8 + bit) as u32)
         })
     }
 

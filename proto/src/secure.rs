@@ -102,7 +102,11 @@ pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitErr
         builder.mode(0o700);
     }
     builder.create(directory).map_err(write_error(directory))?;
-    if std::fs::read_dir(directory).map_err(write_error(directory))?.next().is_some() {
+    if std::fs::read_dir(directory)
+        .map_err(write_error(directory))?
+        .next()
+        .is_some()
+    {
         return Err(InitError::NotEmpty(directory.to_path_buf()));
     }
     #[cfg(unix)]
@@ -131,7 +135,9 @@ pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitErr
     authority.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
     authority.not_before = not_before;
     authority.not_after = not_after;
-    let authority_certificate = authority.self_signed(&authority_key).map_err(certificate_error("the authority"))?;
+    let authority_certificate = authority
+        .self_signed(&authority_key)
+        .map_err(certificate_error("the authority"))?;
     let authority_path = directory.join(AUTHORITY_CERTIFICATE);
     write_file(&authority_path, authority_certificate.pem().as_bytes(), false).map_err(write_error(&authority_path))?;
     let key_path = directory.join(AUTHORITY_KEY);
@@ -143,8 +149,9 @@ pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitErr
         let key = KeyPair::generate().map_err(certificate_error(&name))?;
         // The name as a DNS name too, and loopback: a client that checks names can still
         // reach a role on its own machine.
-        let mut params = CertificateParams::new(vec![name.clone(), "localhost".into(), "127.0.0.1".into(), "::1".into()])
-            .map_err(certificate_error(&name))?;
+        let mut params =
+            CertificateParams::new(vec![name.clone(), "localhost".into(), "127.0.0.1".into(), "::1".into()])
+                .map_err(certificate_error(&name))?;
         params.distinguished_name = distinguished_name(&name);
         params.is_ca = IsCa::ExplicitNoCa;
         params.key_usages = vec![KeyUsagePurpose::DigitalSignature];
@@ -219,7 +226,12 @@ pub struct Identity<'a> {
 }
 
 fn keys(relative: &[&str]) -> Value {
-    Value::Array(relative.iter().map(|key| Value::String(format!("{RUN_KEYS}/{key}"))).collect())
+    Value::Array(
+        relative
+            .iter()
+            .map(|key| Value::String(format!("{RUN_KEYS}/{key}")))
+            .collect(),
+    )
 }
 
 /// One rule: what its subjects may send (`ingress`, checked by whoever receives it) or be
@@ -246,15 +258,30 @@ pub fn access_control(robots: u32) -> Value {
     let mut rules = vec![
         // Every role: watch who is alive, pass the subscription barrier, and learn of the
         // others' declarations (which name keys, never carry data).
-        rule("everyone-liveliness", IN, &["declare_liveliness_subscriber", "liveliness_query"], &["alive/**"]),
+        rule(
+            "everyone-liveliness",
+            IN,
+            &["declare_liveliness_subscriber", "liveliness_query"],
+            &["alive/**"],
+        ),
         rule("everyone-barrier", IN, &["query"], &["sync/**"]),
         rule(
             "everyone-hears-declarations",
             OUT,
-            &["declare_subscriber", "declare_queryable", "liveliness_token", "declare_liveliness_subscriber"],
+            &[
+                "declare_subscriber",
+                "declare_queryable",
+                "liveliness_token",
+                "declare_liveliness_subscriber",
+            ],
             &["**"],
         ),
-        rule("everyone-hears-liveliness", OUT, &["liveliness_query", "reply"], &["alive/**"]),
+        rule(
+            "everyone-hears-liveliness",
+            OUT,
+            &["liveliness_query", "reply"],
+            &["alive/**"],
+        ),
         rule("everyone-hears-barrier", OUT, &["query", "reply"], &["sync/**"]),
         rule("setup-readers", IN, &["query"], &["setup/*"]),
         rule("setup-readers-hear", OUT, &["reply"], &["setup/world"]),
@@ -264,10 +291,20 @@ pub fn access_control(robots: u32) -> Value {
             &["put"],
             &["setup/world", "sense/*", "frame/world", "truth/world", "control/world"],
         ),
-        rule("world-subscribe", IN, &["declare_subscriber"], &["state/*", "command/*"]),
+        rule(
+            "world-subscribe",
+            IN,
+            &["declare_subscriber"],
+            &["state/*", "command/*"],
+        ),
         rule("world-hears", OUT, &["put"], &["state/*", "command/*"]),
         rule("world-hears-setup-queries", OUT, &["query"], &["setup/*"]),
-        rule("world-answer", IN, &["declare_queryable", "reply"], &["setup/world", "sync/world"]),
+        rule(
+            "world-answer",
+            IN,
+            &["declare_queryable", "reply"],
+            &["setup/world", "sync/world"],
+        ),
         rule("world-alive", IN, &["liveliness_token"], &["alive/world/*"]),
         rule(
             "robots-subscribe",
@@ -276,17 +313,38 @@ pub fn access_control(robots: u32) -> Value {
             &["setup/*", "control/*", "frame/*"],
         ),
         rule("robots-hear", OUT, &["put"], &["setup/*", "control/*", "frame/*"]),
-        rule("observer-subscribe", IN, &["declare_subscriber"], &["setup/*", "truth/*", "control/*"]),
+        rule(
+            "observer-subscribe",
+            IN,
+            &["declare_subscriber"],
+            &["setup/*", "truth/*", "control/*"],
+        ),
         rule("observer-hears", OUT, &["put"], &["setup/*", "truth/*", "control/*"]),
-        rule("observer-answer", IN, &["declare_queryable", "reply"], &["sync/observer"]),
+        rule(
+            "observer-answer",
+            IN,
+            &["declare_queryable", "reply"],
+            &["sync/observer"],
+        ),
         rule("observer-alive", IN, &["liveliness_token"], &["alive/observer/*"]),
         rule("launcher-put", IN, &["put"], &["control/launcher"]),
         rule("launcher-subscribe", IN, &["declare_subscriber"], &["truth/*"]),
         rule("launcher-hears", OUT, &["put"], &["truth/*"]),
-        rule("launcher-answer", IN, &["declare_queryable", "reply"], &["sync/launcher"]),
+        rule(
+            "launcher-answer",
+            IN,
+            &["declare_queryable", "reply"],
+            &["sync/launcher"],
+        ),
         rule("launcher-alive", IN, &["liveliness_token"], &["alive/launcher/*"]),
     ];
-    let everyone = ["everyone-liveliness", "everyone-barrier", "everyone-hears-declarations", "everyone-hears-liveliness", "everyone-hears-barrier"];
+    let everyone = [
+        "everyone-liveliness",
+        "everyone-barrier",
+        "everyone-hears-declarations",
+        "everyone-hears-liveliness",
+        "everyone-hears-barrier",
+    ];
     let mut subjects = vec![
         subject("world", Peer::World),
         subject("observer", Peer::Observer),
@@ -314,7 +372,12 @@ pub fn access_control(robots: u32) -> Value {
             format!("{name}-answer"),
         ];
         let sense = format!("sense/{id}");
-        rules.push(rule(&own[0], IN, &["put"], &[&format!("state/{id}"), &format!("command/{id}")]));
+        rules.push(rule(
+            &own[0],
+            IN,
+            &["put"],
+            &[&format!("state/{id}"), &format!("command/{id}")],
+        ));
         rules.push(rule(&own[1], IN, &["declare_subscriber"], &[&sense]));
         rules.push(rule(&own[2], OUT, &["put"], &[&sense]));
         rules.push(rule(
@@ -382,15 +445,33 @@ mod tests {
             .as_array()
             .unwrap()
             .iter()
-            .filter(|subject| subject["cert_common_names"].as_array().unwrap().iter().any(|cn| cn == name))
+            .filter(|subject| {
+                subject["cert_common_names"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|cn| cn == name)
+            })
             .map(|subject| subject["id"].as_str().unwrap())
             .collect();
         let rule_ids: Vec<&str> = acl["policies"]
             .as_array()
             .unwrap()
             .iter()
-            .filter(|policy| policy["subjects"].as_array().unwrap().iter().any(|s| subjects.contains(&s.as_str().unwrap())))
-            .flat_map(|policy| policy["rules"].as_array().unwrap().iter().map(|rule| rule.as_str().unwrap()))
+            .filter(|policy| {
+                policy["subjects"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|s| subjects.contains(&s.as_str().unwrap()))
+            })
+            .flat_map(|policy| {
+                policy["rules"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|rule| rule.as_str().unwrap())
+            })
             .collect();
         let mut keys: Vec<String> = acl["rules"]
             .as_array()
@@ -399,7 +480,13 @@ mod tests {
             .filter(|rule| rule_ids.contains(&rule["id"].as_str().unwrap()))
             .filter(|rule| rule["flows"].as_array().unwrap().iter().any(|f| f == flow))
             .filter(|rule| rule["messages"].as_array().unwrap().iter().any(|m| m == message))
-            .flat_map(|rule| rule["key_exprs"].as_array().unwrap().iter().map(|key| key.as_str().unwrap().to_string()))
+            .flat_map(|rule| {
+                rule["key_exprs"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|key| key.as_str().unwrap().to_string())
+            })
             .collect();
         keys.sort();
         keys
@@ -410,15 +497,36 @@ mod tests {
         let acl = access_control(8);
         let sent = |name, message| allowed(&acl, name, "ingress", message);
         let received = |name, message| allowed(&acl, name, "egress", message);
-        assert_eq!(sent("robot-3", "put"), ["orca-swarm/*/command/3", "orca-swarm/*/state/3"]);
+        assert_eq!(
+            sent("robot-3", "put"),
+            ["orca-swarm/*/command/3", "orca-swarm/*/state/3"]
+        );
         let subscriptions = sent("robot-3", "declare_subscriber");
-        assert_eq!(subscriptions.iter().filter(|key| key.contains("sense")).collect::<Vec<_>>(), ["orca-swarm/*/sense/3"]);
-        assert!(!subscriptions.iter().any(|key| key.contains("truth") || key.contains("command")));
+        assert_eq!(
+            subscriptions
+                .iter()
+                .filter(|key| key.contains("sense"))
+                .collect::<Vec<_>>(),
+            ["orca-swarm/*/sense/3"]
+        );
+        assert!(
+            !subscriptions
+                .iter()
+                .any(|key| key.contains("truth") || key.contains("command"))
+        );
         let puts_heard = received("robot-3", "put");
         assert!(puts_heard.contains(&"orca-swarm/*/sense/3".to_string()));
-        assert!(!puts_heard.iter().any(|key| key.contains("sense/*") || key.contains("sense/5") || key.contains("truth")));
+        assert!(
+            !puts_heard
+                .iter()
+                .any(|key| key.contains("sense/*") || key.contains("sense/5") || key.contains("truth"))
+        );
         assert!(sent("observer", "put").is_empty());
-        assert!(sent("world", "put").iter().all(|key| !key.contains("state") && !key.contains("command")));
+        assert!(
+            sent("world", "put")
+                .iter()
+                .all(|key| !key.contains("state") && !key.contains("command"))
+        );
         assert_eq!(sent("launcher", "put"), ["orca-swarm/*/control/launcher"]);
         assert!(sent("robot-8", "put").is_empty(), "a robot beyond the roster is nobody");
         assert!(sent("stranger", "declare_subscriber").is_empty());
@@ -429,7 +537,12 @@ mod tests {
     fn ids_are_unique_and_every_policy_names_known_rules_and_subjects() {
         let acl = access_control(5);
         let ids = |section: &str| -> Vec<String> {
-            acl[section].as_array().unwrap().iter().map(|item| item["id"].as_str().unwrap().to_string()).collect()
+            acl[section]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|item| item["id"].as_str().unwrap().to_string())
+                .collect()
         };
         for section in ["rules", "subjects"] {
             let mut list = ids(section);
@@ -452,7 +565,11 @@ mod tests {
     #[test]
     fn zenoh_takes_the_configuration() {
         let dir = Path::new("/nonexistent");
-        let identity = Identity { authority: &dir.join("ca.pem"), certificate: &dir.join("w.pem"), private_key: &dir.join("w-key.pem") };
+        let identity = Identity {
+            authority: &dir.join("ca.pem"),
+            certificate: &dir.join("w.pem"),
+            private_key: &dir.join("w-key.pem"),
+        };
         let text = serde_json::to_string(&role_config(&identity, 3)).unwrap();
         zenoh::Config::from_json5(&text).expect("zenoh parses the role configuration");
     }

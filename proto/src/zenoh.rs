@@ -306,10 +306,15 @@ struct SetupAsk {
 
 enum Outlet {
     /// One key.
-    Key { topic: Topic, publisher: Publisher<'static> },
+    Key {
+        topic: Topic,
+        publisher: Publisher<'static>,
+    },
     /// [`Topic::Senses`]: a batch is split into `sense/<robot>` keys, a publisher for each,
     /// declared at its robot's first record.
-    PerRobot { publishers: HashMap<u32, Publisher<'static>> },
+    PerRobot {
+        publishers: HashMap<u32, Publisher<'static>>,
+    },
 }
 
 fn declare_publisher(session: &zenoh::Session, key: String) -> Result<Publisher<'static>, OpenError> {
@@ -456,10 +461,13 @@ impl Transport for Endpoint {
                     max: DEFAULT_MAX_PAYLOAD,
                 });
             }
-            publisher.put(ZBytes::from(payload)).wait().map_err(|error| SendError::Backend {
-                backend: BACKEND,
-                message: error.to_string(),
-            })
+            publisher
+                .put(ZBytes::from(payload))
+                .wait()
+                .map_err(|error| SendError::Backend {
+                    backend: BACKEND,
+                    message: error.to_string(),
+                })
         };
         match outlet {
             Outlet::Key { topic, publisher } => {
@@ -479,10 +487,12 @@ impl Transport for Endpoint {
                         std::collections::hash_map::Entry::Occupied(entry) => entry.into_mut(),
                         std::collections::hash_map::Entry::Vacant(entry) => {
                             let key = sense_key(&self.prefix, robot);
-                            entry.insert(declare_publisher(&self.session, key).map_err(|error| SendError::Backend {
-                                backend: BACKEND,
-                                message: error.to_string(),
-                            })?)
+                            entry.insert(
+                                declare_publisher(&self.session, key).map_err(|error| SendError::Backend {
+                                    backend: BACKEND,
+                                    message: error.to_string(),
+                                })?,
+                            )
                         }
                     };
                     put(publisher, record)?;
@@ -710,7 +720,10 @@ impl Inbox {
 
     /// Whether a Setup subscription has received a Setup.
     fn has_setup(&self, queue: usize) -> bool {
-        lock(&self.state).queues.get(queue).is_some_and(|queue| queue.last_setup.is_some())
+        lock(&self.state)
+            .queues
+            .get(queue)
+            .is_some_and(|queue| queue.last_setup.is_some())
     }
 
     fn stray(&self, key: &str) {
@@ -896,7 +909,11 @@ fn session_config(peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<
     } else if listen.is_empty() {
         vec!["every interface (zenoh's default, tcp/[::]:0)"]
     } else {
-        listen.iter().filter(|endpoint| !on_loopback(endpoint)).map(String::as_str).collect()
+        listen
+            .iter()
+            .filter(|endpoint| !on_loopback(endpoint))
+            .map(String::as_str)
+            .collect()
     };
     for endpoint in exposed {
         tracing::warn!(
@@ -970,12 +987,18 @@ fn secured_config(
         let file = directory.join(file);
         let file = std::fs::canonicalize(&file).map_err(|error| open_error(&format!("{}", file.display()), error))?;
         config
-            .insert_json5(&format!("transport/link/tls/{key}"), &json_string(&file.display().to_string()))
+            .insert_json5(
+                &format!("transport/link/tls/{key}"),
+                &json_string(&file.display().to_string()),
+            )
             .map_err(|error| open_error(&what, error))?;
     }
     let get = |key: &str| config.get_json(key).unwrap_or_default();
     if get("access_control/enabled") != "true" || get("transport/link/tls/enable_mtls") != "true" {
-        return Err(open_error(&what, "it does not enable both mutual TLS and access control"));
+        return Err(open_error(
+            &what,
+            "it does not enable both mutual TLS and access control",
+        ));
     }
     for endpoint in options.listen.iter().chain(&options.connect) {
         if !endpoint.starts_with("tls/") {

@@ -3,9 +3,9 @@
 
 use glam::Vec2;
 use proptest::prelude::*;
+use proto::RunId;
 use proto::codec::{self, Acceptance, DecodeError};
 use proto::message::{self as msg, Header, Message, PROTOCOL_VERSION, Peer};
-use proto::RunId;
 
 fn run() -> RunId {
     RunId::new("codec-test").unwrap()
@@ -86,7 +86,10 @@ fn valid_messages_round_trip() {
                 robot: 4,
                 velocity: Vec2::new(1.0, 0.0),
                 fallback: true,
-                nearest: Some(msg::Share { neighbor: 2, share: 0.25 }),
+                nearest: Some(msg::Share {
+                    neighbor: 2,
+                    share: 0.25,
+                }),
             }),
         ),
         (
@@ -106,38 +109,59 @@ fn valid_messages_round_trip() {
 #[test]
 fn frame_larger_than_the_roster_is_rejected() {
     let bytes = codec::encode(header(3, Peer::World), &frame(9)).unwrap();
-    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::TooMany { .. })));
+    assert!(matches!(
+        codec::decode(&bytes, &accept()),
+        Err(DecodeError::TooMany { .. })
+    ));
 }
 
 #[test]
 fn frame_from_a_robot_is_rejected() {
     let bytes = codec::encode(header(3, Peer::Robot(1)), &frame(2)).unwrap();
-    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::WrongSender { .. })));
+    assert!(matches!(
+        codec::decode(&bytes, &accept()),
+        Err(DecodeError::WrongSender { .. })
+    ));
 }
 
 #[test]
 fn broadcast_from_the_future_is_rejected() {
     let bytes = codec::encode(header(2, Peer::World), &frame(2)).unwrap();
-    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::OutOfRange { .. })));
+    assert!(matches!(
+        codec::decode(&bytes, &accept()),
+        Err(DecodeError::OutOfRange { .. })
+    ));
 }
 
 #[test]
 fn unordered_lost_list_is_rejected() {
-    let Message::Sense(mut sensed) = sense() else { unreachable!() };
+    let Message::Sense(mut sensed) = sense() else {
+        unreachable!()
+    };
     sensed.lost_in_range = vec![lost(5), lost(0)];
     let bytes = codec::encode(header(1, Peer::World), &Message::Sense(sensed)).unwrap();
-    assert_eq!(codec::decode(&bytes, &accept()), Err(DecodeError::Unordered("lost robots in range")));
+    assert_eq!(
+        codec::decode(&bytes, &accept()),
+        Err(DecodeError::Unordered("lost robots in range"))
+    );
 }
 
 #[test]
 fn a_lost_set_beyond_the_roster_or_a_lost_robot_outside_it_is_rejected() {
-    let Message::Sense(mut sensed) = sense() else { unreachable!() };
+    let Message::Sense(mut sensed) = sense() else {
+        unreachable!()
+    };
     // The roster has 8 robots: one byte; a second byte is too long, bit 8 unknown.
     sensed.lost.insert(8);
     let bytes = codec::encode(header(1, Peer::World), &Message::Sense(sensed)).unwrap();
-    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::TooMany { .. })));
+    assert!(matches!(
+        codec::decode(&bytes, &accept()),
+        Err(DecodeError::TooMany { .. })
+    ));
 
-    let Message::Sense(mut sensed) = sense() else { unreachable!() };
+    let Message::Sense(mut sensed) = sense() else {
+        unreachable!()
+    };
     sensed.lost_in_range.push(lost(6));
     let bytes = codec::encode(header(1, Peer::World), &Message::Sense(sensed)).unwrap();
     assert_eq!(codec::decode(&bytes, &accept()), Err(DecodeError::NotLost(6)));
@@ -164,7 +188,10 @@ fn non_finite_state_is_rejected() {
             radius: 1.0,
         });
         let bytes = codec::encode(header(1, Peer::Robot(1)), &message).unwrap();
-        assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::OutOfRange { .. })));
+        assert!(matches!(
+            codec::decode(&bytes, &accept()),
+            Err(DecodeError::OutOfRange { .. })
+        ));
     }
 }
 
@@ -172,7 +199,10 @@ fn non_finite_state_is_rejected() {
 fn trailing_bytes_are_rejected() {
     let mut bytes = codec::encode(header(3, Peer::World), &sense()).unwrap();
     bytes.push(0);
-    assert!(matches!(codec::decode(&bytes, &accept()), Err(DecodeError::Malformed(_))));
+    assert!(matches!(
+        codec::decode(&bytes, &accept()),
+        Err(DecodeError::Malformed(_))
+    ));
 }
 
 proptest! {
@@ -234,7 +264,13 @@ fn a_truth_with_a_bad_belief_error_is_rejected() {
         };
         Message::Truth(msg::Truth {
             robots: vec![robot; 8],
-            movers: vec![msg::TrueMover { position: Vec2::ZERO, velocity: Vec2::ZERO }; 2],
+            movers: vec![
+                msg::TrueMover {
+                    position: Vec2::ZERO,
+                    velocity: Vec2::ZERO
+                };
+                2
+            ],
             rejected_messages: 0,
             rejoined: 0,
             refused_claimants: 0,

@@ -113,7 +113,9 @@ fn collect(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId, enough
     let deadline = Instant::now() + SOON;
     let mut got = Vec::new();
     while got.len() < enough && Instant::now() < deadline {
-        endpoint.drain(subscriber, &mut |payload| got.push(payload.to_vec())).unwrap();
+        endpoint
+            .drain(subscriber, &mut |payload| got.push(payload.to_vec()))
+            .unwrap();
         if got.len() < enough {
             endpoint.wait(Duration::from_millis(100)).unwrap();
         }
@@ -124,13 +126,19 @@ fn collect(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId, enough
 /// What first arrives on the agent's `subscriber` (within [`SOON`]), the world waiting too
 /// meanwhile, as its loop does (on ipc it hands a late Setup subscriber the retained Setup
 /// from its wait).
-fn first_arrival(world: &mut dyn Transport, agent: &mut dyn Transport, subscriber: proto::SubscriberId) -> Vec<Vec<u8>> {
+fn first_arrival(
+    world: &mut dyn Transport,
+    agent: &mut dyn Transport,
+    subscriber: proto::SubscriberId,
+) -> Vec<Vec<u8>> {
     let deadline = Instant::now() + SOON;
     let mut got = Vec::new();
     while got.is_empty() && Instant::now() < deadline {
         world.wait(Duration::from_millis(20)).unwrap();
         agent.wait(Duration::from_millis(20)).unwrap();
-        agent.drain(subscriber, &mut |payload| got.push(payload.to_vec())).unwrap();
+        agent
+            .drain(subscriber, &mut |payload| got.push(payload.to_vec()))
+            .unwrap();
     }
     got
 }
@@ -161,7 +169,9 @@ pub fn order_per_sender(backend: &dyn Backend) {
     // Interleaved: tick by tick, every robot once.
     for tick in 0..EACH {
         for (id, robot) in robots.iter_mut().enumerate() {
-            robot.publish(publishers[id], &state_payload(backend.run(), id as u32, tick)).unwrap();
+            robot
+                .publish(publishers[id], &state_payload(backend.run(), id as u32, tick))
+                .unwrap();
         }
     }
     let accept = Acceptance::new(backend.run());
@@ -169,8 +179,14 @@ pub fn order_per_sender(backend: &dyn Backend) {
     let mut next = vec![0u64; ROBOTS as usize];
     for payload in &got {
         let envelope = codec::decode(payload, &accept).unwrap();
-        let Message::State(state) = envelope.message else { panic!("not a State") };
-        assert_eq!(envelope.header.tick, next[state.robot as usize], "robot {} out of order", state.robot);
+        let Message::State(state) = envelope.message else {
+            panic!("not a State")
+        };
+        assert_eq!(
+            envelope.header.tick, next[state.robot as usize],
+            "robot {} out of order",
+            state.robot
+        );
         next[state.robot as usize] += 1;
     }
     assert_eq!(next, vec![EACH; ROBOTS as usize]);
@@ -197,7 +213,12 @@ pub fn fan_out(backend: &dyn Backend) {
 fn sensed_swarm(
     backend: &dyn Backend,
     robots: u32,
-) -> (Box<dyn Transport>, proto::PublisherId, Vec<Box<dyn Transport>>, Vec<proto::SubscriberId>) {
+) -> (
+    Box<dyn Transport>,
+    proto::PublisherId,
+    Vec<Box<dyn Transport>>,
+    Vec<proto::SubscriberId>,
+) {
     let mut world = backend.connect(Peer::World);
     let mut agents: Vec<_> = (0..robots).map(|id| backend.connect(Peer::Robot(id))).collect();
     let subscribers = agents
@@ -233,10 +254,17 @@ pub fn each_robot_gets_its_record_of_a_batch(backend: &dyn Backend) {
             2 => vec![b"last".to_vec()],
             _ => vec![record(robot, 1), record(robot, 2), b"last".to_vec()],
         };
-        assert_eq!(collect(agent.as_mut(), subscriber, expected.len()), expected, "robot {robot}");
+        assert_eq!(
+            collect(agent.as_mut(), subscriber, expected.len()),
+            expected,
+            "robot {robot}"
+        );
     }
     // Bytes that are no batch are refused before they go anywhere.
-    assert!(matches!(world.publish(publisher, &[1, 0]), Err(proto::transport::SendError::Batch(_))));
+    assert!(matches!(
+        world.publish(publisher, &[1, 0]),
+        Err(proto::transport::SendError::Batch(_))
+    ));
 }
 
 pub fn a_bad_record_of_a_batch_reaches_its_robot_empty(backend: &dyn Backend) {
@@ -329,12 +357,21 @@ pub fn a_closed_subscription_gets_nothing_more(backend: &dyn Backend) {
     world.publish(control_publisher, b"control").unwrap();
     // The other subscription goes on; the closed one is unknown now.
     assert_eq!(collect(agent.as_mut(), control, 1), vec![b"control".to_vec()]);
-    assert!(matches!(agent.drain(setup, &mut |_| {}), Err(proto::transport::ReceiveError::UnknownSubscriber(_))));
-    assert!(matches!(agent.unsubscribe(setup), Err(proto::transport::ReceiveError::UnknownSubscriber(_))));
+    assert!(matches!(
+        agent.drain(setup, &mut |_| {}),
+        Err(proto::transport::ReceiveError::UnknownSubscriber(_))
+    ));
+    assert!(matches!(
+        agent.unsubscribe(setup),
+        Err(proto::transport::ReceiveError::UnknownSubscriber(_))
+    ));
     // Subscribing again is a late joiner: the retained Setup comes (the world keeps waiting,
     // as its loop does).
     let again = agent.subscribe(Subscription::Setup).unwrap();
-    assert_eq!(first_arrival(world.as_mut(), agent.as_mut(), again), vec![b"second setup".to_vec()]);
+    assert_eq!(
+        first_arrival(world.as_mut(), agent.as_mut(), again),
+        vec![b"second setup".to_vec()]
+    );
 }
 
 pub fn waiting_receiver_wakes_soon(backend: &dyn Backend) {
@@ -371,16 +408,32 @@ pub fn hostile_payloads_are_rejected_and_counted(backend: &dyn Backend) {
     let subscriber = world.subscribe(Subscription::Commands).unwrap();
     let mut robot = backend.connect(Peer::Robot(2));
     let publisher = robot.advertise(Topic::Command(2)).unwrap();
-    let command = |_claimed: Peer, robot: u32, velocity: Vec2| Message::Command(msg::Command::velocity(robot, velocity));
+    let command =
+        |_claimed: Peer, robot: u32, velocity: Vec2| Message::Command(msg::Command::velocity(robot, velocity));
     let valid = codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 2, Vec2::X)).unwrap();
     let other_run = RunId::new("someone-else").unwrap();
     let hostile: Vec<Vec<u8>> = vec![
-        vec![0xff; 40],                                      // garbage
-        valid[..valid.len() - 3].to_vec(),                   // truncated
-        vec![0u8; codec::DEFAULT_MAX_PAYLOAD + 1],           // oversized
-        codec::encode(Header { version: PROTOCOL_VERSION + 1, ..header(run, 1, Peer::Robot(2)) }, &command(Peer::Robot(2), 2, Vec2::X)).unwrap(),
-        codec::encode(header(&other_run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 2, Vec2::X)).unwrap(),
-        codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 2, Vec2::new(f32::NAN, 0.0))).unwrap(),
+        vec![0xff; 40],                            // garbage
+        valid[..valid.len() - 3].to_vec(),         // truncated
+        vec![0u8; codec::DEFAULT_MAX_PAYLOAD + 1], // oversized
+        codec::encode(
+            Header {
+                version: PROTOCOL_VERSION + 1,
+                ..header(run, 1, Peer::Robot(2))
+            },
+            &command(Peer::Robot(2), 2, Vec2::X),
+        )
+        .unwrap(),
+        codec::encode(
+            header(&other_run, 1, Peer::Robot(2)),
+            &command(Peer::Robot(2), 2, Vec2::X),
+        )
+        .unwrap(),
+        codec::encode(
+            header(run, 1, Peer::Robot(2)),
+            &command(Peer::Robot(2), 2, Vec2::new(f32::NAN, 0.0)),
+        )
+        .unwrap(),
         codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 3, Vec2::X)).unwrap(), // speaks for robot 3
         codec::encode(header(run, 1, Peer::Robot(2)), &command(Peer::Robot(2), 9, Vec2::X)).unwrap(), // outside the roster
     ];
@@ -416,7 +469,10 @@ pub fn dead_sender_is_detected(backend: &dyn Backend) {
     let subscriber = world.subscribe(Subscription::States).unwrap();
     let doomed = backend.doomed(Peer::Robot(5));
     // It is alive: its State arrives.
-    assert!(!collect(world.as_mut(), subscriber, 1).is_empty(), "no State from the doomed peer");
+    assert!(
+        !collect(world.as_mut(), subscriber, 1).is_empty(),
+        "no State from the doomed peer"
+    );
     world.departed().unwrap();
     doomed.kill();
     let deadline = Instant::now() + SOON;
@@ -426,7 +482,10 @@ pub fn dead_sender_is_detected(backend: &dyn Backend) {
         world.drain(subscriber, &mut |_| {}).unwrap();
         gone.extend(world.departed().unwrap());
     }
-    assert!(gone.contains(&Peer::Robot(5)), "the dead robot was not reported: {gone:?}");
+    assert!(
+        gone.contains(&Peer::Robot(5)),
+        "the dead robot was not reported: {gone:?}"
+    );
 }
 
 pub fn clean_exit_is_detected(backend: &dyn Backend) {
@@ -440,7 +499,10 @@ pub fn clean_exit_is_detected(backend: &dyn Backend) {
         world.wait(Duration::from_millis(100)).unwrap();
         gone.extend(world.departed().unwrap());
     }
-    assert!(gone.contains(&Peer::Observer), "the departed observer was not reported: {gone:?}");
+    assert!(
+        gone.contains(&Peer::Observer),
+        "the departed observer was not reported: {gone:?}"
+    );
 }
 
 macro_rules! conformance {
@@ -545,10 +607,14 @@ mod backends {
             Box::new(self.network.connect(peer))
         }
         fn doomed(&self, peer: Peer) -> Doomed {
-            let Peer::Robot(robot) = peer else { panic!("doomed peers are robots") };
+            let Peer::Robot(robot) = peer else {
+                panic!("doomed peers are robots")
+            };
             let mut endpoint = self.connect(peer);
             let publisher = endpoint.advertise(Topic::State(robot)).unwrap();
-            endpoint.publish(publisher, &state_payload(&self.run, robot, 0)).unwrap();
+            endpoint
+                .publish(publisher, &state_payload(&self.run, robot, 0))
+                .unwrap();
             Doomed::Endpoint(endpoint)
         }
     }
@@ -569,7 +635,9 @@ mod backends {
             Box::new(proto::ipc::connect(&self.run, peer, Sizing::new(16)).unwrap())
         }
         fn doomed(&self, peer: Peer) -> Doomed {
-            let Peer::Robot(robot) = peer else { panic!("doomed peers are robots") };
+            let Peer::Robot(robot) = peer else {
+                panic!("doomed peers are robots")
+            };
             Doomed::Process(spawn_doomed("ipc", &self.run, robot))
         }
     }
@@ -664,7 +732,9 @@ mod backends {
             Box::new(endpoint)
         }
         fn doomed(&self, peer: Peer) -> Doomed {
-            let Peer::Robot(robot) = peer else { panic!("doomed peers are robots") };
+            let Peer::Robot(robot) = peer else {
+                panic!("doomed peers are robots")
+            };
             // As `spawn_doomed`, plus where the others listen.
             let mut command = Command::new(std::env::current_exe().expect("test binary path"));
             command

@@ -4,11 +4,15 @@ use std::io::{BufWriter, Write};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use world::scenario::{BUILTIN, OrcaVariant, Scenario};
 use orca_swarm::options::AlgorithmArg;
+use world::scenario::{BUILTIN, OrcaVariant, Scenario};
 
 #[derive(Parser)]
-#[command(name = "swarm", version, about = "Decentralized multi-robot collision avoidance (ORCA, ORCA-FL)")]
+#[command(
+    name = "swarm",
+    version,
+    about = "Decentralized multi-robot collision avoidance (ORCA, ORCA-FL)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -188,7 +192,11 @@ fn load_fis(name: &str) -> Result<agent::fuzzy::Fis, String> {
 fn fis_eval(name: &str, inputs: &[f64], matlab: bool) -> Result<(), String> {
     use agent::fuzzy::Resolution;
     let fis = load_fis(name)?;
-    let resolution = if matlab { Resolution::Samples(101) } else { Resolution::Exact };
+    let resolution = if matlab {
+        Resolution::Samples(101)
+    } else {
+        Resolution::Exact
+    };
     let row = |values: &[f64]| -> Result<String, String> {
         let outputs = fis.evaluate(values, resolution).map_err(|error| error.to_string())?;
         Ok(outputs.iter().map(|y| format!("{y:?}")).collect::<Vec<_>>().join(","))
@@ -231,7 +239,9 @@ fn fis_surface(name: &str, out: &str, x: usize, y: usize, fixed: Option<f64>, po
     let fis = load_fis(name)?;
     let inputs = fis.inputs.len();
     if x == 0 || y == 0 || x > inputs || y > inputs || x == y {
-        return Err(format!("--x and --y must be two different inputs between 1 and {inputs}"));
+        return Err(format!(
+            "--x and --y must be two different inputs between 1 and {inputs}"
+        ));
     }
     if fis.outputs.is_empty() {
         return Err("the system has no output".into());
@@ -250,7 +260,9 @@ fn fis_surface(name: &str, out: &str, x: usize, y: usize, fixed: Option<f64>, po
         .collect();
     let axis = |i: usize| -> Vec<f64> {
         let [lo, hi] = fis.inputs[i].range;
-        (0..points).map(|k| lo + (hi - lo) * k as f64 / (points - 1) as f64).collect()
+        (0..points)
+            .map(|k| lo + (hi - lo) * k as f64 / (points - 1) as f64)
+            .collect()
     };
     let (xs, ys) = (axis(xi), axis(yi));
     let mut values = Vec::with_capacity(xs.len());
@@ -260,7 +272,9 @@ fn fis_surface(name: &str, out: &str, x: usize, y: usize, fixed: Option<f64>, po
         for &b in &ys {
             point[xi] = a;
             point[yi] = b;
-            let value = fis.evaluate(&point, agent::fuzzy::Resolution::Exact).map_err(|e| e.to_string())?;
+            let value = fis
+                .evaluate(&point, agent::fuzzy::Resolution::Exact)
+                .map_err(|e| e.to_string())?;
             column.push(value[0]);
         }
         values.push(column);
@@ -269,7 +283,10 @@ fn fis_surface(name: &str, out: &str, x: usize, y: usize, fixed: Option<f64>, po
         .filter(|&i| i != xi && i != yi)
         .map(|i| format!("{} = {}", fis.inputs[i].name, base[i]))
         .collect();
-    let mut caption = format!("{}: {} over {} and {}", fis.name, fis.outputs[0].name, fis.inputs[xi].name, fis.inputs[yi].name);
+    let mut caption = format!(
+        "{}: {} over {} and {}",
+        fis.name, fis.outputs[0].name, fis.inputs[xi].name, fis.inputs[yi].name
+    );
     if !others.is_empty() {
         caption += &format!(" ({})", others.join(", "));
     }
@@ -337,12 +354,10 @@ where
     let value = |a: f64, b: f64| surface.values[index(&surface.xs, a)][index(&surface.ys, b)];
     chart
         .draw_series(
-            SurfaceSeries::xoz(surface.xs.iter().copied(), surface.ys.iter().copied(), value).style_func(
-                &|&v| {
-                    let share = ((v - zlo) / (zhi - zlo)).clamp(0.0, 1.0);
-                    HSLColor(0.66 * (1.0 - share), 0.8, 0.5).mix(0.9).filled()
-                },
-            ),
+            SurfaceSeries::xoz(surface.xs.iter().copied(), surface.ys.iter().copied(), value).style_func(&|&v| {
+                let share = ((v - zlo) / (zhi - zlo)).clamp(0.0, 1.0);
+                HSLColor(0.66 * (1.0 - share), 0.8, 0.5).mix(0.9).filled()
+            }),
         )
         .map_err(text)?;
     area.present().map_err(text)
@@ -350,12 +365,26 @@ where
 
 fn fis_show(name: &str) -> Result<(), String> {
     let fis = load_fis(name)?;
-    let mut text = format!("{}: {} inputs, {} outputs, {} rules\n", fis.name, fis.inputs.len(), fis.outputs.len(), fis.rules.len());
+    let mut text = format!(
+        "{}: {} inputs, {} outputs, {} rules\n",
+        fis.name,
+        fis.inputs.len(),
+        fis.outputs.len(),
+        fis.rules.len()
+    );
     for (kind, variables) in [("input", &fis.inputs), ("output", &fis.outputs)] {
         for variable in variables.iter() {
-            text += &format!("{kind} {} in [{}, {}]:", variable.name, variable.range[0], variable.range[1]);
+            text += &format!(
+                "{kind} {} in [{}, {}]:",
+                variable.name, variable.range[0], variable.range[1]
+            );
             for term in &variable.terms {
-                text += &format!(" {} {}{:?}", term.name, term.membership.matlab_name(), term.membership.params());
+                text += &format!(
+                    " {} {}{:?}",
+                    term.name,
+                    term.membership.matlab_name(),
+                    term.membership.params()
+                );
             }
             text.push('\n');
         }
@@ -401,7 +430,8 @@ fn fis_show(name: &str) -> Result<(), String> {
 fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, String> {
     let scenario = Scenario::load(name).map_err(|error| error.to_string())?;
     // The controllers it names too: a scenario that passes `check` must run.
-    agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map_err(|error| format!("{name}: [fuzzy]: {error}"))?;
+    agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
+        .map_err(|error| format!("{name}: [fuzzy]: {error}"))?;
     match vmax {
         Some(v) if !(v.is_finite() && v > 0.0) => Err(format!("--vmax must be a positive number, got {v}")),
         Some(v) => Ok(scenario.with_vmax(v)),
@@ -423,9 +453,12 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
     let mut runner = agent::runner::Runner::with_policy(scenario, policy(algorithm, scenario)?);
     let mut trace = match trace {
         Some(path) => {
-            let file = std::fs::File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+            let file =
+                std::fs::File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
             let mut writer = observer::trace::TraceWriter::new(file, scenario.dt).map_err(|error| error.to_string())?;
-            writer.write_tick(0, runner.bodies()).map_err(|error| error.to_string())?;
+            writer
+                .write_tick(0, runner.bodies())
+                .map_err(|error| error.to_string())?;
             Some(writer)
         }
         None => None,
@@ -451,9 +484,7 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
             nearest.reset(1, 4.0 * max_radius + 1.0);
             grid.query(p, id, &mut nearest);
             for &(dist_sq, other) in nearest.entries() {
-                let gap = dist_sq.sqrt()
-                    - scenario.robots[id].params.radius
-                    - scenario.robots[other].params.radius;
+                let gap = dist_sq.sqrt() - scenario.robots[id].params.radius - scenario.robots[other].params.radius;
                 min_gap = min_gap.min(gap);
             }
         }
@@ -472,7 +503,11 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
         .filter(|(spec, body)| body.position.distance(spec.goal) <= spec.params.goal_tolerance)
         .count();
     let robot_steps = runner.tick() as f64 * scenario.robots.len() as f64;
-    let gap = if min_gap.is_finite() { format!("{min_gap:.3} m") } else { "-".into() };
+    let gap = if min_gap.is_finite() {
+        format!("{min_gap:.3} m")
+    } else {
+        "-".into()
+    };
     print(&format!(
         "scenario          {}\nalgorithm         {algorithm_name}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
          arrived           {arrived} of {}\nclosest robots    {gap} between surfaces (negative: overlap)\n\
@@ -480,7 +515,11 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
         scenario.name,
         scenario.robots.len(),
         runner.tick(),
-        if runner.all_arrived() { "" } else { " (max_steps reached)" },
+        if runner.all_arrived() {
+            ""
+        } else {
+            " (max_steps reached)"
+        },
         runner.tick() as f64 * f64::from(scenario.dt),
         scenario.robots.len(),
         runner.fallbacks(),
@@ -520,9 +559,7 @@ fn step_log(scenario: &Scenario, steps: Option<u64>) -> std::io::Result<()> {
 /// A closed pipe on stdout (`swarm ... | head`) ends the output quietly; other errors are errors.
 fn quiet_pipe(result: std::io::Result<()>) -> Result<(), String> {
     match result {
-        Err(error) if error.kind() != std::io::ErrorKind::BrokenPipe => {
-            Err(format!("writing to stdout: {error}"))
-        }
+        Err(error) if error.kind() != std::io::ErrorKind::BrokenPipe => Err(format!("writing to stdout: {error}")),
         _ => Ok(()),
     }
 }
@@ -533,7 +570,10 @@ fn print(text: &str) -> Result<(), String> {
 }
 
 fn bench_transport(samples: usize, payloads: &[usize], backends: &[String]) -> Result<(), String> {
-    println!("{:<8} {:>8} {:>12} {:>12} {:>14}", "backend", "payload", "p50 (us)", "p99 (us)", "messages/s");
+    println!(
+        "{:<8} {:>8} {:>12} {:>12} {:>14}",
+        "backend", "payload", "p50 (us)", "p99 (us)", "messages/s"
+    );
     for backend in backends {
         let kind: &'static str = match backend.as_str() {
             "ipc" => "ipc",
@@ -563,7 +603,12 @@ fn main() -> ExitCode {
         Command::Agent(command) => return command.execute(),
         Command::Observer(command) => return command.execute(),
         Command::Bench {
-            command: BenchCommand::Transport { samples, payloads, backends },
+            command:
+                BenchCommand::Transport {
+                    samples,
+                    payloads,
+                    backends,
+                },
         } => bench_transport(samples, &payloads, &backends),
         Command::Fis {
             command: FisCommand::Eval { fis, inputs, matlab },
@@ -591,7 +636,12 @@ fn main() -> ExitCode {
                 ))
             }),
         Command::Secure {
-            command: SecureCommand::Init { directory, robots, days },
+            command:
+                SecureCommand::Init {
+                    directory,
+                    robots,
+                    days,
+                },
         } => proto::secure::init(&directory, robots, days)
             .map_err(|error| error.to_string())
             .and_then(|directory| {
@@ -640,7 +690,9 @@ fn main() -> ExitCode {
             if let Some(limit) = max_steps {
                 s.max_steps = limit;
             }
-            let s = proto::message::Algorithm::from(algorithm).configure(s).map_err(|error| error.to_string())?;
+            let s = proto::message::Algorithm::from(algorithm)
+                .configure(s)
+                .map_err(|error| error.to_string())?;
             simulate(&s, algorithm, trace.as_deref())
         }),
         Command::StepLog {

@@ -190,7 +190,12 @@ impl Batch {
         let mut outcomes = Vec::new();
         let mut interrupted = false;
         'configs: for (config, dt) in configs.iter().zip(time_steps) {
-            let label = format!("{} {} m/s {}", config.scenario, config.vmax, algorithm_name(config.algorithm));
+            let label = format!(
+                "{} {} m/s {}",
+                config.scenario,
+                config.vmax,
+                algorithm_name(config.algorithm)
+            );
             if let Some(bar) = &bar {
                 bar.set_message(label.clone());
             }
@@ -316,7 +321,12 @@ pub fn run_once(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, 
             Ok(result) => return Ok(result),
             Err(RunError::Interrupted) => return Err(RunError::Interrupted),
             Err(error) => {
-                tracing::warn!("{} at {} m/s, {:?}, seed {seed}: {error}", config.scenario, config.vmax, config.algorithm);
+                tracing::warn!(
+                    "{} at {} m/s, {:?}, seed {seed}: {error}",
+                    config.scenario,
+                    config.vmax,
+                    config.algorithm
+                );
                 last = Some(error);
             }
         }
@@ -366,7 +376,8 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
 
 /// Reads the part of a run's JSON report that experiments use.
 pub fn read_report(path: &Path, seed: u64) -> Result<RunResult, RunError> {
-    let text = std::fs::read_to_string(path).map_err(|error| RunError::Report(format!("{}: {error}", path.display())))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|error| RunError::Report(format!("{}: {error}", path.display())))?;
     let mut result: RunResult =
         serde_json::from_str(&text).map_err(|error| RunError::Report(format!("{}: {error}", path.display())))?;
     result.seed = seed;
@@ -448,17 +459,22 @@ impl Outcome {
             lost: values(&|result| result.lost as f64),
             max_speed_seen: results.iter().map(|result| result.max_speed_seen).fold(0.0, f32::max),
             max_accel_seen: results.iter().map(|result| result.max_accel_seen).fold(0.0, f32::max),
-            collision_causes: results.iter().fold(observer::causes::CauseCounts::default(), |mut sum, result| {
-                sum.add(&result.collision_causes);
-                sum
-            }),
+            collision_causes: results
+                .iter()
+                .fold(observer::causes::CauseCounts::default(), |mut sum, result| {
+                    sum.add(&result.collision_causes);
+                    sum
+                }),
             per_seed: results,
         }
     }
 
     /// Collision events of each run that gave a report, by seed.
     pub fn collisions_by_seed(&self) -> BTreeMap<u64, f64> {
-        self.per_seed.iter().map(|result| (result.seed, result.collisions.total as f64)).collect()
+        self.per_seed
+            .iter()
+            .map(|result| (result.seed, result.collisions.total as f64))
+            .collect()
     }
 
     /// The step at which every robot had arrived, by seed, for the runs where they did.
@@ -507,7 +523,8 @@ pub struct Paired {
 impl Paired {
     /// `arm` against `baseline` in the cell `scenario` at `vmax`.
     pub fn of(scenario: &str, vmax: f32, baseline: (AlgorithmArg, &Outcome), arm: (AlgorithmArg, &Outcome)) -> Paired {
-        let (seeds, collisions) = stats::paired_differences(&baseline.1.collisions_by_seed(), &arm.1.collisions_by_seed());
+        let (seeds, collisions) =
+            stats::paired_differences(&baseline.1.collisions_by_seed(), &arm.1.collisions_by_seed());
         let (_, steps) = stats::paired_differences(&baseline.1.arrival_steps_by_seed(), &arm.1.arrival_steps_by_seed());
         let summary = |values: &[f64]| (!values.is_empty()).then(|| Summary::of(values));
         let collisions_difference = summary(&collisions);
@@ -530,7 +547,11 @@ impl Paired {
 /// For each configuration that ran (`outcomes[i]` is `configs[i]`'s), its paired difference
 /// against the baseline, the first of `algorithms`, in the same scenario and speed: `None` for
 /// the baseline's own and where the baseline did not run.
-pub fn pair_with_baseline(configs: &[Config], outcomes: &[Outcome], algorithms: &[AlgorithmArg]) -> Vec<Option<Paired>> {
+pub fn pair_with_baseline(
+    configs: &[Config],
+    outcomes: &[Outcome],
+    algorithms: &[AlgorithmArg],
+) -> Vec<Option<Paired>> {
     let ran: Vec<(&Config, &Outcome)> = configs.iter().zip(outcomes).collect();
     let Some(&baseline) = algorithms.first() else {
         return vec![None; ran.len()];
@@ -543,7 +564,12 @@ pub fn pair_with_baseline(configs: &[Config], outcomes: &[Outcome], algorithms: 
             let &(_, base) = ran.iter().find(|(other, _)| {
                 other.algorithm == baseline && other.scenario == config.scenario && other.vmax == config.vmax
             })?;
-            Some(Paired::of(&config.scenario, config.vmax, (baseline, base), (config.algorithm, outcome)))
+            Some(Paired::of(
+                &config.scenario,
+                config.vmax,
+                (baseline, base),
+                (config.algorithm, outcome),
+            ))
         })
         .collect()
 }
@@ -573,7 +599,8 @@ pub fn paired_markdown<'a>(paired: impl IntoIterator<Item = &'a Paired>) -> Stri
             pair.algorithm,
             pair.baseline,
             pair.pairs,
-            pair.collisions_difference.map_or_else(|| "-".to_string(), |difference| difference.display(2)),
+            pair.collisions_difference
+                .map_or_else(|| "-".to_string(), |difference| difference.display(2)),
         );
     }
     if !out.is_empty() {
@@ -661,14 +688,26 @@ mod tests {
     }
 
     fn outcome(collisions: &[(u64, u64)], failed_seeds: Vec<u64>) -> Outcome {
-        Outcome::of(collisions.iter().map(|&(seed, count)| result(seed, count, None)).collect(), failed_seeds, 0.1)
+        Outcome::of(
+            collisions
+                .iter()
+                .map(|&(seed, count)| result(seed, count, None))
+                .collect(),
+            failed_seeds,
+            0.1,
+        )
     }
 
     #[test]
     fn paired_difference_of_known_values() {
         let baseline = outcome(&[(1, 3), (2, 5), (3, 4)], vec![]);
         let arm = outcome(&[(1, 1), (2, 2), (3, 2)], vec![]);
-        let paired = Paired::of("circle", 20.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaRobust, &arm));
+        let paired = Paired::of(
+            "circle",
+            20.0,
+            (AlgorithmArg::Orca, &baseline),
+            (AlgorithmArg::OrcaRobust, &arm),
+        );
         assert_eq!((paired.pairs, paired.seeds.clone()), (3, vec![1, 2, 3]));
         let difference = paired.collisions_difference.unwrap();
         // Differences -2, -3, -2: mean -7/3; sample variance ((1/3)² + (2/3)² + (1/3)²) / 2 = 1/3,
@@ -678,20 +717,31 @@ mod tests {
         assert_eq!((difference.min, difference.max), (-3.0, -2.0));
         // Upper end -2.333 + 1.434 = -0.899.
         assert_eq!(paired.collisions_below_zero, Some(true));
-        assert_eq!((paired.baseline.as_str(), paired.algorithm.as_str()), ("orca", "orca-robust"));
+        assert_eq!(
+            (paired.baseline.as_str(), paired.algorithm.as_str()),
+            ("orca", "orca-robust")
+        );
         assert_eq!((paired.steps_pairs, paired.steps_difference), (0, None));
         let table = paired_markdown([&paired]);
         assert!(table.starts_with(
             "| scenario | vmax | arm - baseline | pairs | collisions difference (mean ± 95%) | interval below zero |\n|---|---|---|---|---|---|\n"
         ));
-        assert!(table.contains("| circle | 20 | orca-robust - orca | 3 | -2.33 ± 1.43 | yes |"), "{table}");
+        assert!(
+            table.contains("| circle | 20 | orca-robust - orca | 3 | -2.33 ± 1.43 | yes |"),
+            "{table}"
+        );
     }
 
     #[test]
     fn seeds_that_failed_in_one_arm_are_left_out_of_the_pairs() {
         let baseline = outcome(&[(1, 3), (2, 5), (4, 4)], vec![3]);
         let arm = outcome(&[(1, 4), (3, 2), (4, 6)], vec![2]);
-        let paired = Paired::of("blocks", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaFl, &arm));
+        let paired = Paired::of(
+            "blocks",
+            10.0,
+            (AlgorithmArg::Orca, &baseline),
+            (AlgorithmArg::OrcaFl, &arm),
+        );
         assert_eq!(baseline.failed_seeds, [3]);
         assert_eq!(baseline.runs_failed, 1);
         assert_eq!((paired.pairs, paired.seeds.clone()), (2, vec![1, 4]));
@@ -702,20 +752,46 @@ mod tests {
         assert!(paired_markdown([&paired]).contains("| blocks | 10 | orca-fl - orca | 2 | 1.50 ± 6.35 | no |"));
         // One pair: no interval; none: no difference.
         let lone = outcome(&[(2, 9)], vec![1, 3, 4]);
-        let one = Paired::of("blocks", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaFl, &lone));
+        let one = Paired::of(
+            "blocks",
+            10.0,
+            (AlgorithmArg::Orca, &baseline),
+            (AlgorithmArg::OrcaFl, &lone),
+        );
         assert_eq!((one.pairs, one.collisions_below_zero), (1, None));
         assert!(paired_markdown([&one]).contains("| orca-fl - orca | 1 | 4.00 | - |"));
-        let none = Paired::of("blocks", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaFl, &outcome(&[], vec![1])));
-        assert_eq!((none.pairs, none.collisions_difference, none.collisions_below_zero), (0, None, None));
+        let none = Paired::of(
+            "blocks",
+            10.0,
+            (AlgorithmArg::Orca, &baseline),
+            (AlgorithmArg::OrcaFl, &outcome(&[], vec![1])),
+        );
+        assert_eq!(
+            (none.pairs, none.collisions_difference, none.collisions_below_zero),
+            (0, None, None)
+        );
         assert!(paired_markdown([&none]).contains("| orca-fl - orca | 0 | - | - |"));
         assert_eq!(paired_markdown([]), "");
     }
 
     #[test]
     fn steps_are_paired_where_both_arrived() {
-        let baseline = Outcome::of(vec![result(1, 0, Some(100)), result(2, 0, None), result(3, 0, Some(120))], vec![], 0.1);
-        let arm = Outcome::of(vec![result(1, 0, Some(90)), result(2, 0, Some(80)), result(3, 0, Some(100))], vec![], 0.1);
-        let paired = Paired::of("circle", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaFl, &arm));
+        let baseline = Outcome::of(
+            vec![result(1, 0, Some(100)), result(2, 0, None), result(3, 0, Some(120))],
+            vec![],
+            0.1,
+        );
+        let arm = Outcome::of(
+            vec![result(1, 0, Some(90)), result(2, 0, Some(80)), result(3, 0, Some(100))],
+            vec![],
+            0.1,
+        );
+        let paired = Paired::of(
+            "circle",
+            10.0,
+            (AlgorithmArg::Orca, &baseline),
+            (AlgorithmArg::OrcaFl, &arm),
+        );
         assert_eq!((paired.pairs, paired.steps_pairs), (3, 2));
         assert_eq!(paired.steps_difference.unwrap().mean, -15.0);
         let difference = paired.collisions_difference.unwrap();
@@ -736,12 +812,21 @@ mod tests {
             .flat_map(|vmax| algorithms.map(|algorithm| config(vmax, algorithm)))
             .collect();
         // Interrupted: the second cell's baseline and one arm ran.
-        let outcomes: Vec<Outcome> = (0..5).map(|index| outcome(&[(1, index), (2, 2 * index)], vec![])).collect();
+        let outcomes: Vec<Outcome> = (0..5)
+            .map(|index| outcome(&[(1, index), (2, 2 * index)], vec![]))
+            .collect();
         let paired = pair_with_baseline(&configs, &outcomes, &algorithms);
         assert_eq!(paired.len(), 5);
         assert!(paired[0].is_none() && paired[3].is_none());
         let robust_10 = paired[2].as_ref().unwrap();
-        assert_eq!((robust_10.vmax, robust_10.baseline.as_str(), robust_10.algorithm.as_str()), (10.0, "orca-fl", "orca-robust"));
+        assert_eq!(
+            (
+                robust_10.vmax,
+                robust_10.baseline.as_str(),
+                robust_10.algorithm.as_str()
+            ),
+            (10.0, "orca-fl", "orca-robust")
+        );
         // Seed 1: 2 - 0, seed 2: 4 - 0.
         assert_eq!(robust_10.collisions_difference.unwrap().mean, 3.0);
         let orca_20 = paired[4].as_ref().unwrap();
@@ -749,7 +834,16 @@ mod tests {
         // Seed 1: 4 - 3, seed 2: 8 - 6.
         assert_eq!(orca_20.collisions_difference.unwrap().mean, 1.5);
         let json = serde_json::to_value(orca_20).unwrap();
-        for key in ["scenario", "vmax", "baseline", "algorithm", "pairs", "seeds", "collisions_difference", "collisions_below_zero"] {
+        for key in [
+            "scenario",
+            "vmax",
+            "baseline",
+            "algorithm",
+            "pairs",
+            "seeds",
+            "collisions_difference",
+            "collisions_below_zero",
+        ] {
             assert!(json.get(key).is_some(), "{key} missing");
         }
         assert!(json["collisions_difference"]["mean"].is_number() && json["collisions_difference"]["ci95"].is_number());

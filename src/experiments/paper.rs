@@ -48,7 +48,10 @@ pub fn table_iii() -> Result<Vec<PaperCell>, String> {
             },
             vmax: vmax.parse().map_err(|_| bad("vmax"))?,
             steps: optional(steps).map(str::parse).transpose().map_err(|_| bad("steps"))?,
-            elapsed_s: optional(elapsed).map(str::parse).transpose().map_err(|_| bad("elapsed"))?,
+            elapsed_s: optional(elapsed)
+                .map(str::parse)
+                .transpose()
+                .map_err(|_| bad("elapsed"))?,
             collisions: collisions.parse().map_err(|_| bad("collisions"))?,
         });
     }
@@ -73,7 +76,9 @@ mod tests {
                 for algorithm in [AlgorithmArg::Orca, AlgorithmArg::OrcaFl] {
                     let matching = cells
                         .iter()
-                        .filter(|cell| cell.experiment == experiment && cell.vmax == vmax && cell.algorithm == algorithm)
+                        .filter(|cell| {
+                            cell.experiment == experiment && cell.vmax == vmax && cell.algorithm == algorithm
+                        })
                         .count();
                     assert_eq!(matching, 1, "experiment {experiment}, {vmax} m/s, {algorithm:?}");
                 }
@@ -88,7 +93,10 @@ mod tests {
             .iter()
             .find(|cell| cell.scenario == "blocks" && cell.algorithm == AlgorithmArg::OrcaFl && cell.vmax == 10.0)
             .unwrap();
-        assert_eq!((blocks_fl_10.steps, blocks_fl_10.elapsed_s, blocks_fl_10.collisions), (Some(408), Some(216.1), 104));
+        assert_eq!(
+            (blocks_fl_10.steps, blocks_fl_10.elapsed_s, blocks_fl_10.collisions),
+            (Some(408), Some(216.1), 104)
+        );
         let pillars_orca_30 = cells
             .iter()
             .find(|cell| cell.scenario == "pillars" && cell.algorithm == AlgorithmArg::Orca && cell.vmax == 30.0)

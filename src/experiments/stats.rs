@@ -112,7 +112,10 @@ mod tests {
     fn paired_differences_take_the_keys_both_have() {
         let baseline = BTreeMap::from([(1, 3.0), (2, 5.0), (3, 4.0), (5, 1.0)]);
         let arm = BTreeMap::from([(1, 1.0), (2, 2.0), (3, 2.0), (4, 7.0)]);
-        assert_eq!(paired_differences(&baseline, &arm), (vec![1, 2, 3], vec![-2.0, -3.0, -2.0]));
+        assert_eq!(
+            paired_differences(&baseline, &arm),
+            (vec![1, 2, 3], vec![-2.0, -3.0, -2.0])
+        );
         assert_eq!(paired_differences(&baseline, &BTreeMap::new()), (vec![], vec![]));
     }
 

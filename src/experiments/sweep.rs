@@ -78,7 +78,9 @@ pub fn parse_speeds(text: &str) -> Result<Vec<f32>, String> {
                 return Err(format!("`{text}`: more than {MAX_SPEEDS} speeds"));
             }
             // Computed in f64 and rounded to 1e-4 m/s, so that 0.1 steps read 0.7, not 0.70000005.
-            (0..=steps as usize).map(|i| ((start + step * i as f64) * 1e4).round() as f32 / 1e4).collect()
+            (0..=steps as usize)
+                .map(|i| ((start + step * i as f64) * 1e4).round() as f32 / 1e4)
+                .collect()
         }
         [_] => text.split(',').map(number).collect::<Result<Vec<_>, _>>()?,
         _ => return Err(format!("`{text}`: expected start:stop:step or a list a,b,c")),
@@ -128,7 +130,8 @@ impl SweepCommand {
                 paired,
             })
             .collect();
-        self.batch.write(markdown(&self.scenario, &points, seeds), &points, &finished)?;
+        self.batch
+            .write(markdown(&self.scenario, &points, seeds), &points, &finished)?;
         if let Some(path) = &self.plot
             && let Err(error) = plot(path, &self.scenario, &points, seeds)
         {
@@ -145,7 +148,10 @@ impl SweepCommand {
 /// The sweep as a Markdown table, then the paired differences.
 pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "| scenario | vmax | algorithm | collisions | robot-robot | causes (all runs) | steps | arrived | oscillating |");
+    let _ = writeln!(
+        out,
+        "| scenario | vmax | algorithm | collisions | robot-robot | causes (all runs) | steps | arrived | oscillating |"
+    );
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
     for point in points {
         let outcome = &point.outcome;
@@ -188,9 +194,16 @@ pub fn plot(path: &Path, scenario: &str, points: &[Point], seeds: u64) -> Result
     }
     let points = points.as_slice();
     let size = (800, 500);
-    let is_png = path.extension().is_some_and(|extension| extension.eq_ignore_ascii_case("png"));
+    let is_png = path
+        .extension()
+        .is_some_and(|extension| extension.eq_ignore_ascii_case("png"));
     let result = if is_png {
-        draw(BitMapBackend::new(path, size).into_drawing_area(), scenario, points, seeds)
+        draw(
+            BitMapBackend::new(path, size).into_drawing_area(),
+            scenario,
+            points,
+            seeds,
+        )
     } else {
         draw(SVGBackend::new(path, size).into_drawing_area(), scenario, points, seeds)
     };
@@ -212,11 +225,16 @@ where
     let high = |point: &Point| point.outcome.collisions.mean + point.outcome.collisions.ci95.unwrap_or(0.0);
     let (min_v, max_v) = points
         .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), point| (lo.min(point.vmax), hi.max(point.vmax)));
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), point| {
+            (lo.min(point.vmax), hi.max(point.vmax))
+        });
     let top = points.iter().map(high).fold(1.0, f64::max) * 1.1;
     let margin = ((max_v - min_v) * 0.05).max(1.0);
     let mut chart = ChartBuilder::on(&area)
-        .caption(format!("{scenario}: collisions against vmax ({seeds} seeds per point, 95% intervals)"), ("sans-serif", 18))
+        .caption(
+            format!("{scenario}: collisions against vmax ({seeds} seeds per point, 95% intervals)"),
+            ("sans-serif", 18),
+        )
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(50)
@@ -243,11 +261,18 @@ where
             .label(*algorithm)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         chart
-            .draw_series(series.iter().map(|point| Circle::new((point.vmax, point.outcome.collisions.mean), 4, color.filled())))
+            .draw_series(
+                series
+                    .iter()
+                    .map(|point| Circle::new((point.vmax, point.outcome.collisions.mean), 4, color.filled())),
+            )
             .map_err(|error| failed(&error))?;
         chart
             .draw_series(series.iter().map(|point| {
-                PathElement::new(vec![(point.vmax, low(point).max(0.0)), (point.vmax, high(point))], color.stroke_width(1))
+                PathElement::new(
+                    vec![(point.vmax, low(point).max(0.0)), (point.vmax, high(point))],
+                    color.stroke_width(1),
+                )
             }))
             .map_err(|error| failed(&error))?;
     }
@@ -268,11 +293,17 @@ mod tests {
 
     #[test]
     fn speeds_from_a_range_or_a_list() {
-        assert_eq!(parse_speeds("5:40:5").unwrap(), vec![5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0]);
+        assert_eq!(
+            parse_speeds("5:40:5").unwrap(),
+            vec![5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0]
+        );
         assert_eq!(parse_speeds("10,20,30").unwrap(), vec![10.0, 20.0, 30.0]);
         assert_eq!(parse_speeds("0.5:1.5:0.5").unwrap(), vec![0.5, 1.0, 1.5]);
         assert_eq!(parse_speeds("12").unwrap(), vec![12.0]);
-        assert_eq!(parse_speeds("0.1:0.7:0.1").unwrap(), vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]);
+        assert_eq!(
+            parse_speeds("0.1:0.7:0.1").unwrap(),
+            vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+        );
     }
 
     #[test]
@@ -324,9 +355,14 @@ mod tests {
         assert!(points[0].paired.is_none());
         assert_eq!(points[1].paired.as_ref().unwrap().seeds, [1, 2, 3]);
         let table = markdown("circle", &points, 3);
-        let (main, second) = table.split_once("| scenario | vmax | arm - baseline |").expect("the paired table");
+        let (main, second) = table
+            .split_once("| scenario | vmax | arm - baseline |")
+            .expect("the paired table");
         assert!(main.contains("| circle | 15 | orca-fl |"), "{table}");
-        assert!(second.contains("| circle | 15 | orca-fl - orca | 3 | -2.33 ± 1.43 | yes |"), "{table}");
+        assert!(
+            second.contains("| circle | 15 | orca-fl - orca | 3 | -2.33 ± 1.43 | yes |"),
+            "{table}"
+        );
         let json = serde_json::to_value(&points).unwrap();
         assert!(json[0]["paired"].is_null());
         assert_eq!(json[1]["paired"]["collisions_below_zero"], true);
@@ -334,7 +370,18 @@ mod tests {
 
     #[test]
     fn bad_speeds_are_errors() {
-        for text in ["", "40:5:5", "5:40:0", "5:40", "a,b", "-5", "5:1e9:0.001", "1:1e30:1", "1:3e38:1e-30", "NaN"] {
+        for text in [
+            "",
+            "40:5:5",
+            "5:40:0",
+            "5:40",
+            "a,b",
+            "-5",
+            "5:1e9:0.001",
+            "1:1e30:1",
+            "1:3e38:1e-30",
+            "NaN",
+        ] {
             assert!(parse_speeds(text).is_err(), "{text:?} accepted");
         }
     }

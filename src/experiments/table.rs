@@ -53,8 +53,10 @@ pub struct Planned {
 /// table reads, and in each the `algorithms` in their order.
 pub fn plan(algorithms: &[AlgorithmArg]) -> Result<Vec<Planned>, String> {
     let cells = table_iii()?;
-    let mut experiments: Vec<(u8, f32, String)> =
-        cells.iter().map(|cell| (cell.experiment, cell.vmax, cell.scenario.clone())).collect();
+    let mut experiments: Vec<(u8, f32, String)> = cells
+        .iter()
+        .map(|cell| (cell.experiment, cell.vmax, cell.scenario.clone()))
+        .collect();
     experiments.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap_or(std::cmp::Ordering::Equal));
     experiments.dedup();
     Ok(experiments
@@ -280,7 +282,11 @@ mod tests {
 
     #[test]
     fn steps_count_only_runs_where_every_robot_arrived() {
-        let outcome = Outcome::of(vec![result(1, 2, Some(100)), result(2, 4, None), result(3, 6, Some(120))], vec![], 0.1);
+        let outcome = Outcome::of(
+            vec![result(1, 2, Some(100)), result(2, 4, None), result(3, 6, Some(120))],
+            vec![],
+            0.1,
+        );
         let row = Row::new(&cell(), outcome, None);
         assert_eq!(row.steps, Some(110.0));
         assert_eq!(row.outcome.runs_all_arrived, 2);
@@ -299,11 +305,21 @@ mod tests {
         assert!(table.contains("| 4 | moving-disc | 20 | orca-fl | - | - |"), "{table}");
         assert!(table.contains("3.0 (1 runs failed)"), "{table}");
         let json = serde_json::to_value(&row).unwrap();
-        for key in ["experiment", "vmax", "algorithm", "steps", "collisions", "paper_collisions"] {
+        for key in [
+            "experiment",
+            "vmax",
+            "algorithm",
+            "steps",
+            "collisions",
+            "paper_collisions",
+        ] {
             assert!(json.get(key).is_some(), "{key} missing");
         }
         assert!(json["steps"].is_null());
-        assert_eq!((json["paper_collisions"].as_u64(), json["in_paper"].as_bool()), (Some(5), Some(true)));
+        assert_eq!(
+            (json["paper_collisions"].as_u64(), json["in_paper"].as_bool()),
+            (Some(5), Some(true))
+        );
         assert!(json["paired"].is_null());
         assert_eq!(json["outcome"]["failed_seeds"], serde_json::json!([2]));
     }
@@ -315,7 +331,10 @@ mod tests {
             parse(&["--algorithms", "orca-robust,orca,orca-fl-robust"]).unwrap(),
             [AlgorithmArg::OrcaRobust, AlgorithmArg::Orca, AlgorithmArg::OrcaFlRobust]
         );
-        assert_eq!(parse(&["--algorithms", "orca-fl", "--quick"]).unwrap(), [AlgorithmArg::OrcaFl]);
+        assert_eq!(
+            parse(&["--algorithms", "orca-fl", "--quick"]).unwrap(),
+            [AlgorithmArg::OrcaFl]
+        );
         assert!(parse(&["--algorithms", "orca,fast"]).is_err());
     }
 
@@ -323,14 +342,26 @@ mod tests {
     fn the_default_plan_is_the_papers_table_in_its_order() {
         let planned = plan(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFl]).unwrap();
         assert_eq!(planned.len(), 30);
-        assert!(planned.iter().all(|planned| planned.paper.as_ref().is_some_and(|cell| cell.algorithm == planned.config.algorithm
-            && cell.vmax == planned.config.vmax
-            && cell.scenario == planned.config.scenario)));
-        let order: Vec<(u8, f32, AlgorithmArg)> =
-            planned.iter().take(4).map(|planned| (planned.experiment, planned.config.vmax, planned.config.algorithm)).collect();
+        assert!(planned.iter().all(|planned| {
+            planned.paper.as_ref().is_some_and(|cell| {
+                cell.algorithm == planned.config.algorithm
+                    && cell.vmax == planned.config.vmax
+                    && cell.scenario == planned.config.scenario
+            })
+        }));
+        let order: Vec<(u8, f32, AlgorithmArg)> = planned
+            .iter()
+            .take(4)
+            .map(|planned| (planned.experiment, planned.config.vmax, planned.config.algorithm))
+            .collect();
         assert_eq!(
             order,
-            [(1, 10.0, AlgorithmArg::Orca), (1, 10.0, AlgorithmArg::OrcaFl), (1, 20.0, AlgorithmArg::Orca), (1, 20.0, AlgorithmArg::OrcaFl)]
+            [
+                (1, 10.0, AlgorithmArg::Orca),
+                (1, 10.0, AlgorithmArg::OrcaFl),
+                (1, 20.0, AlgorithmArg::Orca),
+                (1, 20.0, AlgorithmArg::OrcaFl)
+            ]
         );
         assert_eq!(planned[29].experiment, 5);
     }
@@ -340,21 +371,46 @@ mod tests {
         let planned = plan(&[AlgorithmArg::Orca, AlgorithmArg::OrcaRobust]).unwrap();
         assert_eq!(planned.len(), 30);
         for pair in planned.chunks(2) {
-            assert_eq!((pair[0].config.algorithm, pair[1].config.algorithm), (AlgorithmArg::Orca, AlgorithmArg::OrcaRobust));
+            assert_eq!(
+                (pair[0].config.algorithm, pair[1].config.algorithm),
+                (AlgorithmArg::Orca, AlgorithmArg::OrcaRobust)
+            );
             assert!(pair[0].paper.is_some() && pair[1].paper.is_none());
-            assert_eq!((&pair[0].config.scenario, pair[0].config.vmax), (&pair[1].config.scenario, pair[1].config.vmax));
+            assert_eq!(
+                (&pair[0].config.scenario, pair[0].config.vmax),
+                (&pair[1].config.scenario, pair[1].config.vmax)
+            );
         }
         let blocks: Vec<&Planned> = planned
             .iter()
             .filter(|planned| planned.config.scenario == "blocks" && planned.config.vmax == 10.0)
             .collect();
-        let baseline = Outcome::of(vec![result(1, 3, None), result(2, 5, None), result(3, 4, None)], vec![], 0.1);
-        let arm = Outcome::of(vec![result(1, 1, None), result(2, 2, None), result(3, 2, None)], vec![], 0.1);
-        let paired = Paired::of("blocks", 10.0, (AlgorithmArg::Orca, &baseline), (AlgorithmArg::OrcaRobust, &arm));
-        let rows = [Row::new(blocks[0], baseline, None), Row::new(blocks[1], arm, Some(paired))];
+        let baseline = Outcome::of(
+            vec![result(1, 3, None), result(2, 5, None), result(3, 4, None)],
+            vec![],
+            0.1,
+        );
+        let arm = Outcome::of(
+            vec![result(1, 1, None), result(2, 2, None), result(3, 2, None)],
+            vec![],
+            0.1,
+        );
+        let paired = Paired::of(
+            "blocks",
+            10.0,
+            (AlgorithmArg::Orca, &baseline),
+            (AlgorithmArg::OrcaRobust, &arm),
+        );
+        let rows = [
+            Row::new(blocks[0], baseline, None),
+            Row::new(blocks[1], arm, Some(paired)),
+        ];
         let robust = &rows[1];
         assert_eq!((robust.algorithm.as_str(), robust.in_paper), ("orca-robust", false));
-        assert_eq!((robust.paper_steps, robust.paper_elapsed_s, robust.paper_collisions), (None, None, None));
+        assert_eq!(
+            (robust.paper_steps, robust.paper_elapsed_s, robust.paper_collisions),
+            (None, None, None)
+        );
         let json = serde_json::to_value(robust).unwrap();
         for key in ["paper_steps", "paper_elapsed_s", "paper_collisions"] {
             assert!(json[key].is_null(), "{key}: {json}");
@@ -363,10 +419,22 @@ mod tests {
         assert_eq!(json["paired"]["pairs"], 3);
         let table = markdown(&rows, 3);
         assert!(table.contains("| 2 | blocks | 10 | orca | - | 313 |"), "{table}");
-        assert!(table.contains("| 2 | blocks | 10 | orca-robust | - | - | - |"), "{table}");
+        assert!(
+            table.contains("| 2 | blocks | 10 | orca-robust | - | - | - |"),
+            "{table}"
+        );
         assert!(table.contains(" | 98 | "), "{table}");
-        assert!(table.contains("paper columns: - for an algorithm the paper did not run."), "{table}");
-        let second = table.split("| scenario | vmax | arm - baseline |").nth(1).expect("the paired table");
-        assert!(second.contains("| blocks | 10 | orca-robust - orca | 3 | -2.33 ± 1.43 | yes |"), "{table}");
+        assert!(
+            table.contains("paper columns: - for an algorithm the paper did not run."),
+            "{table}"
+        );
+        let second = table
+            .split("| scenario | vmax | arm - baseline |")
+            .nth(1)
+            .expect("the paired table");
+        assert!(
+            second.contains("| blocks | 10 | orca-robust - orca | 3 | -2.33 ± 1.43 | yes |"),
+            "{table}"
+        );
     }
 }

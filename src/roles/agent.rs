@@ -88,7 +88,9 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             MediumMode::Direct => ("direct", "with"),
             MediumMode::Relay => ("relay", "without"),
         };
-        return Err(format!("this run's medium is {medium}: start the agent {flag} --direct"));
+        return Err(format!(
+            "this run's medium is {medium}: start the agent {flag} --direct"
+        ));
     }
     // The robust presets arrive already applied to the scenario's settings.
     let policy = if setup.algorithm.uses_fuzzy() {
@@ -185,7 +187,9 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             if let Message::Control(control) = envelope.message {
                 if control.kind.ends_run() {
                     stop = Some(control.reason);
-                } else if control.kind == (ControlKind::Refused { robot: id, incarnation }) && envelope.header.sender == Peer::World {
+                } else if control.kind == (ControlKind::Refused { robot: id, incarnation })
+                    && envelope.header.sender == Peer::World
+                {
                     refused = true;
                 }
             }
@@ -214,7 +218,9 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         link.receive(sense, |envelope| {
             if let Message::Sense(sensed) = envelope.message
                 && envelope.header.tick > decided_tick
-                && current.as_ref().is_none_or(|current: &Current| envelope.header.tick > current.tick)
+                && current
+                    .as_ref()
+                    .is_none_or(|current: &Current| envelope.header.tick > current.tick)
                 && newest.as_ref().is_none_or(|(tick, _)| envelope.header.tick > *tick)
             {
                 newest = Some((envelope.header.tick, sensed));
@@ -259,7 +265,10 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                     // every broadcast of the Frame was most of an agent's time.
                     for broadcast in frame.broadcasts {
                         if broadcast.state.position.distance_squared(here) <= reach_sq {
-                            heard.entry(broadcast.sent).or_default().insert(broadcast.state.robot, broadcast.state);
+                            heard
+                                .entry(broadcast.sent)
+                                .or_default()
+                                .insert(broadcast.state.robot, broadcast.state);
                         }
                     }
                 }
@@ -269,7 +278,13 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                 _ => {}
             }
         })?;
-        let Some(Current { tick, sensed, own, since }) = current.take() else {
+        let Some(Current {
+            tick,
+            sensed,
+            own,
+            since,
+        }) = current.take()
+        else {
             continue;
         };
         let ready = if lockstep {
@@ -279,7 +294,12 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
             setup.medium == MediumMode::Direct || robot.heard.contains_key(&tick)
         };
         if !ready {
-            current = Some(Current { tick, sensed, own, since });
+            current = Some(Current {
+                tick,
+                sensed,
+                own,
+                since,
+            });
             continue;
         }
         let command = robot.decide(tick, own, &sensed);
@@ -322,9 +342,12 @@ fn wait_for_setup(
             return Ok(None);
         }
         if Instant::now() >= deadline {
-            return Err(format!("no Setup within {SETUP_PATIENCE:?}: is the world running with this run id?"));
+            return Err(format!(
+                "no Setup within {SETUP_PATIENCE:?}: is the world running with this run id?"
+            ));
         }
-        link.wait(Duration::from_millis(200)).map_err(|error| error.to_string())?;
+        link.wait(Duration::from_millis(200))
+            .map_err(|error| error.to_string())?;
     }
 }
 
@@ -332,7 +355,11 @@ fn wait_for_setup(
 /// the other robot can move (both at the fastest robot's speed) while a broadcast is delayed,
 /// plus a step of slack. A noisy own position errs by centimetres; this errs by metres.
 fn kept_reach(id: usize, scenario: &world::scenario::Scenario) -> f32 {
-    let fastest = scenario.robots.iter().map(|robot| robot.params.max_speed).fold(0.0, f32::max);
+    let fastest = scenario
+        .robots
+        .iter()
+        .map(|robot| robot.params.max_speed)
+        .fold(0.0, f32::max);
     let ticks = scenario.medium.delay_ticks as f32 + 2.0;
     tracking_reach(id, scenario) + 2.0 * fastest * scenario.dt * ticks + scenario.robots[id].params.radius
 }
@@ -391,7 +418,11 @@ impl Robot {
         let dt = self.setup.scenario.dt;
         match &mut self.own_track {
             None => {
-                self.own_track = Some(KalmanTrack::new(reading.position, reading.velocity, self.estimator.config()));
+                self.own_track = Some(KalmanTrack::new(
+                    reading.position,
+                    reading.velocity,
+                    self.estimator.config(),
+                ));
                 self.own_tick = tick;
                 reading
             }
@@ -410,7 +441,8 @@ impl Robot {
 
     /// The tick whose broadcasts the robot uses at `tick` (the medium's delay).
     fn heard_tick(&self, tick: u64) -> u64 {
-        tick.saturating_sub(u64::from(self.setup.scenario.medium.delay_ticks)).max(1)
+        tick.saturating_sub(u64::from(self.setup.scenario.medium.delay_ticks))
+            .max(1)
     }
 
     /// Lockstep: whether the broadcasts of the tick are all in (relay: the Frame came;
@@ -489,7 +521,10 @@ impl Robot {
         // candidates (every robot heard but this one) and this one; as the runner counts.
         let density_around = |subject: (u32, Vec2), candidates: &[State]| {
             let (subject_id, at) = subject;
-            let reach = scenario.robots.get(subject_id as usize).map_or(params.neighbor_dist, |robot| robot.params.neighbor_dist);
+            let reach = scenario
+                .robots
+                .get(subject_id as usize)
+                .map_or(params.neighbor_dist, |robot| robot.params.neighbor_dist);
             let positions = candidates
                 .iter()
                 .filter(|other| other.robot != subject_id)
@@ -499,19 +534,26 @@ impl Robot {
         };
         // A robot's own position error (none with ideal sensing: no filter); its neighbours'
         // broadcasts err alike (same sensors, same filter), so theirs is taken to be the same.
-        let position_sigma = self.own_track.as_ref().map_or(0.0, |track| track.position_std().max_element());
+        let position_sigma = self
+            .own_track
+            .as_ref()
+            .map_or(0.0, |track| track.position_std().max_element());
         self.nearest.reset(count, range);
         for (index, state) in self.candidates.iter().enumerate() {
-            self.nearest.offer((own.position - state.position).length_squared(), index);
+            self.nearest
+                .offer((own.position - state.position).length_squared(), index);
         }
         self.neighbors.clear();
         self.motions.clear();
         for index in self.nearest.ids() {
             let state = self.candidates[index];
-            self.neighbors.push(Neighbor::reciprocal(state.position, state.velocity, state.radius));
+            self.neighbors
+                .push(Neighbor::reciprocal(state.position, state.velocity, state.radius));
             let acceleration = if from_broadcasts {
                 match self.previous_velocity.get(&state.robot) {
-                    Some(&(previous_tick, previous)) if previous_tick.checked_add(1) == Some(heard_tick) => (state.velocity - previous) / dt,
+                    Some(&(previous_tick, previous)) if previous_tick.checked_add(1) == Some(heard_tick) => {
+                        (state.velocity - previous) / dt
+                    }
                     _ => Vec2::ZERO,
                 }
             } else {
@@ -519,12 +561,19 @@ impl Robot {
                     .get(state.robot)
                     .map_or(Vec2::ZERO, |track| track.acceleration())
             };
-            let limits = scenario.robots.get(state.robot as usize).map_or(params, |robot| &robot.params);
+            let limits = scenario
+                .robots
+                .get(state.robot as usize)
+                .map_or(params, |robot| &robot.params);
             self.motions.push(Motion {
                 acceleration,
                 max_speed: limits.max_speed,
                 max_accel: limits.max_accel,
-                density: if count_density { density_around((state.robot, state.position), &self.candidates) } else { 0 },
+                density: if count_density {
+                    density_around((state.robot, state.position), &self.candidates)
+                } else {
+                    0
+                },
                 position_sigma,
             });
         }
@@ -532,7 +581,9 @@ impl Robot {
             self.previous_velocity.insert(state.robot, (heard_tick, state.velocity));
         }
         let own_acceleration = match self.own_previous {
-            Some((previous_tick, previous)) if previous_tick.checked_add(1) == Some(tick) => (own.velocity - previous) / dt,
+            Some((previous_tick, previous)) if previous_tick.checked_add(1) == Some(tick) => {
+                (own.velocity - previous) / dt
+            }
             _ => Vec2::ZERO,
         };
         self.own_previous = Some((tick, own.velocity));
@@ -540,10 +591,18 @@ impl Robot {
             acceleration: own_acceleration,
             max_speed: params.max_speed,
             max_accel: params.max_accel,
-            density: if count_density { density_around(me, &self.candidates) } else { 0 },
+            density: if count_density {
+                density_around(me, &self.candidates)
+            } else {
+                0
+            },
             position_sigma,
         };
-        let sensed_sigma = if self.setup.ideal_sensing { 0.0 } else { scenario.sensing.position_sigma };
+        let sensed_sigma = if self.setup.ideal_sensing {
+            0.0
+        } else {
+            scenario.sensing.position_sigma
+        };
         let movers = sensed
             .movers
             .iter()

@@ -70,7 +70,8 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 classifier = Some(Classifier::new(&setup.scenario));
                 paths = Some(Paths::new(&setup.scenario));
                 if let Some(path) = &outputs.trace {
-                    let file = File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+                    let file =
+                        File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
                     trace = Some(TraceWriter::new(file, setup.scenario.dt).map_err(|error| error.to_string())?);
                 }
             }
@@ -138,9 +139,15 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 }
                 // The tick's new events, classified while their ticks are in the history.
                 let events = tally.events();
-                diagnoses.extend(events[diagnoses.len().min(events.len())..].iter().map(|event| classifier.classify(event)));
+                diagnoses.extend(
+                    events[diagnoses.len().min(events.len())..]
+                        .iter()
+                        .map(|event| classifier.classify(event)),
+                );
                 if let Some(trace) = trace.as_mut() {
-                    trace.write_tick(tick, &bodies).map_err(|error| format!("trace: {error}"))?;
+                    trace
+                        .write_tick(tick, &bodies)
+                        .map_err(|error| format!("trace: {error}"))?;
                 }
                 if let Some(paths) = paths.as_mut() {
                     paths.record(&bodies, &movers);
@@ -181,14 +188,19 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
     };
     let report = Report::new(&tally, info);
     if let Some(trace) = trace {
-        trace.finish().map_err(|error| format!("trace: {error}"))?.flush().map_err(|error| error.to_string())?;
+        trace
+            .finish()
+            .map_err(|error| format!("trace: {error}"))?
+            .flush()
+            .map_err(|error| error.to_string())?;
     }
     if let Some(path) = &outputs.report {
         std::fs::write(path, report.to_json()).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
     }
     if let (Some(path), Some(paths)) = (&outputs.plot, &paths) {
         observer::plot::register_font().map_err(|error| error.to_string())?;
-        observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default()).map_err(|error| error.to_string())?;
+        observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default())
+            .map_err(|error| error.to_string())?;
     }
     match world_gone {
         Some(error) => Err(error),

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 
 use glam::Vec2;
 use proto::message::{
-    Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense, SensedMover,
-    Setup, State, TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
+    Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense,
+    SensedMover, Setup, State, TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
 };
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
 use rand::SeedableRng;
@@ -196,7 +196,11 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
                 awaiting_sense: false,
             })
             .collect(),
-        movers: scenario.movers.iter().map(|mover| physics::mover_pose(mover, 0.0)).collect(),
+        movers: scenario
+            .movers
+            .iter()
+            .map(|mover| physics::mover_pose(mover, 0.0))
+            .collect(),
         mover_distance: vec![0.0; scenario.movers.len()],
         rng: ChaCha8Rng::seed_from_u64(scenario.seed),
         ideal: args.sensing == SensingArg::Ideal,
@@ -339,7 +343,9 @@ impl World {
     fn wait(&mut self, timeout: Duration) -> Result<(), String> {
         self.heartbeat_if_due();
         let next_heartbeat = WORLD_HEARTBEAT.saturating_sub(self.last_spoke.elapsed());
-        self.link.wait(timeout.min(next_heartbeat)).map_err(|error| error.to_string())
+        self.link
+            .wait(timeout.min(next_heartbeat))
+            .map_err(|error| error.to_string())
     }
 
     /// Says the world is still there if it has said nothing to everyone for a while.
@@ -358,7 +364,11 @@ impl World {
     }
 
     fn live(&self) -> impl Iterator<Item = usize> + '_ {
-        self.robots.iter().enumerate().filter(|(_, robot)| !robot.lost).map(|(id, _)| id)
+        self.robots
+            .iter()
+            .enumerate()
+            .filter(|(_, robot)| !robot.lost)
+            .map(|(id, _)| id)
     }
 
     /// The live robots that got this tick's Sense: those a tick waits for.
@@ -398,7 +408,9 @@ impl World {
             let own = sensing::own_pose(truth, &sensing, self.ideal, &mut self.rng);
             let mut movers = Vec::new();
             for (index, (mover, mover_truth)) in self.scenario.movers.iter().zip(&self.movers).enumerate() {
-                if let Some(seen) = sensing::sense_mover(truth.position, mover, *mover_truth, &sensing, self.ideal, &mut self.rng) {
+                if let Some(seen) =
+                    sensing::sense_mover(truth.position, mover, *mover_truth, &sensing, self.ideal, &mut self.rng)
+                {
                     movers.push(SensedMover {
                         index: index as u32,
                         position: seen.position,
@@ -478,7 +490,10 @@ impl World {
             let ready = of == 0;
             if !ready && !wanted(of) {
                 ignored += 1;
-                tracing::debug!("ignored a Command of robot {} for tick {of} at tick {tick}", command.robot);
+                tracing::debug!(
+                    "ignored a Command of robot {} for tick {of} at tick {tick}",
+                    command.robot
+                );
                 continue;
             }
             if !self.admit(command.robot, incarnation) {
@@ -525,7 +540,9 @@ impl World {
                 robot.awaiting_sense = true;
                 self.reported_gone.remove(&id);
                 self.rejoined += 1;
-                tracing::warn!("robot {id} is taken back by an agent (process {incarnation:08x}): it goes on from where it stopped");
+                tracing::warn!(
+                    "robot {id} is taken back by an agent (process {incarnation:08x}): it goes on from where it stopped"
+                );
                 self.refusals.remove(&(id, incarnation));
                 true
             }
@@ -549,7 +566,11 @@ impl World {
     /// Tells a refused process so, at most once a second (it may have missed the last).
     fn tell_refused(&mut self, id: usize, incarnation: u32) {
         let now = Instant::now();
-        if self.refusals.get(&(id, incarnation)).is_some_and(|&told| now.duration_since(told) < Duration::from_secs(1)) {
+        if self
+            .refusals
+            .get(&(id, incarnation))
+            .is_some_and(|&told| now.duration_since(told) < Duration::from_secs(1))
+        {
             return;
         }
         if self.refusals.len() >= world::claims::MAX_REFUSED {
@@ -557,7 +578,10 @@ impl World {
         }
         self.refusals.insert((id, incarnation), now);
         let refusal = Message::Control(Control {
-            kind: ControlKind::Refused { robot: id as u32, incarnation },
+            kind: ControlKind::Refused {
+                robot: id as u32,
+                incarnation,
+            },
             reason: format!("robot {id} is driven by another agent process"),
         });
         if let Err(error) = self.link.send(self.control, 0, &refusal) {
@@ -710,7 +734,9 @@ impl World {
         }
         let commands = uplink.commands;
         // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
-        let silent_ticks = (1.0 / period.as_secs_f64()).ceil().max(f64::from(LOST_AFTER_MISSED_TICKS)) as u32;
+        let silent_ticks = (1.0 / period.as_secs_f64())
+            .ceil()
+            .max(f64::from(LOST_AFTER_MISSED_TICKS)) as u32;
         self.apply_commands(&commands, silent_ticks, "no command for a second");
         let now = Instant::now();
         if tick % 10 == 0 {

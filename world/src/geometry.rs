@@ -33,9 +33,7 @@ pub fn polygon_contains(vertices: &[Vec2], point: Vec2) -> bool {
     let mut j = vertices.len() - 1;
     for i in 0..vertices.len() {
         let (a, b) = (vertices[i], vertices[j]);
-        if (a.y > point.y) != (b.y > point.y)
-            && point.x < (b.x - a.x) * (point.y - a.y) / (b.y - a.y) + a.x
-        {
+        if (a.y > point.y) != (b.y > point.y) && point.x < (b.x - a.x) * (point.y - a.y) / (b.y - a.y) + a.x {
             inside = !inside;
         }
         j = i;
@@ -49,7 +47,11 @@ pub fn polygon_signed_distance(vertices: &[Vec2], point: Vec2) -> f32 {
         .map(|i| segment_distance_squared(vertices[i], vertices[(i + 1) % vertices.len()], point))
         .fold(f32::INFINITY, f32::min)
         .sqrt();
-    if polygon_contains(vertices, point) { -nearest } else { nearest }
+    if polygon_contains(vertices, point) {
+        -nearest
+    } else {
+        nearest
+    }
 }
 
 /// The regular polygon of `sides` (counter-clockwise) whose inscribed circle is the disc: it
@@ -71,7 +73,12 @@ mod tests {
     use super::*;
 
     fn square() -> Vec<Vec2> {
-        vec![Vec2::new(0.0, 0.0), Vec2::new(2.0, 0.0), Vec2::new(2.0, 2.0), Vec2::new(0.0, 2.0)]
+        vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(2.0, 0.0),
+            Vec2::new(2.0, 2.0),
+            Vec2::new(0.0, 2.0),
+        ]
     }
 
     #[test]

@@ -4,5 +4,5 @@
 pub mod claims;
 pub mod geometry;
 pub mod physics;
-pub mod sensing;
 pub mod scenario;
+pub mod sensing;

@@ -48,7 +48,10 @@ pub fn admit_velocity(commanded: Vec2, max_speed: f32) -> Admitted {
         Admitted::AsCommanded(commanded)
     } else {
         let scale = f64::from(max_speed) / speed;
-        Admitted::Clamped(Vec2::new((f64::from(commanded.x) * scale) as f32, (f64::from(commanded.y) * scale) as f32))
+        Admitted::Clamped(Vec2::new(
+            (f64::from(commanded.x) * scale) as f32,
+            (f64::from(commanded.y) * scale) as f32,
+        ))
     }
 }
 
@@ -80,7 +83,11 @@ pub fn mover_pose(mover: &Mover, distance: f64) -> Body {
         let forward = (0..count.saturating_sub(1)).map(move |i| (points[i], points[i + 1]));
         let closing = (mover.motion == Motion::Loop && count > 1).then(|| (points[count - 1], points[0]));
         let back = (mover.motion == Motion::BackAndForth)
-            .then(|| (0..count.saturating_sub(1)).rev().map(move |i| (points[i + 1], points[i])))
+            .then(|| {
+                (0..count.saturating_sub(1))
+                    .rev()
+                    .map(move |i| (points[i + 1], points[i]))
+            })
             .into_iter()
             .flatten();
         forward.chain(closing).chain(back)
@@ -169,7 +176,13 @@ mod tests {
     fn single_waypoint_stands_still() {
         let mut m = mover(Motion::Loop);
         m.waypoints.truncate(1);
-        assert_eq!(mover_pose(&m, 7.0), Body { position: Vec2::ZERO, velocity: Vec2::ZERO });
+        assert_eq!(
+            mover_pose(&m, 7.0),
+            Body {
+                position: Vec2::ZERO,
+                velocity: Vec2::ZERO
+            }
+        );
     }
 
     #[test]
@@ -181,14 +194,24 @@ mod tests {
         // Rounding past the limit is taken as it is, so that ORCA's own choices pass unchanged.
         let rounded = Vec2::new(10.0 * (1.0 + 1e-6), 0.0);
         assert_eq!(admit_velocity(rounded, 10.0), Admitted::AsCommanded(rounded));
-        assert_eq!(admit_velocity(Vec2::new(3.0, 4.0), 5.0), Admitted::AsCommanded(Vec2::new(3.0, 4.0)));
+        assert_eq!(
+            admit_velocity(Vec2::new(3.0, 4.0), 5.0),
+            Admitted::AsCommanded(Vec2::new(3.0, 4.0))
+        );
         // Its length overflows f32: still cut to the limit, in its direction.
-        assert_eq!(admit_velocity(Vec2::new(3e38, 0.0), 10.0), Admitted::Clamped(Vec2::new(10.0, 0.0)));
+        assert_eq!(
+            admit_velocity(Vec2::new(3e38, 0.0), 10.0),
+            Admitted::Clamped(Vec2::new(10.0, 0.0))
+        );
     }
 
     #[test]
     fn a_non_finite_command_is_refused() {
-        for bad in [Vec2::new(f32::NAN, 0.0), Vec2::new(0.0, f32::INFINITY), Vec2::new(f32::NEG_INFINITY, 1.0)] {
+        for bad in [
+            Vec2::new(f32::NAN, 0.0),
+            Vec2::new(0.0, f32::INFINITY),
+            Vec2::new(f32::NEG_INFINITY, 1.0),
+        ] {
             assert_eq!(admit_velocity(bad, 10.0), Admitted::Refused);
         }
     }

@@ -85,7 +85,10 @@ mod tests {
         let mut a = ChaCha8Rng::seed_from_u64(7);
         let mut b = ChaCha8Rng::seed_from_u64(7);
         for _ in 0..100 {
-            assert_eq!(own_pose(truth, &sensing, false, &mut a), own_pose(truth, &sensing, false, &mut b));
+            assert_eq!(
+                own_pose(truth, &sensing, false, &mut a),
+                own_pose(truth, &sensing, false, &mut b)
+            );
         }
     }
 

@@ -6,9 +6,7 @@
 //! line N of the text is the N-th line of the literal.
 
 use glam::Vec2;
-use world::scenario::{
-    BUILTIN, Motion, MoverShape, Obstacle, OrcaVariant, Scenario, ScenarioError,
-};
+use world::scenario::{BUILTIN, Motion, MoverShape, Obstacle, OrcaVariant, Scenario, ScenarioError};
 
 /// Loads a text that must be valid.
 fn load(text: &str) -> Scenario {
@@ -58,10 +56,7 @@ fn minimal_scenario_loads_with_default_parameters() {
     assert_eq!(scenario.robots.len(), 1);
     assert_eq!(scenario.robots[0].start, Vec2::new(0.0, 0.0));
     assert_eq!(scenario.robots[0].goal, Vec2::new(5.0, 0.0));
-    assert_eq!(
-        scenario.robots[0].params,
-        world::scenario::RobotParams::DEFAULT
-    );
+    assert_eq!(scenario.robots[0].params, world::scenario::RobotParams::DEFAULT);
     assert!(scenario.obstacles.is_empty());
     assert!(scenario.movers.is_empty());
 }
@@ -74,10 +69,7 @@ fn error_display_is_file_line_key_message() {
         key: "agents[1].radius".into(),
         message: "must be positive".into(),
     };
-    assert_eq!(
-        error.to_string(),
-        "f.toml:7: `agents[1].radius`: must be positive"
-    );
+    assert_eq!(error.to_string(), "f.toml:7: `agents[1].radius`: must be positive");
     let syntax = ScenarioError {
         key: String::new(),
         ..error
@@ -95,14 +87,8 @@ fn every_builtin_scenario_loads_has_robots_and_is_named_after_itself() {
             Ok(scenario) => scenario,
             Err(error) => panic!("built-in scenario `{name}` does not load: {error}"),
         };
-        assert!(
-            !scenario.robots.is_empty(),
-            "built-in scenario `{name}` has no robots"
-        );
-        assert_eq!(
-            scenario.name, *name,
-            "name field of built-in scenario `{name}`"
-        );
+        assert!(!scenario.robots.is_empty(), "built-in scenario `{name}` has no robots");
+        assert_eq!(scenario.name, *name, "name field of built-in scenario `{name}`");
         assert!(scenario.dt > 0.0, "dt of `{name}`");
         assert!(scenario.max_steps > 0, "max_steps of `{name}`");
     }
@@ -119,14 +105,8 @@ fn builtin_names_are_unique() {
 #[test]
 fn unknown_scenario_name_is_a_load_error() {
     let error = Scenario::load("no-such-scenario-or-file").unwrap_err();
-    assert!(
-        matches!(error, world::scenario::LoadError::Unknown(_)),
-        "{error}"
-    );
-    assert!(
-        error.to_string().contains("circle"),
-        "lists the built-ins: {error}"
-    );
+    assert!(matches!(error, world::scenario::LoadError::Unknown(_)), "{error}");
+    assert!(error.to_string().contains("circle"), "lists the built-ins: {error}");
 }
 
 // 2. Unknown keys.
@@ -970,14 +950,7 @@ radius = 0.5
     starts.sort_by(|a, b| a.partial_cmp(b).unwrap());
     assert_eq!(
         starts,
-        vec![
-            (0.0, 0.0),
-            (0.0, 3.0),
-            (2.0, 0.0),
-            (2.0, 3.0),
-            (4.0, 0.0),
-            (4.0, 3.0)
-        ]
+        vec![(0.0, 0.0), (0.0, 3.0), (2.0, 0.0), (2.0, 3.0), (4.0, 0.0), (4.0, 3.0)]
     );
 }
 
@@ -1463,7 +1436,12 @@ start = [0.0, 0.0]
 goal = [5.0, 0.0]
 "#,
     );
-    assert_error(&e, 6, "defaults.approach", r#"expected "brake" or "rvo2", found "glide""#);
+    assert_error(
+        &e,
+        6,
+        "defaults.approach",
+        r#"expected "brake" or "rvo2", found "glide""#,
+    );
     let e = error(
         r#"name = "t"
 dt = 0.1
@@ -1600,7 +1578,12 @@ start = [0.0, 0.0]
 goal = [5.0, 0.0]
 "#,
     );
-    assert_error(&e, 6, "fuzzy.shares", r#"expected "paper", "reciprocal" or "half", found "fair""#);
+    assert_error(
+        &e,
+        6,
+        "fuzzy.shares",
+        r#"expected "paper", "reciprocal" or "half", found "fair""#,
+    );
     let e = error(
         r#"name = "t"
 dt = 0.1
@@ -1627,7 +1610,10 @@ fn robust_presets_turn_their_parts_on_and_refuse_rvo2_scenarios() {
     assert_eq!(robust.avoidance, Avoidance::robust());
     assert_eq!(robust.fuzzy, circle.fuzzy);
     let fl = Algorithm::OrcaFlRobust.configure(circle.clone()).unwrap();
-    assert_eq!((fl.fuzzy.shares, fl.fuzzy.prediction), (Shares::Reciprocal, Prediction::Reachable));
+    assert_eq!(
+        (fl.fuzzy.shares, fl.fuzzy.prediction),
+        (Shares::Reciprocal, Prediction::Reachable)
+    );
     let rvo2 = Scenario::load("rvo2-circle").unwrap();
     let refused = Algorithm::OrcaRobust.configure(rvo2).unwrap_err();
     assert!(matches!(refused, PresetError::Rvo2Scenario { .. }));
@@ -1661,6 +1647,8 @@ fn a_mover_share_must_be_above_zero_and_at_most_one() {
         ));
         assert_error(&e, 6, "avoidance.mover_share", word);
     }
-    let half = load("name = \"t\"\ndt = 0.1\nmax_steps = 10\n\n[avoidance]\nmover_share = 0.5\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [5.0, 0.0]\n");
+    let half = load(
+        "name = \"t\"\ndt = 0.1\nmax_steps = 10\n\n[avoidance]\nmover_share = 0.5\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [5.0, 0.0]\n",
+    );
     assert_eq!(half.avoidance.mover_share, 0.5);
 }

@@ -43,11 +43,9 @@ impl std::fmt::Display for MembershipError {
                 f,
                 "unknown membership function '{kind}' (known: trimf, trapmf, gaussmf, gbellmf, sigmf)"
             ),
-            MembershipError::ParameterCount {
-                kind,
-                expected,
-                found,
-            } => write!(f, "{kind} takes {expected} parameters, found {found}"),
+            MembershipError::ParameterCount { kind, expected, found } => {
+                write!(f, "{kind} takes {expected} parameters, found {found}")
+            }
             MembershipError::NotFinite => write!(f, "parameters must be finite numbers"),
             MembershipError::Shape(why) => write!(f, "{why}"),
         }
@@ -216,7 +214,11 @@ mod tests {
 
     #[test]
     fn triangle_by_hand() {
-        let t = Membership::Triangle { a: 0.0, b: 50.0, c: 100.0 };
+        let t = Membership::Triangle {
+            a: 0.0,
+            b: 50.0,
+            c: 100.0,
+        };
         assert_eq!(t.degree(25.0), 0.5);
         assert_eq!(t.degree(50.0), 1.0);
         assert_eq!(t.degree(80.0), 0.4);
@@ -227,18 +229,31 @@ mod tests {
     #[test]
     fn degenerate_triangle_has_no_shoulder() {
         // The paper's "very far" [66 100 100]: full at 100, nothing just above.
-        let t = Membership::Triangle { a: 66.0, b: 100.0, c: 100.0 };
+        let t = Membership::Triangle {
+            a: 66.0,
+            b: 100.0,
+            c: 100.0,
+        };
         assert_eq!(t.degree(100.0), 1.0);
         assert_eq!(t.degree(100.0 + 1e-9), 0.0);
         assert_eq!(t.degree(83.0), 0.5);
-        let left = Membership::Triangle { a: 0.0, b: 0.0, c: 33.0 };
+        let left = Membership::Triangle {
+            a: 0.0,
+            b: 0.0,
+            c: 33.0,
+        };
         assert_eq!(left.degree(0.0), 1.0);
         assert_eq!(left.degree(-1e-9), 0.0);
     }
 
     #[test]
     fn trapezoid_by_hand() {
-        let t = Membership::Trapezoid { a: 0.0, b: 10.0, c: 20.0, d: 40.0 };
+        let t = Membership::Trapezoid {
+            a: 0.0,
+            b: 10.0,
+            c: 20.0,
+            d: 40.0,
+        };
         assert_eq!(t.degree(5.0), 0.5);
         assert_eq!(t.degree(15.0), 1.0);
         assert_eq!(t.degree(30.0), 0.5);
@@ -257,9 +272,21 @@ mod tests {
 
     #[test]
     fn bad_parameters_are_errors() {
-        assert!(matches!(Membership::from_matlab("trimf", &[3.0, 2.0, 1.0]), Err(MembershipError::Shape(_))));
-        assert!(matches!(Membership::from_matlab("trimf", &[1.0, 2.0]), Err(MembershipError::ParameterCount { .. })));
-        assert!(matches!(Membership::from_matlab("zmf", &[1.0, 2.0]), Err(MembershipError::UnknownType(_))));
-        assert!(matches!(Membership::from_matlab("gaussmf", &[f64::NAN, 2.0]), Err(MembershipError::NotFinite)));
+        assert!(matches!(
+            Membership::from_matlab("trimf", &[3.0, 2.0, 1.0]),
+            Err(MembershipError::Shape(_))
+        ));
+        assert!(matches!(
+            Membership::from_matlab("trimf", &[1.0, 2.0]),
+            Err(MembershipError::ParameterCount { .. })
+        ));
+        assert!(matches!(
+            Membership::from_matlab("zmf", &[1.0, 2.0]),
+            Err(MembershipError::UnknownType(_))
+        ));
+        assert!(matches!(
+            Membership::from_matlab("gaussmf", &[f64::NAN, 2.0]),
+            Err(MembershipError::NotFinite)
+        ));
     }
 }

@@ -18,9 +18,7 @@ pub mod system;
 pub use compiled::{CompiledFis, Scratch};
 pub use defuzzify::{Defuzzification, Resolution};
 pub use membership::{Membership, MembershipError};
-pub use system::{
-    Aggregation, AndMethod, Connection, EvaluateError, Fis, Implication, OrMethod, Rule, Term, Variable,
-};
+pub use system::{Aggregation, AndMethod, Connection, EvaluateError, Fis, Implication, OrMethod, Rule, Term, Variable};
 
 #[cfg(test)]
 mod reference;

@@ -45,7 +45,9 @@ pub fn evaluate(fis: &Fis, inputs: &[f64], resolution: Resolution) -> Result<Vec
         .collect();
     let mut scratch = Scratch::default();
     fire(fis, &clipped, &mut scratch);
-    Ok((0..fis.outputs.len()).map(|output| defuzzify_output(fis, output, &mut scratch, resolution)).collect())
+    Ok((0..fis.outputs.len())
+        .map(|output| defuzzify_output(fis, output, &mut scratch, resolution))
+        .collect())
 }
 
 #[derive(Default)]
@@ -99,10 +101,14 @@ fn fire(fis: &Fis, inputs: &[f64], scratch: &mut Scratch) {
 
 fn defuzzify_output(fis: &Fis, output: usize, scratch: &mut Scratch, resolution: Resolution) -> f64 {
     let variable = &fis.outputs[output];
-    let Scratch {
-        strengths, buffers, ..
-    } = scratch;
-    let mut aggregate = Aggregate::new(variable.range, fis.implication, fis.aggregation, &variable.terms, buffers);
+    let Scratch { strengths, buffers, .. } = scratch;
+    let mut aggregate = Aggregate::new(
+        variable.range,
+        fis.implication,
+        fis.aggregation,
+        &variable.terms,
+        buffers,
+    );
     for (rule, &strength) in fis.rules.iter().zip(strengths.iter()) {
         let term = rule.consequent[output];
         if term == 0 || strength <= 0.0 {
@@ -172,7 +178,12 @@ impl<'a> Aggregate<'a> {
     fn add(&mut self, term: usize, negated: bool, strength: f64) {
         if self.aggregation == Aggregation::Max {
             // Under max, one consequent fired twice counts once, at the larger strength.
-            if let Some(part) = self.buffers.parts.iter_mut().find(|(t, n, _)| *t == term && *n == negated) {
+            if let Some(part) = self
+                .buffers
+                .parts
+                .iter_mut()
+                .find(|(t, n, _)| *t == term && *n == negated)
+            {
                 part.2 = part.2.max(strength);
                 return;
             }
@@ -212,7 +223,11 @@ impl<'a> Aggregate<'a> {
             return None;
         }
         let piecewise_linear = self.aggregation != Aggregation::ProbOr
-            && self.buffers.parts.iter().all(|&(t, _, _)| self.terms[t].membership.corners().is_some());
+            && self
+                .buffers
+                .parts
+                .iter()
+                .all(|&(t, _, _)| self.terms[t].membership.corners().is_some());
         match resolution {
             Resolution::Samples(n) => self.sampled(method, n.max(2)),
             Resolution::Exact if piecewise_linear => {
@@ -259,7 +274,13 @@ impl<'a> Aggregate<'a> {
             polylines.resize_with(parts.len(), Vec::new);
         }
         for (&(term, negated, strength), points) in parts.iter().zip(polylines.iter_mut()) {
-            implied_polyline(&self.terms[term].membership, negated, strength, self.implication, points);
+            implied_polyline(
+                &self.terms[term].membership,
+                negated,
+                strength,
+                self.implication,
+                points,
+            );
         }
         let polylines = &polylines[..parts.len()];
         cuts.clear();
@@ -320,7 +341,13 @@ impl<'a> Aggregate<'a> {
     fn sampled(&self, method: Defuzzification, n: usize) -> Option<f64> {
         let [lo, hi] = self.range;
         let xs: Vec<f64> = (0..n)
-            .map(|i| if i + 1 == n { hi } else { lo + (hi - lo) * i as f64 / (n - 1) as f64 })
+            .map(|i| {
+                if i + 1 == n {
+                    hi
+                } else {
+                    lo + (hi - lo) * i as f64 / (n - 1) as f64
+                }
+            })
             .collect();
         let ys: Vec<f64> = xs.iter().map(|&x| self.value(x)).collect();
         let total: f64 = ys.iter().sum();
@@ -421,7 +448,10 @@ fn on(points: &[(f64, f64)], x0: f64, x1: f64) -> (f64, f64) {
         return (last.1, last.1);
     }
     // The segment that spans the interval.
-    match points.windows(2).find(|w| w[0].0 <= x0 && w[1].0 >= x1 && w[1].0 > w[0].0) {
+    match points
+        .windows(2)
+        .find(|w| w[0].0 <= x0 && w[1].0 >= x1 && w[1].0 > w[0].0)
+    {
         Some(w) => {
             let ((xa, ya), (xb, yb)) = (w[0], w[1]);
             let at = |x: f64| ya + (yb - ya) * (x - xa) / (xb - xa);

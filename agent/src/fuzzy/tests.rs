@@ -38,12 +38,18 @@ fn simple() -> Fis {
         inputs: vec![Variable {
             name: "x".into(),
             range: [0.0, 10.0],
-            terms: vec![term("Low", triangle(0.0, 0.0, 10.0)), term("High", triangle(0.0, 10.0, 10.0))],
+            terms: vec![
+                term("Low", triangle(0.0, 0.0, 10.0)),
+                term("High", triangle(0.0, 10.0, 10.0)),
+            ],
         }],
         outputs: vec![Variable {
             name: "y".into(),
             range: [0.0, 10.0],
-            terms: vec![term("Small", triangle(0.0, 0.0, 10.0)), term("Big", triangle(0.0, 10.0, 10.0))],
+            terms: vec![
+                term("Small", triangle(0.0, 0.0, 10.0)),
+                term("Big", triangle(0.0, 10.0, 10.0)),
+            ],
         }],
         rules: vec![rule(&[1], 1, 1.0, Connection::And), rule(&[2], 2, 1.0, Connection::And)],
     }
@@ -124,7 +130,10 @@ fn weights_not_and_dont_care() {
 fn and_or_rules() {
     let mut fis = simple();
     fis.inputs.push(fis.inputs[0].clone());
-    fis.rules = vec![rule(&[1, 2], 1, 1.0, Connection::And), rule(&[1, 2], 1, 1.0, Connection::Or)];
+    fis.rules = vec![
+        rule(&[1, 2], 1, 1.0, Connection::And),
+        rule(&[1, 2], 1, 1.0, Connection::Or),
+    ];
     let mut strengths = Vec::new();
     fis.firing_strengths(&[2.0, 3.0], &mut strengths);
     // Low(2) = 0.8, High(3) = 0.3.
@@ -164,10 +173,15 @@ fn exact_centroid_agrees_with_a_fine_grid() {
 
 #[test]
 fn bad_inputs_are_errors() {
-    assert!(matches!(simple().evaluate(&[], Resolution::Exact), Err(EvaluateError::InputCount { .. })));
-    assert!(matches!(simple().evaluate(&[f64::NAN], Resolution::Exact), Err(EvaluateError::NotFinite { .. })));
+    assert!(matches!(
+        simple().evaluate(&[], Resolution::Exact),
+        Err(EvaluateError::InputCount { .. })
+    ));
+    assert!(matches!(
+        simple().evaluate(&[f64::NAN], Resolution::Exact),
+        Err(EvaluateError::NotFinite { .. })
+    ));
 }
-
 
 /// Cut points that differ only by rounding made a sliver piece whose slope was 0/0.
 #[test]
@@ -208,10 +222,16 @@ fn compiled_controllers_agree_with_the_reference() {
                 .collect();
             for resolution in [Resolution::Exact, Resolution::Samples(101)] {
                 let expected = reference::evaluate(&fis, &inputs, resolution).unwrap();
-                compiled.evaluate_with(&inputs, resolution, &mut scratch, &mut outputs).unwrap();
+                compiled
+                    .evaluate_with(&inputs, resolution, &mut scratch, &mut outputs)
+                    .unwrap();
                 assert_eq!(outputs.len(), expected.len());
                 for (&got, &want) in outputs.iter().zip(&expected) {
-                    assert!(agree(got, want, 1.0), "{} {inputs:?} {resolution:?}: {got} vs {want}", fis.name);
+                    assert!(
+                        agree(got, want, 1.0),
+                        "{} {inputs:?} {resolution:?}: {got} vs {want}",
+                        fis.name
+                    );
                     largest_difference = largest_difference.max((got - want).abs());
                 }
             }
@@ -229,7 +249,9 @@ fn random_variable(rng: &mut ChaCha8Rng) -> Variable {
     let span = rng.random_range(0.5..20.0);
     let terms = (0..rng.random_range(1..=4))
         .map(|k| {
-            let mut p: Vec<f64> = (0..4).map(|_| rng.random_range(lo - 0.3 * span..lo + 1.3 * span)).collect();
+            let mut p: Vec<f64> = (0..4)
+                .map(|_| rng.random_range(lo - 0.3 * span..lo + 1.3 * span))
+                .collect();
             p.sort_by(f64::total_cmp);
             if rng.random_bool(0.2) {
                 p[1] = p[0];
@@ -239,11 +261,27 @@ fn random_variable(rng: &mut ChaCha8Rng) -> Variable {
             }
             let width = 0.05 * span + 0.3 * span * rng.random::<f64>();
             let membership = match rng.random_range(0..16) {
-                0..=9 => Membership::Triangle { a: p[0], b: p[1], c: p[2] },
-                10..=12 => Membership::Trapezoid { a: p[0], b: p[1], c: p[2], d: p[3] },
+                0..=9 => Membership::Triangle {
+                    a: p[0],
+                    b: p[1],
+                    c: p[2],
+                },
+                10..=12 => Membership::Trapezoid {
+                    a: p[0],
+                    b: p[1],
+                    c: p[2],
+                    d: p[3],
+                },
                 13 => Membership::Gaussian { sigma: width, c: p[1] },
-                14 => Membership::Bell { a: width, b: rng.random_range(0.5..3.0), c: p[1] },
-                _ => Membership::Sigmoid { a: rng.random_range(-5.0..5.0) / span, c: p[1] },
+                14 => Membership::Bell {
+                    a: width,
+                    b: rng.random_range(0.5..3.0),
+                    c: p[1],
+                },
+                _ => Membership::Sigmoid {
+                    a: rng.random_range(-5.0..5.0) / span,
+                    c: p[1],
+                },
             };
             term(&format!("t{k}"), membership)
         })
@@ -275,7 +313,11 @@ fn random_fis(rng: &mut ChaCha8Rng) -> Fis {
             antecedent: inputs.iter().map(|v| random_term(rng, v)).collect(),
             consequent: outputs.iter().map(|v| random_term(rng, v)).collect(),
             weight: if rng.random_bool(0.5) { 1.0 } else { rng.random() },
-            connection: if rng.random_bool(0.7) { Connection::And } else { Connection::Or },
+            connection: if rng.random_bool(0.7) {
+                Connection::And
+            } else {
+                Connection::Or
+            },
         })
         .collect();
     Fis {
@@ -284,8 +326,13 @@ fn random_fis(rng: &mut ChaCha8Rng) -> Fis {
         or_method: [OrMethod::Max, OrMethod::ProbOr][rng.random_range(0..2)],
         implication: [Implication::Min, Implication::Prod][rng.random_range(0..2)],
         // ProbOr, like curved terms, takes the slow fine grid: fewer of them.
-        aggregation: [Aggregation::Max, Aggregation::Max, Aggregation::Sum, Aggregation::Sum, Aggregation::ProbOr]
-            [rng.random_range(0..5)],
+        aggregation: [
+            Aggregation::Max,
+            Aggregation::Max,
+            Aggregation::Sum,
+            Aggregation::Sum,
+            Aggregation::ProbOr,
+        ][rng.random_range(0..5)],
         defuzzification: [
             Defuzzification::Centroid,
             Defuzzification::Bisector,
@@ -316,15 +363,24 @@ fn compiled_random_systems_agree_with_the_reference() {
                 .collect();
             for resolution in [Resolution::Exact, Resolution::Samples(101), Resolution::Samples(7)] {
                 let expected = reference::evaluate(&fis, &inputs, resolution).unwrap();
-                compiled.evaluate_with(&inputs, resolution, &mut scratch, &mut outputs).unwrap();
+                compiled
+                    .evaluate_with(&inputs, resolution, &mut scratch, &mut outputs)
+                    .unwrap();
                 for ((&got, &want), variable) in outputs.iter().zip(&expected).zip(&fis.outputs) {
                     let scale = variable.range[1] - variable.range[0];
-                    assert!(agree(got, want, scale), "{fis:?}\n{inputs:?} {resolution:?}: {got} vs {want}");
+                    assert!(
+                        agree(got, want, scale),
+                        "{fis:?}\n{inputs:?} {resolution:?}: {got} vs {want}"
+                    );
                     compared += 1;
                 }
             }
             compiled.firing_strengths(&inputs, &mut scratch, &mut strengths);
-            assert_eq!(strengths, reference::firing_strengths(&fis, &inputs), "{fis:?}\n{inputs:?}");
+            assert_eq!(
+                strengths,
+                reference::firing_strengths(&fis, &inputs),
+                "{fis:?}\n{inputs:?}"
+            );
         }
     }
     assert!(compared > 3000, "{compared}");

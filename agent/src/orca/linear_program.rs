@@ -106,8 +106,8 @@ impl Region {
         // Concentric circles have no corners; only rounding gets here then (`new` drops a disc
         // that holds or misses the speed disc): its nearest point on the speed circle will do.
         let distance = disc.center.length().max(f32::MIN_POSITIVE);
-        let along = (self.max_speed * self.max_speed - disc.radius * disc.radius + distance * distance)
-            / (2.0 * distance);
+        let along =
+            (self.max_speed * self.max_speed - disc.radius * disc.radius + distance * distance) / (2.0 * distance);
         let across = (self.max_speed * self.max_speed - along * along).max(0.0).sqrt();
         let unit = disc.center / distance;
         let base = unit * along;
@@ -138,7 +138,11 @@ impl Region {
             return on_reachable;
         }
         let [a, b] = self.corners(disc);
-        if a.distance_squared(target) <= b.distance_squared(target) { a } else { b }
+        if a.distance_squared(target) <= b.distance_squared(target) {
+            a
+        } else {
+            b
+        }
     }
 
     /// The point of the region farthest along the unit vector `direction`.
@@ -168,12 +172,7 @@ enum Objective {
 
 /// Optimises on the boundary of `lines[line_index]`, subject to the lines before it and the
 /// region. `None` when that segment is empty.
-fn linear_program_1(
-    lines: &[Line],
-    line_index: usize,
-    region: Region,
-    objective: Objective,
-) -> Option<Vec2> {
+fn linear_program_1(lines: &[Line], line_index: usize, region: Region, objective: Objective) -> Option<Vec2> {
     let max_speed = region.max_speed;
     let line = lines[line_index];
     let dot = line.point.dot(line.direction);
@@ -236,9 +235,7 @@ fn linear_program_1(
                 t_left
             }
         }
-        Objective::ClosestTo(target) => {
-            line.direction.dot(target - line.point).clamp_rvo(t_left, t_right)
-        }
+        Objective::ClosestTo(target) => line.direction.dot(target - line.point).clamp_rvo(t_left, t_right),
     };
     Some(line.point + t * line.direction)
 }
@@ -343,16 +340,13 @@ pub fn linear_program_3(
             // keeps only ~1e-3 and the result can leave the speed disc by 10%. There the same
             // line is anchored at its point nearest the origin instead, which is well
             // conditioned; elsewhere RVO2's anchor is kept, so results agree with it closely.
-            let crossing = (determinant.abs() > EPSILON).then(|| {
-                line.point
-                    + (det(other.direction, line.point - other.point) / determinant) * line.direction
-            });
+            let crossing = (determinant.abs() > EPSILON)
+                .then(|| line.point + (det(other.direction, line.point - other.point) / determinant) * line.direction);
             let point = match crossing {
                 Some(point) if point.length_squared() <= far_sq => point,
                 _ => {
                     let c = det(other.direction, other.point) - det(line.direction, line.point);
-                    (c / (other.direction - line.direction).length())
-                        * Vec2::new(-direction.y, direction.x)
+                    (c / (other.direction - line.direction).length()) * Vec2::new(-direction.y, direction.x)
                 }
             };
             projected.push(Line { point, direction });

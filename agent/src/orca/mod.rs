@@ -15,7 +15,7 @@ pub mod obstacles;
 use glam::Vec2;
 
 pub use linear_program::{Line, det};
-pub use neighbors::{NeighborGrid, NearestNeighbors, select_obstacle_neighbors};
+pub use neighbors::{NearestNeighbors, NeighborGrid, select_obstacle_neighbors};
 pub use obstacles::{ObstacleSet, ObstacleVertex};
 
 use linear_program::EPSILON;
@@ -144,15 +144,9 @@ pub fn robot_line(robot: &Robot, other: &Neighbor, time_step: f32) -> Option<Lin
             let p = relative_position;
             let inv_dist_sq = 1.0 / dist_sq;
             let direction = if det(p, w) > 0.0 {
-                Vec2::new(
-                    p.x * leg - p.y * combined_radius,
-                    p.x * combined_radius + p.y * leg,
-                ) * inv_dist_sq
+                Vec2::new(p.x * leg - p.y * combined_radius, p.x * combined_radius + p.y * leg) * inv_dist_sq
             } else {
-                -(Vec2::new(
-                    p.x * leg + p.y * combined_radius,
-                    -p.x * combined_radius + p.y * leg,
-                ) * inv_dist_sq)
+                -(Vec2::new(p.x * leg + p.y * combined_radius, -p.x * combined_radius + p.y * leg) * inv_dist_sq)
             };
             let u = relative_velocity.dot(direction) * direction - relative_velocity;
             (direction, u)
@@ -222,11 +216,8 @@ pub fn obstacle_lines(robot: &Robot, obstacles: &ObstacleSet, edges: &[usize], l
         let relative2 = vertices[second].point - robot.position;
 
         let covered = lines.iter().any(|line| {
-            det(inv_horizon * relative1 - line.point, line.direction) - inv_horizon * radius
-                >= -EPSILON
-                && det(inv_horizon * relative2 - line.point, line.direction)
-                    - inv_horizon * radius
-                    >= -EPSILON
+            det(inv_horizon * relative1 - line.point, line.direction) - inv_horizon * radius >= -EPSILON
+                && det(inv_horizon * relative2 - line.point, line.direction) - inv_horizon * radius >= -EPSILON
         });
         if covered {
             continue;
@@ -421,7 +412,15 @@ pub fn compute_new_velocity(
 mod tests {
     use super::*;
 
-    fn robot(position: Vec2, velocity: Vec2, preferred: Vec2, radius: f32, max_speed: f32, horizon: f32, variant: Variant) -> Robot {
+    fn robot(
+        position: Vec2,
+        velocity: Vec2,
+        preferred: Vec2,
+        radius: f32,
+        max_speed: f32,
+        horizon: f32,
+        variant: Variant,
+    ) -> Robot {
         Robot {
             position,
             velocity,
@@ -438,7 +437,12 @@ mod tests {
     fn decide(robot: &Robot, polygon: &[Vec2]) -> (Decision, Vec<Line>) {
         let obstacles = ObstacleSet::new([polygon]);
         let mut near = Vec::new();
-        select_obstacle_neighbors(&obstacles, robot.position, robot.time_horizon_obst * robot.max_speed + robot.radius, &mut near);
+        select_obstacle_neighbors(
+            &obstacles,
+            robot.position,
+            robot.time_horizon_obst * robot.max_speed + robot.radius,
+            &mut near,
+        );
         let edges: Vec<usize> = near.iter().map(|&(_, edge)| edge).collect();
         let mut workspace = Workspace::default();
         let decision = compute_new_velocity(robot, &obstacles, &edges, &[], 0.1, &mut workspace);
@@ -449,7 +453,11 @@ mod tests {
     /// takes the square root of a negative number there and loses the obstacle (NaN line).
     #[test]
     fn touching_a_corner_gives_no_nan_line() {
-        let triangle = [Vec2::new(-0.40543997, 3.132277), Vec2::new(-2.5099113, -1.9172603), Vec2::new(2.9153516, -1.2150165)];
+        let triangle = [
+            Vec2::new(-0.40543997, 3.132277),
+            Vec2::new(-2.5099113, -1.9172603),
+            Vec2::new(2.9153516, -1.2150165),
+        ];
         for variant in [Variant::Rvo2, Variant::Corrected] {
             let r = robot(
                 Vec2::new(-3.268925905227661, -1.6007579565048218),
@@ -462,10 +470,16 @@ mod tests {
             );
             let (decision, lines) = decide(&r, &triangle);
             assert_eq!(lines.len(), 1, "{variant:?}");
-            assert!(lines.iter().all(|l| l.point.is_finite() && l.direction.is_finite()), "{lines:?}");
+            assert!(
+                lines.iter().all(|l| l.point.is_finite() && l.direction.is_finite()),
+                "{lines:?}"
+            );
             // The corner is straight ahead: the robot may not drive into it.
             let toward_corner = (triangle[1] - r.position).normalize();
-            assert!(decision.velocity.dot(toward_corner) <= 1e-4, "{variant:?}: {decision:?}");
+            assert!(
+                decision.velocity.dot(toward_corner) <= 1e-4,
+                "{variant:?}: {decision:?}"
+            );
         }
     }
 
@@ -473,17 +487,26 @@ mod tests {
     /// foreign leg to the other edge on both, so no line stops it; the corrected rules keep it.
     #[test]
     fn oblique_corner_keeps_its_foreign_leg() {
-        let hexagon = [[4.104968, 4.3058696], [-1.6765087, 5.707941], [-5.7814765, 1.4020714], [-4.1049676, -4.30587], [1.6765078, -5.7079415], [5.7814765, -1.4020709]]
-            .map(|p: [f32; 2]| Vec2::from(p));
-        let state = |variant| robot(
-            Vec2::new(-6.157070159912109, 1.7030820846557617),
-            Vec2::new(0.2969891130924225, 0.4438490867614746),
-            Vec2::new(0.6618537902832031, 0.19807571172714233),
-            0.4795544,
-            0.69085777,
-            1.5310596,
-            variant,
-        );
+        let hexagon = [
+            [4.104968, 4.3058696],
+            [-1.6765087, 5.707941],
+            [-5.7814765, 1.4020714],
+            [-4.1049676, -4.30587],
+            [1.6765078, -5.7079415],
+            [5.7814765, -1.4020709],
+        ]
+        .map(|p: [f32; 2]| Vec2::from(p));
+        let state = |variant| {
+            robot(
+                Vec2::new(-6.157070159912109, 1.7030820846557617),
+                Vec2::new(0.2969891130924225, 0.4438490867614746),
+                Vec2::new(0.6618537902832031, 0.19807571172714233),
+                0.4795544,
+                0.69085777,
+                1.5310596,
+                variant,
+            )
+        };
         let (rvo2, rvo2_lines) = decide(&state(Variant::Rvo2), &hexagon);
         assert!(rvo2_lines.is_empty(), "RVO2's rule drops both legs: {rvo2_lines:?}");
         assert_eq!(rvo2.velocity, state(Variant::Rvo2).preferred_velocity);
@@ -501,20 +524,44 @@ mod tests {
     /// corrected rules: they may slide past but not approach.
     #[test]
     fn rounding_overlap_is_contact_not_collision() {
-        let me = robot(Vec2::ZERO, Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 1.0, 2.0, 5.0, Variant::Corrected);
+        let me = robot(
+            Vec2::ZERO,
+            Vec2::new(1.0, 0.0),
+            Vec2::new(1.0, 0.0),
+            1.0,
+            2.0,
+            5.0,
+            Variant::Corrected,
+        );
         let other = Neighbor::reciprocal(Vec2::new(0.0, 2.0 - 1e-6), Vec2::ZERO, 1.0);
         let line = robot_line(&me, &other, 0.5).unwrap();
         // Sliding sideways is allowed, approaching is not.
         assert!(line.violation(Vec2::new(1.0, 0.0)) <= 1e-6, "{line:?}");
         assert!(line.violation(Vec2::new(0.0, 0.5)) > 0.0, "{line:?}");
         // RVO2 treats it as a collision and wants them apart within the step instead.
-        let rvo2 = robot_line(&Robot { variant: Variant::Rvo2, ..me }, &other, 0.5).unwrap();
+        let rvo2 = robot_line(
+            &Robot {
+                variant: Variant::Rvo2,
+                ..me
+            },
+            &other,
+            0.5,
+        )
+        .unwrap();
         assert_ne!(rvo2, line);
     }
 
     #[test]
     fn responsibility_scales_the_share_of_avoidance() {
-        let me = robot(Vec2::ZERO, Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 0.5, 2.0, 5.0, Variant::Corrected);
+        let me = robot(
+            Vec2::ZERO,
+            Vec2::new(1.0, 0.0),
+            Vec2::new(1.0, 0.0),
+            0.5,
+            2.0,
+            5.0,
+            Variant::Corrected,
+        );
         let head_on = |responsibility| Neighbor {
             responsibility,
             ..Neighbor::reciprocal(Vec2::new(4.0, 0.1), Vec2::new(-1.0, 0.0), 0.5)
@@ -530,9 +577,20 @@ mod tests {
 
     #[test]
     fn predicted_velocity_replaces_the_known_one() {
-        let me = robot(Vec2::ZERO, Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 0.5, 2.0, 5.0, Variant::Corrected);
+        let me = robot(
+            Vec2::ZERO,
+            Vec2::new(1.0, 0.0),
+            Vec2::new(1.0, 0.0),
+            0.5,
+            2.0,
+            5.0,
+            Variant::Corrected,
+        );
         let known = Neighbor::reciprocal(Vec2::new(4.0, 0.1), Vec2::new(-1.0, 0.0), 0.5);
-        let predicted = Neighbor { predicted_velocity: Some(Vec2::new(-2.0, 0.0)), ..known };
+        let predicted = Neighbor {
+            predicted_velocity: Some(Vec2::new(-2.0, 0.0)),
+            ..known
+        };
         let faster = Neighbor::reciprocal(Vec2::new(4.0, 0.1), Vec2::new(-2.0, 0.0), 0.5);
         assert_eq!(robot_line(&me, &predicted, 0.1), robot_line(&me, &faster, 0.1));
         assert_ne!(robot_line(&me, &predicted, 0.1), robot_line(&me, &known, 0.1));
@@ -544,14 +602,38 @@ mod tests {
     fn a_velocity_reach_keeps_the_choice_within_one_steps_acceleration() {
         let me = Robot {
             velocity_reach: Some(2.0),
-            ..robot(Vec2::ZERO, Vec2::new(10.0, 0.0), Vec2::new(10.0, 0.0), 2.0, 10.0, 2.0, Variant::Corrected)
+            ..robot(
+                Vec2::ZERO,
+                Vec2::new(10.0, 0.0),
+                Vec2::new(10.0, 0.0),
+                2.0,
+                10.0,
+                2.0,
+                Variant::Corrected,
+            )
         };
         let oncoming = Neighbor::reciprocal(Vec2::new(12.0, 0.5), Vec2::new(-10.0, 0.0), 2.0);
         let mut workspace = Workspace::default();
-        let free = compute_new_velocity(&Robot { velocity_reach: None, ..me }, &ObstacleSet::default(), &[], &[oncoming], 0.1, &mut workspace);
-        assert!((free.velocity - me.velocity).length() > 2.5, "RVO2 asks for more than a step: {free:?}");
+        let free = compute_new_velocity(
+            &Robot {
+                velocity_reach: None,
+                ..me
+            },
+            &ObstacleSet::default(),
+            &[],
+            &[oncoming],
+            0.1,
+            &mut workspace,
+        );
+        assert!(
+            (free.velocity - me.velocity).length() > 2.5,
+            "RVO2 asks for more than a step: {free:?}"
+        );
         let reachable = compute_new_velocity(&me, &ObstacleSet::default(), &[], &[oncoming], 0.1, &mut workspace);
-        assert!((reachable.velocity - me.velocity).length() <= 2.0 + 1e-4, "{reachable:?}");
+        assert!(
+            (reachable.velocity - me.velocity).length() <= 2.0 + 1e-4,
+            "{reachable:?}"
+        );
         assert!(reachable.velocity.length() <= 10.0 + 1e-4, "{reachable:?}");
     }
 

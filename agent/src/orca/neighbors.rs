@@ -73,12 +73,7 @@ impl NearestNeighbors {
 /// Fills `out` with the obstacle edges (by first vertex) that a robot at `position` must
 /// consider within `range`, nearest first. Only edges the robot is strictly on the outer side
 /// of count, as in RVO2's obstacle tree query.
-pub fn select_obstacle_neighbors(
-    obstacles: &ObstacleSet,
-    position: Vec2,
-    range: f32,
-    out: &mut Vec<(f32, usize)>,
-) {
+pub fn select_obstacle_neighbors(obstacles: &ObstacleSet, position: Vec2, range: f32, out: &mut Vec<(f32, usize)>) {
     out.clear();
     let range_sq = range * range;
     let vertices = obstacles.vertices();
@@ -177,11 +172,7 @@ impl NeighborGrid {
         if self.entries.is_empty() {
             return 0.0;
         }
-        let squares: u64 = self
-            .starts
-            .windows(2)
-            .map(|w| u64::from(w[1] - w[0]).pow(2))
-            .sum();
+        let squares: u64 = self.starts.windows(2).map(|w| u64::from(w[1] - w[0]).pow(2)).sum();
         squares as f32 / self.entries.len() as f32
     }
 
@@ -227,7 +218,11 @@ impl NeighborGrid {
                         break;
                     }
                     // Inside the ring only its two ends belong to it.
-                    x = if on_edge || x != cx.saturating_sub(ring) { x + 1 } else { last };
+                    x = if on_edge || x != cx.saturating_sub(ring) {
+                        x + 1
+                    } else {
+                        last
+                    };
                 }
             }
         }
@@ -237,7 +232,9 @@ impl NeighborGrid {
     fn offer_cell(&self, cell: (i32, i32), position: Vec2, exclude: usize, nearest: &mut NearestNeighbors) {
         // Squared distance from the position to the cell's square.
         let low = Vec2::new(cell.0 as f32, cell.1 as f32) * self.cell_size;
-        let outside = (low - position).max(position - (low + Vec2::splat(self.cell_size))).max(Vec2::ZERO);
+        let outside = (low - position)
+            .max(position - (low + Vec2::splat(self.cell_size)))
+            .max(Vec2::ZERO);
         if outside.length_squared() >= nearest.reach_sq() {
             return;
         }

@@ -54,8 +54,7 @@ impl ObstacleSet {
         for i in 0..count {
             let previous = if i == 0 { count - 1 } else { i - 1 };
             let next = if i + 1 == count { 0 } else { i + 1 };
-            let convex = count == 2
-                || left_of(polygon[previous], polygon[i], polygon[next]) >= 0.0;
+            let convex = count == 2 || left_of(polygon[previous], polygon[i], polygon[next]) >= 0.0;
             self.vertices.push(ObstacleVertex {
                 point: polygon[i],
                 direction: (polygon[next] - polygon[i]).normalize(),

@@ -70,10 +70,7 @@ impl Aabb {
 
     /// Whether the boxes share a point.
     pub fn overlaps(&self, other: &Aabb) -> bool {
-        self.min.x <= other.max.x
-            && other.min.x <= self.max.x
-            && self.min.y <= other.max.y
-            && other.min.y <= self.max.y
+        self.min.x <= other.max.x && other.min.x <= self.max.x && self.min.y <= other.max.y && other.min.y <= self.max.y
     }
 }
 
@@ -101,13 +98,7 @@ pub struct PairFinder {
 impl PairFinder {
     /// Puts in `out` every pair `(i, j)`, `i < j`, of overlapping boxes with `i < robots`: the
     /// first `robots` boxes are robots, the others meet robots only. Each pair once.
-    pub fn find(
-        &mut self,
-        method: BroadPhase,
-        boxes: &[Aabb],
-        robots: usize,
-        out: &mut Vec<(u32, u32)>,
-    ) {
+    pub fn find(&mut self, method: BroadPhase, boxes: &[Aabb], robots: usize, out: &mut Vec<(u32, u32)>) {
         out.clear();
         match method {
             BroadPhase::AllPairs => {
@@ -131,13 +122,9 @@ impl PairFinder {
         // cell of its lower-left corner, and two boxes can overlap only when their cells are
         // neighbours. Boxes much larger than the median are compared with every box instead.
         self.extents.clear();
-        self.extents
-            .extend(boxes.iter().map(|b| (b.max - b.min).max_element()));
+        self.extents.extend(boxes.iter().map(|b| (b.max - b.min).max_element()));
         let middle = self.extents.len() / 2;
-        let median = *self
-            .extents
-            .select_nth_unstable_by(middle, f64::total_cmp)
-            .1;
+        let median = *self.extents.select_nth_unstable_by(middle, f64::total_cmp).1;
         let limit = OVERSIZE_SHARE * median.max(MIN_CELL);
         let cell = boxes
             .iter()
@@ -147,13 +134,10 @@ impl PairFinder {
         // Cell coordinates stay far from i32's ends, so that a neighbour is one away.
         let cell_of = |p: DVec2| {
             let (x, y) = ((p.x / cell).floor(), (p.y / cell).floor());
-            (x.abs() < CELL_COORDINATE_LIMIT && y.abs() < CELL_COORDINATE_LIMIT)
-                .then_some((x as i32, y as i32))
+            (x.abs() < CELL_COORDINATE_LIMIT && y.abs() < CELL_COORDINATE_LIMIT).then_some((x as i32, y as i32))
         };
         // Offset so that keys sort as (x, y) do and the cell above is the key plus one.
-        let key = |(x, y): (i32, i32)| {
-            ((i64::from(x) + OFFSET) as u64) << 32 | (i64::from(y) + OFFSET) as u64
-        };
+        let key = |(x, y): (i32, i32)| ((i64::from(x) + OFFSET) as u64) << 32 | (i64::from(y) + OFFSET) as u64;
 
         self.entries.clear();
         self.oversized.clear();
@@ -161,9 +145,7 @@ impl PairFinder {
         self.is_oversized.resize(boxes.len(), false);
         for (index, b) in boxes.iter().enumerate() {
             match cell_of(b.min) {
-                Some(c) if (b.max - b.min).max_element() <= cell => {
-                    self.entries.push((key(c), index as u32))
-                }
+                Some(c) if (b.max - b.min).max_element() <= cell => self.entries.push((key(c), index as u32)),
                 _ => {
                     self.oversized.push(index as u32);
                     self.is_oversized[index] = true;
@@ -254,11 +236,7 @@ mod tests {
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..300 {
-            let size = if next() < 0.05 {
-                40.0 * next()
-            } else {
-                0.5 + next()
-            };
+            let size = if next() < 0.05 { 40.0 * next() } else { 0.5 + next() };
             boxes.push(square(60.0 * next() - 30.0, 60.0 * next() - 30.0, size));
         }
         let robots = 250;
@@ -270,11 +248,7 @@ mod tests {
 
     #[test]
     fn pairs_of_non_robots_are_left_out() {
-        let boxes = [
-            square(0.0, 0.0, 1.0),
-            square(0.5, 0.5, 1.0),
-            square(0.6, 0.6, 1.0),
-        ];
+        let boxes = [square(0.0, 0.0, 1.0), square(0.5, 0.5, 1.0), square(0.6, 0.6, 1.0)];
         assert_eq!(pairs(BroadPhase::Grid, &boxes, 1), vec![(0, 1), (0, 2)]);
     }
 

@@ -23,8 +23,7 @@ use world::scenario::{MoverShape, Obstacle, Scenario};
 
 pub use broad::{Aabb, BroadPhase, PairFinder};
 pub use narrow::{
-    PairSweep, Segment, closest_approach, polygon_contains, polygon_signed_distance,
-    sweep_disc_polygon, sweep_discs,
+    PairSweep, Segment, closest_approach, polygon_contains, polygon_signed_distance, sweep_disc_polygon, sweep_discs,
 };
 
 /// Overlaps shallower than this are contact, not collision (m). The ORCA core's corrected
@@ -50,9 +49,7 @@ impl Shape {
     /// A static obstacle, in the world's frame.
     pub fn from_obstacle(obstacle: &Obstacle) -> Shape {
         match obstacle {
-            Obstacle::Polygon(vertices) => {
-                Shape::Polygon(vertices.iter().map(|v| v.as_dvec2()).collect())
-            }
+            Obstacle::Polygon(vertices) => Shape::Polygon(vertices.iter().map(|v| v.as_dvec2()).collect()),
             Obstacle::Disc { center, radius, .. } => Shape::Disc {
                 center: center.as_dvec2(),
                 radius: f64::from(*radius),
@@ -67,9 +64,7 @@ impl Shape {
                 center: DVec2::ZERO,
                 radius: f64::from(*radius),
             },
-            MoverShape::Polygon(vertices) => {
-                Shape::Polygon(vertices.iter().map(|v| v.as_dvec2()).collect())
-            }
+            MoverShape::Polygon(vertices) => Shape::Polygon(vertices.iter().map(|v| v.as_dvec2()).collect()),
         }
     }
 
@@ -95,10 +90,9 @@ pub fn sweep_disc_shape(
     spans: &mut Vec<(f64, f64)>,
 ) -> PairSweep {
     match shape {
-        Shape::Disc {
-            center,
-            radius: other,
-        } => sweep_discs(centre, Segment::still(*center), radius + other - tolerance),
+        Shape::Disc { center, radius: other } => {
+            sweep_discs(centre, Segment::still(*center), radius + other - tolerance)
+        }
         Shape::Polygon(vertices) => sweep_disc_polygon(centre, radius - tolerance, vertices, spans),
     }
 }
@@ -214,24 +208,12 @@ impl Detector {
     /// A detector for the scenario's robots, static obstacles and movers. A negative or NaN
     /// tolerance is taken as zero.
     pub fn new(scenario: &Scenario, tolerance: f32, broad_phase: BroadPhase) -> Detector {
-        let obstacles: Vec<Shape> = scenario
-            .obstacles
-            .iter()
-            .map(Shape::from_obstacle)
-            .collect();
-        let movers: Vec<Shape> = scenario
-            .movers
-            .iter()
-            .map(|m| Shape::from_mover(&m.shape))
-            .collect();
+        let obstacles: Vec<Shape> = scenario.obstacles.iter().map(Shape::from_obstacle).collect();
+        let movers: Vec<Shape> = scenario.movers.iter().map(|m| Shape::from_mover(&m.shape)).collect();
         Detector {
             tolerance: f64::from(tolerance).max(0.0),
             broad_phase,
-            radii: scenario
-                .robots
-                .iter()
-                .map(|r| f64::from(r.params.radius))
-                .collect(),
+            radii: scenario.robots.iter().map(|r| f64::from(r.params.radius)).collect(),
             obstacle_boxes: obstacles.iter().map(Shape::bounds).collect(),
             obstacles,
             mover_boxes: movers.iter().map(Shape::bounds).collect(),
@@ -254,13 +236,7 @@ impl Detector {
     /// their swept discs come within `reach` (m) of each other; collisions need no reach.
     ///
     /// Slices shorter than the scenario's leave the missing bodies out; longer ones are cut.
-    pub fn sweep(
-        &mut self,
-        robots: &[Option<Travel>],
-        movers: &[Option<Travel>],
-        reach: f64,
-        out: &mut TickContacts,
-    ) {
+    pub fn sweep(&mut self, robots: &[Option<Travel>], movers: &[Option<Travel>], reach: f64, out: &mut TickContacts) {
         out.contacts.clear();
         out.robot_robot_overlaps = 0;
         out.robot_obstacle_overlaps = 0;
@@ -271,10 +247,8 @@ impl Detector {
         self.owners.clear();
         for (id, travel) in robots.iter().enumerate().take(self.radii.len()) {
             if let Some(travel) = travel {
-                self.boxes.push(Aabb::swept_disc(
-                    travel.segment(),
-                    self.radii[id] + half_reach,
-                ));
+                self.boxes
+                    .push(Aabb::swept_disc(travel.segment(), self.radii[id] + half_reach));
                 self.owners.push(Owner::Robot(id));
             }
         }
@@ -314,11 +288,7 @@ impl Detector {
                     let (gap, at) = closest_approach(path, other_path, combined);
                     let robots = (robot.min(other), robot.max(other));
                     // Ties go to the lowest pair, whatever order the broad phase found them in.
-                    if gap <= reach
-                        && out
-                            .closest
-                            .is_none_or(|c| (gap, robots) < (c.gap, c.robots))
-                    {
+                    if gap <= reach && out.closest.is_none_or(|c| (gap, robots) < (c.gap, c.robots)) {
                         out.closest = Some(Closest { gap, robots, at });
                     }
                     let mut sweep = sweep_discs(path, other_path, combined - self.tolerance);
@@ -333,13 +303,8 @@ impl Detector {
                     if !Aabb::swept_disc(path, radius).overlaps(&self.boxes[j as usize]) {
                         continue;
                     }
-                    let mut sweep = sweep_disc_shape(
-                        path,
-                        radius,
-                        &self.obstacles[index],
-                        self.tolerance,
-                        &mut self.spans,
-                    );
+                    let mut sweep =
+                        sweep_disc_shape(path, radius, &self.obstacles[index], self.tolerance, &mut self.spans);
                     if travel.fresh {
                         sweep = counted_from_start(sweep);
                     }
@@ -354,13 +319,8 @@ impl Detector {
                         continue;
                     };
                     let relative = path.relative_to(mover_travel.segment());
-                    let mut sweep = sweep_disc_shape(
-                        relative,
-                        radius,
-                        &self.movers[index],
-                        self.tolerance,
-                        &mut self.spans,
-                    );
+                    let mut sweep =
+                        sweep_disc_shape(relative, radius, &self.movers[index], self.tolerance, &mut self.spans);
                     if travel.fresh || mover_travel.fresh {
                         sweep = counted_from_start(sweep);
                     }
@@ -392,18 +352,14 @@ impl Detector {
         let robots: Vec<Option<Travel>> = positions.iter().map(|p| p.map(Travel::first)).collect();
         let points: Vec<DVec2> = positions.iter().flatten().map(|p| p.as_dvec2()).collect();
         let scene = Aabb::around(points.iter().copied())?;
-        let largest = (scene.max - scene.min).max_element()
-            + 2.0 * self.radii.iter().copied().fold(0.0, f64::max);
+        let largest = (scene.max - scene.min).max_element() + 2.0 * self.radii.iter().copied().fold(0.0, f64::max);
         let mut reach = self.radii.iter().copied().fold(0.0, f64::max).max(1.0e-3);
         let mut found = TickContacts::default();
         // A pair found within the reach is the closest: any closer pair is within it too.
         // Once the reach spans the scene every pair is examined.
         for _ in 0..128 {
             self.sweep_robots_only(&robots, reach, &mut found);
-            if found.closest.is_some_and(|c| c.gap <= reach)
-                || reach > 2.0 * largest
-                || !reach.is_finite()
-            {
+            if found.closest.is_some_and(|c| c.gap <= reach) || reach > 2.0 * largest || !reach.is_finite() {
                 return found.closest;
             }
             reach *= 4.0;

@@ -110,8 +110,7 @@ fn count_entries(merged: &[Span], before: bool, after: bool) -> PairSweep {
     // An overlap at an end that rounding left out of the spans.
     let missing_front = (before && !starts_at_zero).then_some(0.0);
     let missing_back = (after && !ends_at_one).then_some(1.0);
-    let total =
-        merged.len() + usize::from(missing_front.is_some()) + usize::from(missing_back.is_some());
+    let total = merged.len() + usize::from(missing_front.is_some()) + usize::from(missing_back.is_some());
     let mut starts = missing_front
         .into_iter()
         .chain(merged.iter().map(|span| span.0.max(0.0)))
@@ -184,9 +183,7 @@ pub fn polygon_contains(polygon: &[DVec2], point: DVec2) -> bool {
     let mut j = polygon.len() - 1;
     for i in 0..polygon.len() {
         let (a, b) = (polygon[i], polygon[j]);
-        if (a.y > point.y) != (b.y > point.y)
-            && point.x < (b.x - a.x) * (point.y - a.y) / (b.y - a.y) + a.x
-        {
+        if (a.y > point.y) != (b.y > point.y) && point.x < (b.x - a.x) * (point.y - a.y) / (b.y - a.y) + a.x {
             inside = !inside;
         }
         j = i;
@@ -209,8 +206,7 @@ pub fn polygon_signed_distance(polygon: &[DVec2], point: DVec2) -> f64 {
 
 fn polygon_overlaps(polygon: &[DVec2], point: DVec2, reach: f64) -> bool {
     polygon_contains(polygon, point)
-        || edges(polygon.len())
-            .any(|(i, j)| segment_distance_squared(polygon[i], polygon[j], point) < reach * reach)
+        || edges(polygon.len()).any(|(i, j)| segment_distance_squared(polygon[i], polygon[j], point) < reach * reach)
 }
 
 /// A disc whose centre moves along `centre` against a polygon that stands still in the same
@@ -220,12 +216,7 @@ fn polygon_overlaps(polygon: &[DVec2], point: DVec2, reach: f64) -> bool {
 /// and go within a tick: the spans near the boundary are the union of the vertices' discs and
 /// the edges' slabs; between two of them the centre crosses no edge, so it is inside or
 /// outside all along, and one test at the middle says which.
-pub fn sweep_disc_polygon(
-    centre: Segment,
-    reach: f64,
-    polygon: &[DVec2],
-    spans: &mut Vec<(f64, f64)>,
-) -> PairSweep {
+pub fn sweep_disc_polygon(centre: Segment, reach: f64, polygon: &[DVec2], spans: &mut Vec<(f64, f64)>) -> PairSweep {
     if polygon.is_empty() {
         return PairSweep::default();
     }
@@ -233,8 +224,7 @@ pub fn sweep_disc_polygon(
     let drift = centre.to - centre.from;
     spans.clear();
     for &vertex in polygon {
-        if let Some(span) = within_radius(centre.from - vertex, drift, reach).and_then(within_tick)
-        {
+        if let Some(span) = within_radius(centre.from - vertex, drift, reach).and_then(within_tick) {
             spans.push(span);
         }
     }
@@ -248,12 +238,7 @@ pub fn sweep_disc_polygon(
         let across = along.perp();
         let offset = centre.from - a;
         let slab = linear_between(offset.dot(along), drift.dot(along), 0.0, length)
-            .and_then(|s| {
-                intersect(
-                    s,
-                    linear_between(offset.dot(across), drift.dot(across), -reach, reach)?,
-                )
-            })
+            .and_then(|s| intersect(s, linear_between(offset.dot(across), drift.dot(across), -reach, reach)?))
             .and_then(within_tick);
         spans.extend(slab);
     }
@@ -264,9 +249,7 @@ pub fn sweep_disc_polygon(
         let mut previous_end = 0.0;
         for k in 0..=count {
             let next_start = if k < count { spans[k].0 } else { 1.0 };
-            if next_start > previous_end
-                && polygon_contains(polygon, centre.at(0.5 * (previous_end + next_start)))
-            {
+            if next_start > previous_end && polygon_contains(polygon, centre.at(0.5 * (previous_end + next_start))) {
                 spans.push((previous_end, next_start));
             }
             if k < count {
@@ -308,11 +291,7 @@ mod tests {
 
     #[test]
     fn discs_passing_through_each_other_enter_once() {
-        let sweep = sweep_discs(
-            moving((-10.0, 0.0), (10.0, 0.0)),
-            Segment::still(DVec2::ZERO),
-            1.0,
-        );
+        let sweep = sweep_discs(moving((-10.0, 0.0), (10.0, 0.0)), Segment::still(DVec2::ZERO), 1.0);
         assert_eq!(sweep.entries, 1);
         assert!(!sweep.overlapping_before && !sweep.overlapping_after);
         assert!((sweep.first_entry.unwrap() - 0.45).abs() < 1e-12);
@@ -320,32 +299,20 @@ mod tests {
 
     #[test]
     fn an_overlap_under_way_is_not_an_entry() {
-        let sweep = sweep_discs(
-            moving((0.5, 0.0), (0.6, 0.0)),
-            Segment::still(DVec2::ZERO),
-            1.0,
-        );
+        let sweep = sweep_discs(moving((0.5, 0.0), (0.6, 0.0)), Segment::still(DVec2::ZERO), 1.0);
         assert_eq!(sweep.entries, 0);
         assert!(sweep.overlapping_before && sweep.overlapping_after);
     }
 
     #[test]
     fn no_reach_never_overlaps() {
-        let sweep = sweep_discs(
-            Segment::still(DVec2::ZERO),
-            Segment::still(DVec2::ZERO),
-            -1.0,
-        );
+        let sweep = sweep_discs(Segment::still(DVec2::ZERO), Segment::still(DVec2::ZERO), -1.0);
         assert_eq!(sweep, PairSweep::default());
     }
 
     #[test]
     fn closest_approach_is_within_the_tick() {
-        let (gap, t) = closest_approach(
-            moving((-1.0, 3.0), (1.0, 3.0)),
-            Segment::still(DVec2::ZERO),
-            1.0,
-        );
+        let (gap, t) = closest_approach(moving((-1.0, 3.0), (1.0, 3.0)), Segment::still(DVec2::ZERO), 1.0);
         assert!((gap - 2.0).abs() < 1e-12 && (t - 0.5).abs() < 1e-12);
     }
 
@@ -361,9 +328,7 @@ mod tests {
         let sweep = sweep_disc_polygon(moving((-20.0, 0.0), (20.0, 0.0)), 0.5, &square, &mut spans);
         assert_eq!(sweep.entries, 1);
         assert_eq!(spans.len(), 1);
-        assert!(
-            (spans[0].0 - 14.5 / 40.0).abs() < 1e-12 && (spans[0].1 - 25.5 / 40.0).abs() < 1e-12
-        );
+        assert!((spans[0].0 - 14.5 / 40.0).abs() < 1e-12 && (spans[0].1 - 25.5 / 40.0).abs() < 1e-12);
     }
 
     #[test]

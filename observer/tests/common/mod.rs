@@ -4,8 +4,7 @@
 use glam::Vec2;
 use world::physics::Body;
 use world::scenario::{
-    Fuzzy, Medium, Motion, Mover, MoverShape, Obstacle, OrcaVariant, RobotParams, RobotSpec,
-    Scenario, Sensing,
+    Fuzzy, Medium, Motion, Mover, MoverShape, Obstacle, OrcaVariant, RobotParams, RobotSpec, Scenario, Sensing,
 };
 
 /// A scenario with robots of the given radii (starts and goals far apart, unused by the
@@ -41,12 +40,7 @@ pub fn scenario(radii: &[f32], obstacles: Vec<Obstacle>, movers: Vec<Mover>) -> 
 }
 
 /// A robot scenario with given starts and goals, all of one radius and goal tolerance.
-pub fn with_goals(
-    goals: &[Vec2],
-    radius: f32,
-    goal_tolerance: f32,
-    arrival_speed: f32,
-) -> Scenario {
+pub fn with_goals(goals: &[Vec2], radius: f32, goal_tolerance: f32, arrival_speed: f32) -> Scenario {
     let mut s = scenario(&vec![radius; goals.len()], Vec::new(), Vec::new());
     for (robot, &goal) in s.robots.iter_mut().zip(goals) {
         robot.goal = goal;

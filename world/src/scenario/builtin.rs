@@ -11,8 +11,14 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("pillars", include_str!("../../scenarios/pillars.toml")),
     ("paper-circle", include_str!("../../scenarios/paper-circle.toml")),
     ("paper-blocks", include_str!("../../scenarios/paper-blocks.toml")),
-    ("paper-moving-square", include_str!("../../scenarios/paper-moving-square.toml")),
-    ("paper-moving-disc", include_str!("../../scenarios/paper-moving-disc.toml")),
+    (
+        "paper-moving-square",
+        include_str!("../../scenarios/paper-moving-square.toml"),
+    ),
+    (
+        "paper-moving-disc",
+        include_str!("../../scenarios/paper-moving-disc.toml"),
+    ),
     ("paper-pillars", include_str!("../../scenarios/paper-pillars.toml")),
     ("rvo2-circle", include_str!("../../scenarios/rvo2-circle.toml")),
     ("rvo2-blocks", include_str!("../../scenarios/rvo2-blocks.toml")),

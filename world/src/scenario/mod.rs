@@ -139,11 +139,7 @@ impl Obstacle {
     pub fn polygon(&self) -> Vec<Vec2> {
         match self {
             Obstacle::Polygon(vertices) => vertices.clone(),
-            Obstacle::Disc {
-                center,
-                radius,
-                sides,
-            } => geometry::circumscribed_polygon(*center, *radius, *sides),
+            Obstacle::Disc { center, radius, sides } => geometry::circumscribed_polygon(*center, *radius, *sides),
         }
     }
 
@@ -323,7 +319,9 @@ impl Avoidance {
 
     /// Whether any part is on.
     pub fn any(&self) -> bool {
-        self.acceleration || self.uncertainty || self.clearance > 0.0
+        self.acceleration
+            || self.uncertainty
+            || self.clearance > 0.0
             || self.clearance_steps > 0.0
             || self.horizon == Horizon::Physical
             || self.mover_share != 1.0
@@ -528,7 +526,12 @@ pub enum Algorithm {
 
 impl Algorithm {
     /// Every algorithm, in the order tables list them.
-    pub const ALL: [Algorithm; 4] = [Algorithm::Orca, Algorithm::OrcaFl, Algorithm::OrcaRobust, Algorithm::OrcaFlRobust];
+    pub const ALL: [Algorithm; 4] = [
+        Algorithm::Orca,
+        Algorithm::OrcaFl,
+        Algorithm::OrcaRobust,
+        Algorithm::OrcaFlRobust,
+    ];
 
     /// The name used on the command line and in reports.
     pub fn name(self) -> &'static str {
@@ -747,7 +750,11 @@ impl Scenario {
         let others = self.robots.len().saturating_sub(1);
         self.robots
             .iter()
-            .map(|robot| physical.map_or((robot.params.neighbor_dist, robot.params.max_neighbors), |reach| (reach, others)))
+            .map(|robot| {
+                physical.map_or((robot.params.neighbor_dist, robot.params.max_neighbors), |reach| {
+                    (reach, others)
+                })
+            })
             .collect()
     }
 
@@ -756,18 +763,34 @@ impl Scenario {
         if self.avoidance.horizon == Horizon::Fixed {
             return None;
         }
-        let (widest, fastest, longest, braking) = self.robots.iter().fold((0.0_f32, 0.0_f32, 0.0_f32, 0.0_f32), |(r, v, t, b), robot| {
-            let p = &robot.params;
-            (r.max(p.radius), v.max(p.max_speed), t.max(p.time_horizon), b.max(p.braking_distance(p.max_speed)))
-        });
+        let (widest, fastest, longest, braking) =
+            self.robots
+                .iter()
+                .fold((0.0_f32, 0.0_f32, 0.0_f32, 0.0_f32), |(r, v, t, b), robot| {
+                    let p = &robot.params;
+                    (
+                        r.max(p.radius),
+                        v.max(p.max_speed),
+                        t.max(p.time_horizon),
+                        b.max(p.braking_distance(p.max_speed)),
+                    )
+                });
         Some((2.0 * (widest + fastest * longest + braking)).min(self.medium.range))
     }
 
     /// The farthest any robot looks for neighbours (m), and the largest `neighbor_dist` (the
     /// reach of the density the reciprocal controllers count): what a robot must hear of.
     pub fn widest_neighbor_reach(&self) -> f32 {
-        let widest = self.all_neighbor_limits().iter().map(|&(range, _)| range).fold(0.0, f32::max);
-        let density = self.robots.iter().map(|robot| robot.params.neighbor_dist).fold(0.0, f32::max);
+        let widest = self
+            .all_neighbor_limits()
+            .iter()
+            .map(|&(range, _)| range)
+            .fold(0.0, f32::max);
+        let density = self
+            .robots
+            .iter()
+            .map(|robot| robot.params.neighbor_dist)
+            .fold(0.0, f32::max);
         widest + density
     }
 
@@ -826,7 +849,10 @@ fn read_params(table: &mut Table<'_>, base: ParamsRead) -> reader::Result<Params
     if let Some(v) = table.number_or_inf("arrival_speed", Bound::NonNegative)? {
         params.arrival_speed = float(v);
     }
-    if let Some(approach) = table.choice("approach", &[("brake", GoalApproach::Brake), ("rvo2", GoalApproach::Rvo2)])? {
+    if let Some(approach) = table.choice(
+        "approach",
+        &[("brake", GoalApproach::Brake), ("rvo2", GoalApproach::Rvo2)],
+    )? {
         params.approach = approach;
     }
     Ok(ParamsRead {
@@ -852,7 +878,10 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
     let max_steps = root.required("max_steps", max_steps)?;
     let seed = root.integer("seed")?.unwrap_or(0);
     let orca = root
-        .choice("orca", &[("rvo2", OrcaVariant::Rvo2), ("corrected", OrcaVariant::Corrected)])?
+        .choice(
+            "orca",
+            &[("rvo2", OrcaVariant::Rvo2), ("corrected", OrcaVariant::Corrected)],
+        )?
         .unwrap_or_default();
 
     let builtin_defaults = ParamsRead {
@@ -954,25 +983,39 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         if let Some(v) = table.number("density_per_neighbor", Bound::NonNegative)? {
             fuzzy.density_per_neighbor = v as f32;
         }
-        if let Some(neighbors) = table.choice("neighbors", &[("nearest", FuzzyNeighbors::Nearest), ("all", FuzzyNeighbors::All)])? {
+        if let Some(neighbors) = table.choice(
+            "neighbors",
+            &[("nearest", FuzzyNeighbors::Nearest), ("all", FuzzyNeighbors::All)],
+        )? {
             fuzzy.neighbors = neighbors;
         }
         if let Some(shares) = table.choice(
             "shares",
-            &[("paper", Shares::Paper), ("reciprocal", Shares::Reciprocal), ("half", Shares::Half)],
+            &[
+                ("paper", Shares::Paper),
+                ("reciprocal", Shares::Reciprocal),
+                ("half", Shares::Half),
+            ],
         )? {
             fuzzy.shares = shares;
         }
         if let Some(prediction) = table.choice(
             "prediction",
-            &[("paper", Prediction::Paper), ("reachable", Prediction::Reachable), ("off", Prediction::Off)],
+            &[
+                ("paper", Prediction::Paper),
+                ("reachable", Prediction::Reachable),
+                ("off", Prediction::Off),
+            ],
         )? {
             fuzzy.prediction = prediction;
         }
         if let Some(scaling) = table.choice("scaling", &[("paper", Scaling::Paper), ("clamped", Scaling::Clamped)])? {
             fuzzy.scaling = scaling;
         }
-        if let Some(inputs) = table.choice("inputs", &[("relative", Inputs::Relative), ("absolute", Inputs::Absolute)])? {
+        if let Some(inputs) = table.choice(
+            "inputs",
+            &[("relative", Inputs::Relative), ("absolute", Inputs::Absolute)],
+        )? {
             fuzzy.inputs = inputs;
         }
         if let Some(v) = table.number("absolute_speed", Bound::Positive)? {
@@ -991,7 +1034,10 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         // Every knob here changes RVO2's decisions: an `orca = "rvo2"` scenario may not turn one on.
         let rvo2 = |table: &Table<'_>, key: &str, on: bool| {
             if on && orca == OrcaVariant::Rvo2 {
-                Err(table.complaint_about(key, "not with orca = \"rvo2\", which decides exactly as RVO2".to_string()))
+                Err(table.complaint_about(
+                    key,
+                    "not with orca = \"rvo2\", which decides exactly as RVO2".to_string(),
+                ))
             } else {
                 Ok(())
             }
@@ -1018,7 +1064,10 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         if let Some(v) = table.number("mover_share", Bound::Probability)? {
             rvo2(&table, "mover_share", v != 1.0)?;
             if v == 0.0 {
-                return Err(table.complaint_about("mover_share", "must be more than 0: a robot must take some of a mover's avoidance"));
+                return Err(table.complaint_about(
+                    "mover_share",
+                    "must be more than 0: a robot must take some of a mover's avoidance",
+                ));
             }
             avoidance.mover_share = v as f32;
         }
@@ -1077,12 +1126,7 @@ fn too_many_robots(count: u64, robots: &[Placed]) -> String {
 }
 
 /// `[[circle]]`: `count` robots evenly on a circle, each heading for the antipodal point.
-fn read_circle(
-    table: &mut Table<'_>,
-    defaults: ParamsRead,
-    seed: u64,
-    robots: &mut Vec<Placed>,
-) -> reader::Result<()> {
+fn read_circle(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &mut Vec<Placed>) -> reader::Result<()> {
     let count = table.integer("count")?;
     let count = table.required("count", count)?;
     let radius = table.number("radius", Bound::Positive)?;
@@ -1096,10 +1140,7 @@ fn read_circle(
         params.radius = v as f32;
     }
     if count > room_for_robots(robots) {
-        return Err(table.complaint_about(
-            "count",
-            too_many_robots(count, robots),
-        ));
+        return Err(table.complaint_about("count", too_many_robots(count, robots)));
     }
     let key = table.key_path("count");
     for i in 0..count {
@@ -1125,12 +1166,7 @@ fn read_circle(
 
 /// `[[grid]]`: `rows` x `columns` robots from `origin`, `spacing` apart, each heading for
 /// `goal` (all the same point) or its start plus `goal_offset`.
-fn read_grid(
-    table: &mut Table<'_>,
-    defaults: ParamsRead,
-    seed: u64,
-    robots: &mut Vec<Placed>,
-) -> reader::Result<()> {
+fn read_grid(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &mut Vec<Placed>) -> reader::Result<()> {
     let origin = table.point("origin")?;
     let (origin, _) = table.required("origin", origin)?;
     let rows = table.integer("rows")?;
@@ -1144,7 +1180,10 @@ fn read_grid(
     let jitter = table.number("jitter", Bound::NonNegative)?.unwrap_or(0.0) as f32;
     let params = read_params(table, defaults)?.params;
     if rows.saturating_mul(columns) > room_for_robots(robots) {
-        return Err(table.complaint(format!("{rows} x {columns}: {}", too_many_robots(rows.saturating_mul(columns), robots))));
+        return Err(table.complaint(format!(
+            "{rows} x {columns}: {}",
+            too_many_robots(rows.saturating_mul(columns), robots)
+        )));
     }
     let goal_of = |start: Vec2| match (goal, goal_offset) {
         (Some(goal), None) => Ok(goal),
@@ -1183,7 +1222,10 @@ fn read_polygon(table: &mut Table<'_>, key: &str) -> reader::Result<Option<Vec<V
         message,
     };
     if vertices.len() < 2 {
-        return Err(wrong(format!("a polygon needs at least 2 vertices, got {}", vertices.len())));
+        return Err(wrong(format!(
+            "a polygon needs at least 2 vertices, got {}",
+            vertices.len()
+        )));
     }
     for i in 0..vertices.len() {
         let next = (i + 1) % vertices.len();
@@ -1194,7 +1236,9 @@ fn read_polygon(table: &mut Table<'_>, key: &str) -> reader::Result<Option<Vec<V
     if vertices.len() >= 3 {
         let area = geometry::signed_area(&vertices);
         if area < 0.0 {
-            return Err(wrong("the polygon is clockwise; list its vertices counter-clockwise".into()));
+            return Err(wrong(
+                "the polygon is clockwise; list its vertices counter-clockwise".into(),
+            ));
         }
         if area == 0.0 {
             return Err(wrong("the polygon has no area".into()));
@@ -1245,7 +1289,10 @@ fn read_mover(table: &mut Table<'_>) -> reader::Result<Mover> {
     let speed = table.number("speed", Bound::NonNegative)?;
     let speed = table.required("speed", speed)? as f32;
     let motion = table
-        .choice("motion", &[("loop", Motion::Loop), ("back-and-forth", Motion::BackAndForth)])?
+        .choice(
+            "motion",
+            &[("loop", Motion::Loop), ("back-and-forth", Motion::BackAndForth)],
+        )?
         .unwrap_or(Motion::BackAndForth);
     Ok(Mover {
         shape,

@@ -125,9 +125,8 @@ impl<'a> Table<'a> {
         let Some(value) = self.take(key) else {
             return Ok(None);
         };
-        let number = as_number(value).ok_or_else(|| {
-            self.wrong(key, value.span(), format!("expected a number, found {}", kind(value)))
-        })?;
+        let number = as_number(value)
+            .ok_or_else(|| self.wrong(key, value.span(), format!("expected a number, found {}", kind(value))))?;
         check_bound(number, bound).map_err(|message| self.wrong(key, value.span(), message))?;
         Ok(Some(number))
     }
@@ -189,7 +188,11 @@ impl<'a> Table<'a> {
         };
         match value.get_ref() {
             DeValue::Boolean(on) => Ok(Some(*on)),
-            _ => Err(self.wrong(key, value.span(), format!("expected true or false, found {}", kind(value)))),
+            _ => Err(self.wrong(
+                key,
+                value.span(),
+                format!("expected true or false, found {}", kind(value)),
+            )),
         }
     }
 
@@ -241,7 +244,11 @@ impl<'a> Table<'a> {
             return Ok(None);
         };
         let DeValue::Array(items) = value.get_ref() else {
-            return Err(self.wrong(key, value.span(), format!("expected a list of [x, y] points, found {}", kind(value))));
+            return Err(self.wrong(
+                key,
+                value.span(),
+                format!("expected a list of [x, y] points, found {}", kind(value)),
+            ));
         };
         let mut points = Vec::with_capacity(items.len());
         for (index, item) in items.iter().enumerate() {
@@ -272,7 +279,11 @@ impl<'a> Table<'a> {
             return Ok(Vec::new());
         };
         let DeValue::Array(items) = value.get_ref() else {
-            return Err(self.wrong(key, value.span(), format!("expected an array of tables ([[{key}]]), found {}", kind(value))));
+            return Err(self.wrong(
+                key,
+                value.span(),
+                format!("expected an array of tables ([[{key}]]), found {}", kind(value)),
+            ));
         };
         items
             .iter()
