@@ -1,12 +1,13 @@
 //! An in-process runner: a whole scenario stepped in one process with a policy (ORCA or
 //! ORCA-FL), no transport, no noise. Every robot decides from the same states, then all move
 //! together, as in RVO2's `doStep` and as the lockstep swarm does. It uses the same cores as
-//! the processes (`orca`, `policy`, `goal`, `world::physics`), so it is the reference the
-//! swarm is tested against, and what the benchmarks time.
+//! the processes (`orca`, `policy`, `goal`, and the world's own state machine `world::sim`),
+//! so it is the reference the swarm is tested against, and what the benchmarks time.
 
 use glam::Vec2;
-use world::physics::{self, Body};
+use world::physics::Body;
 use world::scenario::{Prediction, Scenario};
+use world::sim::{Order, Sim};
 
 use crate::decide::{Choice, Decider, PerceivedMover, Rules};
 use crate::orca::{Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet};
@@ -39,9 +40,11 @@ pub struct Runner {
     /// The velocities one step ago, for the neighbours' accelerations.
     previous_velocities: Vec<Vec2>,
     obstacles: ObstacleSet,
+    /// The world: the robots' true states, the movers.
+    sim: Sim,
+    /// The robots' true states, as of the last step (kept beside `sim` so that a step reads
+    /// them without a pass through it).
     bodies: Vec<Body>,
-    mover_distance: Vec<f64>,
-    movers: Vec<Body>,
     tick: u64,
     last_step: Vec<RobotStep>,
     fallbacks: u64,
@@ -69,19 +72,8 @@ impl Runner {
     /// A runner at tick 0 with `policy`.
     pub fn with_policy(scenario: &Scenario, policy: Policy) -> Self {
         let obstacles = ObstacleSet::new(scenario.obstacle_polygons().iter().map(Vec::as_slice));
-        let bodies = scenario
-            .robots
-            .iter()
-            .map(|robot| Body {
-                position: robot.start,
-                velocity: Vec2::ZERO,
-            })
-            .collect();
-        let movers = scenario
-            .movers
-            .iter()
-            .map(|mover| physics::mover_pose(mover, 0.0))
-            .collect();
+        // No noise: every robot knows every state of this very step.
+        let sim = Sim::new(scenario, true);
         // A third of the widest neighbour distance: small enough that a crowded query skips
         // most cells once its nearest are found, large enough that a sparse one visits few.
         let limits = scenario.all_neighbor_limits();
@@ -94,9 +86,8 @@ impl Runner {
             previous_velocities: vec![Vec2::ZERO; scenario.robots.len()],
             motions: Vec::new(),
             obstacles,
-            bodies,
-            mover_distance: vec![0.0; scenario.movers.len()],
-            movers,
+            bodies: sim.bodies().collect(),
+            sim,
             tick: 0,
             last_step: Vec::with_capacity(scenario.robots.len()),
             fallbacks: 0,
@@ -134,13 +125,14 @@ impl Runner {
 
     /// Overrides the robots' states (for tests that start from a given state).
     pub fn set_bodies(&mut self, bodies: &[Body]) {
+        self.sim.set_bodies(bodies);
         self.bodies.clear();
-        self.bodies.extend_from_slice(bodies);
+        self.bodies.extend(self.sim.bodies());
     }
 
     /// The movers' states now.
     pub fn movers(&self) -> &[Body] {
-        &self.movers
+        self.sim.movers()
     }
 
     /// What every robot knew and chose in the last step.
@@ -153,12 +145,9 @@ impl Runner {
         self.fallbacks
     }
 
-    /// Whether every robot is within its goal tolerance and slower than its arrival speed.
+    /// Whether every robot has arrived (`RobotSpec::has_arrived`, as the world judges it).
     pub fn all_arrived(&self) -> bool {
-        self.scenario.robots.iter().zip(&self.bodies).all(|(spec, body)| {
-            body.position.distance_squared(spec.goal) <= spec.params.goal_tolerance.powi(2)
-                && body.velocity.length() <= spec.params.arrival_speed
-        })
+        self.sim.all_arrived()
     }
 
     /// Whether the run is over: everyone arrived, or `max_steps` reached.
@@ -168,7 +157,6 @@ impl Runner {
 
     /// One step: every robot chooses from the same states, then all move.
     pub fn step(&mut self) {
-        let dt = self.scenario.dt;
         self.positions.clear();
         self.positions.extend(self.bodies.iter().map(|body| body.position));
         self.grid
@@ -200,7 +188,7 @@ impl Runner {
                 .scenario
                 .movers
                 .iter()
-                .zip(&self.movers)
+                .zip(self.sim.movers())
                 .filter_map(|(mover, mover_body)| {
                     let radius = mover.shape.bounding_radius();
                     (mover_body.position.distance(body.position) - radius <= sensing_range).then_some(PerceivedMover {
@@ -238,14 +226,11 @@ impl Runner {
         for (previous, body) in self.previous_velocities.iter_mut().zip(&self.bodies) {
             *previous = body.velocity;
         }
-        for (id, step) in self.last_step.iter().enumerate() {
-            let max_accel = self.scenario.robots[id].params.max_accel;
-            self.bodies[id] = physics::step_body(self.bodies[id], step.chosen, max_accel, dt);
-        }
-        for (index, mover) in self.scenario.movers.iter().enumerate() {
-            self.mover_distance[index] += f64::from(mover.speed) * f64::from(dt);
-            self.movers[index] = physics::mover_pose(mover, self.mover_distance[index]);
-        }
+        let last_step = &self.last_step;
+        self.sim.apply(|id| Some(Order::velocity(last_step[id].chosen)), u32::MAX, |_| {});
+        self.sim.integrate();
+        self.bodies.clear();
+        self.bodies.extend(self.sim.bodies());
         self.tick += 1;
     }
 

@@ -6,7 +6,7 @@ use std::fmt;
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 use world::physics::Body;
-use world::scenario::Scenario;
+use world::scenario::{RobotSpec, Scenario};
 
 use crate::collide::{BroadPhase, CONTACT_TOLERANCE, Detector, Other, TickContacts, Travel};
 
@@ -182,8 +182,9 @@ pub struct Tally {
     dt: f32,
     tolerance: f32,
     goals: Vec<Vec2>,
+    /// The robots, for the arrival rule they share with the world (`RobotSpec::has_arrived`).
+    specs: Vec<RobotSpec>,
     goal_tolerance: Vec<f32>,
-    arrival_speed: Vec<f32>,
     mover_count: usize,
     detector: Detector,
     previous: Option<Previous>,
@@ -227,8 +228,8 @@ impl Tally {
             dt: scenario.dt,
             tolerance: settings.tolerance.max(0.0),
             goals: scenario.robots.iter().map(|r| r.goal).collect(),
+            specs: scenario.robots.clone(),
             goal_tolerance: scenario.robots.iter().map(|r| r.params.goal_tolerance).collect(),
-            arrival_speed: scenario.robots.iter().map(|r| r.params.arrival_speed).collect(),
             mover_count: scenario.movers.len(),
             detector: Detector::new(scenario, settings.tolerance, settings.broad_phase),
             previous: None,
@@ -386,10 +387,10 @@ impl Tally {
                 }
             }
 
-            // The same test as the runner's `all_arrived`, so that both agree on when.
+            // The world's rule, so that the report and the run's end agree on when.
             let tolerance = self.goal_tolerance[id];
             let distance_sq = body.position.distance_squared(self.goals[id]);
-            let arrived = distance_sq <= tolerance * tolerance && speed <= self.arrival_speed[id];
+            let arrived = self.specs[id].has_arrived(*body);
             self.arrived_now[id] = arrived;
             if arrived && self.arrival_tick[id].is_none() {
                 self.arrival_tick[id] = Some(tick);

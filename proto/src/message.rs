@@ -209,14 +209,7 @@ pub struct Frame {
     pub broadcasts: Vec<Broadcast>,
 }
 
-/// A robot's share of the avoidance toward one neighbour.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Share {
-    /// The neighbour.
-    pub neighbor: u32,
-    /// The robot's share, 0 to 1 (ORCA's is 1/2).
-    pub share: f32,
-}
+pub use world::sim::Share;
 
 /// The velocity a robot chose for this tick, and how it came to it (for the observer's
 /// diagnosis of collisions; the world passes it on in Truth).

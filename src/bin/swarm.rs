@@ -500,7 +500,7 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
         .robots
         .iter()
         .zip(runner.bodies())
-        .filter(|(spec, body)| body.position.distance(spec.goal) <= spec.params.goal_tolerance)
+        .filter(|(spec, body)| spec.has_arrived(**body))
         .count();
     let robot_steps = runner.tick() as f64 * scenario.robots.len() as f64;
     let gap = if min_gap.is_finite() {

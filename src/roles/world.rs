@@ -1,27 +1,21 @@
-//! The world process: the run's clock, physics, sensing and medium. A thin shell: receive,
-//! call `world::physics` / `world::sensing`, send.
+//! The world process: the run's clock and its medium, over `world::sim` (the robots' true
+//! states, their orders, sensing, who is lost) and `world::claims` (which agent process drives
+//! which robot). What is here is what needs the link and the wall clock: waiting for the robots
+//! within a tick, noticing departed processes, the Stop, the heartbeat.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
-use glam::Vec2;
 use proto::message::{
     Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense,
     SensedMover, Setup, State, TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
 };
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use world::claims::{Claim, Claims};
-use world::physics::{self, Admitted, Body};
-use world::scenario::Scenario;
-use world::sensing;
+use world::sim::{self, Event, Order, Sim};
 
 use crate::link::Link;
 use crate::options::{LinkArgs, RunArgs, SensingArg};
-
-/// Ticks in a row a robot may miss before it is declared lost.
-pub const LOST_AFTER_MISSED_TICKS: u32 = 3;
 
 /// While waiting within a tick, how often to look for robots whose process is gone.
 const DEPARTURE_CHECK: Duration = Duration::from_millis(500);
@@ -91,28 +85,10 @@ enum Wanted {
     Commands,
 }
 
-struct Robot {
-    body: Body,
-    /// The command it acts on, with what the robot reported of its decision.
-    command: Command,
-    /// How far its broadcast position of this tick was from the truth (relay only).
-    belief_error: Option<f32>,
-    missed: u32,
-    lost: bool,
-    joined: bool,
-    /// Taken back since the tick's Senses went out: nothing is asked of it until its next.
-    awaiting_sense: bool,
-}
-
 struct World {
     link: Link,
-    scenario: Scenario,
-    ideal: bool,
+    sim: Sim,
     clock: Clock,
-    robots: Vec<Robot>,
-    movers: Vec<Body>,
-    mover_distance: Vec<f64>,
-    rng: ChaCha8Rng,
     sense: PublisherId,
     frame: Option<PublisherId>,
     truth: PublisherId,
@@ -127,10 +103,6 @@ struct World {
     /// When the world last said something every agent and the observer hear (a tick, while no
     /// robot is lost, or a heartbeat): a heartbeat is due [`WORLD_HEARTBEAT`] after it.
     last_spoke: Instant,
-    /// Commands past their robot's speed limit, acted on cut to it.
-    clamped_commands: u64,
-    /// Commands not acted on: for a tick other than the current one, or not finite.
-    ignored_commands: u64,
     /// Which agent process drives each robot.
     claims: Claims,
     /// Lost robots taken back by an agent for them.
@@ -179,33 +151,8 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
 
     let robot_count = scenario.robots.len();
     let mut world = World {
-        robots: scenario
-            .robots
-            .iter()
-            .enumerate()
-            .map(|(id, spec)| Robot {
-                body: Body {
-                    position: spec.start,
-                    velocity: Vec2::ZERO,
-                },
-                command: Command::velocity(id as u32, Vec2::ZERO),
-                belief_error: None,
-                missed: 0,
-                lost: false,
-                joined: false,
-                awaiting_sense: false,
-            })
-            .collect(),
-        movers: scenario
-            .movers
-            .iter()
-            .map(|mover| physics::mover_pose(mover, 0.0))
-            .collect(),
-        mover_distance: vec![0.0; scenario.movers.len()],
-        rng: ChaCha8Rng::seed_from_u64(scenario.seed),
-        ideal: args.sensing == SensingArg::Ideal,
+        sim: Sim::new(&scenario, args.sensing == SensingArg::Ideal),
         clock: args.clock(),
-        scenario,
         link,
         sense,
         frame,
@@ -217,8 +164,6 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
         reported_gone: BTreeMap::new(),
         gone: BTreeSet::new(),
         last_spoke: Instant::now(),
-        clamped_commands: 0,
-        ignored_commands: 0,
         claims: Claims::new(robot_count),
         rejoined: 0,
         refusals: BTreeMap::new(),
@@ -245,7 +190,7 @@ impl World {
         });
         self.stopping = true;
         let deadline = Instant::now() + STOP_LINGER;
-        let mut listeners: Vec<Peer> = self.live().map(|id| Peer::Robot(id as u32)).collect();
+        let mut listeners: Vec<Peer> = self.sim.live().map(|id| Peer::Robot(id as u32)).collect();
         listeners.push(Peer::Observer);
         loop {
             let _ = self.link.send(self.control, last_tick, &stop);
@@ -276,13 +221,13 @@ impl World {
         self.publish_truth(0)?;
         let mut tick = 0;
         let ending = loop {
-            if self.live().next().is_none() {
+            if self.sim.live().next().is_none() {
                 break Ending::AllLost;
             }
-            if self.all_arrived() {
+            if self.sim.all_arrived() {
                 break Ending::AllArrived;
             }
-            if tick >= self.scenario.max_steps {
+            if tick >= self.sim.scenario().max_steps {
                 break Ending::MaxSteps;
             }
             tick += 1;
@@ -290,7 +235,7 @@ impl World {
                 Clock::Lockstep => self.lockstep_tick(tick)?,
                 Clock::Realtime { speed } => self.realtime_tick(tick, speed)?,
             }
-            self.integrate();
+            self.sim.integrate();
             self.publish_truth(tick)?;
         };
         if ending == Ending::AllLost {
@@ -299,13 +244,7 @@ impl World {
         Ok(Outcome {
             steps: tick,
             ending,
-            lost: self
-                .robots
-                .iter()
-                .enumerate()
-                .filter(|(_, robot)| robot.lost)
-                .map(|(id, _)| id as u32)
-                .collect(),
+            lost: self.sim.lost().map(|id| id as u32).collect(),
             rejected: self.link.rejected(),
         })
     }
@@ -314,24 +253,23 @@ impl World {
     /// not within `timeout` start lost.
     fn join(&mut self, timeout: Duration) -> Result<(), String> {
         let deadline = Instant::now() + timeout;
-        while self.robots.iter().any(|robot| !robot.joined) && Instant::now() < deadline {
+        let mut joined = vec![false; self.sim.robots().len()];
+        while joined.contains(&false) && Instant::now() < deadline {
             self.wait(Duration::from_millis(100))?;
             // A robot is ready when its Command of tick 0 comes.
             let mut hellos = Uplink::default();
             self.receive_uplink(0, true, &mut hellos)?;
-            for id in hellos.commands.keys() {
-                if let Some(robot) = self.robots.get_mut(*id as usize) {
-                    robot.joined = true;
+            for &id in hellos.commands.keys() {
+                if let Some(joined) = joined.get_mut(id as usize) {
+                    *joined = true;
                 }
             }
         }
-        for (id, robot) in self.robots.iter_mut().enumerate() {
-            if !robot.joined {
-                tracing::warn!("robot {id} did not join within {timeout:?}: lost");
-                robot.lost = true;
-            }
+        for (id, _) in joined.iter().enumerate().filter(|(_, joined)| !**joined) {
+            tracing::warn!("robot {id} did not join within {timeout:?}: lost");
+            self.sim.declare_lost(id);
         }
-        if self.robots.iter().all(|robot| robot.lost) {
+        if self.sim.live().next().is_none() {
             return Err(format!("no robot joined within {timeout:?}"));
         }
         // Who is there now: departures are told against this (and one seen already counts).
@@ -363,90 +301,44 @@ impl World {
         }
     }
 
-    fn live(&self) -> impl Iterator<Item = usize> + '_ {
-        self.robots
-            .iter()
-            .enumerate()
-            .filter(|(_, robot)| !robot.lost)
-            .map(|(id, _)| id)
-    }
-
-    /// The live robots that got this tick's Sense: those a tick waits for.
-    fn expected(&self) -> impl Iterator<Item = usize> + '_ {
-        self.live().filter(|&id| !self.robots[id].awaiting_sense)
-    }
-
-    fn all_arrived(&self) -> bool {
-        self.live().all(|id| {
-            let spec = &self.scenario.robots[id];
-            let body = self.robots[id].body;
-            body.position.distance_squared(spec.goal) <= spec.params.goal_tolerance.powi(2)
-                && body.velocity.length() <= spec.params.arrival_speed
-        })
-    }
-
     fn send_senses(&mut self, tick: u64) -> Result<(), String> {
-        let lost_positions: Vec<(u32, Vec2)> = self
-            .robots
-            .iter()
-            .enumerate()
-            .filter(|(_, robot)| robot.lost)
-            .map(|(id, robot)| (id as u32, robot.body.position))
+        let mut lost = LostSet::new(self.sim.robots().len());
+        for id in self.sim.lost() {
+            lost.insert(id as u32);
+        }
+        let senses: Vec<(u32, Message)> = self
+            .sim
+            .sense()
+            .into_iter()
+            .map(|sensed| {
+                let sense = Sense {
+                    robot: sensed.robot,
+                    position: sensed.own.position,
+                    velocity: sensed.own.velocity,
+                    movers: sensed
+                        .movers
+                        .into_iter()
+                        .map(|(index, seen)| SensedMover {
+                            index,
+                            position: seen.position,
+                            velocity: seen.velocity,
+                        })
+                        .collect(),
+                    lost: lost.clone(),
+                    lost_in_range: sensed
+                        .lost_in_range
+                        .into_iter()
+                        .map(|(robot, position)| LostRobot { robot, position })
+                        .collect(),
+                };
+                (sensed.robot, Message::Sense(sense))
+            })
             .collect();
-        let mut lost_set = LostSet::new(self.robots.len());
-        for &(id, _) in &lost_positions {
-            lost_set.insert(id);
-        }
-        let live: Vec<usize> = self.live().collect();
-        for &id in &live {
-            self.robots[id].awaiting_sense = false;
-        }
-        let mut senses = Vec::with_capacity(live.len());
-        for id in live {
-            let truth = self.robots[id].body;
-            let sensing = self.scenario.sensing;
-            let own = sensing::own_pose(truth, &sensing, self.ideal, &mut self.rng);
-            let mut movers = Vec::new();
-            for (index, (mover, mover_truth)) in self.scenario.movers.iter().zip(&self.movers).enumerate() {
-                if let Some(seen) =
-                    sensing::sense_mover(truth.position, mover, *mover_truth, &sensing, self.ideal, &mut self.rng)
-                {
-                    movers.push(SensedMover {
-                        index: index as u32,
-                        position: seen.position,
-                        velocity: seen.velocity,
-                    });
-                }
-            }
-            let radius = self.scenario.robots[id].params.radius;
-            let mut lost_in_range = Vec::new();
-            for &(other, position) in &lost_positions {
-                if sensing::in_range(truth.position, position, radius, sensing.range) {
-                    let position = if self.ideal {
-                        position
-                    } else {
-                        sensing::perturb(position, sensing.position_sigma, &mut self.rng)
-                    };
-                    lost_in_range.push(LostRobot { robot: other, position });
-                }
-            }
-            senses.push((
-                id as u32,
-                Message::Sense(Sense {
-                    robot: id as u32,
-                    position: own.position,
-                    velocity: own.velocity,
-                    movers,
-                    lost: lost_set.clone(),
-                    lost_in_range,
-                }),
-            ));
-        }
-        self.link.send_batch(self.sense, tick, self.robots.len(), &senses)?;
+        self.link.send_batch(self.sense, tick, self.sim.robots().len(), &senses)?;
         // Ticking is saying it is alive (the observer gets the tick's Truth): no heartbeat
         // wakes the agents while ticks come. Except that a lost robot's agent, which may still
         // be there, gets no Sense: then the heartbeat goes on.
-        if self.robots.iter().all(|robot| !robot.lost) {
+        if self.sim.lost().next().is_none() {
             self.last_spoke = Instant::now();
         }
         // A tick that never waits must still say it.
@@ -504,10 +396,10 @@ impl World {
                 uplink.commands.insert(command.robot, command);
             }
         }
-        if ignored > 0 && self.ignored_commands == 0 {
+        if ignored > 0 && self.sim.ignored_orders() == 0 {
             tracing::warn!("ignored a Command for another tick than {tick} (counted in the report)");
         }
-        self.ignored_commands += ignored;
+        self.sim.count_ignored(ignored);
         Ok(())
     }
 
@@ -516,7 +408,7 @@ impl World {
     /// process claiming a driven robot is told it is refused.
     fn admit(&mut self, robot: u32, incarnation: u32) -> bool {
         let id = robot as usize;
-        let Some(lost) = self.robots.get(id).map(|robot| robot.lost) else {
+        let Some(lost) = self.sim.robots().get(id).map(|robot| robot.lost) else {
             return false;
         };
         if self.stopping {
@@ -532,12 +424,7 @@ impl World {
         match self.claims.claim(id, incarnation, lost, gone) {
             Claim::Drives => true,
             Claim::Reclaims => {
-                let robot = &mut self.robots[id];
-                robot.lost = false;
-                robot.joined = true;
-                robot.missed = 0;
-                robot.command = Command::velocity(id as u32, Vec2::ZERO);
-                robot.awaiting_sense = true;
+                self.sim.reclaim(id);
                 self.reported_gone.remove(&id);
                 self.rejoined += 1;
                 tracing::warn!(
@@ -602,7 +489,7 @@ impl World {
             };
             // A robot reported gone that speaks was not gone (a transport's report can flap).
             self.reported_gone.retain(|id, _| !spoke(*id as u32));
-            if self.expected().all(|id| spoke(id as u32)) {
+            if self.sim.expected().all(|id| spoke(id as u32)) {
                 return Ok(());
             }
             let now = Instant::now();
@@ -615,7 +502,7 @@ impl World {
                 self.note_departures(now);
             }
             self.confirm_departures(now, spoke);
-            if self.expected().all(|id| spoke(id as u32)) {
+            if self.sim.expected().all(|id| spoke(id as u32)) {
                 return Ok(());
             }
             self.wait((deadline - now).min(DEPARTURE_CHECK))?;
@@ -662,26 +549,8 @@ impl World {
     }
 
     fn declare_lost(&mut self, id: usize, why: &str) {
-        if let Some(robot) = self.robots.get_mut(id)
-            && !robot.lost
-        {
+        if self.sim.declare_lost(id) {
             tracing::warn!("robot {id} is lost: {why}; it stops and stays as an obstacle");
-            robot.lost = true;
-            robot.command = Command::velocity(id as u32, Vec2::ZERO);
-        }
-    }
-
-    /// How far each robot's State of this tick is from its true position: the bodies are
-    /// still those of the tick's start, which the States describe. Lockstep only: in realtime
-    /// a State may be of an older tick, and the error would count its age.
-    fn note_belief_errors(&mut self, states: &BTreeMap<u32, State>) {
-        for robot in &mut self.robots {
-            robot.belief_error = None;
-        }
-        for state in states.values() {
-            if let Some(robot) = self.robots.get_mut(state.robot as usize) {
-                robot.belief_error = Some(state.position.distance(robot.body.position));
-            }
         }
     }
 
@@ -701,12 +570,14 @@ impl World {
         let mut uplink = Uplink::default();
         if self.states.is_some() {
             self.gather(tick, &mut uplink, Wanted::States)?;
-            self.note_belief_errors(&uplink.states);
+            // Lockstep only: in realtime a State may be of an older tick, and the error would
+            // count its age.
+            self.sim.note_belief_errors(uplink.states.values().map(|state| (state.robot, state.position)));
             // States that come later missed the Frame: they are read and dropped.
             self.relay(tick, std::mem::take(&mut uplink.states))?;
         }
         self.gather(tick, &mut uplink, Wanted::Commands)?;
-        self.apply_commands(&uplink.commands, LOST_AFTER_MISSED_TICKS, "it missed its commands");
+        self.apply_commands(&uplink.commands, sim::lost_after_missed(None), "it missed its commands");
         Ok(())
     }
 
@@ -714,7 +585,7 @@ impl World {
     /// middle with the broadcasts that came, and the robots' newest commands act at its end.
     fn realtime_tick(&mut self, tick: u64, speed: f32) -> Result<(), String> {
         let start = Instant::now();
-        let period = crate::options::realtime_period(self.scenario.dt, speed)?;
+        let period = crate::options::realtime_period(self.sim.scenario().dt, speed)?;
         self.send_senses(tick)?;
         // The newest of each robot, whatever its tick: in real time, late is still news.
         let mut uplink = Uplink::default();
@@ -734,9 +605,7 @@ impl World {
         }
         let commands = uplink.commands;
         // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
-        let silent_ticks = (1.0 / period.as_secs_f64())
-            .ceil()
-            .max(f64::from(LOST_AFTER_MISSED_TICKS)) as u32;
+        let silent_ticks = sim::lost_after_missed(Some(period.as_secs_f64()));
         self.apply_commands(&commands, silent_ticks, "no command for a second");
         let now = Instant::now();
         if tick % 10 == 0 {
@@ -747,79 +616,56 @@ impl World {
         Ok(())
     }
 
-    /// Makes each live robot's Command of the tick the one it acts on, within its speed limit;
-    /// a robot without one holds its last, and is lost after `lost_after` ticks in a row (`why`).
+    /// Makes each expected robot's Command of the tick the one it acts on (`world::sim`); a
+    /// robot lost for missing `lost_after` in a row is lost because `why`.
     fn apply_commands(&mut self, commands: &BTreeMap<u32, Command>, lost_after: u32, why: &str) {
-        for id in self.expected().collect::<Vec<_>>() {
-            match commands.get(&(id as u32)) {
-                Some(&command) => {
-                    let max_speed = self.scenario.robots[id].params.max_speed;
-                    let mut command = command;
-                    match physics::admit_velocity(command.velocity, max_speed) {
-                        Admitted::AsCommanded(_) => {}
-                        Admitted::Clamped(velocity) => {
-                            if self.clamped_commands == 0 {
-                                tracing::warn!(
-                                    "robot {id} was commanded {:.2} m/s, past its limit of {max_speed} m/s: cut to it (counted in the report)",
-                                    command.velocity.length()
-                                );
-                            }
-                            self.clamped_commands += 1;
-                            command.velocity = velocity;
-                        }
-                        // The decoder refuses these already; here for any other way in.
-                        Admitted::Refused => {
-                            self.ignored_commands += 1;
-                            command = self.robots[id].command;
-                            command.hold();
-                        }
-                    }
-                    self.robots[id].command = command;
-                    self.robots[id].missed = 0;
+        let mut lost = Vec::new();
+        let mut clamped = self.sim.clamped_orders();
+        let order_of = |id: usize| {
+            commands.get(&(id as u32)).map(|command| Order {
+                velocity: command.velocity,
+                fallback: command.fallback,
+                nearest: command.nearest,
+            })
+        };
+        self.sim.apply(order_of, lost_after, |event| match event {
+            Event::Clamped { robot, speed, limit } => {
+                if clamped == 0 {
+                    tracing::warn!(
+                        "robot {robot} was commanded {speed:.2} m/s, past its limit of {limit} m/s: cut to it (counted in the report)"
+                    );
                 }
-                None => {
-                    // Its last command holds, as a motor controller would keep it.
-                    self.robots[id].command.hold();
-                    self.robots[id].missed += 1;
-                    tracing::debug!("robot {id} missed a tick ({} in a row)", self.robots[id].missed);
-                    if self.robots[id].missed >= lost_after {
-                        self.declare_lost(id, why);
-                    }
-                }
+                clamped += 1;
             }
-        }
-    }
-
-    fn integrate(&mut self) {
-        let dt = self.scenario.dt;
-        for (robot, spec) in self.robots.iter_mut().zip(&self.scenario.robots) {
-            let command = if robot.lost { Vec2::ZERO } else { robot.command.velocity };
-            robot.body = physics::step_body(robot.body, command, spec.params.max_accel, dt);
-        }
-        for (index, mover) in self.scenario.movers.iter().enumerate() {
-            self.mover_distance[index] += f64::from(mover.speed) * f64::from(dt);
-            self.movers[index] = physics::mover_pose(mover, self.mover_distance[index]);
+            Event::Refused { robot } => tracing::debug!("robot {robot} was commanded a velocity that is not finite"),
+            Event::Missed { robot, in_a_row } => tracing::debug!("robot {robot} missed a tick ({in_a_row} in a row)"),
+            Event::Lost { robot } => lost.push(robot),
+        });
+        for robot in lost {
+            tracing::warn!("robot {robot} is lost: {why}; it stops and stays as an obstacle");
         }
     }
 
     fn publish_truth(&mut self, tick: u64) -> Result<(), String> {
         let truth = Truth {
             robots: self
-                .robots
+                .sim
+                .robots()
                 .iter()
                 .map(|robot| TrueRobot {
                     position: robot.body.position,
                     velocity: robot.body.velocity,
                     lost: robot.lost,
-                    // A lost robot's command is a bare zero (`declare_lost`).
-                    commanded: robot.command.velocity,
-                    fallback: robot.command.fallback,
-                    nearest: robot.command.nearest,
+                    // A lost robot's order is a bare zero (`Sim::declare_lost`).
+                    commanded: robot.order.velocity,
+                    fallback: robot.order.fallback,
+                    nearest: robot.order.nearest,
                     belief_error: robot.belief_error,
                 })
                 .collect(),
             movers: self
-                .movers
+                .sim
+                .movers()
                 .iter()
                 .map(|body| TrueMover {
                     position: body.position,
@@ -829,8 +675,8 @@ impl World {
             rejected_messages: self.link.rejected(),
             rejoined: self.rejoined,
             refused_claimants: self.claims.refused(),
-            clamped_commands: self.clamped_commands,
-            ignored_commands: self.ignored_commands,
+            clamped_commands: self.sim.clamped_orders(),
+            ignored_commands: self.sim.ignored_orders(),
         };
         self.link.send(self.truth, tick, &Message::Truth(truth))
     }

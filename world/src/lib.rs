@@ -1,8 +1,11 @@
 //! The world's side of orca-swarm: scenarios ([`scenario`]), the physics of robots and moving
-//! obstacles ([`physics`]) and the geometry they share ([`geometry`]).
+//! obstacles ([`physics`]), the geometry they share ([`geometry`]), what robots sense
+//! ([`sensing`]), which agent process drives which robot ([`claims`]), and the world's state
+//! machine over all of them ([`sim`]).
 
 pub mod claims;
 pub mod geometry;
 pub mod physics;
 pub mod scenario;
 pub mod sensing;
+pub mod sim;

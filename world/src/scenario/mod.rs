@@ -118,6 +118,15 @@ pub struct RobotSpec {
     pub params: RobotParams,
 }
 
+impl RobotSpec {
+    /// Whether a robot in `body` has arrived: within its goal tolerance, and no faster than its
+    /// arrival speed. The one rule the world, the runner and the observer all use.
+    pub fn has_arrived(&self, body: crate::physics::Body) -> bool {
+        body.position.distance_squared(self.goal) <= self.params.goal_tolerance.powi(2)
+            && body.velocity.length() <= self.params.arrival_speed
+    }
+}
+
 /// A static obstacle.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Obstacle {
