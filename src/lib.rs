@@ -12,4 +12,5 @@ pub mod launch;
 pub mod link;
 pub mod options;
 pub mod roles;
+pub mod threads;
 pub mod zenoh_link;

@@ -13,32 +13,32 @@ use world::scenario::Scenario;
 use crate::options::{LinkArgs, TransportKind};
 
 /// Tells a world that is gone from one that is only quiet: when it was last heard, against
-/// [`LinkArgs::world_patience`].
+/// the patience of `--world-silence-s` ([`LinkArgs::world_silence`]): that long once it ticks,
+/// five times as long before (a debug build starting 1000 agents measured gaps of 10 s
+/// between the heartbeats of a world waiting for everyone to join).
 #[derive(Clone, Copy, Debug)]
 pub struct WorldWatch {
     heard: Instant,
-}
-
-impl Default for WorldWatch {
-    fn default() -> Self {
-        Self::new()
-    }
+    silence: Duration,
 }
 
 impl WorldWatch {
-    /// The world was heard just now.
-    pub fn new() -> Self {
-        Self { heard: Instant::now() }
+    /// The world was heard just now; it may be silent for `silence` once it ticks.
+    pub fn new(silence: Duration) -> Self {
+        Self {
+            heard: Instant::now(),
+            silence,
+        }
     }
 
     /// Notes whether the world `spoke` since the last call; if it did not and has been silent
     /// beyond patience (`ticking`: whether it has ticked yet), what to say about it.
-    pub fn silent_too_long(&mut self, spoke: bool, link_args: &LinkArgs, ticking: bool) -> Option<String> {
+    pub fn silent_too_long(&mut self, spoke: bool, ticking: bool) -> Option<String> {
         if spoke {
             self.heard = Instant::now();
             return None;
         }
-        let patience = link_args.world_patience(ticking);
+        let patience = if ticking { self.silence } else { self.silence * 5 };
         (self.heard.elapsed() >= patience)
             .then(|| format!("heard nothing from the world for {patience:?}: it is gone, or the link to it is"))
     }

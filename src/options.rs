@@ -52,12 +52,10 @@ pub struct LinkArgs {
 }
 
 impl LinkArgs {
-    /// How long a silent world is still taken for alive: `--world-silence-s` once it ticks,
-    /// and until its first tick, while it waits for everyone to join, five times as long (a
-    /// debug build starting 1000 agents measured gaps of 10 s between its heartbeats).
-    pub fn world_patience(&self, ticking: bool) -> std::time::Duration {
-        let silence = std::time::Duration::from_secs(self.world_silence_s);
-        if ticking { silence } else { silence * 5 }
+    /// How long a silent world is still taken for alive once it ticks (see
+    /// [`crate::link::WorldWatch`]).
+    pub fn world_silence(&self) -> std::time::Duration {
+        std::time::Duration::from_secs(self.world_silence_s)
     }
 
     /// The run id given, checked.
@@ -242,6 +240,23 @@ pub struct RunArgs {
 }
 
 impl RunArgs {
+    /// A run of `scenario` with every other setting at its default (as the command line has it).
+    pub fn new(scenario: impl Into<String>) -> Self {
+        Self {
+            scenario: scenario.into(),
+            algorithm: AlgorithmArg::OrcaRobust,
+            vmax: None,
+            seed: None,
+            max_steps: None,
+            clock: ClockArg::Lockstep,
+            speed: 1.0,
+            sensing: SensingArg::Noisy,
+            medium: MediumArg::Relay,
+            tick_timeout_ms: 30_000,
+            join_timeout_ms: 120_000,
+        }
+    }
+
     /// The scenario with the overrides applied.
     pub fn scenario(&self) -> Result<Scenario, String> {
         let mut scenario = Scenario::load(&self.scenario).map_err(|error| error.to_string())?;
@@ -414,5 +429,54 @@ impl OutputArgs {
             args.extend(["--contact-tolerance".into(), tolerance.to_string().into()]);
         }
         args
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    fn parse(args: &[&str]) -> RunArgs {
+        Cli::try_parse_from(std::iter::once("run").chain(args.iter().copied()))
+            .unwrap()
+            .run
+    }
+
+    #[test]
+    fn a_new_run_has_the_command_lines_defaults() {
+        assert_eq!(
+            format!("{:?}", RunArgs::new("circle")),
+            format!("{:?}", parse(&["circle"]))
+        );
+    }
+
+    #[test]
+    fn run_arguments_survive_their_way_to_a_child_process() {
+        let mut args = RunArgs::new("pillars");
+        args.algorithm = AlgorithmArg::OrcaFl;
+        args.vmax = Some(-3.5);
+        args.seed = Some(7);
+        args.max_steps = Some(12);
+        args.clock = ClockArg::Realtime;
+        args.speed = 2.5;
+        args.sensing = SensingArg::Ideal;
+        args.medium = MediumArg::Direct;
+        args.tick_timeout_ms = 9;
+        args.join_timeout_ms = 8;
+        let text: Vec<String> = args
+            .to_args()
+            .iter()
+            .map(|arg| arg.to_string_lossy().into_owned())
+            .collect();
+        let again = parse(&text.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(format!("{again:?}"), format!("{args:?}"));
     }
 }

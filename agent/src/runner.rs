@@ -227,7 +227,8 @@ impl Runner {
             *previous = body.velocity;
         }
         let last_step = &self.last_step;
-        self.sim.apply(|id| Some(Order::velocity(last_step[id].chosen)), u32::MAX, |_| {});
+        self.sim
+            .apply(|id| Some(Order::velocity(last_step[id].chosen)), u32::MAX, |_| {});
         self.sim.integrate();
         self.bodies.clear();
         self.bodies.extend(self.sim.bodies());

@@ -60,9 +60,15 @@ pub struct Outcome {
     pub reason: String,
 }
 
-/// Runs robot `id` until the world says stop.
+/// Connects robot `id` to the run the arguments name, and drives it until the world says stop.
 pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, String> {
-    let mut link = Link::connect(link_args, Peer::Robot(id), sizing)?;
+    let link = Link::connect(link_args, Peer::Robot(id), sizing)?;
+    drive(id, link, sizing.direct, link_args.world_silence())
+}
+
+/// Drives robot `id` over `link` (laid out for the direct medium if `direct`) until the world
+/// says stop, or has been silent for longer than `world_silence` allows (see [`WorldWatch`]).
+pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> Result<Outcome, String> {
     let setup_subscriber = link.subscribe(Subscription::Setup)?;
     let control = link.subscribe(Subscription::Control)?;
     let setup = wait_for_setup(&mut link, setup_subscriber, control)?;
@@ -81,7 +87,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
         .get(id as usize)
         .ok_or_else(|| format!("robot {id} is not in the scenario of {} robots", scenario.robots.len()))?;
     link.set_roster(scenario);
-    if (setup.medium == MediumMode::Direct) != sizing.direct {
+    if (setup.medium == MediumMode::Direct) != direct {
         // The transport lays out its services by the medium (ipc puts Commands elsewhere for
         // a direct run): a mismatch would never reach the world.
         let (medium, flag) = match setup.medium {
@@ -148,7 +154,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
     let mut decided = 0;
     let lockstep = setup.clock == Clock::Lockstep;
     // The Setup came from the world just now.
-    let mut world_watch = WorldWatch::new();
+    let mut world_watch = WorldWatch::new(world_silence);
     let incarnation = link.incarnation();
     // The newest tick of any broadcast heard, and of this robot's last Sense.
     let mut newest_broadcast = 0u64;
@@ -226,7 +232,7 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Str
                 newest = Some((envelope.header.tick, sensed));
             }
         })?;
-        if let Some(gone) = world_watch.silent_too_long(world_spoke || newest.is_some(), link_args, started) {
+        if let Some(gone) = world_watch.silent_too_long(world_spoke || newest.is_some(), started) {
             return Err(gone);
         }
         if let Some((tick, sensed)) = newest {

@@ -24,8 +24,21 @@ const STRAGGLER_PATIENCE: Duration = Duration::from_secs(5);
 /// Observes one run; `ready` is called once subscribed (the launcher starts the world only
 /// then, so that no Truth is missed).
 pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: impl FnOnce()) -> Result<Report, String> {
+    outputs.settings()?;
+    let link = Link::connect(link_args, Peer::Observer, sizing)?;
+    observe(link, outputs, link_args.world_silence(), ready)
+}
+
+/// Observes the run over `link` until the world's Stop (and the Truth still under way), or
+/// until the world has been silent for longer than `world_silence` allows (see
+/// [`WorldWatch`]); `ready` is called once subscribed.
+pub fn observe(
+    mut link: Link,
+    outputs: &OutputArgs,
+    world_silence: Duration,
+    ready: impl FnOnce(),
+) -> Result<Report, String> {
     let settings = outputs.settings()?;
-    let mut link = Link::connect(link_args, Peer::Observer, sizing)?;
     let setup_subscriber = link.subscribe(Subscription::Setup)?;
     let truth_subscriber = link.subscribe(Subscription::Truth)?;
     let control = link.subscribe(Subscription::Control)?;
@@ -51,7 +64,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
     let mut pending_truths = Vec::new();
     // When the world last spoke: from the start, so that an observer with no world does not
     // wait forever (before the Setup and the first tick, with five times the patience).
-    let mut world_watch = WorldWatch::new();
+    let mut world_watch = WorldWatch::new(world_silence);
     let mut world_gone = None;
     loop {
         if let Err(error) = link.wait(Duration::from_millis(200)) {
@@ -64,7 +77,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
                 }
             })?;
             if let Some(setup) = &setup {
-                world_watch = WorldWatch::new();
+                world_watch = WorldWatch::new(world_silence);
                 link.set_roster(&setup.scenario);
                 tally = Some(Tally::with_settings(&setup.scenario, settings));
                 classifier = Some(Classifier::new(&setup.scenario));
@@ -94,7 +107,7 @@ pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: im
             }
         })?;
         if stop.is_none()
-            && let Some(gone) = world_watch.silent_too_long(world_spoke, link_args, started.is_some())
+            && let Some(gone) = world_watch.silent_too_long(world_spoke, started.is_some())
         {
             if setup.is_none() {
                 return Err(format!("{gone}; no Setup came"));

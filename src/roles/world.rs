@@ -114,16 +114,25 @@ struct World {
     stopping: bool,
 }
 
-/// Runs the world until the run ends.
+/// The transport's layout for the run `args` describe.
+pub fn sizing(args: &RunArgs) -> Result<Sizing, String> {
+    Ok(Sizing {
+        direct: args.medium() == MediumMode::Direct,
+        ..Sizing::new(args.scenario()?.robots.len())
+    })
+}
+
+/// Connects the world to the run the link arguments name, and runs it until it ends.
 pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
+    let link = Link::connect(link_args, Peer::World, sizing(args)?)?;
+    serve(args, link)
+}
+
+/// Runs the world over `link` until the run ends, then tells everyone to stop.
+pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, String> {
     let scenario = args.scenario()?;
     let (flc1, flc2) = agent::controllers::texts(&scenario.fuzzy).map_err(|error| error.to_string())?;
     let medium = args.medium();
-    let sizing = Sizing {
-        direct: medium == MediumMode::Direct,
-        ..Sizing::new(scenario.robots.len())
-    };
-    let mut link = Link::connect(link_args, Peer::World, sizing)?;
     link.set_roster(&scenario);
     let commands = link.subscribe(Subscription::Commands)?;
     let states = match medium {
@@ -334,7 +343,8 @@ impl World {
                 (sensed.robot, Message::Sense(sense))
             })
             .collect();
-        self.link.send_batch(self.sense, tick, self.sim.robots().len(), &senses)?;
+        self.link
+            .send_batch(self.sense, tick, self.sim.robots().len(), &senses)?;
         // Ticking is saying it is alive (the observer gets the tick's Truth): no heartbeat
         // wakes the agents while ticks come. Except that a lost robot's agent, which may still
         // be there, gets no Sense: then the heartbeat goes on.
@@ -572,7 +582,8 @@ impl World {
             self.gather(tick, &mut uplink, Wanted::States)?;
             // Lockstep only: in realtime a State may be of an older tick, and the error would
             // count its age.
-            self.sim.note_belief_errors(uplink.states.values().map(|state| (state.robot, state.position)));
+            self.sim
+                .note_belief_errors(uplink.states.values().map(|state| (state.robot, state.position)));
             // States that come later missed the Frame: they are read and dropped.
             self.relay(tick, std::mem::take(&mut uplink.states))?;
         }

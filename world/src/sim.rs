@@ -139,7 +139,11 @@ impl Sim {
                     awaiting_sense: false,
                 })
                 .collect(),
-            movers: scenario.movers.iter().map(|mover| physics::mover_pose(mover, 0.0)).collect(),
+            movers: scenario
+                .movers
+                .iter()
+                .map(|mover| physics::mover_pose(mover, 0.0))
+                .collect(),
             mover_distance: vec![0.0; scenario.movers.len()],
             rng: ChaCha8Rng::seed_from_u64(scenario.seed),
             ideal,
@@ -178,12 +182,20 @@ impl Sim {
 
     /// The robots not lost.
     pub fn live(&self) -> impl Iterator<Item = usize> + '_ {
-        self.robots.iter().enumerate().filter(|(_, robot)| !robot.lost).map(|(id, _)| id)
+        self.robots
+            .iter()
+            .enumerate()
+            .filter(|(_, robot)| !robot.lost)
+            .map(|(id, _)| id)
     }
 
     /// The robots lost, ascending.
     pub fn lost(&self) -> impl Iterator<Item = usize> + '_ {
-        self.robots.iter().enumerate().filter(|(_, robot)| robot.lost).map(|(id, _)| id)
+        self.robots
+            .iter()
+            .enumerate()
+            .filter(|(_, robot)| robot.lost)
+            .map(|(id, _)| id)
     }
 
     /// The live robots that got this tick's Sense: those whose orders a tick waits for.
@@ -195,7 +207,8 @@ impl Sim {
     ///
     /// [`RobotSpec::has_arrived`]: crate::scenario::RobotSpec::has_arrived
     pub fn all_arrived(&self) -> bool {
-        self.live().all(|id| self.scenario.robots[id].has_arrived(self.robots[id].body))
+        self.live()
+            .all(|id| self.scenario.robots[id].has_arrived(self.robots[id].body))
     }
 
     /// Orders past a robot's speed limit, acted on cut to it.
@@ -217,7 +230,10 @@ impl Sim {
     /// (robot by robot, then its movers, then the lost robots near it), so that a seed gives
     /// the same readings whoever asks and however the processes are scheduled.
     pub fn sense(&mut self) -> Vec<Sensed> {
-        let lost: Vec<(u32, Vec2)> = self.lost().map(|id| (id as u32, self.robots[id].body.position)).collect();
+        let lost: Vec<(u32, Vec2)> = self
+            .lost()
+            .map(|id| (id as u32, self.robots[id].body.position))
+            .collect();
         let sensing = self.scenario.sensing;
         let mut senses = Vec::with_capacity(self.robots.len() - lost.len());
         for id in 0..self.robots.len() {
@@ -383,9 +399,16 @@ mod tests {
         assert!(events(&mut sim, &[Some(forward), Some(Order::velocity(Vec2::ZERO))], 3).is_empty());
         sim.integrate();
         assert_eq!(sim.robots()[0].body.position, Vec2::new(0.5, 0.0));
-        assert_eq!(events(&mut sim, &[None, None], 3)[0], Event::Missed { robot: 0, in_a_row: 1 });
+        assert_eq!(
+            events(&mut sim, &[None, None], 3)[0],
+            Event::Missed { robot: 0, in_a_row: 1 }
+        );
         sim.integrate();
-        assert_eq!(sim.robots()[0].body.position, Vec2::new(1.0, 0.0), "the last order held");
+        assert_eq!(
+            sim.robots()[0].body.position,
+            Vec2::new(1.0, 0.0),
+            "the last order held"
+        );
     }
 
     #[test]
@@ -410,7 +433,10 @@ mod tests {
         let mut sim = Sim::new(&two_robots(), true);
         let seen = events(
             &mut sim,
-            &[Some(Order::velocity(Vec2::new(5.0, 0.0))), Some(Order::velocity(Vec2::new(f32::NAN, 0.0)))],
+            &[
+                Some(Order::velocity(Vec2::new(5.0, 0.0))),
+                Some(Order::velocity(Vec2::new(f32::NAN, 0.0))),
+            ],
             3,
         );
         assert_eq!(

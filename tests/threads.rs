@@ -1,0 +1,117 @@
+//! The whole swarm in one process (`orca_swarm::threads`): the roles' own functions, each on a
+//! thread, over the `inproc` transport. Fast enough to run a swarm in any test, and equal to
+//! the process swarm.
+
+use std::path::Path;
+use std::time::Instant;
+
+use orca_swarm::options::{AlgorithmArg, OutputArgs, RunArgs, SensingArg};
+use orca_swarm::threads::{self, Finished};
+
+use crate::util::*;
+
+/// Runs `args` as threads, with the trace and report written into `dir`.
+fn in_threads(args: &RunArgs, dir: &Path) -> Finished {
+    let outputs = OutputArgs {
+        trace: Some(dir.join("trace.csv")),
+        report: Some(dir.join("report.json")),
+        ..OutputArgs::default()
+    };
+    let began = Instant::now();
+    let finished = threads::run(args, &outputs).expect("the swarm of threads runs");
+    eprintln!(
+        "{} robots, {} steps as threads: {:.0} ms",
+        finished.report.robots,
+        finished.world.steps,
+        began.elapsed().as_secs_f64() * 1e3
+    );
+    for (id, agent) in finished.agents.iter().enumerate() {
+        assert!(agent.is_ok(), "robot {id}'s agent failed: {agent:?}");
+    }
+    finished
+}
+
+/// First lines where two traces part, if they do.
+fn parting(first: &str, second: &str) -> Option<String> {
+    if first == second {
+        return None;
+    }
+    Some(
+        first
+            .lines()
+            .zip(second.lines())
+            .enumerate()
+            .find(|(_, (a, b))| a != b)
+            .map_or_else(
+                || {
+                    format!(
+                        "one is a prefix of the other ({} and {} lines)",
+                        first.lines().count(),
+                        second.lines().count()
+                    )
+                },
+                |(line, (a, b))| format!("line {}: {a}\n     vs: {b}", line + 1),
+            ),
+    )
+}
+
+#[test]
+fn a_swarm_of_threads_gives_the_process_swarms_trace() {
+    let dir = scratch("threads-equal-processes");
+    let mut args = RunArgs::new("circle");
+    args.algorithm = AlgorithmArg::OrcaFl;
+    args.max_steps = Some(150);
+    let finished = in_threads(&args, &dir);
+    assert_eq!(finished.world.steps, 150);
+    assert!(finished.world.lost.is_empty(), "{:?}", finished.world.lost);
+    let (_, processes) = run(
+        "processes-equal-threads",
+        "circle",
+        &["--algorithm", "orca-fl", "--max-steps", "150"],
+    );
+    let (threads_trace, processes_trace) = (trace(&dir), trace(&processes));
+    if let Some(parted) = parting(&threads_trace, &processes_trace) {
+        panic!("threads and processes differ at {parted}");
+    }
+    // The report counts alike too.
+    let (threads_report, processes_report) = (report(&dir), report(&processes));
+    for key in ["steps", "collisions", "arrived", "lost", "rejected_messages"] {
+        assert_eq!(threads_report[key], processes_report[key], "{key}");
+    }
+}
+
+#[test]
+fn a_swarm_of_threads_with_ideal_sensing_equals_the_in_process_runner_for_every_preset() {
+    for algorithm in [
+        AlgorithmArg::Orca,
+        AlgorithmArg::OrcaFl,
+        AlgorithmArg::OrcaRobust,
+        AlgorithmArg::OrcaFlRobust,
+    ] {
+        let name = algorithm.name();
+        let dir = scratch(&format!("threads-equal-runner-{name}"));
+        let mut args = RunArgs::new("circle");
+        args.algorithm = algorithm;
+        args.sensing = SensingArg::Ideal;
+        args.max_steps = Some(110);
+        in_threads(&args, &dir);
+        let reference = dir.join("runner.csv");
+        let output = swarm(
+            &[
+                "simulate",
+                "circle",
+                "--algorithm",
+                name,
+                "--max-steps",
+                "110",
+                "--trace",
+                reference.to_str().unwrap(),
+            ],
+            "",
+        );
+        assert!(output.status.success(), "{}", stderr(&output));
+        if let Some(parted) = parting(&trace(&dir), &std::fs::read_to_string(reference).unwrap()) {
+            panic!("{name}: threads and the runner differ at {parted}");
+        }
+    }
+}
