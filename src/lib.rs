@@ -6,6 +6,7 @@
 //! scenario (a `world` type) in its Setup message: `world` cannot depend on `proto`.
 
 pub mod bench;
+pub mod brain;
 pub mod commands;
 pub mod experiments;
 pub mod launch;

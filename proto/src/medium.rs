@@ -6,6 +6,30 @@
 use glam::Vec2;
 use world::scenario::Medium;
 
+/// Which broadcasts reach a robot: handed to the robot's decision (`Brain`), which asks it of
+/// every broadcast it heard. The simulated medium today; a real radio, whose reception is what
+/// came, later.
+pub trait Radio: Send {
+    /// Whether robot `to` at `to_position` receives the broadcast robot `from` sent from
+    /// `from_position` at tick `sent`.
+    fn receives(&self, sent: u64, from: u32, to: u32, from_position: Vec2, to_position: Vec2) -> bool;
+}
+
+/// The scenario's simulated medium (range and loss, see [`receives`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Simulated {
+    /// The medium.
+    pub medium: Medium,
+    /// The run's seed.
+    pub seed: u64,
+}
+
+impl Radio for Simulated {
+    fn receives(&self, sent: u64, from: u32, to: u32, from_position: Vec2, to_position: Vec2) -> bool {
+        receives(&self.medium, self.seed, sent, from, to, from_position, to_position)
+    }
+}
+
 /// Whether robot `to` at `to_position` receives the broadcast robot `from` sent from
 /// `from_position` at tick `sent`: within the medium's range, and not lost (probability
 /// `loss`, drawn from a hash of the seed, tick and pair).

@@ -1,0 +1,668 @@
+//! A robot's mind: what it believes of itself and its neighbours, and what it decides. Pure, as
+//! the cores it calls (`agent::decide`, `agent::estimator`): it is handed its Sense, the
+//! broadcasts it heard, the clock and the radio that says which broadcasts reach it, and gives
+//! the State it broadcasts and the Command it sends. The agent process moves messages between it
+//! and the link; nothing here knows of one.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use agent::decide::{Decider, PerceivedMover, Rules};
+use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
+use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
+use agent::policy::{Motion, Policy};
+use glam::Vec2;
+use proto::medium::Radio;
+use proto::message::{Clock, Command, Frame, MediumMode, Sense, Setup, Share, State};
+use world::physics::Body;
+use world::scenario::{RobotSpec, Scenario};
+
+/// Direct medium, lockstep: how long to wait for the other robots' States of a tick.
+pub const DIRECT_PATIENCE: Duration = Duration::from_secs(2);
+
+/// Robots within this many neighbour distances are tracked by the estimator.
+const TRACKING_REACH: f32 = 2.0;
+
+/// A track not updated for this many ticks is dropped (the robot went out of reach).
+const FORGET_AFTER_TICKS: u64 = 20;
+
+/// Ticks of broadcasts kept (for the medium's delay).
+const KEPT_TICKS: u64 = 64;
+
+/// A tick sensed and broadcast, waiting for its neighbours' broadcasts.
+struct Current {
+    tick: u64,
+    sensed: Sense,
+    own: Body,
+    since: Instant,
+}
+
+/// How far from itself a robot keeps relayed broadcasts: the tracking reach, plus what it and
+/// the other robot can move (both at the fastest robot's speed) while a broadcast is delayed,
+/// plus a step of slack. A noisy own position errs by centimetres; this errs by metres.
+fn kept_reach(id: usize, scenario: &Scenario) -> f32 {
+    let fastest = scenario
+        .robots
+        .iter()
+        .map(|robot| robot.params.max_speed)
+        .fold(0.0, f32::max);
+    let ticks = scenario.medium.delay_ticks as f32 + 2.0;
+    tracking_reach(id, scenario) + 2.0 * fastest * scenario.dt * ticks + scenario.robots[id].params.radius
+}
+
+/// How far from itself a robot tracks others: twice its neighbour range, and at least as far
+/// as the density of its farthest neighbour reaches (the reciprocal controllers count it).
+fn tracking_reach(id: usize, scenario: &Scenario) -> f32 {
+    (TRACKING_REACH * scenario.neighbor_limits(id).0).max(scenario.widest_neighbor_reach())
+}
+
+/// Why a robot cannot take part in a run.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// The robot is not in the run's scenario.
+    #[error("robot {robot} is not in the scenario of {robots} robots")]
+    NotInScenario { robot: u32, robots: usize },
+    /// The run's fuzzy controllers do not load.
+    #[error("the run's fuzzy controllers: {0}")]
+    Controllers(#[from] agent::controllers::LoadError),
+}
+
+/// One robot's decision state for a run.
+pub struct Brain {
+    id: u32,
+    spec: RobotSpec,
+    setup: Setup,
+    /// Which broadcasts reach this robot.
+    radio: Box<dyn Radio>,
+    /// The tick being worked on: sensed, believed and broadcast, not yet decided.
+    current: Option<Current>,
+    /// The last tick decided.
+    decided_tick: u64,
+    /// The tick of this robot's last Sense, and of the newest broadcast heard.
+    last_sensed: u64,
+    newest_broadcast: u64,
+    obstacles: ObstacleSet,
+    policy: Policy,
+    decider: Decider,
+    nearest: NearestNeighbors,
+    estimator: NeighborEstimator,
+    own_track: Option<KalmanTrack>,
+    own_tick: u64,
+    /// The velocity the robot broadcast last, and its tick: its acceleration as its
+    /// neighbours compute it.
+    own_previous: Option<(u64, Vec2)>,
+    rules: Rules,
+    /// Each neighbour's last broadcast velocity and its tick (ideal sensing: exact
+    /// accelerations by differences).
+    previous_velocity: BTreeMap<u32, (u64, Vec2)>,
+    /// Broadcasts heard, by the tick they were sent in.
+    heard: BTreeMap<u64, BTreeMap<u32, State>>,
+    /// Where the robot last believed it was.
+    last_position: Vec2,
+    /// Relayed broadcasts from farther than this (squared, m²) from `last_position` are not
+    /// kept: they are beyond the tracking reach even after the medium's delay.
+    kept_reach_sq: f32,
+    /// Its neighbour range and count.
+    limits: (f32, usize),
+    /// Broadcasts from within this (squared, m²) are tracked and candidates.
+    tracked_sq: f32,
+    neighbors: Vec<Neighbor>,
+    motions: Vec<Motion>,
+    candidates: Vec<State>,
+}
+
+impl Brain {
+    /// Robot `id`'s mind for the run `setup` describes, hearing through `radio`.
+    pub fn new(id: u32, setup: Setup, radio: Box<dyn Radio>) -> Result<Brain, SetupError> {
+        let scenario = &setup.scenario;
+        let spec = *scenario.robots.get(id as usize).ok_or(SetupError::NotInScenario {
+            robot: id,
+            robots: scenario.robots.len(),
+        })?;
+        // The robust presets arrive already applied to the scenario's settings.
+        let policy = if setup.algorithm.uses_fuzzy() {
+            Policy::OrcaFl(agent::controllers::orca_fl_from_texts(
+                &setup.flc1,
+                &setup.flc2,
+                &scenario.fuzzy,
+                scenario.sensing.range,
+            )?)
+        } else {
+            Policy::Orca
+        };
+        Ok(Brain {
+            id,
+            spec,
+            radio,
+            current: None,
+            decided_tick: 0,
+            last_sensed: 0,
+            newest_broadcast: 0,
+            obstacles: ObstacleSet::new(scenario.obstacle_polygons().iter().map(Vec::as_slice)),
+            policy,
+            decider: Decider::default(),
+            nearest: NearestNeighbors::default(),
+            estimator: NeighborEstimator::new(KalmanConfig {
+                position_sigma: scenario.sensing.position_sigma.max(1e-3),
+                velocity_sigma: scenario.sensing.velocity_sigma.max(1e-3),
+                ..KalmanConfig::default()
+            }),
+            own_track: None,
+            own_tick: 0,
+            own_previous: None,
+            rules: Rules::of(scenario),
+            previous_velocity: BTreeMap::new(),
+            heard: BTreeMap::new(),
+            last_position: spec.start,
+            kept_reach_sq: kept_reach(id as usize, scenario).powi(2),
+            // Fixed for the run: worked out once, not at every decision (the physical horizon
+            // takes a pass over all robots).
+            limits: scenario.neighbor_limits(id as usize),
+            tracked_sq: tracking_reach(id as usize, scenario).powi(2),
+            neighbors: Vec::new(),
+            motions: Vec::new(),
+            candidates: Vec::new(),
+            setup,
+        })
+    }
+
+    /// The run's Setup.
+    pub fn setup(&self) -> &Setup {
+        &self.setup
+    }
+
+    /// Whether a Sense of `tick` is news: past the last tick decided, and newer than the one
+    /// under way (in realtime, a newer Sense replaces a tick not yet decided).
+    pub fn wants_sense(&self, tick: u64) -> bool {
+        tick > self.decided_tick && self.current.as_ref().is_none_or(|current| tick > current.tick)
+    }
+
+    /// The last tick decided (0 before the first).
+    pub fn decided_tick(&self) -> u64 {
+        self.decided_tick
+    }
+
+    /// Whether a Sense came yet.
+    pub fn started(&self) -> bool {
+        self.last_sensed > 0
+    }
+
+    /// Whether the run ticks on without this robot: broadcasts of two ticks past its last
+    /// Sense (its robot was lost: the agent stalled, or its link was down).
+    pub fn left_out(&self) -> bool {
+        self.started() && self.newest_broadcast > self.last_sensed.saturating_add(1)
+    }
+
+    /// Takes the Sense of a new `tick` (see [`Brain::wants_sense`]) come at `now`: what the
+    /// robot believes of itself, as the State it broadcasts.
+    pub fn sense(&mut self, tick: u64, sensed: Sense, now: Instant) -> State {
+        self.last_sensed = tick;
+        let own = self.believe(tick, &sensed);
+        self.last_position = own.position;
+        self.current = Some(Current {
+            tick,
+            sensed,
+            own,
+            since: now,
+        });
+        State {
+            robot: self.id,
+            position: own.position,
+            velocity: own.velocity,
+            radius: self.spec.params.radius,
+        }
+    }
+
+    /// Takes the world's Frame of `tick` (the relay medium).
+    pub fn hear_frame(&mut self, tick: u64, frame: Frame) {
+        self.newest_broadcast = self.newest_broadcast.max(tick);
+        // The Frame came, even if empty.
+        self.heard.entry(tick).or_default();
+        // Only robots that can matter are kept: with hundreds of robots, keeping every
+        // broadcast of the Frame was most of an agent's time.
+        for broadcast in frame.broadcasts {
+            if broadcast.state.position.distance_squared(self.last_position) <= self.kept_reach_sq {
+                self.heard
+                    .entry(broadcast.sent)
+                    .or_default()
+                    .insert(broadcast.state.robot, broadcast.state);
+            }
+        }
+    }
+
+    /// Takes another robot's State of `tick` (the direct medium).
+    pub fn hear_state(&mut self, tick: u64, state: State) {
+        self.newest_broadcast = self.newest_broadcast.max(tick);
+        self.heard.entry(tick).or_default().insert(state.robot, state);
+    }
+
+    /// The Command of the tick under way, once what it waits for has come by `now` (lockstep:
+    /// every broadcast of the tick; realtime: the tick's Frame, or nothing in direct), and the
+    /// tick decided; `None` while it waits, or with no tick under way.
+    pub fn decide(&mut self, now: Instant) -> Option<Command> {
+        let current = self.current.as_ref()?;
+        let ready = if self.setup.clock == Clock::Lockstep {
+            self.has_all_broadcasts(
+                current.tick,
+                &current.sensed,
+                now.saturating_duration_since(current.since),
+            )
+        } else {
+            self.setup.medium == MediumMode::Direct || self.heard.contains_key(&current.tick)
+        };
+        if !ready {
+            return None;
+        }
+        let Current { tick, sensed, own, .. } = self.current.take()?;
+        let command = self.command(tick, own, &sensed);
+        self.decided_tick = tick;
+        self.forget_before(tick.saturating_sub(KEPT_TICKS));
+        Some(command)
+    }
+
+    /// What the robot believes of itself: the reading itself when sensing is ideal, else the
+    /// reading filtered (constant-acceleration Kalman).
+    fn believe(&mut self, tick: u64, sensed: &Sense) -> Body {
+        let reading = Body {
+            position: sensed.position,
+            velocity: sensed.velocity,
+        };
+        if self.setup.ideal_sensing {
+            return reading;
+        }
+        let dt = self.setup.scenario.dt;
+        match &mut self.own_track {
+            None => {
+                self.own_track = Some(KalmanTrack::new(
+                    reading.position,
+                    reading.velocity,
+                    self.estimator.config(),
+                ));
+                self.own_tick = tick;
+                reading
+            }
+            Some(track) => {
+                // One tick since the last reading (a skipped tick is predicted over too).
+                let _ = track.predict(dt * tick.saturating_sub(self.own_tick).max(1) as f32);
+                let _ = track.update(reading.position, Some(reading.velocity));
+                self.own_tick = tick;
+                Body {
+                    position: track.position(),
+                    velocity: track.velocity(),
+                }
+            }
+        }
+    }
+
+    /// The tick whose broadcasts the robot uses at `tick` (the medium's delay).
+    fn heard_tick(&self, tick: u64) -> u64 {
+        tick.saturating_sub(u64::from(self.setup.scenario.medium.delay_ticks))
+            .max(1)
+    }
+
+    /// Lockstep: whether the broadcasts of the tick are all in (relay: the Frame came;
+    /// direct: every live robot's State, or the patience ran out).
+    fn has_all_broadcasts(&self, tick: u64, sensed: &Sense, waited: Duration) -> bool {
+        let wanted = self.heard_tick(tick);
+        match self.setup.medium {
+            MediumMode::Relay => self.heard.contains_key(&tick) || wanted < tick,
+            MediumMode::Direct => {
+                if waited >= DIRECT_PATIENCE {
+                    return true;
+                }
+                let heard = self.heard.get(&wanted);
+                let robots = self.setup.scenario.robots.len() as u32;
+                (0..robots).all(|robot| {
+                    robot == self.id || sensed.lost.contains(robot) || heard.is_some_and(|h| h.contains_key(&robot))
+                })
+            }
+        }
+    }
+
+    fn forget_before(&mut self, tick: u64) {
+        self.heard = self.heard.split_off(&tick);
+    }
+
+    /// The robot's Command for `tick`: its velocity, and what it reports of its decision.
+    fn command(&mut self, tick: u64, own: Body, sensed: &Sense) -> Command {
+        let scenario = &self.setup.scenario;
+        let dt = scenario.dt;
+        let heard_tick = self.heard_tick(tick);
+        // Only robots within the tracking reach matter: neighbours are nearer, and a robot
+        // is tracked before it becomes one.
+        let params = &self.spec.params;
+        let (range, count) = self.limits;
+        let tracked_sq = self.tracked_sq;
+        self.candidates.clear();
+        if let Some(states) = self.heard.get(&heard_tick) {
+            for state in states.values() {
+                if state.robot != self.id
+                    && (own.position - state.position).length_squared() <= tracked_sq
+                    && self
+                        .radio
+                        .receives(heard_tick, state.robot, self.id, state.position, own.position)
+                {
+                    self.candidates.push(*state);
+                }
+            }
+        }
+        // Track the candidates (within twice the neighbour distance), so that a robot's
+        // acceleration is known by the time it becomes a neighbour; farther ones cost filter
+        // updates for nothing (with 100 robots they were most of an agent's time).
+        if !self.setup.ideal_sensing {
+            for state in &self.candidates {
+                let _ = self
+                    .estimator
+                    .observe(state.robot, heard_tick, dt, state.position, Some(state.velocity));
+            }
+            self.estimator.forget_older_than(heard_tick, FORGET_AFTER_TICKS);
+        }
+        // The reciprocal controllers need what both robots of a pair compute alike: the
+        // accelerations from consecutive broadcasts (an estimator's are each robot's own), and
+        // the robots around each robot as broadcast.
+        let fuzzy = &scenario.fuzzy;
+        let from_broadcasts = self.setup.ideal_sensing
+            || fuzzy.shares == world::scenario::Shares::Reciprocal
+            || fuzzy.prediction == world::scenario::Prediction::Reachable;
+        let count_density = fuzzy.prediction == world::scenario::Prediction::Reachable;
+        let me = (self.id, own.position);
+        // Robots within the subject's own `neighbor_dist` of it, itself not counted: the
+        // candidates (every robot heard but this one) and this one; as the runner counts.
+        let density_around = |subject: (u32, Vec2), candidates: &[State]| {
+            let (subject_id, at) = subject;
+            let reach = scenario
+                .robots
+                .get(subject_id as usize)
+                .map_or(params.neighbor_dist, |robot| robot.params.neighbor_dist);
+            let positions = candidates
+                .iter()
+                .filter(|other| other.robot != subject_id)
+                .map(|other| other.position)
+                .chain((subject_id != me.0).then_some(me.1));
+            agent::decide::count_within(at, reach, positions)
+        };
+        // A robot's own position error (none with ideal sensing: no filter); its neighbours'
+        // broadcasts err alike (same sensors, same filter), so theirs is taken to be the same.
+        let position_sigma = self
+            .own_track
+            .as_ref()
+            .map_or(0.0, |track| track.position_std().max_element());
+        self.nearest.reset(count, range);
+        for (index, state) in self.candidates.iter().enumerate() {
+            self.nearest
+                .offer((own.position - state.position).length_squared(), index);
+        }
+        self.neighbors.clear();
+        self.motions.clear();
+        for index in self.nearest.ids() {
+            let state = self.candidates[index];
+            self.neighbors
+                .push(Neighbor::reciprocal(state.position, state.velocity, state.radius));
+            let acceleration = if from_broadcasts {
+                match self.previous_velocity.get(&state.robot) {
+                    Some(&(previous_tick, previous)) if previous_tick.checked_add(1) == Some(heard_tick) => {
+                        (state.velocity - previous) / dt
+                    }
+                    _ => Vec2::ZERO,
+                }
+            } else {
+                self.estimator
+                    .get(state.robot)
+                    .map_or(Vec2::ZERO, |track| track.acceleration())
+            };
+            let limits = scenario
+                .robots
+                .get(state.robot as usize)
+                .map_or(params, |robot| &robot.params);
+            self.motions.push(Motion {
+                acceleration,
+                max_speed: limits.max_speed,
+                max_accel: limits.max_accel,
+                density: if count_density {
+                    density_around((state.robot, state.position), &self.candidates)
+                } else {
+                    0
+                },
+                position_sigma,
+            });
+        }
+        for state in &self.candidates {
+            self.previous_velocity.insert(state.robot, (heard_tick, state.velocity));
+        }
+        let own_acceleration = match self.own_previous {
+            Some((previous_tick, previous)) if previous_tick.checked_add(1) == Some(tick) => {
+                (own.velocity - previous) / dt
+            }
+            _ => Vec2::ZERO,
+        };
+        self.own_previous = Some((tick, own.velocity));
+        let own_motion = Motion {
+            acceleration: own_acceleration,
+            max_speed: params.max_speed,
+            max_accel: params.max_accel,
+            density: if count_density {
+                density_around(me, &self.candidates)
+            } else {
+                0
+            },
+            position_sigma,
+        };
+        let sensed_sigma = if self.setup.ideal_sensing {
+            0.0
+        } else {
+            scenario.sensing.position_sigma
+        };
+        let movers = sensed
+            .movers
+            .iter()
+            .filter_map(|mover| {
+                let shape = &scenario.movers.get(mover.index as usize)?.shape;
+                Some(PerceivedMover {
+                    position: mover.position,
+                    velocity: mover.velocity,
+                    radius: shape.bounding_radius(),
+                    position_sigma: sensed_sigma,
+                })
+            })
+            .chain(sensed.lost_in_range.iter().filter_map(|lost| {
+                Some(PerceivedMover {
+                    position: lost.position,
+                    velocity: Vec2::ZERO,
+                    radius: scenario.robots.get(lost.robot as usize)?.params.radius,
+                    position_sigma: sensed_sigma,
+                })
+            }));
+        let choice = self.decider.decide(
+            &self.spec,
+            &self.rules,
+            &self.obstacles,
+            own,
+            &own_motion,
+            &self.neighbors,
+            &self.motions,
+            movers,
+            &self.policy,
+        );
+        let nearest = self
+            .nearest
+            .ids()
+            .next()
+            .zip(self.decider.shaped_neighbors().first())
+            .filter(|(_, neighbor)| (0.0..=1.0).contains(&neighbor.responsibility))
+            .map(|(index, neighbor)| Share {
+                neighbor: self.candidates[index].robot,
+                share: neighbor.responsibility,
+            });
+        Command {
+            robot: self.id,
+            velocity: choice.decision.velocity,
+            fallback: choice.decision.used_fallback,
+            nearest,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proto::medium::Simulated;
+    use proto::message::{Algorithm, Broadcast, LostSet};
+
+    use super::*;
+
+    /// Robots 0 and 1 head-on, 20 m apart, ORCA, ideal sensing.
+    fn setup(clock: Clock, medium: MediumMode) -> Setup {
+        let text = "name = \"head-on\"\ndt = 0.25\nmax_steps = 100\n\
+                    [[agents]]\nstart = [-10.0, 0.0]\ngoal = [10.0, 0.0]\n\
+                    [[agents]]\nstart = [10.0, 0.0]\ngoal = [-10.0, 0.0]\n";
+        Setup {
+            scenario: Scenario::from_toml(text, "head-on.toml").unwrap(),
+            algorithm: Algorithm::Orca,
+            flc1: String::new(),
+            flc2: String::new(),
+            clock,
+            medium,
+            ideal_sensing: true,
+        }
+    }
+
+    /// Hears nothing at all.
+    struct Deaf;
+
+    impl Radio for Deaf {
+        fn receives(&self, _: u64, _: u32, _: u32, _: Vec2, _: Vec2) -> bool {
+            false
+        }
+    }
+
+    fn brain(setup: Setup, radio: Box<dyn Radio>) -> Brain {
+        Brain::new(0, setup, radio).unwrap()
+    }
+
+    fn perfect(setup: &Setup) -> Box<dyn Radio> {
+        Box::new(Simulated {
+            medium: setup.scenario.medium,
+            seed: setup.scenario.seed,
+        })
+    }
+
+    fn sense(robot: u32, position: Vec2, lost: LostSet) -> Sense {
+        Sense {
+            robot,
+            position,
+            velocity: Vec2::ZERO,
+            movers: Vec::new(),
+            lost,
+            lost_in_range: Vec::new(),
+        }
+    }
+
+    fn state(robot: u32, x: f32) -> State {
+        State {
+            robot,
+            position: Vec2::new(x, 0.0),
+            velocity: Vec2::ZERO,
+            radius: 1.5,
+        }
+    }
+
+    fn frame(tick: u64, states: &[State]) -> Frame {
+        Frame {
+            broadcasts: states.iter().map(|&state| Broadcast { sent: tick, state }).collect(),
+        }
+    }
+
+    #[test]
+    fn a_tick_is_broadcast_at_its_sense_and_decided_when_its_frame_comes() {
+        let setup = setup(Clock::Lockstep, MediumMode::Relay);
+        let mut brain = brain(setup.clone(), perfect(&setup));
+        let now = Instant::now();
+        assert!(brain.wants_sense(1) && !brain.started());
+        let broadcast = brain.sense(1, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), now);
+        assert_eq!(broadcast, state(0, -10.0));
+        assert!(brain.decide(now).is_none(), "decided before the Frame");
+        brain.hear_frame(1, frame(1, &[state(0, -10.0), state(1, 10.0)]));
+        let command = brain.decide(now).expect("decided once the Frame came");
+        assert_eq!((command.robot, brain.decided_tick()), (0, 1));
+        assert!(command.velocity.x > 0.0, "toward the goal: {command:?}");
+        // Decided: that tick is no longer news, the next is; nothing more to decide.
+        assert!(!brain.wants_sense(1) && brain.wants_sense(2));
+        assert!(brain.decide(now).is_none());
+    }
+
+    #[test]
+    fn only_what_the_radio_lets_through_is_avoided() {
+        let setup = setup(Clock::Lockstep, MediumMode::Relay);
+        let decide = |radio: Box<dyn Radio>| {
+            let mut brain = brain(setup.clone(), radio);
+            brain.sense(1, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), Instant::now());
+            // Robot 1 comes head-on at its full speed, 8 m away (within the neighbour range).
+            let mut oncoming = state(1, -2.0);
+            oncoming.velocity = Vec2::new(-2.0, 0.0);
+            brain.hear_frame(1, frame(1, &[oncoming]));
+            brain.decide(Instant::now()).unwrap().velocity
+        };
+        // Deaf, it heads straight for its goal at its preferred speed.
+        assert_eq!(decide(Box::new(Deaf)), Vec2::new(2.0, 0.0));
+        let avoiding = decide(perfect(&setup));
+        assert!(
+            avoiding != Vec2::new(2.0, 0.0),
+            "hearing robot 1, it gives way: {avoiding}"
+        );
+    }
+
+    #[test]
+    fn direct_waits_for_every_live_robot_or_its_patience() {
+        let setup = setup(Clock::Lockstep, MediumMode::Direct);
+        let now = Instant::now();
+        let mut brain = brain(setup.clone(), perfect(&setup));
+        brain.sense(1, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), now);
+        assert!(brain.decide(now).is_none(), "robot 1's State is missing");
+        brain.hear_state(1, state(1, 10.0));
+        assert!(brain.decide(now).is_some());
+        // Robot 1 silent: decided once the patience is out, or at once if robot 1 is lost.
+        brain.sense(2, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), now);
+        assert!(brain.decide(now + DIRECT_PATIENCE / 2).is_none());
+        assert!(brain.decide(now + DIRECT_PATIENCE).is_some());
+        let mut lost = LostSet::new(2);
+        lost.insert(1);
+        brain.sense(3, sense(0, Vec2::new(-10.0, 0.0), lost), now);
+        assert!(brain.decide(now).is_some());
+    }
+
+    #[test]
+    fn realtime_relay_decides_at_the_frame_and_direct_at_once() {
+        let setup_relay = setup(Clock::Realtime { speed: 1.0 }, MediumMode::Relay);
+        let mut relay = brain(setup_relay.clone(), perfect(&setup_relay));
+        relay.sense(1, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), Instant::now());
+        assert!(relay.decide(Instant::now()).is_none());
+        // A newer Sense replaces the tick not yet decided.
+        assert!(relay.wants_sense(2));
+        relay.sense(2, sense(0, Vec2::new(-9.5, 0.0), LostSet::new(2)), Instant::now());
+        relay.hear_frame(2, frame(2, &[]));
+        assert!(relay.decide(Instant::now()).is_some());
+        assert_eq!(relay.decided_tick(), 2);
+        let setup_direct = setup(Clock::Realtime { speed: 1.0 }, MediumMode::Direct);
+        let mut direct = brain(setup_direct.clone(), perfect(&setup_direct));
+        direct.sense(1, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), Instant::now());
+        assert!(direct.decide(Instant::now()).is_some());
+    }
+
+    #[test]
+    fn broadcasts_two_ticks_past_the_last_sense_mean_the_robot_was_left_out() {
+        let setup = setup(Clock::Lockstep, MediumMode::Relay);
+        let mut brain = brain(setup.clone(), perfect(&setup));
+        brain.hear_frame(5, frame(5, &[]));
+        assert!(!brain.left_out(), "not before the first Sense");
+        brain.sense(1, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), Instant::now());
+        assert!(brain.left_out());
+        brain.sense(4, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), Instant::now());
+        assert!(!brain.left_out(), "tick 5 is the next");
+    }
+
+    #[test]
+    fn a_robot_outside_the_scenario_is_refused() {
+        let setup = setup(Clock::Lockstep, MediumMode::Relay);
+        let error = Brain::new(2, setup.clone(), perfect(&setup)).err().unwrap();
+        assert_eq!(error.to_string(), "robot 2 is not in the scenario of 2 robots");
+    }
+}
