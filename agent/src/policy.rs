@@ -371,6 +371,10 @@ fn surface_gap(robot: &Robot, neighbor: &Neighbor) -> Option<f32> {
 
 /// The decision rule a robot runs.
 #[derive(Clone, Debug, Default)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "one per robot, made once: a box would buy nothing"
+)]
 pub enum Policy {
     /// ORCA as RVO2: reciprocal halves, velocities as known.
     #[default]

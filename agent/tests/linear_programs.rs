@@ -135,10 +135,10 @@ proptest! {
         for i in 0..=steps {
             for j in 0..=steps {
                 let sample = Vec2::new(i as f32 * spacing - max_speed, j as f32 * spacing - max_speed);
-                if sample.length() <= max_speed {
-                    if let Some(w) = worst_violation(&lines, hard.len(), sample, 1e-5) {
-                        best = best.min(w);
-                    }
+                if sample.length() <= max_speed
+                    && let Some(w) = worst_violation(&lines, hard.len(), sample, 1e-5)
+                {
+                    best = best.min(w);
                 }
             }
         }

@@ -105,10 +105,10 @@ impl Paths {
         let mut paths = Paths::new(scenario);
         let mut ticks: Vec<(u64, f32)> = Vec::new();
         for row in rows {
-            if let Some(path) = paths.robots.get_mut(row.id) {
-                if row.body.position.is_finite() {
-                    path.push(row.body.position);
-                }
+            if let Some(path) = paths.robots.get_mut(row.id)
+                && row.body.position.is_finite()
+            {
+                path.push(row.body.position);
             }
             if ticks.last().is_none_or(|&(tick, _)| tick != row.tick) {
                 ticks.push((row.tick, row.time));

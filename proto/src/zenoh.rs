@@ -776,7 +776,7 @@ impl Inbox {
 }
 
 fn is_power_of_ten(mut count: u64) -> bool {
-    while count >= 10 && count % 10 == 0 {
+    while count >= 10 && count.is_multiple_of(10) {
         count /= 10;
     }
     count == 1

@@ -619,7 +619,7 @@ impl World {
         let silent_ticks = sim::lost_after_missed(Some(period.as_secs_f64()));
         self.apply_commands(&commands, silent_ticks, "no command for a second");
         let now = Instant::now();
-        if tick % 10 == 0 {
+        if tick.is_multiple_of(10) {
             self.note_departures(now);
         }
         self.reported_gone.retain(|id, _| !commands.contains_key(&(*id as u32)));

@@ -452,6 +452,8 @@ mod tests {
     /// A robot touching a corner whose edge distance rounds to just outside its radius: RVO2
     /// takes the square root of a negative number there and loses the obstacle (NaN line).
     #[test]
+    // The recorded case, with the digits it was printed with.
+    #[allow(clippy::excessive_precision)]
     fn touching_a_corner_gives_no_nan_line() {
         let triangle = [
             Vec2::new(-0.40543997, 3.132277),
@@ -486,6 +488,7 @@ mod tests {
     /// A robot grazing a convex corner seen obliquely from both of its edges: RVO2 leaves the
     /// foreign leg to the other edge on both, so no line stops it; the corrected rules keep it.
     #[test]
+    #[allow(clippy::excessive_precision)]
     fn oblique_corner_keeps_its_foreign_leg() {
         let hexagon = [
             [4.104968, 4.3058696],
