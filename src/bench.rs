@@ -10,9 +10,43 @@
 use std::time::{Duration, Instant};
 
 use proto::message::Peer;
+use proto::transport::{OpenError, ReceiveError, SendError, WaitError};
 use proto::{RunId, Sizing, Subscription, Topic, Transport};
 
+use crate::link::LinkError;
 use crate::options::{LinkArgs, TransportKind};
+
+/// Why a transport could not be measured.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// An endpoint would not connect.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The run id made for the measurement is not one.
+    #[error(transparent)]
+    RunId(#[from] proto::codec::RunIdError),
+    /// No free local port for zenoh.
+    #[error("no free local port: {0}")]
+    NoPort(std::io::Error),
+    /// A publisher or subscription would not open.
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// A payload would not go out.
+    #[error(transparent)]
+    Send(#[from] SendError),
+    /// Reading failed.
+    #[error(transparent)]
+    Receive(#[from] ReceiveError),
+    /// Waiting failed, or was interrupted.
+    #[error(transparent)]
+    Wait(#[from] WaitError),
+    /// The other end did not answer.
+    #[error("no answer within {0:?}")]
+    NoAnswer(Duration),
+    /// The echoing thread panicked.
+    #[error("the echo thread panicked")]
+    EchoPanicked,
+}
 
 /// One backend's figures.
 #[derive(Clone, Debug)]
@@ -35,7 +69,7 @@ const WINDOW: usize = 8;
 /// How long to wait for anything before giving up.
 const PATIENCE: Duration = Duration::from_secs(10);
 
-fn connect(kind: &str, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<dyn Transport>, String> {
+fn connect(kind: &str, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<dyn Transport>, BenchError> {
     let sizing = Sizing::new(1);
     let mut link = LinkArgs {
         run_id: Some(run.to_string()),
@@ -55,51 +89,43 @@ fn connect(kind: &str, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<d
             link.connect.push(endpoint);
         }
     }
-    crate::link::connect_transport(&link, run, peer, sizing)
+    Ok(crate::link::connect_transport(&link, run, peer, sizing)?)
 }
 
 /// Receives at least one payload on `subscriber`, waiting as needed.
-fn await_one(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId) -> Result<usize, String> {
+fn await_one(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId) -> Result<usize, BenchError> {
     let deadline = Instant::now() + PATIENCE;
     loop {
-        let got = endpoint
-            .drain(subscriber, &mut |_| {})
-            .map_err(|error| error.to_string())?;
+        let got = endpoint.drain(subscriber, &mut |_| {})?;
         if got > 0 {
             return Ok(got);
         }
         if Instant::now() >= deadline {
-            return Err("no answer within 10 s".into());
+            return Err(BenchError::NoAnswer(PATIENCE));
         }
-        endpoint
-            .wait(Duration::from_millis(100))
-            .map_err(|error| error.to_string())?;
+        endpoint.wait(Duration::from_millis(100))?;
     }
 }
 
 /// Measures `kind` (`ipc` or `zenoh`) with `round_trips` samples of `payload` bytes.
-pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Result<TransportFigures, String> {
+pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Result<TransportFigures, BenchError> {
     let run = crate::launch::fresh_run_id();
-    let run = RunId::new(&format!("{}-{kind}", run.as_str())).map_err(|error| error.to_string())?;
+    let run = RunId::new(&format!("{}-{kind}", run.as_str()))?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|listener| listener.local_addr())
-        .map_err(|error| error.to_string())?
+        .map_err(BenchError::NoPort)?
         .port();
     let (ready_sender, ready_receiver) = std::sync::mpsc::channel::<()>();
     // The world first: with zenoh it listens, and the robot connects to it.
     let mut world = connect(kind, &run, Peer::World, port)?;
-    let answers = world
-        .subscribe(Subscription::States)
-        .map_err(|error| error.to_string())?;
-    let frames = world.advertise(Topic::Frame).map_err(|error| error.to_string())?;
+    let answers = world.subscribe(Subscription::States)?;
+    let frames = world.advertise(Topic::Frame)?;
     std::thread::scope(|scope| {
         let robot_run = run.clone();
-        let echo = scope.spawn(move || -> Result<(), String> {
+        let echo = scope.spawn(move || -> Result<(), BenchError> {
             let mut robot = connect(kind, &robot_run, Peer::Robot(0), port)?;
-            let frames = robot
-                .subscribe(Subscription::Frame)
-                .map_err(|error| error.to_string())?;
-            let answers = robot.advertise(Topic::State(0)).map_err(|error| error.to_string())?;
+            let frames = robot.subscribe(Subscription::Frame)?;
+            let answers = robot.advertise(Topic::State(0))?;
             let _ = ready_sender.send(());
             let answer = [0u8; 16];
             // A frame's first byte says when to answer: 1 at once (latency), 2 after every
@@ -111,51 +137,47 @@ pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Resu
                 let mut due = 0;
                 let deadline = Instant::now() + PATIENCE;
                 let got = loop {
-                    let got = robot
-                        .drain(frames, &mut |frame| {
-                            stop |= frame.len() == 1;
-                            match frame.first() {
-                                Some(1) => due += 1,
-                                Some(2) => {
-                                    unanswered += 1;
-                                    if unanswered == WINDOW {
-                                        unanswered = 0;
-                                        due += 1;
-                                    }
+                    let got = robot.drain(frames, &mut |frame| {
+                        stop |= frame.len() == 1;
+                        match frame.first() {
+                            Some(1) => due += 1,
+                            Some(2) => {
+                                unanswered += 1;
+                                if unanswered == WINDOW {
+                                    unanswered = 0;
+                                    due += 1;
                                 }
-                                _ => {}
                             }
-                        })
-                        .map_err(|error| error.to_string())?;
+                            _ => {}
+                        }
+                    })?;
                     if got > 0 || Instant::now() >= deadline {
                         break got;
                     }
-                    robot
-                        .wait(Duration::from_millis(100))
-                        .map_err(|error| error.to_string())?;
+                    robot.wait(Duration::from_millis(100))?;
                 };
                 if stop || got == 0 {
                     return Ok(());
                 }
                 for _ in 0..due {
-                    robot.publish(answers, &answer).map_err(|error| error.to_string())?;
+                    robot.publish(answers, &answer)?;
                 }
             }
         });
-        let measured = (|| -> Result<TransportFigures, String> {
+        let measured = (|| -> Result<TransportFigures, BenchError> {
             ready_receiver
                 .recv_timeout(PATIENCE)
-                .map_err(|_| "the echo did not start".to_string())?;
+                .map_err(|_| BenchError::NoAnswer(PATIENCE))?;
             let mut message = vec![1u8; payload.max(2)];
             // Warm up: connections, routes, caches.
             for _ in 0..50 {
-                world.publish(frames, &message).map_err(|error| error.to_string())?;
+                world.publish(frames, &message)?;
                 await_one(world.as_mut(), answers)?;
             }
             let mut one_way = Vec::with_capacity(round_trips);
             for _ in 0..round_trips {
                 let start = Instant::now();
-                world.publish(frames, &message).map_err(|error| error.to_string())?;
+                world.publish(frames, &message)?;
                 await_one(world.as_mut(), answers)?;
                 one_way.push(start.elapsed().as_secs_f64() * 1e6 / 2.0);
             }
@@ -164,12 +186,12 @@ pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Resu
             let start = Instant::now();
             for _ in 0..windows {
                 for _ in 0..WINDOW {
-                    world.publish(frames, &message).map_err(|error| error.to_string())?;
+                    world.publish(frames, &message)?;
                 }
                 await_one(world.as_mut(), answers)?;
             }
             let rate = (windows * WINDOW) as f64 / start.elapsed().as_secs_f64();
-            world.publish(frames, &[0u8]).map_err(|error| error.to_string())?;
+            world.publish(frames, &[0u8])?;
             one_way.sort_by(f64::total_cmp);
             let percentile = |p: f64| one_way[((one_way.len() - 1) as f64 * p).round() as usize];
             Ok(TransportFigures {
@@ -180,7 +202,7 @@ pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Resu
                 messages_per_second: rate,
             })
         })();
-        let echoed = echo.join().map_err(|_| "the echo thread panicked".to_string())?;
+        let echoed = echo.join().map_err(|_| BenchError::EchoPanicked)?;
         let figures = measured?;
         echoed?;
         Ok(figures)

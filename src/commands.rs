@@ -176,42 +176,68 @@ pub struct AgentsCommand {
     pub link: LinkArgs,
 }
 
+/// What is wrong with `--ids`.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum IdsError {
+    /// A part is not a number.
+    #[error("`{0}` is not a robot id")]
+    NotAnId(String),
+    /// An id no run may have.
+    #[error("robot id {0} is beyond the largest a run may have, {max}", max = world::scenario::MAX_ROBOTS - 1)]
+    Beyond(u32),
+    /// A range whose last is below its first.
+    #[error("`{0}`: the range is empty")]
+    EmptyRange(String),
+    /// More ids than a run may have robots.
+    #[error("more than {max} robot ids", max = world::scenario::MAX_ROBOTS)]
+    TooMany,
+    /// None at all.
+    #[error("no robot ids")]
+    None,
+    /// An id twice.
+    #[error("robot id {0} is given twice: one process per robot")]
+    Twice(u32),
+    /// An id beyond the run's roster.
+    #[error("robot id {id} is not in a run of {robots} robots (ids 0 to {})", robots - 1)]
+    NotInRun { id: u32, robots: usize },
+}
+
 /// Parses `0-15`, `3`, `0-3,8-11`.
-pub fn parse_ids(text: &str) -> Result<Vec<u32>, String> {
+pub fn parse_ids(text: &str) -> Result<Vec<u32>, IdsError> {
     let mut ids = Vec::new();
     let largest = world::scenario::MAX_ROBOTS - 1;
     for part in text.split(',').map(str::trim).filter(|part| !part.is_empty()) {
         let number = |s: &str| match s.trim().parse::<u32>() {
             Ok(id) if id as usize <= largest => Ok(id),
-            Ok(id) => Err(format!("robot id {id} is beyond the largest a run may have, {largest}")),
-            Err(_) => Err(format!("`{s}` is not a robot id")),
+            Ok(id) => Err(IdsError::Beyond(id)),
+            Err(_) => Err(IdsError::NotAnId(s.to_string())),
         };
         match part.split_once('-') {
             Some((first, last)) => {
                 let (first, last) = (number(first)?, number(last)?);
                 if first > last {
-                    return Err(format!("`{part}`: the range is empty"));
+                    return Err(IdsError::EmptyRange(part.to_string()));
                 }
                 if ids.len() + (last - first) as usize >= world::scenario::MAX_ROBOTS {
-                    return Err(format!("more than {} robot ids", world::scenario::MAX_ROBOTS));
+                    return Err(IdsError::TooMany);
                 }
                 ids.extend(first..=last);
             }
             None => {
                 if ids.len() >= world::scenario::MAX_ROBOTS {
-                    return Err(format!("more than {} robot ids", world::scenario::MAX_ROBOTS));
+                    return Err(IdsError::TooMany);
                 }
                 ids.push(number(part)?);
             }
         }
     }
     if ids.is_empty() {
-        return Err("no robot ids".into());
+        return Err(IdsError::None);
     }
     let mut sorted = ids.clone();
     sorted.sort_unstable();
     if let Some(pair) = sorted.windows(2).find(|pair| pair[0] == pair[1]) {
-        return Err(format!("robot id {} is given twice: one process per robot", pair[0]));
+        return Err(IdsError::Twice(pair[0]));
     }
     Ok(ids)
 }
@@ -219,19 +245,19 @@ pub fn parse_ids(text: &str) -> Result<Vec<u32>, String> {
 impl AgentsCommand {
     /// Starts the agents and waits for them.
     pub fn execute(&self) -> ExitCode {
-        let result = (|| {
+        let result = (|| -> Result<usize, Box<dyn std::error::Error>> {
             let ids = parse_ids(&self.ids)?;
             if let Some(&beyond) = ids.iter().find(|&&id| id as usize >= self.sizing.robots) {
-                return Err(format!(
-                    "robot id {beyond} is not in a run of {} robots (ids 0 to {})",
-                    self.sizing.robots,
-                    self.sizing.robots - 1
-                ));
+                return Err(IdsError::NotInRun {
+                    id: beyond,
+                    robots: self.sizing.robots,
+                }
+                .into());
             }
             self.link
                 .check_secure(ids.iter().map(|&id| proto::message::Peer::Robot(id)))?;
             let run = self.link.run()?;
-            launch::run_agents(ids, &self.link, &run, &self.sizing)
+            Ok(launch::run_agents(ids, &self.link, &run, &self.sizing)?)
         })();
         match result {
             Ok(0) => ExitCode::SUCCESS,

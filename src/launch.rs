@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 use proto::message::{MediumMode, Message, Peer};
 use proto::{RunId, Sizing, Subscription};
 
-use crate::link::Link;
-use crate::options::{LinkArgs, OutputArgs, RunArgs, SizingArgs, TransportKind};
+use crate::link::{Link, LinkError};
+use crate::options::{ArgsError, LinkArgs, OutputArgs, RunArgs, SizingArgs, TransportKind};
 
 /// Set by SIGINT / SIGTERM.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -110,10 +110,50 @@ pub fn clean_stale_nodes() {
 /// connecting on a loaded machine must get to the end of creating its node.
 const AGENTS_GRACE: Duration = Duration::from_secs(5);
 
+/// Why a swarm (or a host's agents) could not be run to its end.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The arguments are wrong.
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    /// A secured run asked for the direct medium.
+    #[error(
+        "--secure takes the relay medium (see docs/security.md: zenoh's TLS links stalled in the direct medium's mesh)"
+    )]
+    SecureDirect,
+    /// No free local port for zenoh.
+    #[error("no free local port: {0}")]
+    NoPort(std::io::Error),
+    /// A role's process would not start.
+    #[error("cannot start the {role}: {source}")]
+    Spawn { role: Peer, source: std::io::Error },
+    /// The observer did not say it was ready (what it said instead, if anything).
+    #[error("the observer did not start{}", .0.as_ref().map_or(" in time".to_string(), |said| format!(": {said:?}")))]
+    ObserverNotReady(Option<String>),
+    /// The observer died before the world ended.
+    #[error("the observer ended early ({0})")]
+    ObserverEnded(ExitStatus),
+    /// The world's process failed.
+    #[error("the world failed ({0})")]
+    WorldFailed(ExitStatus),
+    /// The observer ended without a report.
+    #[error("the observer failed: no report")]
+    NoReport,
+    /// The launcher's own link (the progress bar) failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// What crashed agents left in shared memory could not be removed.
+    #[error("cannot remove what the agents left: {0}")]
+    Cleanup(proto::transport::OpenError),
+    /// Ctrl-C or SIGTERM.
+    #[error("interrupted")]
+    Interrupted,
+}
+
 /// Starts the agents `ids` of a run on this machine and waits for them (`swarm agents`). Ctrl-C
 /// or SIGTERM, while they start or run, stops them all (and on ipc removes what they leave);
 /// returns how many ended abnormally.
-pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingArgs) -> Result<usize, String> {
+pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingArgs) -> Result<usize, LaunchError> {
     catch_interrupts();
     let mut children = Children::new(link.transport);
     if children.ipc {
@@ -122,7 +162,7 @@ pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingAr
     for id in ids {
         if interrupted() {
             children.stop_all(AGENTS_GRACE);
-            return Err("interrupted while starting the agents".into());
+            return Err(LaunchError::Interrupted);
         }
         children.agents.extend(spawn_agents([id], link, run, sizing)?);
     }
@@ -131,7 +171,7 @@ pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingAr
     while !running.is_empty() {
         if interrupted() {
             children.stop_all(AGENTS_GRACE);
-            return Err("interrupted".into());
+            return Err(LaunchError::Interrupted);
         }
         running.retain(|&index| {
             let (id, child) = &mut children.agents[index];
@@ -263,7 +303,7 @@ pub fn spawn_agents(
     link: &LinkArgs,
     run: &RunId,
     sizing: &SizingArgs,
-) -> Result<Vec<(u32, Child)>, String> {
+) -> Result<Vec<(u32, Child)>, LaunchError> {
     let mut agents = Vec::new();
     for id in ids {
         let mut command = role_command("agent");
@@ -274,9 +314,10 @@ pub fn spawn_agents(
             .args(link_args_for(link, run, false))
             .stdin(Stdio::null())
             .stdout(Stdio::null());
-        let child = command
-            .spawn()
-            .map_err(|error| format!("cannot start agent {id}: {error}"))?;
+        let child = command.spawn().map_err(|source| LaunchError::Spawn {
+            role: Peer::Robot(id),
+            source,
+        })?;
         agents.push((id, child));
     }
     Ok(agents)
@@ -293,24 +334,20 @@ fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
 }
 
 /// Runs a whole swarm on this machine.
-pub fn launch(options: &Launch) -> Result<Ended, String> {
+pub fn launch(options: &Launch) -> Result<Ended, LaunchError> {
     let scenario = options.run.scenario()?;
     options
         .link
         .check_secure(proto::secure::roles(scenario.robots.len() as u32))?;
     if options.link.secure.is_some() && options.run.medium() == MediumMode::Direct {
-        return Err(
-            "--secure takes the relay medium (see docs/security.md: zenoh's TLS links stalled in the direct \
-                    medium's mesh)"
-                .into(),
-        );
+        return Err(LaunchError::SecureDirect);
     }
     if options.link.transport == TransportKind::Ipc {
         clean_stale_nodes();
     }
     options.outputs.settings()?;
     let run = match &options.link.run_id {
-        Some(name) => RunId::new(name).map_err(|error| error.to_string())?,
+        Some(name) => RunId::new(name).map_err(ArgsError::from)?,
         None => fresh_run_id(),
     };
     let mut link_args = options.link.clone();
@@ -345,10 +382,14 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         .stdin(Stdio::null())
         .stdout(Stdio::piped());
     observer.args(options.outputs.to_args());
-    let mut observer = observer
-        .spawn()
-        .map_err(|error| format!("cannot start the observer: {error}"))?;
-    let mut observer_out = BufReader::new(observer.stdout.take().ok_or("no observer stdout")?);
+    let mut observer = observer.spawn().map_err(|source| LaunchError::Spawn {
+        role: Peer::Observer,
+        source,
+    })?;
+    let Some(stdout) = observer.stdout.take() else {
+        return Err(LaunchError::ObserverNotReady(None));
+    };
+    let mut observer_out = BufReader::new(stdout);
     children.observer = Some(observer);
     wait_ready(&mut observer_out, Duration::from_secs(60))?;
 
@@ -360,11 +401,10 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
         .args(link_args_for(&world_link, &run, true))
         .stdin(Stdio::null())
         .stdout(Stdio::null());
-    children.world = Some(
-        world
-            .spawn()
-            .map_err(|error| format!("cannot start the world: {error}"))?,
-    );
+    children.world = Some(world.spawn().map_err(|source| LaunchError::Spawn {
+        role: Peer::World,
+        source,
+    })?);
     children.agents = spawn_agents(0..scenario.robots.len() as u32, &link_args, &run, &sizing)?;
 
     let progress = (!options.quiet && std::io::stderr().is_terminal())
@@ -373,13 +413,13 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
     let world_status = supervise(&mut children, progress)?;
     let every_robot_lost = world_status.code() == Some(i32::from(crate::roles::world::EVERY_ROBOT_LOST_EXIT));
     if !world_status.success() && !every_robot_lost {
-        return Err(format!("the world failed ({world_status})"));
+        return Err(LaunchError::WorldFailed(world_status));
     }
     let observer_status = wait_child(children.observer.as_mut(), Duration::from_secs(60));
     let mut summary = String::new();
     let _ = observer_out.read_to_string(&mut summary);
     if !observer_status.is_some_and(|status| status.success()) {
-        return Err("the observer failed: no report".into());
+        return Err(LaunchError::NoReport);
     }
     let mut failed_agents = Vec::new();
     // One deadline for them all: a thousand agents stuck would otherwise cost 10 s each.
@@ -393,7 +433,7 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
     drop(children);
     if link_args.transport == TransportKind::Ipc && !failed_agents.is_empty() {
         // Agents that died leave shared memory behind: remove it.
-        proto::ipc::remove_stale_resources().map_err(|error| error.to_string())?;
+        proto::ipc::remove_stale_resources().map_err(LaunchError::Cleanup)?;
     }
     Ok(Ended {
         summary,
@@ -403,13 +443,13 @@ pub fn launch(options: &Launch) -> Result<Ended, String> {
     })
 }
 
-fn free_port() -> Result<u16, String> {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").map_err(|error| error.to_string())?;
-    Ok(listener.local_addr().map_err(|error| error.to_string())?.port())
+fn free_port() -> Result<u16, LaunchError> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|listener| listener.local_addr());
+    Ok(port.map_err(LaunchError::NoPort)?.port())
 }
 
 /// Reads the observer's first line, `ready`.
-fn wait_ready(out: &mut BufReader<ChildStdout>, timeout: Duration) -> Result<(), String> {
+fn wait_ready(out: &mut BufReader<ChildStdout>, timeout: Duration) -> Result<(), LaunchError> {
     let (sender, receiver) = std::sync::mpsc::channel();
     let mut line = String::new();
     // Reading blocks; the observer writes the line at once or dies (closing the pipe).
@@ -421,8 +461,8 @@ fn wait_ready(out: &mut BufReader<ChildStdout>, timeout: Duration) -> Result<(),
     });
     match result {
         Ok(Ok(())) if line.trim() == "ready" => Ok(()),
-        Ok(_) => Err(format!("the observer did not start: {:?}", line.trim())),
-        Err(_) => Err("the observer did not start in time".into()),
+        Ok(_) => Err(LaunchError::ObserverNotReady(Some(line.trim().to_string()))),
+        Err(_) => Err(LaunchError::ObserverNotReady(None)),
     }
 }
 
@@ -443,13 +483,13 @@ fn wait_child(child: Option<&mut Child>, timeout: Duration) -> Option<ExitStatus
 
 /// Waits for the world to end, showing progress; stops everything on Ctrl-C or when the
 /// observer dies.
-fn supervise(children: &mut Children, mut progress: Option<Progress>) -> Result<ExitStatus, String> {
+fn supervise(children: &mut Children, mut progress: Option<Progress>) -> Result<ExitStatus, LaunchError> {
     // Agents whose abnormal end was logged already.
     let mut reported = Vec::new();
     loop {
         if interrupted() {
             children.stop_all(Duration::from_secs(2));
-            return Err("interrupted".into());
+            return Err(LaunchError::Interrupted);
         }
         if let Some(world) = children.world.as_mut()
             && let Ok(Some(status)) = world.try_wait()
@@ -464,7 +504,7 @@ fn supervise(children: &mut Children, mut progress: Option<Progress>) -> Result<
             && !status.success()
         {
             children.stop_all(Duration::from_secs(2));
-            return Err(format!("the observer ended early ({status})"));
+            return Err(LaunchError::ObserverEnded(status));
         }
         for (id, child) in &mut children.agents {
             if !reported.contains(id)
@@ -490,7 +530,7 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(link_args: &LinkArgs, run: &RunId, sizing: Sizing, max_steps: u64) -> Result<Progress, String> {
+    fn new(link_args: &LinkArgs, run: &RunId, sizing: Sizing, max_steps: u64) -> Result<Progress, LinkError> {
         let mut link = Link::over(
             crate::link::connect_transport(link_args, run, Peer::Launcher, sizing)?,
             run.clone(),

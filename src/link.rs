@@ -4,13 +4,51 @@
 use std::time::{Duration, Instant};
 
 use proto::batch::BatchBuilder;
-use proto::codec::{self, Acceptance, DecodeError};
+use proto::codec::{self, Acceptance, DecodeError, EncodeError};
 use proto::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
-use proto::transport::WaitError;
+use proto::transport::{OpenError, ReceiveError, SendError, WaitError};
 use proto::{PublisherId, Rejections, RunId, Sizing, SubscriberId, Subscription, Topic, Transport};
 use world::scenario::Scenario;
 
-use crate::options::{LinkArgs, TransportKind};
+use crate::options::{ArgsError, LinkArgs, TransportKind};
+
+/// Why a link could not be opened, or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// The link's arguments are wrong.
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    /// The transport would not open for this peer.
+    #[error("cannot connect {peer} to the run: {source}")]
+    Connect { peer: Peer, source: OpenError },
+    /// Asked to end while connecting.
+    #[error("interrupted while connecting")]
+    Interrupted,
+    /// A publisher would not open.
+    #[error("cannot publish {topic:?}: {source}")]
+    Advertise { topic: Topic, source: OpenError },
+    /// A subscription would not open.
+    #[error("cannot subscribe to {subscription:?}: {source}")]
+    Subscribe {
+        subscription: Subscription,
+        source: OpenError,
+    },
+    /// A message would not encode.
+    #[error("cannot encode a message of tick {tick}: {source}")]
+    Encode { tick: u64, source: EncodeError },
+    /// A robot's message out of order in a batch.
+    #[error("robot {robot} out of order or outside a batch of {robots}")]
+    Batch { robot: u32, robots: usize },
+    /// A message would not go out.
+    #[error("cannot send a message of tick {tick}: {source}")]
+    Send { tick: u64, source: SendError },
+    /// Reading a subscription failed.
+    #[error("cannot receive: {0}")]
+    Receive(#[from] ReceiveError),
+    /// Waiting failed, or was interrupted.
+    #[error(transparent)]
+    Wait(#[from] WaitError),
+}
 
 /// Tells a world that is gone from one that is only quiet: when it was last heard, against
 /// the patience of `--world-silence-s` ([`LinkArgs::world_silence`]): that long once it ticks,
@@ -33,15 +71,22 @@ impl WorldWatch {
 
     /// Notes whether the world `spoke` since the last call; if it did not and has been silent
     /// beyond patience (`ticking`: whether it has ticked yet), what to say about it.
-    pub fn silent_too_long(&mut self, spoke: bool, ticking: bool) -> Option<String> {
+    pub fn silent_too_long(&mut self, spoke: bool, ticking: bool) -> Option<WorldGone> {
         if spoke {
             self.heard = Instant::now();
             return None;
         }
         let patience = if ticking { self.silence } else { self.silence * 5 };
-        (self.heard.elapsed() >= patience)
-            .then(|| format!("heard nothing from the world for {patience:?}: it is gone, or the link to it is"))
+        (self.heard.elapsed() >= patience).then_some(WorldGone { patience })
     }
+}
+
+/// The world was silent beyond patience.
+#[derive(Clone, Copy, Debug, thiserror::Error)]
+#[error("heard nothing from the world for {patience:?}: it is gone, or the link to it is")]
+pub struct WorldGone {
+    /// How long it was silent.
+    pub patience: Duration,
 }
 
 /// A connection with the codec on top.
@@ -61,19 +106,19 @@ pub fn connect_transport(
     run: &RunId,
     peer: Peer,
     sizing: Sizing,
-) -> Result<Box<dyn Transport>, String> {
+) -> Result<Box<dyn Transport>, LinkError> {
+    args.check_secure([peer])?;
     match args.transport {
-        TransportKind::Ipc if args.secure.is_some() => Err(args.check_secure([peer]).unwrap_err()),
         TransportKind::Ipc => proto::ipc::connect(run, peer, sizing)
             .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
-            .map_err(|error| error.to_string()),
+            .map_err(|source| LinkError::Connect { peer, source }),
         TransportKind::Zenoh => crate::zenoh_link::connect(args, run, peer, sizing),
     }
 }
 
 impl Link {
     /// Connects `peer` to the run the arguments name.
-    pub fn connect(args: &LinkArgs, peer: Peer, sizing: Sizing) -> Result<Link, String> {
+    pub fn connect(args: &LinkArgs, peer: Peer, sizing: Sizing) -> Result<Link, LinkError> {
         let run = args.run()?;
         // A termination request while connecting would kill the process halfway through
         // creating its iceoryx2 node, which then stays behind neither alive nor dead: from
@@ -81,7 +126,7 @@ impl Link {
         crate::launch::catch_interrupts();
         let transport = connect_transport(args, &run, peer, sizing)?;
         if crate::launch::interrupted() {
-            return Err("interrupted while connecting".into());
+            return Err(LinkError::Interrupted);
         }
         Ok(Self::over(transport, run))
     }
@@ -114,16 +159,18 @@ impl Link {
     }
 
     /// Opens a publisher.
-    pub fn advertise(&mut self, topic: Topic) -> Result<PublisherId, String> {
-        self.transport.advertise(topic).map_err(|error| error.to_string())
+    pub fn advertise(&mut self, topic: Topic) -> Result<PublisherId, LinkError> {
+        self.transport
+            .advertise(topic)
+            .map_err(|source| LinkError::Advertise { topic, source })
     }
 
     /// Opens a subscription.
-    pub fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, String> {
+    pub fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, LinkError> {
         let id = self
             .transport
             .subscribe(subscription)
-            .map_err(|error| error.to_string())?;
+            .map_err(|source| LinkError::Subscribe { subscription, source })?;
         if self.subscriptions.len() <= id.0 {
             self.subscriptions.resize(id.0 + 1, subscription);
         }
@@ -132,18 +179,16 @@ impl Link {
     }
 
     /// Closes a subscription (see [`proto::Transport::unsubscribe`]).
-    pub fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), String> {
-        self.transport
-            .unsubscribe(subscriber)
-            .map_err(|error| error.to_string())
+    pub fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), LinkError> {
+        Ok(self.transport.unsubscribe(subscriber)?)
     }
 
     /// Encodes and publishes `message` for `tick`.
-    pub fn send(&mut self, publisher: PublisherId, tick: u64, message: &Message) -> Result<(), String> {
-        let payload = codec::encode(self.header(tick), message).map_err(|error| error.to_string())?;
+    pub fn send(&mut self, publisher: PublisherId, tick: u64, message: &Message) -> Result<(), LinkError> {
+        let payload = codec::encode(self.header(tick), message).map_err(|source| LinkError::Encode { tick, source })?;
         self.transport
             .publish(publisher, &payload)
-            .map_err(|error| error.to_string())
+            .map_err(|source| LinkError::Send { tick, source })
     }
 
     /// Encodes each robot's message for `tick` into one batch of a run of `robots` robots
@@ -154,18 +199,18 @@ impl Link {
         tick: u64,
         robots: usize,
         messages: &[(u32, Message)],
-    ) -> Result<(), String> {
+    ) -> Result<(), LinkError> {
         let header = self.header(tick);
         let mut batch = BatchBuilder::new(robots);
         for (robot, message) in messages {
-            let payload = codec::encode(header, message).map_err(|error| error.to_string())?;
+            let payload = codec::encode(header, message).map_err(|source| LinkError::Encode { tick, source })?;
             if !batch.push(*robot, &payload) {
-                return Err(format!("robot {robot} out of order or outside a batch of {robots}"));
+                return Err(LinkError::Batch { robot: *robot, robots });
             }
         }
         self.transport
             .publish(publisher, &batch.to_bytes())
-            .map_err(|error| error.to_string())
+            .map_err(|source| LinkError::Send { tick, source })
     }
 
     fn header(&self, tick: u64) -> Header {
@@ -180,7 +225,7 @@ impl Link {
 
     /// Hands every valid message waiting on `subscriber` to `deliver`; invalid ones are
     /// counted and dropped. Returns how many were delivered.
-    pub fn receive(&mut self, subscriber: SubscriberId, mut deliver: impl FnMut(Envelope)) -> Result<usize, String> {
+    pub fn receive(&mut self, subscriber: SubscriberId, mut deliver: impl FnMut(Envelope)) -> Result<usize, LinkError> {
         let kind = self
             .subscriptions
             .get(subscriber.0)
@@ -210,8 +255,7 @@ impl Link {
                     }
                     Err(error) => rejections.count(kind.name(), &error),
                 },
-            )
-            .map_err(|error| error.to_string())?;
+            )?;
         Ok(delivered)
     }
 
@@ -233,8 +277,8 @@ impl Link {
     }
 
     /// Peers gone since the last call.
-    pub fn departed(&mut self) -> Result<Vec<Peer>, String> {
-        self.transport.departed().map_err(|error| error.to_string())
+    pub fn departed(&mut self) -> Result<Vec<Peer>, WaitError> {
+        self.transport.departed()
     }
 
     /// Messages rejected so far.

@@ -9,6 +9,55 @@ use proto::message::{Algorithm, Clock, MediumMode};
 use proto::{RunId, Sizing};
 use world::scenario::Scenario;
 
+/// What is wrong with the command line's settings.
+#[derive(Debug, thiserror::Error)]
+pub enum ArgsError {
+    /// No `--run-id` where one is needed.
+    #[error("--run-id is required")]
+    NoRunId,
+    /// The run id given is not one.
+    #[error("--run-id: {0}")]
+    RunId(#[from] proto::codec::RunIdError),
+    /// `--secure` with a transport other than zenoh.
+    #[error("--secure is for --transport zenoh (ipc trusts every process of this user on the machine)")]
+    SecureNeedsZenoh,
+    /// `--secure DIR` lacks the configuration of a role this machine runs.
+    #[error(
+        "--secure {}: no {} (not made by `swarm secure init` for this roster, or not copied here?)",
+        directory.display(),
+        path.display()
+    )]
+    SecureRoleMissing { directory: PathBuf, path: PathBuf },
+    /// The scenario does not load.
+    #[error(transparent)]
+    Scenario(#[from] world::scenario::LoadError),
+    /// The algorithm cannot run the scenario.
+    #[error(transparent)]
+    Preset(#[from] world::scenario::PresetError),
+    /// The fuzzy controllers the scenario names do not load.
+    #[error("{scenario}: [fuzzy]: {source}")]
+    Controllers {
+        scenario: String,
+        source: agent::controllers::LoadError,
+    },
+    /// A flag that must be a positive number is not.
+    #[error("{flag} must be a positive number, not {value}")]
+    NotPositive { flag: &'static str, value: f32 },
+    /// A realtime tick outside [`REALTIME_PERIOD`].
+    #[error(
+        "a realtime tick would last dt / --speed = {period:.3e} s of wall-clock time (dt {dt} s, --speed {speed:e}): it must be {} to {} s",
+        REALTIME_PERIOD.start(),
+        REALTIME_PERIOD.end()
+    )]
+    RealtimePeriod { period: f64, dt: f32, speed: f32 },
+    /// `--robots` is not a count a run may have.
+    #[error("`{0}`: a run has 1 to {max} robots", max = world::scenario::MAX_ROBOTS)]
+    RobotCount(String),
+    /// `--contact-tolerance` is not a depth.
+    #[error("--contact-tolerance must be a number of metres >= 0, not {0}")]
+    ContactTolerance(f32),
+}
+
 /// Which transport.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
 pub enum TransportKind {
@@ -59,9 +108,9 @@ impl LinkArgs {
     }
 
     /// The run id given, checked.
-    pub fn run(&self) -> Result<RunId, String> {
-        let name = self.run_id.as_deref().ok_or("--run-id is required")?;
-        RunId::new(name).map_err(|error| error.to_string())
+    pub fn run(&self) -> Result<RunId, ArgsError> {
+        let name = self.run_id.as_deref().ok_or(ArgsError::NoRunId)?;
+        Ok(RunId::new(name)?)
     }
 
     /// The endpoints' protocol: `tls` in a secured run, else `tcp`.
@@ -71,23 +120,20 @@ impl LinkArgs {
 
     /// Checks that `--secure` goes with zenoh and names a directory holding the configuration
     /// of each of `roles` (those this machine runs).
-    pub fn check_secure(&self, roles: impl IntoIterator<Item = proto::message::Peer>) -> Result<(), String> {
+    pub fn check_secure(&self, roles: impl IntoIterator<Item = proto::message::Peer>) -> Result<(), ArgsError> {
         let Some(directory) = &self.secure else {
             return Ok(());
         };
         if self.transport != TransportKind::Zenoh {
-            return Err(
-                "--secure is for --transport zenoh (ipc trusts every process of this user on the machine)".into(),
-            );
+            return Err(ArgsError::SecureNeedsZenoh);
         }
         for peer in roles {
             let path = proto::secure::config_path(directory, peer);
             if !path.is_file() {
-                return Err(format!(
-                    "--secure {}: no {} (not made by `swarm secure init` for this roster, or not copied here?)",
-                    directory.display(),
-                    path.display(),
-                ));
+                return Err(ArgsError::SecureRoleMissing {
+                    directory: directory.clone(),
+                    path,
+                });
             }
         }
         Ok(())
@@ -188,14 +234,10 @@ pub enum MediumArg {
 pub const REALTIME_PERIOD: std::ops::RangeInclusive<f64> = 1e-4..=60.0;
 
 /// The wall-clock length of a realtime tick, `dt / speed` seconds, if within [`REALTIME_PERIOD`].
-pub fn realtime_period(dt: f32, speed: f32) -> Result<std::time::Duration, String> {
+pub fn realtime_period(dt: f32, speed: f32) -> Result<std::time::Duration, ArgsError> {
     let period = f64::from(dt) / f64::from(speed);
     if !REALTIME_PERIOD.contains(&period) {
-        return Err(format!(
-            "a realtime tick would last dt / --speed = {period:.3e} s of wall-clock time (dt {dt} s, --speed {speed:e}): it must be {} to {} s",
-            REALTIME_PERIOD.start(),
-            REALTIME_PERIOD.end()
-        ));
+        return Err(ArgsError::RealtimePeriod { period, dt, speed });
     }
     Ok(std::time::Duration::from_secs_f64(period))
 }
@@ -258,13 +300,16 @@ impl RunArgs {
     }
 
     /// The scenario with the overrides applied.
-    pub fn scenario(&self) -> Result<Scenario, String> {
-        let mut scenario = Scenario::load(&self.scenario).map_err(|error| error.to_string())?;
+    pub fn scenario(&self) -> Result<Scenario, ArgsError> {
+        let mut scenario = Scenario::load(&self.scenario)?;
         // The robust presets turn their parts on for this run (after --vmax, on which the
         // physical horizon depends).
         if let Some(vmax) = self.vmax {
             if !(vmax.is_finite() && vmax > 0.0) {
-                return Err(format!("--vmax must be a positive number, not {vmax}"));
+                return Err(ArgsError::NotPositive {
+                    flag: "--vmax",
+                    value: vmax,
+                });
             }
             scenario = scenario.with_vmax(vmax);
         }
@@ -274,14 +319,19 @@ impl RunArgs {
         if let Some(max_steps) = self.max_steps {
             scenario.max_steps = max_steps;
         }
-        let scenario = Algorithm::from(self.algorithm)
-            .configure(scenario)
-            .map_err(|error| error.to_string())?;
+        let scenario = Algorithm::from(self.algorithm).configure(scenario)?;
         // The controllers a scenario names are read and parsed before anything starts.
-        agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
-            .map_err(|error| format!("{}: [fuzzy]: {error}", self.scenario))?;
+        agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map_err(|source| {
+            ArgsError::Controllers {
+                scenario: self.scenario.clone(),
+                source,
+            }
+        })?;
         if !(self.speed.is_finite() && self.speed > 0.0) {
-            return Err(format!("--speed must be a positive number, not {}", self.speed));
+            return Err(ArgsError::NotPositive {
+                flag: "--speed",
+                value: self.speed,
+            });
         }
         if self.clock == ClockArg::Realtime {
             realtime_period(scenario.dt, self.speed)?;
@@ -341,12 +391,10 @@ impl RunArgs {
 }
 
 /// `--robots`: a count a run may have.
-fn robot_count(text: &str) -> Result<usize, String> {
-    let limit = world::scenario::MAX_ROBOTS;
+fn robot_count(text: &str) -> Result<usize, ArgsError> {
     match text.parse::<usize>() {
-        Ok(count) if (1..=limit).contains(&count) => Ok(count),
-        Ok(count) => Err(format!("{count}: a run has 1 to {limit} robots")),
-        Err(_) => Err(format!("`{text}` is not a number of robots")),
+        Ok(count) if (1..=world::scenario::MAX_ROBOTS).contains(&count) => Ok(count),
+        _ => Err(ArgsError::RobotCount(text.to_string())),
     }
 }
 
@@ -400,13 +448,11 @@ pub struct OutputArgs {
 
 impl OutputArgs {
     /// How the observer detects collisions, checked.
-    pub fn settings(&self) -> Result<observer::metrics::Settings, String> {
+    pub fn settings(&self) -> Result<observer::metrics::Settings, ArgsError> {
         let mut settings = observer::metrics::Settings::default();
         if let Some(tolerance) = self.contact_tolerance {
             if !(tolerance.is_finite() && tolerance >= 0.0) {
-                return Err(format!(
-                    "--contact-tolerance must be a number of metres >= 0, not {tolerance}"
-                ));
+                return Err(ArgsError::ContactTolerance(tolerance));
             }
             settings.tolerance = tolerance;
         }

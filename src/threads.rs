@@ -13,9 +13,41 @@ use proto::inproc::Network;
 use proto::message::{Control, ControlKind, Message, Peer};
 use proto::{RunId, Topic, Transport};
 
-use crate::link::Link;
-use crate::options::{DEFAULT_WORLD_SILENCE_S, OutputArgs, RunArgs};
+use crate::link::{Link, LinkError};
+use crate::options::{ArgsError, DEFAULT_WORLD_SILENCE_S, OutputArgs, RunArgs};
 use crate::roles;
+use crate::roles::agent::AgentError;
+use crate::roles::observer::ObserverError;
+use crate::roles::world::WorldError;
+
+/// Why a swarm of threads could not run, or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ThreadsError {
+    /// The run's arguments are wrong.
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    /// A thread would not start.
+    #[error("cannot start the {role}'s thread: {source}")]
+    Spawn { role: String, source: std::io::Error },
+    /// A role's thread panicked.
+    #[error("the {role}'s thread panicked: {message}")]
+    Panicked { role: String, message: String },
+    /// The world failed.
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// The observer failed.
+    #[error(transparent)]
+    Observer(#[from] ObserverError),
+    /// The observer ended before it listened, yet without an error.
+    #[error("the observer ended before it listened")]
+    ObserverNotListening,
+    /// A robot's agent failed.
+    #[error("robot {robot}'s agent: {source}")]
+    Agent { robot: u32, source: AgentError },
+    /// The launcher's Stop could not be sent after the world failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+}
 
 /// How a swarm of threads ended.
 #[derive(Debug)]
@@ -23,16 +55,16 @@ pub struct Finished {
     /// The world's outcome.
     pub world: roles::world::Outcome,
     /// Each robot's agent's, by robot id.
-    pub agents: Vec<Result<roles::agent::Outcome, String>>,
+    pub agents: Vec<Result<roles::agent::Outcome, ThreadsError>>,
     /// The observer's report.
     pub report: Report,
 }
 
 /// Runs the swarm `args` describe, with the observer writing what `outputs` ask for.
-pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, String> {
+pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, ThreadsError> {
     let sizing = roles::world::sizing(args)?;
     let network = Network::new(sizing);
-    let run = RunId::new("in-threads").map_err(|error| error.to_string())?;
+    let run = RunId::new("in-threads").map_err(ArgsError::from)?;
     // Made on the thread that uses it: a link is not `Send`.
     let link = |peer: Peer| {
         let (network, run) = (network.clone(), run.clone());
@@ -50,18 +82,17 @@ pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, String> {
                     let _ = ready.send(());
                 })
             })
-            .map_err(|error| format!("cannot start the observer's thread: {error}"))?;
+            .map_err(|source| spawn_failed("observer", source))?;
         if subscribed.recv().is_err() {
-            return Err(join("observer", observer)
-                .and_then(|report| report)
-                .err()
-                .unwrap_or_default());
+            // The observer ended before it listened: its error says why.
+            join("observer", observer)??;
+            return Err(ThreadsError::ObserverNotListening);
         }
         let world_link = link(Peer::World);
         let world = thread::Builder::new()
             .name("world".into())
             .spawn_scoped(scope, move || roles::world::serve(args, world_link()))
-            .map_err(|error| format!("cannot start the world's thread: {error}"))?;
+            .map_err(|source| spawn_failed("world", source))?;
         let mut agents = Vec::with_capacity(sizing.robots);
         for id in 0..sizing.robots as u32 {
             let agent_link = link(Peer::Robot(id));
@@ -70,10 +101,10 @@ pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, String> {
                 .spawn_scoped(scope, move || {
                     roles::agent::drive(id, agent_link(), sizing.direct, silence)
                 })
-                .map_err(|error| format!("cannot start robot {id}'s thread: {error}"))?;
+                .map_err(|source| spawn_failed(&format!("robot {id}"), source))?;
             agents.push(agent);
         }
-        let world = join("world", world).and_then(|outcome| outcome);
+        let world = join("world", world).and_then(|outcome| Ok(outcome?));
         if let Err(error) = &world {
             // A world that failed before it ticked told no one to stop: the launcher does.
             let mut launcher = link(Peer::Launcher)();
@@ -88,7 +119,14 @@ pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, String> {
         let agents = agents
             .into_iter()
             .enumerate()
-            .map(|(id, agent)| join(&format!("robot {id}"), agent).and_then(|outcome| outcome))
+            .map(|(id, agent)| {
+                join(&format!("robot {id}"), agent).and_then(|outcome| {
+                    outcome.map_err(|source| ThreadsError::Agent {
+                        robot: id as u32,
+                        source,
+                    })
+                })
+            })
             .collect();
         let report = join("observer", observer)?;
         Ok(Finished {
@@ -100,13 +138,23 @@ pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, String> {
 }
 
 /// The value a role's thread returned, or what its panic said.
-fn join<T>(role: &str, handle: thread::ScopedJoinHandle<'_, T>) -> Result<T, String> {
+fn join<T>(role: &str, handle: thread::ScopedJoinHandle<'_, T>) -> Result<T, ThreadsError> {
     handle.join().map_err(|panic| {
         let message = panic
             .downcast_ref::<&str>()
             .map(|text| text.to_string())
             .or_else(|| panic.downcast_ref::<String>().cloned())
             .unwrap_or_default();
-        format!("the {role}'s thread panicked: {message}")
+        ThreadsError::Panicked {
+            role: role.to_string(),
+            message,
+        }
     })
+}
+
+fn spawn_failed(role: &str, source: std::io::Error) -> ThreadsError {
+    ThreadsError::Spawn {
+        role: role.to_string(),
+        source,
+    }
 }

@@ -4,10 +4,11 @@ use proto::message::Peer;
 use proto::zenoh::ZenohOptions;
 use proto::{RunId, Sizing, Transport};
 
+use crate::link::LinkError;
 use crate::options::LinkArgs;
 
 /// Opens a zenoh endpoint with the arguments' listen / connect endpoints.
-pub fn connect(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Result<Box<dyn Transport>, String> {
+pub fn connect(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Result<Box<dyn Transport>, LinkError> {
     let options = ZenohOptions {
         listen: args.listen.clone(),
         connect: args.connect.clone(),
@@ -16,5 +17,5 @@ pub fn connect(args: &LinkArgs, run: &RunId, peer: Peer, sizing: Sizing) -> Resu
     };
     proto::zenoh::connect(run, peer, sizing, &options)
         .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
-        .map_err(|error| error.to_string())
+        .map_err(|source| LinkError::Connect { peer, source })
 }

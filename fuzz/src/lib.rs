@@ -204,13 +204,27 @@ fn messages() -> Vec<(Peer, Message)> {
 }
 
 /// The seeds of `target`: those of `dir` (one file each), else the built-in ones.
-pub fn corpus(target: Target, dir: Option<&Path>) -> Result<Vec<Vec<u8>>, String> {
+/// Why a corpus could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum CorpusError {
+    /// A directory or file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    /// The directory has no corpus files.
+    #[error("{}: no corpus files", .0.display())]
+    Empty(PathBuf),
+}
+
+pub fn corpus(target: Target, dir: Option<&Path>) -> Result<Vec<Vec<u8>>, CorpusError> {
     let Some(dir) = dir else {
         return Ok(seeds(target));
     };
     let dir = dir.join(target.name());
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map_err(|error| format!("{}: {error}", dir.display()))?
+        .map_err(|source| CorpusError::Io {
+            path: dir.clone(),
+            source,
+        })?
         .filter_map(Result::ok)
         .map(|entry| entry.path())
         .filter(|path| path.is_file())
@@ -218,20 +232,26 @@ pub fn corpus(target: Target, dir: Option<&Path>) -> Result<Vec<Vec<u8>>, String
     files.sort();
     let corpus: Vec<Vec<u8>> = files.iter().filter_map(|path| std::fs::read(path).ok()).collect();
     if corpus.is_empty() {
-        return Err(format!("{}: no corpus files", dir.display()));
+        return Err(CorpusError::Empty(dir));
     }
     Ok(corpus)
 }
 
 /// Writes the built-in seeds of every target under `dir`.
-pub fn write_corpus(dir: &Path) -> Result<usize, String> {
+pub fn write_corpus(dir: &Path) -> Result<usize, CorpusError> {
     let mut written = 0;
     for target in Target::ALL {
         let target_dir = dir.join(target.name());
-        std::fs::create_dir_all(&target_dir).map_err(|error| format!("{}: {error}", target_dir.display()))?;
+        std::fs::create_dir_all(&target_dir).map_err(|source| CorpusError::Io {
+            path: target_dir.clone(),
+            source,
+        })?;
         for (index, seed) in seeds(target).iter().enumerate() {
             let path = target_dir.join(format!("seed-{index:02}"));
-            std::fs::write(&path, seed).map_err(|error| format!("{}: {error}", path.display()))?;
+            std::fs::write(&path, seed).map_err(|source| CorpusError::Io {
+                path: path.clone(),
+                source,
+            })?;
             written += 1;
         }
     }

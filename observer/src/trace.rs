@@ -101,31 +101,48 @@ pub fn read_trace(input: impl BufRead) -> Result<Vec<TraceRow>, TraceError> {
         if line.trim().is_empty() {
             continue;
         }
-        rows.push(parse_row(&line).map_err(|message| TraceError::Row { line: number, message })?);
+        rows.push(parse_row(&line).map_err(|error| TraceError::Row {
+            line: number,
+            message: error.to_string(),
+        })?);
     }
     Ok(rows)
 }
 
-fn parse_row(line: &str) -> Result<TraceRow, String> {
+/// What is wrong with one row of a trace.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum RowError {
+    /// Not seven fields.
+    #[error("expected 7 fields, found {0}")]
+    Fields(usize),
+    /// A field that is not a number.
+    #[error("`{text}` is not a number ({column})")]
+    NotANumber { text: String, column: &'static str },
+    /// The tick is not one.
+    #[error("`{0}` is not a tick")]
+    NotATick(String),
+    /// The robot id is not one.
+    #[error("`{0}` is not a robot id")]
+    NotAnId(String),
+}
+
+fn parse_row(line: &str) -> Result<TraceRow, RowError> {
     let fields: Vec<&str> = line.trim_end().split(',').collect();
     if fields.len() != 7 {
-        return Err(format!("expected 7 fields, found {}", fields.len()));
+        return Err(RowError::Fields(fields.len()));
     }
     let float = |k: usize| {
-        fields[k].parse::<f32>().map_err(|_| {
-            format!(
-                "`{}` is not a number ({})",
-                fields[k],
-                HEADER.split(',').nth(k).unwrap_or("")
-            )
+        fields[k].parse::<f32>().map_err(|_| RowError::NotANumber {
+            text: fields[k].to_string(),
+            column: HEADER.split(',').nth(k).unwrap_or(""),
         })
     };
     let tick = fields[0]
         .parse()
-        .map_err(|_| format!("`{}` is not a tick", fields[0]))?;
+        .map_err(|_| RowError::NotATick(fields[0].to_string()))?;
     let id = fields[2]
         .parse()
-        .map_err(|_| format!("`{}` is not a robot id", fields[2]))?;
+        .map_err(|_| RowError::NotAnId(fields[2].to_string()))?;
     Ok(TraceRow {
         tick,
         time: float(1)?,

@@ -581,7 +581,8 @@ fn bench_transport(samples: usize, payloads: &[usize], backends: &[String]) -> R
             other => return Err(format!("no backend `{other}` (ipc, zenoh)")),
         };
         for &payload in payloads {
-            let figures = orca_swarm::bench::transport(kind, payload, samples.max(10))?;
+            let figures =
+                orca_swarm::bench::transport(kind, payload, samples.max(10)).map_err(|error| error.to_string())?;
             println!(
                 "{:<8} {:>8} {:>12.1} {:>12.1} {:>14.0}",
                 figures.backend, figures.payload, figures.p50_us, figures.p99_us, figures.messages_per_second

@@ -16,8 +16,8 @@ use clap::Args;
 
 use serde::{Deserialize, Serialize};
 
-use crate::launch::{self, Launch};
-use crate::options::{AlgorithmArg, LinkArgs, OutputArgs, RunArgs, SensingArg, TransportKind};
+use crate::launch::{self, Launch, LaunchError};
+use crate::options::{AlgorithmArg, ArgsError, LinkArgs, OutputArgs, RunArgs, SensingArg, TransportKind};
 use stats::Summary;
 
 /// One configuration: a scenario, a speed and an algorithm.
@@ -67,7 +67,12 @@ pub struct BatchArgs {
 impl BatchArgs {
     /// Prints the Markdown table (with a line on the sensing when ideal, and one on what did
     /// not run if interrupted) and writes it and the JSON of `results` where asked.
-    pub fn write(&self, mut markdown: String, results: &impl Serialize, finished: &Finished) -> Result<(), String> {
+    pub fn write(
+        &self,
+        mut markdown: String,
+        results: &impl Serialize,
+        finished: &Finished,
+    ) -> Result<(), ExperimentError> {
         if self.sensing == SensingArg::Ideal {
             markdown.push_str("Ideal sensing: no noise.\n");
         }
@@ -80,11 +85,17 @@ impl BatchArgs {
         }
         print!("{markdown}");
         if let Some(path) = &self.out {
-            std::fs::write(path, &markdown).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+            std::fs::write(path, &markdown).map_err(|source| ExperimentError::Write {
+                path: path.clone(),
+                source,
+            })?;
         }
         if let Some(path) = &self.json {
-            let json = serde_json::to_string_pretty(results).map_err(|error| error.to_string())?;
-            std::fs::write(path, json + "\n").map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+            let json = serde_json::to_string_pretty(results)?;
+            std::fs::write(path, json + "\n").map_err(|source| ExperimentError::Write {
+                path: path.clone(),
+                source,
+            })?;
         }
         Ok(())
     }
@@ -105,20 +116,19 @@ pub struct Finished {
 impl Finished {
     /// The outcomes, or after an interruption the error to end with (once what ran is
     /// written).
-    pub fn into_result(self) -> Result<Vec<Outcome>, String> {
+    pub fn into_result(self) -> Result<Vec<Outcome>, ExperimentError> {
         if self.interrupted {
-            return Err(format!(
-                "interrupted after {} of {} configurations (what ran is written)",
-                self.outcomes.len(),
-                self.configurations
-            ));
+            return Err(ExperimentError::Interrupted {
+                ran: self.outcomes.len(),
+                of: self.configurations,
+            });
         }
         Ok(self.outcomes)
     }
 }
 
 /// The exit of `swarm table` or `swarm sweep`: 0 when every run gave a report.
-pub fn exit_code(command: &str, result: Result<Vec<Outcome>, String>) -> ExitCode {
+pub fn exit_code(command: &str, result: Result<Vec<Outcome>, ExperimentError>) -> ExitCode {
     match result {
         Ok(outcomes) => {
             let failed: usize = outcomes.iter().map(|outcome| outcome.runs_failed).sum();
@@ -155,9 +165,9 @@ pub struct Batch {
 
 impl Batch {
     /// A batch of `args` over seeds `1..=seeds`, with a scratch directory of its own.
-    pub fn new(args: &BatchArgs, seeds: u64) -> Result<Batch, String> {
+    pub fn new(args: &BatchArgs, seeds: u64) -> Result<Batch, ExperimentError> {
         if !(1..=MAX_SEEDS).contains(&seeds) {
-            return Err(format!("--seeds must be between 1 and {MAX_SEEDS}, not {seeds}"));
+            return Err(ExperimentError::Seeds(seeds));
         }
         let observer = OutputArgs {
             contact_tolerance: args.contact_tolerance,
@@ -165,7 +175,10 @@ impl Batch {
         };
         observer.settings()?;
         let scratch = std::env::temp_dir().join(format!("orca-swarm-{}", launch::fresh_run_id().as_str()));
-        std::fs::create_dir_all(&scratch).map_err(|error| format!("cannot create {}: {error}", scratch.display()))?;
+        std::fs::create_dir_all(&scratch).map_err(|source| ExperimentError::Write {
+            path: scratch.clone(),
+            source,
+        })?;
         Ok(Batch {
             seeds: (1..=seeds).collect(),
             max_steps: args.max_steps,
@@ -179,11 +192,14 @@ impl Batch {
     /// Runs every configuration over the seeds, showing progress; stops at Ctrl-C, keeping
     /// the configurations that ran over all their seeds. Every scenario is loaded first, so
     /// that a bad one is an error before any run.
-    pub fn run_all(&self, configs: &[Config]) -> Result<Finished, String> {
+    pub fn run_all(&self, configs: &[Config]) -> Result<Finished, ExperimentError> {
         let mut time_steps = Vec::new();
         for config in configs {
-            let scenario = world::scenario::Scenario::load(&config.scenario)
-                .map_err(|error| format!("scenario {}: {error}", config.scenario))?;
+            let scenario =
+                world::scenario::Scenario::load(&config.scenario).map_err(|source| ExperimentError::Scenario {
+                    scenario: config.scenario.clone(),
+                    source,
+                })?;
             time_steps.push(scenario.dt);
         }
         let bar = progress(configs.len() as u64 * self.seeds.len() as u64);
@@ -289,24 +305,70 @@ pub struct CollisionCount {
 }
 
 /// Why a run of an experiment gave no result.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The swarm could not run (the launcher's message).
-    Launch(String),
-    /// The report is missing or not the observer's JSON.
-    Report(String),
+    /// The swarm could not run.
+    #[error("the run failed: {0}")]
+    Launch(#[from] LaunchError),
+    /// The report could not be read.
+    #[error("no usable report: {}: {source}", path.display())]
+    ReportMissing { path: PathBuf, source: std::io::Error },
+    /// The report is not the observer's JSON.
+    #[error("no usable report: {}: {source}", path.display())]
+    ReportInvalid { path: PathBuf, source: serde_json::Error },
     /// Ctrl-C or SIGTERM.
+    #[error("interrupted")]
     Interrupted,
 }
 
-impl std::fmt::Display for RunError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            RunError::Launch(message) => write!(f, "the run failed: {message}"),
-            RunError::Report(message) => write!(f, "no usable report: {message}"),
-            RunError::Interrupted => write!(f, "interrupted"),
-        }
-    }
+/// Why an experiment (`swarm table`, `swarm sweep`) could not run, or ended early.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// An argument is wrong.
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    /// `--seeds` out of bounds.
+    #[error("--seeds must be between 1 and {MAX_SEEDS}, not {0}")]
+    Seeds(u64),
+    /// `--algorithms` names none.
+    #[error("no algorithms")]
+    NoAlgorithms,
+    /// `--algorithms` names one twice.
+    #[error("--algorithms: {} is listed twice", .0.name())]
+    AlgorithmTwice(AlgorithmArg),
+    /// `--vmax` is not a list or range of speeds.
+    #[error("{0}")]
+    Speeds(#[from] sweep::SpeedsError),
+    /// A configuration's scenario does not load.
+    #[error("scenario {scenario}: {source}")]
+    Scenario {
+        scenario: String,
+        source: world::scenario::LoadError,
+    },
+    /// An output could not be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Write { path: PathBuf, source: std::io::Error },
+    /// The results would not serialise.
+    #[error("the results as JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// The paper's table, built in, does not parse.
+    #[error("paper_table3.csv line {line}: {what}")]
+    PaperTable { line: usize, what: &'static str },
+    /// The plot has no font.
+    #[error(transparent)]
+    Font(#[from] observer::plot::FontError),
+    /// Every run failed: nothing to plot.
+    #[error("no run gave a report: nothing to plot")]
+    NothingToPlot,
+    /// The plot could not be drawn.
+    #[error("cannot draw {}: {source}", path.display())]
+    Draw {
+        path: PathBuf,
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// Ctrl-C or SIGTERM stopped it (what ran is written).
+    #[error("interrupted after {ran} of {of} configurations (what ran is written)")]
+    Interrupted { ran: usize, of: usize },
 }
 
 /// Runs `config` once as the multi-process swarm, with `seed`, and reads its report. A run
@@ -344,7 +406,7 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
             seed: Some(seed),
             max_steps: batch.max_steps,
             sensing: batch.sensing,
-            ..run_args(&config.scenario)?
+            ..RunArgs::new(&config.scenario)
         },
         link: LinkArgs {
             run_id: Some(run_id.as_str().to_string()),
@@ -365,7 +427,7 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
     if launch::interrupted() {
         return Err(RunError::Interrupted);
     }
-    let ended = ended.map_err(RunError::Launch)?;
+    let ended = ended?;
     if !ended.failed_agents.is_empty() {
         tracing::warn!("agents {:?} ended abnormally", ended.failed_agents);
     }
@@ -376,10 +438,14 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
 
 /// Reads the part of a run's JSON report that experiments use.
 pub fn read_report(path: &Path, seed: u64) -> Result<RunResult, RunError> {
-    let text =
-        std::fs::read_to_string(path).map_err(|error| RunError::Report(format!("{}: {error}", path.display())))?;
-    let mut result: RunResult =
-        serde_json::from_str(&text).map_err(|error| RunError::Report(format!("{}: {error}", path.display())))?;
+    let text = std::fs::read_to_string(path).map_err(|source| RunError::ReportMissing {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut result: RunResult = serde_json::from_str(&text).map_err(|source| RunError::ReportInvalid {
+        path: path.to_path_buf(),
+        source,
+    })?;
     result.seed = seed;
     Ok(result)
 }
@@ -615,29 +681,16 @@ pub fn paired_markdown<'a>(paired: impl IntoIterator<Item = &'a Paired>) -> Stri
 }
 
 /// `--algorithms`: at least one, none twice (the first is the baseline of the paired differences).
-pub fn check_algorithms(algorithms: &[AlgorithmArg]) -> Result<(), String> {
+pub fn check_algorithms(algorithms: &[AlgorithmArg]) -> Result<(), ExperimentError> {
     if algorithms.is_empty() {
-        return Err("no algorithms".into());
+        return Err(ExperimentError::NoAlgorithms);
     }
     for (index, algorithm) in algorithms.iter().enumerate() {
         if algorithms[..index].contains(algorithm) {
-            return Err(format!("--algorithms: {} is listed twice", algorithm_name(*algorithm)));
+            return Err(ExperimentError::AlgorithmTwice(*algorithm));
         }
     }
     Ok(())
-}
-
-/// `swarm run SCENARIO`'s flags, every one at its default (clap's, so that they agree).
-fn run_args(scenario: &str) -> Result<RunArgs, RunError> {
-    #[derive(clap::Parser)]
-    struct Defaults {
-        #[command(flatten)]
-        run: RunArgs,
-    }
-    use clap::Parser as _;
-    Defaults::try_parse_from(["swarm", "--", scenario])
-        .map(|defaults| defaults.run)
-        .map_err(|error| RunError::Launch(error.to_string()))
 }
 
 /// The algorithm's name on the command line and in the JSON.
@@ -853,7 +906,9 @@ mod tests {
     fn algorithms_must_be_distinct_and_some() {
         assert!(check_algorithms(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFlRobust]).is_ok());
         assert!(check_algorithms(&[]).is_err());
-        let twice = check_algorithms(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFl, AlgorithmArg::Orca]).unwrap_err();
+        let twice = check_algorithms(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFl, AlgorithmArg::Orca])
+            .unwrap_err()
+            .to_string();
         assert!(twice.contains("orca is listed twice"), "{twice}");
     }
 }

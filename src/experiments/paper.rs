@@ -1,5 +1,6 @@
 //! The paper's Table III, as data: what `swarm table` sets beside its own numbers.
 
+use super::ExperimentError;
 use crate::options::AlgorithmArg;
 
 /// The table as printed (see the comments at the top of the file).
@@ -25,7 +26,7 @@ pub struct PaperCell {
 }
 
 /// Every cell of the paper's table, in its order.
-pub fn table_iii() -> Result<Vec<PaperCell>, String> {
+pub fn table_iii() -> Result<Vec<PaperCell>, ExperimentError> {
     let mut cells = Vec::new();
     let mut lines = TABLE_III
         .lines()
@@ -33,7 +34,7 @@ pub fn table_iii() -> Result<Vec<PaperCell>, String> {
         .filter(|(_, line)| !line.starts_with('#') && !line.trim().is_empty());
     lines.next(); // the header
     for (number, line) in lines {
-        let bad = |what: &str| format!("paper_table3.csv line {}: {what}", number + 1);
+        let bad = |what: &'static str| ExperimentError::PaperTable { line: number + 1, what };
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         let [experiment, scenario, algorithm, vmax, steps, elapsed, collisions] = fields[..] else {
             return Err(bad("expected 7 fields"));

@@ -14,8 +14,8 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::{
-    Batch, BatchArgs, Config, Outcome, Paired, algorithm_name, check_algorithms, exit_code, pair_with_baseline,
-    paired_markdown,
+    Batch, BatchArgs, Config, ExperimentError, Outcome, Paired, algorithm_name, check_algorithms, exit_code,
+    pair_with_baseline, paired_markdown,
 };
 use crate::launch;
 use crate::options::AlgorithmArg;
@@ -57,25 +57,45 @@ pub struct Point {
 pub const MAX_SPEEDS: usize = 1000;
 
 /// Parses `5:40:5` (stop included) or `10,20,30` into speeds.
-pub fn parse_speeds(text: &str) -> Result<Vec<f32>, String> {
+/// What is wrong with `--vmax`'s speeds.
+#[derive(Debug, PartialEq, thiserror::Error)]
+pub enum SpeedsError {
+    /// A part is not a positive speed.
+    #[error("`{0}` is not a positive speed")]
+    NotASpeed(String),
+    /// A range whose stop is below its start.
+    #[error("`{0}`: the range is empty")]
+    EmptyRange(String),
+    /// More than [`MAX_SPEEDS`].
+    #[error("`{0}`: more than {MAX_SPEEDS} speeds")]
+    TooMany(String),
+    /// Neither a range nor a list.
+    #[error("`{0}`: expected start:stop:step or a list a,b,c")]
+    Form(String),
+    /// Nothing at all.
+    #[error("no speeds")]
+    None,
+}
+
+pub fn parse_speeds(text: &str) -> Result<Vec<f32>, SpeedsError> {
     let number = |part: &str| {
         part.trim()
             .parse::<f32>()
             .ok()
             .filter(|value| value.is_finite() && *value > 0.0)
-            .ok_or_else(|| format!("`{part}` is not a positive speed"))
+            .ok_or_else(|| SpeedsError::NotASpeed(part.to_string()))
     };
     let parts: Vec<&str> = text.split(':').collect();
     let speeds = match parts[..] {
         [start, stop, step] => {
             let (start, stop, step) = (number(start)?, number(stop)?, number(step)?);
             if stop < start {
-                return Err(format!("`{text}`: the range is empty"));
+                return Err(SpeedsError::EmptyRange(text.to_string()));
             }
             let (start, stop, step) = (f64::from(start), f64::from(stop), f64::from(step));
             let steps = ((stop - start) / step + 1e-4).floor();
             if !(steps < MAX_SPEEDS as f64) {
-                return Err(format!("`{text}`: more than {MAX_SPEEDS} speeds"));
+                return Err(SpeedsError::TooMany(text.to_string()));
             }
             // Computed in f64 and rounded to 1e-4 m/s, so that 0.1 steps read 0.7, not 0.70000005.
             (0..=steps as usize)
@@ -83,10 +103,10 @@ pub fn parse_speeds(text: &str) -> Result<Vec<f32>, String> {
                 .collect()
         }
         [_] => text.split(',').map(number).collect::<Result<Vec<_>, _>>()?,
-        _ => return Err(format!("`{text}`: expected start:stop:step or a list a,b,c")),
+        _ => return Err(SpeedsError::Form(text.to_string())),
     };
     if speeds.is_empty() {
-        return Err("no speeds".into());
+        return Err(SpeedsError::None);
     }
     Ok(speeds)
 }
@@ -98,12 +118,12 @@ impl SweepCommand {
         exit_code("sweep", self.run())
     }
 
-    fn run(&self) -> Result<Vec<Outcome>, String> {
+    fn run(&self) -> Result<Vec<Outcome>, ExperimentError> {
         let speeds = parse_speeds(&self.vmax)?;
         check_algorithms(&self.algorithms)?;
         // An unusable font is an error now, not after an hour of runs.
         if self.plot.is_some() {
-            observer::plot::register_font().map_err(|error| error.to_string())?;
+            observer::plot::register_font()?;
         }
         let seeds = self.batch.seeds.unwrap_or(5);
         let batch = Batch::new(&self.batch, seeds)?;
@@ -185,12 +205,12 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
 }
 
 /// Collisions against vmax, a line per algorithm, with the 95% intervals as bars.
-pub fn plot(path: &Path, scenario: &str, points: &[Point], seeds: u64) -> Result<(), String> {
-    observer::plot::register_font().map_err(|error| error.to_string())?;
+pub fn plot(path: &Path, scenario: &str, points: &[Point], seeds: u64) -> Result<(), ExperimentError> {
+    observer::plot::register_font()?;
     // A point whose every run failed has nothing to show (its zeros are not a measurement).
     let points: Vec<Point> = points.iter().filter(|point| point.outcome.runs > 0).cloned().collect();
     if points.is_empty() {
-        return Err("no run gave a report: nothing to plot".into());
+        return Err(ExperimentError::NothingToPlot);
     }
     let points = points.as_slice();
     let size = (800, 500);
@@ -207,7 +227,10 @@ pub fn plot(path: &Path, scenario: &str, points: &[Point], seeds: u64) -> Result
     } else {
         draw(SVGBackend::new(path, size).into_drawing_area(), scenario, points, seeds)
     };
-    result.map_err(|error| format!("cannot draw {}: {error}", path.display()))
+    result.map_err(|source| ExperimentError::Draw {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 fn draw<DB: DrawingBackend>(
@@ -215,12 +238,13 @@ fn draw<DB: DrawingBackend>(
     scenario: &str,
     points: &[Point],
     seeds: u64,
-) -> Result<(), String>
+) -> Result<(), Box<dyn std::error::Error + Send + Sync>>
 where
     DB::ErrorType: 'static,
 {
-    let failed = |error: &dyn std::fmt::Display| error.to_string();
-    area.fill(&WHITE).map_err(|error| failed(&error))?;
+    let failed =
+        |error: DrawingAreaErrorKind<DB::ErrorType>| -> Box<dyn std::error::Error + Send + Sync> { Box::new(error) };
+    area.fill(&WHITE).map_err(failed)?;
     let low = |point: &Point| point.outcome.collisions.mean - point.outcome.collisions.ci95.unwrap_or(0.0);
     let high = |point: &Point| point.outcome.collisions.mean + point.outcome.collisions.ci95.unwrap_or(0.0);
     let (min_v, max_v) = points
@@ -239,13 +263,13 @@ where
         .x_label_area_size(40)
         .y_label_area_size(50)
         .build_cartesian_2d((min_v - margin)..(max_v + margin), 0.0..top)
-        .map_err(|error| failed(&error))?;
+        .map_err(failed)?;
     chart
         .configure_mesh()
         .x_desc("vmax (m/s)")
         .y_desc("collisions per run")
         .draw()
-        .map_err(|error| failed(&error))?;
+        .map_err(failed)?;
     let mut algorithms: Vec<&str> = points.iter().map(|point| point.algorithm.as_str()).collect();
     algorithms.sort_unstable();
     algorithms.dedup();
@@ -257,7 +281,7 @@ where
                 series.iter().map(|point| (point.vmax, point.outcome.collisions.mean)),
                 color.stroke_width(2),
             ))
-            .map_err(|error| failed(&error))?
+            .map_err(failed)?
             .label(*algorithm)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         chart
@@ -266,7 +290,7 @@ where
                     .iter()
                     .map(|point| Circle::new((point.vmax, point.outcome.collisions.mean), 4, color.filled())),
             )
-            .map_err(|error| failed(&error))?;
+            .map_err(failed)?;
         chart
             .draw_series(series.iter().map(|point| {
                 PathElement::new(
@@ -274,7 +298,7 @@ where
                     color.stroke_width(1),
                 )
             }))
-            .map_err(|error| failed(&error))?;
+            .map_err(failed)?;
     }
     chart
         .configure_series_labels()
@@ -282,8 +306,8 @@ where
         .border_style(BLACK)
         .position(SeriesLabelPosition::UpperLeft)
         .draw()
-        .map_err(|error| failed(&error))?;
-    area.present().map_err(|error| failed(&error))?;
+        .map_err(failed)?;
+    area.present().map_err(failed)?;
     Ok(())
 }
 

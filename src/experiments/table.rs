@@ -14,8 +14,8 @@ use serde::Serialize;
 
 use super::paper::{PaperCell, table_iii};
 use super::{
-    Batch, BatchArgs, Config, Outcome, Paired, algorithm_name, check_algorithms, exit_code, pair_with_baseline,
-    paired_markdown,
+    Batch, BatchArgs, Config, ExperimentError, Outcome, Paired, algorithm_name, check_algorithms, exit_code,
+    pair_with_baseline, paired_markdown,
 };
 use crate::launch;
 use crate::options::AlgorithmArg;
@@ -51,7 +51,7 @@ pub struct Planned {
 
 /// Every configuration of the table: experiment by experiment, speed by speed as the paper's
 /// table reads, and in each the `algorithms` in their order.
-pub fn plan(algorithms: &[AlgorithmArg]) -> Result<Vec<Planned>, String> {
+pub fn plan(algorithms: &[AlgorithmArg]) -> Result<Vec<Planned>, ExperimentError> {
     let cells = table_iii()?;
     let mut experiments: Vec<(u8, f32, String)> = cells
         .iter()
@@ -141,7 +141,7 @@ impl TableCommand {
         exit_code("table", self.run())
     }
 
-    fn run(&self) -> Result<Vec<Outcome>, String> {
+    fn run(&self) -> Result<Vec<Outcome>, ExperimentError> {
         let seeds = if self.quick { 1 } else { self.batch.seeds.unwrap_or(10) };
         check_algorithms(&self.algorithms)?;
         let planned = plan(&self.algorithms)?;

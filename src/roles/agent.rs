@@ -8,10 +8,11 @@ use std::time::{Duration, Instant};
 use glam::Vec2;
 use proto::medium::Simulated;
 use proto::message::{Command, ControlKind, MediumMode, Message, Peer, Sense, Setup};
+use proto::transport::WaitError;
 use proto::{Sizing, Subscription, Topic};
 
-use crate::brain::Brain;
-use crate::link::{Link, WorldWatch};
+use crate::brain::{Brain, SetupError};
+use crate::link::{Link, LinkError, WorldGone, WorldWatch};
 use crate::options::LinkArgs;
 
 /// How long an agent waits for the run's Setup.
@@ -34,6 +35,43 @@ const REJOIN_HELLO: Duration = Duration::from_secs(1);
 /// once after a crash, it may be refused until the world learns its predecessor is gone.
 const REFUSAL_PATIENCE: Duration = Duration::from_secs(5);
 
+/// Why an agent could not drive its robot, or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// The link failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// Waiting on the link failed.
+    #[error(transparent)]
+    Wait(#[from] WaitError),
+    /// No Setup came.
+    #[error("no Setup within {0:?}: is the world running with this run id?")]
+    NoSetup(Duration),
+    /// The agent was started for the other medium (the transport lays out its services by it:
+    /// ipc puts Commands elsewhere for a direct run, so a mismatch would never reach the world).
+    #[error("this run's medium is {}: start the agent {} --direct", medium_name(*.0), if *.0 == MediumMode::Direct { "with" } else { "without" })]
+    WrongMedium(MediumMode),
+    /// The robot cannot take part in this run.
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    /// The world refused this process beyond patience: another drives the robot.
+    #[error(
+        "the world refused this process as robot {0}'s agent: another agent process drives robot {0} \
+         (one process per robot; a robot is given to a new process only once it is lost or its process gone)"
+    )]
+    Refused(u32),
+    /// The world went silent.
+    #[error(transparent)]
+    WorldGone(#[from] WorldGone),
+}
+
+fn medium_name(medium: MediumMode) -> &'static str {
+    match medium {
+        MediumMode::Direct => "direct",
+        MediumMode::Relay => "relay",
+    }
+}
+
 /// How the agent's run ended.
 #[derive(Clone, Debug)]
 pub struct Outcome {
@@ -46,14 +84,14 @@ pub struct Outcome {
 }
 
 /// Connects robot `id` to the run the arguments name, and drives it until the world says stop.
-pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, String> {
+pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, AgentError> {
     let link = Link::connect(link_args, Peer::Robot(id), sizing)?;
     drive(id, link, sizing.direct, link_args.world_silence())
 }
 
 /// Drives robot `id` over `link` (laid out for the direct medium if `direct`) until the world
 /// says stop, or has been silent for longer than `world_silence` allows (see [`WorldWatch`]).
-pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> Result<Outcome, String> {
+pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> Result<Outcome, AgentError> {
     let setup_subscriber = link.subscribe(Subscription::Setup)?;
     let control = link.subscribe(Subscription::Control)?;
     let setup = wait_for_setup(&mut link, setup_subscriber, control)?;
@@ -70,20 +108,14 @@ pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> 
     if (setup.medium == MediumMode::Direct) != direct {
         // The transport lays out its services by the medium (ipc puts Commands elsewhere for
         // a direct run): a mismatch would never reach the world.
-        let (medium, flag) = match setup.medium {
-            MediumMode::Direct => ("direct", "with"),
-            MediumMode::Relay => ("relay", "without"),
-        };
-        return Err(format!(
-            "this run's medium is {medium}: start the agent {flag} --direct"
-        ));
+        return Err(AgentError::WrongMedium(setup.medium));
     }
     let radio = Simulated {
         medium: setup.scenario.medium,
         seed: setup.scenario.seed,
     };
     let medium = setup.medium;
-    let mut brain = Brain::new(id, setup, Box::new(radio)).map_err(|error| error.to_string())?;
+    let mut brain = Brain::new(id, setup, Box::new(radio))?;
     let sense = link.subscribe(Subscription::Sense(id))?;
     let broadcasts = match medium {
         MediumMode::Relay => link.subscribe(Subscription::Frame)?,
@@ -131,10 +163,7 @@ pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> 
             }
         })?;
         if !greeting.bear(refused, Instant::now()) {
-            return Err(format!(
-                "the world refused this process as robot {id}'s agent: another agent process drives robot {id} \
-                 (one process per robot; a robot is given to a new process only once it is lost or its process gone)"
-            ));
+            return Err(AgentError::Refused(id));
         }
         if let Some(reason) = stop {
             return Ok(Outcome {
@@ -153,7 +182,7 @@ pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> 
             }
         })?;
         if let Some(gone) = world_watch.silent_too_long(world_spoke || newest.is_some(), started) {
-            return Err(gone);
+            return Err(gone.into());
         }
         if let Some((tick, sensed)) = newest {
             // A new tick: believe and broadcast once.
@@ -177,7 +206,7 @@ fn wait_for_setup(
     link: &mut Link,
     setup_subscriber: proto::SubscriberId,
     control: proto::SubscriberId,
-) -> Result<Option<Setup>, String> {
+) -> Result<Option<Setup>, AgentError> {
     let deadline = Instant::now() + SETUP_PATIENCE;
     loop {
         let mut setup = None;
@@ -197,12 +226,9 @@ fn wait_for_setup(
             return Ok(None);
         }
         if Instant::now() >= deadline {
-            return Err(format!(
-                "no Setup within {SETUP_PATIENCE:?}: is the world running with this run id?"
-            ));
+            return Err(AgentError::NoSetup(SETUP_PATIENCE));
         }
-        link.wait(Duration::from_millis(200))
-            .map_err(|error| error.to_string())?;
+        link.wait(Duration::from_millis(200))?;
     }
 }
 

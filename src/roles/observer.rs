@@ -4,6 +4,7 @@
 
 use std::fs::File;
 use std::io::Write;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use observer::causes::{Classifier, Diagnosis, Reported};
@@ -12,18 +13,56 @@ use observer::plot::{Paths, PlotOptions};
 use observer::report::{Report, RunInfo};
 use observer::trace::TraceWriter;
 use proto::message::{Message, Peer, Setup};
+use proto::transport::WaitError;
 use proto::{Sizing, Subscription};
 use world::physics::Body;
 
-use crate::link::{Link, WorldWatch};
-use crate::options::{LinkArgs, OutputArgs};
+use crate::link::{Link, LinkError, WorldGone, WorldWatch};
+use crate::options::{ArgsError, LinkArgs, OutputArgs};
 
 /// After the world's Stop, how long to wait for Truth still under way.
 const STRAGGLER_PATIENCE: Duration = Duration::from_secs(5);
 
+/// Why the observer could not report a run, or reported only part of it.
+#[derive(Debug, thiserror::Error)]
+pub enum ObserverError {
+    /// Its arguments are wrong.
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    /// The link failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// Waiting on the link failed, or was interrupted.
+    #[error("observer interrupted: {0}")]
+    Wait(WaitError),
+    /// An output file could not be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Write { path: PathBuf, source: std::io::Error },
+    /// No world was heard at all.
+    #[error("{0}; no Setup came")]
+    NoWorld(WorldGone),
+    /// The world went silent during the run: the report covers the ticks before.
+    #[error("{gone}: the report covers ticks 0..{ticks} only")]
+    WorldGone { gone: WorldGone, ticks: u64 },
+    /// The Stop came before any Setup.
+    #[error("the run stopped before its Setup reached the observer")]
+    StoppedBeforeSetup,
+    /// The plot has no font.
+    #[error(transparent)]
+    Font(#[from] observer::plot::FontError),
+    /// The plot could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] observer::plot::PlotError),
+}
+
 /// Observes one run; `ready` is called once subscribed (the launcher starts the world only
 /// then, so that no Truth is missed).
-pub fn run(link_args: &LinkArgs, sizing: Sizing, outputs: &OutputArgs, ready: impl FnOnce()) -> Result<Report, String> {
+pub fn run(
+    link_args: &LinkArgs,
+    sizing: Sizing,
+    outputs: &OutputArgs,
+    ready: impl FnOnce(),
+) -> Result<Report, ObserverError> {
     outputs.settings()?;
     let link = Link::connect(link_args, Peer::Observer, sizing)?;
     observe(link, outputs, link_args.world_silence(), ready)
@@ -37,7 +76,7 @@ pub fn observe(
     outputs: &OutputArgs,
     world_silence: Duration,
     ready: impl FnOnce(),
-) -> Result<Report, String> {
+) -> Result<Report, ObserverError> {
     let settings = outputs.settings()?;
     let setup_subscriber = link.subscribe(Subscription::Setup)?;
     let truth_subscriber = link.subscribe(Subscription::Truth)?;
@@ -68,7 +107,7 @@ pub fn observe(
     let mut world_gone = None;
     loop {
         if let Err(error) = link.wait(Duration::from_millis(200)) {
-            return Err(format!("observer interrupted: {error}"));
+            return Err(ObserverError::Wait(error));
         }
         if setup.is_none() {
             link.receive(setup_subscriber, |envelope| {
@@ -83,9 +122,12 @@ pub fn observe(
                 classifier = Some(Classifier::new(&setup.scenario));
                 paths = Some(Paths::new(&setup.scenario));
                 if let Some(path) = &outputs.trace {
-                    let file =
-                        File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
-                    trace = Some(TraceWriter::new(file, setup.scenario.dt).map_err(|error| error.to_string())?);
+                    let cannot_write = |source| ObserverError::Write {
+                        path: path.clone(),
+                        source,
+                    };
+                    let file = File::create(path).map_err(cannot_write)?;
+                    trace = Some(TraceWriter::new(file, setup.scenario.dt).map_err(cannot_write)?);
                 }
             }
         }
@@ -110,10 +152,10 @@ pub fn observe(
             && let Some(gone) = world_watch.silent_too_long(world_spoke, started.is_some())
         {
             if setup.is_none() {
-                return Err(format!("{gone}; no Setup came"));
+                return Err(ObserverError::NoWorld(gone));
             }
             // What came is still reported; the exit says it is not the whole run.
-            world_gone = Some(format!("{gone}: the report covers ticks 0..{next_tick} only"));
+            world_gone = Some(ObserverError::WorldGone { gone, ticks: next_tick });
             break;
         }
         if let (Some(tally), Some(classifier)) = (tally.as_mut(), classifier.as_mut()) {
@@ -158,9 +200,10 @@ pub fn observe(
                         .map(|event| classifier.classify(event)),
                 );
                 if let Some(trace) = trace.as_mut() {
-                    trace
-                        .write_tick(tick, &bodies)
-                        .map_err(|error| format!("trace: {error}"))?;
+                    trace.write_tick(tick, &bodies).map_err(|source| ObserverError::Write {
+                        path: outputs.trace.clone().unwrap_or_default(),
+                        source,
+                    })?;
                 }
                 if let Some(paths) = paths.as_mut() {
                     paths.record(&bodies, &movers);
@@ -182,7 +225,7 @@ pub fn observe(
         }
     }
     let (Some(setup), Some(tally)) = (setup, tally) else {
-        return Err("the run stopped before its Setup reached the observer".into());
+        return Err(ObserverError::StoppedBeforeSetup);
     };
     if missed_truths > 0 {
         tracing::warn!("observer missed {missed_truths} ticks of Truth: the counts cover the rest");
@@ -201,19 +244,21 @@ pub fn observe(
     };
     let report = Report::new(&tally, info);
     if let Some(trace) = trace {
-        trace
-            .finish()
-            .map_err(|error| format!("trace: {error}"))?
-            .flush()
-            .map_err(|error| error.to_string())?;
+        let cannot_write = |source| ObserverError::Write {
+            path: outputs.trace.clone().unwrap_or_default(),
+            source,
+        };
+        trace.finish().map_err(cannot_write)?.flush().map_err(cannot_write)?;
     }
     if let Some(path) = &outputs.report {
-        std::fs::write(path, report.to_json()).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+        std::fs::write(path, report.to_json()).map_err(|source| ObserverError::Write {
+            path: path.clone(),
+            source,
+        })?;
     }
     if let (Some(path), Some(paths)) = (&outputs.plot, &paths) {
-        observer::plot::register_font().map_err(|error| error.to_string())?;
-        observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default())
-            .map_err(|error| error.to_string())?;
+        observer::plot::register_font()?;
+        observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default())?;
     }
     match world_gone {
         Some(error) => Err(error),

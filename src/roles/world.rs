@@ -10,12 +10,13 @@ use proto::message::{
     Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense,
     SensedMover, Setup, State, TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
 };
+use proto::transport::WaitError;
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
 use world::claims::{Claim, Claims};
 use world::sim::{self, Event, Order, Sim};
 
-use crate::link::Link;
-use crate::options::{LinkArgs, RunArgs, SensingArg};
+use crate::link::{Link, LinkError};
+use crate::options::{ArgsError, LinkArgs, RunArgs, SensingArg};
 
 /// While waiting within a tick, how often to look for robots whose process is gone.
 const DEPARTURE_CHECK: Duration = Duration::from_millis(500);
@@ -35,6 +36,26 @@ const STOP_REPEAT: Duration = Duration::from_millis(250);
 
 /// The world's exit status when every robot was lost: the run ended, but nothing was left of it.
 pub const EVERY_ROBOT_LOST_EXIT: u8 = 3;
+
+/// Why the world could not run, or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// The run's arguments are wrong.
+    #[error(transparent)]
+    Args(#[from] ArgsError),
+    /// The fuzzy controllers do not load.
+    #[error("the fuzzy controllers: {0}")]
+    Controllers(#[from] agent::controllers::LoadError),
+    /// The link failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// Waiting on the link failed, or was interrupted.
+    #[error(transparent)]
+    Wait(#[from] WaitError),
+    /// No robot said it was ready in time.
+    #[error("no robot joined within {0:?}")]
+    NoneJoined(Duration),
+}
 
 /// Why a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -115,7 +136,7 @@ struct World {
 }
 
 /// The transport's layout for the run `args` describe.
-pub fn sizing(args: &RunArgs) -> Result<Sizing, String> {
+pub fn sizing(args: &RunArgs) -> Result<Sizing, ArgsError> {
     Ok(Sizing {
         direct: args.medium() == MediumMode::Direct,
         ..Sizing::new(args.scenario()?.robots.len())
@@ -123,15 +144,15 @@ pub fn sizing(args: &RunArgs) -> Result<Sizing, String> {
 }
 
 /// Connects the world to the run the link arguments name, and runs it until it ends.
-pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, String> {
+pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, WorldError> {
     let link = Link::connect(link_args, Peer::World, sizing(args)?)?;
     serve(args, link)
 }
 
 /// Runs the world over `link` until the run ends, then tells everyone to stop.
-pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, String> {
+pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
     let scenario = args.scenario()?;
-    let (flc1, flc2) = agent::controllers::texts(&scenario.fuzzy).map_err(|error| error.to_string())?;
+    let (flc1, flc2) = agent::controllers::texts(&scenario.fuzzy)?;
     let medium = args.medium();
     link.set_roster(&scenario);
     let commands = link.subscribe(Subscription::Commands)?;
@@ -225,7 +246,7 @@ impl World {
         }
     }
 
-    fn run(&mut self, join_timeout: Duration) -> Result<Outcome, String> {
+    fn run(&mut self, join_timeout: Duration) -> Result<Outcome, WorldError> {
         self.join(join_timeout)?;
         self.publish_truth(0)?;
         let mut tick = 0;
@@ -260,7 +281,7 @@ impl World {
 
     /// Waits until every robot has said it is ready (a Command of tick 0); the ones that do
     /// not within `timeout` start lost.
-    fn join(&mut self, timeout: Duration) -> Result<(), String> {
+    fn join(&mut self, timeout: Duration) -> Result<(), WorldError> {
         let deadline = Instant::now() + timeout;
         let mut joined = vec![false; self.sim.robots().len()];
         while joined.contains(&false) && Instant::now() < deadline {
@@ -279,7 +300,7 @@ impl World {
             self.sim.declare_lost(id);
         }
         if self.sim.live().next().is_none() {
-            return Err(format!("no robot joined within {timeout:?}"));
+            return Err(WorldError::NoneJoined(timeout));
         }
         // Who is there now: departures are told against this (and one seen already counts).
         self.note_departures(Instant::now());
@@ -287,12 +308,10 @@ impl World {
     }
 
     /// Waits for the robots, saying now and then that the world is still there.
-    fn wait(&mut self, timeout: Duration) -> Result<(), String> {
+    fn wait(&mut self, timeout: Duration) -> Result<(), WorldError> {
         self.heartbeat_if_due();
         let next_heartbeat = WORLD_HEARTBEAT.saturating_sub(self.last_spoke.elapsed());
-        self.link
-            .wait(timeout.min(next_heartbeat))
-            .map_err(|error| error.to_string())
+        Ok(self.link.wait(timeout.min(next_heartbeat))?)
     }
 
     /// Says the world is still there if it has said nothing to everyone for a while.
@@ -310,7 +329,7 @@ impl World {
         }
     }
 
-    fn send_senses(&mut self, tick: u64) -> Result<(), String> {
+    fn send_senses(&mut self, tick: u64) -> Result<(), WorldError> {
         let mut lost = LostSet::new(self.sim.robots().len());
         for id in self.sim.lost() {
             lost.insert(id as u32);
@@ -362,7 +381,7 @@ impl World {
     /// broadcasts, and its Command may come before the Frame went out). `exact` (lockstep):
     /// only messages of `tick` itself; else (realtime, where late is still news) any up to it.
     /// A Command for another tick is ignored and counted.
-    fn receive_uplink(&mut self, tick: u64, exact: bool, uplink: &mut Uplink) -> Result<(), String> {
+    fn receive_uplink(&mut self, tick: u64, exact: bool, uplink: &mut Uplink) -> Result<(), WorldError> {
         let wanted = |of: u64| if exact { of == tick } else { of <= tick };
         // Read first, then judged by who sent them (the claims need the world).
         let mut states = Vec::new();
@@ -488,7 +507,7 @@ impl World {
 
     /// Reads the uplink until every live robot's message of `tick` of the `wanted` kind came
     /// or the tick's timeout passed.
-    fn gather(&mut self, tick: u64, uplink: &mut Uplink, wanted: Wanted) -> Result<(), String> {
+    fn gather(&mut self, tick: u64, uplink: &mut Uplink, wanted: Wanted) -> Result<(), WorldError> {
         let deadline = Instant::now() + self.tick_timeout;
         let mut next_departure_check = Instant::now() + DEPARTURE_CHECK;
         loop {
@@ -564,7 +583,7 @@ impl World {
         }
     }
 
-    fn relay(&mut self, tick: u64, states: BTreeMap<u32, State>) -> Result<(), String> {
+    fn relay(&mut self, tick: u64, states: BTreeMap<u32, State>) -> Result<(), WorldError> {
         if let Some(frame) = self.frame {
             let broadcasts = states
                 .into_values()
@@ -575,7 +594,7 @@ impl World {
         Ok(())
     }
 
-    fn lockstep_tick(&mut self, tick: u64) -> Result<(), String> {
+    fn lockstep_tick(&mut self, tick: u64) -> Result<(), WorldError> {
         self.send_senses(tick)?;
         let mut uplink = Uplink::default();
         if self.states.is_some() {
@@ -594,7 +613,7 @@ impl World {
 
     /// Realtime: the tick lasts dt / speed of wall-clock time; the Frame goes out at its
     /// middle with the broadcasts that came, and the robots' newest commands act at its end.
-    fn realtime_tick(&mut self, tick: u64, speed: f32) -> Result<(), String> {
+    fn realtime_tick(&mut self, tick: u64, speed: f32) -> Result<(), WorldError> {
         let start = Instant::now();
         let period = crate::options::realtime_period(self.sim.scenario().dt, speed)?;
         self.send_senses(tick)?;
@@ -657,7 +676,7 @@ impl World {
         }
     }
 
-    fn publish_truth(&mut self, tick: u64) -> Result<(), String> {
+    fn publish_truth(&mut self, tick: u64) -> Result<(), WorldError> {
         let truth = Truth {
             robots: self
                 .sim
@@ -689,6 +708,6 @@ impl World {
             clamped_commands: self.sim.clamped_orders(),
             ignored_commands: self.sim.ignored_orders(),
         };
-        self.link.send(self.truth, tick, &Message::Truth(truth))
+        Ok(self.link.send(self.truth, tick, &Message::Truth(truth))?)
     }
 }

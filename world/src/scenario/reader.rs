@@ -127,7 +127,7 @@ impl<'a> Table<'a> {
         };
         let number = as_number(value)
             .ok_or_else(|| self.wrong(key, value.span(), format!("expected a number, found {}", kind(value))))?;
-        check_bound(number, bound).map_err(|message| self.wrong(key, value.span(), message))?;
+        check_bound(number, bound).map_err(|error| self.wrong(key, value.span(), error.to_string()))?;
         Ok(Some(number))
     }
 
@@ -144,7 +144,7 @@ impl<'a> Table<'a> {
             Some(f64::INFINITY) => Ok(Some(f64::INFINITY)),
             Some(number) => check_bound(number, bound)
                 .map(|()| Some(number))
-                .map_err(|message| self.wrong(key, value.span(), message)),
+                .map_err(|error| self.wrong(key, value.span(), error.to_string())),
             None => Err(self.wrong(
                 key,
                 value.span(),
@@ -220,7 +220,7 @@ impl<'a> Table<'a> {
         let Some(value) = self.take(key) else {
             return Ok(None);
         };
-        let point = as_point(value).map_err(|message| self.wrong(key, value.span(), message))?;
+        let point = as_point(value).map_err(|error| self.wrong(key, value.span(), error.to_string()))?;
         Ok(Some((point, value.span())))
     }
 
@@ -230,12 +230,12 @@ impl<'a> Table<'a> {
             return Ok(None);
         };
         if let Some(number) = as_number(value) {
-            check_bound(number, Bound::Finite).map_err(|message| self.wrong(key, value.span(), message))?;
+            check_bound(number, Bound::Finite).map_err(|error| self.wrong(key, value.span(), error.to_string()))?;
             return Ok(Some(Vec2::splat(number as f32)));
         }
         as_point(value)
             .map(Some)
-            .map_err(|message| self.wrong(key, value.span(), message))
+            .map_err(|error| self.wrong(key, value.span(), error.to_string()))
     }
 
     /// An optional list of points `[[x, y], ...]`.
@@ -252,10 +252,10 @@ impl<'a> Table<'a> {
         };
         let mut points = Vec::with_capacity(items.len());
         for (index, item) in items.iter().enumerate() {
-            let point = as_point(item).map_err(|message| Complaint {
+            let point = as_point(item).map_err(|error| Complaint {
                 span: item.span(),
                 key: format!("{}[{index}]", self.key_path(key)),
-                message,
+                message: error.to_string(),
             })?;
             points.push(point);
         }
@@ -341,16 +341,45 @@ fn as_number(value: &Spanned<DeValue<'_>>) -> Option<f64> {
     }
 }
 
-fn as_point(value: &Spanned<DeValue<'_>>) -> std::result::Result<Vec2, String> {
+/// What is wrong with a value, wherever it stands (the reader adds where).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ValueError {
+    /// Not a point.
+    #[error("expected a point [x, y], found {0}")]
+    NotAPoint(&'static str),
+    /// A point of other than two numbers.
+    #[error("expected a point [x, y], found {0} numbers")]
+    PointLength(usize),
+    /// Not a number.
+    #[error("expected a number, found {0}")]
+    NotANumber(&'static str),
+    /// Infinite or NaN.
+    #[error("must be a finite number, got {0}")]
+    NotFinite(f64),
+    /// Beyond f32.
+    #[error("{0} is too large")]
+    TooLarge(f64),
+    /// Zero or negative where it must be positive.
+    #[error("must be positive, got {0}")]
+    NotPositive(f64),
+    /// Negative.
+    #[error("must not be negative, got {0}")]
+    Negative(f64),
+    /// Outside 0 to 1.
+    #[error("must be between 0 and 1, got {0}")]
+    NotAProbability(f64),
+}
+
+fn as_point(value: &Spanned<DeValue<'_>>) -> std::result::Result<Vec2, ValueError> {
     let DeValue::Array(items) = value.get_ref() else {
-        return Err(format!("expected a point [x, y], found {}", kind(value)));
+        return Err(ValueError::NotAPoint(kind(value)));
     };
     if items.len() != 2 {
-        return Err(format!("expected a point [x, y], found {} numbers", items.len()));
+        return Err(ValueError::PointLength(items.len()));
     }
     let mut coordinates = [0.0_f32; 2];
     for (slot, item) in coordinates.iter_mut().zip(items.iter()) {
-        let number = as_number(item).ok_or_else(|| format!("expected a number, found {}", kind(item)))?;
+        let number = as_number(item).ok_or_else(|| ValueError::NotANumber(kind(item)))?;
         check_bound(number, Bound::Finite)?;
         *slot = to_f32(number)?;
     }
@@ -358,18 +387,18 @@ fn as_point(value: &Spanned<DeValue<'_>>) -> std::result::Result<Vec2, String> {
 }
 
 /// Narrows to f32 (the precision of the ORCA core), refusing values that overflow it.
-pub fn to_f32(number: f64) -> std::result::Result<f32, String> {
+pub fn to_f32(number: f64) -> std::result::Result<f32, ValueError> {
     let narrow = number as f32;
     if number.is_finite() && !narrow.is_finite() {
-        Err(format!("{number} is too large"))
+        Err(ValueError::TooLarge(number))
     } else {
         Ok(narrow)
     }
 }
 
-fn check_bound(number: f64, bound: Bound) -> std::result::Result<(), String> {
+fn check_bound(number: f64, bound: Bound) -> std::result::Result<(), ValueError> {
     if !number.is_finite() {
-        return Err(format!("must be a finite number, got {number}"));
+        return Err(ValueError::NotFinite(number));
     }
     // The cores compute in f32: judge the value they will see (1e-50 is 0 there).
     let narrow = to_f32(number)?;
@@ -383,10 +412,10 @@ fn check_bound(number: f64, bound: Bound) -> std::result::Result<(), String> {
         Ok(())
     } else {
         Err(match bound {
-            Bound::Positive => format!("must be positive, got {number}"),
-            Bound::NonNegative => format!("must not be negative, got {number}"),
-            Bound::Probability => format!("must be between 0 and 1, got {number}"),
-            Bound::Finite => unreachable!("every finite number is within Bound::Finite"),
+            Bound::Positive => ValueError::NotPositive(number),
+            Bound::NonNegative => ValueError::Negative(number),
+            // Every finite number is within Bound::Finite: only a probability is left.
+            Bound::Probability | Bound::Finite => ValueError::NotAProbability(number),
         })
     }
 }
