@@ -69,19 +69,18 @@ const WINDOW: usize = 8;
 /// How long to wait for anything before giving up.
 const PATIENCE: Duration = Duration::from_secs(10);
 
-fn connect(kind: &str, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<dyn Transport>, BenchError> {
+fn connect(kind: TransportKind, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<dyn Transport>, BenchError> {
     let sizing = Sizing::new(1);
     let mut link = LinkArgs {
         run_id: Some(run.to_string()),
-        transport: TransportKind::Ipc,
+        transport: kind,
         listen: Vec::new(),
         connect: Vec::new(),
         multicast_scouting: false,
         secure: None,
         world_silence_s: crate::options::DEFAULT_WORLD_SILENCE_S,
     };
-    if kind == "zenoh" {
-        link.transport = TransportKind::Zenoh;
+    if kind == TransportKind::Zenoh {
         let endpoint = format!("tcp/127.0.0.1:{world_port}");
         if peer == Peer::World {
             link.listen.push(endpoint);
@@ -107,10 +106,10 @@ fn await_one(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId) -> R
     }
 }
 
-/// Measures `kind` (`ipc` or `zenoh`) with `round_trips` samples of `payload` bytes.
-pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Result<TransportFigures, BenchError> {
+/// Measures `kind` with `round_trips` samples of `payload` bytes.
+pub fn transport(kind: TransportKind, payload: usize, round_trips: usize) -> Result<TransportFigures, BenchError> {
     let run = crate::launch::fresh_run_id();
-    let run = RunId::new(&format!("{}-{kind}", run.as_str()))?;
+    let run = RunId::new(&format!("{}-{}", run.as_str(), kind.name()))?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|listener| listener.local_addr())
         .map_err(BenchError::NoPort)?
@@ -195,7 +194,7 @@ pub fn transport(kind: &'static str, payload: usize, round_trips: usize) -> Resu
             one_way.sort_by(f64::total_cmp);
             let percentile = |p: f64| one_way[((one_way.len() - 1) as f64 * p).round() as usize];
             Ok(TransportFigures {
-                backend: kind,
+                backend: kind.name(),
                 payload,
                 p50_us: percentile(0.5),
                 p99_us: percentile(0.99),

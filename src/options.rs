@@ -68,6 +68,16 @@ pub enum TransportKind {
     Zenoh,
 }
 
+impl TransportKind {
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            TransportKind::Ipc => "ipc",
+            TransportKind::Zenoh => "zenoh",
+        }
+    }
+}
+
 /// How long (s) agents and observer hear nothing from the world before they take it for gone.
 pub const DEFAULT_WORLD_SILENCE_S: u64 = 60;
 

@@ -1,0 +1,127 @@
+//! `swarm simulate`: a scenario run in one process (the in-process runner: no transport, no
+//! noise), summarised.
+
+use std::error::Error;
+use std::path::PathBuf;
+
+use clap::Args;
+use orca_swarm::options::AlgorithmArg;
+use world::scenario::Scenario;
+
+use crate::output::{Outcome, load, print};
+
+/// `swarm simulate`.
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// Built-in name or path to a .toml file.
+    scenario: String,
+    /// `orca`, `orca-fl` (the paper's fuzzy responsibility and prediction), or their
+    /// robust presets `orca-robust` and `orca-fl-robust`.
+    #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaRobust)]
+    algorithm: AlgorithmArg,
+    /// Robot speed limit and preferred speed (m/s), instead of the scenario's.
+    #[arg(long, allow_negative_numbers = true)]
+    vmax: Option<f32>,
+    /// Stop after this many steps at the latest, instead of the scenario's `max_steps`.
+    #[arg(long)]
+    max_steps: Option<u64>,
+    /// Write the trace CSV here (`tick,time,id,x,y,vx,vy`, as `swarm run --trace`).
+    #[arg(long)]
+    trace: Option<PathBuf>,
+}
+
+impl SimulateArgs {
+    /// Runs it.
+    pub fn execute(&self) -> Outcome {
+        let mut scenario = load(&self.scenario, self.vmax)?;
+        if let Some(limit) = self.max_steps {
+            scenario.max_steps = limit;
+        }
+        let scenario = proto::message::Algorithm::from(self.algorithm).configure(scenario)?;
+        simulate(&scenario, self.algorithm, self.trace.as_deref())
+    }
+}
+
+fn policy(algorithm: AlgorithmArg, scenario: &Scenario) -> Result<agent::policy::Policy, Box<dyn Error>> {
+    if !proto::message::Algorithm::from(algorithm).uses_fuzzy() {
+        return Ok(agent::policy::Policy::Orca);
+    }
+    Ok(agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map(agent::policy::Policy::OrcaFl)?)
+}
+
+fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::path::Path>) -> Outcome {
+    let algorithm_name = algorithm.name();
+    let mut runner = agent::runner::Runner::with_policy(scenario, policy(algorithm, scenario)?);
+    let mut trace = match trace {
+        Some(path) => {
+            let file =
+                std::fs::File::create(path).map_err(|error| format!("cannot write {}: {error}", path.display()))?;
+            let mut writer = observer::trace::TraceWriter::new(file, scenario.dt)?;
+            writer.write_tick(0, runner.bodies())?;
+            Some(writer)
+        }
+        None => None,
+    };
+    let mut trace_error = None;
+    let began = std::time::Instant::now();
+    // Closest approach between two robots' surfaces at any tick.
+    let mut min_gap = f32::INFINITY;
+    let mut positions = Vec::new();
+    let mut grid = agent::orca::NeighborGrid::default();
+    let mut nearest = agent::orca::NearestNeighbors::default();
+    let max_radius = scenario.robots.iter().map(|r| r.params.radius).fold(0.0, f32::max);
+    runner.run(|r| {
+        if let Some(writer) = trace.as_mut()
+            && let Err(error) = writer.write_tick(r.tick(), r.bodies())
+        {
+            trace_error.get_or_insert(error);
+        }
+        positions.clear();
+        positions.extend(r.bodies().iter().map(|b| b.position));
+        grid.rebuild(&positions, 4.0 * max_radius + 1.0);
+        for (id, &p) in positions.iter().enumerate() {
+            nearest.reset(1, 4.0 * max_radius + 1.0);
+            grid.query(p, id, &mut nearest);
+            for &(dist_sq, other) in nearest.entries() {
+                let gap = dist_sq.sqrt() - scenario.robots[id].params.radius - scenario.robots[other].params.radius;
+                min_gap = min_gap.min(gap);
+            }
+        }
+    });
+    let wall = began.elapsed().as_secs_f64();
+    if let Some(error) = trace_error {
+        return Err(format!("trace: {error}").into());
+    }
+    if let Some(writer) = trace {
+        writer.finish().map_err(|error| format!("trace: {error}"))?;
+    }
+    let arrived = scenario
+        .robots
+        .iter()
+        .zip(runner.bodies())
+        .filter(|(spec, body)| spec.has_arrived(**body))
+        .count();
+    let robot_steps = runner.tick() as f64 * scenario.robots.len() as f64;
+    let gap = if min_gap.is_finite() {
+        format!("{min_gap:.3} m")
+    } else {
+        "-".into()
+    };
+    print(&format!(
+        "scenario          {}\nalgorithm         {algorithm_name}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
+         arrived           {arrived} of {}\nclosest robots    {gap} between surfaces (negative: overlap)\n\
+         fallback choices  {} robot-steps\nwall time         {wall:.3} s ({:.0} ns per robot-step)\n",
+        scenario.name,
+        scenario.robots.len(),
+        runner.tick(),
+        if runner.all_arrived() {
+            ""
+        } else {
+            " (max_steps reached)"
+        },
+        runner.tick() as f64 * f64::from(scenario.dt),
+        scenario.robots.len(),
+        runner.fallbacks(),
+        wall * 1e9 / robot_steps.max(1.0),
+    ))
+}
