@@ -127,6 +127,33 @@ pub struct Sense {
     pub lost_in_range: Vec<LostRobot>,
 }
 
+impl Sense {
+    /// What the world's state machine sensed for one robot, as its message; `lost` is every
+    /// robot lost so far.
+    pub fn of(sensed: Sensed, lost: LostSet) -> Sense {
+        Sense {
+            robot: sensed.robot,
+            position: sensed.own.position,
+            velocity: sensed.own.velocity,
+            movers: sensed
+                .movers
+                .into_iter()
+                .map(|(index, seen)| SensedMover {
+                    index,
+                    position: seen.position,
+                    velocity: seen.velocity,
+                })
+                .collect(),
+            lost,
+            lost_in_range: sensed
+                .lost_in_range
+                .into_iter()
+                .map(|(robot, position)| LostRobot { robot, position })
+                .collect(),
+        }
+    }
+}
+
 /// A set of robots as a bitmap: robot `id` is bit `id % 8` of byte `id / 8`. A thousand robots
 /// take 125 bytes, whoever is in the set (a list of ids grew with every robot lost, in every
 /// robot's Sense of every tick).
@@ -210,6 +237,7 @@ pub struct Frame {
 }
 
 pub use world::sim::Share;
+use world::sim::{Driven, Order, Sensed};
 
 /// The velocity a robot chose for this tick, and how it came to it (for the observer's
 /// diagnosis of collisions; the world passes it on in Truth).
@@ -236,10 +264,29 @@ impl Command {
         }
     }
 
-    /// The command kept for a tick the robot missed: its velocity holds, as a motor
-    /// controller would keep it, but no decision was made for that tick to report on.
-    pub fn hold(&mut self) {
-        *self = Self::velocity(self.robot, self.velocity);
+    /// What the world acts on: the velocity, and what the robot reported of its decision.
+    pub fn order(&self) -> Order {
+        Order {
+            velocity: self.velocity,
+            fallback: self.fallback,
+            nearest: self.nearest,
+        }
+    }
+}
+
+impl TrueRobot {
+    /// A robot of the world's state machine, as the observer is told of it.
+    pub fn of(robot: &Driven) -> TrueRobot {
+        TrueRobot {
+            position: robot.body.position,
+            velocity: robot.body.velocity,
+            lost: robot.lost,
+            // A lost robot's order is a bare zero (`Sim::declare_lost`).
+            commanded: robot.order.velocity,
+            fallback: robot.order.fallback,
+            nearest: robot.order.nearest,
+            belief_error: robot.belief_error,
+        }
     }
 }
 

@@ -7,23 +7,19 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 use proto::message::{
-    Broadcast, Clock, Command, Control, ControlKind, Frame, LostRobot, LostSet, MediumMode, Message, Peer, Sense,
-    SensedMover, Setup, State, TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
+    Broadcast, Clock, Command, Control, ControlKind, Frame, LostSet, MediumMode, Message, Peer, Sense, Setup, State,
+    TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
 };
 use proto::transport::WaitError;
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
-use world::claims::{Claim, Claims};
-use world::sim::{self, Event, Order, Sim};
+use world::presence::{Presence, Verdict};
+use world::sim::{self, Event, Sim};
 
 use crate::link::{Link, LinkError};
 use crate::options::{ArgsError, LinkArgs, RunArgs, SensingArg};
 
 /// While waiting within a tick, how often to look for robots whose process is gone.
 const DEPARTURE_CHECK: Duration = Duration::from_millis(500);
-
-/// A robot reported gone by the transport is lost once it has also been silent this long
-/// (a transport's report can be wrong for a moment, as when a link is re-established).
-const DEPARTURE_GRACE: Duration = Duration::from_secs(2);
 
 /// After the Stop, how long the world stays at most for its robots and observer to leave: a
 /// transport may drop what a departed publisher sent and was not read yet (iceoryx2 does), so
@@ -117,22 +113,13 @@ struct World {
     states: Option<SubscriberId>,
     commands: SubscriberId,
     tick_timeout: Duration,
-    /// Robots the transport reported gone, and since when; lost once silence confirms it.
-    reported_gone: BTreeMap<usize, Instant>,
     /// Every peer the transport has reported gone.
     gone: BTreeSet<Peer>,
     /// When the world last said something every agent and the observer hear (a tick, while no
     /// robot is lost, or a heartbeat): a heartbeat is due [`WORLD_HEARTBEAT`] after it.
     last_spoke: Instant,
-    /// Which agent process drives each robot.
-    claims: Claims,
-    /// Lost robots taken back by an agent for them.
-    rejoined: u64,
-    /// When each refused process was last told so (told again, at most every second, while it
-    /// keeps talking: it may have missed it).
-    refusals: BTreeMap<(usize, u32), Instant>,
-    /// The run is over: messages are read and dropped, and claim nothing.
-    stopping: bool,
+    /// Which agent process drives each robot, which the transport reported gone.
+    presence: Presence,
 }
 
 /// The transport's layout for the run `args` describe.
@@ -191,13 +178,9 @@ pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
         states,
         commands,
         tick_timeout: Duration::from_millis(args.tick_timeout_ms.max(1)),
-        reported_gone: BTreeMap::new(),
         gone: BTreeSet::new(),
         last_spoke: Instant::now(),
-        claims: Claims::new(robot_count),
-        rejoined: 0,
-        refusals: BTreeMap::new(),
-        stopping: false,
+        presence: Presence::new(robot_count),
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -218,7 +201,8 @@ impl World {
             kind: ControlKind::Stop,
             reason: reason.to_string(),
         });
-        self.stopping = true;
+        // Messages are read and dropped from now on, and claim nothing.
+        self.presence.close();
         let deadline = Instant::now() + STOP_LINGER;
         let mut listeners: Vec<Peer> = self.sim.live().map(|id| Peer::Robot(id as u32)).collect();
         listeners.push(Peer::Observer);
@@ -338,29 +322,7 @@ impl World {
             .sim
             .sense()
             .into_iter()
-            .map(|sensed| {
-                let sense = Sense {
-                    robot: sensed.robot,
-                    position: sensed.own.position,
-                    velocity: sensed.own.velocity,
-                    movers: sensed
-                        .movers
-                        .into_iter()
-                        .map(|(index, seen)| SensedMover {
-                            index,
-                            position: seen.position,
-                            velocity: seen.velocity,
-                        })
-                        .collect(),
-                    lost: lost.clone(),
-                    lost_in_range: sensed
-                        .lost_in_range
-                        .into_iter()
-                        .map(|(robot, position)| LostRobot { robot, position })
-                        .collect(),
-                };
-                (sensed.robot, Message::Sense(sense))
-            })
+            .map(|sensed| (sensed.robot, Message::Sense(Sense::of(sensed, lost.clone()))))
             .collect();
         self.link
             .send_batch(self.sense, tick, self.sim.robots().len(), &senses)?;
@@ -433,76 +395,49 @@ impl World {
     }
 
     /// Whether a message of `robot` from the agent process `incarnation` is to be acted on
-    /// (see `world::claims`): a lost robot is taken back by whoever comes for it, and a second
-    /// process claiming a driven robot is told it is refused.
+    /// (see `world::presence`): a lost robot is taken back by whoever comes for it, and a
+    /// second process claiming a driven robot is told it is refused.
     fn admit(&mut self, robot: u32, incarnation: u32) -> bool {
         let id = robot as usize;
         let Some(lost) = self.sim.robots().get(id).map(|robot| robot.lost) else {
             return false;
         };
-        if self.stopping {
-            return false;
-        }
-        let stranger = self.claims.driver(id).is_some_and(|driver| driver != incarnation);
-        if stranger && !lost && !self.reported_gone.contains_key(&id) && !self.claims.is_refused(id, incarnation) {
+        if self.presence.should_look(id, incarnation, lost) {
             // A new process for a live robot: restarted at once after a crash, its
             // predecessor may be gone already though not yet seen to be. Look before refusing.
             self.note_departures(Instant::now());
         }
-        let gone = self.reported_gone.contains_key(&id);
-        match self.claims.claim(id, incarnation, lost, gone) {
-            Claim::Drives => true,
-            Claim::Reclaims => {
+        let tell = match self.presence.admit(id, incarnation, lost, Instant::now()) {
+            Verdict::Act => return true,
+            Verdict::Reclaimed => {
                 self.sim.reclaim(id);
-                self.reported_gone.remove(&id);
-                self.rejoined += 1;
                 tracing::warn!(
                     "robot {id} is taken back by an agent (process {incarnation:08x}): it goes on from where it stopped"
                 );
-                self.refusals.remove(&(id, incarnation));
-                true
+                return true;
             }
-            Claim::Refused => {
-                let driver = self.claims.driver(id).unwrap_or_default();
+            Verdict::Refused { tell } => {
+                let driver = self.presence.driver(id).unwrap_or_default();
                 tracing::warn!(
                     "refused a second agent process for robot {id} ({incarnation:08x}): process {driver:08x} drives it"
                 );
-                self.tell_refused(id, incarnation);
-                false
+                tell
             }
-            Claim::Ignored => {
-                if self.claims.is_refused(id, incarnation) {
-                    self.tell_refused(id, incarnation);
-                }
-                false
+            Verdict::Ignored { tell } => tell,
+        };
+        if tell {
+            let refusal = Message::Control(Control {
+                kind: ControlKind::Refused {
+                    robot: id as u32,
+                    incarnation,
+                },
+                reason: format!("robot {id} is driven by another agent process"),
+            });
+            if let Err(error) = self.link.send(self.control, 0, &refusal) {
+                tracing::warn!("cannot tell a refused agent of robot {id}: {error}");
             }
         }
-    }
-
-    /// Tells a refused process so, at most once a second (it may have missed the last).
-    fn tell_refused(&mut self, id: usize, incarnation: u32) {
-        let now = Instant::now();
-        if self
-            .refusals
-            .get(&(id, incarnation))
-            .is_some_and(|&told| now.duration_since(told) < Duration::from_secs(1))
-        {
-            return;
-        }
-        if self.refusals.len() >= world::claims::MAX_REFUSED {
-            return;
-        }
-        self.refusals.insert((id, incarnation), now);
-        let refusal = Message::Control(Control {
-            kind: ControlKind::Refused {
-                robot: id as u32,
-                incarnation,
-            },
-            reason: format!("robot {id} is driven by another agent process"),
-        });
-        if let Err(error) = self.link.send(self.control, 0, &refusal) {
-            tracing::warn!("cannot tell a refused agent of robot {id}: {error}");
-        }
+        false
     }
 
     /// Reads the uplink until every live robot's message of `tick` of the `wanted` kind came
@@ -517,7 +452,9 @@ impl World {
                 Wanted::Commands => uplink.commands.contains_key(&id),
             };
             // A robot reported gone that speaks was not gone (a transport's report can flap).
-            self.reported_gone.retain(|id, _| !spoke(*id as u32));
+            for id in self.sim.live().filter(|&id| spoke(id as u32)).collect::<Vec<_>>() {
+                self.presence.spoke(id);
+            }
             if self.sim.expected().all(|id| spoke(id as u32)) {
                 return Ok(());
             }
@@ -542,22 +479,15 @@ impl World {
     fn note_departures(&mut self, now: Instant) {
         for peer in self.departed() {
             if let Peer::Robot(id) = peer {
-                self.reported_gone.entry(id as usize).or_insert(now);
+                self.presence.reported_gone(id as usize, now);
             }
         }
     }
 
-    /// Declares lost the robots reported gone at least `DEPARTURE_GRACE` ago that have not
-    /// spoken since (`spoke`): silence confirms the report.
+    /// Declares lost the robots reported gone a while ago that have not spoken since
+    /// (`spoke`): silence confirms the report.
     fn confirm_departures(&mut self, now: Instant, spoke: impl Fn(u32) -> bool) {
-        let confirmed: Vec<usize> = self
-            .reported_gone
-            .iter()
-            .filter(|&(&id, &since)| now.duration_since(since) >= DEPARTURE_GRACE && !spoke(id as u32))
-            .map(|(&id, _)| id)
-            .collect();
-        for id in confirmed {
-            self.reported_gone.remove(&id);
+        for id in self.presence.confirmed_gone(now, |id| spoke(id as u32)) {
             self.declare_lost(id, "its process is gone");
         }
     }
@@ -641,7 +571,9 @@ impl World {
         if tick.is_multiple_of(10) {
             self.note_departures(now);
         }
-        self.reported_gone.retain(|id, _| !commands.contains_key(&(*id as u32)));
+        for &id in commands.keys() {
+            self.presence.spoke(id as usize);
+        }
         self.confirm_departures(now, |id| commands.contains_key(&id));
         Ok(())
     }
@@ -651,13 +583,7 @@ impl World {
     fn apply_commands(&mut self, commands: &BTreeMap<u32, Command>, lost_after: u32, why: &str) {
         let mut lost = Vec::new();
         let mut clamped = self.sim.clamped_orders();
-        let order_of = |id: usize| {
-            commands.get(&(id as u32)).map(|command| Order {
-                velocity: command.velocity,
-                fallback: command.fallback,
-                nearest: command.nearest,
-            })
-        };
+        let order_of = |id: usize| commands.get(&(id as u32)).map(Command::order);
         self.sim.apply(order_of, lost_after, |event| match event {
             Event::Clamped { robot, speed, limit } => {
                 if clamped == 0 {
@@ -678,21 +604,7 @@ impl World {
 
     fn publish_truth(&mut self, tick: u64) -> Result<(), WorldError> {
         let truth = Truth {
-            robots: self
-                .sim
-                .robots()
-                .iter()
-                .map(|robot| TrueRobot {
-                    position: robot.body.position,
-                    velocity: robot.body.velocity,
-                    lost: robot.lost,
-                    // A lost robot's order is a bare zero (`Sim::declare_lost`).
-                    commanded: robot.order.velocity,
-                    fallback: robot.order.fallback,
-                    nearest: robot.order.nearest,
-                    belief_error: robot.belief_error,
-                })
-                .collect(),
+            robots: self.sim.robots().iter().map(TrueRobot::of).collect(),
             movers: self
                 .sim
                 .movers()
@@ -703,8 +615,8 @@ impl World {
                 })
                 .collect(),
             rejected_messages: self.link.rejected(),
-            rejoined: self.rejoined,
-            refused_claimants: self.claims.refused(),
+            rejoined: self.presence.rejoined(),
+            refused_claimants: self.presence.refused(),
             clamped_commands: self.sim.clamped_orders(),
             ignored_commands: self.sim.ignored_orders(),
         };

@@ -6,6 +6,7 @@
 pub mod claims;
 pub mod geometry;
 pub mod physics;
+pub mod presence;
 pub mod scenario;
 pub mod sensing;
 pub mod sim;
