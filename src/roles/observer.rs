@@ -8,11 +8,11 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use observer::causes::{Classifier, Diagnosis, Reported};
-use observer::metrics::Tally;
+use observer::metrics::{Settings, Tally};
 use observer::plot::{Paths, PlotOptions};
 use observer::report::{Report, RunInfo};
 use observer::trace::TraceWriter;
-use proto::message::{Message, Peer, Setup};
+use proto::message::{Message, Peer, Setup, Truth};
 use proto::transport::WaitError;
 use proto::{Sizing, Subscription};
 use world::physics::Body;
@@ -83,52 +83,36 @@ pub fn observe(
     let control = link.subscribe(Subscription::Control)?;
     ready();
 
-    let mut setup: Option<Setup> = None;
-    let mut tally: Option<Tally> = None;
-    let mut classifier: Option<Classifier> = None;
-    let mut diagnoses: Vec<Diagnosis> = Vec::new();
-    let mut reported = Vec::new();
-    let mut trace = None;
-    let mut paths: Option<Paths> = None;
-    let mut next_tick = 0u64;
-    let mut missed_truths = 0u64;
-    let mut world_rejected = 0u64;
-    let mut world_commands = (0u64, 0u64);
-    let mut world_claims = (0u64, 0u64);
-    let mut started: Option<Instant> = None;
+    let mut observation: Option<Observation> = None;
+    let mut trace: Option<TraceWriter<File>> = None;
     let mut stop: Option<(u64, Instant)> = None;
-    let mut bodies = Vec::new();
-    let mut movers = Vec::new();
-    let mut lost = Vec::new();
+    // Truth before Setup cannot be tallied yet: it waits here.
     let mut pending_truths = Vec::new();
     // When the world last spoke: from the start, so that an observer with no world does not
     // wait forever (before the Setup and the first tick, with five times the patience).
     let mut world_watch = WorldWatch::new(world_silence);
     let mut world_gone = None;
+    let cannot_write_trace = |source| ObserverError::Write {
+        path: outputs.trace.clone().unwrap_or_default(),
+        source,
+    };
     loop {
-        if let Err(error) = link.wait(Duration::from_millis(200)) {
-            return Err(ObserverError::Wait(error));
-        }
-        if setup.is_none() {
+        link.wait(Duration::from_millis(200)).map_err(ObserverError::Wait)?;
+        if observation.is_none() {
+            let mut setup = None;
             link.receive(setup_subscriber, |envelope| {
                 if let Message::Setup(received) = envelope.message {
                     setup = Some(*received);
                 }
             })?;
-            if let Some(setup) = &setup {
+            if let Some(setup) = setup {
                 world_watch = WorldWatch::new(world_silence);
                 link.set_roster(&setup.scenario);
-                tally = Some(Tally::with_settings(&setup.scenario, settings));
-                classifier = Some(Classifier::new(&setup.scenario));
-                paths = Some(Paths::new(&setup.scenario));
                 if let Some(path) = &outputs.trace {
-                    let cannot_write = |source| ObserverError::Write {
-                        path: path.clone(),
-                        source,
-                    };
-                    let file = File::create(path).map_err(cannot_write)?;
-                    trace = Some(TraceWriter::new(file, setup.scenario.dt).map_err(cannot_write)?);
+                    let file = File::create(path).map_err(cannot_write_trace)?;
+                    trace = Some(TraceWriter::new(file, setup.scenario.dt).map_err(cannot_write_trace)?);
                 }
+                observation = Some(Observation::new(setup, settings));
             }
         }
         let mut world_spoke = false;
@@ -141,114 +125,60 @@ pub fn observe(
                 stop = Some((envelope.header.tick, Instant::now()));
             }
         })?;
-        // Truth before Setup cannot be tallied yet: keep it.
         link.receive(truth_subscriber, |envelope| {
             if let Message::Truth(truth) = envelope.message {
                 world_spoke = true;
                 pending_truths.push((envelope.header.tick, truth));
             }
         })?;
+        let ticking = observation
+            .as_ref()
+            .is_some_and(|observation| observation.started.is_some());
         if stop.is_none()
-            && let Some(gone) = world_watch.silent_too_long(world_spoke, started.is_some())
+            && let Some(gone) = world_watch.silent_too_long(world_spoke, ticking)
         {
-            if setup.is_none() {
+            let Some(observation) = &observation else {
                 return Err(ObserverError::NoWorld(gone));
-            }
+            };
             // What came is still reported; the exit says it is not the whole run.
-            world_gone = Some(ObserverError::WorldGone { gone, ticks: next_tick });
+            world_gone = Some(ObserverError::WorldGone {
+                gone,
+                ticks: observation.next_tick,
+            });
             break;
         }
-        if let (Some(tally), Some(classifier)) = (tally.as_mut(), classifier.as_mut()) {
+        if let Some(observation) = observation.as_mut() {
             for (tick, truth) in pending_truths.drain(..) {
-                if tick < next_tick {
-                    continue;
+                if let Some(bodies) = observation.take(tick, &truth, Instant::now())
+                    && let Some(trace) = trace.as_mut()
+                {
+                    trace.write_tick(tick, bodies).map_err(cannot_write_trace)?;
                 }
-                if tick > next_tick {
-                    missed_truths += tick - next_tick;
-                    tracing::warn!("observer missed Truth of ticks {next_tick}..{tick}");
-                }
-                started.get_or_insert_with(Instant::now);
-                bodies.clear();
-                lost.clear();
-                bodies.extend(truth.robots.iter().map(|robot| Body {
-                    position: robot.position,
-                    velocity: robot.velocity,
-                }));
-                lost.extend(truth.robots.iter().map(|robot| robot.lost));
-                movers.clear();
-                movers.extend(truth.movers.iter().map(|mover| Body {
-                    position: mover.position,
-                    velocity: mover.velocity,
-                }));
-                reported.clear();
-                reported.extend(truth.robots.iter().map(|robot| Reported {
-                    commanded: robot.commanded,
-                    fallback: robot.fallback,
-                    nearest: robot.nearest.map(|share| (share.neighbor as usize, share.share)),
-                    belief_error: robot.belief_error,
-                    lost: robot.lost,
-                }));
-                classifier.record(&bodies, &reported, &movers);
-                if let Err(error) = tally.observe(tick, &bodies, &lost, &movers) {
-                    tracing::warn!("observer: tick {tick}: {error}");
-                }
-                // The tick's new events, classified while their ticks are in the history.
-                let events = tally.events();
-                diagnoses.extend(
-                    events[diagnoses.len().min(events.len())..]
-                        .iter()
-                        .map(|event| classifier.classify(event)),
-                );
-                if let Some(trace) = trace.as_mut() {
-                    trace.write_tick(tick, &bodies).map_err(|source| ObserverError::Write {
-                        path: outputs.trace.clone().unwrap_or_default(),
-                        source,
-                    })?;
-                }
-                if let Some(paths) = paths.as_mut() {
-                    paths.record(&bodies, &movers);
-                }
-                world_rejected = truth.rejected_messages;
-                world_commands = (truth.clamped_commands, truth.ignored_commands);
-                world_claims = (truth.rejoined, truth.refused_claimants);
-                next_tick = tick.saturating_add(1);
             }
         }
         if let Some((last_tick, since)) = stop {
+            let next_tick = observation.as_ref().map_or(0, |observation| observation.next_tick);
             let complete = next_tick > last_tick;
-            if complete || since.elapsed() >= STRAGGLER_PATIENCE || setup.is_none() {
-                if !complete {
-                    missed_truths += last_tick.saturating_add(1).saturating_sub(next_tick);
+            if complete || since.elapsed() >= STRAGGLER_PATIENCE || observation.is_none() {
+                if let Some(observation) = observation.as_mut()
+                    && !complete
+                {
+                    observation.missed_truths += last_tick.saturating_add(1).saturating_sub(next_tick);
                 }
                 break;
             }
         }
     }
-    let (Some(setup), Some(tally)) = (setup, tally) else {
+    let Some(observation) = observation else {
         return Err(ObserverError::StoppedBeforeSetup);
     };
-    if missed_truths > 0 {
-        tracing::warn!("observer missed {missed_truths} ticks of Truth: the counts cover the rest");
-    }
-    let info = RunInfo {
-        algorithm: setup.algorithm.name().to_string(),
-        wall_time_s: started.map_or(0.0, |at| at.elapsed().as_secs_f64()),
-        lost: tally.lost_count(),
-        rejected_messages: world_rejected + link.rejected(),
-        clamped_commands: world_commands.0,
-        ignored_commands: world_commands.1,
-        rejoined: world_claims.0,
-        refused_claimants: world_claims.1,
-        causes: classifier.as_ref().map(Classifier::counts).unwrap_or_default(),
-        diagnoses,
-    };
-    let report = Report::new(&tally, info);
+    let (setup, paths, report) = observation.report(link.rejected());
     if let Some(trace) = trace {
-        let cannot_write = |source| ObserverError::Write {
-            path: outputs.trace.clone().unwrap_or_default(),
-            source,
-        };
-        trace.finish().map_err(cannot_write)?.flush().map_err(cannot_write)?;
+        trace
+            .finish()
+            .map_err(cannot_write_trace)?
+            .flush()
+            .map_err(cannot_write_trace)?;
     }
     if let Some(path) = &outputs.report {
         std::fs::write(path, report.to_json()).map_err(|source| ObserverError::Write {
@@ -256,12 +186,212 @@ pub fn observe(
             source,
         })?;
     }
-    if let (Some(path), Some(paths)) = (&outputs.plot, &paths) {
+    if let Some(path) = &outputs.plot {
         observer::plot::register_font()?;
-        observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default())?;
+        observer::plot::draw(&setup.scenario, &paths, path, &PlotOptions::default())?;
     }
     match world_gone {
         Some(error) => Err(error),
         None => Ok(report),
+    }
+}
+
+/// What the world counted, as its Truth says.
+#[derive(Clone, Copy, Debug, Default)]
+struct WorldCounts {
+    rejected: u64,
+    clamped: u64,
+    ignored: u64,
+    rejoined: u64,
+    refused: u64,
+}
+
+/// The tally of one run as its Truth comes, tick by tick: collisions and metrics
+/// (`observer::metrics`), their causes (`observer::causes`), the paths for the plot, and
+/// what the world counted. Pure: no IO, the time handed in.
+struct Observation {
+    setup: Setup,
+    tally: Tally,
+    classifier: Classifier,
+    diagnoses: Vec<Diagnosis>,
+    paths: Paths,
+    /// The tick whose Truth is due next.
+    next_tick: u64,
+    /// Ticks whose Truth never came.
+    missed_truths: u64,
+    /// When the first Truth came.
+    started: Option<Instant>,
+    /// The world's counts, as of its last Truth.
+    counts: WorldCounts,
+    // Scratch, kept so that a tick allocates nothing.
+    bodies: Vec<Body>,
+    movers: Vec<Body>,
+    lost: Vec<bool>,
+    reported: Vec<Reported>,
+}
+
+impl Observation {
+    fn new(setup: Setup, settings: Settings) -> Self {
+        Self {
+            tally: Tally::with_settings(&setup.scenario, settings),
+            classifier: Classifier::new(&setup.scenario),
+            paths: Paths::new(&setup.scenario),
+            setup,
+            diagnoses: Vec::new(),
+            next_tick: 0,
+            missed_truths: 0,
+            started: None,
+            counts: WorldCounts::default(),
+            bodies: Vec::new(),
+            movers: Vec::new(),
+            lost: Vec::new(),
+            reported: Vec::new(),
+        }
+    }
+
+    /// Tallies the Truth of `tick`, come at `now`: the robots' bodies of that tick, or `None`
+    /// for a tick tallied already (ticks skipped are counted missed).
+    fn take(&mut self, tick: u64, truth: &Truth, now: Instant) -> Option<&[Body]> {
+        if tick < self.next_tick {
+            return None;
+        }
+        if tick > self.next_tick {
+            self.missed_truths += tick - self.next_tick;
+            tracing::warn!("observer missed Truth of ticks {}..{tick}", self.next_tick);
+        }
+        self.started.get_or_insert(now);
+        self.bodies.clear();
+        self.bodies.extend(truth.robots.iter().map(|robot| Body {
+            position: robot.position,
+            velocity: robot.velocity,
+        }));
+        self.lost.clear();
+        self.lost.extend(truth.robots.iter().map(|robot| robot.lost));
+        self.movers.clear();
+        self.movers.extend(truth.movers.iter().map(|mover| Body {
+            position: mover.position,
+            velocity: mover.velocity,
+        }));
+        self.reported.clear();
+        self.reported.extend(truth.robots.iter().map(|robot| Reported {
+            commanded: robot.commanded,
+            fallback: robot.fallback,
+            nearest: robot.nearest.map(|share| (share.neighbor as usize, share.share)),
+            belief_error: robot.belief_error,
+            lost: robot.lost,
+        }));
+        self.classifier.record(&self.bodies, &self.reported, &self.movers);
+        if let Err(error) = self.tally.observe(tick, &self.bodies, &self.lost, &self.movers) {
+            tracing::warn!("observer: tick {tick}: {error}");
+        }
+        // The tick's new events, classified while their ticks are in the history.
+        let events = self.tally.events();
+        let classifier = &mut self.classifier;
+        self.diagnoses.extend(
+            events[self.diagnoses.len().min(events.len())..]
+                .iter()
+                .map(|event| classifier.classify(event)),
+        );
+        self.paths.record(&self.bodies, &self.movers);
+        self.counts = WorldCounts {
+            rejected: truth.rejected_messages,
+            clamped: truth.clamped_commands,
+            ignored: truth.ignored_commands,
+            rejoined: truth.rejoined,
+            refused: truth.refused_claimants,
+        };
+        self.next_tick = tick.saturating_add(1);
+        Some(&self.bodies)
+    }
+
+    /// The run's report (with `rejected` messages of the observer's own), and what the plot
+    /// needs.
+    fn report(self, rejected: u64) -> (Setup, Paths, Report) {
+        if self.missed_truths > 0 {
+            tracing::warn!(
+                "observer missed {} ticks of Truth: the counts cover the rest",
+                self.missed_truths
+            );
+        }
+        let counts = self.counts;
+        let info = RunInfo {
+            algorithm: self.setup.algorithm.name().to_string(),
+            wall_time_s: self.started.map_or(0.0, |at| at.elapsed().as_secs_f64()),
+            lost: self.tally.lost_count(),
+            rejected_messages: counts.rejected + rejected,
+            clamped_commands: counts.clamped,
+            ignored_commands: counts.ignored,
+            rejoined: counts.rejoined,
+            refused_claimants: counts.refused,
+            causes: self.classifier.counts(),
+            diagnoses: self.diagnoses,
+        };
+        let report = Report::new(&self.tally, info);
+        (self.setup, self.paths, report)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec2;
+    use proto::message::{Algorithm, Clock, MediumMode, TrueRobot};
+    use world::scenario::Scenario;
+
+    use super::*;
+
+    fn setup() -> Setup {
+        let text = "name = \"pair\"\ndt = 0.5\nmax_steps = 10\n\
+                    [[agents]]\nstart = [0.0, 0.0]\ngoal = [10.0, 0.0]\n\
+                    [[agents]]\nstart = [0.0, 5.0]\ngoal = [10.0, 5.0]\n";
+        Setup {
+            scenario: Scenario::from_toml(text, "pair.toml").unwrap(),
+            algorithm: Algorithm::Orca,
+            flc1: String::new(),
+            flc2: String::new(),
+            clock: Clock::Lockstep,
+            medium: MediumMode::Relay,
+            ideal_sensing: true,
+        }
+    }
+
+    fn truth(x: f32, rejected: u64) -> Truth {
+        let robot = |y: f32| TrueRobot {
+            position: Vec2::new(x, y),
+            velocity: Vec2::new(1.0, 0.0),
+            lost: false,
+            commanded: Vec2::new(1.0, 0.0),
+            fallback: false,
+            nearest: None,
+            belief_error: None,
+        };
+        Truth {
+            robots: vec![robot(0.0), robot(5.0)],
+            movers: Vec::new(),
+            rejected_messages: rejected,
+            rejoined: 0,
+            refused_claimants: 0,
+            clamped_commands: 0,
+            ignored_commands: 0,
+        }
+    }
+
+    #[test]
+    fn ticks_are_tallied_once_in_order_and_gaps_are_counted_missed() {
+        let mut observation = Observation::new(setup(), Settings::default());
+        let now = Instant::now();
+        let bodies = observation
+            .take(0, &truth(0.0, 0), now)
+            .expect("tick 0 is news")
+            .to_vec();
+        assert_eq!(bodies[1].position, Vec2::new(0.0, 5.0));
+        assert!(observation.take(0, &truth(0.0, 0), now).is_none(), "tallied already");
+        // Ticks 1 and 2 never came.
+        assert!(observation.take(3, &truth(1.5, 7), now).is_some());
+        assert_eq!((observation.next_tick, observation.missed_truths), (4, 2));
+        let (_, _, report) = observation.report(1);
+        let json: serde_json::Value = serde_json::from_str(&report.to_json()).unwrap();
+        // The world's count as of its last Truth, plus the observer's own.
+        assert_eq!(json["rejected_messages"], 8);
+        assert_eq!(json["collisions"]["total"], 0);
     }
 }
