@@ -166,11 +166,6 @@ impl Brain {
         })
     }
 
-    /// The run's Setup.
-    pub fn setup(&self) -> &Setup {
-        &self.setup
-    }
-
     /// Whether a Sense of `tick` is news: past the last tick decided, and newer than the one
     /// under way (in realtime, a newer Sense replaces a tick not yet decided).
     pub fn wants_sense(&self, tick: u64) -> bool {

@@ -3,10 +3,15 @@
 //! processes run (`roles::observer::observe`, `roles::world::serve`, `roles::agent::drive`).
 //! What differs from a process swarm is only the transport: in lockstep it gives the same
 //! trace, and a test runs a whole swarm this way in a fraction of a second.
+//!
+//! Threads cannot be killed as processes can: a world that fails is followed by the launcher's
+//! Stop, but an observer that fails (its trace file cannot be written, say) only says so once
+//! the world has run its course, and so does a robot whose thread would not start (the world
+//! waits its join timeout for it).
 
 use std::sync::mpsc;
 use std::thread;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use observer::report::Report;
 use proto::inproc::Network;
@@ -19,6 +24,12 @@ use crate::roles;
 use crate::roles::agent::AgentError;
 use crate::roles::observer::ObserverError;
 use crate::roles::world::WorldError;
+
+/// After a world that failed, how long the launcher repeats its Stop for the other roles.
+const STOP_PATIENCE: Duration = Duration::from_secs(10);
+
+/// How often it repeats it.
+const STOP_REPEAT: Duration = Duration::from_millis(100);
 
 /// Why a swarm of threads could not run, or failed.
 #[derive(Debug, thiserror::Error)]
@@ -106,15 +117,28 @@ pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, ThreadsErro
         }
         let world = join("world", world).and_then(|outcome| Ok(outcome?));
         if let Err(error) = &world {
-            // A world that failed before it ticked told no one to stop: the launcher does.
+            // A world that failed before it ticked told no one to stop: the launcher does, until
+            // every agent and the observer have ended (one not listening yet would miss a
+            // single Stop: the transport keeps no Control for latecomers).
             let mut launcher = link(Peer::Launcher)();
             let stop = Message::Control(Control {
                 kind: ControlKind::Stop,
                 reason: format!("the world failed: {error}"),
             });
-            launcher
-                .advertise(Topic::Control)
-                .and_then(|control| launcher.send(control, 0, &stop))?;
+            let deadline = Instant::now() + STOP_PATIENCE;
+            match launcher.advertise(Topic::Control) {
+                Ok(control) => {
+                    while !(observer.is_finished() && agents.iter().all(|agent| agent.is_finished()))
+                        && Instant::now() < deadline
+                    {
+                        if let Err(error) = launcher.send(control, 0, &stop) {
+                            tracing::warn!("cannot tell the roles to stop: {error}");
+                        }
+                        thread::sleep(STOP_REPEAT);
+                    }
+                }
+                Err(error) => tracing::warn!("cannot tell the roles to stop: {error}"),
+            }
         }
         let agents = agents
             .into_iter()

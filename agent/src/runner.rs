@@ -1,13 +1,15 @@
 //! An in-process runner: a whole scenario stepped in one process with a policy (ORCA or
 //! ORCA-FL), no transport, no noise. Every robot decides from the same states, then all move
 //! together, as in RVO2's `doStep` and as the lockstep swarm does. It uses the same cores as
-//! the processes (`orca`, `policy`, `goal`, and the world's own state machine `world::sim`),
-//! so it is the reference the swarm is tested against, and what the benchmarks time.
+//! the processes (`orca`, `policy`, `goal`, and the world's own state machine `world::simulation`),
+//! so it is the reference the swarm is tested against, and what the benchmarks time. Its
+//! robots' velocities go through the world's rules as the processes' Commands do: cut to the
+//! speed limit past its rounding tolerance, and a non-finite one refused (the last holds).
 
 use glam::Vec2;
 use world::physics::Body;
 use world::scenario::{Prediction, Scenario};
-use world::sim::{Order, Sim};
+use world::simulation::{Order, Simulation};
 
 use crate::decide::{Choice, Decider, PerceivedMover, Rules};
 use crate::orca::{Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet};
@@ -41,8 +43,8 @@ pub struct Runner {
     previous_velocities: Vec<Vec2>,
     obstacles: ObstacleSet,
     /// The world: the robots' true states, the movers.
-    sim: Sim,
-    /// The robots' true states, as of the last step (kept beside `sim` so that a step reads
+    simulation: Simulation,
+    /// The robots' true states, as of the last step (kept beside `simulation` so that a step reads
     /// them without a pass through it).
     bodies: Vec<Body>,
     tick: u64,
@@ -73,7 +75,7 @@ impl Runner {
     pub fn with_policy(scenario: &Scenario, policy: Policy) -> Self {
         let obstacles = ObstacleSet::new(scenario.obstacle_polygons().iter().map(Vec::as_slice));
         // No noise: every robot knows every state of this very step.
-        let sim = Sim::new(scenario, true);
+        let simulation = Simulation::new(scenario, true);
         // A third of the widest neighbour distance: small enough that a crowded query skips
         // most cells once its nearest are found, large enough that a sparse one visits few.
         let limits = scenario.all_neighbor_limits();
@@ -86,8 +88,8 @@ impl Runner {
             previous_velocities: vec![Vec2::ZERO; scenario.robots.len()],
             motions: Vec::new(),
             obstacles,
-            bodies: sim.bodies().collect(),
-            sim,
+            bodies: simulation.bodies().collect(),
+            simulation,
             tick: 0,
             last_step: Vec::with_capacity(scenario.robots.len()),
             fallbacks: 0,
@@ -125,14 +127,14 @@ impl Runner {
 
     /// Overrides the robots' states (for tests that start from a given state).
     pub fn set_bodies(&mut self, bodies: &[Body]) {
-        self.sim.set_bodies(bodies);
+        self.simulation.set_bodies(bodies);
         self.bodies.clear();
-        self.bodies.extend(self.sim.bodies());
+        self.bodies.extend(self.simulation.bodies());
     }
 
     /// The movers' states now.
     pub fn movers(&self) -> &[Body] {
-        self.sim.movers()
+        self.simulation.movers()
     }
 
     /// What every robot knew and chose in the last step.
@@ -147,7 +149,7 @@ impl Runner {
 
     /// Whether every robot has arrived (`RobotSpec::has_arrived`, as the world judges it).
     pub fn all_arrived(&self) -> bool {
-        self.sim.all_arrived()
+        self.simulation.all_arrived()
     }
 
     /// Whether the run is over: everyone arrived, or `max_steps` reached.
@@ -188,7 +190,7 @@ impl Runner {
                 .scenario
                 .movers
                 .iter()
-                .zip(self.sim.movers())
+                .zip(self.simulation.movers())
                 .filter_map(|(mover, mover_body)| {
                     let radius = mover.shape.bounding_radius();
                     (mover_body.position.distance(body.position) - radius <= sensing_range).then_some(PerceivedMover {
@@ -227,11 +229,11 @@ impl Runner {
             *previous = body.velocity;
         }
         let last_step = &self.last_step;
-        self.sim
+        self.simulation
             .apply(|id| Some(Order::velocity(last_step[id].chosen)), u32::MAX, |_| {});
-        self.sim.integrate();
+        self.simulation.integrate();
         self.bodies.clear();
-        self.bodies.extend(self.sim.bodies());
+        self.bodies.extend(self.simulation.bodies());
         self.tick += 1;
     }
 

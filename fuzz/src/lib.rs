@@ -203,7 +203,6 @@ fn messages() -> Vec<(Peer, Message)> {
     ]
 }
 
-/// The seeds of `target`: those of `dir` (one file each), else the built-in ones.
 /// Why a corpus could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum CorpusError {
@@ -215,6 +214,7 @@ pub enum CorpusError {
     Empty(PathBuf),
 }
 
+/// The seeds of `target`: those of `dir` (one file each), else the built-in ones.
 pub fn corpus(target: Target, dir: Option<&Path>) -> Result<Vec<Vec<u8>>, CorpusError> {
     let Some(dir) = dir else {
         return Ok(seeds(target));

@@ -661,7 +661,7 @@ impl Rejections {
     }
 }
 
-fn is_power_of_ten(mut count: u64) -> bool {
+pub(crate) fn is_power_of_ten(mut count: u64) -> bool {
     while count >= 10 && count.is_multiple_of(10) {
         count /= 10;
     }

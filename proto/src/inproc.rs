@@ -1,12 +1,12 @@
 //! Channels inside one process: the reference backend for tests and the in-process swarm.
 //! A [`Network`] is one run; every [`Endpoint`] connected to it is one peer.
 
-use std::collections::VecDeque;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use crate::batch::Batch;
 use crate::message::Peer;
+use crate::queue::PerSender;
 use crate::transport::{
     OpenError, PublisherId, ReceiveError, SendError, Sizing, SubscriberId, Subscription, Topic, Transport, WaitError,
     may_publish,
@@ -43,7 +43,7 @@ struct Queue {
     /// Unsubscribed: nothing more is queued here.
     closed: bool,
     /// Per sender topic, so that one flooding sender cannot push out another's payloads.
-    payloads: VecDeque<(Topic, Vec<u8>)>,
+    payloads: PerSender<Topic>,
 }
 
 struct PeerEntry {
@@ -122,11 +122,11 @@ impl Transport for Endpoint {
 
     fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError> {
         let mut state = lock(&self.shared);
-        let mut payloads = VecDeque::new();
+        let mut payloads = PerSender::new(state.sizing.map_or(16, |sizing| sizing.queue));
         if subscription == Subscription::Setup
             && let Some(setup) = &state.setup
         {
-            payloads.push_back((Topic::Setup, setup.clone()));
+            payloads.push(Topic::Setup, setup.clone());
         }
         state.subscribers.push(Queue {
             endpoint: self.index,
@@ -148,7 +148,6 @@ impl Transport for Endpoint {
             _ => None,
         };
         let mut state = lock(&self.shared);
-        let queue_limit = state.sizing.map_or(16, |sizing| sizing.queue.max(1));
         if topic == Topic::Setup {
             state.setup = Some(payload.to_vec());
         }
@@ -166,15 +165,7 @@ impl Transport for Endpoint {
                 },
                 _ => payload,
             };
-            // Keep at most `queue_limit` per sender topic: the oldest goes first, as in a
-            // shared-memory queue with overflow.
-            let from_this = queue.payloads.iter().filter(|(from, _)| *from == topic).count();
-            if from_this >= queue_limit
-                && let Some(oldest) = queue.payloads.iter().position(|(from, _)| *from == topic)
-            {
-                queue.payloads.remove(oldest);
-            }
-            queue.payloads.push_back((topic, payload.to_vec()));
+            queue.payloads.push(topic, payload.to_vec());
         }
         state.generation += 1;
         drop(state);
@@ -189,7 +180,7 @@ impl Transport for Endpoint {
             .copied()
             .flatten()
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
-        let payloads = std::mem::take(&mut lock(&self.shared).subscribers[queue_index].payloads);
+        let payloads = lock(&self.shared).subscribers[queue_index].payloads.take();
         let count = payloads.len();
         for (_, payload) in &payloads {
             deliver(payload);

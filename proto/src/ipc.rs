@@ -40,6 +40,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::batch::Batch;
@@ -495,7 +499,7 @@ impl Endpoint {
                 .open_or_create();
             match result {
                 Ok(service) => break service,
-                Err(error) if Instant::now() < deadline && is_transient(&format!("{error:?}")) => {
+                Err(error) if Instant::now() < deadline && pubsub_is_transient(&error) => {
                     std::thread::sleep(Duration::from_millis(5));
                 }
                 Err(error) => return Err(backend_error(format!("service {}", name.as_str()), error)),
@@ -518,7 +522,7 @@ impl Endpoint {
                 .open_or_create();
             match result {
                 Ok(service) => break service,
-                Err(error) if Instant::now() < deadline && is_transient(&format!("{error:?}")) => {
+                Err(error) if Instant::now() < deadline && event_is_transient(&error) => {
                     std::thread::sleep(Duration::from_millis(5));
                 }
                 Err(error) => return Err(backend_error(format!("event service {}", name.as_str()), error)),
@@ -604,24 +608,56 @@ impl Endpoint {
     }
 }
 
-/// Errors of a service that is being created or removed by another process at this moment.
-fn is_transient(error: &str) -> bool {
-    [
-        "IsBeingCreatedByAnotherInstance",
-        "InternalFailure",
-        "DoesNotExist",
-        "AlreadyExists",
-        "ServiceInCorruptedState",
-        "HangsInCreation",
-    ]
-    .iter()
-    .any(|name| error.contains(name))
+/// Whether opening or creating a publish-subscribe service failed only because another
+/// process of the run is creating it (or a crashed one left it half-made, which
+/// `open_or_create` repairs) at this moment: tried again until the deadline. Matched by
+/// variant, so that an iceoryx2 upgrade that renames one fails to compile here.
+fn pubsub_is_transient(error: &PublishSubscribeOpenOrCreateError) -> bool {
+    match error {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(open) => matches!(
+            open,
+            PublishSubscribeOpenError::DoesNotExist
+                | PublishSubscribeOpenError::InternalFailure
+                | PublishSubscribeOpenError::ServiceInCorruptedState
+                | PublishSubscribeOpenError::HangsInCreation
+        ),
+        PublishSubscribeOpenOrCreateError::PublishSubscribeCreateError(create) => matches!(
+            create,
+            PublishSubscribeCreateError::AlreadyExists
+                | PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance
+                | PublishSubscribeCreateError::InternalFailure
+                | PublishSubscribeCreateError::ServiceInCorruptedState
+                | PublishSubscribeCreateError::HangsInCreation
+        ),
+        PublishSubscribeOpenOrCreateError::SystemInFlux => true,
+    }
+}
+
+/// [`pubsub_is_transient`] for the event service of a channel.
+fn event_is_transient(error: &EventOpenOrCreateError) -> bool {
+    match error {
+        EventOpenOrCreateError::EventOpenError(open) => matches!(
+            open,
+            EventOpenError::DoesNotExist
+                | EventOpenError::InternalFailure
+                | EventOpenError::ServiceInCorruptedState
+                | EventOpenError::HangsInCreation
+        ),
+        EventOpenOrCreateError::EventCreateError(create) => matches!(
+            create,
+            EventCreateError::AlreadyExists
+                | EventCreateError::IsBeingCreatedByAnotherInstance
+                | EventCreateError::InternalFailure
+                | EventCreateError::ServiceInCorruptedState
+        ),
+        EventOpenOrCreateError::SystemInFlux => true,
+    }
 }
 
 /// Connects `peer` to `run`. Every peer of the run must pass the same `sizing`.
 pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, OpenError> {
     quiet_logs();
-    raise_file_limit();
+    crate::transport::raise_open_files_limit();
     let config = run_config()?;
     let name = NodeName::new(&node_name(run, peer)).map_err(|error| backend_error("node name", error))?;
     let node = NodeBuilder::new()
@@ -656,22 +692,6 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
 fn quiet_logs() {
     static LOG_LEVEL: std::sync::Once = std::sync::Once::new();
     LOG_LEVEL.call_once(|| set_log_level_from_env_or(LogLevel::Error));
-}
-
-/// The world holds several descriptors per agent (sockets of listeners and notifiers):
-/// raise the soft limit of open files to the hard limit.
-fn raise_file_limit() {
-    // SAFETY: getrlimit/setrlimit only read and write the struct passed.
-    unsafe {
-        let mut limit = libc::rlimit {
-            rlim_cur: 0,
-            rlim_max: 0,
-        };
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) == 0 && limit.rlim_cur < limit.rlim_max {
-            limit.rlim_cur = limit.rlim_max;
-            libc::setrlimit(libc::RLIMIT_NOFILE, &limit);
-        }
-    }
 }
 
 impl Transport for Endpoint {

@@ -15,6 +15,7 @@ pub mod inproc;
 pub mod ipc;
 pub mod medium;
 pub mod message;
+mod queue;
 pub mod secure;
 pub mod transport;
 pub mod zenoh;

@@ -236,8 +236,8 @@ pub struct Frame {
     pub broadcasts: Vec<Broadcast>,
 }
 
-pub use world::sim::Share;
-use world::sim::{Driven, Order, Sensed};
+pub use world::simulation::Share;
+use world::simulation::{Driven, Order, Sensed};
 
 /// The velocity a robot chose for this tick, and how it came to it (for the observer's
 /// diagnosis of collisions; the world passes it on in Truth).
@@ -281,7 +281,7 @@ impl TrueRobot {
             position: robot.body.position,
             velocity: robot.body.velocity,
             lost: robot.lost,
-            // A lost robot's order is a bare zero (`Sim::declare_lost`).
+            // A lost robot's order is a bare zero (`Simulation::declare_lost`).
             commanded: robot.order.velocity,
             fallback: robot.order.fallback,
             nearest: robot.order.nearest,

@@ -276,3 +276,39 @@ pub fn may_publish(peer: Peer, topic: Topic) -> bool {
         _ => false,
     }
 }
+
+/// Raises the soft limit on open files to the hard limit, once per process (the world holds
+/// several descriptors per agent, on every backend); a failure is logged, not fatal (a small
+/// run needs few files).
+pub(crate) fn raise_open_files_limit() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        #[cfg(unix)]
+        {
+            let mut limit = libc::rlimit {
+                rlim_cur: 0,
+                rlim_max: 0,
+            };
+            // SAFETY: getrlimit writes into the struct it is given, which outlives the call.
+            if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) } != 0 {
+                tracing::warn!("cannot read the open files limit: {}", std::io::Error::last_os_error());
+                return;
+            }
+            if limit.rlim_cur < limit.rlim_max {
+                let wanted = libc::rlimit {
+                    rlim_cur: limit.rlim_max,
+                    rlim_max: limit.rlim_max,
+                };
+                // SAFETY: setrlimit only reads the struct it is given.
+                if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &wanted) } != 0 {
+                    tracing::warn!(
+                        "cannot raise the open files limit from {} to {}: {}",
+                        limit.rlim_cur,
+                        limit.rlim_max,
+                        std::io::Error::last_os_error()
+                    );
+                }
+            }
+        }
+    });
+}

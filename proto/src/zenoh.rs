@@ -9,8 +9,8 @@
 //! - direct medium: robots hear each other's States, so gossip is on: the world tells every
 //!   peer of the others, and they connect to each other (a full mesh). Opening a session
 //!   waits for the peers it connects to explicitly; those gossip tells of connect a moment
-//!   later, so robot-to-robot traffic can miss the first instants of a run: start ticking
-//!   after a handshake (the world's Start), not right after connecting.
+//!   later, so robot-to-robot traffic can miss the first instants of a run: the world ticks
+//!   only once every robot has said it is ready, not right after connecting.
 //!
 //! # Key space
 //!
@@ -129,7 +129,7 @@
 //! arrives.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard, Once};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use zenoh::Wait;
@@ -145,6 +145,7 @@ use zenoh::sample::{Locality, Sample, SampleKind};
 use crate::batch::Batch;
 use crate::codec::{DEFAULT_MAX_PAYLOAD, MAX_ROBOTS, RunId};
 use crate::message::{MessageKind, Peer};
+use crate::queue::PerSender;
 use crate::transport::{
     OpenError, PublisherId, ReceiveError, SendError, Sizing, SubscriberId, Subscription, Topic, Transport, WaitError,
     may_publish,
@@ -211,7 +212,7 @@ pub struct ZenohOptions {
 /// Also raises this process's soft limit on open files to the hard limit (once): the world of
 /// a large run holds a TCP connection to every peer (and in a direct run, every peer does).
 pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<Endpoint, OpenError> {
-    raise_open_files_limit();
+    crate::transport::raise_open_files_limit();
     let config = session_config(peer, sizing, options)?;
     let session = zenoh::open(config)
         .wait()
@@ -638,9 +639,7 @@ struct Queue {
     subscription: Subscription,
     /// Unsubscribed: nothing more is queued here, and `take` knows it no more.
     closed: bool,
-    payloads: VecDeque<(Sender, Vec<u8>)>,
-    /// How many of `payloads` each sender has.
-    held: HashMap<Sender, usize>,
+    payloads: PerSender<Sender>,
     /// The last Setup received (Setup subscriptions only), to drop the same one arriving twice.
     last_setup: Option<Vec<u8>>,
 }
@@ -667,11 +666,11 @@ impl Inbox {
 
     fn add_queue(&self, subscription: Subscription) -> usize {
         let mut state = lock(&self.state);
+        let limit = state.limit;
         state.queues.push(Queue {
             subscription,
             closed: false,
-            payloads: VecDeque::new(),
-            held: HashMap::new(),
+            payloads: PerSender::new(limit),
             last_setup: None,
         });
         state.queues.len() - 1
@@ -689,14 +688,9 @@ impl Inbox {
             }
             queue.last_setup = Some(payload.to_vec());
         }
-        let held = queue.held.entry(sender).or_insert(0);
-        if *held >= state.limit
-            && let Some(oldest) = queue.payloads.iter().position(|(from, _)| *from == sender)
-        {
-            queue.payloads.remove(oldest);
-            *held -= 1;
+        if queue.payloads.push(sender, payload.to_vec()) {
             state.overflowed += 1;
-            if is_power_of_ten(state.overflowed) {
+            if crate::codec::is_power_of_ten(state.overflowed) {
                 tracing::warn!(
                     "zenoh: {} payloads dropped so far, their subscriber's queue full ({} per sender)",
                     state.overflowed,
@@ -704,8 +698,6 @@ impl Inbox {
                 );
             }
         }
-        *held += 1;
-        queue.payloads.push_back((sender, payload.to_vec()));
         drop(guard);
         self.changed.notify_all();
     }
@@ -714,7 +706,6 @@ impl Inbox {
         if let Some(queue) = lock(&self.state).queues.get_mut(queue) {
             queue.closed = true;
             queue.payloads.clear();
-            queue.held.clear();
         }
     }
 
@@ -729,7 +720,7 @@ impl Inbox {
     fn stray(&self, key: &str) {
         let mut state = lock(&self.state);
         state.strays += 1;
-        if is_power_of_ten(state.strays) {
+        if crate::codec::is_power_of_ten(state.strays) {
             tracing::warn!(
                 "zenoh: {} samples on keys not of this run's senders dropped so far, such as {key}",
                 state.strays
@@ -740,8 +731,7 @@ impl Inbox {
     fn take(&self, queue: usize) -> Option<VecDeque<(Sender, Vec<u8>)>> {
         let mut state = lock(&self.state);
         let queue = state.queues.get_mut(queue).filter(|queue| !queue.closed)?;
-        queue.held.clear();
-        Some(std::mem::take(&mut queue.payloads))
+        Some(queue.payloads.take())
     }
 
     fn depart(&self, peer: Peer) {
@@ -773,13 +763,6 @@ impl Inbox {
                 .0;
         }
     }
-}
-
-fn is_power_of_ten(mut count: u64) -> bool {
-    while count >= 10 && count.is_multiple_of(10) {
-        count /= 10;
-    }
-    count == 1
 }
 
 /// `world`, `robot/3`, `observer`, `launcher`.
@@ -1062,44 +1045,6 @@ fn process_nonce() -> u64 {
     let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
     hasher.write_u32(std::process::id());
     hasher.finish()
-}
-
-/// Raises the soft limit on open files to the hard limit, once per process; a failure is
-/// logged, not fatal (a small run needs few files).
-fn raise_open_files_limit() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        #[cfg(unix)]
-        {
-            let mut limit = libc::rlimit {
-                rlim_cur: 0,
-                rlim_max: 0,
-            };
-            // SAFETY: getrlimit writes into the struct it is given, which outlives the call.
-            if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut limit) } != 0 {
-                tracing::warn!(
-                    "zenoh: cannot read the open files limit: {}",
-                    std::io::Error::last_os_error()
-                );
-                return;
-            }
-            if limit.rlim_cur < limit.rlim_max {
-                let wanted = libc::rlimit {
-                    rlim_cur: limit.rlim_max,
-                    rlim_max: limit.rlim_max,
-                };
-                // SAFETY: setrlimit only reads the struct it is given.
-                if unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &wanted) } != 0 {
-                    tracing::warn!(
-                        "zenoh: cannot raise the open files limit from {} to {}: {}",
-                        limit.rlim_cur,
-                        limit.rlim_max,
-                        std::io::Error::last_os_error()
-                    );
-                }
-            }
-        }
-    });
 }
 
 #[cfg(test)]

@@ -63,6 +63,7 @@ pub fn run(
     outputs: &OutputArgs,
     ready: impl FnOnce(),
 ) -> Result<Report, ObserverError> {
+    // Bad settings are an error before connecting, not after.
     outputs.settings()?;
     let link = Link::connect(link_args, Peer::Observer, sizing)?;
     observe(link, outputs, link_args.world_silence(), ready)

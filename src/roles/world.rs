@@ -1,4 +1,4 @@
-//! The world process: the run's clock and its medium, over `world::sim` (the robots' true
+//! The world process: the run's clock and its medium, over `world::simulation` (the robots' true
 //! states, their orders, sensing, who is lost) and `world::claims` (which agent process drives
 //! which robot). What is here is what needs the link and the wall clock: waiting for the robots
 //! within a tick, noticing departed processes, the Stop, the heartbeat.
@@ -13,7 +13,7 @@ use proto::message::{
 use proto::transport::WaitError;
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
 use world::presence::{Presence, Verdict};
-use world::sim::{self, Event, Sim};
+use world::simulation::{self, Event, Simulation};
 
 use crate::link::{Link, LinkError};
 use crate::options::{ArgsError, LinkArgs, RunArgs, SensingArg};
@@ -104,7 +104,7 @@ enum Wanted {
 
 struct World {
     link: Link,
-    sim: Sim,
+    simulation: Simulation,
     clock: Clock,
     sense: PublisherId,
     frame: Option<PublisherId>,
@@ -168,7 +168,7 @@ pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
 
     let robot_count = scenario.robots.len();
     let mut world = World {
-        sim: Sim::new(&scenario, args.sensing == SensingArg::Ideal),
+        simulation: Simulation::new(&scenario, args.sensing == SensingArg::Ideal),
         clock: args.clock(),
         link,
         sense,
@@ -204,7 +204,7 @@ impl World {
         // Messages are read and dropped from now on, and claim nothing.
         self.presence.close();
         let deadline = Instant::now() + STOP_LINGER;
-        let mut listeners: Vec<Peer> = self.sim.live().map(|id| Peer::Robot(id as u32)).collect();
+        let mut listeners: Vec<Peer> = self.simulation.live().map(|id| Peer::Robot(id as u32)).collect();
         listeners.push(Peer::Observer);
         loop {
             let _ = self.link.send(self.control, last_tick, &stop);
@@ -235,13 +235,13 @@ impl World {
         self.publish_truth(0)?;
         let mut tick = 0;
         let ending = loop {
-            if self.sim.live().next().is_none() {
+            if self.simulation.live().next().is_none() {
                 break Ending::AllLost;
             }
-            if self.sim.all_arrived() {
+            if self.simulation.all_arrived() {
                 break Ending::AllArrived;
             }
-            if tick >= self.sim.scenario().max_steps {
+            if tick >= self.simulation.scenario().max_steps {
                 break Ending::MaxSteps;
             }
             tick += 1;
@@ -249,7 +249,7 @@ impl World {
                 Clock::Lockstep => self.lockstep_tick(tick)?,
                 Clock::Realtime { speed } => self.realtime_tick(tick, speed)?,
             }
-            self.sim.integrate();
+            self.simulation.integrate();
             self.publish_truth(tick)?;
         };
         if ending == Ending::AllLost {
@@ -258,7 +258,7 @@ impl World {
         Ok(Outcome {
             steps: tick,
             ending,
-            lost: self.sim.lost().map(|id| id as u32).collect(),
+            lost: self.simulation.lost().map(|id| id as u32).collect(),
             rejected: self.link.rejected(),
         })
     }
@@ -267,7 +267,7 @@ impl World {
     /// not within `timeout` start lost.
     fn join(&mut self, timeout: Duration) -> Result<(), WorldError> {
         let deadline = Instant::now() + timeout;
-        let mut joined = vec![false; self.sim.robots().len()];
+        let mut joined = vec![false; self.simulation.robots().len()];
         while joined.contains(&false) && Instant::now() < deadline {
             self.wait(Duration::from_millis(100))?;
             // A robot is ready when its Command of tick 0 comes.
@@ -281,9 +281,9 @@ impl World {
         }
         for (id, _) in joined.iter().enumerate().filter(|(_, joined)| !**joined) {
             tracing::warn!("robot {id} did not join within {timeout:?}: lost");
-            self.sim.declare_lost(id);
+            self.simulation.declare_lost(id);
         }
-        if self.sim.live().next().is_none() {
+        if self.simulation.live().next().is_none() {
             return Err(WorldError::NoneJoined(timeout));
         }
         // Who is there now: departures are told against this (and one seen already counts).
@@ -314,22 +314,22 @@ impl World {
     }
 
     fn send_senses(&mut self, tick: u64) -> Result<(), WorldError> {
-        let mut lost = LostSet::new(self.sim.robots().len());
-        for id in self.sim.lost() {
+        let mut lost = LostSet::new(self.simulation.robots().len());
+        for id in self.simulation.lost() {
             lost.insert(id as u32);
         }
         let senses: Vec<(u32, Message)> = self
-            .sim
+            .simulation
             .sense()
             .into_iter()
             .map(|sensed| (sensed.robot, Message::Sense(Sense::of(sensed, lost.clone()))))
             .collect();
         self.link
-            .send_batch(self.sense, tick, self.sim.robots().len(), &senses)?;
+            .send_batch(self.sense, tick, self.simulation.robots().len(), &senses)?;
         // Ticking is saying it is alive (the observer gets the tick's Truth): no heartbeat
         // wakes the agents while ticks come. Except that a lost robot's agent, which may still
         // be there, gets no Sense: then the heartbeat goes on.
-        if self.sim.lost().next().is_none() {
+        if self.simulation.lost().next().is_none() {
             self.last_spoke = Instant::now();
         }
         // A tick that never waits must still say it.
@@ -387,10 +387,10 @@ impl World {
                 uplink.commands.insert(command.robot, command);
             }
         }
-        if ignored > 0 && self.sim.ignored_orders() == 0 {
+        if ignored > 0 && self.simulation.ignored_orders() == 0 {
             tracing::warn!("ignored a Command for another tick than {tick} (counted in the report)");
         }
-        self.sim.count_ignored(ignored);
+        self.simulation.count_ignored(ignored);
         Ok(())
     }
 
@@ -399,7 +399,7 @@ impl World {
     /// second process claiming a driven robot is told it is refused.
     fn admit(&mut self, robot: u32, incarnation: u32) -> bool {
         let id = robot as usize;
-        let Some(lost) = self.sim.robots().get(id).map(|robot| robot.lost) else {
+        let Some(lost) = self.simulation.robots().get(id).map(|robot| robot.lost) else {
             return false;
         };
         if self.presence.should_look(id, incarnation, lost) {
@@ -410,7 +410,7 @@ impl World {
         let tell = match self.presence.admit(id, incarnation, lost, Instant::now()) {
             Verdict::Act => return true,
             Verdict::Reclaimed => {
-                self.sim.reclaim(id);
+                self.simulation.reclaim(id);
                 tracing::warn!(
                     "robot {id} is taken back by an agent (process {incarnation:08x}): it goes on from where it stopped"
                 );
@@ -452,10 +452,15 @@ impl World {
                 Wanted::Commands => uplink.commands.contains_key(&id),
             };
             // A robot reported gone that speaks was not gone (a transport's report can flap).
-            for id in self.sim.live().filter(|&id| spoke(id as u32)).collect::<Vec<_>>() {
+            for id in self
+                .simulation
+                .live()
+                .filter(|&id| spoke(id as u32))
+                .collect::<Vec<_>>()
+            {
                 self.presence.spoke(id);
             }
-            if self.sim.expected().all(|id| spoke(id as u32)) {
+            if self.simulation.expected().all(|id| spoke(id as u32)) {
                 return Ok(());
             }
             let now = Instant::now();
@@ -468,7 +473,7 @@ impl World {
                 self.note_departures(now);
             }
             self.confirm_departures(now, spoke);
-            if self.sim.expected().all(|id| spoke(id as u32)) {
+            if self.simulation.expected().all(|id| spoke(id as u32)) {
                 return Ok(());
             }
             self.wait((deadline - now).min(DEPARTURE_CHECK))?;
@@ -508,7 +513,7 @@ impl World {
     }
 
     fn declare_lost(&mut self, id: usize, why: &str) {
-        if self.sim.declare_lost(id) {
+        if self.simulation.declare_lost(id) {
             tracing::warn!("robot {id} is lost: {why}; it stops and stays as an obstacle");
         }
     }
@@ -531,13 +536,17 @@ impl World {
             self.gather(tick, &mut uplink, Wanted::States)?;
             // Lockstep only: in realtime a State may be of an older tick, and the error would
             // count its age.
-            self.sim
+            self.simulation
                 .note_belief_errors(uplink.states.values().map(|state| (state.robot, state.position)));
             // States that come later missed the Frame: they are read and dropped.
             self.relay(tick, std::mem::take(&mut uplink.states))?;
         }
         self.gather(tick, &mut uplink, Wanted::Commands)?;
-        self.apply_commands(&uplink.commands, sim::lost_after_missed(None), "it missed its commands");
+        self.apply_commands(
+            &uplink.commands,
+            simulation::lost_after_missed(None),
+            "it missed its commands",
+        );
         Ok(())
     }
 
@@ -545,7 +554,7 @@ impl World {
     /// middle with the broadcasts that came, and the robots' newest commands act at its end.
     fn realtime_tick(&mut self, tick: u64, speed: f32) -> Result<(), WorldError> {
         let start = Instant::now();
-        let period = crate::options::realtime_period(self.sim.scenario().dt, speed)?;
+        let period = crate::options::realtime_period(self.simulation.scenario().dt, speed)?;
         self.send_senses(tick)?;
         // The newest of each robot, whatever its tick: in real time, late is still news.
         let mut uplink = Uplink::default();
@@ -565,7 +574,7 @@ impl World {
         }
         let commands = uplink.commands;
         // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
-        let silent_ticks = sim::lost_after_missed(Some(period.as_secs_f64()));
+        let silent_ticks = simulation::lost_after_missed(Some(period.as_secs_f64()));
         self.apply_commands(&commands, silent_ticks, "no command for a second");
         let now = Instant::now();
         if tick.is_multiple_of(10) {
@@ -578,13 +587,13 @@ impl World {
         Ok(())
     }
 
-    /// Makes each expected robot's Command of the tick the one it acts on (`world::sim`); a
+    /// Makes each expected robot's Command of the tick the one it acts on (`world::simulation`); a
     /// robot lost for missing `lost_after` in a row is lost because `why`.
     fn apply_commands(&mut self, commands: &BTreeMap<u32, Command>, lost_after: u32, why: &str) {
         let mut lost = Vec::new();
-        let mut clamped = self.sim.clamped_orders();
+        let mut clamped = self.simulation.clamped_orders();
         let order_of = |id: usize| commands.get(&(id as u32)).map(Command::order);
-        self.sim.apply(order_of, lost_after, |event| match event {
+        self.simulation.apply(order_of, lost_after, |event| match event {
             Event::Clamped { robot, speed, limit } => {
                 if clamped == 0 {
                     tracing::warn!(
@@ -604,9 +613,9 @@ impl World {
 
     fn publish_truth(&mut self, tick: u64) -> Result<(), WorldError> {
         let truth = Truth {
-            robots: self.sim.robots().iter().map(TrueRobot::of).collect(),
+            robots: self.simulation.robots().iter().map(TrueRobot::of).collect(),
             movers: self
-                .sim
+                .simulation
                 .movers()
                 .iter()
                 .map(|body| TrueMover {
@@ -617,8 +626,8 @@ impl World {
             rejected_messages: self.link.rejected(),
             rejoined: self.presence.rejoined(),
             refused_claimants: self.presence.refused(),
-            clamped_commands: self.sim.clamped_orders(),
-            ignored_commands: self.sim.ignored_orders(),
+            clamped_commands: self.simulation.clamped_orders(),
+            ignored_commands: self.simulation.ignored_orders(),
         };
         Ok(self.link.send(self.truth, tick, &Message::Truth(truth))?)
     }

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A hostile zenoh client against a secured orca-swarm run (eclipse-zenoh 1.10).
 
-Driven by the integration tests (tests/tests.rs, module `secured`); prints one JSON object of
+Driven by the integration tests (tests/secured.rs); prints one JSON object of
 what it saw and did on stdout.
 
   strangers DIR FOREIGN_DIR PORT

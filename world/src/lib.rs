@@ -1,7 +1,7 @@
 //! The world's side of orca-swarm: scenarios ([`scenario`]), the physics of robots and moving
 //! obstacles ([`physics`]), the geometry they share ([`geometry`]), what robots sense
 //! ([`sensing`]), which agent process drives which robot ([`claims`]), and the world's state
-//! machine over all of them ([`sim`]).
+//! machine over all of them ([`simulation`]).
 
 pub mod claims;
 pub mod geometry;
@@ -9,4 +9,4 @@ pub mod physics;
 pub mod presence;
 pub mod scenario;
 pub mod sensing;
-pub mod sim;
+pub mod simulation;

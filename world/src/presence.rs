@@ -112,7 +112,8 @@ impl Presence {
     }
 
     /// Whether to tell a refused process so now: at most every [`REFUSAL_REPEAT`], and for
-    /// at most [`MAX_REFUSED`] processes.
+    /// at most [`MAX_REFUSED`] processes (one told already is told again even when that many
+    /// are remembered: the bound is on how many, not on how often).
     fn tell(&mut self, robot: usize, incarnation: u32, now: Instant) -> bool {
         if let Some(&told) = self.told.get(&(robot, incarnation)) {
             if now.saturating_duration_since(told) < REFUSAL_REPEAT {

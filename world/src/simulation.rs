@@ -109,7 +109,7 @@ pub enum Event {
 
 /// The world's state.
 #[derive(Clone, Debug)]
-pub struct Sim {
+pub struct Simulation {
     scenario: Scenario,
     ideal: bool,
     robots: Vec<Driven>,
@@ -120,7 +120,7 @@ pub struct Sim {
     ignored_orders: u64,
 }
 
-impl Sim {
+impl Simulation {
     /// Tick 0: every robot at its start, at rest, none lost. `ideal`: sensing without noise.
     pub fn new(scenario: &Scenario, ideal: bool) -> Self {
         Self {
@@ -386,7 +386,7 @@ mod tests {
         Scenario::from_toml(text, "two.toml").unwrap()
     }
 
-    fn events(sim: &mut Sim, orders: &[Option<Order>], lost_after: u32) -> Vec<Event> {
+    fn events(sim: &mut Simulation, orders: &[Option<Order>], lost_after: u32) -> Vec<Event> {
         let mut seen = Vec::new();
         sim.apply(|id| orders[id], lost_after, |event| seen.push(event));
         seen
@@ -394,7 +394,7 @@ mod tests {
 
     #[test]
     fn an_order_moves_its_robot_and_a_missing_one_holds_the_last() {
-        let mut sim = Sim::new(&two_robots(), true);
+        let mut sim = Simulation::new(&two_robots(), true);
         let forward = Order::velocity(Vec2::new(1.0, 0.0));
         assert!(events(&mut sim, &[Some(forward), Some(Order::velocity(Vec2::ZERO))], 3).is_empty());
         sim.integrate();
@@ -413,7 +413,7 @@ mod tests {
 
     #[test]
     fn a_robot_missing_its_orders_is_lost_and_stops() {
-        let mut sim = Sim::new(&two_robots(), true);
+        let mut sim = Simulation::new(&two_robots(), true);
         events(&mut sim, &[Some(Order::velocity(Vec2::new(1.0, 0.0))), None], 2);
         let seen = events(&mut sim, &[None, None], 2);
         assert!(seen.contains(&Event::Lost { robot: 1 }), "{seen:?}");
@@ -430,7 +430,7 @@ mod tests {
 
     #[test]
     fn orders_past_the_limit_are_cut_and_non_finite_ones_refused() {
-        let mut sim = Sim::new(&two_robots(), true);
+        let mut sim = Simulation::new(&two_robots(), true);
         let seen = events(
             &mut sim,
             &[
@@ -457,7 +457,7 @@ mod tests {
 
     #[test]
     fn arrival_needs_the_goal_and_a_slow_speed() {
-        let mut sim = Sim::new(&two_robots(), true);
+        let mut sim = Simulation::new(&two_robots(), true);
         assert!(!sim.all_arrived(), "robot 0 is 10 m from its goal");
         sim.set_bodies(&[
             Body {
@@ -485,10 +485,10 @@ mod tests {
     fn the_same_seed_senses_the_same_noise() {
         let mut scenario = two_robots();
         scenario.sensing.position_sigma = 0.1;
-        let (mut a, mut b) = (Sim::new(&scenario, false), Sim::new(&scenario, false));
+        let (mut a, mut b) = (Simulation::new(&scenario, false), Simulation::new(&scenario, false));
         assert_eq!(a.sense(), b.sense());
         assert_ne!(a.sense()[0].own.position, Vec2::ZERO, "noise was drawn");
-        assert_eq!(Sim::new(&scenario, true).sense()[0].own.position, Vec2::ZERO);
+        assert_eq!(Simulation::new(&scenario, true).sense()[0].own.position, Vec2::ZERO);
     }
 
     #[test]
