@@ -42,6 +42,12 @@ pub fn admit_velocity(commanded: Vec2, max_speed: f32) -> Admitted {
     if !commanded.is_finite() {
         return Admitted::Refused;
     }
+    // Clearly within the limit, as nearly every command is: f32 suffices (its length squared
+    // errs by a few ulps, far less than the margin). Borderline and larger ones are judged below.
+    let limit = max_speed * (1.0 + SPEED_LIMIT_TOLERANCE);
+    if commanded.length_squared() <= limit * limit * (1.0 - 1e-5) {
+        return Admitted::AsCommanded(commanded);
+    }
     // In f64: the length of a finite f32 vector may overflow f32.
     let speed = f64::from(commanded.x).hypot(f64::from(commanded.y));
     if speed <= f64::from(max_speed) * f64::from(1.0 + SPEED_LIMIT_TOLERANCE) {
@@ -203,6 +209,24 @@ mod tests {
             admit_velocity(Vec2::new(3e38, 0.0), 10.0),
             Admitted::Clamped(Vec2::new(10.0, 0.0))
         );
+    }
+
+    #[test]
+    fn the_quick_test_agrees_with_the_exact_one_at_the_limit() {
+        // Sweep lengths across the limit (and its tolerance): the f32 shortcut never admits
+        // what the exact f64 judgement would cut.
+        for max_speed in [0.5_f32, 2.0, 10.0, 30.0, 1e6] {
+            for step in -2000..=2000 {
+                let length = max_speed * (1.0 + step as f32 * 1e-7);
+                for angle in [0.0_f32, 0.3, 1.1, 2.9] {
+                    let commanded = Vec2::from_angle(angle) * length;
+                    let exact = f64::from(commanded.x).hypot(f64::from(commanded.y))
+                        <= f64::from(max_speed) * f64::from(1.0 + SPEED_LIMIT_TOLERANCE);
+                    let admitted = matches!(admit_velocity(commanded, max_speed), Admitted::AsCommanded(_));
+                    assert_eq!(admitted, exact, "{commanded} against {max_speed}");
+                }
+            }
+        }
     }
 
     #[test]
