@@ -1,9 +1,11 @@
-//! orca-swarm's processes: the roles (`world`, `agent`, `observer`) as thin shells over the
-//! pure cores of the `agent`, `world` and `observer` crates, the launcher that starts a whole
-//! swarm, and the command-line options they share.
+//! orca-swarm's processes: the roles (`world`, `agent`, `observer`) as loops of receive, step,
+//! send over a [`link::Link`], beside the pure state machines they step (`world::simulation`,
+//! `world::presence`, [`brain::Brain`], the observer's tally); the whole swarm as threads
+//! ([`threads`]); the launcher that starts it as processes; and the command-line options.
 //!
-//! The shells live here rather than in the cores' crates because `proto` carries the
-//! scenario (a `world` type) in its Setup message: `world` cannot depend on `proto`.
+//! The roles and `Brain` live here rather than in the cores' crates because they speak
+//! `proto`'s messages, and `proto` carries the scenario (a `world` type) in its Setup message:
+//! `world` cannot depend on `proto`, and `agent` does not. docs/architecture.md is the map.
 
 pub mod bench;
 pub mod brain;

@@ -31,30 +31,6 @@ fn in_threads(args: &RunArgs, dir: &Path) -> Finished {
     finished
 }
 
-/// First lines where two traces part, if they do.
-fn parting(first: &str, second: &str) -> Option<String> {
-    if first == second {
-        return None;
-    }
-    Some(
-        first
-            .lines()
-            .zip(second.lines())
-            .enumerate()
-            .find(|(_, (a, b))| a != b)
-            .map_or_else(
-                || {
-                    format!(
-                        "one is a prefix of the other ({} and {} lines)",
-                        first.lines().count(),
-                        second.lines().count()
-                    )
-                },
-                |(line, (a, b))| format!("line {}: {a}\n     vs: {b}", line + 1),
-            ),
-    )
-}
-
 #[test]
 fn a_swarm_of_threads_gives_the_process_swarms_trace() {
     let dir = scratch("threads-equal-processes");
@@ -95,22 +71,7 @@ fn a_swarm_of_threads_with_ideal_sensing_equals_the_in_process_runner_for_every_
         args.sensing = SensingArg::Ideal;
         args.max_steps = Some(110);
         in_threads(&args, &dir);
-        let reference = dir.join("runner.csv");
-        let output = swarm(
-            &[
-                "simulate",
-                "circle",
-                "--algorithm",
-                name,
-                "--max-steps",
-                "110",
-                "--trace",
-                reference.to_str().unwrap(),
-            ],
-            "",
-        );
-        assert!(output.status.success(), "{}", stderr(&output));
-        if let Some(parted) = parting(&trace(&dir), &std::fs::read_to_string(reference).unwrap()) {
+        if let Some(parted) = parting(&trace(&dir), &runner_trace(&dir, "circle", name, 110)) {
             panic!("{name}: threads and the runner differ at {parted}");
         }
     }

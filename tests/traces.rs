@@ -54,22 +54,9 @@ fn ideal_instant_orca_swarm_equals_the_in_process_runner() {
         "rvo2-blocks",
         &["--algorithm", "orca", "--sensing", "ideal", "--max-steps", "80"],
     );
-    let reference = dir.join("runner.csv");
-    let output = swarm(
-        &[
-            "simulate",
-            "rvo2-blocks",
-            "--algorithm",
-            "orca",
-            "--max-steps",
-            "80",
-            "--trace",
-            reference.to_str().unwrap(),
-        ],
-        "",
-    );
-    assert!(output.status.success(), "{}", stderr(&output));
-    assert_eq!(trace(&dir), std::fs::read_to_string(reference).unwrap());
+    if let Some(parted) = parting(&trace(&dir), &runner_trace(&dir, "rvo2-blocks", "orca", 80)) {
+        panic!("the swarm and the runner differ at {parted}");
+    }
 }
 
 /// Every preset decides alike in the robot processes and in the in-process runner: the
@@ -84,22 +71,9 @@ fn ideal_swarm_equals_the_in_process_runner_for_every_preset() {
             "circle",
             &["--algorithm", algorithm, "--sensing", "ideal", "--max-steps", "110"],
         );
-        let reference = dir.join("runner.csv");
-        let output = swarm(
-            &[
-                "simulate",
-                "circle",
-                "--algorithm",
-                algorithm,
-                "--max-steps",
-                "110",
-                "--trace",
-                reference.to_str().unwrap(),
-            ],
-            "",
-        );
-        assert!(output.status.success(), "{}", stderr(&output));
-        assert_eq!(trace(&dir), std::fs::read_to_string(reference).unwrap(), "{algorithm}");
+        if let Some(parted) = parting(&trace(&dir), &runner_trace(&dir, "circle", algorithm, 110)) {
+            panic!("{algorithm}: the swarm and the runner differ at {parted}");
+        }
         assert_eq!(report(&dir)["algorithm"], algorithm);
     }
 }

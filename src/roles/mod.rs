@@ -1,4 +1,4 @@
-//! The process roles: thin shells that receive, call the pure cores, and send.
+//! The process roles, each a function over a link: receive, step its state machine, send.
 
 pub mod agent;
 pub mod observer;

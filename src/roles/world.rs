@@ -1,7 +1,7 @@
 //! The world process: the run's clock and its medium, over `world::simulation` (the robots' true
-//! states, their orders, sensing, who is lost) and `world::claims` (which agent process drives
-//! which robot). What is here is what needs the link and the wall clock: waiting for the robots
-//! within a tick, noticing departed processes, the Stop, the heartbeat.
+//! states, their orders, sensing, who is lost) and `world::presence` (which agent process drives
+//! which robot, which are gone). What is here is what needs the link and the wall clock: waiting
+//! for the robots within a tick, asking the transport who departed, the Stop, the heartbeat.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};

@@ -77,25 +77,9 @@ pub fn assert_same_trace(
     (first_output, first): (&Output, &Path),
     (second_output, second): (&Output, &Path),
 ) {
-    let (first_trace, second_trace) = (trace(first), trace(second));
-    if first_trace == second_trace {
+    let Some(parted) = parting(&trace(first), &trace(second)) else {
         return;
-    }
-    let parted = first_trace
-        .lines()
-        .zip(second_trace.lines())
-        .enumerate()
-        .find(|(_, (a, b))| a != b)
-        .map_or_else(
-            || {
-                format!(
-                    "one trace is a prefix of the other ({} and {} lines)",
-                    first_trace.lines().count(),
-                    second_trace.lines().count()
-                )
-            },
-            |(line, (a, b))| format!("line {}: {a}\n     vs: {b}", line + 1),
-        );
+    };
     panic!(
         "{what} differ at {parted}\nlost: {} and {}\n--- first run's log:\n{}\n--- second run's log:\n{}",
         report(first)["lost"],
@@ -103,6 +87,52 @@ pub fn assert_same_trace(
         stderr(first_output),
         stderr(second_output)
     );
+}
+
+/// Where two traces part, if they do: the first line that differs, or that one is a prefix.
+pub fn parting(first: &str, second: &str) -> Option<String> {
+    if first == second {
+        return None;
+    }
+    Some(
+        first
+            .lines()
+            .zip(second.lines())
+            .enumerate()
+            .find(|(_, (a, b))| a != b)
+            .map_or_else(
+                || {
+                    format!(
+                        "one trace is a prefix of the other ({} and {} lines)",
+                        first.lines().count(),
+                        second.lines().count()
+                    )
+                },
+                |(line, (a, b))| format!("line {}: {a}\n     vs: {b}", line + 1),
+            ),
+    )
+}
+
+/// The in-process runner's trace of `scenario` with `algorithm` for `steps` steps (`swarm
+/// simulate`), written into `dir`.
+pub fn runner_trace(dir: &Path, scenario: &str, algorithm: &str, steps: u64) -> String {
+    let reference = dir.join("runner.csv");
+    let steps = steps.to_string();
+    let output = swarm(
+        &[
+            "simulate",
+            scenario,
+            "--algorithm",
+            algorithm,
+            "--max-steps",
+            &steps,
+            "--trace",
+            reference.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    std::fs::read_to_string(reference).unwrap()
 }
 
 pub fn report(dir: &Path) -> serde_json::Value {
