@@ -452,14 +452,7 @@ impl World {
                 Wanted::Commands => uplink.commands.contains_key(&id),
             };
             // A robot reported gone that speaks was not gone (a transport's report can flap).
-            for id in self
-                .simulation
-                .live()
-                .filter(|&id| spoke(id as u32))
-                .collect::<Vec<_>>()
-            {
-                self.presence.spoke(id);
-            }
+            self.presence.spoke_where(|id| spoke(id as u32));
             if self.simulation.expected().all(|id| spoke(id as u32)) {
                 return Ok(());
             }
@@ -580,9 +573,7 @@ impl World {
         if tick.is_multiple_of(10) {
             self.note_departures(now);
         }
-        for &id in commands.keys() {
-            self.presence.spoke(id as usize);
-        }
+        self.presence.spoke_where(|id| commands.contains_key(&(id as u32)));
         self.confirm_departures(now, |id| commands.contains_key(&id));
         Ok(())
     }

@@ -132,9 +132,10 @@ impl Presence {
         self.reported_gone.entry(robot).or_insert(now);
     }
 
-    /// `robot` spoke: whatever the transport said, its process is there.
-    pub fn spoke(&mut self, robot: usize) {
-        self.reported_gone.remove(&robot);
+    /// The robots reported gone for which `spoke` holds spoke: whatever the transport said,
+    /// their processes are there. Costs the robots reported gone, not the roster.
+    pub fn spoke_where(&mut self, spoke: impl Fn(usize) -> bool) {
+        self.reported_gone.retain(|&robot, _| !spoke(robot));
     }
 
     /// The robots reported gone at least [`DEPARTURE_GRACE`] before `now` that have not spoken
@@ -189,7 +190,7 @@ mod tests {
                 .is_empty(),
             "within the grace"
         );
-        presence.spoke(1);
+        presence.spoke_where(|robot| robot == 1);
         assert_eq!(
             presence.confirmed_gone(start + DEPARTURE_GRACE, |robot| robot == 2),
             [0]
