@@ -508,10 +508,11 @@ fn a_forged_command_cannot_drive_a_robot_past_its_limit() {
             .success()
     );
     // Robot 3's own agent is gone: the stranger takes the robot, as anyone may take a lost
-    // robot back over unsecured zenoh (a ready signal, then a Command each tick).
+    // robot back over unsecured zenoh (a Ready, then a Command each tick).
     let truth = attacker.subscribe(Subscription::Truth).unwrap();
     let command = attacker.advertise(Topic::Command(3)).unwrap();
-    let ready = Message::Command(RobotCommand::velocity(3, Vec2::ZERO));
+    let ready_topic = attacker.advertise(Topic::Ready(3)).unwrap();
+    let ready = Message::Ready(proto::message::Ready { robot: 3 });
     // A State each tick too: the relay waits for every live robot's.
     let state_topic = attacker.advertise(Topic::State(3)).unwrap();
     let state = Message::State(proto::message::State {
@@ -541,7 +542,7 @@ fn a_forged_command_cannot_drive_a_robot_past_its_limit() {
         // Paced, a tick at a time: a flood would overrun the world's queue for robot 3,
         // and lockstep would wait out its tick timeout for the Command lost in it.
         if last_ready.is_none_or(|at| at.elapsed() >= Duration::from_millis(200)) {
-            attacker.send(command, 0, &ready).unwrap();
+            attacker.send(ready_topic, 0, &ready).unwrap();
             last_ready = Some(Instant::now());
         }
         if let (Some(tick), true) = (current, fresh) {

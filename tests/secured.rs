@@ -94,7 +94,7 @@ fn robot_3_may_put_on_its_own_keys_only() {
     let outcome = attacker(&["acl", dir.to_str().unwrap(), &free_port().to_string()]);
     assert_eq!(
         outcome["received"],
-        serde_json::json!(["command/3", "state/3"]),
+        serde_json::json!(["command/3", "ready/3", "state/3"]),
         "{outcome}"
     );
 }

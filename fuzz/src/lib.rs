@@ -16,7 +16,7 @@ use proto::batch::{Batch, BatchBuilder};
 use proto::codec::{self, Acceptance};
 use proto::message::{
     Algorithm, Broadcast, Clock, Command, Control, ControlKind, Frame, Header, LostSet, MediumMode, Message,
-    PROTOCOL_VERSION, Peer, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
+    PROTOCOL_VERSION, Peer, Ready, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -200,6 +200,7 @@ fn messages() -> Vec<(Peer, Message)> {
                 reason: "every robot arrived".into(),
             }),
         ),
+        (Peer::Robot(3), Message::Ready(Ready { robot: 3 })),
     ]
 }
 

@@ -10,6 +10,7 @@ use serde::Serialize;
 use world::scenario::{MoverShape, Obstacle, Scenario};
 
 use crate::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
+use crate::route::route;
 
 /// Payloads larger than this are rejected before decoding (bytes).
 pub const DEFAULT_MAX_PAYLOAD: usize = 8 << 20;
@@ -370,31 +371,18 @@ fn ascending(what: &'static str, ids: impl IntoIterator<Item = u32>) -> Result<(
     Ok(())
 }
 
-fn from_world(kind: MessageKind, sender: Peer) -> Result<(), DecodeError> {
-    if sender == Peer::World {
-        Ok(())
-    } else {
-        Err(DecodeError::WrongSender { kind, sender })
-    }
-}
-
-fn from_robot(kind: MessageKind, sender: Peer, robot: u32) -> Result<(), DecodeError> {
-    if sender == Peer::Robot(robot) {
-        Ok(())
-    } else {
-        Err(DecodeError::WrongSender { kind, sender })
-    }
-}
-
 fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
     let sender = envelope.header.sender;
     if let Peer::Robot(id) = sender {
         known("sender", id, accept.robots)?;
     }
+    let kind = envelope.message.kind();
+    if !route(kind).senders.allow(sender, envelope.message.own_robot()) {
+        return Err(DecodeError::WrongSender { kind, sender });
+    }
     let roster = accept.robots.map_or(MAX_ROBOTS, |robots| robots as usize);
     match &envelope.message {
         Message::Setup(setup) => {
-            from_world(MessageKind::Setup, sender)?;
             check_scenario(&setup.scenario)?;
             at_most("flc1 text", setup.flc1.len(), MAX_TEXT)?;
             at_most("flc2 text", setup.flc2.len(), MAX_TEXT)?;
@@ -403,7 +391,6 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
             }
         }
         Message::Sense(sense) => {
-            from_world(MessageKind::Sense, sender)?;
             known("robot", sense.robot, accept.robots)?;
             finite_vec("sensed position", sense.position)?;
             finite_vec("sensed velocity", sense.velocity)?;
@@ -436,11 +423,9 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
             )?;
         }
         Message::State(state) => {
-            from_robot(MessageKind::State, sender, state.robot)?;
             check_state(state, accept)?;
         }
         Message::Frame(frame) => {
-            from_world(MessageKind::Frame, sender)?;
             at_most("broadcasts", frame.broadcasts.len(), roster)?;
             for broadcast in &frame.broadcasts {
                 check_state(&broadcast.state, accept)?;
@@ -454,13 +439,11 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
             ascending("broadcasts", frame.broadcasts.iter().map(|b| b.state.robot))?;
         }
         Message::Command(command) => {
-            from_robot(MessageKind::Command, sender, command.robot)?;
             known("robot", command.robot, accept.robots)?;
             finite_vec("commanded velocity", command.velocity)?;
             check_share(command.nearest, accept)?;
         }
         Message::Truth(truth) => {
-            from_world(MessageKind::Truth, sender)?;
             at_most("robots", truth.robots.len(), roster)?;
             if let Some(robots) = accept.robots
                 && truth.robots.len() != robots as usize
@@ -491,15 +474,8 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
                 finite_vec("mover velocity", mover.velocity)?;
             }
         }
-        Message::Control(control) => {
-            if !matches!(sender, Peer::World | Peer::Launcher) {
-                return Err(DecodeError::WrongSender {
-                    kind: MessageKind::Control,
-                    sender,
-                });
-            }
-            at_most("reason", control.reason.len(), MAX_TEXT)?;
-        }
+        Message::Control(control) => at_most("reason", control.reason.len(), MAX_TEXT)?,
+        Message::Ready(ready) => known("robot", ready.robot, accept.robots)?,
     }
     Ok(())
 }

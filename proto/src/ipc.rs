@@ -11,7 +11,7 @@
 //! Channels: topics that go the same way between the same peers share one service, the
 //! sample's user header (a byte naming the message kind) telling them apart. The world then
 //! holds four connections per agent (Setup, Control, the downlink of Senses and Frames, the
-//! uplink of States and Commands), each a few file descriptors, instead of one service per
+//! uplink of States, Commands and Readys), each a few file descriptors, instead of one service per
 //! topic and robot: with 1000 agents that was more descriptors than a process may have. A
 //! sample that arrives for another subscription of the same endpoint than the one being
 //! drained is held (zero-copy, a few at most; copied beyond that; of a Sense batch only the
@@ -49,6 +49,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use crate::batch::Batch;
 use crate::codec::{DEFAULT_MAX_PAYLOAD, RunId};
 use crate::message::{MessageKind, Peer};
+use crate::route::{Channel, route};
 use crate::transport::{
     OpenError, PublisherId, ReceiveError, SendError, Sizing, SubscriberId, Subscription, Topic, Transport, WaitError,
     may_publish,
@@ -70,60 +71,19 @@ type PubSub = publish_subscribe::PortFactory<ipc::Service, [u8], Tag>;
 type Event = event::PortFactory<ipc::Service>;
 type ReceivedSample = Sample<ipc::Service, [u8], Tag>;
 
-/// The services of a run; see the module doc.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Channel {
-    /// Setup, world to all, retained for late joiners.
-    Setup,
-    /// Run control, world and launcher to all.
-    Control,
-    /// World to agents: Sense batches and Frames.
-    Downlink,
-    /// Agents to the world (and to each other, with the direct medium): States, and
-    /// Commands unless the medium is direct.
-    Uplink,
-    /// Agents to the world: Commands, with the direct medium (every agent listens to the
-    /// uplink then, and would wake for every other robot's Command).
-    Commands,
-    /// World to observer.
-    Truth,
-}
-
-impl Channel {
-    fn of(kind: MessageKind, sizing: &Sizing) -> Channel {
-        match kind {
-            MessageKind::Setup => Channel::Setup,
-            MessageKind::Control => Channel::Control,
-            MessageKind::Sense | MessageKind::Frame => Channel::Downlink,
-            MessageKind::Command if sizing.direct => Channel::Commands,
-            MessageKind::State | MessageKind::Command => Channel::Uplink,
-            MessageKind::Truth => Channel::Truth,
-        }
-    }
-
-    fn name(self) -> &'static str {
-        match self {
-            Channel::Setup => "setup",
-            Channel::Control => "control",
-            Channel::Downlink => "downlink",
-            Channel::Uplink => "uplink",
-            Channel::Commands => "commands",
-            Channel::Truth => "truth",
-        }
+/// The service `kind` travels on (see [`Route`](crate::route::Route)).
+fn channel_of(kind: MessageKind, sizing: &Sizing) -> Channel {
+    let route = route(kind);
+    if sizing.direct {
+        route.direct_channel
+    } else {
+        route.channel
     }
 }
 
-/// A sample's user header, written out so that it stays put whatever the enum's order.
+/// A sample's user header.
 fn tag(kind: MessageKind) -> Tag {
-    match kind {
-        MessageKind::Setup => 0,
-        MessageKind::Sense => 1,
-        MessageKind::State => 2,
-        MessageKind::Frame => 3,
-        MessageKind::Command => 4,
-        MessageKind::Truth => 5,
-        MessageKind::Control => 6,
-    }
+    route(kind).tag
 }
 
 /// A channel this endpoint publishes on (shared by its topics there).
@@ -707,13 +667,13 @@ impl Transport for Endpoint {
         if !may_publish(self.peer, topic) {
             return Err(OpenError::NotAllowed { peer: self.peer, topic });
         }
-        let channel = self.channel_publisher(Channel::of(topic.kind(), &self.sizing))?;
+        let channel = self.channel_publisher(channel_of(topic.kind(), &self.sizing))?;
         self.publishers.push((topic, channel));
         Ok(PublisherId(self.publishers.len() - 1))
     }
 
     fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError> {
-        let channel = self.channel_subscriber(Channel::of(subscription.kind(), &self.sizing))?;
+        let channel = self.channel_subscriber(channel_of(subscription.kind(), &self.sizing))?;
         self.subscriptions.push(Some(OpenSubscription {
             subscription,
             channel,

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 6;
+pub const PROTOCOL_VERSION: u16 = 7;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -254,7 +254,7 @@ pub struct Command {
 }
 
 impl Command {
-    /// A command that says only a velocity (a hello, a stop).
+    /// A command that says only a velocity (no fallback, no share).
     pub fn velocity(robot: u32, velocity: Vec2) -> Self {
         Self {
             robot,
@@ -338,15 +338,20 @@ pub struct Truth {
     pub ignored_commands: u64,
 }
 
+/// An agent's word that it is there to drive its robot: said until the first Sense comes
+/// (the world waits for every robot's before the first tick), and again by an agent that
+/// sees the run go on without it (its robot was lost; the world gives it back).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Ready {
+    /// The robot.
+    pub robot: u32,
+}
+
 /// What a Control message asks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ControlKind {
-    /// Every process is ready: begin ticking.
-    Start,
     /// The run is over (completed or stopped); finish up and report.
     Stop,
-    /// Exit now.
-    Shutdown,
     /// The world is still there: sent every [`WORLD_HEARTBEAT`] while it waits, so that a
     /// world that says nothing for long can be told gone, whatever the transport.
     Alive,
@@ -358,13 +363,6 @@ pub enum ControlKind {
         /// The refused process's incarnation.
         incarnation: u32,
     },
-}
-
-impl ControlKind {
-    /// Whether it ends the run for whoever hears it (Stop or Shutdown).
-    pub fn ends_run(self) -> bool {
-        matches!(self, ControlKind::Stop | ControlKind::Shutdown)
-    }
 }
 
 /// How often the world says it is still there while it waits ([`ControlKind::Alive`]). Those
@@ -398,6 +396,8 @@ pub enum Message {
     Truth(Truth),
     /// See [`Control`].
     Control(Control),
+    /// See [`Ready`].
+    Ready(Ready),
 }
 
 impl Message {
@@ -411,11 +411,23 @@ impl Message {
             Message::Command(_) => MessageKind::Command,
             Message::Truth(_) => MessageKind::Truth,
             Message::Control(_) => MessageKind::Control,
+            Message::Ready(_) => MessageKind::Ready,
+        }
+    }
+
+    /// The robot a robot's message is of (State, Command, Ready), which only that robot may
+    /// send; `None` for the others.
+    pub fn own_robot(&self) -> Option<u32> {
+        match self {
+            Message::State(state) => Some(state.robot),
+            Message::Command(command) => Some(command.robot),
+            Message::Ready(ready) => Some(ready.robot),
+            Message::Setup(_) | Message::Sense(_) | Message::Frame(_) | Message::Truth(_) | Message::Control(_) => None,
         }
     }
 }
 
-/// The kinds of message; also the channels they travel on.
+/// The kinds of message; how each travels is its row of [`crate::route::ROUTES`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum MessageKind {
     /// Setup.
@@ -432,20 +444,14 @@ pub enum MessageKind {
     Truth,
     /// Control.
     Control,
+    /// Ready.
+    Ready,
 }
 
 impl MessageKind {
-    /// The lower-case name used in service names and key expressions.
+    /// The lower-case name used in key expressions and logs.
     pub fn name(self) -> &'static str {
-        match self {
-            MessageKind::Setup => "setup",
-            MessageKind::Sense => "sense",
-            MessageKind::State => "state",
-            MessageKind::Frame => "frame",
-            MessageKind::Command => "command",
-            MessageKind::Truth => "truth",
-            MessageKind::Control => "control",
-        }
+        crate::route::route(self).name
     }
 }
 

@@ -10,8 +10,8 @@
 //!
 //! | role      | may put                                          | may subscribe to                          |
 //! |-----------|--------------------------------------------------|-------------------------------------------|
-//! | world     | `setup/world`, `sense/*`, `frame/world`, `truth/world`, `control/world` | `state/*`, `command/*` |
-//! | robot K   | `state/K`, `command/K`                           | `setup/*`, `control/*`, `sense/K`, `frame/*` |
+//! | world     | `setup/world`, `sense/*`, `frame/world`, `truth/world`, `control/world` | `state/*`, `command/*`, `ready/*` |
+//! | robot K   | `state/K`, `command/K`, `ready/K`               | `setup/*`, `control/*`, `sense/K`, `frame/*` |
 //! | observer  | nothing                                          | `setup/*`, `truth/*`, `control/*`         |
 //! | launcher  | `control/launcher`                               | `truth/*`                                 |
 //!
@@ -38,6 +38,7 @@ use serde_json::{Value, json};
 
 use crate::codec::MAX_ROBOTS;
 use crate::message::Peer;
+use crate::route::{KeyedBy, ROUTES, Senders};
 
 /// The certificate authority's certificate in a secured run's directory.
 pub const AUTHORITY_CERTIFICATE: &str = "ca.pem";
@@ -255,6 +256,27 @@ fn subject(id: &str, peer: Peer) -> Value {
 pub fn access_control(robots: u32) -> Value {
     const IN: &str = "ingress";
     const OUT: &str = "egress";
+    // What each role may put follows from who may send each kind (`route::ROUTES`); the
+    // world reads every kind a robot sends.
+    let keys_sent_by = |peer: Peer, chunk: &str| -> Vec<String> {
+        let own = match peer {
+            Peer::Robot(id) => Some(id),
+            _ => None,
+        };
+        ROUTES
+            .iter()
+            .filter(|route| route.senders.allow(peer, own))
+            .map(|route| match route.keyed_by {
+                KeyedBy::Robot if route.senders != Senders::OwnRobot => format!("{}/*", route.name),
+                _ => format!("{}/{chunk}", route.name),
+            })
+            .collect()
+    };
+    let world_puts = keys_sent_by(Peer::World, "world");
+    let robot_kinds: Vec<String> = keys_sent_by(Peer::Robot(0), "*");
+    fn as_str(keys: &[String]) -> Vec<&str> {
+        keys.iter().map(String::as_str).collect()
+    }
     let mut rules = vec![
         // Every role: watch who is alive, pass the subscription barrier, and learn of the
         // others' declarations (which name keys, never carry data).
@@ -285,19 +307,9 @@ pub fn access_control(robots: u32) -> Value {
         rule("everyone-hears-barrier", OUT, &["query", "reply"], &["sync/**"]),
         rule("setup-readers", IN, &["query"], &["setup/*"]),
         rule("setup-readers-hear", OUT, &["reply"], &["setup/world"]),
-        rule(
-            "world-put",
-            IN,
-            &["put"],
-            &["setup/world", "sense/*", "frame/world", "truth/world", "control/world"],
-        ),
-        rule(
-            "world-subscribe",
-            IN,
-            &["declare_subscriber"],
-            &["state/*", "command/*"],
-        ),
-        rule("world-hears", OUT, &["put"], &["state/*", "command/*"]),
+        rule("world-put", IN, &["put"], &as_str(&world_puts)),
+        rule("world-subscribe", IN, &["declare_subscriber"], &as_str(&robot_kinds)),
+        rule("world-hears", OUT, &["put"], &as_str(&robot_kinds)),
         rule("world-hears-setup-queries", OUT, &["query"], &["setup/*"]),
         rule(
             "world-answer",
@@ -327,7 +339,12 @@ pub fn access_control(robots: u32) -> Value {
             &["sync/observer"],
         ),
         rule("observer-alive", IN, &["liveliness_token"], &["alive/observer/*"]),
-        rule("launcher-put", IN, &["put"], &["control/launcher"]),
+        rule(
+            "launcher-put",
+            IN,
+            &["put"],
+            &as_str(&keys_sent_by(Peer::Launcher, "launcher")),
+        ),
         rule("launcher-subscribe", IN, &["declare_subscriber"], &["truth/*"]),
         rule("launcher-hears", OUT, &["put"], &["truth/*"]),
         rule(
@@ -376,7 +393,7 @@ pub fn access_control(robots: u32) -> Value {
             &own[0],
             IN,
             &["put"],
-            &[&format!("state/{id}"), &format!("command/{id}")],
+            &as_str(&keys_sent_by(Peer::Robot(id), &id.to_string())),
         ));
         rules.push(rule(&own[1], IN, &["declare_subscriber"], &[&sense]));
         rules.push(rule(&own[2], OUT, &["put"], &[&sense]));
@@ -493,13 +510,17 @@ mod tests {
     }
 
     #[test]
-    fn a_robot_may_put_only_its_own_state_and_command() {
+    fn a_robot_may_put_only_its_own_state_command_and_ready() {
         let acl = access_control(8);
         let sent = |name, message| allowed(&acl, name, "ingress", message);
         let received = |name, message| allowed(&acl, name, "egress", message);
         assert_eq!(
             sent("robot-3", "put"),
-            ["orca-swarm/*/command/3", "orca-swarm/*/state/3"]
+            ["orca-swarm/*/command/3", "orca-swarm/*/ready/3", "orca-swarm/*/state/3"]
+        );
+        assert_eq!(
+            sent("world", "declare_subscriber"),
+            ["orca-swarm/*/command/*", "orca-swarm/*/ready/*", "orca-swarm/*/state/*"]
         );
         let subscriptions = sent("robot-3", "declare_subscriber");
         assert_eq!(
@@ -525,7 +546,7 @@ mod tests {
         assert!(
             sent("world", "put")
                 .iter()
-                .all(|key| !key.contains("state") && !key.contains("command"))
+                .all(|key| !key.contains("state") && !key.contains("command") && !key.contains("ready"))
         );
         assert_eq!(sent("launcher", "put"), ["orca-swarm/*/control/launcher"]);
         assert!(sent("robot-8", "put").is_empty(), "a robot beyond the roster is nobody");

@@ -10,6 +10,9 @@
 use std::time::Duration;
 
 use crate::message::{MessageKind, Peer};
+use crate::route::route;
+#[cfg(doc)]
+use crate::route::{Route, Senders};
 
 /// Where a payload is published.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -29,6 +32,8 @@ pub enum Topic {
     Truth,
     /// Run control (world, launcher).
     Control,
+    /// One robot's Ready (that robot).
+    Ready(u32),
 }
 
 /// What a subscriber receives.
@@ -48,6 +53,8 @@ pub enum Subscription {
     Truth,
     /// Run control.
     Control,
+    /// Every robot's Readys.
+    Readys,
 }
 
 impl Topic {
@@ -61,30 +68,36 @@ impl Topic {
             Topic::Command(_) => MessageKind::Command,
             Topic::Truth => MessageKind::Truth,
             Topic::Control => MessageKind::Control,
+            Topic::Ready(_) => MessageKind::Ready,
         }
     }
 
-    /// The robot it belongs to, for per-robot topics.
+    /// The topic of `kind`; for a robot's own kinds ([`Senders::OwnRobot`]), robot `robot`'s.
+    pub fn of(kind: MessageKind, robot: u32) -> Topic {
+        match kind {
+            MessageKind::Setup => Topic::Setup,
+            MessageKind::Sense => Topic::Senses,
+            MessageKind::State => Topic::State(robot),
+            MessageKind::Frame => Topic::Frame,
+            MessageKind::Command => Topic::Command(robot),
+            MessageKind::Truth => Topic::Truth,
+            MessageKind::Control => Topic::Control,
+            MessageKind::Ready => Topic::Ready(robot),
+        }
+    }
+
+    /// The robot it belongs to, for a robot's own topics.
     pub fn robot(self) -> Option<u32> {
         match self {
-            Topic::State(id) | Topic::Command(id) => Some(id),
+            Topic::State(id) | Topic::Command(id) | Topic::Ready(id) => Some(id),
             _ => None,
         }
     }
 
     /// Whether a subscription receives what is published here (for [`Topic::Senses`]: its
-    /// robot's record of it).
+    /// robot's record of it): each kind has one topic and one subscription.
     pub fn matches(self, subscription: Subscription) -> bool {
-        matches!(
-            (self, subscription),
-            (Topic::Setup, Subscription::Setup)
-                | (Topic::Senses, Subscription::Sense(_))
-                | (Topic::State(_), Subscription::States)
-                | (Topic::Frame, Subscription::Frame)
-                | (Topic::Command(_), Subscription::Commands)
-                | (Topic::Truth, Subscription::Truth)
-                | (Topic::Control, Subscription::Control)
-        )
+        self.kind() == subscription.kind()
     }
 }
 
@@ -99,6 +112,7 @@ impl Subscription {
             Subscription::Commands => MessageKind::Command,
             Subscription::Truth => MessageKind::Truth,
             Subscription::Control => MessageKind::Control,
+            Subscription::Readys => MessageKind::Ready,
         }
     }
 }
@@ -266,15 +280,10 @@ pub trait Transport {
     fn departed(&mut self) -> Result<Vec<Peer>, WaitError>;
 }
 
-/// Whether `peer` may publish on `topic`: robots only their own State and Command, the world
-/// the rest, the launcher Control.
+/// Whether `peer` may publish on `topic` ([`Route::senders`]): robots only their own State,
+/// Command and Ready, the world the rest, the launcher Control.
 pub fn may_publish(peer: Peer, topic: Topic) -> bool {
-    match (peer, topic) {
-        (Peer::Robot(me), Topic::State(id) | Topic::Command(id)) => me == id,
-        (Peer::World, Topic::Setup | Topic::Senses | Topic::Frame | Topic::Truth | Topic::Control) => true,
-        (Peer::Launcher, Topic::Control) => true,
-        _ => false,
-    }
+    route(topic.kind()).senders.allow(peer, topic.robot())
 }
 
 /// Raises the soft limit on open files to the hard limit, once per process (the world holds

@@ -16,6 +16,8 @@
 //!
 //! Everything of run `<run>` lives under `orca-swarm/<run>/`:
 //!
+//! (the kinds' names and who may send them: [`route`](crate::route))
+//!
 //! | key                                   | what                                   |
 //! |---------------------------------------|----------------------------------------|
 //! | `orca-swarm/<run>/setup/world`        | Setup (retained, see below)            |
@@ -23,6 +25,7 @@
 //! | `orca-swarm/<run>/state/<robot>`      | robot `<robot>`'s State                |
 //! | `orca-swarm/<run>/frame/world`        | the medium's Frame                     |
 //! | `orca-swarm/<run>/command/<robot>`    | robot `<robot>`'s Command              |
+//! | `orca-swarm/<run>/ready/<robot>`      | robot `<robot>`'s Ready                |
 //! | `orca-swarm/<run>/truth/world`        | Truth                                  |
 //! | `orca-swarm/<run>/control/world`      | Control from the world                 |
 //! | `orca-swarm/<run>/control/launcher`   | Control from the launcher              |
@@ -146,6 +149,7 @@ use crate::batch::Batch;
 use crate::codec::{DEFAULT_MAX_PAYLOAD, MAX_ROBOTS, RunId};
 use crate::message::{MessageKind, Peer};
 use crate::queue::PerSender;
+use crate::route::{KeyedBy, Senders, kind_named, route};
 use crate::transport::{
     OpenError, PublisherId, ReceiveError, SendError, Sizing, SubscriberId, Subscription, Topic, Transport, WaitError,
     may_publish,
@@ -347,10 +351,10 @@ impl Endpoint {
     /// Waits until the peers that may publish to `subscription` know of it (see the module
     /// doc); gives up after [`BARRIER_TIMEOUT`].
     fn barrier(&self, subscription: Subscription) {
-        let publishers = match subscription {
-            Subscription::Setup | Subscription::Sense(_) | Subscription::Frame | Subscription::Truth => "world",
-            Subscription::States | Subscription::Commands => "robot/*",
-            Subscription::Control => "*",
+        let publishers = match route(subscription.kind()).senders {
+            Senders::World => "world",
+            Senders::OwnRobot => "robot/*",
+            Senders::WorldOrLauncher => "*",
         };
         let replies = match self
             .session
@@ -792,12 +796,12 @@ fn parse_robot(chunk: &str) -> Option<u32> {
     chunk.parse().ok().filter(|&id| (id as usize) < MAX_ROBOTS)
 }
 
-/// The key `peer` publishes `topic` on.
+/// The key `peer` publishes `topic` on (see [`Route::keyed_by`](crate::route::Route)).
 fn topic_key(prefix: &str, topic: Topic, peer: Peer) -> String {
-    let kind = topic.kind().name();
-    match topic.robot() {
-        Some(id) => format!("{prefix}{kind}/{id}"),
-        None => format!("{prefix}{kind}/{}", peer_key(peer)),
+    let route = route(topic.kind());
+    match (route.keyed_by, topic.robot()) {
+        (KeyedBy::Robot, Some(id)) => format!("{prefix}{}/{id}", route.name),
+        _ => format!("{prefix}{}/{}", route.name, peer_key(peer)),
     }
 }
 
@@ -818,32 +822,20 @@ fn subscription_key(prefix: &str, subscription: Subscription) -> String {
 /// The topic and sender a key names, if it is one of this run's and the sender may publish
 /// there.
 fn parse_topic_key(prefix: &str, key: &str) -> Option<Sender> {
-    let (kind, rest) = key.strip_prefix(prefix)?.split_once('/')?;
-    let sender = match kind {
-        // Which robot's is checked by zenoh itself: a Sense subscription names its key whole.
-        "sense" => parse_robot(rest).map(|_| (Topic::Senses, Peer::World))?,
-        "state" => {
+    let (name, rest) = key.strip_prefix(prefix)?.split_once('/')?;
+    let route = route(kind_named(name)?);
+    let (robot, sender) = match (route.keyed_by, route.senders) {
+        (KeyedBy::Robot, Senders::OwnRobot) => {
             let id = parse_robot(rest)?;
-            (Topic::State(id), Peer::Robot(id))
+            (id, Peer::Robot(id))
         }
-        "command" => {
-            let id = parse_robot(rest)?;
-            (Topic::Command(id), Peer::Robot(id))
-        }
-        _ => {
-            let topic = [
-                (MessageKind::Setup, Topic::Setup),
-                (MessageKind::Frame, Topic::Frame),
-                (MessageKind::Truth, Topic::Truth),
-                (MessageKind::Control, Topic::Control),
-            ]
-            .into_iter()
-            .find(|(message, _)| message.name() == kind)?
-            .1;
-            (topic, parse_peer(rest)?)
-        }
+        // Which robot's Sense is checked by zenoh itself: a Sense subscription names its key
+        // whole.
+        (KeyedBy::Robot, _) => (parse_robot(rest)?, Peer::World),
+        (KeyedBy::Sender, _) => (0, parse_peer(rest)?),
     };
-    may_publish(sender.1, sender.0).then_some(sender)
+    let topic = Topic::of(route.kind, robot);
+    may_publish(sender, topic).then_some((topic, sender))
 }
 
 /// zenoh's configuration for one peer of a run of `sizing`.
@@ -1063,6 +1055,10 @@ mod tests {
             topic_key(PREFIX, Topic::Command(17), Peer::Robot(17)),
             "orca-swarm/r1/command/17"
         );
+        assert_eq!(
+            topic_key(PREFIX, Topic::Ready(17), Peer::Robot(17)),
+            "orca-swarm/r1/ready/17"
+        );
         assert_eq!(sense_key(PREFIX, 17), "orca-swarm/r1/sense/17");
         assert_eq!(
             topic_key(PREFIX, Topic::Setup, Peer::World),
@@ -1097,6 +1093,7 @@ mod tests {
         for (topic, peer) in [
             (Topic::State(3), Peer::Robot(3)),
             (Topic::Command(0), Peer::Robot(0)),
+            (Topic::Ready(5), Peer::Robot(5)),
             (Topic::Setup, Peer::World),
             (Topic::Frame, Peer::World),
             (Topic::Truth, Peer::World),
@@ -1120,6 +1117,8 @@ mod tests {
             "orca-swarm/r1/state/3/extra",
             "orca-swarm/r1/state/99999999999",
             "orca-swarm/r1/frame/launcher",
+            "orca-swarm/r1/ready/world",
+            "orca-swarm/r1/command/robot/3",
             "orca-swarm/r1/truth/robot/3",
             "orca-swarm/r1/nonsense/world",
         ] {

@@ -95,10 +95,11 @@ fn valid_messages_round_trip() {
         (
             Peer::Launcher,
             Message::Control(msg::Control {
-                kind: msg::ControlKind::Shutdown,
+                kind: msg::ControlKind::Stop,
                 reason: "done".into(),
             }),
         ),
+        (Peer::Robot(4), Message::Ready(msg::Ready { robot: 4 })),
     ] {
         let bytes = codec::encode(header(3, sender), &message).unwrap();
         let envelope = codec::decode(&bytes, &accept()).unwrap();

@@ -289,16 +289,18 @@ pub fn a_bad_record_of_a_batch_reaches_its_robot_empty(backend: &dyn Backend) {
 }
 
 pub fn kinds_from_one_sender_stay_apart(backend: &dyn Backend) {
-    // One sender publishing two kinds, one receiver subscribed to both: each subscription
+    // One sender publishing three kinds, one receiver subscribed to each: each subscription
     // gets its own kind, in order, whichever is drained first.
     let mut world = backend.connect(Peer::World);
     let mut robot = backend.connect(Peer::Robot(1));
     let states = world.subscribe(Subscription::States).unwrap();
     let commands = world.subscribe(Subscription::Commands).unwrap();
+    let readys = world.subscribe(Subscription::Readys).unwrap();
     let sense = robot.subscribe(Subscription::Sense(1)).unwrap();
     let frames = robot.subscribe(Subscription::Frame).unwrap();
     let state_publisher = robot.advertise(Topic::State(1)).unwrap();
     let command_publisher = robot.advertise(Topic::Command(1)).unwrap();
+    let ready_publisher = robot.advertise(Topic::Ready(1)).unwrap();
     let sense_publisher = world.advertise(Topic::Senses).unwrap();
     let frame_publisher = world.advertise(Topic::Frame).unwrap();
     // Three ticks: within the shortest queue of any backend (ipc's downlink holds four).
@@ -306,13 +308,15 @@ pub fn kinds_from_one_sender_stay_apart(backend: &dyn Backend) {
     for tick in 0..TICKS {
         robot.publish(state_publisher, &[b's', tick]).unwrap();
         robot.publish(command_publisher, &[b'c', tick]).unwrap();
+        robot.publish(ready_publisher, &[b'r', tick]).unwrap();
         let mut batch = BatchBuilder::new(2);
         assert!(batch.push(1, &[b'n', tick]));
         world.publish(sense_publisher, &batch.to_bytes()).unwrap();
         world.publish(frame_publisher, &[b'f', tick]).unwrap();
     }
     let expect = |letter: u8| (0..TICKS).map(|tick| vec![letter, tick]).collect::<Vec<_>>();
-    // Commands first, though States were sent first.
+    // Readys and Commands first, though States were sent first.
+    assert_eq!(collect(world.as_mut(), readys, TICKS.into()), expect(b'r'));
     assert_eq!(collect(world.as_mut(), commands, TICKS.into()), expect(b'c'));
     assert_eq!(collect(world.as_mut(), states, TICKS.into()), expect(b's'));
     assert_eq!(collect(robot.as_mut(), frames, TICKS.into()), expect(b'f'));

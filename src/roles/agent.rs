@@ -5,9 +5,8 @@
 
 use std::time::{Duration, Instant};
 
-use glam::Vec2;
 use proto::medium::Simulated;
-use proto::message::{Command, ControlKind, MediumMode, Message, Peer, Sense, Setup};
+use proto::message::{ControlKind, MediumMode, Message, Peer, Ready, Sense, Setup};
 use proto::transport::WaitError;
 use proto::{Sizing, Subscription, Topic};
 
@@ -123,6 +122,7 @@ pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> 
     };
     let state_publisher = link.advertise(Topic::State(id))?;
     let command_publisher = link.advertise(Topic::Command(id))?;
+    let ready_publisher = link.advertise(Topic::Ready(id))?;
 
     let mut greeting = Greeting::new(Instant::now());
     let mut decided = 0;
@@ -132,12 +132,7 @@ pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> 
     loop {
         let started = brain.started();
         if greeting.hello_due(Instant::now(), started, brain.left_out()) {
-            // Ready: a Command of tick 0.
-            link.send(
-                command_publisher,
-                0,
-                &Message::Command(Command::velocity(id, Vec2::ZERO)),
-            )?;
+            link.send(ready_publisher, 0, &Message::Ready(Ready { robot: id }))?;
             greeting.said_hello(Instant::now());
         }
         if link.wait(Duration::from_millis(500)).is_err() {
@@ -153,7 +148,7 @@ pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> 
         link.receive(control, |envelope| {
             world_spoke |= envelope.header.sender == Peer::World;
             if let Message::Control(control) = envelope.message {
-                if control.kind.ends_run() {
+                if control.kind == ControlKind::Stop {
                     stop = Some(control.reason);
                 } else if control.kind == (ControlKind::Refused { robot: id, incarnation })
                     && envelope.header.sender == Peer::World
@@ -220,7 +215,7 @@ fn wait_for_setup(
         }
         let mut stopped = false;
         link.receive(control, |envelope| {
-            stopped |= matches!(&envelope.message, Message::Control(control) if control.kind.ends_run());
+            stopped |= matches!(&envelope.message, Message::Control(control) if control.kind == ControlKind::Stop);
         })?;
         if stopped {
             return Ok(None);

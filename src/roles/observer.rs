@@ -12,7 +12,7 @@ use observer::metrics::{Settings, Tally};
 use observer::plot::{Paths, PlotOptions};
 use observer::report::{Report, RunInfo};
 use observer::trace::TraceWriter;
-use proto::message::{Message, Peer, Setup, Truth};
+use proto::message::{ControlKind, Message, Peer, Setup, Truth};
 use proto::transport::WaitError;
 use proto::{Sizing, Subscription};
 use world::physics::Body;
@@ -120,7 +120,7 @@ pub fn observe(
         link.receive(control, |envelope| {
             world_spoke |= envelope.header.sender == Peer::World;
             if let Message::Control(control) = &envelope.message
-                && control.kind.ends_run()
+                && control.kind == ControlKind::Stop
                 && stop.is_none()
             {
                 stop = Some((envelope.header.tick, Instant::now()));

@@ -93,6 +93,7 @@ pub struct Outcome {
 struct Uplink {
     states: BTreeMap<u32, State>,
     commands: BTreeMap<u32, Command>,
+    ready: BTreeSet<u32>,
 }
 
 /// Which of the uplink's kinds a tick waits for.
@@ -112,6 +113,7 @@ struct World {
     control: PublisherId,
     states: Option<SubscriberId>,
     commands: SubscriberId,
+    readys: SubscriberId,
     tick_timeout: Duration,
     /// Every peer the transport has reported gone.
     gone: BTreeSet<Peer>,
@@ -143,6 +145,7 @@ pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
     let medium = args.medium();
     link.set_roster(&scenario);
     let commands = link.subscribe(Subscription::Commands)?;
+    let readys = link.subscribe(Subscription::Readys)?;
     let states = match medium {
         MediumMode::Relay => Some(link.subscribe(Subscription::States)?),
         MediumMode::Direct => None,
@@ -177,6 +180,7 @@ pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
         control,
         states,
         commands,
+        readys,
         tick_timeout: Duration::from_millis(args.tick_timeout_ms.max(1)),
         gone: BTreeSet::new(),
         last_spoke: Instant::now(),
@@ -263,17 +267,16 @@ impl World {
         })
     }
 
-    /// Waits until every robot has said it is ready (a Command of tick 0); the ones that do
-    /// not within `timeout` start lost.
+    /// Waits until every robot has said it is Ready; the ones that do not within `timeout`
+    /// start lost.
     fn join(&mut self, timeout: Duration) -> Result<(), WorldError> {
         let deadline = Instant::now() + timeout;
         let mut joined = vec![false; self.simulation.robots().len()];
         while joined.contains(&false) && Instant::now() < deadline {
             self.wait(Duration::from_millis(100))?;
-            // A robot is ready when its Command of tick 0 comes.
             let mut hellos = Uplink::default();
             self.receive_uplink(0, true, &mut hellos)?;
-            for &id in hellos.commands.keys() {
+            for &id in &hellos.ready {
                 if let Some(joined) = joined.get_mut(id as usize) {
                     *joined = true;
                 }
@@ -337,15 +340,22 @@ impl World {
         Ok(())
     }
 
-    /// Reads what came up from the robots during `tick`, States and Commands both: whichever
-    /// a tick waits for, the other is read too, so that it neither waits unread (making every
-    /// wait return at once) nor is lost (with a delayed medium a robot decides on older
-    /// broadcasts, and its Command may come before the Frame went out). `exact` (lockstep):
-    /// only messages of `tick` itself; else (realtime, where late is still news) any up to it.
-    /// A Command for another tick is ignored and counted.
+    /// Reads what came up from the robots during `tick`, Readys, States and Commands all:
+    /// whichever a tick waits for, the others are read too, so that they neither wait unread
+    /// (making every wait return at once) nor are lost (with a delayed medium a robot decides
+    /// on older broadcasts, and its Command may come before the Frame went out). `exact`
+    /// (lockstep): only messages of `tick` itself; else (realtime, where late is still news)
+    /// any up to it. A Command for another tick is ignored and counted.
     fn receive_uplink(&mut self, tick: u64, exact: bool, uplink: &mut Uplink) -> Result<(), WorldError> {
-        let wanted = |of: u64| if exact { of == tick } else { of <= tick };
+        // Ticks begin at 1: nothing is of tick 0.
+        let wanted = |of: u64| of != 0 && if exact { of == tick } else { of <= tick };
         // Read first, then judged by who sent them (the claims need the world).
+        let mut readys = Vec::new();
+        self.link.receive(self.readys, |envelope| {
+            if let Message::Ready(ready) = envelope.message {
+                readys.push((envelope.header.incarnation, ready.robot));
+            }
+        })?;
         let mut states = Vec::new();
         if let Some(subscriber) = self.states {
             self.link.receive(subscriber, |envelope| {
@@ -360,18 +370,22 @@ impl World {
                 commands.push((envelope.header.incarnation, envelope.header.tick, command));
             }
         })?;
-        // Only what is news claims a robot: a message of the tick under way, or a ready signal
-        // (a Command of tick 0: before the start, and again from an agent that hears no
-        // Sense). A robot's stale messages do not take it back.
+        // Only what is news claims a robot: a Ready (before the start, and again from an agent
+        // that hears no Sense), or a message of the tick under way. A robot's stale messages
+        // do not take it back.
+        for (incarnation, robot) in readys {
+            if self.admit(robot, incarnation) {
+                uplink.ready.insert(robot);
+            }
+        }
         for (incarnation, of, state) in states {
-            if of != 0 && wanted(of) && self.admit(state.robot, incarnation) {
+            if wanted(of) && self.admit(state.robot, incarnation) {
                 uplink.states.insert(state.robot, state);
             }
         }
         let mut ignored = 0;
         for (incarnation, of, command) in commands {
-            let ready = of == 0;
-            if !ready && !wanted(of) {
+            if !wanted(of) {
                 ignored += 1;
                 tracing::debug!(
                     "ignored a Command of robot {} for tick {of} at tick {tick}",
@@ -379,11 +393,7 @@ impl World {
                 );
                 continue;
             }
-            if !self.admit(command.robot, incarnation) {
-                continue;
-            }
-            // A ready signal is the command only while joining; later it only claims.
-            if !ready || tick == 0 {
+            if self.admit(command.robot, incarnation) {
                 uplink.commands.insert(command.robot, command);
             }
         }

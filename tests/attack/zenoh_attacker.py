@@ -99,8 +99,8 @@ def acl(directory, port):
         world_session.declare_subscriber("orca-swarm/acl/**", note)
         with zenoh.open(client(zenoh.Config.from_file(f"{directory}/robot-3.json5"), endpoint)) as robot:
             time.sleep(1.0)
-            keys = ["command/3", "state/3", "command/5", "state/5", "control/world", "truth/world",
-                    "setup/world", "sense/5", "frame/world", "control/launcher"]
+            keys = ["command/3", "state/3", "ready/3", "command/5", "state/5", "ready/5", "control/world",
+                    "truth/world", "setup/world", "sense/5", "frame/world", "control/launcher"]
             for _ in range(3):
                 for key in keys:
                     robot.put(f"orca-swarm/acl/{key}", b"x")
