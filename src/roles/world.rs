@@ -1,22 +1,22 @@
-//! The world process: the run's clock and its medium, over `world::simulation` (the robots' true
-//! states, their orders, sensing, who is lost) and `world::presence` (which agent process drives
-//! which robot, which are gone). What is here is what needs the link and the wall clock: waiting
-//! for the robots within a tick, asking the transport who departed, the Stop, the heartbeat.
+//! The world process: the run's clock and its medium, a shell over the [`Referee`] (the
+//! simulation, whose messages count, who is lost, what Senses and Truth say). What is here is
+//! what needs the link and the wall clock: reading the uplink, waiting for the robots within a
+//! tick, asking the transport who departed, sending, the Stop, the heartbeat.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 
 use proto::message::{
-    Broadcast, Clock, Command, Control, ControlKind, Frame, LostSet, MediumMode, Message, Peer, Sense, Setup, State,
-    TrueMover, TrueRobot, Truth, WORLD_HEARTBEAT,
+    Broadcast, Clock, Control, ControlKind, Frame, MediumMode, Message, Peer, Setup, State, WORLD_HEARTBEAT,
 };
 use proto::transport::WaitError;
 use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
-use world::presence::{Presence, Verdict};
-use world::simulation::{self, Event, Simulation};
+use world::simulation;
 
 use crate::link::{Link, LinkError};
 use crate::options::{ArgsError, LinkArgs, RunArgs, SensingArg};
+pub use crate::referee::Ending;
+use crate::referee::{Heard, Referee, Refusal, Uplink, Wanted};
 
 /// While waiting within a tick, how often to look for robots whose process is gone.
 const DEPARTURE_CHECK: Duration = Duration::from_millis(500);
@@ -53,28 +53,6 @@ pub enum WorldError {
     NoneJoined(Duration),
 }
 
-/// Why a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Ending {
-    /// Every live robot was at its goal (and at least one robot was live).
-    AllArrived,
-    /// `max_steps` was reached.
-    MaxSteps,
-    /// Every robot was declared lost.
-    AllLost,
-}
-
-impl Ending {
-    /// The reason the Stop gives.
-    pub fn reason(self) -> &'static str {
-        match self {
-            Ending::AllArrived => "every robot arrived",
-            Ending::MaxSteps => "max_steps reached",
-            Ending::AllLost => "every robot was lost",
-        }
-    }
-}
-
 /// How the run ended.
 #[derive(Clone, Debug)]
 pub struct Outcome {
@@ -88,24 +66,9 @@ pub struct Outcome {
     pub rejected: u64,
 }
 
-/// What came up from the robots during one tick, by robot.
-#[derive(Default)]
-struct Uplink {
-    states: BTreeMap<u32, State>,
-    commands: BTreeMap<u32, Command>,
-    ready: BTreeSet<u32>,
-}
-
-/// Which of the uplink's kinds a tick waits for.
-#[derive(Clone, Copy)]
-enum Wanted {
-    States,
-    Commands,
-}
-
 struct World {
     link: Link,
-    simulation: Simulation,
+    referee: Referee,
     clock: Clock,
     sense: PublisherId,
     frame: Option<PublisherId>,
@@ -120,8 +83,6 @@ struct World {
     /// When the world last said something every agent and the observer hear (a tick, while no
     /// robot is lost, or a heartbeat): a heartbeat is due [`WORLD_HEARTBEAT`] after it.
     last_spoke: Instant,
-    /// Which agent process drives each robot, which the transport reported gone.
-    presence: Presence,
 }
 
 /// The transport's layout for the run `args` describe.
@@ -169,9 +130,8 @@ pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
     };
     link.send(setup_publisher, 0, &Message::Setup(Box::new(setup)))?;
 
-    let robot_count = scenario.robots.len();
     let mut world = World {
-        simulation: Simulation::new(&scenario, args.sensing == SensingArg::Ideal),
+        referee: Referee::new(&scenario, args.sensing == SensingArg::Ideal),
         clock: args.clock(),
         link,
         sense,
@@ -184,7 +144,6 @@ pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
         tick_timeout: Duration::from_millis(args.tick_timeout_ms.max(1)),
         gone: BTreeSet::new(),
         last_spoke: Instant::now(),
-        presence: Presence::new(robot_count),
     };
     let result = world.run(Duration::from_millis(args.join_timeout_ms));
     // Whatever happened, tell everyone to stop, so that no agent waits forever.
@@ -206,9 +165,14 @@ impl World {
             reason: reason.to_string(),
         });
         // Messages are read and dropped from now on, and claim nothing.
-        self.presence.close();
+        self.referee.close();
         let deadline = Instant::now() + STOP_LINGER;
-        let mut listeners: Vec<Peer> = self.simulation.live().map(|id| Peer::Robot(id as u32)).collect();
+        let mut listeners: Vec<Peer> = self
+            .referee
+            .simulation()
+            .live()
+            .map(|id| Peer::Robot(id as u32))
+            .collect();
         listeners.push(Peer::Observer);
         loop {
             let _ = self.link.send(self.control, last_tick, &stop);
@@ -239,21 +203,15 @@ impl World {
         self.publish_truth(0)?;
         let mut tick = 0;
         let ending = loop {
-            if self.simulation.live().next().is_none() {
-                break Ending::AllLost;
-            }
-            if self.simulation.all_arrived() {
-                break Ending::AllArrived;
-            }
-            if tick >= self.simulation.scenario().max_steps {
-                break Ending::MaxSteps;
+            if let Some(ending) = self.referee.ending(tick) {
+                break ending;
             }
             tick += 1;
             match self.clock {
                 Clock::Lockstep => self.lockstep_tick(tick)?,
                 Clock::Realtime { speed } => self.realtime_tick(tick, speed)?,
             }
-            self.simulation.integrate();
+            self.referee.integrate();
             self.publish_truth(tick)?;
         };
         if ending == Ending::AllLost {
@@ -262,7 +220,7 @@ impl World {
         Ok(Outcome {
             steps: tick,
             ending,
-            lost: self.simulation.lost().map(|id| id as u32).collect(),
+            lost: self.referee.simulation().lost().map(|id| id as u32).collect(),
             rejected: self.link.rejected(),
         })
     }
@@ -271,22 +229,13 @@ impl World {
     /// start lost.
     fn join(&mut self, timeout: Duration) -> Result<(), WorldError> {
         let deadline = Instant::now() + timeout;
-        let mut joined = vec![false; self.simulation.robots().len()];
-        while joined.contains(&false) && Instant::now() < deadline {
+        let robots = self.referee.simulation().robots().len();
+        let mut joined = Uplink::default();
+        while joined.ready.len() < robots && Instant::now() < deadline {
             self.wait(Duration::from_millis(100))?;
-            let mut hellos = Uplink::default();
-            self.receive_uplink(0, true, &mut hellos)?;
-            for &id in &hellos.ready {
-                if let Some(joined) = joined.get_mut(id as usize) {
-                    *joined = true;
-                }
-            }
+            self.receive_uplink(0, true, &mut joined)?;
         }
-        for (id, _) in joined.iter().enumerate().filter(|(_, joined)| !**joined) {
-            tracing::warn!("robot {id} did not join within {timeout:?}: lost");
-            self.simulation.declare_lost(id);
-        }
-        if self.simulation.live().next().is_none() {
+        if !self.referee.start(&joined.ready) {
             return Err(WorldError::NoneJoined(timeout));
         }
         // Who is there now: departures are told against this (and one seen already counts).
@@ -317,22 +266,13 @@ impl World {
     }
 
     fn send_senses(&mut self, tick: u64) -> Result<(), WorldError> {
-        let mut lost = LostSet::new(self.simulation.robots().len());
-        for id in self.simulation.lost() {
-            lost.insert(id as u32);
-        }
-        let senses: Vec<(u32, Message)> = self
-            .simulation
-            .sense()
-            .into_iter()
-            .map(|sensed| (sensed.robot, Message::Sense(Sense::of(sensed, lost.clone()))))
-            .collect();
+        let senses = self.referee.senses();
         self.link
-            .send_batch(self.sense, tick, self.simulation.robots().len(), &senses)?;
+            .send_batch(self.sense, tick, self.referee.simulation().robots().len(), &senses)?;
         // Ticking is saying it is alive (the observer gets the tick's Truth): no heartbeat
         // wakes the agents while ticks come. Except that a lost robot's agent, which may still
         // be there, gets no Sense: then the heartbeat goes on.
-        if self.simulation.lost().next().is_none() {
+        if self.referee.simulation().lost().next().is_none() {
             self.last_spoke = Instant::now();
         }
         // A tick that never waits must still say it.
@@ -340,114 +280,49 @@ impl World {
         Ok(())
     }
 
-    /// Reads what came up from the robots during `tick`, Readys, States and Commands all:
-    /// whichever a tick waits for, the others are read too, so that they neither wait unread
-    /// (making every wait return at once) nor are lost (with a delayed medium a robot decides
-    /// on older broadcasts, and its Command may come before the Frame went out). `exact`
-    /// (lockstep): only messages of `tick` itself; else (realtime, where late is still news)
-    /// any up to it. A Command for another tick is ignored and counted.
+    /// Reads what came up from the robots, Readys, States and Commands all, and has the
+    /// referee judge it for `tick` (`exact`: see [`Referee::judge`]): whichever a tick waits
+    /// for, the others are read too, so that they neither wait unread (making every wait
+    /// return at once) nor are lost (with a delayed medium a robot decides on older
+    /// broadcasts, and its Command may come before the Frame went out).
     fn receive_uplink(&mut self, tick: u64, exact: bool, uplink: &mut Uplink) -> Result<(), WorldError> {
-        // Ticks begin at 1: nothing is of tick 0.
-        let wanted = |of: u64| of != 0 && if exact { of == tick } else { of <= tick };
-        // Read first, then judged by who sent them (the claims need the world).
-        let mut readys = Vec::new();
+        let mut heard = Heard::default();
         self.link.receive(self.readys, |envelope| {
             if let Message::Ready(ready) = envelope.message {
-                readys.push((envelope.header.incarnation, ready.robot));
+                heard.readys.push((envelope.header.incarnation, ready.robot));
             }
         })?;
-        let mut states = Vec::new();
         if let Some(subscriber) = self.states {
             self.link.receive(subscriber, |envelope| {
                 if let Message::State(state) = envelope.message {
-                    states.push((envelope.header.incarnation, envelope.header.tick, state));
+                    heard
+                        .states
+                        .push((envelope.header.incarnation, envelope.header.tick, state));
                 }
             })?;
         }
-        let mut commands = Vec::new();
         self.link.receive(self.commands, |envelope| {
             if let Message::Command(command) = envelope.message {
-                commands.push((envelope.header.incarnation, envelope.header.tick, command));
+                heard
+                    .commands
+                    .push((envelope.header.incarnation, envelope.header.tick, command));
             }
         })?;
-        // Only what is news claims a robot: a Ready (before the start, and again from an agent
-        // that hears no Sense), or a message of the tick under way. A robot's stale messages
-        // do not take it back.
-        for (incarnation, robot) in readys {
-            if self.admit(robot, incarnation) {
-                uplink.ready.insert(robot);
-            }
-        }
-        for (incarnation, of, state) in states {
-            if wanted(of) && self.admit(state.robot, incarnation) {
-                uplink.states.insert(state.robot, state);
-            }
-        }
-        let mut ignored = 0;
-        for (incarnation, of, command) in commands {
-            if !wanted(of) {
-                ignored += 1;
-                tracing::debug!(
-                    "ignored a Command of robot {} for tick {of} at tick {tick}",
-                    command.robot
-                );
-                continue;
-            }
-            if self.admit(command.robot, incarnation) {
-                uplink.commands.insert(command.robot, command);
-            }
-        }
-        if ignored > 0 && self.simulation.ignored_orders() == 0 {
-            tracing::warn!("ignored a Command for another tick than {tick} (counted in the report)");
-        }
-        self.simulation.count_ignored(ignored);
-        Ok(())
-    }
-
-    /// Whether a message of `robot` from the agent process `incarnation` is to be acted on
-    /// (see `world::presence`): a lost robot is taken back by whoever comes for it, and a
-    /// second process claiming a driven robot is told it is refused.
-    fn admit(&mut self, robot: u32, incarnation: u32) -> bool {
-        let id = robot as usize;
-        let Some(lost) = self.simulation.robots().get(id).map(|robot| robot.lost) else {
-            return false;
-        };
-        if self.presence.should_look(id, incarnation, lost) {
-            // A new process for a live robot: restarted at once after a crash, its
-            // predecessor may be gone already though not yet seen to be. Look before refusing.
-            self.note_departures(Instant::now());
-        }
-        let tell = match self.presence.admit(id, incarnation, lost, Instant::now()) {
-            Verdict::Act => return true,
-            Verdict::Reclaimed => {
-                self.simulation.reclaim(id);
-                tracing::warn!(
-                    "robot {id} is taken back by an agent (process {incarnation:08x}): it goes on from where it stopped"
-                );
-                return true;
-            }
-            Verdict::Refused { tell } => {
-                let driver = self.presence.driver(id).unwrap_or_default();
-                tracing::warn!(
-                    "refused a second agent process for robot {id} ({incarnation:08x}): process {driver:08x} drives it"
-                );
-                tell
-            }
-            Verdict::Ignored { tell } => tell,
-        };
-        if tell {
+        let (link, gone) = (&mut self.link, &mut self.gone);
+        let mut departures = || robots_departed(link, gone);
+        let refusals = self
+            .referee
+            .judge((tick, exact), heard, Instant::now(), &mut departures, uplink);
+        for Refusal { robot, incarnation } in refusals {
             let refusal = Message::Control(Control {
-                kind: ControlKind::Refused {
-                    robot: id as u32,
-                    incarnation,
-                },
-                reason: format!("robot {id} is driven by another agent process"),
+                kind: ControlKind::Refused { robot, incarnation },
+                reason: format!("robot {robot} is driven by another agent process"),
             });
             if let Err(error) = self.link.send(self.control, 0, &refusal) {
-                tracing::warn!("cannot tell a refused agent of robot {id}: {error}");
+                tracing::warn!("cannot tell a refused agent of robot {robot}: {error}");
             }
         }
-        false
+        Ok(())
     }
 
     /// Reads the uplink until every live robot's message of `tick` of the `wanted` kind came
@@ -457,13 +332,7 @@ impl World {
         let mut next_departure_check = Instant::now() + DEPARTURE_CHECK;
         loop {
             self.receive_uplink(tick, true, uplink)?;
-            let spoke = |id: u32| match wanted {
-                Wanted::States => uplink.states.contains_key(&id),
-                Wanted::Commands => uplink.commands.contains_key(&id),
-            };
-            // A robot reported gone that speaks was not gone (a transport's report can flap).
-            self.presence.spoke_where(|id| spoke(id as u32));
-            if self.simulation.expected().all(|id| spoke(id as u32)) {
+            if self.referee.heard_all(uplink, wanted) {
                 return Ok(());
             }
             let now = Instant::now();
@@ -475,8 +344,8 @@ impl World {
                 next_departure_check = now + DEPARTURE_CHECK;
                 self.note_departures(now);
             }
-            self.confirm_departures(now, spoke);
-            if self.simulation.expected().all(|id| spoke(id as u32)) {
+            self.referee.confirm_departures(now, |id| uplink.has(wanted, id));
+            if self.referee.heard_all(uplink, wanted) {
                 return Ok(());
             }
             self.wait((deadline - now).min(DEPARTURE_CHECK))?;
@@ -485,40 +354,13 @@ impl World {
 
     /// Notes the robots the transport reports gone.
     fn note_departures(&mut self, now: Instant) {
-        for peer in self.departed() {
-            if let Peer::Robot(id) = peer {
-                self.presence.reported_gone(id as usize, now);
-            }
-        }
+        let robots = robots_departed(&mut self.link, &mut self.gone);
+        self.referee.reported_gone(robots, now);
     }
 
-    /// Declares lost the robots reported gone a while ago that have not spoken since
-    /// (`spoke`): silence confirms the report.
-    fn confirm_departures(&mut self, now: Instant, spoke: impl Fn(u32) -> bool) {
-        for id in self.presence.confirmed_gone(now, |id| spoke(id as u32)) {
-            self.declare_lost(id, "its process is gone");
-        }
-    }
-
-    /// Peers gone since the last look. A failed look (a node halfway through its creation
-    /// can make listing fail) is logged and tried again later: the tick's timeout still holds.
+    /// Peers gone since the last look (noted in `gone`).
     fn departed(&mut self) -> Vec<Peer> {
-        match self.link.departed() {
-            Ok(peers) => {
-                self.gone.extend(peers.iter().copied());
-                peers
-            }
-            Err(error) => {
-                tracing::debug!("cannot tell which peers are gone yet: {error}");
-                Vec::new()
-            }
-        }
-    }
-
-    fn declare_lost(&mut self, id: usize, why: &str) {
-        if self.simulation.declare_lost(id) {
-            tracing::warn!("robot {id} is lost: {why}; it stops and stays as an obstacle");
-        }
+        peers_departed(&mut self.link, &mut self.gone)
     }
 
     fn relay(&mut self, tick: u64, states: BTreeMap<u32, State>) -> Result<(), WorldError> {
@@ -537,15 +379,12 @@ impl World {
         let mut uplink = Uplink::default();
         if self.states.is_some() {
             self.gather(tick, &mut uplink, Wanted::States)?;
-            // Lockstep only: in realtime a State may be of an older tick, and the error would
-            // count its age.
-            self.simulation
-                .note_belief_errors(uplink.states.values().map(|state| (state.robot, state.position)));
+            self.referee.note_belief_errors(&uplink.states);
             // States that come later missed the Frame: they are read and dropped.
             self.relay(tick, std::mem::take(&mut uplink.states))?;
         }
         self.gather(tick, &mut uplink, Wanted::Commands)?;
-        self.apply_commands(
+        self.referee.act_on(
             &uplink.commands,
             simulation::lost_after_missed(None),
             "it missed its commands",
@@ -557,7 +396,7 @@ impl World {
     /// middle with the broadcasts that came, and the robots' newest commands act at its end.
     fn realtime_tick(&mut self, tick: u64, speed: f32) -> Result<(), WorldError> {
         let start = Instant::now();
-        let period = crate::options::realtime_period(self.simulation.scenario().dt, speed)?;
+        let period = crate::options::realtime_period(self.referee.simulation().scenario().dt, speed)?;
         self.send_senses(tick)?;
         // The newest of each robot, whatever its tick: in real time, late is still news.
         let mut uplink = Uplink::default();
@@ -578,58 +417,44 @@ impl World {
         let commands = uplink.commands;
         // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
         let silent_ticks = simulation::lost_after_missed(Some(period.as_secs_f64()));
-        self.apply_commands(&commands, silent_ticks, "no command for a second");
+        self.referee.act_on(&commands, silent_ticks, "no command for a second");
         let now = Instant::now();
         if tick.is_multiple_of(10) {
             self.note_departures(now);
         }
-        self.presence.spoke_where(|id| commands.contains_key(&(id as u32)));
-        self.confirm_departures(now, |id| commands.contains_key(&id));
+        self.referee.confirm_departures(now, |id| commands.contains_key(&id));
         Ok(())
     }
 
-    /// Makes each expected robot's Command of the tick the one it acts on (`world::simulation`); a
-    /// robot lost for missing `lost_after` in a row is lost because `why`.
-    fn apply_commands(&mut self, commands: &BTreeMap<u32, Command>, lost_after: u32, why: &str) {
-        let mut lost = Vec::new();
-        let mut clamped = self.simulation.clamped_orders();
-        let order_of = |id: usize| commands.get(&(id as u32)).map(Command::order);
-        self.simulation.apply(order_of, lost_after, |event| match event {
-            Event::Clamped { robot, speed, limit } => {
-                if clamped == 0 {
-                    tracing::warn!(
-                        "robot {robot} was commanded {speed:.2} m/s, past its limit of {limit} m/s: cut to it (counted in the report)"
-                    );
-                }
-                clamped += 1;
-            }
-            Event::Refused { robot } => tracing::debug!("robot {robot} was commanded a velocity that is not finite"),
-            Event::Missed { robot, in_a_row } => tracing::debug!("robot {robot} missed a tick ({in_a_row} in a row)"),
-            Event::Lost { robot } => lost.push(robot),
-        });
-        for robot in lost {
-            tracing::warn!("robot {robot} is lost: {why}; it stops and stays as an obstacle");
-        }
-    }
-
     fn publish_truth(&mut self, tick: u64) -> Result<(), WorldError> {
-        let truth = Truth {
-            robots: self.simulation.robots().iter().map(TrueRobot::of).collect(),
-            movers: self
-                .simulation
-                .movers()
-                .iter()
-                .map(|body| TrueMover {
-                    position: body.position,
-                    velocity: body.velocity,
-                })
-                .collect(),
-            rejected_messages: self.link.rejected(),
-            rejoined: self.presence.rejoined(),
-            refused_claimants: self.presence.refused(),
-            clamped_commands: self.simulation.clamped_orders(),
-            ignored_commands: self.simulation.ignored_orders(),
-        };
+        let truth = self.referee.truth(self.link.rejected());
         Ok(self.link.send(self.truth, tick, &Message::Truth(truth))?)
     }
+}
+
+/// Peers gone since the last look, noted in `gone`. A failed look (a node halfway through its
+/// creation can make listing fail) is logged and tried again later: the tick's timeout still
+/// holds.
+fn peers_departed(link: &mut Link, gone: &mut BTreeSet<Peer>) -> Vec<Peer> {
+    match link.departed() {
+        Ok(peers) => {
+            gone.extend(peers.iter().copied());
+            peers
+        }
+        Err(error) => {
+            tracing::debug!("cannot tell which peers are gone yet: {error}");
+            Vec::new()
+        }
+    }
+}
+
+/// The robots among [`peers_departed`].
+fn robots_departed(link: &mut Link, gone: &mut BTreeSet<Peer>) -> Vec<u32> {
+    peers_departed(link, gone)
+        .into_iter()
+        .filter_map(|peer| match peer {
+            Peer::Robot(id) => Some(id),
+            _ => None,
+        })
+        .collect()
 }
