@@ -119,7 +119,8 @@ fn robot_ids_and_counts_beyond_the_roster_are_refused_first() {
             started.elapsed()
         );
     }
-    let scenario = scratch("roster-limit").join("big.toml");
+    let dir = scratch("roster-limit");
+    let scenario = dir.join("big.toml");
     std::fs::write(
         &scenario,
         "name = \"big\"\ndt = 0.1\nmax_steps = 10\n[[circle]]\ncount = 100000\nradius = 10.0\n",

@@ -1,7 +1,7 @@
 //! Secured zenoh runs against a real zenoh client (eclipse-zenoh for Python, which
 //! .ci/run installs): tests/attack/zenoh_attacker.py.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -23,8 +23,8 @@ fn attacker(args: &[&str]) -> serde_json::Value {
 }
 
 /// `swarm secure init` into a fresh directory.
-fn keys(name: &str, robots: u32) -> PathBuf {
-    let dir = scratch(name).join("keys");
+fn keys(name: &str, robots: u32) -> Scratch {
+    let dir = scratch(name);
     let output = swarm(
         &["secure", "init", dir.to_str().unwrap(), "--robots", &robots.to_string()],
         "",

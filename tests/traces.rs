@@ -98,7 +98,8 @@ fn a_robust_preset_on_an_rvo2_scenario_is_refused_by_its_flag() {
 /// must count for the tick, or every robot misses its ticks and is declared lost.
 #[test]
 fn commands_that_come_before_the_frame_count() {
-    let scenario = scratch("delayed-medium-scenario").join("delayed.toml");
+    let scenario_dir = scratch("delayed-medium-scenario");
+    let scenario = scenario_dir.join("delayed.toml");
     std::fs::write(
         &scenario,
         "name = \"delayed\"\ndt = 0.1\nmax_steps = 500\nseed = 2\n\n\

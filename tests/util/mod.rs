@@ -27,12 +27,38 @@ pub fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
 }
 
+/// A test's own directory, removed with everything in it when dropped, whether the test
+/// passed or panicked (set `ORCA_SWARM_KEEP_TEST_FILES` to keep them for a look).
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::env::var_os("ORCA_SWARM_KEEP_TEST_FILES").is_none() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
 /// A fresh directory for one test's files.
-pub fn scratch(name: &str) -> std::path::PathBuf {
+pub fn scratch(name: &str) -> Scratch {
     let dir = std::env::temp_dir().join(format!("orca-swarm-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    Scratch(dir)
 }
 
 /// One swarm at a time: they are dozens of processes each.
@@ -43,7 +69,7 @@ pub fn run_id(name: &str) -> String {
 }
 
 /// `swarm run SCENARIO --quiet --run-id ... ARGS`, writing the trace and report into `dir`.
-pub fn run(name: &str, scenario: &str, args: &[&str]) -> (Output, PathBuf) {
+pub fn run(name: &str, scenario: &str, args: &[&str]) -> (Output, Scratch) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let dir = scratch(name);
     let run_id = run_id(name);
