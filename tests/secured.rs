@@ -1,7 +1,7 @@
 //! Secured zenoh runs against a real zenoh client (eclipse-zenoh for Python, which
 //! .ci/run installs): tests/attack/zenoh_attacker.py.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -22,15 +22,30 @@ fn attacker(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&output.stdout).expect("the attacker prints JSON")
 }
 
-/// `swarm secure init` into a fresh directory.
-fn keys(name: &str, robots: u32) -> Scratch {
-    let dir = scratch(name);
+/// A run's key directory, inside a test's scratch directory (removed with it).
+struct Keys {
+    dir: PathBuf,
+    _scratch: Scratch,
+}
+
+impl std::ops::Deref for Keys {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        &self.dir
+    }
+}
+
+/// `swarm secure init` into a new directory (which init makes, private).
+fn keys(name: &str, robots: u32) -> Keys {
+    let scratch = scratch(name);
+    let dir = scratch.join("keys");
     let output = swarm(
         &["secure", "init", dir.to_str().unwrap(), "--robots", &robots.to_string()],
         "",
     );
     assert!(output.status.success(), "{}", stderr(&output));
-    dir
+    Keys { dir, _scratch: scratch }
 }
 
 fn free_port() -> u16 {
@@ -65,7 +80,7 @@ fn secure_init_writes_every_role_and_keeps_keys_private() {
         let mode = std::fs::metadata(dir.join(secret)).unwrap().permissions().mode();
         assert_eq!(mode & 0o077, 0, "{secret} is readable by others: {mode:o}");
     }
-    let mode = std::fs::metadata(&dir).unwrap().permissions().mode();
+    let mode = std::fs::metadata(&*dir).unwrap().permissions().mode();
     assert_eq!(mode & 0o077, 0, "the key directory is open to others: {mode:o}");
     // Never over old keys.
     let again = swarm(&["secure", "init", dir.to_str().unwrap(), "--robots", "4"], "");

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use proto::medium::Simulated;
 use proto::message::{ControlKind, MediumMode, Message, Peer, Ready, Sense, Setup};
 use proto::transport::WaitError;
-use proto::{Sizing, Subscription, Topic};
+use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
 
 use crate::brain::{Brain, SetupError};
 use crate::link::{Link, LinkError, WorldGone, WorldWatch};
@@ -91,17 +91,90 @@ pub fn run(id: u32, link_args: &LinkArgs, sizing: Sizing) -> Result<Outcome, Age
 /// Drives robot `id` over `link` (laid out for the direct medium if `direct`) until the world
 /// says stop, or has been silent for longer than `world_silence` allows (see [`WorldWatch`]).
 pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> Result<Outcome, AgentError> {
-    let setup_subscriber = link.subscribe(Subscription::Setup)?;
     let control = link.subscribe(Subscription::Control)?;
-    let setup = wait_for_setup(&mut link, setup_subscriber, control)?;
-    // One Setup a run: on ipc every later joiner would wake this agent otherwise.
-    link.unsubscribe(setup_subscriber)?;
-    let Some(setup) = setup else {
+    let Some((mut brain, ports)) = join(id, &mut link, direct, control)? else {
         return Ok(Outcome {
             decided: 0,
             rejected: link.rejected(),
             reason: "stopped before the run began".into(),
         });
+    };
+    let mut greeting = Greeting::new(Instant::now());
+    let mut decided = 0;
+    // The Setup came from the world just now.
+    let mut world_watch = WorldWatch::new(world_silence);
+    let incarnation = link.incarnation();
+    let reason = loop {
+        let started = brain.started();
+        if greeting.hello_due(Instant::now(), started, brain.left_out()) {
+            link.send(ports.ready, 0, &Message::Ready(Ready { robot: id }))?;
+            greeting.said_hello(Instant::now());
+        }
+        if link.wait(Duration::from_millis(500)).is_err() {
+            break "interrupted".to_string();
+        }
+        let control = hear_control(&mut link, ports.control, Process { robot: id, incarnation })?;
+        if !greeting.bear(control.refused, Instant::now()) {
+            return Err(AgentError::Refused(id));
+        }
+        if let Some(reason) = control.stop {
+            break reason;
+        }
+        let mut newest: Option<(u64, Sense)> = None;
+        link.receive(ports.sense, |envelope| {
+            if let Message::Sense(sensed) = envelope.message
+                && brain.wants_sense(envelope.header.tick)
+                && newest.as_ref().is_none_or(|(tick, _)| envelope.header.tick > *tick)
+            {
+                newest = Some((envelope.header.tick, sensed));
+            }
+        })?;
+        if let Some(gone) = world_watch.silent_too_long(control.world_spoke || newest.is_some(), started) {
+            return Err(gone.into());
+        }
+        if let Some((tick, sensed)) = newest {
+            // A new tick: believe and broadcast once.
+            let state = brain.sense(tick, sensed, Instant::now());
+            link.send(ports.state, tick, &Message::State(state))?;
+        }
+        link.receive(ports.broadcasts, |envelope| match envelope.message {
+            Message::Frame(frame) => brain.hear_frame(envelope.header.tick, frame),
+            Message::State(state) => brain.hear_state(envelope.header.tick, state),
+            _ => {}
+        })?;
+        if let Some(command) = brain.decide(Instant::now()) {
+            // The tick decided is the one the Sense was of: the brain's own.
+            link.send(ports.command, brain.decided_tick(), &Message::Command(command))?;
+            decided += 1;
+        }
+    };
+    Ok(Outcome {
+        decided,
+        rejected: link.rejected(),
+        reason,
+    })
+}
+
+/// What an agent listens and speaks on once it has the Setup.
+struct Ports {
+    control: SubscriberId,
+    sense: SubscriberId,
+    /// The Frames (relay medium) or every robot's States (direct).
+    broadcasts: SubscriberId,
+    state: PublisherId,
+    command: PublisherId,
+    ready: PublisherId,
+}
+
+/// Waits for the run's Setup and opens what the robot needs in it; `None` if the run stopped
+/// first.
+fn join(id: u32, link: &mut Link, direct: bool, control: SubscriberId) -> Result<Option<(Brain, Ports)>, AgentError> {
+    let setup_subscriber = link.subscribe(Subscription::Setup)?;
+    let setup = wait_for_setup(link, setup_subscriber, control)?;
+    // One Setup a run: on ipc every later joiner would wake this agent otherwise.
+    link.unsubscribe(setup_subscriber)?;
+    let Some(setup) = setup else {
+        return Ok(None);
     };
     link.set_roster(&setup.scenario);
     if (setup.medium == MediumMode::Direct) != direct {
@@ -114,93 +187,69 @@ pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> 
         seed: setup.scenario.seed,
     };
     let medium = setup.medium;
-    let mut brain = Brain::new(id, setup, Box::new(radio))?;
-    let sense = link.subscribe(Subscription::Sense(id))?;
-    let broadcasts = match medium {
-        MediumMode::Relay => link.subscribe(Subscription::Frame)?,
-        MediumMode::Direct => link.subscribe(Subscription::States)?,
+    let brain = Brain::new(id, setup, Box::new(radio))?;
+    let ports = Ports {
+        control,
+        sense: link.subscribe(Subscription::Sense(id))?,
+        broadcasts: match medium {
+            MediumMode::Relay => link.subscribe(Subscription::Frame)?,
+            MediumMode::Direct => link.subscribe(Subscription::States)?,
+        },
+        state: link.advertise(Topic::State(id))?,
+        command: link.advertise(Topic::Command(id))?,
+        ready: link.advertise(Topic::Ready(id))?,
     };
-    let state_publisher = link.advertise(Topic::State(id))?;
-    let command_publisher = link.advertise(Topic::Command(id))?;
-    let ready_publisher = link.advertise(Topic::Ready(id))?;
+    Ok(Some((brain, ports)))
+}
 
-    let mut greeting = Greeting::new(Instant::now());
-    let mut decided = 0;
-    // The Setup came from the world just now.
-    let mut world_watch = WorldWatch::new(world_silence);
-    let incarnation = link.incarnation();
-    loop {
-        let started = brain.started();
-        if greeting.hello_due(Instant::now(), started, brain.left_out()) {
-            link.send(ready_publisher, 0, &Message::Ready(Ready { robot: id }))?;
-            greeting.said_hello(Instant::now());
-        }
-        if link.wait(Duration::from_millis(500)).is_err() {
-            return Ok(Outcome {
-                decided,
-                rejected: link.rejected(),
-                reason: "interrupted".into(),
-            });
-        }
-        let mut stop = None;
-        let mut refused = false;
-        let mut world_spoke = false;
-        link.receive(control, |envelope| {
-            world_spoke |= envelope.header.sender == Peer::World;
-            if let Message::Control(control) = envelope.message {
-                if control.kind == ControlKind::Stop {
-                    stop = Some(control.reason);
-                } else if control.kind == (ControlKind::Refused { robot: id, incarnation })
-                    && envelope.header.sender == Peer::World
-                {
-                    refused = true;
-                }
-            }
-        })?;
-        if !greeting.bear(refused, Instant::now()) {
-            return Err(AgentError::Refused(id));
-        }
-        if let Some(reason) = stop {
-            return Ok(Outcome {
-                decided,
-                rejected: link.rejected(),
-                reason,
-            });
-        }
-        let mut newest: Option<(u64, Sense)> = None;
-        link.receive(sense, |envelope| {
-            if let Message::Sense(sensed) = envelope.message
-                && brain.wants_sense(envelope.header.tick)
-                && newest.as_ref().is_none_or(|(tick, _)| envelope.header.tick > *tick)
+/// Which agent process this is: its robot and its incarnation.
+#[derive(Clone, Copy)]
+struct Process {
+    robot: u32,
+    incarnation: u32,
+}
+
+/// What Control said since the last look.
+struct Heard {
+    /// The Stop's reason.
+    stop: Option<String>,
+    /// Whether the world refused this process.
+    refused: bool,
+    /// Whether the world said anything.
+    world_spoke: bool,
+}
+
+/// Reads Control: a Stop from anyone who may send one, a refusal of `me` from the world only.
+fn hear_control(link: &mut Link, control: SubscriberId, me: Process) -> Result<Heard, AgentError> {
+    let mut heard = Heard {
+        stop: None,
+        refused: false,
+        world_spoke: false,
+    };
+    link.receive(control, |envelope| {
+        let from_world = envelope.header.sender == Peer::World;
+        heard.world_spoke |= from_world;
+        if let Message::Control(control) = envelope.message {
+            if control.kind == ControlKind::Stop {
+                heard.stop = Some(control.reason);
+            } else if from_world
+                && control.kind
+                    == (ControlKind::Refused {
+                        robot: me.robot,
+                        incarnation: me.incarnation,
+                    })
             {
-                newest = Some((envelope.header.tick, sensed));
+                heard.refused = true;
             }
-        })?;
-        if let Some(gone) = world_watch.silent_too_long(world_spoke || newest.is_some(), started) {
-            return Err(gone.into());
         }
-        if let Some((tick, sensed)) = newest {
-            // A new tick: believe and broadcast once.
-            let state = brain.sense(tick, sensed, Instant::now());
-            link.send(state_publisher, tick, &Message::State(state))?;
-        }
-        link.receive(broadcasts, |envelope| match envelope.message {
-            Message::Frame(frame) => brain.hear_frame(envelope.header.tick, frame),
-            Message::State(state) => brain.hear_state(envelope.header.tick, state),
-            _ => {}
-        })?;
-        if let Some(command) = brain.decide(Instant::now()) {
-            // The tick decided is the one the Sense was of: the brain's own.
-            link.send(command_publisher, brain.decided_tick(), &Message::Command(command))?;
-            decided += 1;
-        }
-    }
+    })?;
+    Ok(heard)
 }
 
 fn wait_for_setup(
     link: &mut Link,
-    setup_subscriber: proto::SubscriberId,
-    control: proto::SubscriberId,
+    setup_subscriber: SubscriberId,
+    control: SubscriberId,
 ) -> Result<Option<Setup>, AgentError> {
     let deadline = Instant::now() + SETUP_PATIENCE;
     loop {

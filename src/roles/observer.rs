@@ -99,22 +99,16 @@ pub fn observe(
     };
     loop {
         link.wait(Duration::from_millis(200)).map_err(ObserverError::Wait)?;
-        if observation.is_none() {
-            let mut setup = None;
-            link.receive(setup_subscriber, |envelope| {
-                if let Message::Setup(received) = envelope.message {
-                    setup = Some(*received);
-                }
-            })?;
-            if let Some(setup) = setup {
-                world_watch = WorldWatch::new(world_silence);
-                link.set_roster(&setup.scenario);
-                if let Some(path) = &outputs.trace {
-                    let file = File::create(path).map_err(cannot_write_trace)?;
-                    trace = Some(TraceWriter::new(file, setup.scenario.dt).map_err(cannot_write_trace)?);
-                }
-                observation = Some(Observation::new(setup, settings));
+        if observation.is_none()
+            && let Some(setup) = receive_setup(&mut link, setup_subscriber)?
+        {
+            world_watch = WorldWatch::new(world_silence);
+            link.set_roster(&setup.scenario);
+            if let Some(path) = &outputs.trace {
+                let file = File::create(path).map_err(cannot_write_trace)?;
+                trace = Some(TraceWriter::new(file, setup.scenario.dt).map_err(cannot_write_trace)?);
             }
+            observation = Some(Observation::new(setup, settings));
         }
         let mut world_spoke = false;
         link.receive(control, |envelope| {
@@ -132,9 +126,7 @@ pub fn observe(
                 pending_truths.push((envelope.header.tick, truth));
             }
         })?;
-        let ticking = observation
-            .as_ref()
-            .is_some_and(|observation| observation.started.is_some());
+        let ticking = observation.as_ref().is_some_and(Observation::ticking);
         if stop.is_none()
             && let Some(gone) = world_watch.silent_too_long(world_spoke, ticking)
         {
@@ -148,26 +140,23 @@ pub fn observe(
             });
             break;
         }
-        if let Some(observation) = observation.as_mut() {
-            for (tick, truth) in pending_truths.drain(..) {
-                if let Some(bodies) = observation.take(tick, &truth, Instant::now())
-                    && let Some(trace) = trace.as_mut()
-                {
-                    trace.write_tick(tick, bodies).map_err(cannot_write_trace)?;
-                }
-            }
-        }
-        if let Some((last_tick, since)) = stop {
-            let next_tick = observation.as_ref().map_or(0, |observation| observation.next_tick);
-            let complete = next_tick > last_tick;
-            if complete || since.elapsed() >= STRAGGLER_PATIENCE || observation.is_none() {
-                if let Some(observation) = observation.as_mut()
-                    && !complete
-                {
-                    observation.missed_truths += last_tick.saturating_add(1).saturating_sub(next_tick);
-                }
+        let Some(observation) = observation.as_mut() else {
+            if stop.is_some() {
                 break;
             }
+            continue;
+        };
+        for (tick, truth) in pending_truths.drain(..) {
+            if let Some(bodies) = observation.take(tick, &truth, Instant::now())
+                && let Some(trace) = trace.as_mut()
+            {
+                trace.write_tick(tick, bodies).map_err(cannot_write_trace)?;
+            }
+        }
+        if let Some((last_tick, since)) = stop
+            && observation.complete(last_tick, since.elapsed() >= STRAGGLER_PATIENCE)
+        {
+            break;
         }
     }
     let Some(observation) = observation else {
@@ -181,6 +170,26 @@ pub fn observe(
             .flush()
             .map_err(cannot_write_trace)?;
     }
+    write_outputs(outputs, &setup, &paths, &report)?;
+    match world_gone {
+        Some(error) => Err(error),
+        None => Ok(report),
+    }
+}
+
+/// The Setup, if it has come.
+fn receive_setup(link: &mut Link, subscriber: proto::SubscriberId) -> Result<Option<Setup>, ObserverError> {
+    let mut setup = None;
+    link.receive(subscriber, |envelope| {
+        if let Message::Setup(received) = envelope.message {
+            setup = Some(*received);
+        }
+    })?;
+    Ok(setup)
+}
+
+/// Writes the report and the plot, where asked.
+fn write_outputs(outputs: &OutputArgs, setup: &Setup, paths: &Paths, report: &Report) -> Result<(), ObserverError> {
     if let Some(path) = &outputs.report {
         std::fs::write(path, report.to_json()).map_err(|source| ObserverError::Write {
             path: path.clone(),
@@ -189,12 +198,9 @@ pub fn observe(
     }
     if let Some(path) = &outputs.plot {
         observer::plot::register_font()?;
-        observer::plot::draw(&setup.scenario, &paths, path, &PlotOptions::default())?;
+        observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default())?;
     }
-    match world_gone {
-        Some(error) => Err(error),
-        None => Ok(report),
-    }
+    Ok(())
 }
 
 /// What the world counted, as its Truth says.
@@ -248,6 +254,21 @@ impl Observation {
             lost: Vec::new(),
             reported: Vec::new(),
         }
+    }
+
+    /// Whether a Truth has come.
+    fn ticking(&self) -> bool {
+        self.started.is_some()
+    }
+
+    /// After the world's Stop at `last_tick`: whether the observation is over, because every
+    /// Truth up to it came or `patience_over` (the ticks still missing are counted missed).
+    fn complete(&mut self, last_tick: u64, patience_over: bool) -> bool {
+        let complete = self.next_tick > last_tick;
+        if !complete && patience_over {
+            self.missed_truths += last_tick.saturating_add(1).saturating_sub(self.next_tick);
+        }
+        complete || patience_over
     }
 
     /// Tallies the Truth of `tick`, come at `now`: the robots' bodies of that tick, or `None`

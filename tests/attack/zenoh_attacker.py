@@ -49,7 +49,21 @@ def frame_tick(payload: bytes) -> int:
     return values[2]
 
 
+def without_shared_memory(config):
+    # Two sessions of this process would otherwise talk through a shared-memory segment that
+    # outlives them in /dev/shm; the swarm's zenoh is built without shared memory anyway.
+    config.insert_json5("transport/shared_memory/enabled", "false")
+    return config
+
+
+def world_listening(directory, endpoint):
+    world = without_shared_memory(zenoh.Config.from_file(f"{directory}/world.json5"))
+    world.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    return world
+
+
 def client(config, endpoint):
+    without_shared_memory(config)
     config.insert_json5("mode", '"client"')
     config.insert_json5("connect/endpoints", json.dumps([endpoint]))
     config.insert_json5("listen/endpoints", "[]")
@@ -71,8 +85,7 @@ def opens(config):
 
 def strangers(directory, foreign_dir, port):
     endpoint = f"tls/127.0.0.1:{port}"
-    world = zenoh.Config.from_file(f"{directory}/world.json5")
-    world.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    world = world_listening(directory, endpoint)
     outcome = {}
     with zenoh.open(world):
         outcome["plain_tcp"] = opens(client(zenoh.Config(), f"tcp/127.0.0.1:{port}"))[0]
@@ -86,8 +99,7 @@ def strangers(directory, foreign_dir, port):
 
 def acl(directory, port):
     endpoint = f"tls/127.0.0.1:{port}"
-    world = zenoh.Config.from_file(f"{directory}/world.json5")
-    world.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    world = world_listening(directory, endpoint)
     received = []
     lock = threading.Lock()
 
