@@ -18,6 +18,9 @@ pub struct RunInfo {
     pub algorithm: String,
     /// Wall-clock time of the run (s).
     pub wall_time_s: f64,
+    /// The time between consecutive ticks' Truth as it came (µs): median and 99th percentile
+    /// (`None` before two ticks).
+    pub tick_interval_us: Option<(f64, f64)>,
     /// Robots declared lost (for example [`Tally::lost_count`]).
     pub lost: usize,
     /// Messages refused: undecodable, from another run or protocol version.
@@ -81,6 +84,11 @@ pub struct Report {
     pub sim_time_s: f32,
     /// Wall-clock time (s).
     pub wall_time_s: f64,
+    /// The median time between the Truths of consecutive ticks, as the observer received them
+    /// (µs): in lockstep, a tick's cost.
+    pub tick_p50_us: Option<f64>,
+    /// Their 99th percentile (µs).
+    pub tick_p99_us: Option<f64>,
     /// Collision events.
     pub collisions: Collisions,
     /// Pairs overlapping at a tick, summed over the ticks.
@@ -163,6 +171,8 @@ impl Report {
             steps: tally.steps(),
             sim_time_s: tally.sim_time_s(),
             wall_time_s: run.wall_time_s,
+            tick_p50_us: run.tick_interval_us.map(|(p50, _)| p50),
+            tick_p99_us: run.tick_interval_us.map(|(_, p99)| p99),
             collisions: tally.collisions(),
             overlap_ticks: tally.overlap_ticks(),
             arrived: tally.arrived_count(),

@@ -649,7 +649,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
 
 /// iceoryx2 logs warnings (such as "no config file") to stderr: errors only, unless
 /// `IOX2_LOG_LEVEL` says otherwise.
-fn quiet_logs() {
+pub(crate) fn quiet_logs() {
     static LOG_LEVEL: std::sync::Once = std::sync::Once::new();
     LOG_LEVEL.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }

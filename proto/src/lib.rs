@@ -8,10 +8,12 @@
 //!   tests), [`ipc`] (iceoryx2 shared memory, one machine) and [`zenoh`] (across machines).
 //! - [`batch`]: one payload per robot carried as one (the world's Sense of a tick).
 //! - [`medium`]: the simulated radio (range, loss, delay), on top of any backend.
+//! - [`floor`]: the swarm's pattern of messages over bare iceoryx2, a benchmark's floor.
 //! - [`route`]: the dataflow in one table: who sends each kind of message, and how it travels.
 
 pub mod batch;
 pub mod codec;
+pub mod floor;
 pub mod inproc;
 pub mod ipc;
 pub mod medium;

@@ -322,7 +322,7 @@ enum Outlet {
     },
 }
 
-fn declare_publisher(session: &zenoh::Session, key: String) -> Result<Publisher<'static>, OpenError> {
+pub(crate) fn declare_publisher(session: &zenoh::Session, key: String) -> Result<Publisher<'static>, OpenError> {
     session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
@@ -839,7 +839,7 @@ fn parse_topic_key(prefix: &str, key: &str) -> Option<Sender> {
 }
 
 /// zenoh's configuration for one peer of a run of `sizing`.
-fn session_config(peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Config, OpenError> {
+pub(crate) fn session_config(peer: Peer, sizing: Sizing, options: &ZenohOptions) -> Result<zenoh::Config, OpenError> {
     if options.secure.is_some() && sizing.direct {
         // Measured on one machine (docs/security.md): in the direct medium's mesh, zenoh
         // 1.10's TLS links stalled for seconds at a time (its TLS writes are not flushed), so

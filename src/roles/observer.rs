@@ -203,6 +203,16 @@ fn write_outputs(outputs: &OutputArgs, setup: &Setup, paths: &Paths, report: &Re
     Ok(())
 }
 
+/// The median and 99th percentile (nearest rank) of `values`; `None` if there are none.
+fn percentiles(mut values: Vec<f64>) -> Option<(f64, f64)> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let rank = |share: f64| values[((share * values.len() as f64).ceil() as usize).clamp(1, values.len()) - 1];
+    Some((rank(0.5), rank(0.99)))
+}
+
 /// What the world counted, as its Truth says.
 #[derive(Clone, Copy, Debug, Default)]
 struct WorldCounts {
@@ -228,6 +238,10 @@ struct Observation {
     missed_truths: u64,
     /// When the first Truth came.
     started: Option<Instant>,
+    /// When the last Truth came, and the time since the one before for each tick after the
+    /// first (µs).
+    last_truth: Option<Instant>,
+    tick_intervals_us: Vec<f64>,
     /// The world's counts, as of its last Truth.
     counts: WorldCounts,
     // Scratch, kept so that a tick allocates nothing.
@@ -248,6 +262,8 @@ impl Observation {
             next_tick: 0,
             missed_truths: 0,
             started: None,
+            last_truth: None,
+            tick_intervals_us: Vec::new(),
             counts: WorldCounts::default(),
             bodies: Vec::new(),
             movers: Vec::new(),
@@ -282,6 +298,13 @@ impl Observation {
             tracing::warn!("observer missed Truth of ticks {}..{tick}", self.next_tick);
         }
         self.started.get_or_insert(now);
+        if let Some(last) = self.last_truth
+            && tick == self.next_tick
+        {
+            self.tick_intervals_us
+                .push(now.saturating_duration_since(last).as_secs_f64() * 1e6);
+        }
+        self.last_truth = Some(now);
         self.bodies.clear();
         self.bodies.extend(truth.robots.iter().map(|robot| Body {
             position: robot.position,
@@ -339,6 +362,7 @@ impl Observation {
         let info = RunInfo {
             algorithm: self.setup.algorithm.name().to_string(),
             wall_time_s: self.started.map_or(0.0, |at| at.elapsed().as_secs_f64()),
+            tick_interval_us: percentiles(self.tick_intervals_us),
             lost: self.tally.lost_count(),
             rejected_messages: counts.rejected + rejected,
             clamped_commands: counts.clamped,
@@ -415,5 +439,29 @@ mod tests {
         // The world's count as of its last Truth, plus the observer's own.
         assert_eq!(json["rejected_messages"], 8);
         assert_eq!(json["collisions"]["total"], 0);
+    }
+
+    #[test]
+    fn tick_intervals_are_timed_between_consecutive_ticks_only() {
+        let mut observation = Observation::new(setup(), Settings::default());
+        let start = Instant::now();
+        let ms = Duration::from_millis;
+        observation.take(0, &truth(0.0, 0), start);
+        observation.take(1, &truth(0.0, 0), start + ms(10));
+        observation.take(2, &truth(0.0, 0), start + ms(30));
+        // Tick 3 missed: the gap is no tick's time.
+        observation.take(4, &truth(0.0, 0), start + ms(500));
+        observation.take(5, &truth(0.0, 0), start + ms(510));
+        let (_, _, report) = observation.report(0);
+        assert_eq!(report.tick_p50_us, Some(10_000.0));
+        assert_eq!(report.tick_p99_us, Some(20_000.0));
+    }
+
+    #[test]
+    fn percentiles_take_the_nearest_rank() {
+        assert_eq!(percentiles(Vec::new()), None);
+        assert_eq!(percentiles(vec![5.0]), Some((5.0, 5.0)));
+        let hundred: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+        assert_eq!(percentiles(hundred), Some((50.0, 99.0)));
     }
 }

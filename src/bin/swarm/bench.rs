@@ -1,19 +1,52 @@
 //! `swarm bench`: measurements of the whole system.
 
+use std::path::PathBuf;
+use std::time::Duration;
+
 use clap::{Args, Subcommand};
+use orca_swarm::bench::suite;
 use orca_swarm::options::TransportKind;
+use proto::floor::FloorTransport;
 
-use crate::output::Outcome;
+use crate::output::{Outcome, print};
 
-/// `swarm bench`.
+/// `swarm bench`: without a subcommand, the swarm beside its floor, the ORCA core and the
+/// fuzzy controllers, all in one run (see `orca_swarm::bench::suite`).
 #[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct BenchArgs {
     #[command(subcommand)]
-    command: BenchCommand,
+    command: Option<BenchCommand>,
+    /// Only the small swarms (16 and 100 robots, ipc and zenoh): a few minutes.
+    #[arg(long)]
+    quick: bool,
+    /// Write the figures as JSON here.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Write the table as Markdown here (it is printed either way).
+    #[arg(long, value_name = "FILE.md")]
+    out: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// One agent of the floor (started by `swarm bench` itself): answers the floor's world
+    /// over bare iceoryx2, or zenoh, until it says stop.
+    #[command(hide = true)]
+    FloorAgent {
+        /// The floor run's id.
+        #[arg(long)]
+        run: String,
+        /// Agents in the run.
+        #[arg(long)]
+        agents: usize,
+        /// This agent's robot.
+        #[arg(long)]
+        robot: u32,
+        /// Over zenoh, to the world's endpoint (else over iceoryx2).
+        #[arg(long, value_name = "ENDPOINT")]
+        zenoh: Option<String>,
+    },
     /// One-way latency (p50, p99) and messages per second of each transport backend.
     Transport {
         /// Round trips timed per backend and payload.
@@ -32,14 +65,51 @@ impl BenchArgs {
     /// Runs it.
     pub fn execute(&self) -> Outcome {
         match &self.command {
-            BenchCommand::Transport {
+            None => self.suite(),
+            Some(BenchCommand::FloorAgent {
+                run,
+                agents,
+                robot,
+                zenoh,
+            }) => {
+                let transport = match zenoh {
+                    Some(endpoint) => FloorTransport::Zenoh {
+                        endpoint: endpoint.clone(),
+                    },
+                    None => FloorTransport::Ipc,
+                };
+                proto::floor::agent(&transport, run, *agents, *robot, FLOOR_AGENT_PATIENCE)?;
+                Ok(())
+            }
+            Some(BenchCommand::Transport {
                 samples,
                 payloads,
                 backends,
-            } => transport(*samples, payloads, backends),
+            }) => transport(*samples, payloads, backends),
         }
     }
+
+    fn suite(&self) -> Outcome {
+        let scratch = std::env::temp_dir().join(format!("orca-swarm-bench-{}", std::process::id()));
+        std::fs::create_dir_all(&scratch).map_err(|error| format!("{}: {error}", scratch.display()))?;
+        let plan = suite::Plan { quick: self.quick };
+        let measured = suite::measure(plan, &scratch, |what| eprintln!("swarm bench: {what}"));
+        let _ = std::fs::remove_dir_all(&scratch);
+        let figures = measured?;
+        let table = figures.markdown();
+        if let Some(path) = &self.json {
+            let json = serde_json::to_string_pretty(&figures)?;
+            std::fs::write(path, json + "\n").map_err(|error| format!("{}: {error}", path.display()))?;
+        }
+        if let Some(path) = &self.out {
+            std::fs::write(path, &table).map_err(|error| format!("{}: {error}", path.display()))?;
+        }
+        print(&table)
+    }
 }
+
+/// How long a floor agent waits for the floor's world before it gives up.
+const FLOOR_AGENT_PATIENCE: Duration = Duration::from_secs(120);
 
 fn transport(samples: usize, payloads: &[usize], backends: &[TransportKind]) -> Outcome {
     println!(
@@ -48,7 +118,7 @@ fn transport(samples: usize, payloads: &[usize], backends: &[TransportKind]) -> 
     );
     for &backend in backends {
         for &payload in payloads {
-            let figures = orca_swarm::bench::transport(backend, payload, samples.max(10))?;
+            let figures = orca_swarm::bench::transport::measure(backend, payload, samples.max(10))?;
             println!(
                 "{:<8} {:>8} {:>12.1} {:>12.1} {:>14.0}",
                 figures.backend, figures.payload, figures.p50_us, figures.p99_us, figures.messages_per_second

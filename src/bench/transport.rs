@@ -107,7 +107,7 @@ fn await_one(endpoint: &mut dyn Transport, subscriber: proto::SubscriberId) -> R
 }
 
 /// Measures `kind` with `round_trips` samples of `payload` bytes.
-pub fn transport(kind: TransportKind, payload: usize, round_trips: usize) -> Result<TransportFigures, BenchError> {
+pub fn measure(kind: TransportKind, payload: usize, round_trips: usize) -> Result<TransportFigures, BenchError> {
     let run = crate::launch::fresh_run_id();
     let run = RunId::new(&format!("{}-{}", run.as_str(), kind.name()))?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")

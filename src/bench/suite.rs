@@ -1,0 +1,573 @@
+//! `swarm bench`: one command that measures, in the same run, the swarm's lockstep ticks
+//! beside the floor its transport allows (`proto::floor`: as many processes, the same hops a
+//! tick, nothing else), the ORCA core on RVO2's circle benchmark, and the fuzzy controllers.
+//!
+//! The swarm's scenario for N robots is a circle of radius max(150, 1.5 N) m (one robot every
+//! 9.4 m, as in tests/scenarios/thousand.toml), wide enough that no robot arrives within the
+//! steps measured: every row runs its full step count. Ticks per second are the steps over
+//! the observer's wall time (from the first Truth to the Stop), the percentiles those of the
+//! time between consecutive Truths (`tick_p50_us` in the report).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use agent::bench::{rvo2_circle, rvo2_circle_crowd_step};
+use agent::controllers::{FLC1, FLC2};
+use agent::fuzzy::{CompiledFis, Resolution, Scratch, fis_file};
+use agent::runner::Runner;
+use proto::floor::{FloorError, FloorTransport, FloorWorld};
+use serde::{Deserialize, Serialize};
+
+use crate::launch::{self, Launch, LaunchError};
+use crate::options::{AlgorithmArg, LinkArgs, OutputArgs, RunArgs, TransportKind};
+
+/// How long the floor's world waits for its agents, or for an answer within a tick.
+const FLOOR_PATIENCE: Duration = Duration::from_secs(60);
+
+/// Robot-steps timed on the ORCA core.
+const ORCA_WINDOW: u64 = 50;
+
+/// Why a benchmark could not be measured.
+#[derive(Debug, thiserror::Error)]
+pub enum SuiteError {
+    /// A swarm run could not be launched, or failed.
+    #[error("the swarm of {agents} robots over {transport}: {source}")]
+    Launch {
+        /// The transport.
+        transport: &'static str,
+        /// How many robots.
+        agents: usize,
+        /// Why.
+        source: LaunchError,
+    },
+    /// A file of the benchmark could not be written or read.
+    #[error("{}: {source}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A run's report is not what the observer writes.
+    #[error("{}: {source}", path.display())]
+    Report {
+        /// The report.
+        path: PathBuf,
+        /// Why.
+        source: serde_json::Error,
+    },
+    /// A run ended before its steps were done (a robot lost, or every robot arrived).
+    #[error("the swarm of {agents} robots over {transport} ran {steps} of its {wanted} steps")]
+    ShortRun {
+        /// The transport.
+        transport: &'static str,
+        /// How many robots.
+        agents: usize,
+        /// Steps run.
+        steps: u64,
+        /// Steps asked for.
+        wanted: u64,
+    },
+    /// The floor failed.
+    #[error("the floor of {agents} agents: {source}")]
+    Floor {
+        /// How many agents.
+        agents: usize,
+        /// Why.
+        source: FloorError,
+    },
+    /// A floor agent process could not be started.
+    #[error("cannot start a floor agent: {0}")]
+    Spawn(std::io::Error),
+    /// No free local port for the zenoh floor's world.
+    #[error("no free local port: {0}")]
+    NoPort(std::io::Error),
+    /// A floor agent process ended with an error.
+    #[error("floor agent {robot} failed ({status})")]
+    FloorAgent {
+        /// Its robot.
+        robot: u32,
+        /// How it ended.
+        status: std::process::ExitStatus,
+    },
+    /// A fuzzy controller did not load or evaluate.
+    #[error("the fuzzy controllers: {0}")]
+    Fuzzy(String),
+}
+
+/// What `swarm bench` measures.
+#[derive(Clone, Copy, Debug)]
+pub struct Plan {
+    /// Only the small swarms (ipc and zenoh at 16 and 100 robots).
+    pub quick: bool,
+}
+
+impl Plan {
+    /// The swarm rows: transport, robots, steps.
+    pub fn swarms(self) -> Vec<(TransportKind, usize, u64)> {
+        let mut rows = vec![(TransportKind::Ipc, 16, 200), (TransportKind::Ipc, 100, 200)];
+        if !self.quick {
+            rows.extend([(TransportKind::Ipc, 500, 100), (TransportKind::Ipc, 1000, 100)]);
+        }
+        rows.extend([(TransportKind::Zenoh, 16, 200), (TransportKind::Zenoh, 100, 200)]);
+        rows
+    }
+}
+
+/// One swarm, and its floor where there is one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SwarmFigures {
+    /// The transport.
+    pub transport: String,
+    /// Robots, one agent process each.
+    pub agents: usize,
+    /// Steps run.
+    pub steps: u64,
+    /// Lockstep ticks per second.
+    pub ticks_per_s: f64,
+    /// Median tick (µs).
+    pub tick_p50_us: Option<f64>,
+    /// 99th percentile tick (µs).
+    pub tick_p99_us: Option<f64>,
+    /// Robot 0's agent process's proportional set size, the largest sampled while it ran
+    /// (KiB, from /proc/PID/smaps_rollup; `None` where it could not be read).
+    pub agent_pss_kib: Option<u64>,
+    /// The floor's ticks per second, measured just before.
+    pub floor_ticks_per_s: f64,
+    /// The floor's median tick (µs).
+    pub floor_tick_p50_us: f64,
+    /// The floor's 99th percentile tick (µs).
+    pub floor_tick_p99_us: f64,
+}
+
+/// The ORCA core in-process.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OrcaCore {
+    /// Robots of RVO2's circle benchmark.
+    pub robots: usize,
+    /// Time per robot-step where the robots crowd near the centre (ns): the expensive part.
+    pub ns_per_robot_step: f64,
+    /// Time per robot-step from rest at the start (ns).
+    pub ns_per_robot_step_start: f64,
+}
+
+/// The fuzzy controllers, compiled, per evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fuzzy {
+    /// FLC1, responsibility (ns).
+    pub flc1_ns: f64,
+    /// FLC2, prediction (ns).
+    pub flc2_ns: f64,
+}
+
+/// Everything `swarm bench` measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Figures {
+    /// The swarm rows.
+    pub swarm: Vec<SwarmFigures>,
+    /// The ORCA core.
+    pub orca_core: OrcaCore,
+    /// The fuzzy controllers.
+    pub fuzzy: Fuzzy,
+}
+
+/// Measures what `plan` says, in `scratch` (a directory of its own); `progress` is told
+/// what is being measured.
+pub fn measure(plan: Plan, scratch: &Path, mut progress: impl FnMut(&str)) -> Result<Figures, SuiteError> {
+    progress("the ORCA core, 1000 robots of RVO2's circle");
+    let orca_core = orca_core(1000);
+    progress("the fuzzy controllers");
+    let fuzzy = fuzzy()?;
+    let mut swarm = Vec::new();
+    for (transport, agents, steps) in plan.swarms() {
+        progress(&format!("the floor of {agents} agents over {}", transport.name()));
+        let floor = floor(transport, agents, steps)?;
+        progress(&format!("the swarm of {agents} robots over {}", transport.name()));
+        let run = swarm_run(transport, agents, steps, scratch)?;
+        swarm.push(SwarmFigures {
+            transport: transport.name().to_string(),
+            agents,
+            steps: run.steps,
+            ticks_per_s: run.steps as f64 / run.wall_time_s.max(f64::MIN_POSITIVE),
+            tick_p50_us: run.tick_p50_us,
+            tick_p99_us: run.tick_p99_us,
+            agent_pss_kib: run.agent_pss_kib,
+            floor_ticks_per_s: floor.ticks_per_s,
+            floor_tick_p50_us: floor.p50_us,
+            floor_tick_p99_us: floor.p99_us,
+        });
+    }
+    Ok(Figures {
+        swarm,
+        orca_core,
+        fuzzy,
+    })
+}
+
+/// The scenario of a swarm row: `agents` robots on a circle none crosses within `steps`.
+fn scenario_text(agents: usize, steps: u64) -> String {
+    let radius = (1.5 * agents as f64).max(150.0);
+    format!(
+        "name = \"bench-{agents}\"\n\
+         description = \"{agents} robots on a circle of radius {radius} m, for swarm bench\"\n\
+         dt = 0.1\nmax_steps = {steps}\nseed = 5\n\n\
+         [defaults]\nradius = 2.0\nmax_speed = 10.0\nmax_accel = 20.0\nneighbor_dist = 15.0\n\
+         max_neighbors = 10\ntime_horizon = 2.0\ntime_horizon_obst = 2.0\ngoal_tolerance = 1.0\n\
+         arrival_speed = 0.5\n\n\
+         [[circle]]\ncount = {agents}\nradius = {radius}\n"
+    )
+}
+
+/// What `swarm_run` reads of a report, and the agent's memory it sampled.
+#[derive(Deserialize)]
+struct ReportFigures {
+    steps: u64,
+    wall_time_s: f64,
+    tick_p50_us: Option<f64>,
+    tick_p99_us: Option<f64>,
+    #[serde(skip)]
+    agent_pss_kib: Option<u64>,
+}
+
+fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path) -> Result<ReportFigures, SuiteError> {
+    let scenario = scratch.join(format!("bench-{agents}.toml"));
+    let report = scratch.join(format!("bench-{agents}-{}.json", transport.name()));
+    std::fs::write(&scenario, scenario_text(agents, steps)).map_err(|source| SuiteError::File {
+        path: scenario.clone(),
+        source,
+    })?;
+    let run_id = launch::fresh_run_id();
+    let options = Launch {
+        run: RunArgs {
+            algorithm: AlgorithmArg::OrcaFl,
+            ..RunArgs::new(scenario.to_string_lossy().into_owned())
+        },
+        link: LinkArgs {
+            run_id: Some(run_id.as_str().to_string()),
+            transport,
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: false,
+            secure: None,
+            world_silence_s: crate::options::DEFAULT_WORLD_SILENCE_S,
+        },
+        outputs: OutputArgs {
+            report: Some(report.clone()),
+            ..OutputArgs::default()
+        },
+        quiet: true,
+    };
+    let launch_error = |source| SuiteError::Launch {
+        transport: transport.name(),
+        agents,
+        source,
+    };
+    let done = std::sync::atomic::AtomicBool::new(false);
+    let (ended, agent_pss_kib) = std::thread::scope(|scope| {
+        let watcher = scope.spawn(|| largest_pss_of_agent_0(run_id.as_str(), &done));
+        let ended = launch::launch(&options);
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+        (ended, watcher.join().ok().flatten())
+    });
+    let ended = ended.map_err(launch_error)?;
+    if !ended.failed_agents.is_empty() {
+        tracing::warn!("agents {:?} ended abnormally", ended.failed_agents);
+    }
+    let text = std::fs::read_to_string(&report).map_err(|source| SuiteError::File {
+        path: report.clone(),
+        source,
+    })?;
+    let mut figures: ReportFigures = serde_json::from_str(&text).map_err(|source| SuiteError::Report {
+        path: report.clone(),
+        source,
+    })?;
+    figures.agent_pss_kib = agent_pss_kib;
+    if figures.steps < steps {
+        return Err(SuiteError::ShortRun {
+            transport: transport.name(),
+            agents,
+            steps: figures.steps,
+            wanted: steps,
+        });
+    }
+    Ok(figures)
+}
+
+/// How often robot 0's agent's memory is sampled.
+const PSS_EVERY: Duration = Duration::from_millis(250);
+
+/// Samples the PSS of the agent process of robot 0 of run `run` until `done`; the largest.
+fn largest_pss_of_agent_0(run: &str, done: &std::sync::atomic::AtomicBool) -> Option<u64> {
+    let mut largest = None;
+    let mut pid = None;
+    while !done.load(std::sync::atomic::Ordering::Relaxed) {
+        if pid.is_none() {
+            pid = agent_process(run, 0);
+        }
+        if let Some(pss) = pid.and_then(pss_kib) {
+            largest = largest.max(Some(pss));
+        }
+        std::thread::sleep(PSS_EVERY);
+    }
+    largest
+}
+
+/// The process whose command line is robot `robot`'s agent of run `run`.
+fn agent_process(run: &str, robot: u32) -> Option<u32> {
+    let robot = robot.to_string();
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|entry| {
+        let pid: u32 = entry.file_name().to_str()?.parse().ok()?;
+        let cmdline = std::fs::read(entry.path().join("cmdline")).ok()?;
+        let args: Vec<&[u8]> = cmdline.split(|&byte| byte == 0).collect();
+        let follows = |flag: &str, value: &str| {
+            args.windows(2)
+                .any(|pair| pair[0] == flag.as_bytes() && pair[1] == value.as_bytes())
+        };
+        let is_agent = args.first().is_some_and(|program| program.ends_with(b"agent"));
+        (is_agent && follows("--run-id", run) && follows("--id", &robot)).then_some(pid)
+    })
+}
+
+/// A process's proportional set size (KiB), from /proc/PID/smaps_rollup.
+fn pss_kib(pid: u32) -> Option<u64> {
+    let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    rollup
+        .lines()
+        .find_map(|line| line.strip_prefix("Pss:"))?
+        .trim()
+        .strip_suffix("kB")?
+        .trim()
+        .parse()
+        .ok()
+}
+
+/// A floor run's figures.
+#[derive(Clone, Debug)]
+pub struct FloorFigures {
+    /// Ticks per second.
+    pub ticks_per_s: f64,
+    /// Median tick (µs).
+    pub p50_us: f64,
+    /// 99th percentile tick (µs).
+    pub p99_us: f64,
+}
+
+/// The floor agents' processes: killed if still running when dropped.
+struct FloorAgents(Vec<(u32, Child)>);
+
+impl Drop for FloorAgents {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.0 {
+            if matches!(child.try_wait(), Ok(None)) {
+                let _ = child.kill();
+            }
+            let _ = child.wait();
+        }
+    }
+}
+
+/// The floor of `agents` agent processes (`swarm bench floor-agent`) over `transport`, for
+/// `ticks` ticks.
+pub fn floor(transport: TransportKind, agents: usize, ticks: u64) -> Result<FloorFigures, SuiteError> {
+    let floor_error = |source| SuiteError::Floor { agents, source };
+    let run = launch::fresh_run_id();
+    let transport = match transport {
+        TransportKind::Ipc => FloorTransport::Ipc,
+        TransportKind::Zenoh => {
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .and_then(|listener| listener.local_addr())
+                .map_err(SuiteError::NoPort)?
+                .port();
+            FloorTransport::Zenoh {
+                endpoint: format!("tcp/127.0.0.1:{port}"),
+            }
+        }
+    };
+    let mut world = FloorWorld::open(&transport, run.as_str(), agents).map_err(floor_error)?;
+    let exe = std::env::current_exe().map_err(SuiteError::Spawn)?;
+    let mut children = FloorAgents(Vec::with_capacity(agents));
+    for robot in 0..agents as u32 {
+        let mut command = Command::new(&exe);
+        command.args(["bench", "floor-agent", "--run", run.as_str()]).args([
+            "--agents",
+            &agents.to_string(),
+            "--robot",
+            &robot.to_string(),
+        ]);
+        if let FloorTransport::Zenoh { endpoint } = &transport {
+            command.args(["--zenoh", endpoint]);
+        }
+        let child = command
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .spawn()
+            .map_err(SuiteError::Spawn)?;
+        children.0.push((robot, child));
+    }
+    world.join(FLOOR_PATIENCE).map_err(floor_error)?;
+    let mut ticks_us = Vec::with_capacity(ticks as usize);
+    let began = Instant::now();
+    for tick in 1..=ticks {
+        let start = Instant::now();
+        world.tick(tick, FLOOR_PATIENCE).map_err(floor_error)?;
+        ticks_us.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    let took = began.elapsed();
+    world.stop().map_err(floor_error)?;
+    for (robot, child) in &mut children.0 {
+        let status = child.wait().map_err(SuiteError::Spawn)?;
+        if !status.success() {
+            return Err(SuiteError::FloorAgent { robot: *robot, status });
+        }
+    }
+    let (p50_us, p99_us) = percentiles(&mut ticks_us);
+    Ok(FloorFigures {
+        ticks_per_s: ticks as f64 / took.as_secs_f64().max(f64::MIN_POSITIVE),
+        p50_us,
+        p99_us,
+    })
+}
+
+/// The median and 99th percentile (nearest rank) of non-empty `values`.
+fn percentiles(values: &mut [f64]) -> (f64, f64) {
+    values.sort_by(f64::total_cmp);
+    let rank = |share: f64| values[((share * values.len() as f64).ceil() as usize).clamp(1, values.len()) - 1];
+    (rank(0.5), rank(0.99))
+}
+
+/// Time per robot-step of the in-process runner on RVO2's circle of `robots`: a window from
+/// rest, and one where the robots crowd near the centre.
+pub fn orca_core(robots: usize) -> OrcaCore {
+    let scenario = rvo2_circle(robots);
+    let start = Runner::new(&scenario);
+    let mut crowd = start.clone();
+    for _ in 0..rvo2_circle_crowd_step(robots) {
+        crowd.step();
+    }
+    let per_robot_step = |initial: &Runner| {
+        let mut runner = initial.clone();
+        let began = Instant::now();
+        for _ in 0..ORCA_WINDOW {
+            runner.step();
+        }
+        began.elapsed().as_secs_f64() * 1e9 / (robots as f64 * ORCA_WINDOW as f64)
+    };
+    OrcaCore {
+        robots,
+        ns_per_robot_step: per_robot_step(&crowd),
+        ns_per_robot_step_start: per_robot_step(&start),
+    }
+}
+
+/// Time per evaluation of each controller, compiled, over a spread of inputs.
+pub fn fuzzy() -> Result<Fuzzy, SuiteError> {
+    let load = |text: &str| {
+        fis_file::parse(text)
+            .map(|fis| CompiledFis::new(&fis))
+            .map_err(|error| SuiteError::Fuzzy(error.to_string()))
+    };
+    let (flc1, flc2) = (load(FLC1)?, load(FLC2)?);
+    let inputs: Vec<[f64; 3]> = (0..64)
+        .map(|i| {
+            let t = f64::from(i) / 63.0;
+            [
+                100.0 * t,
+                200.0 * (1.0 - t),
+                1000.0 * (t - 0.5) * f64::from(i % 3) / 2.0,
+            ]
+        })
+        .collect();
+    let mut scratch = Scratch::default();
+    let mut outputs = Vec::new();
+    let mut time = |fis: &CompiledFis, shape: fn([f64; 3]) -> [f64; 3]| -> Result<f64, SuiteError> {
+        const ROUNDS: usize = 200;
+        let began = Instant::now();
+        for _ in 0..ROUNDS {
+            for x in &inputs {
+                fis.evaluate_with(&shape(*x), Resolution::Exact, &mut scratch, &mut outputs)
+                    .map_err(|error| SuiteError::Fuzzy(error.to_string()))?;
+                std::hint::black_box(&outputs);
+            }
+        }
+        Ok(began.elapsed().as_secs_f64() * 1e9 / (ROUNDS * inputs.len()) as f64)
+    };
+    Ok(Fuzzy {
+        flc1_ns: time(&flc1, |x| x)?,
+        // FLC2's inputs: relative speed, distance (its own scale), heading.
+        flc2_ns: time(&flc2, |x| [x[1], x[0] / 12.5, x[2]])?,
+    })
+}
+
+impl Figures {
+    /// The figures as a Markdown table.
+    pub fn markdown(&self) -> String {
+        let number = |value: Option<f64>| value.map_or("-".to_string(), |v| format!("{v:.0}"));
+        let mut out = String::from(
+            "| transport | robots | steps | ticks/s | tick p50 (us) | tick p99 (us) | floor ticks/s | floor p50 (us) | floor p99 (us) | swarm / floor | agent PSS (KiB) |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for row in &self.swarm {
+            let ratio = row.ticks_per_s / row.floor_ticks_per_s.max(f64::MIN_POSITIVE);
+            out.push_str(&format!(
+                "| {} | {} | {} | {:.1} | {} | {} | {:.1} | {:.0} | {:.0} | {:.2} | {} |\n",
+                row.transport,
+                row.agents,
+                row.steps,
+                row.ticks_per_s,
+                number(row.tick_p50_us),
+                number(row.tick_p99_us),
+                row.floor_ticks_per_s,
+                row.floor_tick_p50_us,
+                row.floor_tick_p99_us,
+                ratio,
+                row.agent_pss_kib.map_or("-".to_string(), |pss| pss.to_string()),
+            ));
+        }
+        out.push_str(&format!(
+            "\nORCA core, RVO2's circle of {} robots in-process: {:.0} ns per robot-step crowded, {:.0} from rest.\n\
+             Fuzzy controllers, compiled: FLC1 {:.0} ns, FLC2 {:.0} ns per evaluation.\n",
+            self.orca_core.robots,
+            self.orca_core.ns_per_robot_step,
+            self.orca_core.ns_per_robot_step_start,
+            self.fuzzy.flc1_ns,
+            self.fuzzy.flc2_ns,
+        ));
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_bench_scenario_reads_and_no_robot_arrives_within_its_steps() {
+        for (_, agents, steps) in (Plan { quick: false }).swarms() {
+            let scenario = world::scenario::Scenario::from_toml(&scenario_text(agents, steps), "bench.toml").unwrap();
+            assert_eq!(scenario.robots.len(), agents);
+            let crossing = scenario
+                .robots
+                .iter()
+                .map(|robot| (robot.goal - robot.start).length() / robot.params.max_speed)
+                .fold(f32::INFINITY, f32::min);
+            assert!(
+                f64::from(crossing) > steps as f64 * f64::from(scenario.dt),
+                "{agents} robots arrive within {steps} steps"
+            );
+        }
+    }
+
+    #[test]
+    fn this_process_has_a_pss_and_no_agent_of_a_run_that_is_not() {
+        assert!(pss_kib(std::process::id()).is_some_and(|pss| pss > 0));
+        assert_eq!(agent_process("no-such-run", 0), None);
+    }
+
+    #[test]
+    fn the_quick_plan_is_the_small_swarms_of_both_transports() {
+        let quick = Plan { quick: true }.swarms();
+        assert!(quick.iter().all(|&(_, agents, _)| agents <= 100));
+        assert!(quick.iter().any(|&(transport, _, _)| transport == TransportKind::Zenoh));
+    }
+}
