@@ -228,11 +228,14 @@ fn ipc_ends(run: &str, who: Who, agents: usize, (out, inbound): (&str, &str)) ->
     let services = |way: &str| -> Result<_, FloorError> {
         let service_name =
             ServiceName::new(&format!("orca-swarm-floor/{run}/{way}")).map_err(open_error("a service name"))?;
+        // Sized as the swarm's channels are: iceoryx2 walks every slot a port may have, so an
+        // agent's ports on a way with room for every agent at both ends cost it O(N) a sample.
+        let (senders, receivers) = if way == "down" { (2, everyone) } else { (everyone, 2) };
         let pubsub = node
             .service_builder(&service_name)
             .publish_subscribe::<[u8]>()
-            .max_publishers(everyone)
-            .max_subscribers(everyone)
+            .max_publishers(senders)
+            .max_subscribers(receivers)
             .max_nodes(everyone)
             .history_size(0)
             .subscriber_max_buffer_size(4)
@@ -242,8 +245,8 @@ fn ipc_ends(run: &str, who: Who, agents: usize, (out, inbound): (&str, &str)) ->
         let event = node
             .service_builder(&service_name)
             .event()
-            .max_notifiers(everyone)
-            .max_listeners(everyone)
+            .max_notifiers(senders)
+            .max_listeners(receivers)
             .max_nodes(everyone)
             .open_or_create()
             .map_err(open_error("an event service"))?;

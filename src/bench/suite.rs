@@ -295,7 +295,7 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
 }
 
 /// How often robot 0's agent's memory is sampled.
-const PSS_EVERY: Duration = Duration::from_millis(250);
+const PSS_EVERY: Duration = Duration::from_millis(50);
 
 /// Samples the PSS of the agent process of robot 0 of run `run` until `done`; the largest.
 fn largest_pss_of_agent_0(run: &str, done: &std::sync::atomic::AtomicBool) -> Option<u64> {

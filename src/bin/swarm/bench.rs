@@ -30,6 +30,19 @@ pub struct BenchArgs {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// The floor alone: the swarm's hops a tick over the bare transport, with as many agent
+    /// processes (for profiling it, or a quick look).
+    Floor {
+        /// The transport.
+        #[arg(long, value_enum, default_value = "ipc")]
+        transport: TransportKind,
+        /// Agent processes.
+        #[arg(long, default_value_t = 100)]
+        agents: usize,
+        /// Ticks timed.
+        #[arg(long, default_value_t = 200)]
+        ticks: u64,
+    },
     /// One agent of the floor (started by `swarm bench` itself): answers the floor's world
     /// over bare iceoryx2, or zenoh, until it says stop.
     #[command(hide = true)]
@@ -66,6 +79,21 @@ impl BenchArgs {
     pub fn execute(&self) -> Outcome {
         match &self.command {
             None => self.suite(),
+            Some(BenchCommand::Floor {
+                transport,
+                agents,
+                ticks,
+            }) => {
+                let floor = suite::floor(*transport, (*agents).max(1), (*ticks).max(1))?;
+                print(&format!(
+                    "{} agents over {}: {:.1} ticks/s, tick p50 {:.0} us, p99 {:.0} us\n",
+                    agents,
+                    transport.name(),
+                    floor.ticks_per_s,
+                    floor.p50_us,
+                    floor.p99_us
+                ))
+            }
             Some(BenchCommand::FloorAgent {
                 run,
                 agents,
