@@ -2,6 +2,7 @@
 
 mod util;
 
+mod bench;
 mod experiments;
 mod fis;
 mod processes;

@@ -440,7 +440,7 @@ impl FloorWorld {
 
 /// Robot `robot`'s agent of floor run `run` of `agents`: answers every sample of the world
 /// until its Stop; returns how many it answered. Gives up when the world says nothing for
-/// `patience`.
+/// `patience`, before the first tick as after.
 pub fn agent(
     transport: &FloorTransport,
     run: &str,
@@ -475,7 +475,8 @@ pub fn agent(
             return Ok(answered);
         }
         if samples.is_empty() {
-            if started && last_heard.elapsed() >= patience {
+            // Before the first tick too: a world that never came, or died, ends its agents.
+            if last_heard.elapsed() >= patience {
                 return Err(FloorError::Timeout {
                     waiting: "sample from the world".into(),
                     patience,
@@ -521,6 +522,13 @@ mod tests {
         for agent in agents {
             assert_eq!(agent.join().unwrap().unwrap(), 10);
         }
+    }
+
+    #[test]
+    fn an_agent_without_a_world_gives_up() {
+        let run = format!("floor-test-alone-{}", std::process::id());
+        let error = agent(&FloorTransport::Ipc, &run, 1, 0, Duration::from_millis(300)).unwrap_err();
+        assert!(matches!(error, FloorError::Timeout { .. }), "{error}");
     }
 
     #[test]

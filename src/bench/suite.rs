@@ -10,6 +10,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use agent::bench::{rvo2_circle, rvo2_circle_crowd_step};
@@ -20,6 +21,7 @@ use proto::floor::{FloorError, FloorTransport, FloorWorld};
 use serde::{Deserialize, Serialize};
 
 use crate::launch::{self, Launch, LaunchError};
+use crate::link::Link;
 use crate::options::{AlgorithmArg, LinkArgs, OutputArgs, RunArgs, TransportKind};
 
 /// How long the floor's world waits for its agents, or for an answer within a tick.
@@ -133,6 +135,11 @@ pub struct SwarmFigures {
     /// Robot 0's agent process's proportional set size, the largest sampled while it ran
     /// (KiB, from /proc/PID/smaps_rollup; `None` where it could not be read).
     pub agent_pss_kib: Option<u64>,
+    /// From the launch to the first tick's Truth, every robot ready (s; ipc only: the bench
+    /// listens to the run's Truth itself).
+    pub start_s: Option<f64>,
+    /// From the last tick's Truth to every process gone (s; ipc only).
+    pub exit_s: Option<f64>,
     /// The floor's ticks per second, measured just before.
     pub floor_ticks_per_s: f64,
     /// The floor's median tick (µs).
@@ -170,6 +177,12 @@ pub struct Figures {
     pub orca_core: OrcaCore,
     /// The fuzzy controllers.
     pub fuzzy: Fuzzy,
+    /// Robot 0's agent's PSS over ipc (KiB), by robots in the run.
+    pub agent_pss_kib: std::collections::BTreeMap<String, u64>,
+    /// The largest ipc run's start, launch to every robot ready (s).
+    pub start_s: Option<f64>,
+    /// The largest ipc run's exit, last Truth to every process gone (s).
+    pub exit_s: Option<f64>,
 }
 
 /// Measures what `plan` says, in `scratch` (a directory of its own); `progress` is told
@@ -193,15 +206,26 @@ pub fn measure(plan: Plan, scratch: &Path, mut progress: impl FnMut(&str)) -> Re
             tick_p50_us: run.tick_p50_us,
             tick_p99_us: run.tick_p99_us,
             agent_pss_kib: run.agent_pss_kib,
+            start_s: run.start_s,
+            exit_s: run.exit_s,
             floor_ticks_per_s: floor.ticks_per_s,
             floor_tick_p50_us: floor.p50_us,
             floor_tick_p99_us: floor.p99_us,
         });
     }
+    let ipc = || swarm.iter().filter(|row| row.transport == TransportKind::Ipc.name());
+    let agent_pss_kib = ipc()
+        .filter_map(|row| Some((row.agents.to_string(), row.agent_pss_kib?)))
+        .collect();
+    let largest = ipc().max_by_key(|row| row.agents);
+    let (start_s, exit_s) = (largest.and_then(|row| row.start_s), largest.and_then(|row| row.exit_s));
     Ok(Figures {
-        swarm,
         orca_core,
         fuzzy,
+        agent_pss_kib,
+        start_s,
+        exit_s,
+        swarm,
     })
 }
 
@@ -228,6 +252,10 @@ struct ReportFigures {
     tick_p99_us: Option<f64>,
     #[serde(skip)]
     agent_pss_kib: Option<u64>,
+    #[serde(skip)]
+    start_s: Option<f64>,
+    #[serde(skip)]
+    exit_s: Option<f64>,
 }
 
 fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path) -> Result<ReportFigures, SuiteError> {
@@ -263,13 +291,48 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
         agents,
         source,
     };
-    let done = std::sync::atomic::AtomicBool::new(false);
-    let (ended, agent_pss_kib) = std::thread::scope(|scope| {
-        let watcher = scope.spawn(|| largest_pss_of_agent_0(run_id.as_str(), &done));
+    let done = AtomicBool::new(false);
+    let (subscribed, is_subscribed) = std::sync::mpsc::channel();
+    let mut began = Instant::now();
+    let (ended, agent_pss_kib, truths) = std::thread::scope(|scope| {
+        let pss = scope.spawn(|| largest_pss_of_agent_0(run_id.as_str(), &done));
+        // The run's Truth, heard by the bench itself as the launcher's progress bar hears it:
+        // on ipc the run's services are found by its id alone (zenoh's world listens on a port
+        // the launch picks). Subscribed before the launch, so that tick 0 is not missed.
+        let truths = (transport == TransportKind::Ipc).then(|| {
+            let (link_args, run_id, done) = (&options.link, &run_id, &done);
+            scope.spawn(move || {
+                let watch = crate::link::connect_transport(
+                    link_args,
+                    run_id,
+                    proto::Peer::Launcher,
+                    proto::Sizing::new(agents),
+                )
+                .and_then(|transport| {
+                    let mut link = Link::over(transport, run_id.clone());
+                    let truth = link.subscribe(proto::Subscription::Truth)?;
+                    Ok((link, truth))
+                });
+                let _ = subscribed.send(());
+                match watch {
+                    Ok((link, truth)) => first_and_last_truth(link, truth, done),
+                    Err(error) => {
+                        tracing::warn!("cannot listen to the run's Truth: {error}");
+                        (None, None)
+                    }
+                }
+            })
+        });
+        if truths.is_some() {
+            let _ = is_subscribed.recv_timeout(Duration::from_secs(30));
+        }
+        began = Instant::now();
         let ended = launch::launch(&options);
-        done.store(true, std::sync::atomic::Ordering::Relaxed);
-        (ended, watcher.join().ok().flatten())
+        done.store(true, Ordering::Relaxed);
+        let truths = truths.and_then(|watch| watch.join().ok()).unwrap_or_default();
+        (ended, pss.join().ok().flatten(), truths)
     });
+    let gone = Instant::now();
     let ended = ended.map_err(launch_error)?;
     if !ended.failed_agents.is_empty() {
         tracing::warn!("agents {:?} ended abnormally", ended.failed_agents);
@@ -283,6 +346,8 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
         source,
     })?;
     figures.agent_pss_kib = agent_pss_kib;
+    figures.start_s = truths.0.map(|first| first.duration_since(began).as_secs_f64());
+    figures.exit_s = truths.1.map(|last| gone.duration_since(last).as_secs_f64());
     if figures.steps < steps {
         return Err(SuiteError::ShortRun {
             transport: transport.name(),
@@ -294,14 +359,36 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
     Ok(figures)
 }
 
+/// When the first and the last Truth came on `truth`, until `done`.
+fn first_and_last_truth(
+    mut link: Link,
+    truth: proto::SubscriberId,
+    done: &AtomicBool,
+) -> (Option<Instant>, Option<Instant>) {
+    let (mut first, mut last) = (None, None);
+    while !done.load(Ordering::Relaxed) {
+        if link.wait(Duration::from_millis(50)).is_err() {
+            break;
+        }
+        let mut came = false;
+        let _ = link.receive(truth, |_| came = true);
+        if came {
+            let now = Instant::now();
+            first.get_or_insert(now);
+            last = Some(now);
+        }
+    }
+    (first, last)
+}
+
 /// How often robot 0's agent's memory is sampled.
 const PSS_EVERY: Duration = Duration::from_millis(50);
 
 /// Samples the PSS of the agent process of robot 0 of run `run` until `done`; the largest.
-fn largest_pss_of_agent_0(run: &str, done: &std::sync::atomic::AtomicBool) -> Option<u64> {
+fn largest_pss_of_agent_0(run: &str, done: &AtomicBool) -> Option<u64> {
     let mut largest = None;
     let mut pid = None;
-    while !done.load(std::sync::atomic::Ordering::Relaxed) {
+    while !done.load(Ordering::Relaxed) {
         if pid.is_none() {
             pid = agent_process(run, 0);
         }
@@ -503,14 +590,15 @@ impl Figures {
     /// The figures as a Markdown table.
     pub fn markdown(&self) -> String {
         let number = |value: Option<f64>| value.map_or("-".to_string(), |v| format!("{v:.0}"));
+        let seconds = |value: Option<f64>| value.map_or("-".to_string(), |v| format!("{v:.2}"));
         let mut out = String::from(
-            "| transport | robots | steps | ticks/s | tick p50 (us) | tick p99 (us) | floor ticks/s | floor p50 (us) | floor p99 (us) | swarm / floor | agent PSS (KiB) |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| transport | robots | steps | ticks/s | tick p50 (us) | tick p99 (us) | floor ticks/s | floor p50 (us) | floor p99 (us) | swarm / floor | agent PSS (KiB) | start (s) | exit (s) |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for row in &self.swarm {
             let ratio = row.ticks_per_s / row.floor_ticks_per_s.max(f64::MIN_POSITIVE);
             out.push_str(&format!(
-                "| {} | {} | {} | {:.1} | {} | {} | {:.1} | {:.0} | {:.0} | {:.2} | {} |\n",
+                "| {} | {} | {} | {:.1} | {} | {} | {:.1} | {:.0} | {:.0} | {:.2} | {} | {} | {} |\n",
                 row.transport,
                 row.agents,
                 row.steps,
@@ -522,6 +610,8 @@ impl Figures {
                 row.floor_tick_p99_us,
                 ratio,
                 row.agent_pss_kib.map_or("-".to_string(), |pss| pss.to_string()),
+                seconds(row.start_s),
+                seconds(row.exit_s),
             ));
         }
         out.push_str(&format!(
