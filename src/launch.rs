@@ -71,7 +71,7 @@ pub fn role_command(role: &str) -> Command {
 }
 
 /// A child gets SIGTERM when the launcher dies, even by SIGKILL: no orphans.
-fn die_with_parent(command: &mut Command) {
+pub(crate) fn die_with_parent(command: &mut Command) {
     use std::os::unix::process::CommandExt;
     // SAFETY: getpid, prctl, getppid and _exit are async-signal-safe and touch no memory of
     // the parent.

@@ -339,11 +339,13 @@ fn robot_3s_forgeries_change_nothing_in_a_secured_run() {
         "{attacked_report}"
     );
     assert_eq!(attacked_report["refused_claimants"], 0, "{attacked_report}");
-    let without_wall_time = |dir: &Path| {
+    // All but the timings and the rejections (which the attack made).
+    let comparable = |dir: &Path| {
         let mut report = report(dir);
-        report.as_object_mut().unwrap().remove("wall_time_s");
-        report.as_object_mut().unwrap().remove("rejected_messages");
+        for field in ["wall_time_s", "tick_p50_us", "tick_p99_us", "rejected_messages"] {
+            report.as_object_mut().unwrap().remove(field);
+        }
         report
     };
-    assert_eq!(without_wall_time(&quiet.1), without_wall_time(&scratch_dir));
+    assert_eq!(comparable(&quiet.1), comparable(&scratch_dir));
 }

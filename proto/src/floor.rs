@@ -13,7 +13,7 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -22,6 +22,7 @@ use zenoh::Wait;
 use zenoh::handlers::{FifoChannel, FifoChannelHandler};
 use zenoh::sample::Sample;
 
+use crate::codec::MAX_ROBOTS;
 use crate::ipc::run_config;
 use crate::message::Peer;
 use crate::transport::Sizing;
@@ -64,6 +65,17 @@ pub enum FloorError {
         waiting: String,
         /// How long it was awaited.
         patience: Duration,
+    },
+    /// A signal (Ctrl-C, SIGTERM) asked this process to end.
+    #[error("interrupted")]
+    Interrupted,
+    /// The run has no agents, or more than a run may have.
+    #[error("a floor run has 1 to {max} agents, not {agents}")]
+    AgentCount {
+        /// How many were asked for.
+        agents: usize,
+        /// The most a run may have.
+        max: usize,
     },
     /// The robot id is not one of the run's.
     #[error("robot {robot} is not one of the {agents} agents")]
@@ -140,6 +152,12 @@ struct Ends {
 /// `who`'s ends of run `run` of `agents`: sending on `out`, receiving on `inbound` (`down`
 /// or `up`).
 fn open(transport: &FloorTransport, run: &str, who: Who, agents: usize) -> Result<Ends, FloorError> {
+    if agents == 0 || agents > MAX_ROBOTS {
+        return Err(FloorError::AgentCount {
+            agents,
+            max: MAX_ROBOTS,
+        });
+    }
     let (out, inbound) = match who {
         Who::World => ("down", "up"),
         Who::Robot(_) => ("up", "down"),
@@ -180,6 +198,9 @@ impl Sending for IpcSending {
 struct IpcReceiving {
     subscriber: Subscriber<ipc::Service, [u8], ()>,
     listener: Listener<ipc::Service>,
+    /// Its ports' node, dropped after them. iceoryx2 catches SIGINT and SIGTERM once it runs
+    /// and only notes them: the node says whether one came.
+    node: Node<ipc::Service>,
 }
 
 impl IpcReceiving {
@@ -198,10 +219,14 @@ impl IpcReceiving {
 impl Receiving for IpcReceiving {
     fn receive(&self, timeout: Duration, each: &mut dyn FnMut(u64, u32, u32)) -> Result<(), FloorError> {
         if !self.drain(each)? {
-            self.listener
-                .timed_wait(|_| {}, timeout)
-                .map_err(|error| io_error("wait", &error))?;
+            self.listener.timed_wait(|_| {}, timeout).map_err(|error| match error {
+                ListenerWaitError::InterruptSignal => FloorError::Interrupted,
+                other => io_error("wait", &other),
+            })?;
             self.drain(each)?;
+        }
+        if self.node.wait(Duration::ZERO).is_err() {
+            return Err(FloorError::Interrupted);
         }
         Ok(())
     }
@@ -262,18 +287,20 @@ fn ipc_ends(run: &str, who: Who, agents: usize, (out, inbound): (&str, &str)) ->
         notifier: event.notifier_builder().create().map_err(open_error("a notifier"))?,
     };
     let (pubsub, event) = services(inbound)?;
-    let receiving = IpcReceiving {
-        subscriber: pubsub
-            .subscriber_builder()
-            .buffer_size(4)
-            .create()
-            .map_err(open_error("a subscriber"))?,
-        listener: event.listener_builder().create().map_err(open_error("a listener"))?,
-    };
+    let subscriber = pubsub
+        .subscriber_builder()
+        .buffer_size(4)
+        .create()
+        .map_err(open_error("a subscriber"))?;
+    let listener = event.listener_builder().create().map_err(open_error("a listener"))?;
     Ok(Ends {
         out: Box::new(sending),
-        inbound: Box::new(receiving),
-        _connection: Box::new(node),
+        inbound: Box::new(IpcReceiving {
+            subscriber,
+            listener,
+            node,
+        }),
+        _connection: Box::new(()),
     })
 }
 

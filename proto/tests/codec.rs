@@ -126,6 +126,21 @@ fn frame_from_a_robot_is_rejected() {
 }
 
 #[test]
+fn a_ready_only_its_own_robot_may_send() {
+    let ready = Message::Ready(msg::Ready { robot: 4 });
+    for sender in [Peer::Robot(3), Peer::World, Peer::Launcher] {
+        let bytes = codec::encode(header(0, sender), &ready).unwrap();
+        assert!(
+            matches!(codec::decode(&bytes, &accept()), Err(DecodeError::WrongSender { .. })),
+            "{sender:?}"
+        );
+    }
+    let beyond = Message::Ready(msg::Ready { robot: 99 });
+    let bytes = codec::encode(header(0, Peer::Robot(99)), &beyond).unwrap();
+    assert!(codec::decode(&bytes, &accept()).is_err(), "a robot beyond the roster");
+}
+
+#[test]
 fn broadcast_from_the_future_is_rejected() {
     let bytes = codec::encode(header(2, Peer::World), &frame(2)).unwrap();
     assert!(matches!(

@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::launch::{self, Launch, LaunchError};
 use crate::link::Link;
 use crate::options::{AlgorithmArg, LinkArgs, OutputArgs, RunArgs, TransportKind};
+use crate::roles::observer::percentiles;
 
 /// How long the floor's world waits for its agents, or for an answer within a tick.
 const FLOOR_PATIENCE: Duration = Duration::from_secs(60);
@@ -93,6 +94,12 @@ pub enum SuiteError {
         /// How it ended.
         status: std::process::ExitStatus,
     },
+    /// Ctrl-C or SIGTERM: the bench stopped (its processes stopped with it).
+    #[error("interrupted")]
+    Interrupted,
+    /// A floor of no ticks was asked for.
+    #[error("a floor of no ticks")]
+    NoTicks,
     /// A fuzzy controller did not load or evaluate.
     #[error("the fuzzy controllers: {0}")]
     Fuzzy(String),
@@ -197,7 +204,12 @@ pub fn measure(plan: Plan, scratch: &Path, mut progress: impl FnMut(&str)) -> Re
         progress(&format!("the floor of {agents} agents over {}", transport.name()));
         let floor = floor(transport, agents, steps)?;
         progress(&format!("the swarm of {agents} robots over {}", transport.name()));
+        // Ours again, whatever iceoryx2 installed meanwhile: the launch stops its children.
+        launch::catch_interrupts();
         let run = swarm_run(transport, agents, steps, scratch)?;
+        if launch::interrupted() {
+            return Err(SuiteError::Interrupted);
+        }
         swarm.push(SwarmFigures {
             transport: transport.name().to_string(),
             agents,
@@ -293,7 +305,7 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
     };
     let done = AtomicBool::new(false);
     let (subscribed, is_subscribed) = std::sync::mpsc::channel();
-    let mut began = Instant::now();
+    let (mut began, mut gone) = (Instant::now(), Instant::now());
     let (ended, agent_pss_kib, truths) = std::thread::scope(|scope| {
         let pss = scope.spawn(|| largest_pss_of_agent_0(run_id.as_str(), &done));
         // The run's Truth, heard by the bench itself as the launcher's progress bar hears it:
@@ -328,11 +340,11 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
         }
         began = Instant::now();
         let ended = launch::launch(&options);
+        gone = Instant::now();
         done.store(true, Ordering::Relaxed);
         let truths = truths.and_then(|watch| watch.join().ok()).unwrap_or_default();
         (ended, pss.join().ok().flatten(), truths)
     });
-    let gone = Instant::now();
     let ended = ended.map_err(launch_error)?;
     if !ended.failed_agents.is_empty() {
         tracing::warn!("agents {:?} ended abnormally", ended.failed_agents);
@@ -440,16 +452,44 @@ pub struct FloorFigures {
     pub p99_us: f64,
 }
 
-/// The floor agents' processes: killed if still running when dropped.
+/// The floor agents' processes: stopped if still running when dropped (SIGTERM, which they
+/// heed, then SIGKILL), and what killed ones left in shared memory removed.
 struct FloorAgents(Vec<(u32, Child)>);
+
+impl FloorAgents {
+    /// The first agent that has ended, and how.
+    fn exited(&mut self) -> Option<(u32, std::process::ExitStatus)> {
+        self.0
+            .iter_mut()
+            .find_map(|(robot, child)| Some((*robot, child.try_wait().ok()??)))
+    }
+}
 
 impl Drop for FloorAgents {
     fn drop(&mut self) {
+        let running = |child: &mut Child| matches!(child.try_wait(), Ok(None));
         for (_, child) in &mut self.0 {
-            if matches!(child.try_wait(), Ok(None)) {
+            if running(child) {
+                // SAFETY: kill only sends a signal to our own child.
+                unsafe {
+                    libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+                }
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(2);
+        let mut killed = false;
+        for (_, child) in &mut self.0 {
+            while running(child) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if running(child) {
+                killed = true;
                 let _ = child.kill();
             }
             let _ = child.wait();
+        }
+        if killed {
+            launch::clean_stale_nodes();
         }
     }
 }
@@ -457,7 +497,13 @@ impl Drop for FloorAgents {
 /// The floor of `agents` agent processes (`swarm bench floor-agent`) over `transport`, for
 /// `ticks` ticks.
 pub fn floor(transport: TransportKind, agents: usize, ticks: u64) -> Result<FloorFigures, SuiteError> {
-    let floor_error = |source| SuiteError::Floor { agents, source };
+    let floor_error = |source| match source {
+        FloorError::Interrupted => {
+            launch::note_interrupt();
+            SuiteError::Interrupted
+        }
+        source => SuiteError::Floor { agents, source },
+    };
     let run = launch::fresh_run_id();
     let transport = match transport {
         TransportKind::Ipc => FloorTransport::Ipc,
@@ -485,6 +531,7 @@ pub fn floor(transport: TransportKind, agents: usize, ticks: u64) -> Result<Floo
         if let FloorTransport::Zenoh { endpoint } = &transport {
             command.args(["--zenoh", endpoint]);
         }
+        launch::die_with_parent(&mut command);
         let child = command
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -492,10 +539,28 @@ pub fn floor(transport: TransportKind, agents: usize, ticks: u64) -> Result<Floo
             .map_err(SuiteError::Spawn)?;
         children.0.push((robot, child));
     }
-    world.join(FLOOR_PATIENCE).map_err(floor_error)?;
+    // A second at a time, so that an agent that failed to start ends the wait at once.
+    let joining = Instant::now();
+    loop {
+        if launch::interrupted() {
+            return Err(SuiteError::Interrupted);
+        }
+        match world.join(Duration::from_secs(1)) {
+            Ok(()) => break,
+            Err(FloorError::Timeout { .. }) if joining.elapsed() < FLOOR_PATIENCE => {
+                if let Some((robot, status)) = children.exited() {
+                    return Err(SuiteError::FloorAgent { robot, status });
+                }
+            }
+            Err(error) => return Err(floor_error(error)),
+        }
+    }
     let mut ticks_us = Vec::with_capacity(ticks as usize);
     let began = Instant::now();
     for tick in 1..=ticks {
+        if launch::interrupted() {
+            return Err(SuiteError::Interrupted);
+        }
         let start = Instant::now();
         world.tick(tick, FLOOR_PATIENCE).map_err(floor_error)?;
         ticks_us.push(start.elapsed().as_secs_f64() * 1e6);
@@ -508,19 +573,12 @@ pub fn floor(transport: TransportKind, agents: usize, ticks: u64) -> Result<Floo
             return Err(SuiteError::FloorAgent { robot: *robot, status });
         }
     }
-    let (p50_us, p99_us) = percentiles(&mut ticks_us);
+    let (p50_us, p99_us) = percentiles(ticks_us).ok_or(SuiteError::NoTicks)?;
     Ok(FloorFigures {
         ticks_per_s: ticks as f64 / took.as_secs_f64().max(f64::MIN_POSITIVE),
         p50_us,
         p99_us,
     })
-}
-
-/// The median and 99th percentile (nearest rank) of non-empty `values`.
-fn percentiles(values: &mut [f64]) -> (f64, f64) {
-    values.sort_by(f64::total_cmp);
-    let rank = |share: f64| values[((share * values.len() as f64).ceil() as usize).clamp(1, values.len()) - 1];
-    (rank(0.5), rank(0.99))
 }
 
 /// Time per robot-step of the in-process runner on RVO2's circle of `robots`: a window from

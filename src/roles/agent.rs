@@ -210,7 +210,7 @@ struct Process {
 }
 
 /// What Control said since the last look.
-struct Heard {
+struct ControlNews {
     /// The Stop's reason.
     stop: Option<String>,
     /// Whether the world refused this process.
@@ -220,8 +220,8 @@ struct Heard {
 }
 
 /// Reads Control: a Stop from anyone who may send one, a refusal of `me` from the world only.
-fn hear_control(link: &mut Link, control: SubscriberId, me: Process) -> Result<Heard, AgentError> {
-    let mut heard = Heard {
+fn hear_control(link: &mut Link, control: SubscriberId, me: Process) -> Result<ControlNews, AgentError> {
+    let mut heard = ControlNews {
         stop: None,
         refused: false,
         world_spoke: false,

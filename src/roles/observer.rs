@@ -123,7 +123,8 @@ pub fn observe(
         link.receive(truth_subscriber, |envelope| {
             if let Message::Truth(truth) = envelope.message {
                 world_spoke = true;
-                pending_truths.push((envelope.header.tick, truth));
+                // Timed as it is read, not as it is tallied (a tally can lag behind).
+                pending_truths.push((envelope.header.tick, truth, Instant::now()));
             }
         })?;
         let ticking = observation.as_ref().is_some_and(Observation::ticking);
@@ -146,8 +147,8 @@ pub fn observe(
             }
             continue;
         };
-        for (tick, truth) in pending_truths.drain(..) {
-            if let Some(bodies) = observation.take(tick, &truth, Instant::now())
+        for (tick, truth, came) in pending_truths.drain(..) {
+            if let Some(bodies) = observation.take(tick, &truth, came)
                 && let Some(trace) = trace.as_mut()
             {
                 trace.write_tick(tick, bodies).map_err(cannot_write_trace)?;
@@ -204,7 +205,7 @@ fn write_outputs(outputs: &OutputArgs, setup: &Setup, paths: &Paths, report: &Re
 }
 
 /// The median and 99th percentile (nearest rank) of `values`; `None` if there are none.
-fn percentiles(mut values: Vec<f64>) -> Option<(f64, f64)> {
+pub(crate) fn percentiles(mut values: Vec<f64>) -> Option<(f64, f64)> {
     if values.is_empty() {
         return None;
     }

@@ -6,7 +6,7 @@ use std::time::Duration;
 use clap::{Args, Subcommand};
 use orca_swarm::bench::suite;
 use orca_swarm::options::TransportKind;
-use proto::floor::FloorTransport;
+use proto::floor::{FloorError, FloorTransport};
 
 use crate::output::{Outcome, print};
 
@@ -84,7 +84,8 @@ impl BenchArgs {
                 agents,
                 ticks,
             }) => {
-                let floor = suite::floor(*transport, (*agents).max(1), (*ticks).max(1))?;
+                let agents = (*agents).max(1);
+                let floor = suite::floor(*transport, agents, (*ticks).max(1))?;
                 print(&format!(
                     "{} agents over {}: {:.1} ticks/s, tick p50 {:.0} us, p99 {:.0} us\n",
                     agents,
@@ -106,8 +107,11 @@ impl BenchArgs {
                     },
                     None => FloorTransport::Ipc,
                 };
-                proto::floor::agent(&transport, run, *agents, *robot, FLOOR_AGENT_PATIENCE)?;
-                Ok(())
+                match proto::floor::agent(&transport, run, *agents, *robot, FLOOR_AGENT_PATIENCE) {
+                    // Stopped by the bench (it ends its agents so when it is interrupted itself).
+                    Ok(_) | Err(FloorError::Interrupted) => Ok(()),
+                    Err(error) => Err(error.into()),
+                }
             }
             Some(BenchCommand::Transport {
                 samples,
