@@ -124,7 +124,7 @@ impl Plan {
     }
 }
 
-/// One swarm, and its floor where there is one.
+/// One swarm row: the swarm, and the floor measured just before it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SwarmFigures {
     /// The transport.
