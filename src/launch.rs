@@ -254,28 +254,46 @@ impl Children {
 
     /// SIGTERM to everyone still running, SIGKILL after `grace`.
     fn stop_all(&mut self, grace: Duration) {
-        let mut signalled = false;
-        for child in self.all() {
-            if matches!(child.try_wait(), Ok(None)) {
-                signalled = true;
-                // SAFETY: kill only sends a signal to our own child.
-                unsafe {
-                    libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
-                }
+        let mut all: Vec<&mut Child> = self.all().collect();
+        let stopped = stop_children(&mut all, grace);
+        self.signalled |= stopped.signalled;
+    }
+}
+
+/// What [`stop_children`] had to do.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Stopped {
+    /// Some child was still running: it was sent SIGTERM.
+    pub signalled: bool,
+    /// Some child was still running after the grace: it was killed.
+    pub killed: bool,
+}
+
+/// SIGTERM to each of `children` still running, SIGKILL to those still running after `grace`;
+/// every one is waited for.
+pub(crate) fn stop_children(children: &mut [&mut Child], grace: Duration) -> Stopped {
+    let mut stopped = Stopped::default();
+    for child in children.iter_mut() {
+        if matches!(child.try_wait(), Ok(None)) {
+            stopped.signalled = true;
+            // SAFETY: kill only sends a signal to our own child.
+            unsafe {
+                libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
             }
-        }
-        self.signalled |= signalled;
-        let deadline = Instant::now() + grace;
-        for child in self.all() {
-            while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            if matches!(child.try_wait(), Ok(None)) {
-                let _ = child.kill();
-            }
-            let _ = child.wait();
         }
     }
+    let deadline = Instant::now() + grace;
+    for child in children.iter_mut() {
+        while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if matches!(child.try_wait(), Ok(None)) {
+            stopped.killed = true;
+            let _ = child.kill();
+        }
+        let _ = child.wait();
+    }
+    stopped
 }
 
 impl Drop for Children {

@@ -111,6 +111,20 @@ pub struct LinkArgs {
 }
 
 impl LinkArgs {
+    /// Run `run_id` over `transport` on this machine, with every other flag at its default (no
+    /// endpoints given, no scouting, unsecured).
+    pub fn local(run_id: &str, transport: TransportKind) -> Self {
+        Self {
+            run_id: Some(run_id.to_string()),
+            transport,
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: false,
+            secure: None,
+            world_silence_s: DEFAULT_WORLD_SILENCE_S,
+        }
+    }
+
     /// How long a silent world is still taken for alive once it ticks (see
     /// [`crate::link::WorldWatch`]).
     pub fn world_silence(&self) -> std::time::Duration {

@@ -178,11 +178,6 @@ pub fn kind_named(name: &str) -> Option<MessageKind> {
     ROUTES.iter().find(|route| route.name == name).map(|route| route.kind)
 }
 
-/// The kind an iceoryx2 sample's tag names.
-pub fn kind_tagged(tag: u8) -> Option<MessageKind> {
-    ROUTES.iter().find(|route| route.tag == tag).map(|route| route.kind)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,7 +188,8 @@ mod tests {
             assert_eq!(route.kind as usize, index, "{route:?} is out of order");
             assert_eq!(route.kind.name(), route.name);
             assert_eq!(kind_named(route.name), Some(route.kind));
-            assert_eq!(kind_tagged(route.tag), Some(route.kind));
+            let same_tag = ROUTES.iter().filter(|other| other.tag == route.tag).count();
+            assert_eq!(same_tag, 1, "{route:?} shares its tag");
         }
     }
 

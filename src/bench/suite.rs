@@ -283,15 +283,7 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
             algorithm: AlgorithmArg::OrcaFl,
             ..RunArgs::new(scenario.to_string_lossy().into_owned())
         },
-        link: LinkArgs {
-            run_id: Some(run_id.as_str().to_string()),
-            transport,
-            listen: Vec::new(),
-            connect: Vec::new(),
-            multicast_scouting: false,
-            secure: None,
-            world_silence_s: crate::options::DEFAULT_WORLD_SILENCE_S,
-        },
+        link: LinkArgs::local(run_id.as_str(), transport),
         outputs: OutputArgs {
             report: Some(report.clone()),
             ..OutputArgs::default()
@@ -467,28 +459,8 @@ impl FloorAgents {
 
 impl Drop for FloorAgents {
     fn drop(&mut self) {
-        let running = |child: &mut Child| matches!(child.try_wait(), Ok(None));
-        for (_, child) in &mut self.0 {
-            if running(child) {
-                // SAFETY: kill only sends a signal to our own child.
-                unsafe {
-                    libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
-                }
-            }
-        }
-        let deadline = Instant::now() + Duration::from_secs(2);
-        let mut killed = false;
-        for (_, child) in &mut self.0 {
-            while running(child) && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            if running(child) {
-                killed = true;
-                let _ = child.kill();
-            }
-            let _ = child.wait();
-        }
-        if killed {
+        let mut all: Vec<&mut Child> = self.0.iter_mut().map(|(_, child)| child).collect();
+        if launch::stop_children(&mut all, Duration::from_secs(2)).killed {
             launch::clean_stale_nodes();
         }
     }

@@ -71,15 +71,7 @@ const PATIENCE: Duration = Duration::from_secs(10);
 
 fn connect(kind: TransportKind, run: &RunId, peer: Peer, world_port: u16) -> Result<Box<dyn Transport>, BenchError> {
     let sizing = Sizing::new(1);
-    let mut link = LinkArgs {
-        run_id: Some(run.to_string()),
-        transport: kind,
-        listen: Vec::new(),
-        connect: Vec::new(),
-        multicast_scouting: false,
-        secure: None,
-        world_silence_s: crate::options::DEFAULT_WORLD_SILENCE_S,
-    };
+    let mut link = LinkArgs::local(run.as_str(), kind);
     if kind == TransportKind::Zenoh {
         let endpoint = format!("tcp/127.0.0.1:{world_port}");
         if peer == Peer::World {

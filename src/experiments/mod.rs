@@ -408,15 +408,7 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
             sensing: batch.sensing,
             ..RunArgs::new(&config.scenario)
         },
-        link: LinkArgs {
-            run_id: Some(run_id.as_str().to_string()),
-            transport: batch.transport,
-            listen: Vec::new(),
-            connect: Vec::new(),
-            multicast_scouting: false,
-            secure: None,
-            world_silence_s: crate::options::DEFAULT_WORLD_SILENCE_S,
-        },
+        link: LinkArgs::local(run_id.as_str(), batch.transport),
         outputs: OutputArgs {
             report: Some(report.clone()),
             ..batch.observer.clone()
