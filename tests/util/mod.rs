@@ -53,6 +53,16 @@ impl Drop for Scratch {
     }
 }
 
+/// The guard itself: a test's files go with it (they were left behind, about a hundred a run).
+#[test]
+fn a_scratch_directory_goes_when_its_guard_does() {
+    let dir = scratch("scratch-guard");
+    std::fs::write(dir.join("file"), "x").unwrap();
+    let path = dir.to_path_buf();
+    drop(dir);
+    assert!(!path.exists() || std::env::var_os("ORCA_SWARM_KEEP_TEST_FILES").is_some());
+}
+
 /// A fresh directory for one test's files.
 pub fn scratch(name: &str) -> Scratch {
     let dir = std::env::temp_dir().join(format!("orca-swarm-test-{}-{name}", std::process::id()));
