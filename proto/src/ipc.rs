@@ -12,7 +12,10 @@
 //! sample's user header (a byte naming the message kind) telling them apart. The world then
 //! holds four connections per agent (Setup, Control, the downlink of Senses and Frames, the
 //! uplink of States, Commands and Readys), each a few file descriptors, instead of one service per
-//! topic and robot: with 1000 agents that was more descriptors than a process may have. A
+//! topic and robot: with 1000 agents that was more descriptors than a process may have. The
+//! uplink (and the direct medium's Commands), which only the world reads, is split by robot
+//! into shards of 32, each its own pair of services, so that the world drains only the shards
+//! it was notified on (see [`shards`]). A
 //! sample that arrives for another subscription of the same endpoint than the one being
 //! drained is held (zero-copy, a few at most; copied beyond that; of a Sense batch only the
 //! robot's record, copied) until that one is drained.
@@ -86,9 +89,49 @@ fn tag(kind: MessageKind) -> Tag {
     route(kind).tag
 }
 
+/// Robots per shard of a channel that only the world reads.
+const SHARD_ROBOTS: usize = 32;
+
+/// One pair of iceoryx2 services (publish-subscribe and event): a channel, or one shard of it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Service {
+    channel: Channel,
+    shard: usize,
+}
+
+/// How many shards `channel` is split into. iceoryx2's `receive` looks at a subscriber's
+/// connections from the first on every call, so draining one sample from each of N
+/// publishers costs N²/2 looks: with a thousand robots on one uplink that was a fifth of a
+/// tick. The channels that only the world reads (the uplink of the relay medium, the
+/// Commands of the direct one) are split by robot into shards of [`SHARD_ROBOTS`], each with
+/// its own event, and the world drains only the shards it was notified on. Channels that
+/// every agent reads stay whole: an agent would otherwise wait on every shard.
+fn shards(channel: Channel, sizing: &Sizing) -> usize {
+    let world_only = match channel {
+        Channel::Uplink => !sizing.direct,
+        Channel::Commands => true,
+        _ => false,
+    };
+    if world_only {
+        sizing.robots.div_ceil(SHARD_ROBOTS).max(1)
+    } else {
+        1
+    }
+}
+
+/// The service `topic` is published on.
+fn service_of(topic: Topic, sizing: &Sizing) -> Service {
+    let channel = channel_of(topic.kind(), sizing);
+    let shard = match topic {
+        Topic::State(robot) | Topic::Command(robot) | Topic::Ready(robot) => robot as usize % shards(channel, sizing),
+        _ => 0,
+    };
+    Service { channel, shard }
+}
+
 /// A channel this endpoint publishes on (shared by its topics there).
 struct ChannelPublisher {
-    channel: Channel,
+    service: Service,
     publisher: Publisher<ipc::Service, [u8], Tag>,
     notifier: Notifier<ipc::Service>,
     // Ports keep their services alive; the factories are kept for update_connections.
@@ -97,7 +140,9 @@ struct ChannelPublisher {
 
 /// A channel this endpoint receives from (shared by its subscriptions there).
 struct ChannelSubscriber {
-    channel: Channel,
+    service: Service,
+    /// Whether its channel is split into shards: then `drain` skips it unless notified.
+    sharded: bool,
     subscriber: Subscriber<ipc::Service, [u8], Tag>,
     listener: Listener<ipc::Service>,
     /// Samples that may be held for other subscriptions at once (below iceoryx2's borrow limit,
@@ -141,8 +186,8 @@ impl Held {
 
 struct OpenSubscription {
     subscription: Subscription,
-    /// Index into the endpoint's channel subscribers.
-    channel: usize,
+    /// Indices into the endpoint's channel subscribers: one, or every shard of a channel.
+    channels: Vec<usize>,
     /// Received for this subscription, not yet drained, oldest first.
     held: VecDeque<Held>,
 }
@@ -188,7 +233,7 @@ fn receive_into(
     let mut held_samples: usize = subscriptions
         .iter()
         .flatten()
-        .filter(|open| open.channel == channel)
+        .filter(|open| open.channels.contains(&channel))
         .map(|open| open.held.iter().filter(|held| matches!(held, Held::Sample(_))).count())
         .sum();
     let mut count = 0;
@@ -217,7 +262,9 @@ fn receive_into(
             .iter_mut()
             .enumerate()
             .filter_map(|(index, open)| Some((index, open.as_mut()?)))
-            .filter(|(index, other)| *index != me && other.channel == channel && tag(other.subscription.kind()) == kind)
+            .filter(|(index, other)| {
+                *index != me && other.channels.contains(&channel) && tag(other.subscription.kind()) == kind
+            })
             .map(|(_, other)| other)
             .peekable();
         if others.peek().is_none() {
@@ -370,6 +417,18 @@ fn preallocated_samples(limits: &Limits, worst_case: usize) -> usize {
 }
 
 fn limits(channel: Channel, sizing: &Sizing) -> Limits {
+    let limits = whole_channel_limits(channel, sizing);
+    match shards(channel, sizing) {
+        1 => limits,
+        // A shard's publishers are its robots' agents and the same room for more.
+        shards => Limits {
+            publishers: sizing.robots.div_ceil(shards) + SPARE,
+            ..limits
+        },
+    }
+}
+
+fn whole_channel_limits(channel: Channel, sizing: &Sizing) -> Limits {
     let robots = sizing.robots.max(1);
     let everyone = robots + SPARE;
     let queue = sizing.queue.max(1);
@@ -432,16 +491,21 @@ fn limits(channel: Channel, sizing: &Sizing) -> Limits {
 }
 
 impl Endpoint {
-    fn service_name(&self, channel: Channel) -> Result<ServiceName, OpenError> {
-        let name = format!("orca-swarm/{}/{}", self.run, channel.name());
+    fn service_name(&self, service: Service) -> Result<ServiceName, OpenError> {
+        let name = if shards(service.channel, &self.sizing) > 1 {
+            format!("orca-swarm/{}/{}-{}", self.run, service.channel.name(), service.shard)
+        } else {
+            format!("orca-swarm/{}/{}", self.run, service.channel.name())
+        };
         ServiceName::new(&name).map_err(|error| backend_error(name, error))
     }
 
     /// Opens (or creates) the pair of services of a channel, retrying while another process is
     /// halfway through creating them.
-    fn open_services(&self, channel: Channel) -> Result<(PubSub, Event), OpenError> {
-        let name = self.service_name(channel)?;
-        let limits = limits(channel, &self.sizing);
+    fn open_services(&self, service: Service) -> Result<(PubSub, Event), OpenError> {
+        let name = self.service_name(service)?;
+        let limits = limits(service.channel, &self.sizing);
+        let channel = service.channel;
         let deadline = Instant::now() + OPEN_PATIENCE;
         let pubsub = loop {
             let result = self
@@ -492,11 +556,12 @@ impl Endpoint {
     }
 
     /// This endpoint's publisher on `channel`, opened on first use.
-    fn channel_publisher(&mut self, channel: Channel) -> Result<usize, OpenError> {
-        if let Some(index) = self.channel_publishers.iter().position(|open| open.channel == channel) {
+    fn channel_publisher(&mut self, service: Service) -> Result<usize, OpenError> {
+        if let Some(index) = self.channel_publishers.iter().position(|open| open.service == service) {
             return Ok(index);
         }
-        let (pubsub, event) = self.open_services(channel)?;
+        let channel = service.channel;
+        let (pubsub, event) = self.open_services(service)?;
         let limits = limits(channel, &self.sizing);
         let publisher = pubsub
             .publisher_builder()
@@ -517,7 +582,7 @@ impl Endpoint {
             self.joiners = Some(listener);
         }
         self.channel_publishers.push(ChannelPublisher {
-            channel,
+            service,
             publisher,
             notifier,
             _services: (pubsub, event),
@@ -526,15 +591,16 @@ impl Endpoint {
     }
 
     /// This endpoint's subscriber on `channel`, opened on first use.
-    fn channel_subscriber(&mut self, channel: Channel) -> Result<usize, OpenError> {
+    fn channel_subscriber(&mut self, service: Service) -> Result<usize, OpenError> {
         if let Some(index) = self
             .channel_subscribers
             .iter()
-            .position(|open| open.as_ref().is_some_and(|open| open.channel == channel))
+            .position(|open| open.as_ref().is_some_and(|open| open.service == service))
         {
             return Ok(index);
         }
-        let (pubsub, event) = self.open_services(channel)?;
+        let channel = service.channel;
+        let (pubsub, event) = self.open_services(service)?;
         let limits = limits(channel, &self.sizing);
         let mut builder = pubsub.subscriber_builder().buffer_size(limits.buffer);
         if limits.history > 0 {
@@ -557,7 +623,8 @@ impl Endpoint {
             let _ = notifier.notify_with_custom_event_id(JOINED);
         }
         self.channel_subscribers.push(Some(ChannelSubscriber {
-            channel,
+            service,
+            sharded: shards(channel, &self.sizing) > 1,
             subscriber,
             listener,
             hold_limit: limits.borrowed.saturating_sub(1),
@@ -667,16 +734,20 @@ impl Transport for Endpoint {
         if !may_publish(self.peer, topic) {
             return Err(OpenError::NotAllowed { peer: self.peer, topic });
         }
-        let channel = self.channel_publisher(channel_of(topic.kind(), &self.sizing))?;
+        let channel = self.channel_publisher(service_of(topic, &self.sizing))?;
         self.publishers.push((topic, channel));
         Ok(PublisherId(self.publishers.len() - 1))
     }
 
     fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError> {
-        let channel = self.channel_subscriber(channel_of(subscription.kind(), &self.sizing))?;
+        let channel = channel_of(subscription.kind(), &self.sizing);
+        // A subscription on a sharded channel is of every robot's messages: every shard.
+        let channels = (0..shards(channel, &self.sizing))
+            .map(|shard| self.channel_subscriber(Service { channel, shard }))
+            .collect::<Result<Vec<_>, _>>()?;
         self.subscriptions.push(Some(OpenSubscription {
             subscription,
-            channel,
+            channels,
             held: VecDeque::new(),
         }));
         Ok(SubscriberId(self.subscriptions.len() - 1))
@@ -728,20 +799,34 @@ impl Transport for Endpoint {
             .get_mut(subscriber.0)
             .and_then(Option::as_mut)
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
-        let (subscription, channel) = (open.subscription, open.channel);
+        let subscription = open.subscription;
+        let channels = open.channels.clone();
         let mut count = 0;
         // What arrived earlier, while another subscription of the channel was drained.
         for held in std::mem::take(&mut open.held) {
             count += held.deliver(subscription, deliver);
         }
-        // Out of its slot while the subscriptions are filled from it; put back below.
-        let Some(mut receiver) = self.channel_subscribers.get_mut(channel).and_then(Option::take) else {
-            return Err(ReceiveError::UnknownSubscriber(subscriber));
-        };
-        let me = (subscriber.0, subscription, channel);
-        let received = receive_into(&mut receiver, &mut self.subscriptions, me, deliver);
-        self.channel_subscribers[channel] = Some(receiver);
-        Ok(count + received?)
+        for channel in channels {
+            // Out of its slot while the subscriptions are filled from it; put back below.
+            let Some(mut receiver) = self.channel_subscribers.get_mut(channel).and_then(Option::take) else {
+                return Err(ReceiveError::UnknownSubscriber(subscriber));
+            };
+            if receiver.sharded && !receiver.may_have_samples {
+                // A shard holds nothing new unless it was notified since it was last emptied
+                // (publishers notify after sending): asking its listener is one system call,
+                // where iceoryx2's `receive` would look at every connection.
+                let _ = receiver.listener.try_wait(|_| receiver.may_have_samples = true);
+            }
+            let received = if receiver.sharded && !receiver.may_have_samples {
+                Ok(0)
+            } else {
+                let me = (subscriber.0, subscription, channel);
+                receive_into(&mut receiver, &mut self.subscriptions, me, deliver)
+            };
+            self.channel_subscribers[channel] = Some(receiver);
+            count += received?;
+        }
+        Ok(count)
     }
 
     fn unsubscribe(&mut self, subscriber: SubscriberId) -> Result<(), ReceiveError> {
@@ -752,13 +837,15 @@ impl Transport for Endpoint {
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
         // The last subscription of its channel closes the channel's subscriber and listener
         // too: no more wake-ups from there, and the publishers let go of their connections.
-        let channel_in_use = self
-            .subscriptions
-            .iter()
-            .flatten()
-            .any(|open| open.channel == closed.channel);
-        if !channel_in_use && let Some(slot) = self.channel_subscribers.get_mut(closed.channel) {
-            *slot = None;
+        for &channel in &closed.channels {
+            let channel_in_use = self
+                .subscriptions
+                .iter()
+                .flatten()
+                .any(|open| open.channels.contains(&channel));
+            if !channel_in_use && let Some(slot) = self.channel_subscribers.get_mut(channel) {
+                *slot = None;
+            }
         }
         Ok(())
     }
@@ -845,7 +932,7 @@ impl Transport for Endpoint {
             for open in self
                 .channel_publishers
                 .iter()
-                .filter(|open| open.channel == Channel::Setup)
+                .filter(|open| open.service.channel == Channel::Setup)
             {
                 let _ = open.publisher.update_connections();
                 let _ = open.notifier.notify();
@@ -1050,6 +1137,84 @@ mod tests {
         assert_eq!(got(Subscription::Sense(1), &bytes[..6]), vec![Vec::<u8>::new()]);
         // Other kinds go through whole.
         assert_eq!(got(Subscription::Frame, &bytes), vec![bytes.clone()]);
+    }
+
+    #[test]
+    fn only_the_channels_the_world_alone_reads_are_sharded_and_every_robot_has_one() {
+        let relay = Sizing::new(1000);
+        let direct = Sizing { direct: true, ..relay };
+        assert_eq!(shards(Channel::Uplink, &relay), 1000usize.div_ceil(SHARD_ROBOTS));
+        assert_eq!(
+            shards(Channel::Uplink, &direct),
+            1,
+            "every agent reads the direct uplink"
+        );
+        assert_eq!(shards(Channel::Commands, &direct), 1000usize.div_ceil(SHARD_ROBOTS));
+        assert_eq!(shards(Channel::Downlink, &relay), 1);
+        assert_eq!(shards(Channel::Uplink, &Sizing::new(16)), 1);
+        // A shard has room for its robots' agents: ids beyond the roster (refused by the
+        // world, but they may connect) land in some shard too.
+        let per_shard = limits(Channel::Uplink, &relay).publishers;
+        let mut in_shard = vec![0; shards(Channel::Uplink, &relay)];
+        for robot in 0..1000 {
+            let service = service_of(Topic::State(robot), &relay);
+            assert_eq!(service, service_of(Topic::Command(robot), &relay));
+            in_shard[service.shard] += 1;
+        }
+        assert!(in_shard.iter().all(|&count| count + SPARE <= per_shard), "{in_shard:?}");
+        assert_eq!(service_of(Topic::State(u32::MAX), &relay).channel, Channel::Uplink);
+    }
+
+    /// Robots of several shards publish every uplink kind; the world gets each robot's
+    /// messages, each kind apart, draining with and without waiting first.
+    #[test]
+    fn the_world_hears_every_shard_of_the_uplink() {
+        let sizing = Sizing::new(70);
+        assert_eq!(shards(Channel::Uplink, &sizing), 3);
+        let run = RunId::new(&format!("ipc-shards-{}", std::process::id())).unwrap();
+        let mut world = connect(&run, Peer::World, sizing).unwrap();
+        let states = world.subscribe(Subscription::States).unwrap();
+        let commands = world.subscribe(Subscription::Commands).unwrap();
+        let readys = world.subscribe(Subscription::Readys).unwrap();
+        let robots = [0u32, 31, 32, 33, 64, 69];
+        let mut agents: Vec<_> = robots
+            .iter()
+            .map(|&robot| {
+                let mut agent = connect(&run, Peer::Robot(robot), sizing).unwrap();
+                let ports = [Topic::State(robot), Topic::Command(robot), Topic::Ready(robot)]
+                    .map(|topic| agent.advertise(topic).unwrap());
+                (robot, agent, ports)
+            })
+            .collect();
+        for round in 0..2u8 {
+            for (robot, agent, ports) in &mut agents {
+                for (kind, port) in ports.iter().enumerate() {
+                    agent.publish(*port, &[round, kind as u8, *robot as u8]).unwrap();
+                }
+            }
+            let mut got: [Vec<Vec<u8>>; 3] = Default::default();
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while got.iter().any(|kind| kind.len() < robots.len()) && Instant::now() < deadline {
+                // The second round drains before it waits: what was sent since the shard was
+                // last emptied is there without a wait.
+                if round == 0 {
+                    world.wait(Duration::from_millis(50)).unwrap();
+                }
+                for (kind, subscriber) in [states, commands, readys].into_iter().enumerate() {
+                    world
+                        .drain(subscriber, &mut |payload| got[kind].push(payload.to_vec()))
+                        .unwrap();
+                }
+            }
+            for (kind, payloads) in got.iter_mut().enumerate() {
+                payloads.sort();
+                let wanted: Vec<Vec<u8>> = robots
+                    .iter()
+                    .map(|&robot| vec![round, kind as u8, robot as u8])
+                    .collect();
+                assert_eq!(*payloads, wanted, "round {round}, kind {kind}");
+            }
+        }
     }
 
     #[test]
