@@ -13,7 +13,7 @@ use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
 use proto::medium::Radio;
-use proto::message::{Clock, Command, Frame, MediumMode, Sense, Setup, Share, State};
+use proto::message::{Broadcast, Clock, Command, Frame, MediumMode, Sense, Setup, Share, State};
 use world::physics::Body;
 use world::scenario::{RobotSpec, Scenario};
 
@@ -210,12 +210,24 @@ impl Brain {
 
     /// Takes the world's Frame of `tick` (the relay medium).
     pub fn hear_frame(&mut self, tick: u64, frame: Frame) {
+        self.hear_broadcasts(tick, &frame.broadcasts);
+    }
+
+    /// Where and how far the broadcasts of a Frame matter to this robot: a Frame read in
+    /// place need hand [`Brain::hear_broadcasts`] only those (and may hand more).
+    pub fn frame_reach(&self) -> (Vec2, f32) {
+        (self.last_position, self.kept_reach_sq.sqrt())
+    }
+
+    /// Takes the world's Frame of `tick` (the relay medium): its broadcasts, or those of them
+    /// within [`Brain::frame_reach`] and any others.
+    pub fn hear_broadcasts(&mut self, tick: u64, broadcasts: &[Broadcast]) {
         self.newest_broadcast = self.newest_broadcast.max(tick);
         // The Frame came, even if empty.
         self.heard.entry(tick).or_default();
         // Only robots that can matter are kept: with hundreds of robots, keeping every
         // broadcast of the Frame was most of an agent's time.
-        for broadcast in frame.broadcasts {
+        for broadcast in broadcasts {
             if broadcast.state.position.distance_squared(self.last_position) <= self.kept_reach_sq {
                 self.heard
                     .entry(broadcast.sent)

@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use proto::batch::BatchBuilder;
 use proto::codec::{self, Acceptance, DecodeError, EncodeError};
-use proto::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
+use proto::message::{Broadcast, Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
 use proto::transport::{OpenError, ReceiveError, SendError, WaitError};
 use proto::{PublisherId, Rejections, RunId, Sizing, SubscriberId, Subscription, Topic, Transport};
 use world::scenario::Scenario;
@@ -256,6 +256,51 @@ impl Link {
                     Err(error) => rejections.count(kind.name(), &error),
                 },
             )?;
+        Ok(delivered)
+    }
+
+    /// Reads every valid Frame waiting on `subscriber` in place, handing `deliver` its tick
+    /// and its broadcasts in the cells within `reach` of `at` (every one within `reach`, and
+    /// some a little farther: the caller picks). A Frame that does not pass, or a broadcast read
+    /// from it that does not, is counted and dropped whole. Returns how many were delivered.
+    pub fn receive_frames_near(
+        &mut self,
+        subscriber: SubscriberId,
+        (at, reach): (glam::Vec2, f32),
+        mut deliver: impl FnMut(u64, &[Broadcast]),
+    ) -> Result<usize, LinkError> {
+        let accept = self.accept;
+        let rejections = &mut self.rejections;
+        let name = MessageKind::Frame.name();
+        let mut delivered = 0;
+        let mut near = Vec::new();
+        self.transport.drain_vouched(subscriber, &mut |vouched, payload| {
+            near.clear();
+            let read = codec::view_frame(payload, &accept).and_then(|view| {
+                let tick = view.header.tick;
+                view.frame.near(at, reach, |broadcast| {
+                    codec::check_broadcast(&broadcast, tick, &accept)?;
+                    near.push(broadcast);
+                    Ok::<(), DecodeError>(())
+                })?;
+                Ok(view.header)
+            });
+            match read {
+                Ok(header) if vouched.is_some_and(|vouched| vouched != header.sender) => rejections.count(
+                    name,
+                    &DecodeError::Impostor {
+                        kind: MessageKind::Frame,
+                        claimed: header.sender,
+                        vouched: vouched.unwrap_or(header.sender),
+                    },
+                ),
+                Ok(header) => {
+                    delivered += 1;
+                    deliver(header.tick, &near);
+                }
+                Err(error) => rejections.count(name, &error),
+            }
+        })?;
         Ok(delivered)
     }
 

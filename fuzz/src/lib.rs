@@ -330,7 +330,17 @@ pub fn decode(target: Target, input: &[u8], context: &Context) -> bool {
         Target::Message => {
             let plain = codec::decode(input, &context.acceptance).is_ok();
             let rostered = codec::decode(input, &context.with_roster).is_ok();
-            plain || rostered
+            // A Frame read in place, as an agent reads it: near a point, and all of it.
+            let viewed = codec::view_frame(input, &context.with_roster).is_ok_and(|view| {
+                let tick = view.header.tick;
+                let read = |at: glam::Vec2, reach: f32| {
+                    view.frame.near(at, reach, |broadcast| {
+                        codec::check_broadcast(&broadcast, tick, &context.with_roster)
+                    })
+                };
+                read(glam::Vec2::new(1.0, -2.0), 40.0).is_ok() && read(glam::Vec2::ZERO, f32::INFINITY).is_ok()
+            });
+            plain || rostered || viewed
         }
         Target::Batch => match Batch::open(input) {
             Ok(batch) => {

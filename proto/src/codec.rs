@@ -9,7 +9,8 @@ use glam::Vec2;
 use serde::Serialize;
 use world::scenario::{MoverShape, Obstacle, Scenario};
 
-use crate::message::{Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
+use crate::frame::{FrameView, LayoutError};
+use crate::message::{Broadcast, Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
 use crate::route::route;
 
 /// Payloads larger than this are rejected before decoding (bytes).
@@ -250,8 +251,8 @@ impl DecodeError {
     }
 }
 
-/// Decodes and checks a payload.
-pub fn decode(payload: &[u8], accept: &Acceptance) -> Result<Envelope, DecodeError> {
+/// The payload's size, and its header's version and run; returns the header and what follows.
+fn checked_header<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<(Header, &'a [u8]), DecodeError> {
     if payload.len() > accept.max_payload {
         return Err(DecodeError::Oversized {
             len: payload.len(),
@@ -259,7 +260,7 @@ pub fn decode(payload: &[u8], accept: &Acceptance) -> Result<Envelope, DecodeErr
         });
     }
     // The header first: a message of another version may not even parse as ours.
-    let (header, _) =
+    let (header, rest) =
         postcard::take_from_bytes::<Header>(payload).map_err(|error| DecodeError::Malformed(error.to_string()))?;
     if header.version != PROTOCOL_VERSION {
         return Err(DecodeError::WrongVersion { found: header.version });
@@ -267,6 +268,12 @@ pub fn decode(payload: &[u8], accept: &Acceptance) -> Result<Envelope, DecodeErr
     if header.run != accept.run {
         return Err(DecodeError::WrongRun { found: header.run });
     }
+    Ok((header, rest))
+}
+
+/// Decodes and checks a payload.
+pub fn decode(payload: &[u8], accept: &Acceptance) -> Result<Envelope, DecodeError> {
+    checked_header(payload, accept)?;
     let (envelope, rest) =
         postcard::take_from_bytes::<Envelope>(payload).map_err(|error| DecodeError::Malformed(error.to_string()))?;
     if !rest.is_empty() {
@@ -371,15 +378,83 @@ fn ascending(what: &'static str, ids: impl IntoIterator<Item = u32>) -> Result<(
     Ok(())
 }
 
-fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
-    let sender = envelope.header.sender;
+/// Whether `sender` is a peer of the run that may send `kind` (about `own_robot`).
+fn check_sender(
+    sender: Peer,
+    kind: MessageKind,
+    own_robot: Option<u32>,
+    accept: &Acceptance,
+) -> Result<(), DecodeError> {
     if let Peer::Robot(id) = sender {
         known("sender", id, accept.robots)?;
     }
-    let kind = envelope.message.kind();
-    if !route(kind).senders.allow(sender, envelope.message.own_robot()) {
+    if !route(kind).senders.allow(sender, own_robot) {
         return Err(DecodeError::WrongSender { kind, sender });
     }
+    Ok(())
+}
+
+/// A broadcast of a Frame of `tick`: its state, and sent no later than the Frame.
+pub fn check_broadcast(broadcast: &Broadcast, tick: u64, accept: &Acceptance) -> Result<(), DecodeError> {
+    check_state(&broadcast.state, accept)?;
+    if broadcast.sent > tick {
+        return Err(DecodeError::OutOfRange {
+            field: "broadcast tick",
+            value: broadcast.sent as f64,
+        });
+    }
+    Ok(())
+}
+
+impl From<LayoutError> for DecodeError {
+    fn from(error: LayoutError) -> Self {
+        DecodeError::Malformed(error.to_string())
+    }
+}
+
+/// A Frame read in place ([`view_frame`]).
+#[derive(Debug)]
+pub struct FrameEnvelope<'a> {
+    /// Its header.
+    pub header: Header,
+    /// Its broadcasts, to be read near a point ([`FrameView::near`]).
+    pub frame: FrameView<'a>,
+}
+
+/// Postcard's index of [`Message::Frame`] (a test pins it).
+const FRAME_VARIANT: u32 = 3;
+
+/// Reads a Frame in place: the header, the sender and the layout are checked as [`decode_kind`]
+/// checks them; each broadcast read from the view must then pass [`check_broadcast`]. A
+/// payload of another kind gets the error `decode_kind` gives it.
+pub fn view_frame<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<FrameEnvelope<'a>, DecodeError> {
+    let (header, rest) = checked_header(payload, accept)?;
+    let (variant, rest) =
+        postcard::take_from_bytes::<u32>(rest).map_err(|error| DecodeError::Malformed(error.to_string()))?;
+    if variant != FRAME_VARIANT {
+        return Err(decode_kind(payload, accept, MessageKind::Frame)
+            .err()
+            .unwrap_or(DecodeError::WrongKind {
+                expected: MessageKind::Frame,
+                found: MessageKind::Frame,
+            }));
+    }
+    check_sender(header.sender, MessageKind::Frame, None, accept)?;
+    let (frame, rest) = FrameView::parse(rest)?;
+    if !rest.is_empty() {
+        return Err(DecodeError::Malformed(format!(
+            "{} bytes after the message",
+            rest.len()
+        )));
+    }
+    let roster = accept.robots.map_or(MAX_ROBOTS, |robots| robots as usize);
+    at_most("broadcasts", frame.len(), roster)?;
+    Ok(FrameEnvelope { header, frame })
+}
+
+fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
+    let kind = envelope.message.kind();
+    check_sender(envelope.header.sender, kind, envelope.message.own_robot(), accept)?;
     let roster = accept.robots.map_or(MAX_ROBOTS, |robots| robots as usize);
     match &envelope.message {
         Message::Setup(setup) => {
@@ -428,13 +503,7 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
         Message::Frame(frame) => {
             at_most("broadcasts", frame.broadcasts.len(), roster)?;
             for broadcast in &frame.broadcasts {
-                check_state(&broadcast.state, accept)?;
-                if broadcast.sent > envelope.header.tick {
-                    return Err(DecodeError::OutOfRange {
-                        field: "broadcast tick",
-                        value: broadcast.sent as f64,
-                    });
-                }
+                check_broadcast(broadcast, envelope.header.tick, accept)?;
             }
             ascending("broadcasts", frame.broadcasts.iter().map(|b| b.state.robot))?;
         }

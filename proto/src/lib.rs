@@ -14,6 +14,7 @@
 pub mod batch;
 pub mod codec;
 pub mod floor;
+pub mod frame;
 pub mod inproc;
 pub mod ipc;
 pub mod medium;

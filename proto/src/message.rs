@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 7;
+pub const PROTOCOL_VERSION: u16 = 8;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -230,7 +230,10 @@ pub struct Broadcast {
 
 /// A tick's broadcasts as the medium delivers them, in ascending robot order. Which of them
 /// reach which robot (range, loss) is the medium's deterministic rule `medium::receives`.
+/// On the wire they are grouped by cells of the plane, so that a robot can read only those
+/// near it in place ([`crate::frame`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(into = "crate::frame::Layout", try_from = "crate::frame::Layout")]
 pub struct Frame {
     /// The broadcasts.
     pub broadcasts: Vec<Broadcast>,

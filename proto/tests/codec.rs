@@ -211,6 +211,45 @@ fn non_finite_state_is_rejected() {
     }
 }
 
+/// Everything a Frame read in place hands out near a point, checked as the decoder checks it.
+fn viewed(bytes: &[u8], at: Vec2, reach: f32) -> Result<Vec<msg::Broadcast>, DecodeError> {
+    let view = codec::view_frame(bytes, &accept())?;
+    let mut got = Vec::new();
+    view.frame.near(at, reach, |broadcast| {
+        codec::check_broadcast(&broadcast, view.header.tick, &accept())?;
+        got.push(broadcast);
+        Ok::<(), DecodeError>(())
+    })?;
+    got.sort_by_key(|broadcast| broadcast.state.robot);
+    Ok(got)
+}
+
+#[test]
+fn a_frame_read_in_place_agrees_with_the_decoder() {
+    for count in [0, 1, 8] {
+        let bytes = codec::encode(header(3, Peer::World), &frame(count)).unwrap();
+        let Message::Frame(decoded) = codec::decode(&bytes, &accept()).unwrap().message else {
+            panic!("not a Frame")
+        };
+        assert_eq!(viewed(&bytes, Vec2::ZERO, 1.0e6).unwrap(), decoded.broadcasts);
+    }
+    // What the decoder refuses, the view refuses too: a robot sender, a roster overrun, a
+    // broadcast from the future (once read), trailing bytes, another kind.
+    let refused =
+        |bytes: Vec<u8>| viewed(&bytes, Vec2::ZERO, 1.0e6).is_err() && codec::decode(&bytes, &accept()).is_err();
+    assert!(refused(codec::encode(header(3, Peer::Robot(1)), &frame(2)).unwrap()));
+    assert!(refused(codec::encode(header(3, Peer::World), &frame(9)).unwrap()));
+    assert!(refused(codec::encode(header(2, Peer::World), &frame(2)).unwrap()));
+    let mut trailing = codec::encode(header(3, Peer::World), &frame(2)).unwrap();
+    trailing.push(0);
+    assert!(refused(trailing));
+    let sense = codec::encode(header(3, Peer::World), &sense()).unwrap();
+    assert!(matches!(
+        codec::view_frame(&sense, &accept()),
+        Err(DecodeError::WrongKind { .. })
+    ));
+}
+
 #[test]
 fn trailing_bytes_are_rejected() {
     let mut bytes = codec::encode(header(3, Peer::World), &sense()).unwrap();
@@ -244,6 +283,7 @@ proptest! {
         }
         bytes.truncate(cut % (bytes.len() + 1));
         let _ = codec::decode(&bytes, &accept());
+        let _ = viewed(&bytes, Vec2::new(2.0, 1.0), 3.0);
     }
 }
 

@@ -137,11 +137,19 @@ pub fn drive(id: u32, mut link: Link, direct: bool, world_silence: Duration) -> 
             let state = brain.sense(tick, sensed, Instant::now());
             link.send(ports.state, tick, &Message::State(state))?;
         }
-        link.receive(ports.broadcasts, |envelope| match envelope.message {
-            Message::Frame(frame) => brain.hear_frame(envelope.header.tick, frame),
-            Message::State(state) => brain.hear_state(envelope.header.tick, state),
-            _ => {}
-        })?;
+        if ports.relayed {
+            // Only the part of the Frame near the robot is read.
+            let reach = brain.frame_reach();
+            link.receive_frames_near(ports.broadcasts, reach, |tick, broadcasts| {
+                brain.hear_broadcasts(tick, broadcasts)
+            })?;
+        } else {
+            link.receive(ports.broadcasts, |envelope| {
+                if let Message::State(state) = envelope.message {
+                    brain.hear_state(envelope.header.tick, state);
+                }
+            })?;
+        }
         if let Some(command) = brain.decide(Instant::now()) {
             // The tick decided is the one the Sense was of: the brain's own.
             link.send(ports.command, brain.decided_tick(), &Message::Command(command))?;
@@ -161,6 +169,8 @@ struct Ports {
     sense: SubscriberId,
     /// The Frames (relay medium) or every robot's States (direct).
     broadcasts: SubscriberId,
+    /// Whether `broadcasts` is of Frames.
+    relayed: bool,
     state: PublisherId,
     command: PublisherId,
     ready: PublisherId,
@@ -195,6 +205,7 @@ fn join(id: u32, link: &mut Link, direct: bool, control: SubscriberId) -> Result
             MediumMode::Relay => link.subscribe(Subscription::Frame)?,
             MediumMode::Direct => link.subscribe(Subscription::States)?,
         },
+        relayed: medium == MediumMode::Relay,
         state: link.advertise(Topic::State(id))?,
         command: link.advertise(Topic::Command(id))?,
         ready: link.advertise(Topic::Ready(id))?,
