@@ -98,6 +98,8 @@ pub struct Link {
     subscriptions: Vec<Subscription>,
     /// This process's incarnation (see [`Header::incarnation`]).
     incarnation: u32,
+    /// Scratch of [`Link::receive_frames_near`]: the broadcasts read of a Frame.
+    near: Vec<Broadcast>,
 }
 
 /// Opens the transport the arguments name.
@@ -140,6 +142,7 @@ impl Link {
             rejections: Rejections::default(),
             subscriptions: Vec::new(),
             incarnation: rand::random(),
+            near: Vec::new(),
         }
     }
 
@@ -273,7 +276,7 @@ impl Link {
         let rejections = &mut self.rejections;
         let name = MessageKind::Frame.name();
         let mut delivered = 0;
-        let mut near = Vec::new();
+        let near = &mut self.near;
         self.transport.drain_vouched(subscriber, &mut |vouched, payload| {
             near.clear();
             let read = codec::view_frame(payload, &accept).and_then(|view| {
@@ -296,7 +299,7 @@ impl Link {
                 ),
                 Ok(header) => {
                     delivered += 1;
-                    deliver(header.tick, &near);
+                    deliver(header.tick, near);
                 }
                 Err(error) => rejections.count(name, &error),
             }

@@ -2,15 +2,16 @@
 //!
 //! A Frame holds every robot's broadcast, but a robot needs only those near it: with a
 //! thousand robots, decoding all of them was a fifth of the machine. So the broadcasts travel
-//! grouped by square cells of the plane ([`CELL`] m a side, the side on the wire), an index
-//! of the occupied cells first (ascending, each with its count), then fixed-size records in
-//! the index's order (ascending robot within a cell). [`FrameView`] reads the index and then
-//! only the records of the cells a disc touches, in place in the received payload.
+//! grouped by square cells of the plane ([`CELL`] m a side, the side on the wire): an index
+//! of the occupied cells first (fixed-size entries in ascending cell order, each with its
+//! first record), then fixed-size records in the index's order (ascending robot within a
+//! cell). [`FrameView`] searches the index and reads only the records of the cells a disc
+//! touches, in place in the received payload: nothing is decoded or allocated for the rest.
 //!
 //! Decoded whole ([`Frame`]'s `Deserialize`), the layout is checked through: the index
-//! ascending, the records as many as it counts, each record in its cell; the broadcasts come
-//! back in ascending robot order. A view checks the index the same way, and each record it
-//! reads (the codec checks their content).
+//! ascending, the records all covered, each record in its cell, no robot twice; the
+//! broadcasts come back in ascending robot order. A view checks the index the same way, and
+//! each record it reads (the codec checks their content).
 
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
@@ -23,6 +24,10 @@ pub const CELL: f32 = 32.0;
 /// Bytes of one broadcast record: the tick it was sent (u64), the robot (u32), position,
 /// velocity (two f32 each) and radius (f32), little-endian.
 pub const RECORD: usize = 32;
+
+/// Bytes of one index entry: the cell's column and row (i32) and its first record (u32),
+/// little-endian. A cell's records run to the next entry's first (the last's, to the end).
+pub const ENTRY: usize = 12;
 
 /// A cell of the plane: the one holding `position` is `floor(position / side)`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -44,27 +49,12 @@ impl Cell {
     }
 }
 
-/// An occupied cell of the index and how many records it holds.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-struct Span {
-    cell: Cell,
-    count: u32,
-}
-
-/// The leading part of [`Layout`]: what a view decodes.
-#[derive(Deserialize)]
-struct Head {
-    side: f32,
-    spans: Vec<Span>,
-}
-
-/// A Frame as it travels.
+/// A Frame as it travels. Postcard writes a sequence of bytes as its length and the bytes,
+/// as it writes a byte string: a view borrows both in place.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Layout {
     side: f32,
-    spans: Vec<Span>,
-    /// Postcard writes a sequence of bytes as its length and the bytes, as it writes a byte
-    /// string: a view borrows it as one.
+    index: Vec<u8>,
     records: Vec<u8>,
 }
 
@@ -74,17 +64,12 @@ pub enum LayoutError {
     /// The cell side is not a positive finite length.
     #[error("frame cell side {0} is not a positive length")]
     Side(f32),
-    /// The index is not in ascending cell order, or has an empty cell.
-    #[error("frame cells out of order or empty")]
+    /// The index is not whole entries in ascending cell order, each cell with a record.
+    #[error("frame cells out of order, empty or cut")]
     Index,
-    /// The records are not as many bytes as the index counts.
-    #[error("frame records of {found} bytes where the cells count {counted}")]
-    Records {
-        /// Bytes present.
-        found: usize,
-        /// Bytes the index counts.
-        counted: u64,
-    },
+    /// The records are not whole, or not all in a cell.
+    #[error("frame records of {0} bytes do not match the index")]
+    Records(usize),
     /// A record lies outside the cell it is filed under.
     #[error("robot {robot}'s broadcast filed under the wrong cell")]
     WrongCell {
@@ -114,16 +99,19 @@ fn put_record(out: &mut Vec<u8>, broadcast: &Broadcast) {
     }
 }
 
+fn word(bytes: &[u8], at: usize) -> [u8; 4] {
+    [bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]
+}
+
 /// The broadcast of a record (`bytes` is [`RECORD`] long).
 fn record(bytes: &[u8]) -> Broadcast {
-    let word = |at: usize| u32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
-    let float = |at: usize| f32::from_bits(word(at));
+    let float = |at: usize| f32::from_le_bytes(word(bytes, at));
     let mut sent = [0; 8];
     sent.copy_from_slice(&bytes[..8]);
     Broadcast {
         sent: u64::from_le_bytes(sent),
         state: State {
-            robot: word(8),
+            robot: u32::from_le_bytes(word(bytes, 8)),
             position: Vec2::new(float(12), float(16)),
             velocity: Vec2::new(float(20), float(24)),
             radius: float(28),
@@ -131,22 +119,52 @@ fn record(bytes: &[u8]) -> Broadcast {
     }
 }
 
-/// Checks the index against the records' length.
-fn check_index(side: f32, spans: &[Span], records: usize) -> Result<(), LayoutError> {
+/// Index entry `k`: its cell and first record (`index` holds whole entries).
+fn entry(index: &[u8], k: usize) -> (Cell, usize) {
+    let at = k * ENTRY;
+    let cell = Cell {
+        x: i32::from_le_bytes(word(index, at)),
+        y: i32::from_le_bytes(word(index, at + 4)),
+    };
+    (cell, u32::from_le_bytes(word(index, at + 8)) as usize)
+}
+
+/// Checks the index against the records: whole entries, cells ascending, the first cell
+/// starting at record 0, every cell holding a record, the records whole.
+fn check_index(side: f32, index: &[u8], records: &[u8]) -> Result<(), LayoutError> {
     if !(side.is_finite() && side > 0.0) {
         return Err(LayoutError::Side(side));
     }
-    if spans.iter().any(|span| span.count == 0) || spans.windows(2).any(|pair| pair[0].cell >= pair[1].cell) {
+    if !records.len().is_multiple_of(RECORD) {
+        return Err(LayoutError::Records(records.len()));
+    }
+    if !index.len().is_multiple_of(ENTRY) {
         return Err(LayoutError::Index);
     }
-    let counted: u64 = spans.iter().map(|span| u64::from(span.count) * RECORD as u64).sum();
-    if counted != records as u64 {
-        return Err(LayoutError::Records {
-            found: records,
-            counted,
-        });
+    let (cells, total) = (index.len() / ENTRY, records.len() / RECORD);
+    if cells == 0 && total > 0 {
+        return Err(LayoutError::Records(records.len()));
+    }
+    let mut previous: Option<(Cell, usize)> = None;
+    for k in 0..cells {
+        let (cell, first) = entry(index, k);
+        let in_order = match previous {
+            None => first == 0,
+            Some((before, before_first)) => before < cell && before_first < first,
+        };
+        if !in_order || first >= total {
+            return Err(LayoutError::Index);
+        }
+        previous = Some((cell, first));
     }
     Ok(())
+}
+
+/// The records of index entry `k` (of `cells`, over `total` records), by number.
+fn records_of(index: &[u8], k: usize, cells: usize, total: usize) -> std::ops::Range<usize> {
+    let (_, first) = entry(index, k);
+    let end = if k + 1 < cells { entry(index, k + 1).1 } else { total };
+    first..end
 }
 
 impl From<Frame> for Layout {
@@ -159,16 +177,19 @@ impl From<Frame> for Layout {
             .collect();
         // Stable: a cell's records stay in the Frame's (ascending robot) order.
         order.sort_by_key(|(cell, _)| *cell);
-        let mut spans: Vec<Span> = Vec::new();
+        let mut index = Vec::new();
         let mut records = Vec::with_capacity(order.len() * RECORD);
-        for (cell, broadcast) in order {
-            match spans.last_mut() {
-                Some(span) if span.cell == cell => span.count += 1,
-                _ => spans.push(Span { cell, count: 1 }),
+        let mut last = None;
+        for (number, (cell, broadcast)) in order.into_iter().enumerate() {
+            if last != Some(cell) {
+                last = Some(cell);
+                index.extend_from_slice(&cell.x.to_le_bytes());
+                index.extend_from_slice(&cell.y.to_le_bytes());
+                index.extend_from_slice(&(number as u32).to_le_bytes());
             }
             put_record(&mut records, broadcast);
         }
-        Layout { side, spans, records }
+        Layout { side, index, records }
     }
 }
 
@@ -176,20 +197,12 @@ impl TryFrom<Layout> for Frame {
     type Error = LayoutError;
 
     fn try_from(layout: Layout) -> Result<Self, Self::Error> {
-        check_index(layout.side, &layout.spans, layout.records.len())?;
-        let mut records = layout.records.chunks_exact(RECORD);
-        let mut broadcasts = Vec::with_capacity(layout.records.len() / RECORD);
-        for span in &layout.spans {
-            for bytes in records.by_ref().take(span.count as usize) {
-                let broadcast = record(bytes);
-                if Cell::of(broadcast.state.position, layout.side) != span.cell {
-                    return Err(LayoutError::WrongCell {
-                        robot: broadcast.state.robot,
-                    });
-                }
-                broadcasts.push(broadcast);
-            }
-        }
+        let view = FrameView::over(layout.side, &layout.index, &layout.records)?;
+        let mut broadcasts = Vec::with_capacity(view.len());
+        view.near(Vec2::ZERO, f32::INFINITY, |broadcast| {
+            broadcasts.push(broadcast);
+            Ok::<(), LayoutError>(())
+        })?;
         broadcasts.sort_by_key(|broadcast| broadcast.state.robot);
         if let Some(pair) = broadcasts
             .windows(2)
@@ -201,12 +214,11 @@ impl TryFrom<Layout> for Frame {
     }
 }
 
-/// A Frame's layout read in place: the index decoded, the records borrowed from the payload.
+/// A Frame's layout read in place: index and records borrowed from the payload.
 #[derive(Debug)]
 pub struct FrameView<'a> {
     side: f32,
-    /// Each occupied cell and its first record.
-    cells: Vec<(Cell, std::ops::Range<usize>)>,
+    index: &'a [u8],
     records: &'a [u8],
 }
 
@@ -214,27 +226,16 @@ impl<'a> FrameView<'a> {
     /// Reads the layout at the start of `bytes`; returns the view and what follows it.
     pub fn parse(bytes: &'a [u8]) -> Result<(Self, &'a [u8]), LayoutError> {
         let malformed = |error: postcard::Error| LayoutError::Malformed(error.to_string());
-        let (head, rest) = postcard::take_from_bytes::<Head>(bytes).map_err(malformed)?;
+        let (side, rest) = postcard::take_from_bytes::<f32>(bytes).map_err(malformed)?;
+        let (index, rest) = postcard::take_from_bytes::<&[u8]>(rest).map_err(malformed)?;
         let (records, rest) = postcard::take_from_bytes::<&[u8]>(rest).map_err(malformed)?;
-        check_index(head.side, &head.spans, records.len())?;
-        let mut first = 0;
-        let cells = head
-            .spans
-            .iter()
-            .map(|span| {
-                let count = span.count as usize;
-                first += count;
-                (span.cell, first - count..first)
-            })
-            .collect();
-        Ok((
-            FrameView {
-                side: head.side,
-                cells,
-                records,
-            },
-            rest,
-        ))
+        Ok((Self::over(side, index, records)?, rest))
+    }
+
+    /// The view of a layout's parts, once they pass [`check_index`].
+    fn over(side: f32, index: &'a [u8], records: &'a [u8]) -> Result<Self, LayoutError> {
+        check_index(side, index, records)?;
+        Ok(FrameView { side, index, records })
     }
 
     /// Broadcasts in the Frame.
@@ -249,21 +250,17 @@ impl<'a> FrameView<'a> {
 
     /// Hands `each` every broadcast of the cells within `reach` of `at` (every one within
     /// `reach`, and some a little farther), cell by cell; stops at the first error `each`
-    /// returns, or at a record filed under the wrong cell.
+    /// returns, or at a record filed under the wrong cell. Not a finite point and reach: all.
     pub fn near<E: From<LayoutError>>(
         &self,
         at: Vec2,
         reach: f32,
         mut each: impl FnMut(Broadcast) -> Result<(), E>,
     ) -> Result<(), E> {
-        // A little wider than the disc, so that rounding never leaves out a cell.
-        let reach = reach * 1.001 + 1e-3 * self.side;
-        let low = Cell::of(at - Vec2::splat(reach), self.side);
-        let high = Cell::of(at + Vec2::splat(reach), self.side);
-        let columns = i64::from(high.x) - i64::from(low.x) + 1;
-        let rows = i64::from(high.y) - i64::from(low.y) + 1;
-        let within = |cell: &Cell| (low.x..=high.x).contains(&cell.x) && (low.y..=high.y).contains(&cell.y);
-        let mut read = |cell: Cell, range: &std::ops::Range<usize>| -> Result<(), E> {
+        let (cells, total) = (self.index.len() / ENTRY, self.len());
+        let mut read = |k: usize| -> Result<(), E> {
+            let (cell, _) = entry(self.index, k);
+            let range = records_of(self.index, k, cells, total);
             for bytes in self.records[range.start * RECORD..range.end * RECORD].chunks_exact(RECORD) {
                 let broadcast = record(bytes);
                 if Cell::of(broadcast.state.position, self.side) != cell {
@@ -276,23 +273,39 @@ impl<'a> FrameView<'a> {
             }
             Ok(())
         };
-        let wanted = at.is_finite() && reach.is_finite() && reach >= 0.0;
-        if !wanted || columns.saturating_mul(rows) > self.cells.len() as i64 {
-            // Fewer occupied cells than cells in the box (or no box): look at each.
-            for (cell, range) in self.cells.iter().filter(|(cell, _)| !wanted || within(cell)) {
-                read(*cell, range)?;
+        // A little wider than the disc, so that rounding never leaves out a cell.
+        let reach = reach * 1.001 + 1e-3 * self.side;
+        let low = Cell::of(at - Vec2::splat(reach), self.side);
+        let high = Cell::of(at + Vec2::splat(reach), self.side);
+        let columns = i64::from(high.x) - i64::from(low.x) + 1;
+        let rows = i64::from(high.y) - i64::from(low.y) + 1;
+        let bounded = at.is_finite() && reach.is_finite() && reach >= 0.0;
+        if !bounded || columns.saturating_mul(rows) > cells as i64 {
+            // No box, or more cells in it than occupied: look at each occupied one.
+            let within = |cell: Cell| (low.x..=high.x).contains(&cell.x) && (low.y..=high.y).contains(&cell.y);
+            for k in (0..cells).filter(|&k| !bounded || within(entry(self.index, k).0)) {
+                read(k)?;
             }
             return Ok(());
         }
         for column in low.x..=high.x {
-            let start = self
-                .cells
-                .partition_point(|(cell, _)| *cell < Cell { x: column, y: low.y });
-            for (cell, range) in self.cells[start..]
-                .iter()
-                .take_while(|(cell, _)| cell.x == column && cell.y <= high.y)
-            {
-                read(*cell, range)?;
+            // The first entry at or after (column, low.y): the index ascends.
+            let start = Cell { x: column, y: low.y };
+            let (mut lower, mut upper) = (0, cells);
+            while lower < upper {
+                let middle = (lower + upper) / 2;
+                if entry(self.index, middle).0 < start {
+                    lower = middle + 1;
+                } else {
+                    upper = middle;
+                }
+            }
+            for k in lower..cells {
+                let (cell, _) = entry(self.index, k);
+                if cell.x != column || cell.y > high.y {
+                    break;
+                }
+                read(k)?;
             }
         }
         Ok(())
@@ -397,7 +410,18 @@ mod tests {
         layout.side = f32::NAN;
         assert!(refused(&layout));
         let mut layout = Layout::from(frame());
-        layout.spans.swap(0, 1);
+        // Two entries swapped: out of order.
+        let (first, second) = (layout.index[..ENTRY].to_vec(), layout.index[ENTRY..2 * ENTRY].to_vec());
+        layout.index[..ENTRY].copy_from_slice(&second);
+        layout.index[ENTRY..2 * ENTRY].copy_from_slice(&first);
+        assert!(refused(&layout));
+        let mut layout = Layout::from(frame());
+        layout.index.pop();
+        assert!(refused(&layout));
+        // The last cell pointing past the records.
+        let mut layout = Layout::from(frame());
+        let last = layout.index.len() - 4;
+        layout.index[last..].copy_from_slice(&300u32.to_le_bytes());
         assert!(refused(&layout));
         let mut layout = Layout::from(frame());
         layout.records.pop();
