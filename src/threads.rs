@@ -121,10 +121,7 @@ pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, ThreadsErro
             // every agent and the observer have ended (one not listening yet would miss a
             // single Stop: the transport keeps no Control for latecomers).
             let mut launcher = link(Peer::Launcher)();
-            let stop = Message::Control(Control {
-                kind: ControlKind::Stop,
-                reason: format!("the world failed: {error}"),
-            });
+            let stop = Message::Control(Control::new(ControlKind::Stop, format!("the world failed: {error}")));
             let deadline = Instant::now() + STOP_PATIENCE;
             match launcher.advertise(Topic::Control) {
                 Ok(control) => {

@@ -543,7 +543,7 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
                 finite_vec("mover velocity", mover.velocity)?;
             }
         }
-        Message::Control(control) => at_most("reason", control.reason.len(), MAX_TEXT)?,
+        Message::Control(control) => at_most("reason", control.reason.len(), crate::message::MAX_REASON)?,
         Message::Ready(ready) => known("robot", ready.robot, accept.robots)?,
     }
     Ok(())

@@ -51,7 +51,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::batch::Batch;
 use crate::codec::{DEFAULT_MAX_PAYLOAD, RunId};
-use crate::message::{MessageKind, Peer};
+use crate::message::{MAX_REASON, MessageKind, Peer};
 use crate::route::{Channel, route};
 use crate::transport::{
     OpenError, PublisherId, ReceiveError, SendError, Sizing, SubscriberId, Subscription, Topic, Transport, WaitError,
@@ -381,11 +381,27 @@ struct Limits {
     buffer: usize,
     borrowed: usize,
     initial_slice: usize,
+    /// Whether samples are at most `initial_slice` bytes, in a data segment of fixed size:
+    /// iceoryx2 keeps a table of a few hundred kilobytes for every growable segment, in the
+    /// publisher and in every subscriber's view of it (with a thousand agents, most of the
+    /// world's memory and of each agent's).
+    fixed: bool,
 }
+
+/// The largest Control sample: a reason of [`MAX_REASON`] bytes and the rest (a test pins it).
+const CONTROL_SLICE: usize = MAX_REASON + 128;
+
+/// The largest uplink sample (a State, Command or Ready with its header): fixed-size
+/// messages, the largest under 70 bytes (a test pins that they fit).
+const UPLINK_SLICE: usize = 128;
 
 /// Room for processes beyond the roster: the launcher, a restarted observer, a tool that
 /// listens in.
 const SPARE: usize = 4;
+
+/// Publishers gone with samples unread or borrowed that an agent's subscriber keeps track of
+/// (see `connect`): every publisher of the channels it hears, and at least its borrow limit.
+const AGENT_EXPIRED_CONNECTIONS: usize = 2 * SPARE;
 
 /// Downlink samples an agent may have queued: about four ticks of Sense and Frame.
 const DOWNLINK_BUFFER: usize = 8;
@@ -440,6 +456,7 @@ fn whole_channel_limits(channel: Channel, sizing: &Sizing) -> Limits {
         buffer: queue,
         borrowed: 2,
         initial_slice: 256,
+        fixed: false,
     };
     match channel {
         Channel::Setup => Limits {
@@ -452,6 +469,8 @@ fn whole_channel_limits(channel: Channel, sizing: &Sizing) -> Limits {
         Channel::Control => Limits {
             publishers: SPARE,
             subscribers: everyone,
+            initial_slice: CONTROL_SLICE,
+            fixed: true,
             ..base
         },
         Channel::Downlink => Limits {
@@ -472,12 +491,14 @@ fn whole_channel_limits(channel: Channel, sizing: &Sizing) -> Limits {
         Channel::Uplink => Limits {
             publishers: everyone,
             subscribers: if sizing.direct { everyone } else { SPARE },
-            initial_slice: 64,
+            initial_slice: UPLINK_SLICE,
+            fixed: true,
             ..base
         },
         Channel::Commands => Limits {
             publishers: everyone,
-            initial_slice: 64,
+            initial_slice: UPLINK_SLICE,
+            fixed: true,
             ..base
         },
         Channel::Truth => Limits {
@@ -567,7 +588,11 @@ impl Endpoint {
             .publisher_builder()
             .override_sample_preallocation(move |worst_case| preallocated_samples(&limits, worst_case))
             .initial_max_slice_len(limits.initial_slice)
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .allocation_strategy(if limits.fixed {
+                AllocationStrategy::Static
+            } else {
+                AllocationStrategy::PowerOfTwo
+            })
             .create()
             .map_err(|error| backend_error(format!("publisher on {}", channel.name()), error))?;
         let notifier = event
@@ -685,7 +710,14 @@ fn event_is_transient(error: &EventOpenOrCreateError) -> bool {
 pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, OpenError> {
     quiet_logs();
     crate::transport::raise_open_files_limit();
-    let config = run_config()?;
+    let mut config = run_config()?;
+    if matches!(peer, Peer::Robot(_)) && !sizing.direct {
+        // A subscriber keeps room for this many publishers that left with samples unread or
+        // borrowed, a few kilobytes each (iceoryx2's default is 128: about half a megabyte
+        // per subscriber). An agent of the relay medium hears at most SPARE publishers on a
+        // channel (Control's); below a subscriber's borrow limit iceoryx2 takes that instead.
+        config.defaults.publish_subscribe.subscriber_expired_connection_buffer = AGENT_EXPIRED_CONNECTIONS;
+    }
     let name = NodeName::new(&node_name(run, peer)).map_err(|error| backend_error("node name", error))?;
     let node = NodeBuilder::new()
         .name(&name)
@@ -769,6 +801,13 @@ impl Transport for Endpoint {
             Batch::open(payload)?;
         }
         let open = &self.channel_publishers[channel];
+        let limits = limits(open.service.channel, &self.sizing);
+        if limits.fixed && payload.len() > limits.initial_slice {
+            return Err(SendError::Oversized {
+                len: payload.len(),
+                max: limits.initial_slice,
+            });
+        }
         let failed = |error: &dyn std::fmt::Debug| SendError::Backend {
             backend: BACKEND,
             message: format!("{topic:?}: {error:?}"),
@@ -1215,6 +1254,57 @@ mod tests {
                 assert_eq!(*payloads, wanted, "round {round}, kind {kind}");
             }
         }
+    }
+
+    /// Uplink samples live in fixed-size slots: the largest of each kind must fit.
+    #[test]
+    fn the_largest_uplink_messages_fit_the_uplink_slot() {
+        use crate::message::{Command, Header, Message, Ready, Share, State};
+        let header = Header {
+            version: u16::MAX,
+            run: u64::MAX,
+            tick: u64::MAX,
+            sender: Peer::Robot(u32::MAX),
+            incarnation: u32::MAX,
+        };
+        let robot = u32::MAX;
+        let speed = glam::Vec2::splat(f32::MAX);
+        for message in [
+            Message::State(State {
+                robot,
+                position: speed,
+                velocity: speed,
+                radius: f32::MAX,
+            }),
+            Message::Command(Command {
+                robot,
+                velocity: speed,
+                fallback: true,
+                nearest: Some(Share {
+                    neighbor: u32::MAX,
+                    share: 1.0,
+                }),
+            }),
+            Message::Ready(Ready { robot }),
+        ] {
+            let bytes = crate::codec::encode(header, &message).unwrap();
+            assert!(bytes.len() <= UPLINK_SLICE, "{} bytes: {message:?}", bytes.len());
+        }
+        // Control too, with the longest reason a Control may have (any longer is cut).
+        let reason = "é".repeat(MAX_REASON);
+        let control = crate::message::Control::new(
+            crate::message::ControlKind::Refused {
+                robot,
+                incarnation: u32::MAX,
+            },
+            reason,
+        );
+        assert!(control.reason.len() <= MAX_REASON && control.reason.ends_with('…'));
+        let bytes = crate::codec::encode(header, &Message::Control(control)).unwrap();
+        assert!(bytes.len() <= CONTROL_SLICE, "{} bytes", bytes.len());
+        assert!(limits(Channel::Control, &Sizing::new(16)).fixed);
+        assert!(limits(Channel::Uplink, &Sizing::new(16)).fixed);
+        assert!(limits(Channel::Commands, &Sizing::new(16)).fixed);
     }
 
     #[test]

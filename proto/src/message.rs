@@ -378,8 +378,28 @@ pub const WORLD_HEARTBEAT: Duration = Duration::from_secs(1);
 pub struct Control {
     /// What is asked.
     pub kind: ControlKind,
-    /// Why, in words.
+    /// Why, in words: at most [`MAX_REASON`] bytes.
     pub reason: String,
+}
+
+/// The longest reason a Control may give (bytes): Control travels in fixed-size samples.
+pub const MAX_REASON: usize = 1024;
+
+impl Control {
+    /// `kind`, with `reason` cut to [`MAX_REASON`] bytes (at a character boundary) if longer:
+    /// a Stop must go out whatever the error it tells of.
+    pub fn new(kind: ControlKind, reason: impl Into<String>) -> Self {
+        let mut reason = reason.into();
+        if reason.len() > MAX_REASON {
+            let mut end = MAX_REASON - '…'.len_utf8();
+            while !reason.is_char_boundary(end) {
+                end -= 1;
+            }
+            reason.truncate(end);
+            reason.push('…');
+        }
+        Control { kind, reason }
+    }
 }
 
 /// Any message.

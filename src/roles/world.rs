@@ -160,10 +160,7 @@ impl World {
     /// Sends the Stop and stays until the live robots and the observer have left (or
     /// [`STOP_LINGER`]), repeating it for anyone who missed it.
     fn stop(&mut self, last_tick: u64, reason: &str) {
-        let stop = Message::Control(Control {
-            kind: ControlKind::Stop,
-            reason: reason.to_string(),
-        });
+        let stop = Message::Control(Control::new(ControlKind::Stop, reason));
         // Messages are read and dropped from now on, and claim nothing.
         self.referee.close();
         let deadline = Instant::now() + STOP_LINGER;
@@ -254,10 +251,7 @@ impl World {
     fn heartbeat_if_due(&mut self) {
         if self.last_spoke.elapsed() >= WORLD_HEARTBEAT {
             self.last_spoke = Instant::now();
-            let alive = Message::Control(Control {
-                kind: ControlKind::Alive,
-                reason: String::new(),
-            });
+            let alive = Message::Control(Control::new(ControlKind::Alive, ""));
             // Only a heartbeat: if it cannot go out now, the next one may.
             if let Err(error) = self.link.send(self.control, 0, &alive) {
                 tracing::debug!("cannot say the world is still there: {error}");
@@ -314,10 +308,10 @@ impl World {
             .referee
             .judge((tick, exact), heard, Instant::now(), &mut departures, uplink);
         for Refusal { robot, incarnation } in refusals {
-            let refusal = Message::Control(Control {
-                kind: ControlKind::Refused { robot, incarnation },
-                reason: format!("robot {robot} is driven by another agent process"),
-            });
+            let refusal = Message::Control(Control::new(
+                ControlKind::Refused { robot, incarnation },
+                format!("robot {robot} is driven by another agent process"),
+            ));
             if let Err(error) = self.link.send(self.control, 0, &refusal) {
                 tracing::warn!("cannot tell a refused agent of robot {robot}: {error}");
             }
