@@ -188,12 +188,33 @@ impl Axis {
             self.x[1] + k[1] * innovation,
             self.x[2] + k[2] * innovation,
         ];
-        // A = I - K e_iᵀ
-        let mut a: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-        for (row, k_row) in a.iter_mut().zip(k.iter()) {
-            row[i] -= k_row;
-        }
-        let mut p = mat_mul(&mat_mul(&a, &self.p), &transpose(&a));
+        // A = I - K e_iᵀ differs from I in column i alone. A P Aᵀ is computed from that
+        // column: the terms of the full products that are left out are multiplications by
+        // zero and one, so the result is the full products' to the bit (but for the sign of
+        // a zero sum). It is a third of what the neighbour estimator costs otherwise.
+        let a_i: [f64; 3] = std::array::from_fn(|row| if row == i { 1.0 - k[row] } else { 0.0 - k[row] });
+        let p0 = &self.p;
+        // (A P)[row]: P's row, plus a_i[row] times P's row i (row i: a_i[i] times P's row i).
+        let ap: Mat3 = std::array::from_fn(|row| {
+            std::array::from_fn(|col| {
+                if row == i {
+                    a_i[i] * p0[i][col]
+                } else {
+                    p0[row][col] + a_i[row] * p0[i][col]
+                }
+            })
+        });
+        // (A P) Aᵀ[.][col]: (A P)'s column, plus a_i[col] times its column i (column i: a_i[i]
+        // times it).
+        let mut p: Mat3 = std::array::from_fn(|row| {
+            std::array::from_fn(|col| {
+                if col == i {
+                    ap[row][i] * a_i[i]
+                } else {
+                    ap[row][col] + ap[row][i] * a_i[col]
+                }
+            })
+        });
         for (row, k_row) in p.iter_mut().zip(k.iter()) {
             for (value, k_col) in row.iter_mut().zip(k.iter()) {
                 *value += r * k_row * k_col;
@@ -533,6 +554,64 @@ impl NeighborEstimator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The Joseph update with the full matrix products, as `Axis::updated` was first written.
+    fn updated_by_full_products(axis: &Axis, i: usize, z: f64, r: f64) -> Axis {
+        let s = axis.p[i][i] + r;
+        let k = [axis.p[0][i] / s, axis.p[1][i] / s, axis.p[2][i] / s];
+        let innovation = z - axis.x[i];
+        let x = [
+            axis.x[0] + k[0] * innovation,
+            axis.x[1] + k[1] * innovation,
+            axis.x[2] + k[2] * innovation,
+        ];
+        let mut a: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        for (row, k_row) in a.iter_mut().zip(k.iter()) {
+            row[i] -= k_row;
+        }
+        let mut p = mat_mul(&mat_mul(&a, &axis.p), &transpose(&a));
+        for (row, k_row) in p.iter_mut().zip(k.iter()) {
+            for (value, k_col) in row.iter_mut().zip(k.iter()) {
+                *value += r * k_row * k_col;
+            }
+        }
+        Axis { x, p: symmetrised(&p) }
+    }
+
+    #[test]
+    fn the_update_equals_the_full_joseph_products_to_the_bit() {
+        let noise = Noise {
+            r_position: 0.04,
+            r_velocity: 0.25,
+            q: 4.0,
+        };
+        // A walk of predictions and updates from a fresh axis, with awkward numbers mixed in.
+        let mut axis = Axis::new(3.0, 0.04, Some(1.5), &noise);
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for step in 0..2000 {
+            let i = step % 2;
+            let z = (next() - 0.5) * 10f64.powi((step % 7) as i32 - 3);
+            let r = [noise.r_position, noise.r_velocity, 1e-12, 1e6][step % 4];
+            let want = updated_by_full_products(&axis, i, z, r);
+            let got = axis.updated(i, z, r);
+            assert_eq!(got, want, "step {step}");
+            let bits = |axis: &Axis| axis.p.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert!(
+                bits(&got)
+                    .iter()
+                    .zip(bits(&want))
+                    .all(|(a, b)| *a == b || (f64::from_bits(*a) == 0.0 && f64::from_bits(b) == 0.0)),
+                "step {step}"
+            );
+            axis = got.predicted(0.1 * (1.0 + next()), noise.q);
+        }
+    }
 
     #[test]
     fn process_noise_is_the_white_jerk_integral() {
