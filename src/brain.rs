@@ -96,7 +96,7 @@ pub struct Brain {
     /// accelerations by differences).
     previous_velocity: BTreeMap<u32, (u64, Vec2)>,
     /// Broadcasts heard, by the tick they were sent in.
-    heard: BTreeMap<u64, BTreeMap<u32, State>>,
+    heard: BTreeMap<u64, Heard>,
     /// Where the robot last believed it was.
     last_position: Vec2,
     /// Relayed broadcasts from farther than this (squared, m²) from `last_position` are not
@@ -227,12 +227,19 @@ impl Brain {
         self.heard.entry(tick).or_default();
         // Only robots that can matter are kept: with hundreds of robots, keeping every
         // broadcast of the Frame was most of an agent's time.
+        let mut touched = None;
         for broadcast in broadcasts {
             if broadcast.state.position.distance_squared(self.last_position) <= self.kept_reach_sq {
-                self.heard
-                    .entry(broadcast.sent)
-                    .or_default()
-                    .insert(broadcast.state.robot, broadcast.state);
+                self.heard.entry(broadcast.sent).or_default().push(broadcast.state);
+                touched = match touched {
+                    None => Some((broadcast.sent, broadcast.sent)),
+                    Some((low, high)) => Some((broadcast.sent.min(low), broadcast.sent.max(high))),
+                };
+            }
+        }
+        if let Some((low, high)) = touched {
+            for (_, heard) in self.heard.range_mut(low..=high) {
+                heard.settle();
             }
         }
     }
@@ -240,7 +247,7 @@ impl Brain {
     /// Takes another robot's State of `tick` (the direct medium).
     pub fn hear_state(&mut self, tick: u64, state: State) {
         self.newest_broadcast = self.newest_broadcast.max(tick);
-        self.heard.entry(tick).or_default().insert(state.robot, state);
+        self.heard.entry(tick).or_default().insert(state);
     }
 
     /// The Command of the tick under way, once what it waits for has come by `now` (lockstep:
@@ -320,7 +327,7 @@ impl Brain {
                 let heard = self.heard.get(&wanted);
                 let robots = self.setup.scenario.robots.len() as u32;
                 (0..robots).all(|robot| {
-                    robot == self.id || sensed.lost.contains(robot) || heard.is_some_and(|h| h.contains_key(&robot))
+                    robot == self.id || sensed.lost.contains(robot) || heard.is_some_and(|h| h.contains(robot))
                 })
             }
         }
@@ -342,7 +349,7 @@ impl Brain {
         let tracked_sq = self.tracked_sq;
         self.candidates.clear();
         if let Some(states) = self.heard.get(&heard_tick) {
-            for state in states.values() {
+            for state in states.states() {
                 if state.robot != self.id
                     && (own.position - state.position).length_squared() <= tracked_sq
                     && self
@@ -509,12 +516,71 @@ impl Brain {
     }
 }
 
+/// The broadcasts of one tick that a robot heard, one per robot in ascending robot order (the
+/// order a map keyed by robot gave; a map's nodes were allocated and freed for every
+/// broadcast of every tick). A robot heard twice keeps the one heard last.
+#[derive(Clone, Debug, Default)]
+struct Heard(Vec<State>);
+
+impl Heard {
+    /// Adds `state`, in its place.
+    fn insert(&mut self, state: State) {
+        match self.0.binary_search_by_key(&state.robot, |heard| heard.robot) {
+            Ok(at) => self.0[at] = state,
+            Err(at) => self.0.insert(at, state),
+        }
+    }
+
+    /// Adds `state` at the end, out of order until [`Heard::settle`].
+    fn push(&mut self, state: State) {
+        self.0.push(state);
+    }
+
+    /// Back in robot order after [`Heard::push`]es, the last of each robot kept.
+    fn settle(&mut self) {
+        // Stable: of one robot's, the last pushed is last, and `dedup` keeps the first of a run.
+        self.0.sort_by_key(|heard| heard.robot);
+        self.0.reverse();
+        self.0.dedup_by_key(|heard| heard.robot);
+        self.0.reverse();
+    }
+
+    fn contains(&self, robot: u32) -> bool {
+        self.0.binary_search_by_key(&robot, |heard| heard.robot).is_ok()
+    }
+
+    /// In ascending robot order.
+    fn states(&self) -> &[State] {
+        &self.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use proto::medium::Simulated;
     use proto::message::{Algorithm, Broadcast, LostSet};
 
     use super::*;
+
+    #[test]
+    fn heard_broadcasts_stay_in_robot_order_and_the_last_of_a_robot_counts() {
+        let at = |robot: u32, x: f32| State {
+            robot,
+            position: Vec2::new(x, 0.0),
+            velocity: Vec2::ZERO,
+            radius: 1.0,
+        };
+        let mut heard = Heard::default();
+        heard.insert(at(5, 0.0));
+        heard.insert(at(2, 0.0));
+        heard.insert(at(5, 1.0));
+        for state in [at(9, 0.0), at(2, 2.0), at(0, 0.0), at(9, 3.0), at(2, 4.0)] {
+            heard.push(state);
+        }
+        heard.settle();
+        assert_eq!(heard.states(), &[at(0, 0.0), at(2, 4.0), at(5, 1.0), at(9, 3.0)]);
+        assert!(heard.contains(9) && !heard.contains(3));
+    }
 
     /// Robots 0 and 1 head-on, 20 m apart, ORCA, ideal sensing.
     fn setup(clock: Clock, medium: MediumMode) -> Setup {
