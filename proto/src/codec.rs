@@ -89,6 +89,14 @@ pub enum EncodeError {
         /// The limit.
         max: usize,
     },
+    /// A Control's reason is longer than receivers accept (`Control::new` cuts it).
+    #[error("a Control reason of {len} bytes, more than the {max} receivers accept")]
+    ReasonTooLong {
+        /// Its length.
+        len: usize,
+        /// [`crate::message::MAX_REASON`].
+        max: usize,
+    },
 }
 
 /// Encodes a message with its header.
@@ -97,6 +105,15 @@ pub fn encode(header: Header, message: &Message) -> Result<Vec<u8>, EncodeError>
     struct EnvelopeRef<'a> {
         header: Header,
         message: &'a Message,
+    }
+    if let Message::Control(control) = message
+        && control.reason.len() > crate::message::MAX_REASON
+    {
+        // Every receiver would reject it: a Stop that cannot go out must say so here.
+        return Err(EncodeError::ReasonTooLong {
+            len: control.reason.len(),
+            max: crate::message::MAX_REASON,
+        });
     }
     let bytes = postcard::to_stdvec(&EnvelopeRef { header, message })?;
     if bytes.len() > DEFAULT_MAX_PAYLOAD {
@@ -424,9 +441,11 @@ pub struct FrameEnvelope<'a> {
 /// Postcard's index of [`Message::Frame`] (a test pins it).
 const FRAME_VARIANT: u32 = 3;
 
-/// Reads a Frame in place: the header, the sender and the layout are checked as [`decode_kind`]
-/// checks them; each broadcast read from the view must then pass [`check_broadcast`]. A
-/// payload of another kind gets the error `decode_kind` gives it.
+/// Reads a Frame in place: the size, header and sender are checked as [`decode_kind`] checks
+/// them, and the layout's index; each broadcast read from the view must then pass
+/// [`check_broadcast`]. Looser than `decode` by design: records of cells the reader does not
+/// read are not looked at (a bad state there, a record in the wrong cell, a robot twice
+/// across cells). A payload of another kind gets the error `decode_kind` gives it.
 pub fn view_frame<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<FrameEnvelope<'a>, DecodeError> {
     let (header, rest) = checked_header(payload, accept)?;
     let (variant, rest) =

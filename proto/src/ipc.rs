@@ -480,7 +480,8 @@ fn whole_channel_limits(channel: Channel, sizing: &Sizing) -> Limits {
             buffer: DOWNLINK_BUFFER,
             // An agent drains Sense and Frame one after the other: one held, one received.
             borrowed: 4,
-            // The larger of a Frame (48 bytes a broadcast) and a Sense batch (an offset, the
+            // The larger of a Frame (at most 44 bytes a broadcast: a record and a cell of the
+            // index) and a Sense batch (an offset, the
             // pose, the lost-robot bitmap and a few movers a robot).
             initial_slice: 64 + robots * (96 + robots.div_ceil(8)).max(48),
             ..base
@@ -897,21 +898,28 @@ impl Transport for Endpoint {
         // Samples may already be waiting (held for a subscription, sent before this
         // subscriber's listener existed, history, or notified and not yet drained): do not
         // sleep on them.
-        for open in self
-            .channel_subscribers
-            .iter_mut()
-            .flatten()
-            .filter(|open| open.may_have_samples)
-        {
-            // If iceoryx2 cannot tell, its receive fails too: the next drain reports that.
-            open.may_have_samples = open.subscriber.has_samples().unwrap_or(false);
+        let mut waiting = false;
+        for open in self.channel_subscribers.iter_mut().flatten() {
+            if open.sharded && !open.may_have_samples {
+                // A shard's listener can be left marked notified with no datagram to wake
+                // the poll (a notification that lands while the listener empties its
+                // socket): every later notifier then skips the datagram. Only a read clears
+                // that; the world reads its shards' listeners before it sleeps.
+                let _ = open.listener.try_wait(|_| open.may_have_samples = true);
+                waiting |= open.may_have_samples;
+                continue;
+            }
+            if !open.may_have_samples {
+                continue;
+            }
+            // If iceoryx2 cannot tell, the flag stays, so that the next drain receives and
+            // reports what fails; the wait still sleeps (a lasting failure must not spin).
+            if let Ok(has) = open.subscriber.has_samples() {
+                open.may_have_samples = has;
+                waiting |= has;
+            }
         }
-        let pending = self.subscriptions.iter().flatten().any(|open| !open.held.is_empty())
-            || self
-                .channel_subscribers
-                .iter()
-                .flatten()
-                .any(|open| open.may_have_samples);
+        let pending = waiting || self.subscriptions.iter().flatten().any(|open| !open.held.is_empty());
         if !pending {
             // The listeners' descriptors, polled in one system call: what a WaitSet does,
             // without building one (and opening /proc) on every wait.

@@ -233,8 +233,9 @@ fn a_frame_read_in_place_agrees_with_the_decoder() {
         };
         assert_eq!(viewed(&bytes, Vec2::ZERO, 1.0e6).unwrap(), decoded.broadcasts);
     }
-    // What the decoder refuses, the view refuses too: a robot sender, a roster overrun, a
-    // broadcast from the future (once read), trailing bytes, another kind.
+    // What the decoder refuses for the header, the sender or the layout, or for a broadcast
+    // the view reads, the view refuses too: a robot sender, a roster overrun, a broadcast
+    // from the future, trailing bytes, another kind.
     let refused =
         |bytes: Vec<u8>| viewed(&bytes, Vec2::ZERO, 1.0e6).is_err() && codec::decode(&bytes, &accept()).is_err();
     assert!(refused(codec::encode(header(3, Peer::Robot(1)), &frame(2)).unwrap()));
@@ -248,6 +249,25 @@ fn a_frame_read_in_place_agrees_with_the_decoder() {
         codec::view_frame(&sense, &accept()),
         Err(DecodeError::WrongKind { .. })
     ));
+}
+
+/// A Control whose reason every receiver would reject does not encode: the sender hears of it.
+#[test]
+fn a_control_reason_beyond_the_limit_does_not_encode_and_one_cut_to_it_does() {
+    let long = "x".repeat(msg::MAX_REASON + 1);
+    let control = |reason: String| {
+        Message::Control(msg::Control {
+            kind: msg::ControlKind::Stop,
+            reason,
+        })
+    };
+    assert!(matches!(
+        codec::encode(header(3, Peer::World), &control(long.clone())),
+        Err(codec::EncodeError::ReasonTooLong { .. })
+    ));
+    let cut = msg::Control::new(msg::ControlKind::Stop, long);
+    let bytes = codec::encode(header(3, Peer::World), &Message::Control(cut)).unwrap();
+    assert!(codec::decode(&bytes, &accept()).is_ok());
 }
 
 #[test]
