@@ -8,6 +8,10 @@
 //! that every swarm figure is also a ratio to what the transport allows on the machine at
 //! that moment.
 //!
+//! On iceoryx2 the way up is sharded as the swarm's uplink is (`ipc::shards`): robot r
+//! publishes on shard r mod K of at most 32 robots, and the world drains only the shards it
+//! was notified on, so that the floor has no N² scan the swarm does not have.
+//!
 //! A sample is 16 bytes: the tick (u64), the hop (u32: 1 and 2 within a tick, [`HELLO`] and
 //! [`STOP`] around the run) and the robot (u32), little-endian.
 
@@ -175,6 +179,9 @@ enum Who {
     Robot(u32),
 }
 
+type PubSubFactory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
 struct IpcSending {
     publisher: Publisher<ipc::Service, [u8], ()>,
     notifier: Notifier<ipc::Service>,
@@ -232,6 +239,66 @@ impl Receiving for IpcReceiving {
     }
 }
 
+/// The world's way up over several shards: each drained only once its listener was notified.
+struct IpcReceivingShards {
+    shards: Vec<(Subscriber<ipc::Service, [u8], ()>, Listener<ipc::Service>)>,
+    node: Node<ipc::Service>,
+}
+
+impl IpcReceivingShards {
+    /// Drains the shards whose listener has a notification; whether any sample came.
+    fn drain_notified(&self, each: &mut dyn FnMut(u64, u32, u32)) -> Result<bool, FloorError> {
+        let mut any = false;
+        for (subscriber, listener) in &self.shards {
+            let mut notified = false;
+            listener
+                .try_wait(|_| notified = true)
+                .map_err(|error| io_error("wait", &error))?;
+            while notified && let Some(sample) = subscriber.receive().map_err(|error| io_error("receive", &error))? {
+                any = true;
+                if let Some((tick, hop, robot)) = decode(sample.payload()) {
+                    each(tick, hop, robot);
+                }
+            }
+        }
+        Ok(any)
+    }
+}
+
+impl Receiving for IpcReceivingShards {
+    fn receive(&self, timeout: Duration, each: &mut dyn FnMut(u64, u32, u32)) -> Result<(), FloorError> {
+        if !self.drain_notified(each)? {
+            let mut fds: Vec<libc::pollfd> = self
+                .shards
+                .iter()
+                .map(|(_, listener)| libc::pollfd {
+                    // SAFETY: the descriptor stays owned by the listener, which outlives the poll.
+                    fd: unsafe { listener.file_descriptor().native_handle() },
+                    events: libc::POLLIN,
+                    revents: 0,
+                })
+                .collect();
+            let timeout = libc::timespec {
+                tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+                tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+            };
+            // SAFETY: the array and the timespec live across the call; no signal mask.
+            let ready = unsafe { libc::ppoll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, &timeout, std::ptr::null()) };
+            if ready < 0 {
+                let error = std::io::Error::last_os_error();
+                if error.kind() != std::io::ErrorKind::Interrupted {
+                    return Err(io_error("poll", &error));
+                }
+            }
+            self.drain_notified(each)?;
+        }
+        if self.node.wait(Duration::ZERO).is_err() {
+            return Err(FloorError::Interrupted);
+        }
+        Ok(())
+    }
+}
+
 fn ipc_ends(run: &str, who: Who, agents: usize, (out, inbound): (&str, &str)) -> Result<Ends, FloorError> {
     crate::ipc::quiet_logs();
     crate::transport::raise_open_files_limit();
@@ -250,12 +317,23 @@ fn ipc_ends(run: &str, who: Who, agents: usize, (out, inbound): (&str, &str)) ->
         .create::<ipc::Service>()
         .map_err(open_error("a node"))?;
     let everyone = agents + 2;
-    let services = |way: &str| -> Result<_, FloorError> {
-        let service_name =
-            ServiceName::new(&format!("orca-swarm-floor/{run}/{way}")).map_err(open_error("a service name"))?;
+    let shards = agents.div_ceil(crate::ipc::SHARD_ROBOTS).max(1);
+    let service = |way: &str, shard: usize| {
+        if way == "up" && shards > 1 {
+            format!("orca-swarm-floor/{run}/up-{shard}")
+        } else {
+            format!("orca-swarm-floor/{run}/{way}")
+        }
+    };
+    let services = |way: &str, shard: usize| -> Result<_, FloorError> {
+        let service_name = ServiceName::new(&service(way, shard)).map_err(open_error("a service name"))?;
         // Sized as the swarm's channels are: iceoryx2 walks every slot a port may have, so an
         // agent's ports on a way with room for every agent at both ends cost it O(N) a sample.
-        let (senders, receivers) = if way == "down" { (2, everyone) } else { (everyone, 2) };
+        let (senders, receivers) = if way == "down" {
+            (2, everyone)
+        } else {
+            (agents.div_ceil(shards) + 2, 2)
+        };
         let pubsub = node
             .service_builder(&service_name)
             .publish_subscribe::<[u8]>()
@@ -277,7 +355,11 @@ fn ipc_ends(run: &str, who: Who, agents: usize, (out, inbound): (&str, &str)) ->
             .map_err(open_error("an event service"))?;
         Ok((pubsub, event))
     };
-    let (pubsub, event) = services(out)?;
+    let shard_of = |who: Who| match who {
+        Who::Robot(robot) => robot as usize % shards,
+        Who::World => 0,
+    };
+    let (pubsub, event) = services(out, shard_of(who))?;
     let sending = IpcSending {
         publisher: pubsub
             .publisher_builder()
@@ -286,20 +368,34 @@ fn ipc_ends(run: &str, who: Who, agents: usize, (out, inbound): (&str, &str)) ->
             .map_err(open_error("a publisher"))?,
         notifier: event.notifier_builder().create().map_err(open_error("a notifier"))?,
     };
-    let (pubsub, event) = services(inbound)?;
-    let subscriber = pubsub
-        .subscriber_builder()
-        .buffer_size(4)
-        .create()
-        .map_err(open_error("a subscriber"))?;
-    let listener = event.listener_builder().create().map_err(open_error("a listener"))?;
-    Ok(Ends {
-        out: Box::new(sending),
-        inbound: Box::new(IpcReceiving {
-            subscriber,
-            listener,
+    let receiving = |(pubsub, event): (PubSubFactory, EventFactory)| -> Result<_, FloorError> {
+        let subscriber = pubsub
+            .subscriber_builder()
+            .buffer_size(4)
+            .create()
+            .map_err(open_error("a subscriber"))?;
+        let listener = event.listener_builder().create().map_err(open_error("a listener"))?;
+        Ok((subscriber, listener))
+    };
+    let inbound: Box<dyn Receiving> = match who {
+        Who::World if shards > 1 => Box::new(IpcReceivingShards {
+            shards: (0..shards)
+                .map(|shard| receiving(services(inbound, shard)?))
+                .collect::<Result<_, _>>()?,
             node,
         }),
+        _ => {
+            let (subscriber, listener) = receiving(services(inbound, 0)?)?;
+            Box::new(IpcReceiving {
+                subscriber,
+                listener,
+                node,
+            })
+        }
+    };
+    Ok(Ends {
+        out: Box::new(sending),
+        inbound,
         _connection: Box::new(()),
     })
 }
@@ -531,14 +627,14 @@ mod tests {
         assert_eq!(decode(&bytes[..15]), None);
     }
 
-    fn two_agents_in_threads_answer_every_hop_and_stop(transport: FloorTransport, name: &str) {
+    fn agents_in_threads_answer_every_hop_and_stop(transport: FloorTransport, name: &str, count: usize) {
         let run = format!("floor-test-{name}-{}", std::process::id());
-        let mut world = FloorWorld::open(&transport, &run, 2).unwrap();
+        let mut world = FloorWorld::open(&transport, &run, count).unwrap();
         let patience = Duration::from_secs(10);
-        let agents: Vec<_> = (0..2)
+        let agents: Vec<_> = (0..count as u32)
             .map(|robot| {
                 let (run, transport) = (run.clone(), transport.clone());
-                std::thread::spawn(move || agent(&transport, &run, 2, robot, patience))
+                std::thread::spawn(move || agent(&transport, &run, count, robot, patience))
             })
             .collect();
         world.join(patience).unwrap();
@@ -560,7 +656,13 @@ mod tests {
 
     #[test]
     fn two_ipc_agents_answer_every_hop_and_stop() {
-        two_agents_in_threads_answer_every_hop_and_stop(FloorTransport::Ipc, "ipc");
+        agents_in_threads_answer_every_hop_and_stop(FloorTransport::Ipc, "ipc", 2);
+    }
+
+    /// 40 agents: the way up in two shards.
+    #[test]
+    fn ipc_agents_of_two_shards_answer_every_hop_and_stop() {
+        agents_in_threads_answer_every_hop_and_stop(FloorTransport::Ipc, "ipc-shards", 40);
     }
 
     #[test]
@@ -570,6 +672,6 @@ mod tests {
             .unwrap()
             .port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
-        two_agents_in_threads_answer_every_hop_and_stop(FloorTransport::Zenoh { endpoint }, "zenoh");
+        agents_in_threads_answer_every_hop_and_stop(FloorTransport::Zenoh { endpoint }, "zenoh", 2);
     }
 }

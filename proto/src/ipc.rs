@@ -89,8 +89,8 @@ fn tag(kind: MessageKind) -> Tag {
     route(kind).tag
 }
 
-/// Robots per shard of a channel that only the world reads.
-const SHARD_ROBOTS: usize = 32;
+/// Robots per shard of a channel that only the world reads (the floor shards its uplink alike).
+pub(crate) const SHARD_ROBOTS: usize = 32;
 
 /// One pair of iceoryx2 services (publish-subscribe and event): a channel, or one shard of it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
