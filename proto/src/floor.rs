@@ -179,6 +179,7 @@ enum Who {
     Robot(u32),
 }
 
+type IpcSubscriber = Subscriber<ipc::Service, [u8], ()>;
 type PubSubFactory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
@@ -241,7 +242,7 @@ impl Receiving for IpcReceiving {
 
 /// The world's way up over several shards: each drained only once its listener was notified.
 struct IpcReceivingShards {
-    shards: Vec<(Subscriber<ipc::Service, [u8], ()>, Listener<ipc::Service>)>,
+    shards: Vec<(IpcSubscriber, Listener<ipc::Service>)>,
     node: Node<ipc::Service>,
 }
 
