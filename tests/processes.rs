@@ -309,7 +309,12 @@ fn a_restarted_agent_takes_its_robot_back_and_a_second_one_is_refused() {
         }
         let report = report(&dir);
         assert_eq!(report["rejoined"], 2, "{backend}: {report}\n{log}");
-        assert_eq!(report["refused_claimants"], 1, "{backend}: {report}");
+        // The second agent 7 is refused (its own log says so, above). The new agent 5 is too
+        // if it says hello before the world has learned that its predecessor died (a loaded
+        // machine: zenoh's liveliness, iceoryx2's node listing): it bears that and is taken
+        // in once the world knows.
+        let refused_claimants = report["refused_claimants"].as_u64().unwrap();
+        assert!(refused_claimants == 1 || refused_claimants == 2, "{backend}: {report}");
         // Robot 3 was declared lost before its new agent came; robot 5 is too if its new
         // agent took more than a second to start and say hello (a loaded machine).
         let lost = report["lost"].as_u64().unwrap();
