@@ -204,23 +204,28 @@ impl Sending for IpcSending {
 }
 
 struct IpcReceiving {
-    subscriber: Subscriber<ipc::Service, [u8], ()>,
+    subscriber: IpcSubscriber,
     listener: Listener<ipc::Service>,
     /// Its ports' node, dropped after them. iceoryx2 catches SIGINT and SIGTERM once it runs
     /// and only notes them: the node says whether one came.
     node: Node<ipc::Service>,
 }
 
+/// Hands every sample waiting on `subscriber` to `each`; whether any came.
+fn drain_subscriber(subscriber: &IpcSubscriber, each: &mut dyn FnMut(u64, u32, u32)) -> Result<bool, FloorError> {
+    let mut any = false;
+    while let Some(sample) = subscriber.receive().map_err(|error| io_error("receive", &error))? {
+        any = true;
+        if let Some((tick, hop, robot)) = decode(sample.payload()) {
+            each(tick, hop, robot);
+        }
+    }
+    Ok(any)
+}
+
 impl IpcReceiving {
     fn drain(&self, each: &mut dyn FnMut(u64, u32, u32)) -> Result<bool, FloorError> {
-        let mut any = false;
-        while let Some(sample) = self.subscriber.receive().map_err(|error| io_error("receive", &error))? {
-            any = true;
-            if let Some((tick, hop, robot)) = decode(sample.payload()) {
-                each(tick, hop, robot);
-            }
-        }
-        Ok(any)
+        drain_subscriber(&self.subscriber, each)
     }
 }
 
@@ -255,11 +260,8 @@ impl IpcReceivingShards {
             listener
                 .try_wait(|_| notified = true)
                 .map_err(|error| io_error("wait", &error))?;
-            while notified && let Some(sample) = subscriber.receive().map_err(|error| io_error("receive", &error))? {
-                any = true;
-                if let Some((tick, hop, robot)) = decode(sample.payload()) {
-                    each(tick, hop, robot);
-                }
+            if notified {
+                any |= drain_subscriber(subscriber, each)?;
             }
         }
         Ok(any)

@@ -132,6 +132,8 @@ fn service_of(topic: Topic, sizing: &Sizing) -> Service {
 /// A channel this endpoint publishes on (shared by its topics there).
 struct ChannelPublisher {
     service: Service,
+    /// The fixed sample size of its channel, if it has one (see [`Limits::fixed`]).
+    fixed_slice: Option<usize>,
     publisher: Publisher<ipc::Service, [u8], Tag>,
     notifier: Notifier<ipc::Service>,
     // Ports keep their services alive; the factories are kept for update_connections.
@@ -609,6 +611,7 @@ impl Endpoint {
         }
         self.channel_publishers.push(ChannelPublisher {
             service,
+            fixed_slice: limits.fixed.then_some(limits.initial_slice),
             publisher,
             notifier,
             _services: (pubsub, event),
@@ -802,11 +805,12 @@ impl Transport for Endpoint {
             Batch::open(payload)?;
         }
         let open = &self.channel_publishers[channel];
-        let limits = limits(open.service.channel, &self.sizing);
-        if limits.fixed && payload.len() > limits.initial_slice {
+        if let Some(max) = open.fixed_slice
+            && payload.len() > max
+        {
             return Err(SendError::Oversized {
                 len: payload.len(),
-                max: limits.initial_slice,
+                max,
             });
         }
         let failed = |error: &dyn std::fmt::Debug| SendError::Backend {
@@ -840,13 +844,20 @@ impl Transport for Endpoint {
             .and_then(Option::as_mut)
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
         let subscription = open.subscription;
-        let channels = open.channels.clone();
+        let shards = open.channels.len();
         let mut count = 0;
         // What arrived earlier, while another subscription of the channel was drained.
         for held in std::mem::take(&mut open.held) {
             count += held.deliver(subscription, deliver);
         }
-        for channel in channels {
+        for shard in 0..shards {
+            // By index: the subscriptions are lent to `receive_into` below.
+            let Some(channel) = self.subscriptions[subscriber.0]
+                .as_ref()
+                .map(|open| open.channels[shard])
+            else {
+                return Err(ReceiveError::UnknownSubscriber(subscriber));
+            };
             // Out of its slot while the subscriptions are filled from it; put back below.
             let Some(mut receiver) = self.channel_subscribers.get_mut(channel).and_then(Option::take) else {
                 return Err(ReceiveError::UnknownSubscriber(subscriber));
