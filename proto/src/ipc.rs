@@ -239,12 +239,18 @@ fn receive_into(
         .map(|open| open.held.iter().filter(|held| matches!(held, Held::Sample(_))).count())
         .sum();
     let mut count = 0;
-    let until = Instant::now() + DRAIN_SLICE;
+    let (mut looked, mut until) = (0usize, None);
     loop {
-        if Instant::now() >= until {
-            // More may be there: the next `wait` must not sleep on it.
-            receiver.may_have_samples = true;
-            return Ok(count);
+        looked += 1;
+        // The slice is timed from the first look at the clock, every few samples: most
+        // drains find one sample or none, and read no clock.
+        if looked.is_multiple_of(DRAIN_CLOCK_EVERY) {
+            let now = Instant::now();
+            if now >= *until.get_or_insert(now + DRAIN_SLICE) {
+                // More may be there: the next `wait` must not sleep on it.
+                receiver.may_have_samples = true;
+                return Ok(count);
+            }
         }
         let sample = match receiver.subscriber.receive() {
             Ok(Some(sample)) => sample,
@@ -417,6 +423,9 @@ const STRAGGLERS: usize = 32;
 /// get to its other work (the world's heartbeat). What is left waits for the next drain, and
 /// `wait` returns at once for it.
 const DRAIN_SLICE: Duration = Duration::from_millis(50);
+
+/// Samples a drain receives between two looks at the clock for [`DRAIN_SLICE`].
+const DRAIN_CLOCK_EVERY: usize = 32;
 
 /// How long `publish` waits for a subscriber to give back a sample when the pool is empty.
 const POOL_PATIENCE: Duration = Duration::from_secs(2);
@@ -858,8 +867,9 @@ impl Transport for Endpoint {
             else {
                 return Err(ReceiveError::UnknownSubscriber(subscriber));
             };
-            // Out of its slot while the subscriptions are filled from it; put back below.
-            let Some(mut receiver) = self.channel_subscribers.get_mut(channel).and_then(Option::take) else {
+            // Borrowed in place (it is a kilobyte and a half: moving it out and back was a
+            // copy each way on every drain).
+            let Some(receiver) = self.channel_subscribers.get_mut(channel).and_then(Option::as_mut) else {
                 return Err(ReceiveError::UnknownSubscriber(subscriber));
             };
             if receiver.sharded && !receiver.may_have_samples {
@@ -867,15 +877,12 @@ impl Transport for Endpoint {
                 // (publishers notify after sending): asking its listener is one system call,
                 // where iceoryx2's `receive` would look at every connection.
                 let _ = receiver.listener.try_wait(|_| receiver.may_have_samples = true);
+                if !receiver.may_have_samples {
+                    continue;
+                }
             }
-            let received = if receiver.sharded && !receiver.may_have_samples {
-                Ok(0)
-            } else {
-                let me = (subscriber.0, subscription, channel);
-                receive_into(&mut receiver, &mut self.subscriptions, me, deliver)
-            };
-            self.channel_subscribers[channel] = Some(receiver);
-            count += received?;
+            let me = (subscriber.0, subscription, channel);
+            count += receive_into(receiver, &mut self.subscriptions, me, deliver)?;
         }
         Ok(count)
     }
