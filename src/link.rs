@@ -100,6 +100,8 @@ pub struct Link {
     incarnation: u32,
     /// Scratch of [`Link::receive_frames_near`]: the broadcasts read of a Frame.
     near: Vec<Broadcast>,
+    /// Scratch of the senders: the message being encoded.
+    encoded: Vec<u8>,
 }
 
 /// Opens the transport the arguments name.
@@ -143,6 +145,7 @@ impl Link {
             subscriptions: Vec::new(),
             incarnation: rand::random(),
             near: Vec::new(),
+            encoded: Vec::new(),
         }
     }
 
@@ -188,9 +191,10 @@ impl Link {
 
     /// Encodes and publishes `message` for `tick`.
     pub fn send(&mut self, publisher: PublisherId, tick: u64, message: &Message) -> Result<(), LinkError> {
-        let payload = codec::encode(self.header(tick), message).map_err(|source| LinkError::Encode { tick, source })?;
+        codec::encode_into(self.header(tick), message, &mut self.encoded)
+            .map_err(|source| LinkError::Encode { tick, source })?;
         self.transport
-            .publish(publisher, &payload)
+            .publish(publisher, &self.encoded)
             .map_err(|source| LinkError::Send { tick, source })
     }
 
@@ -206,8 +210,9 @@ impl Link {
         let header = self.header(tick);
         let mut batch = BatchBuilder::new(robots);
         for (robot, message) in messages {
-            let payload = codec::encode(header, message).map_err(|source| LinkError::Encode { tick, source })?;
-            if !batch.push(*robot, &payload) {
+            codec::encode_into(header, message, &mut self.encoded)
+                .map_err(|source| LinkError::Encode { tick, source })?;
+            if !batch.push(*robot, &self.encoded) {
                 return Err(LinkError::Batch { robot: *robot, robots });
             }
         }

@@ -101,6 +101,14 @@ pub enum EncodeError {
 
 /// Encodes a message with its header.
 pub fn encode(header: Header, message: &Message) -> Result<Vec<u8>, EncodeError> {
+    let mut bytes = Vec::new();
+    encode_into(header, message, &mut bytes)?;
+    Ok(bytes)
+}
+
+/// Encodes a message with its header into `bytes`, replacing what was there: a sender that
+/// keeps one buffer allocates nothing per message.
+pub fn encode_into(header: Header, message: &Message, bytes: &mut Vec<u8>) -> Result<(), EncodeError> {
     #[derive(Serialize)]
     struct EnvelopeRef<'a> {
         header: Header,
@@ -115,14 +123,16 @@ pub fn encode(header: Header, message: &Message) -> Result<Vec<u8>, EncodeError>
             max: crate::message::MAX_REASON,
         });
     }
-    let bytes = postcard::to_stdvec(&EnvelopeRef { header, message })?;
+    let mut buffer = std::mem::take(bytes);
+    buffer.clear();
+    *bytes = postcard::to_extend(&EnvelopeRef { header, message }, buffer)?;
     if bytes.len() > DEFAULT_MAX_PAYLOAD {
         return Err(EncodeError::Oversized {
             len: bytes.len(),
             max: DEFAULT_MAX_PAYLOAD,
         });
     }
-    Ok(bytes)
+    Ok(())
 }
 
 /// What a receiver accepts.

@@ -335,6 +335,8 @@ pub struct Endpoint {
     known_nodes: HashMap<UniqueNodeId, Peer>,
     /// Scratch of `wait`.
     poll_fds: Vec<libc::pollfd>,
+    /// When `wait` last asked iceoryx2 whether termination was requested.
+    termination_asked: Instant,
 }
 
 fn backend_error(what: impl Into<String>, error: impl std::fmt::Debug) -> OpenError {
@@ -423,6 +425,11 @@ const STRAGGLERS: usize = 32;
 /// get to its other work (the world's heartbeat). What is left waits for the next drain, and
 /// `wait` returns at once for it.
 const DRAIN_SLICE: Duration = Duration::from_millis(50);
+
+/// How often `wait` looks for a termination request at most, unless a signal interrupts it:
+/// a Ctrl-C that comes while the process works (not while it waits) can go unnoticed by the
+/// wait right after it, and is noticed by the one after that.
+const TERMINATION_LOOK: Duration = Duration::from_millis(5);
 
 /// Samples a drain receives between two looks at the clock for [`DRAIN_SLICE`].
 const DRAIN_CLOCK_EVERY: usize = 32;
@@ -756,6 +763,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
         alive: BTreeSet::new(),
         known_nodes: HashMap::new(),
         poll_fds: Vec::new(),
+        termination_asked: Instant::now(),
     })
 }
 
@@ -938,6 +946,7 @@ impl Transport for Endpoint {
             }
         }
         let pending = waiting || self.subscriptions.iter().flatten().any(|open| !open.held.is_empty());
+        let mut interrupted = false;
         if !pending {
             // The listeners' descriptors, polled in one system call: what a WaitSet does,
             // without building one (and opening /proc) on every wait.
@@ -959,6 +968,7 @@ impl Transport for Endpoint {
             }
             if self.poll_fds.is_empty() {
                 let _ = self.node.wait(timeout);
+                interrupted = true;
             } else {
                 let timeout = libc::timespec {
                     tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
@@ -978,6 +988,7 @@ impl Transport for Endpoint {
                     if error.kind() != std::io::ErrorKind::Interrupted {
                         return Err(failed(&error));
                     }
+                    interrupted = true;
                 }
             }
         }
@@ -1003,7 +1014,14 @@ impl Transport for Endpoint {
                 let _ = open.notifier.notify();
             }
         }
-        // Ctrl-C and SIGTERM set iceoryx2's termination flag; the node reports it.
+        // Ctrl-C and SIGTERM set iceoryx2's termination flag; the node reports it. Asking
+        // takes a process-wide lock, which was a few percent of an agent's time when asked
+        // on every wake-up: now when a signal cut the wait short, or a while after the last.
+        let now = Instant::now();
+        if !interrupted && now.duration_since(self.termination_asked) < TERMINATION_LOOK {
+            return Ok(());
+        }
+        self.termination_asked = now;
         match self.node.wait(Duration::ZERO) {
             Ok(()) => Ok(()),
             Err(_) => Err(WaitError::Interrupted),
