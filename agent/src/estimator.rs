@@ -156,71 +156,21 @@ impl Axis {
     /// `x <- F x`, `P <- F P Fᵀ + Q` with the exact discretisation of white jerk of density
     /// `q` over `dt` (Bar-Shalom's continuous white-noise jerk model).
     fn predicted(&self, dt: f64, q: f64) -> Axis {
-        let f: Mat3 = [[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]];
-        let x = mat_vec(&f, &self.x);
-        let dt2 = dt * dt;
-        let dt3 = dt2 * dt;
-        let dt4 = dt3 * dt;
-        let dt5 = dt4 * dt;
-        let noise: Mat3 = [
-            [dt5 / 20.0, dt4 / 8.0, dt3 / 6.0],
-            [dt4 / 8.0, dt3 / 3.0, dt2 / 2.0],
-            [dt3 / 6.0, dt2 / 2.0, dt],
-        ];
-        let mut p = mat_mul(&mat_mul(&f, &self.p), &transpose(&f));
-        for (row, noise_row) in p.iter_mut().zip(noise.iter()) {
-            for (value, n) in row.iter_mut().zip(noise_row.iter()) {
-                *value += q * n;
-            }
+        Axis {
+            x: predicted_state(&self.x, dt),
+            p: predicted_covariance(&self.p, dt, q),
         }
-        Axis { x, p: symmetrised(&p) }
     }
 
     /// A scalar measurement `z` of state component `i` with variance `r`. Joseph form, so the
     /// covariance stays symmetric positive semi-definite despite rounding. Because `R` is
     /// diagonal, a position and a velocity applied one after the other equal the joint update.
     fn updated(&self, i: usize, z: f64, r: f64) -> Axis {
-        let s = self.p[i][i] + r;
-        let k = [self.p[0][i] / s, self.p[1][i] / s, self.p[2][i] / s];
-        let innovation = z - self.x[i];
-        let x = [
-            self.x[0] + k[0] * innovation,
-            self.x[1] + k[1] * innovation,
-            self.x[2] + k[2] * innovation,
-        ];
-        // A = I - K e_iᵀ differs from I in column i alone. A P Aᵀ is computed from that
-        // column: the terms of the full products that are left out are multiplications by
-        // zero and one, so the result is the full products' to the bit (but for the sign of
-        // a zero sum). It is a third of what the neighbour estimator costs otherwise.
-        let a_i: [f64; 3] = std::array::from_fn(|row| if row == i { 1.0 - k[row] } else { 0.0 - k[row] });
-        let p0 = &self.p;
-        // (A P)[row]: P's row, plus a_i[row] times P's row i (row i: a_i[i] times P's row i).
-        let ap: Mat3 = std::array::from_fn(|row| {
-            std::array::from_fn(|col| {
-                if row == i {
-                    a_i[i] * p0[i][col]
-                } else {
-                    p0[row][col] + a_i[row] * p0[i][col]
-                }
-            })
-        });
-        // (A P) Aᵀ[.][col]: (A P)'s column, plus a_i[col] times its column i (column i: a_i[i]
-        // times it).
-        let mut p: Mat3 = std::array::from_fn(|row| {
-            std::array::from_fn(|col| {
-                if col == i {
-                    ap[row][i] * a_i[i]
-                } else {
-                    ap[row][col] + ap[row][i] * a_i[col]
-                }
-            })
-        });
-        for (row, k_row) in p.iter_mut().zip(k.iter()) {
-            for (value, k_col) in row.iter_mut().zip(k.iter()) {
-                *value += r * k_row * k_col;
-            }
+        let k = gain(&self.p, i, r);
+        Axis {
+            x: updated_state(&self.x, i, z, &k),
+            p: updated_covariance(&self.p, i, &k, r),
         }
-        Axis { x, p: symmetrised(&p) }
     }
 
     /// Finite in `f64` and, for the state, still finite once narrowed to the `f32` we expose.
@@ -229,6 +179,100 @@ impl Axis {
             && self.p.iter().flatten().all(|v| v.is_finite())
             && (0..3).all(|i| self.p[i][i] >= 0.0)
     }
+}
+
+/// The state predicted `dt` ahead: `F x`.
+fn predicted_state(x: &[f64; 3], dt: f64) -> [f64; 3] {
+    mat_vec(&transition(dt), x)
+}
+
+/// The constant-acceleration transition over `dt`.
+fn transition(dt: f64) -> Mat3 {
+    [[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]]
+}
+
+/// The covariance predicted `dt` ahead: `F P Fᵀ + Q`.
+fn predicted_covariance(p: &Mat3, dt: f64, q: f64) -> Mat3 {
+    let f = transition(dt);
+    let dt2 = dt * dt;
+    let dt3 = dt2 * dt;
+    let dt4 = dt3 * dt;
+    let dt5 = dt4 * dt;
+    let noise: Mat3 = [
+        [dt5 / 20.0, dt4 / 8.0, dt3 / 6.0],
+        [dt4 / 8.0, dt3 / 3.0, dt2 / 2.0],
+        [dt3 / 6.0, dt2 / 2.0, dt],
+    ];
+    let mut p = mat_mul(&mat_mul(&f, p), &transpose(&f));
+    for (row, noise_row) in p.iter_mut().zip(noise.iter()) {
+        for (value, n) in row.iter_mut().zip(noise_row.iter()) {
+            *value += q * n;
+        }
+    }
+    symmetrised(&p)
+}
+
+/// The Kalman gain of a measurement of component `i` with variance `r`.
+fn gain(p: &Mat3, i: usize, r: f64) -> [f64; 3] {
+    let s = p[i][i] + r;
+    [p[0][i] / s, p[1][i] / s, p[2][i] / s]
+}
+
+/// The state corrected by a measurement `z` of component `i` with gain `k`.
+fn updated_state(x: &[f64; 3], i: usize, z: f64, k: &[f64; 3]) -> [f64; 3] {
+    let innovation = z - x[i];
+    [
+        x[0] + k[0] * innovation,
+        x[1] + k[1] * innovation,
+        x[2] + k[2] * innovation,
+    ]
+}
+
+/// The covariance after a measurement of component `i` with gain `k` and variance `r`, in
+/// Joseph form: `A P Aᵀ + r k kᵀ` with `A = I - k eᵢᵀ`.
+fn updated_covariance(p0: &Mat3, i: usize, k: &[f64; 3], r: f64) -> Mat3 {
+    // A differs from I in column i alone. A P Aᵀ is computed from that column: the terms of
+    // the full products that are left out are multiplications by zero and one, so the result
+    // is the full products' to the bit (but for the sign of a zero sum). It is a third of
+    // what the neighbour estimator costs otherwise.
+    let a_i: [f64; 3] = std::array::from_fn(|row| if row == i { 1.0 - k[row] } else { 0.0 - k[row] });
+    // (A P)[row]: P's row, plus a_i[row] times P's row i (row i: a_i[i] times P's row i).
+    let ap: Mat3 = std::array::from_fn(|row| {
+        std::array::from_fn(|col| {
+            if row == i {
+                a_i[i] * p0[i][col]
+            } else {
+                p0[row][col] + a_i[row] * p0[i][col]
+            }
+        })
+    });
+    // (A P) Aᵀ[.][col]: (A P)'s column, plus a_i[col] times its column i (column i: a_i[i]
+    // times it).
+    let mut p: Mat3 = std::array::from_fn(|row| {
+        std::array::from_fn(|col| {
+            if col == i {
+                ap[row][i] * a_i[i]
+            } else {
+                ap[row][col] + ap[row][i] * a_i[col]
+            }
+        })
+    });
+    for (row, k_row) in p.iter_mut().zip(k.iter()) {
+        for (value, k_col) in row.iter_mut().zip(k.iter()) {
+            *value += r * k_row * k_col;
+        }
+    }
+    symmetrised(&p)
+}
+
+/// Whether two covariances are the same to the bit: the x and y axes of a track see the
+/// same steps (one `dt`, the same kinds of measurement with the same variances), so their
+/// covariances stay equal from equal starts, and one computation serves both.
+fn same_bits(a: &Mat3, b: &Mat3) -> bool {
+    a.iter()
+        .flatten()
+        .zip(b.iter().flatten())
+        .all(|(a, b)| a.to_bits() == b.to_bits())
 }
 
 fn mat_vec(m: &Mat3, v: &[f64; 3]) -> [f64; 3] {
@@ -306,10 +350,17 @@ impl KalmanTrack {
         if !(dt.is_finite() && dt > 0.0) {
             return false;
         }
-        let axes = [
-            self.axes[0].predicted(dt, self.noise.q),
-            self.axes[1].predicted(dt, self.noise.q),
-        ];
+        let [x, y] = &self.axes;
+        let q = self.noise.q;
+        let axes = if same_bits(&x.p, &y.p) {
+            let p = predicted_covariance(&x.p, dt, q);
+            [x, y].map(|axis| Axis {
+                x: predicted_state(&axis.x, dt),
+                p,
+            })
+        } else {
+            [x.predicted(dt, q), y.predicted(dt, q)]
+        };
         if !axes.iter().all(Axis::is_sound) {
             return false;
         }
@@ -332,13 +383,28 @@ impl KalmanTrack {
             return Err(Rejected::NonFiniteVelocity);
         }
         let noise = self.noise;
-        let axes: [Axis; 2] = std::array::from_fn(|i| {
-            let mut axis = self.axes[i].updated(0, f64::from(measured_position[i]), noise.r_position);
-            if let Some(v) = measured_velocity {
-                axis = axis.updated(1, f64::from(v[i]), noise.r_velocity);
-            }
-            axis
-        });
+        let mut axes = self.axes;
+        let mut measure = |component: usize, z: [f32; 2], r: f64| {
+            let shared = same_bits(&axes[0].p, &axes[1].p);
+            let k = gain(&axes[0].p, component, r);
+            let p = updated_covariance(&axes[0].p, component, &k, r);
+            axes[0] = Axis {
+                x: updated_state(&axes[0].x, component, f64::from(z[0]), &k),
+                p,
+            };
+            axes[1] = if shared {
+                Axis {
+                    x: updated_state(&axes[1].x, component, f64::from(z[1]), &k),
+                    p,
+                }
+            } else {
+                axes[1].updated(component, f64::from(z[1]), r)
+            };
+        };
+        measure(0, measured_position.to_array(), noise.r_position);
+        if let Some(v) = measured_velocity {
+            measure(1, v.to_array(), noise.r_velocity);
+        }
         if !axes.iter().all(Axis::is_sound) {
             return Err(Rejected::Numerical);
         }
@@ -610,6 +676,43 @@ mod tests {
                 "step {step}"
             );
             axis = got.predicted(0.1 * (1.0 + next()), noise.q);
+        }
+    }
+
+    #[test]
+    fn a_track_equals_its_axes_filtered_alone_to_the_bit() {
+        // The track computes a covariance once for both axes while they are equal; each axis
+        // filtered on its own must give the same bits, also once they differ (an axis whose
+        // position was not finite at the start).
+        let config = KalmanConfig::default();
+        let starts = [
+            KalmanTrack::new(Vec2::new(1.0, -2.0), Vec2::new(0.5, 0.25), &config),
+            KalmanTrack::from_position(Vec2::new(f32::NAN, 4.0), &config),
+        ];
+        for mut track in starts {
+            let mut alone = track.axes;
+            let noise = track.noise;
+            for step in 0..500u32 {
+                let dt = 0.05 + f64::from(step % 5) * 0.01;
+                assert!(track.predict_f64(dt));
+                alone = alone.map(|axis| axis.predicted(dt, noise.q));
+                let position = Vec2::new((step as f32 * 0.37).sin() * 3.0, (step as f32 * 0.11).cos());
+                let velocity = (step % 3 != 0).then(|| Vec2::new(0.2 * step as f32 % 1.7, -0.4));
+                track.update(position, velocity).unwrap();
+                for (i, axis) in alone.iter_mut().enumerate() {
+                    *axis = axis.updated(0, f64::from(position[i]), noise.r_position);
+                    if let Some(v) = velocity {
+                        *axis = axis.updated(1, f64::from(v[i]), noise.r_velocity);
+                    }
+                }
+                let bits = |axes: &[Axis; 2]| {
+                    axes.iter()
+                        .flat_map(|axis| axis.x.iter().chain(axis.p.iter().flatten()))
+                        .map(|v| v.to_bits())
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(bits(&track.axes), bits(&alone), "step {step}");
+            }
         }
     }
 
