@@ -428,8 +428,8 @@ fn stopping_swarm_agents_leaves_no_agent_behind() {
         }
         assert!(left.is_empty(), "{signal}: agents left running: {left:?}");
         if signal == "-TERM" {
-            let nodes = std::path::Path::new("/tmp/iceoryx2/nodes");
-            let named: Vec<_> = std::fs::read_dir(nodes)
+            let nodes = proto::ipc::node_dir(&proto::ipc::run_config().unwrap());
+            let named: Vec<_> = std::fs::read_dir(&nodes)
                 .map(|entries| entries.filter_map(Result::ok).map(|entry| entry.path()).collect())
                 .unwrap_or_default();
             let of_run = named

@@ -369,16 +369,33 @@ fn peer_of(run: &RunId, node_name: &str) -> Option<Peer> {
     }
 }
 
+/// Where iceoryx2 keeps the files of its nodes and services when its configuration leaves
+/// that to its default (a directory on whatever holds /tmp): on the shared-memory file
+/// system, if there is one. Every node of a thousand-robot run creates a directory and a few
+/// small files there, and every service its own: on this project's ext4 test machine that
+/// start took twice as long as on tmpfs (docs/PERFORMANCE.md).
+pub const TMPFS_ROOT: &str = "/dev/shm/orca-swarm-iceoryx2/";
+
 /// The iceoryx2 configuration of every run: orca-swarm's own file prefix (iceoryx2 keeps one
-/// small management segment per prefix for good, so not one per run), no automatic dead-node
-/// scans.
+/// small management segment per prefix for good, so not one per run), its files in
+/// [`TMPFS_ROOT`] unless configured elsewhere, no automatic dead-node scans.
 pub fn run_config() -> Result<Config, OpenError> {
     let mut config = Config::global_config().clone();
     config.global.prefix = FileName::new(b"orca_swarm_").map_err(|error| backend_error("the file prefix", error))?;
+    let default_root = Config::default().global.root_path().to_string();
+    if config.global.root_path().to_string() == default_root && std::path::Path::new("/dev/shm").is_dir() {
+        let root = Path::new(TMPFS_ROOT.as_bytes()).map_err(|error| backend_error("the root path", error))?;
+        config.global.set_root_path(&root);
+    }
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
     config.global.service.cleanup_dead_nodes_on_open = false;
     Ok(config)
+}
+
+/// The directory iceoryx2 keeps a run's node details in (one directory per node).
+pub fn node_dir(config: &Config) -> std::path::PathBuf {
+    std::path::PathBuf::from(config.global.node_dir().to_string())
 }
 
 /// Limits of one channel's services.
@@ -1143,7 +1160,7 @@ pub fn clean(untouched_for: std::time::Duration) -> Result<Cleaned, OpenError> {
     })
     .map_err(|error| backend_error("listing nodes", error))?;
     let prefix = "orca_swarm_";
-    let node_dir = std::path::PathBuf::from(config.global.node_dir().to_string());
+    let node_dir = node_dir(&config);
     let mut orphaned_directories = 0;
     let Ok(entries) = std::fs::read_dir(&node_dir) else {
         return Ok(Cleaned {
@@ -1202,6 +1219,15 @@ pub fn clean(untouched_for: std::time::Duration) -> Result<Cleaned, OpenError> {
 mod tests {
     use super::*;
     use crate::batch::BatchBuilder;
+
+    #[test]
+    fn a_runs_files_sit_on_tmpfs_when_the_machine_has_one() {
+        let config = run_config().unwrap();
+        if std::path::Path::new("/dev/shm").is_dir() {
+            assert!(node_dir(&config).starts_with(TMPFS_ROOT), "{:?}", node_dir(&config));
+            assert!(config.global.service_dir().to_string().starts_with(TMPFS_ROOT));
+        }
+    }
 
     #[test]
     fn a_robot_gets_its_record_nothing_or_for_a_corrupt_batch_an_empty_payload() {
