@@ -5,6 +5,7 @@ mod util;
 mod bench;
 mod experiments;
 mod fis;
+mod hosts;
 mod processes;
 mod run_flags;
 mod secured;

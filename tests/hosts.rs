@@ -1,0 +1,175 @@
+//! Runs over several hosts (network namespaces joined by a bridge, `util::hosts`), over zenoh
+//! TCP as the README's multi-machine commands start them: the observer on one host, the world
+//! and robots 0-7 on a second, robots 8-15 on a third.
+
+use std::path::Path;
+use std::process::Stdio;
+use std::time::Duration;
+
+use crate::util::hosts::Hosts;
+use crate::util::*;
+
+const OBSERVER_PORT: u16 = 7448;
+const WORLD_PORT: u16 = 7447;
+
+/// The roles of one run spread over three hosts, each in the background; the observer's
+/// trace and report go to `dir`.
+struct Spread {
+    observer: Background,
+    world: Background,
+    agents: [Background; 2],
+}
+
+/// Starts the run `run_id` of `scenario` with `args` over `hosts`: the observer on host 0, the
+/// world and robots 0-7 on host 1, robots 8-15 on host 2, each waiting for the one it
+/// connects to to listen.
+fn spread(hosts: &Hosts, run_id: &str, scenario: &str, args: &[&str], dir: &Path) -> Spread {
+    let swarm = env!("CARGO_BIN_EXE_swarm");
+    let log = |name: &str| std::fs::File::create(dir.join(name)).unwrap();
+    let link = |listen: Option<String>, connect: Option<String>| {
+        let mut link = vec![
+            "--transport".to_string(),
+            "zenoh".into(),
+            "--run-id".into(),
+            run_id.into(),
+        ];
+        if let Some(listen) = listen {
+            link.extend(["--listen".into(), listen]);
+        }
+        if let Some(connect) = connect {
+            link.extend(["--connect".into(), connect]);
+        }
+        link
+    };
+    let observer_at = format!("tcp/{}:{OBSERVER_PORT}", hosts.address(0));
+    let world_at = format!("tcp/{}:{WORLD_PORT}", hosts.address(1));
+    let observer = Background(
+        hosts
+            .command(0, swarm)
+            .args(["observer", "--robots", "16"])
+            .args(["--trace", dir.join("trace.csv").to_str().unwrap()])
+            .args(["--report", dir.join("report.json").to_str().unwrap()])
+            .args(link(Some(observer_at.clone()), None))
+            .stdout(Stdio::null())
+            .stderr(log("observer.log"))
+            .spawn()
+            .expect("the observer starts"),
+    );
+    hosts.await_listener(0, OBSERVER_PORT, Duration::from_secs(30));
+    let world = Background(
+        hosts
+            .command(1, swarm)
+            .args(["world", scenario])
+            .args(args)
+            .args(link(Some(world_at.clone()), Some(observer_at.clone())))
+            .stdout(Stdio::null())
+            .stderr(log("world.log"))
+            .spawn()
+            .expect("the world starts"),
+    );
+    hosts.await_listener(1, WORLD_PORT, Duration::from_secs(30));
+    let agents = [(1, "0-7"), (2, "8-15")].map(|(host, ids)| {
+        Background(
+            hosts
+                .command(host, swarm)
+                .args(["agents", "--ids", ids, "--robots", "16"])
+                .args(link(None, Some(world_at.clone())))
+                .stdout(Stdio::null())
+                .stderr(log(&format!("agents-{ids}.log")))
+                .spawn()
+                .expect("the agents start"),
+        )
+    });
+    Spread {
+        observer,
+        world,
+        agents,
+    }
+}
+
+impl Spread {
+    /// Waits for every role to end; panics with their logs if one failed or took too long.
+    fn finish(mut self, dir: &Path, patience: Duration) {
+        let deadline = std::time::Instant::now() + patience;
+        let logs = || {
+            ["observer.log", "world.log", "agents-0-7.log", "agents-8-15.log"]
+                .map(|name| {
+                    format!(
+                        "--- {name}:\n{}",
+                        std::fs::read_to_string(dir.join(name)).unwrap_or_default()
+                    )
+                })
+                .join("\n")
+        };
+        let [first, second] = &mut self.agents;
+        for (role, process) in [
+            ("world", &mut self.world),
+            ("agents 0-7", first),
+            ("agents 8-15", second),
+            ("observer", &mut self.observer),
+        ] {
+            let status = loop {
+                if let Some(status) = process.0.try_wait().unwrap() {
+                    break status;
+                }
+                assert!(
+                    std::time::Instant::now() < deadline,
+                    "the {role} did not end in time\n{}",
+                    logs()
+                );
+                std::thread::sleep(Duration::from_millis(100));
+            };
+            assert!(status.success(), "the {role} failed: {status}\n{}", logs());
+        }
+    }
+}
+
+/// The README's multi-machine commands, on three hosts: in lockstep the trace is the local
+/// ipc run's to the bit.
+#[test]
+fn three_hosts_in_lockstep_give_the_local_ipc_trace() {
+    let Some(hosts) = Hosts::new(3) else { return };
+    let args = ["--algorithm", "orca-fl", "--max-steps", "60", "--seed", "4"];
+    let local = run("hosts-local", "circle", &args);
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let dir = scratch("hosts-three");
+    let roles = spread(&hosts, &run_id("hosts-three"), "circle", &args, &dir);
+    roles.finish(&dir, Duration::from_secs(120));
+    if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
+        panic!("three hosts and the local run differ at {parted}");
+    }
+    assert_eq!(report(&dir)["lost"], 0);
+}
+
+/// A host cut off for 3 s in lockstep: the ticks wait for its robots (the world waits up to
+/// `--tick-timeout-ms` for a robot within a tick, 30 s by default), nothing is lost, and the
+/// trace is still the undisturbed local run's.
+#[test]
+fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
+    let Some(hosts) = Hosts::new(3) else { return };
+    let args = ["--algorithm", "orca-fl", "--max-steps", "300", "--seed", "4"];
+    let local = run("partition-local", "circle", &args);
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let dir = scratch("partition-three");
+    let roles = spread(&hosts, &run_id("partition-three"), "circle", &args, &dir);
+    // The trace file fills in 8 KiB steps: once it has something, the run is a few ticks in.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while std::fs::metadata(dir.join("trace.csv")).map_or(0, |metadata| metadata.len()) == 0 {
+        assert!(std::time::Instant::now() < deadline, "the run did not start ticking");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    hosts.set_link(2, false);
+    std::thread::sleep(Duration::from_secs(3));
+    hosts.set_link(2, true);
+    roles.finish(&dir, Duration::from_secs(120));
+    let report = report(&dir);
+    assert_eq!(report["lost"], 0, "{report}");
+    assert_eq!(report["steps"], crate::util::report(&local.1)["steps"], "{report}");
+    assert!(
+        report["wall_time_s"].as_f64().unwrap() > 3.0,
+        "the ticks did not wait: {report}"
+    );
+    if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
+        panic!("the cut-off run and the local run differ at {parted}");
+    }
+}
