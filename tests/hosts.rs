@@ -11,6 +11,8 @@ use crate::util::*;
 
 const OBSERVER_PORT: u16 = 7448;
 const WORLD_PORT: u16 = 7447;
+/// How long the partition test cuts a host off.
+const CUT_MS: u64 = 3000;
 
 /// The roles of one run spread over three hosts, each in the background; the observer's
 /// trace and report go to `dir`.
@@ -159,7 +161,7 @@ fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
         std::thread::sleep(Duration::from_millis(20));
     }
     hosts.set_link(2, false);
-    std::thread::sleep(Duration::from_secs(3));
+    std::thread::sleep(Duration::from_millis(CUT_MS));
     hosts.set_link(2, true);
     roles.finish(&dir, Duration::from_secs(120));
     let report = report(&dir);

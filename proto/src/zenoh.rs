@@ -87,9 +87,11 @@
 //! that goes away is a departed peer ([`Transport::departed`]). A clean exit undeclares the
 //! token; a killed process (even SIGKILL) has its TCP connections closed by the kernel, which
 //! its peers see at once; a machine or network that goes silent is caught by zenoh's link
-//! lease, lowered here from zenoh's 10 s to [`LEASE`] (5 s, with a keep-alive every second),
-//! so that such a peer is reported within about 5 s while a process starved of CPU for a
-//! few seconds is not taken for dead.
+//! lease, [`LEASE`] (10 s, zenoh's own, with a keep-alive every second): such a peer is
+//! reported within about 10 s, while a process starved of CPU for a few seconds is not taken
+//! for dead, and a link cut for 3 s survives (TCP resends what was sent into the cut only
+//! on its backoff, 3.0 and then 6.2 s after the first loss: a 5 s lease lost the robots
+//! behind a cut of 3.5 s, `tests/hosts.rs`).
 //!
 //! # Listening in from another zenoh client
 //!
@@ -162,10 +164,10 @@ const ROOT: &str = "orca-swarm";
 
 /// zenoh's link lease: a peer that sends nothing (not even a keep-alive) for this long is
 /// dropped, and with it its liveliness token.
-pub const LEASE: Duration = Duration::from_secs(5);
+pub const LEASE: Duration = Duration::from_secs(10);
 
 /// Keep-alives sent per lease when idle: one a second.
-const KEEP_ALIVES_PER_LEASE: u32 = 5;
+const KEEP_ALIVES_PER_LEASE: u32 = 10;
 
 /// How long opening a session waits, at most, for the peers it connects to (and those gossip
 /// tells of) to connect and send their declarations; zenoh's 500 ms is short on a loaded
