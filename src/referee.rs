@@ -7,7 +7,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
-use proto::message::{Command, LostSet, Message, Sense, State, TrueMover, TrueRobot, Truth};
+use proto::message::{Command, CommandLatency, LostSet, Message, Sense, State, TrueMover, TrueRobot, Truth};
 use world::presence::{Presence, Verdict};
 use world::scenario::Scenario;
 use world::simulation::{Event, Simulation};
@@ -51,8 +51,8 @@ pub struct Heard {
 pub struct Uplink {
     /// The robots' States of the tick.
     pub states: BTreeMap<u32, State>,
-    /// The robots' Commands of the tick.
-    pub commands: BTreeMap<u32, Command>,
+    /// The robots' Commands of the tick, each with the tick it was decided for.
+    pub commands: BTreeMap<u32, (u64, Command)>,
     /// The robots whose agent said it is Ready.
     pub ready: BTreeSet<u32>,
 }
@@ -89,6 +89,8 @@ pub struct Refusal {
 pub struct Referee {
     simulation: Simulation,
     presence: Presence,
+    /// How late the Commands acted on came.
+    command_latency: CommandLatency,
 }
 
 impl Referee {
@@ -97,6 +99,7 @@ impl Referee {
         Self {
             simulation: Simulation::new(scenario, ideal),
             presence: Presence::new(scenario.robots.len()),
+            command_latency: CommandLatency::default(),
         }
     }
 
@@ -175,7 +178,7 @@ impl Referee {
                 continue;
             }
             if self.admit(command.robot, incarnation, now, departures, &mut refusals) {
-                uplink.commands.insert(command.robot, command);
+                uplink.commands.insert(command.robot, (of, command));
             }
         }
         if ignored > 0 && self.simulation.ignored_orders() == 0 {
@@ -272,12 +275,19 @@ impl Referee {
             .note_belief_errors(states.values().map(|state| (state.robot, state.position)));
     }
 
-    /// Makes each expected robot's Command of the tick the one it acts on; a robot that
-    /// missed `lost_after` in a row is lost because `why`.
-    pub fn act_on(&mut self, commands: &BTreeMap<u32, Command>, lost_after: u32, why: &str) {
+    /// Makes each expected robot's Command the one it acts on at the end of `tick` (and
+    /// counts how late it came); a robot that missed `lost_after` in a row is lost because
+    /// `why`.
+    pub fn act_on(&mut self, tick: u64, commands: &BTreeMap<u32, (u64, Command)>, lost_after: u32, why: &str) {
+        for id in self.simulation.expected() {
+            match commands.get(&(id as u32)) {
+                Some(&(of, _)) => self.command_latency.count(of, tick),
+                None => self.command_latency.none += 1,
+            }
+        }
         let mut lost = Vec::new();
         let mut clamped = self.simulation.clamped_orders();
-        let order_of = |id: usize| commands.get(&(id as u32)).map(Command::order);
+        let order_of = |id: usize| commands.get(&(id as u32)).map(|(_, command)| command.order());
         self.simulation.apply(order_of, lost_after, |event| match event {
             Event::Clamped { robot, speed, limit } => {
                 if clamped == 0 {
@@ -320,6 +330,7 @@ impl Referee {
             refused_claimants: self.presence.refused(),
             clamped_commands: self.simulation.clamped_orders(),
             ignored_commands: self.simulation.ignored_orders(),
+            command_latency: self.command_latency,
         }
     }
 }
@@ -378,6 +389,30 @@ mod tests {
         };
         referee.judge((4, false), heard, now, &mut nobody_gone, &mut uplink);
         assert!(uplink.commands.contains_key(&0));
+    }
+
+    #[test]
+    fn each_awaited_robot_and_tick_counts_how_late_its_command_came() {
+        let mut referee = referee();
+        let robots = referee.simulation().robots().len() as u64;
+        let mut uplink = Uplink::default();
+        let heard = Heard {
+            readys: (0..robots as u32).map(|robot| (1, robot)).collect(),
+            ..Heard::default()
+        };
+        referee.judge((0, true), heard, Instant::now(), &mut nobody_gone, &mut uplink);
+        assert!(referee.start(&uplink.ready));
+        // Tick 20: robot 0 on time, robot 1 three ticks late, robot 2 seventeen, the rest
+        // silent; tick 21: robot 0 alone, on time.
+        let tick_20 = BTreeMap::from([(0, (20, command(0))), (1, (17, command(1))), (2, (3, command(2)))]);
+        referee.act_on(20, &tick_20, 5, "test");
+        referee.act_on(21, &BTreeMap::from([(0, (21, command(0)))]), 5, "test");
+        let latency = referee.truth(0).command_latency;
+        assert_eq!(latency.ticks[0], 2);
+        assert_eq!(latency.ticks[3], 1);
+        assert_eq!(latency.ticks[7], 1, "7 ticks late or more share the last bucket");
+        assert_eq!(latency.none, (robots - 3) + (robots - 1));
+        assert_eq!(latency.total(), 2 * robots);
     }
 
     #[test]

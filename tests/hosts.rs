@@ -89,6 +89,16 @@ fn spread(hosts: &Hosts, run_id: &str, scenario: &str, args: &[&str], dir: &Path
     }
 }
 
+/// Waits until the observer's trace in `dir` has something: it fills in 8 KiB steps, so the
+/// run is then a few ticks in.
+fn await_ticking(dir: &Path) {
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while std::fs::metadata(dir.join("trace.csv")).map_or(0, |metadata| metadata.len()) == 0 {
+        assert!(std::time::Instant::now() < deadline, "the run did not start ticking");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 impl Spread {
     /// Waits for every role to end; panics with their logs if one failed or took too long.
     fn finish(mut self, dir: &Path, patience: Duration) {
@@ -154,12 +164,7 @@ fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let dir = scratch("partition-three");
     let roles = spread(&hosts, &run_id("partition-three"), "circle", &args, &dir);
-    // The trace file fills in 8 KiB steps: once it has something, the run is a few ticks in.
-    let deadline = std::time::Instant::now() + Duration::from_secs(60);
-    while std::fs::metadata(dir.join("trace.csv")).map_or(0, |metadata| metadata.len()) == 0 {
-        assert!(std::time::Instant::now() < deadline, "the run did not start ticking");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    await_ticking(&dir);
     hosts.set_link(2, false);
     std::thread::sleep(Duration::from_millis(CUT_MS));
     hosts.set_link(2, true);
@@ -174,4 +179,49 @@ fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
     if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
         panic!("the cut-off run and the local run differ at {parted}");
     }
+}
+
+/// Realtime over three hosts, host 2 cut off for 300 ms once the run ticks: the run
+/// completes, and the report's count of how late the Commands came shows the cut: robots
+/// 8-15 sent nothing for those ticks (an agent decides on the newest Sense it has, so the
+/// Senses that came late on TCP's resend were passed over, not answered late). `tc netem`'s
+/// delay, jitter and loss would be the fuller test; this machine's kernel has no netem.
+#[test]
+fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
+    let Some(hosts) = Hosts::new(3) else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let dir = scratch("late-three");
+    let args = [
+        "--algorithm",
+        "orca-fl",
+        "--clock",
+        "realtime",
+        "--speed",
+        "2",
+        "--max-steps",
+        "120",
+    ];
+    let roles = spread(&hosts, &run_id("late-three"), "circle", &args, &dir);
+    await_ticking(&dir);
+    hosts.set_link(2, false);
+    std::thread::sleep(Duration::from_millis(300));
+    hosts.set_link(2, true);
+    roles.finish(&dir, Duration::from_secs(120));
+    let report = report(&dir);
+    assert_eq!(report["steps"], 120, "{report}");
+    let latency = &report["command_latency"];
+    let ticks: Vec<u64> = latency["ticks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|count| count.as_u64().unwrap())
+        .collect();
+    let counted = ticks.iter().sum::<u64>() + latency["none"].as_u64().unwrap();
+    // Once a robot and tick while it is awaited: 16 a tick, less what lost robots missed.
+    assert!(counted <= 16 * 120, "{latency}");
+    assert!(counted >= 8 * 120, "{latency}");
+    assert!(ticks[0] > 0, "no Command came in its tick: {latency}");
+    // 300 ms are 6 ticks of 50 ms, for each of the 8 robots cut off.
+    let none = latency["none"].as_u64().unwrap();
+    assert!(none >= 8 * 6, "the cut does not show: {latency}");
 }

@@ -270,6 +270,7 @@ fn robot_3s_forgeries_change_nothing_in_a_secured_run() {
                 refused_claimants: 0,
                 clamped_commands: 0,
                 ignored_commands: 0,
+                command_latency: Default::default(),
             }),
         ),
     ];

@@ -15,8 +15,8 @@ use proto::RunId;
 use proto::batch::{Batch, BatchBuilder};
 use proto::codec::{self, Acceptance};
 use proto::message::{
-    Algorithm, Broadcast, Clock, Command, Control, ControlKind, Frame, Header, LostSet, MediumMode, Message,
-    PROTOCOL_VERSION, Peer, Ready, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
+    Algorithm, Broadcast, Clock, Command, CommandLatency, Control, ControlKind, Frame, Header, LostSet, MediumMode,
+    Message, PROTOCOL_VERSION, Peer, Ready, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -191,6 +191,10 @@ fn messages() -> Vec<(Peer, Message)> {
                 refused_claimants: 1,
                 clamped_commands: 1,
                 ignored_commands: 3,
+                command_latency: CommandLatency {
+                    ticks: [40, 3, 1, 0, 0, 0, 0, 1],
+                    none: 2,
+                },
             }),
         ),
         (

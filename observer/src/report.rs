@@ -11,6 +11,42 @@ use crate::metrics::{CollisionEvent, Collisions, OverlapTicks, Separation, Tally
 /// The report lists at most this many collision events; the rest are counted.
 pub const MAX_REPORTED_EVENTS: usize = 100;
 
+/// How late the Commands the world acted on came, once a robot and tick (as the world counts
+/// them: a Command decided on the Sense of tick t and acted on at the end of tick T is T - t
+/// ticks late).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct CommandLatency {
+    /// `ticks[k]`: Commands k ticks late; the last entry, that many or more.
+    pub ticks: Vec<u64>,
+    /// Ticks of a robot awaited for which no new Command came.
+    pub none: u64,
+}
+
+impl CommandLatency {
+    /// In words: the buckets that are not empty.
+    fn words(&self) -> String {
+        let last = self.ticks.len().saturating_sub(1);
+        let mut parts: Vec<String> = self
+            .ticks
+            .iter()
+            .enumerate()
+            .filter(|(_, count)| **count > 0)
+            .map(|(late, count)| {
+                let or_more = if late == last { "+" } else { "" };
+                format!("{late}{or_more} ticks: {count}")
+            })
+            .collect();
+        if self.none > 0 {
+            parts.push(format!("no new Command: {}", self.none));
+        }
+        if parts.is_empty() {
+            "none".to_string()
+        } else {
+            parts.join(", ")
+        }
+    }
+}
+
 /// What the caller of the tally knows about the run.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RunInfo {
@@ -33,6 +69,8 @@ pub struct RunInfo {
     pub rejoined: u64,
     /// Agent processes refused because another one drove their robot.
     pub refused_claimants: u64,
+    /// How late the Commands the world acted on came.
+    pub command_latency: CommandLatency,
     /// Collision events by cause ([`crate::causes::Classifier::counts`]).
     pub causes: CauseCounts,
     /// The cause of each of the tally's events, in its order (as many as were classified).
@@ -131,6 +169,8 @@ pub struct Report {
     pub rejoined: u64,
     /// Agent processes refused because another one drove their robot.
     pub refused_claimants: u64,
+    /// How late the Commands the world acted on came.
+    pub command_latency: CommandLatency,
     /// Overlaps shallower than this were contact, not collision (m).
     pub contact_tolerance: f32,
     /// Collision events by cause (see [`crate::causes`]).
@@ -197,6 +237,7 @@ impl Report {
             ignored_commands: run.ignored_commands,
             rejoined: run.rejoined,
             refused_claimants: run.refused_claimants,
+            command_latency: run.command_latency.clone(),
             contact_tolerance: tally.tolerance(),
             collision_causes: run.causes,
             collision_events: events
@@ -237,7 +278,7 @@ impl Report {
             ),
             None => "-".to_string(),
         };
-        let rows: [(&str, String); 18] = [
+        let rows: [(&str, String); 19] = [
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("robots", self.robots.to_string()),
@@ -296,6 +337,7 @@ impl Report {
                     self.clamped_commands, self.ignored_commands
                 ),
             ),
+            ("command latency", self.command_latency.words()),
             (
                 "agents",
                 format!(

@@ -5,7 +5,7 @@ mod common;
 use common::*;
 use glam::Vec2;
 use observer::metrics::Tally;
-use observer::report::{MARKDOWN_COLUMNS, Report, RunInfo, markdown_table};
+use observer::report::{CommandLatency, MARKDOWN_COLUMNS, Report, RunInfo, markdown_table};
 
 fn report() -> Report {
     let goals = [Vec2::new(10.0, 0.0), Vec2::new(-10.0, 0.0)];
@@ -30,6 +30,10 @@ fn report() -> Report {
             ignored_commands: 2,
             rejoined: 1,
             refused_claimants: 4,
+            command_latency: CommandLatency {
+                ticks: vec![6, 0, 1, 0, 0, 0, 0, 2],
+                none: 3,
+            },
             ..RunInfo::default()
         },
     )
@@ -57,6 +61,7 @@ fn json_has_the_promised_fields() {
         "ignored_commands",
         "rejoined",
         "refused_claimants",
+        "command_latency",
     ] {
         assert!(json.get(key).is_some(), "no `{key}` in {json}");
     }
@@ -76,6 +81,16 @@ fn json_has_the_promised_fields() {
     assert_eq!(
         (json["rejoined"].as_u64(), json["refused_claimants"].as_u64()),
         (Some(1), Some(4))
+    );
+    assert_eq!(
+        json["command_latency"]["ticks"],
+        serde_json::json!([6, 0, 1, 0, 0, 0, 0, 2])
+    );
+    assert_eq!(json["command_latency"]["none"], 3);
+    let summary = report().summary_table();
+    assert!(
+        summary.contains("0 ticks: 6, 2 ticks: 1, 7+ ticks: 2, no new Command: 3"),
+        "{summary}"
     );
     assert_eq!(json["collision_events"][0]["with"]["robot"], 1);
     assert_eq!(json["per_robot"].as_array().unwrap().len(), 2);

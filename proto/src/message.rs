@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 8;
+pub const PROTOCOL_VERSION: u16 = 9;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -339,6 +339,35 @@ pub struct Truth {
     pub clamped_commands: u64,
     /// Commands the world did not act on (for another tick, or not finite), so far.
     pub ignored_commands: u64,
+    /// How late the Commands the world acted on came, so far.
+    pub command_latency: CommandLatency,
+}
+
+/// Buckets of [`CommandLatency::ticks`]: 0 to 6 ticks late, and 7 or more.
+pub const COMMAND_LATENCY_BUCKETS: usize = 8;
+
+/// How late the Commands the world acted on came, counted once a robot and tick: a Command
+/// decided on the Sense of tick t and acted on at the end of tick T is T - t ticks late. In
+/// lockstep every one is 0 ticks late; in real time a slow link or a slow agent shows here.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CommandLatency {
+    /// `ticks[k]`: Commands k ticks late (the last bucket: that many or more).
+    pub ticks: [u64; COMMAND_LATENCY_BUCKETS],
+    /// Ticks of a robot awaited (live, sensed) for which no new Command came.
+    pub none: u64,
+}
+
+impl CommandLatency {
+    /// Counts a Command decided for tick `of` and acted on at `tick`.
+    pub fn count(&mut self, of: u64, tick: u64) {
+        let late = usize::try_from(tick.saturating_sub(of)).unwrap_or(usize::MAX);
+        self.ticks[late.min(COMMAND_LATENCY_BUCKETS - 1)] += 1;
+    }
+
+    /// Commands counted, and robot-ticks without one.
+    pub fn total(&self) -> u64 {
+        self.ticks.iter().sum::<u64>() + self.none
+    }
 }
 
 /// An agent's word that it is there to drive its robot: said until the first Sense comes

@@ -352,6 +352,7 @@ fn a_truth_with_a_bad_belief_error_is_rejected() {
             refused_claimants: 0,
             clamped_commands: 2,
             ignored_commands: 1,
+            command_latency: msg::CommandLatency::default(),
         })
     };
     let ok = codec::encode(header(3, Peer::World), &truth(Some(0.02))).unwrap();

@@ -222,6 +222,7 @@ struct WorldCounts {
     ignored: u64,
     rejoined: u64,
     refused: u64,
+    command_latency: proto::message::CommandLatency,
 }
 
 /// The tally of one run as its Truth comes, tick by tick: collisions and metrics
@@ -345,6 +346,7 @@ impl Observation {
             ignored: truth.ignored_commands,
             rejoined: truth.rejoined,
             refused: truth.refused_claimants,
+            command_latency: truth.command_latency,
         };
         self.next_tick = tick.saturating_add(1);
         Some(&self.bodies)
@@ -370,6 +372,10 @@ impl Observation {
             ignored_commands: counts.ignored,
             rejoined: counts.rejoined,
             refused_claimants: counts.refused,
+            command_latency: observer::report::CommandLatency {
+                ticks: counts.command_latency.ticks.to_vec(),
+                none: counts.command_latency.none,
+            },
             causes: self.classifier.counts(),
             diagnoses: self.diagnoses,
         };
@@ -419,6 +425,7 @@ mod tests {
             refused_claimants: 0,
             clamped_commands: 0,
             ignored_commands: 0,
+            command_latency: Default::default(),
         }
     }
 

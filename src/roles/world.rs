@@ -379,6 +379,7 @@ impl World {
         }
         self.gather(tick, &mut uplink, Wanted::Commands)?;
         self.referee.act_on(
+            tick,
             &uplink.commands,
             simulation::lost_after_missed(None),
             "it missed its commands",
@@ -411,7 +412,8 @@ impl World {
         let commands = uplink.commands;
         // A robot silent for a whole second of wall-clock time, or whose process is gone, is lost.
         let silent_ticks = simulation::lost_after_missed(Some(period.as_secs_f64()));
-        self.referee.act_on(&commands, silent_ticks, "no command for a second");
+        self.referee
+            .act_on(tick, &commands, silent_ticks, "no command for a second");
         let now = Instant::now();
         if tick.is_multiple_of(10) {
             self.note_departures(now);
