@@ -163,34 +163,46 @@ fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
     let local = run("partition-local", "circle", &args);
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let dir = scratch("partition-three");
-    let roles = spread(&hosts, &run_id("partition-three"), "circle", &args, &dir);
+    let mut roles = spread(&hosts, &run_id("partition-three"), "circle", &args, &dir);
     await_ticking(&dir);
     hosts.set_link(2, false);
     std::thread::sleep(Duration::from_millis(CUT_MS));
+    // Still under way when the link returns: in lockstep the ticks can only have waited for
+    // the robots cut off (or lost them, which the report and the trace would show).
+    let running = roles.world.0.try_wait().unwrap().is_none();
     hosts.set_link(2, true);
+    assert!(running, "the run was over before the cut ended");
     roles.finish(&dir, Duration::from_secs(120));
     let report = report(&dir);
     assert_eq!(report["lost"], 0, "{report}");
     assert_eq!(report["steps"], crate::util::report(&local.1)["steps"], "{report}");
-    assert!(
-        report["wall_time_s"].as_f64().unwrap() > 3.0,
-        "the ticks did not wait: {report}"
-    );
     if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
         panic!("the cut-off run and the local run differ at {parted}");
     }
 }
 
-/// Realtime over three hosts, host 2 cut off for 300 ms once the run ticks: the run
-/// completes, and the report's count of how late the Commands came shows the cut: robots
-/// 8-15 sent nothing for those ticks (an agent decides on the newest Sense it has, so the
-/// Senses that came late on TCP's resend were passed over, not answered late). `tc netem`'s
-/// delay, jitter and loss would be the fuller test; this machine's kernel has no netem.
+/// The counts of a report's `command_latency`: by ticks late, and robot-ticks without one.
+fn command_latency(report: &serde_json::Value) -> (Vec<u64>, u64) {
+    let latency = &report["command_latency"];
+    let ticks = latency["ticks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|count| count.as_u64().unwrap())
+        .collect();
+    (ticks, latency["none"].as_u64().unwrap())
+}
+
+/// Realtime over three hosts, host 2 cut off for 300 ms once the run ticks, beside the same
+/// run uncut: both complete, and the report's count of how late the Commands came shows the
+/// cut: robots 8-15 sent nothing for those ticks (an agent decides on the newest Sense it
+/// has, so the Senses that came late on TCP's resend were passed over, not answered late).
+/// `tc netem`'s delay, jitter and loss would be the fuller test; this machine's kernel has
+/// no netem.
 #[test]
 fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
     let Some(hosts) = Hosts::new(3) else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let dir = scratch("late-three");
     let args = [
         "--algorithm",
         "orca-fl",
@@ -201,27 +213,33 @@ fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
         "--max-steps",
         "120",
     ];
-    let roles = spread(&hosts, &run_id("late-three"), "circle", &args, &dir);
-    await_ticking(&dir);
-    hosts.set_link(2, false);
-    std::thread::sleep(Duration::from_millis(300));
-    hosts.set_link(2, true);
-    roles.finish(&dir, Duration::from_secs(120));
-    let report = report(&dir);
-    assert_eq!(report["steps"], 120, "{report}");
-    let latency = &report["command_latency"];
-    let ticks: Vec<u64> = latency["ticks"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|count| count.as_u64().unwrap())
-        .collect();
-    let counted = ticks.iter().sum::<u64>() + latency["none"].as_u64().unwrap();
-    // Once a robot and tick while it is awaited: 16 a tick, less what lost robots missed.
-    assert!(counted <= 16 * 120, "{latency}");
-    assert!(counted >= 8 * 120, "{latency}");
-    assert!(ticks[0] > 0, "no Command came in its tick: {latency}");
-    // 300 ms are 6 ticks of 50 ms, for each of the 8 robots cut off.
-    let none = latency["none"].as_u64().unwrap();
-    assert!(none >= 8 * 6, "the cut does not show: {latency}");
+    let mut counts = Vec::new();
+    for cut in [false, true] {
+        let name = if cut { "late-cut" } else { "late-uncut" };
+        let dir = scratch(name);
+        let mut roles = spread(&hosts, &run_id(name), "circle", &args, &dir);
+        if cut {
+            await_ticking(&dir);
+            hosts.set_link(2, false);
+            std::thread::sleep(Duration::from_millis(300));
+            let running = roles.world.0.try_wait().unwrap().is_none();
+            hosts.set_link(2, true);
+            assert!(running, "the run was over before the cut ended");
+        }
+        roles.finish(&dir, Duration::from_secs(120));
+        let report = report(&dir);
+        assert_eq!(report["steps"], 120, "{report}");
+        let (ticks, none) = command_latency(&report);
+        let counted = ticks.iter().sum::<u64>() + none;
+        // Once a robot and tick while it is awaited: 16 a tick, less what lost robots missed.
+        assert!((8 * 120..=16 * 120).contains(&counted), "{cut}: {report}");
+        assert!(ticks[0] > 0, "no Command came in its tick: {report}");
+        counts.push(none);
+    }
+    // 300 ms are 6 ticks of 50 ms, for each of the 8 robots cut off: at least 4 of them each.
+    let (uncut, cut) = (counts[0], counts[1]);
+    assert!(
+        cut >= uncut + 8 * 4,
+        "the cut does not show: {cut} robot-ticks without a Command, {uncut} uncut"
+    );
 }

@@ -33,7 +33,8 @@ impl CommandLatency {
             .filter(|(_, count)| **count > 0)
             .map(|(late, count)| {
                 let or_more = if late == last { "+" } else { "" };
-                format!("{late}{or_more} ticks: {count}")
+                let ticks = if late == 1 { "tick" } else { "ticks" };
+                format!("{late}{or_more} {ticks}: {count}")
             })
             .collect();
         if self.none > 0 {

@@ -106,8 +106,9 @@ pub fn encode(header: Header, message: &Message) -> Result<Vec<u8>, EncodeError>
     Ok(bytes)
 }
 
-/// Encodes a message with its header into `bytes`, replacing what was there: a sender that
-/// keeps one buffer allocates nothing per message.
+/// Encodes a message with its header into `bytes`, replacing what was there (after an error
+/// `bytes` holds nothing of use): a sender that keeps one buffer allocates nothing per
+/// message.
 pub fn encode_into(header: Header, message: &Message, bytes: &mut Vec<u8>) -> Result<(), EncodeError> {
     #[derive(Serialize)]
     struct EnvelopeRef<'a> {

@@ -437,16 +437,18 @@ const DOWNLINK_BUFFER: usize = 8;
 /// [`preallocated_samples`].
 const STRAGGLERS: usize = 32;
 
-/// The longest one `drain` goes on: under a steady stream (a thousand agents saying hello
+/// About the longest one `drain` goes on (timed from its first look at the clock, at its
+/// [`DRAIN_CLOCK_EVERY`]th sample): under a steady stream (a thousand agents saying hello
 /// while the world is short of CPU) it would otherwise never return, and the caller never
 /// get to its other work (the world's heartbeat). What is left waits for the next drain, and
 /// `wait` returns at once for it.
 const DRAIN_SLICE: Duration = Duration::from_millis(50);
 
-/// How often `wait` looks for a termination request at most, unless a signal interrupts it:
-/// a Ctrl-C that comes while the process works (not while it waits) can go unnoticed by the
-/// wait right after it, and is noticed by the one after that.
-const TERMINATION_LOOK: Duration = Duration::from_millis(5);
+/// How often `wait` looks for a termination request at most, unless a signal interrupts it
+/// or it times out. A Ctrl-C that comes while the process works (not while it waits) is
+/// noticed by the first wait that returns 5 ms or more after the last look: while messages
+/// come, within a few milliseconds; idle, when a wait times out, as before.
+const TERMINATION_CHECK_INTERVAL: Duration = Duration::from_millis(5);
 
 /// Samples a drain receives between two looks at the clock for [`DRAIN_SLICE`].
 const DRAIN_CLOCK_EVERY: usize = 32;
@@ -963,7 +965,9 @@ impl Transport for Endpoint {
             }
         }
         let pending = waiting || self.subscriptions.iter().flatten().any(|open| !open.held.is_empty());
-        let mut interrupted = false;
+        // Whether to ask about termination whatever the time since the last look: a signal
+        // cut the wait short, or it slept its whole timeout (idle, the look costs nothing).
+        let mut must_ask = false;
         if !pending {
             // The listeners' descriptors, polled in one system call: what a WaitSet does,
             // without building one (and opening /proc) on every wait.
@@ -984,8 +988,10 @@ impl Transport for Endpoint {
                 });
             }
             if self.poll_fds.is_empty() {
-                let _ = self.node.wait(timeout);
-                interrupted = true;
+                // The node's own sleep reports a termination request.
+                if self.node.wait(timeout).is_err() {
+                    return Err(WaitError::Interrupted);
+                }
             } else {
                 let timeout = libc::timespec {
                     tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
@@ -1005,8 +1011,9 @@ impl Transport for Endpoint {
                     if error.kind() != std::io::ErrorKind::Interrupted {
                         return Err(failed(&error));
                     }
-                    interrupted = true;
+                    must_ask = true;
                 }
+                must_ask |= ready == 0;
             }
         }
         // Consume the notifications: the samples themselves are drained by `drain`.
@@ -1033,9 +1040,10 @@ impl Transport for Endpoint {
         }
         // Ctrl-C and SIGTERM set iceoryx2's termination flag; the node reports it. Asking
         // takes a process-wide lock, which was a few percent of an agent's time when asked
-        // on every wake-up: now when a signal cut the wait short, or a while after the last.
+        // on every wake-up: now when a signal cut the wait short or it timed out, and else
+        // once the last look is TERMINATION_CHECK_INTERVAL old.
         let now = Instant::now();
-        if !interrupted && now.duration_since(self.termination_asked) < TERMINATION_LOOK {
+        if !must_ask && now.duration_since(self.termination_asked) < TERMINATION_CHECK_INTERVAL {
             return Ok(());
         }
         self.termination_asked = now;

@@ -366,7 +366,10 @@ impl CommandLatency {
 
     /// Commands counted, and robot-ticks without one.
     pub fn total(&self) -> u64 {
-        self.ticks.iter().sum::<u64>() + self.none
+        // Saturating: the counts come off the wire.
+        self.ticks
+            .iter()
+            .fold(self.none, |sum, count| sum.saturating_add(*count))
     }
 }
 

@@ -3,12 +3,45 @@
 //! (every address is inside the namespaces). Made by the test, which needs root; removed when
 //! dropped, whether the test passed or panicked.
 
+use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 /// Hosts made so far by this test process: part of every namespace's name.
 static MADE: AtomicU32 = AtomicU32::new(0);
+
+/// The start of every test namespace's name; the test process's id follows.
+const PREFIX: &str = "osw";
+
+/// Removes the test namespaces of test processes that are gone (killed before their guards
+/// could run), and whatever still runs in them.
+fn remove_orphans() {
+    let Ok(listed) = Command::new("ip").args(["netns", "list"]).output() else {
+        return;
+    };
+    for name in String::from_utf8_lossy(&listed.stdout)
+        .lines()
+        .filter_map(|line| line.split_whitespace().next())
+    {
+        let Some(pid) = name
+            .strip_prefix(PREFIX)
+            .and_then(|rest| rest.split('-').next())
+            .and_then(|pid| pid.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if std::path::Path::new(&format!("/proc/{pid}")).exists() {
+            continue;
+        }
+        if let Ok(pids) = Command::new("ip").args(["netns", "pids", name]).output() {
+            for pid in String::from_utf8_lossy(&pids.stdout).split_whitespace() {
+                let _ = Command::new("kill").args(["-9", pid]).status();
+            }
+        }
+        let _ = Command::new("ip").args(["netns", "del", name]).status();
+    }
+}
 
 /// Hosts `0..count` on one switch, host `k` at 10.77.0.(k+1)/24 on its `eth0`.
 pub struct Hosts {
@@ -36,13 +69,19 @@ impl Hosts {
             eprintln!("skipped: test hosts are network namespaces, and only root may make them");
             return None;
         }
-        let tag = format!("osw{}-{}", std::process::id(), MADE.fetch_add(1, Ordering::Relaxed));
+        remove_orphans();
+        let tag = format!(
+            "{PREFIX}{}-{}",
+            std::process::id(),
+            MADE.fetch_add(1, Ordering::Relaxed)
+        );
+        let switch = format!("{tag}-sw");
+        ip(&["netns", "add", &switch]);
+        // Named as they are made, so that a failure halfway removes what was made.
         let mut hosts = Hosts {
-            switch: format!("{tag}-sw"),
+            switch,
             hosts: Vec::new(),
         };
-        // Pushed as they are made, so that a failure halfway removes what was made.
-        ip(&["netns", "add", &hosts.switch]);
         ip(&["-n", &hosts.switch, "link", "add", "bridge", "type", "bridge"]);
         ip(&["-n", &hosts.switch, "link", "set", "bridge", "up"]);
         for k in 0..count {
@@ -87,10 +126,18 @@ impl Hosts {
         format!("10.77.0.{}", k + 1)
     }
 
-    /// `program` to be run on host `k`.
+    /// `program` to be run on host `k`; it gets SIGTERM if the test process dies (`ip netns
+    /// exec` becomes the program), so that a killed test leaves nothing running.
     pub fn command(&self, k: usize, program: &str) -> Command {
         let mut command = Command::new("ip");
         command.args(["netns", "exec", &self.hosts[k], program]);
+        // SAFETY: prctl is async-signal-safe, as the child of a fork requires.
+        unsafe {
+            command.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
         command
     }
 
