@@ -243,3 +243,46 @@ fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
         "the cut does not show: {cut} robot-ticks without a Command, {uncut} uncut"
     );
 }
+
+/// Realtime over three hosts, host 2 cut off for 3 s: its robots are lost (a second without
+/// a Command) and stop, the others go on around them, and when the link returns the agents
+/// take their robots back and every robot ends at its goal.
+#[test]
+fn robots_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() {
+    let Some(hosts) = Hosts::new(3) else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let dir = scratch("rejoin-three");
+    let args = [
+        "--algorithm",
+        "orca-fl",
+        "--clock",
+        "realtime",
+        "--speed",
+        "2",
+        "--max-steps",
+        "600",
+    ];
+    let mut roles = spread(&hosts, &run_id("rejoin-three"), "circle", &args, &dir);
+    await_ticking(&dir);
+    hosts.set_link(2, false);
+    std::thread::sleep(Duration::from_millis(CUT_MS));
+    let running = roles.world.0.try_wait().unwrap().is_none();
+    hosts.set_link(2, true);
+    assert!(running, "the run was over before the cut ended");
+    roles.finish(&dir, Duration::from_secs(120));
+    let report = report(&dir);
+    let lost = report["lost"].as_u64().unwrap();
+    assert!(lost >= 8, "robots 8-15 were not lost: {report}");
+    assert_eq!(
+        report["rejoined"].as_u64(),
+        Some(lost),
+        "a lost robot did not come back: {report}"
+    );
+    assert_eq!(report["arrived"], 16, "{report}");
+    assert!(
+        report["steps"].as_u64().unwrap() < 600,
+        "the run did not end with every robot arrived: {report}"
+    );
+    // No collision with a robot while it was lost and stopped.
+    assert_eq!(report["collision_causes"]["lost"], 0, "{report}");
+}
