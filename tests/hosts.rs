@@ -89,17 +89,19 @@ fn spread(hosts: &Hosts, run_id: &str, scenario: &str, args: &[&str], dir: &Path
     }
 }
 
-/// Waits until the observer's trace in `dir` has something: it fills in 8 KiB steps, so the
-/// run is then a few ticks in.
-fn await_ticking(dir: &Path) {
-    let deadline = std::time::Instant::now() + Duration::from_secs(60);
-    while std::fs::metadata(dir.join("trace.csv")).map_or(0, |metadata| metadata.len()) == 0 {
-        assert!(std::time::Instant::now() < deadline, "the run did not start ticking");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
 impl Spread {
+    /// Once the run ticks, cuts host `k` off for `cut`, then joins it again; panics if the
+    /// run was over before the link returned. In lockstep the ticks can only have waited for
+    /// the robots cut off (or lost them, which the report and the trace show).
+    fn cut_off(&mut self, hosts: &Hosts, k: usize, cut: Duration, dir: &Path) {
+        await_trace(&dir.join("trace.csv"));
+        hosts.set_link(k, false);
+        std::thread::sleep(cut);
+        let running = self.world.0.try_wait().unwrap().is_none();
+        hosts.set_link(k, true);
+        assert!(running, "the run was over before the cut ended");
+    }
+
     /// Waits for every role to end; panics with their logs if one failed or took too long.
     fn finish(mut self, dir: &Path, patience: Duration) {
         let deadline = std::time::Instant::now() + patience;
@@ -164,14 +166,7 @@ fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let dir = scratch("partition-three");
     let mut roles = spread(&hosts, &run_id("partition-three"), "circle", &args, &dir);
-    await_ticking(&dir);
-    hosts.set_link(2, false);
-    std::thread::sleep(Duration::from_millis(CUT_MS));
-    // Still under way when the link returns: in lockstep the ticks can only have waited for
-    // the robots cut off (or lost them, which the report and the trace would show).
-    let running = roles.world.0.try_wait().unwrap().is_none();
-    hosts.set_link(2, true);
-    assert!(running, "the run was over before the cut ended");
+    roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
     roles.finish(&dir, Duration::from_secs(120));
     let report = report(&dir);
     assert_eq!(report["lost"], 0, "{report}");
@@ -219,12 +214,7 @@ fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
         let dir = scratch(name);
         let mut roles = spread(&hosts, &run_id(name), "circle", &args, &dir);
         if cut {
-            await_ticking(&dir);
-            hosts.set_link(2, false);
-            std::thread::sleep(Duration::from_millis(300));
-            let running = roles.world.0.try_wait().unwrap().is_none();
-            hosts.set_link(2, true);
-            assert!(running, "the run was over before the cut ended");
+            roles.cut_off(&hosts, 2, Duration::from_millis(300), &dir);
         }
         roles.finish(&dir, Duration::from_secs(120));
         let report = report(&dir);
@@ -263,12 +253,7 @@ fn robots_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() {
         "600",
     ];
     let mut roles = spread(&hosts, &run_id("rejoin-three"), "circle", &args, &dir);
-    await_ticking(&dir);
-    hosts.set_link(2, false);
-    std::thread::sleep(Duration::from_millis(CUT_MS));
-    let running = roles.world.0.try_wait().unwrap().is_none();
-    hosts.set_link(2, true);
-    assert!(running, "the run was over before the cut ended");
+    roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
     roles.finish(&dir, Duration::from_secs(120));
     let report = report(&dir);
     let lost = report["lost"].as_u64().unwrap();

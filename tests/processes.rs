@@ -259,14 +259,10 @@ fn a_restarted_agent_takes_its_robot_back_and_a_second_one_is_refused() {
         args.extend(["--trace", trace.to_str().unwrap()]);
         let background = start(&name, "circle", &args, &dir);
         let agents = agents_up(&run, 16, Duration::from_millis(1000));
-        // Only once the run ticks (the trace fills in 8 KiB steps) has every agent joined: an
-        // agent killed before its Ready reached the world leaves its robot to the next one
-        // without a claim to take back (on a loaded machine robot 5's was, once).
-        let deadline = Instant::now() + Duration::from_secs(60);
-        while std::fs::metadata(&trace).map_or(0, |metadata| metadata.len()) == 0 {
-            assert!(Instant::now() < deadline, "{backend}: the run did not start ticking");
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        // Only once the run ticks has every agent joined: an agent killed before its Ready
+        // reached the world leaves its robot to the next one without a claim to take back
+        // (on a loaded machine robot 5's was, once).
+        await_trace(&trace);
         let pid_of = |id: u32| {
             agents
                 .iter()

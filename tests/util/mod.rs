@@ -263,3 +263,13 @@ pub fn finish(mut background: Background, dir: &Path, timeout: Duration) -> (std
     };
     (status, std::fs::read_to_string(dir.join("stderr")).unwrap_or_default())
 }
+
+/// Waits until the observer's trace at `path` has something: it fills in 8 KiB steps, and the
+/// first tick comes only once every robot is ready, so the run is then a few ticks in.
+pub fn await_trace(path: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::fs::metadata(path).map_or(0, |metadata| metadata.len()) == 0 {
+        assert!(Instant::now() < deadline, "the run did not start ticking");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
