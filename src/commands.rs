@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::Args;
 
 use crate::launch;
-use crate::options::{LinkArgs, OutputArgs, RunArgs, SizingArgs};
+use crate::options::{LinkArgs, OutputArgs, RunArgs, SizingArgs, TransportKind};
 
 /// Logs to stderr; `RUST_LOG` chooses the level (default: our warnings, zenoh's errors).
 pub fn init_logging() {
@@ -132,6 +132,10 @@ pub struct RunCommand {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// With `--transport zenoh`: the agents over shared memory behind one bridge process,
+    /// which alone speaks zenoh to the world for them (as `swarm agents --bridge` on a host).
+    #[arg(long)]
+    pub bridge: bool,
 }
 
 impl RunCommand {
@@ -143,10 +147,19 @@ impl RunCommand {
             link: self.link.clone(),
             outputs: self.outputs.clone(),
             quiet: self.quiet,
+            bridge: self.bridge,
         };
         match launch::launch(&options) {
             Ok(ended) => {
                 print!("{}", ended.summary);
+                if let Some(traffic) = &ended.bridge {
+                    println!(
+                        "bridge: {:.0} bytes a tick over {} ticks, {} rejected",
+                        traffic.bytes_per_tick(),
+                        traffic.ticks,
+                        traffic.rejected
+                    );
+                }
                 if !ended.failed_agents.is_empty() {
                     println!("agent processes that ended abnormally: {:?}", ended.failed_agents);
                 }
@@ -170,10 +183,76 @@ pub struct AgentsCommand {
     /// Which robots: `0-15`, `3`, `0-3,8-11`.
     #[arg(long)]
     pub ids: String,
+    /// zenoh: run the agents over shared memory behind one bridge process (`swarm bridge`),
+    /// which alone speaks zenoh for them; the ids must be one range.
+    #[arg(long)]
+    pub bridge: bool,
     #[command(flatten)]
     pub sizing: SizingArgs,
     #[command(flatten)]
     pub link: LinkArgs,
+}
+
+/// `swarm bridge`: carries one host's robots between their shared memory and zenoh.
+#[derive(Args, Clone, Debug)]
+pub struct BridgeCommand {
+    /// Its robots: one range, such as `8-15`.
+    #[arg(long)]
+    pub ids: String,
+    #[command(flatten)]
+    pub sizing: SizingArgs,
+    /// How to reach the run (its zenoh side; `--transport` is zenoh whatever it says).
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+impl BridgeCommand {
+    /// Runs the bridge to the end of its run; prints `ready` once open, and at the end what
+    /// went through it as one line of JSON.
+    pub fn execute(&self) -> ExitCode {
+        let result = (|| -> Result<crate::roles::bridge::Traffic, Box<dyn std::error::Error>> {
+            let ids = parse_ids(&self.ids)?;
+            let robots = launch::one_range(&ids).ok_or_else(|| launch::LaunchError::BridgeRange(self.ids.clone()))?;
+            if *robots.end() as usize >= self.sizing.robots {
+                return Err(IdsError::NotInRun {
+                    id: *robots.end(),
+                    robots: self.sizing.robots,
+                }
+                .into());
+            }
+            if self.link.secure.is_some() {
+                return Err(launch::LaunchError::BridgeSecure.into());
+            }
+            let mut link = self.link.clone();
+            link.transport = TransportKind::Zenoh;
+            let ready = || {
+                let mut out = std::io::stdout();
+                let _ = writeln!(out, "ready");
+                let _ = out.flush();
+            };
+            let domain = link.ipc_domain.clone();
+            Ok(crate::roles::bridge::run(robots, domain.as_deref(), &link, self.sizing.sizing(), ready)?)
+        })();
+        match result {
+            Ok(traffic) => {
+                tracing::info!(
+                    "bridge of robots {}-{}: {} ticks, {:.0} bytes a tick, {} rejected ({})",
+                    traffic.robots[0],
+                    traffic.robots[1],
+                    traffic.ticks,
+                    traffic.bytes_per_tick(),
+                    traffic.rejected,
+                    traffic.ending
+                );
+                println!("{}", serde_json::to_string(&traffic).unwrap_or_default());
+                ExitCode::SUCCESS
+            }
+            Err(error) => {
+                eprintln!("swarm bridge: {error}");
+                ExitCode::FAILURE
+            }
+        }
+    }
 }
 
 /// What is wrong with `--ids`.
@@ -257,7 +336,7 @@ impl AgentsCommand {
             self.link
                 .check_secure(ids.iter().map(|&id| proto::message::Peer::Robot(id)))?;
             let run = self.link.run()?;
-            Ok(launch::run_agents(ids, &self.link, &run, &self.sizing)?)
+            Ok(launch::run_agents(ids, &self.link, &run, &self.sizing, self.bridge)?)
         })();
         match result {
             Ok(0) => ExitCode::SUCCESS,

@@ -148,23 +148,122 @@ pub enum LaunchError {
     /// Ctrl-C or SIGTERM.
     #[error("interrupted")]
     Interrupted,
+    /// `--bridge` without zenoh to bridge to.
+    #[error("--bridge carries robots over zenoh: give --transport zenoh")]
+    BridgeNeedsZenoh,
+    /// `--bridge` for robots that are not one range.
+    #[error("--bridge serves one range of robots (`8-15`), not {0}")]
+    BridgeRange(String),
+    /// `--bridge` in a secured run.
+    #[error("--bridge does not take --secure yet: the run's access list has no bridge roles (docs/swarm.md)")]
+    BridgeSecure,
+    /// The bridge did not say it was ready (what it said instead, if anything).
+    #[error("the bridge did not start{}", .0.as_ref().map_or(" in time".to_string(), |said| format!(": {said:?}")))]
+    BridgeNotReady(Option<String>),
+}
+
+/// The one range `ids` make, if they make one.
+pub fn one_range(ids: &[u32]) -> Option<std::ops::RangeInclusive<u32>> {
+    let (&first, &last) = (ids.iter().min()?, ids.iter().max()?);
+    (ids.len() as u64 == u64::from(last - first) + 1).then_some(first..=last)
+}
+
+/// A started bridge: its process, and its output (a line `ready`, then its traffic as JSON).
+struct BridgeChild {
+    child: Child,
+    out: BufReader<ChildStdout>,
+}
+
+/// Starts the bridge of `robots` (`swarm bridge`) and waits until it says it is ready; returns
+/// it and the link its robots' agents take (ipc, in its domain).
+fn spawn_bridge(
+    robots: &std::ops::RangeInclusive<u32>,
+    link: &LinkArgs,
+    run: &RunId,
+    sizing: &SizingArgs,
+) -> Result<(BridgeChild, LinkArgs), LaunchError> {
+    if link.transport != TransportKind::Zenoh {
+        return Err(LaunchError::BridgeNeedsZenoh);
+    }
+    if link.secure.is_some() {
+        return Err(LaunchError::BridgeSecure);
+    }
+    let mut command = role_command("bridge");
+    command
+        .arg("--ids")
+        .arg(format!("{}-{}", robots.start(), robots.end()))
+        .args(sizing.to_args())
+        .args(link_args_for(link, run, false))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped());
+    let mut child = command.spawn().map_err(|source| LaunchError::Spawn {
+        role: Peer::Bridge {
+            first: *robots.start(),
+            last: *robots.end(),
+        },
+        source,
+    })?;
+    let Some(stdout) = child.stdout.take() else {
+        return Err(LaunchError::BridgeNotReady(None));
+    };
+    let mut bridge = BridgeChild {
+        child,
+        out: BufReader::new(stdout),
+    };
+    if let Err(said) = read_ready(&mut bridge.out, Duration::from_secs(60)) {
+        let _ = bridge.child.kill();
+        let _ = bridge.child.wait();
+        return Err(LaunchError::BridgeNotReady(said));
+    }
+    let mut agents = LinkArgs::local(run.as_str(), TransportKind::Ipc);
+    agents.world_silence_s = link.world_silence_s;
+    agents.ipc_domain = Some(crate::roles::bridge::default_domain(robots));
+    Ok((bridge, agents))
+}
+
+/// Waits up to `timeout` for a bridge to end, and reads the traffic it reports.
+fn finish_bridge(bridge: &mut BridgeChild, timeout: Duration) -> Option<crate::roles::bridge::Traffic> {
+    let status = wait_child(Some(&mut bridge.child), timeout);
+    let mut report = String::new();
+    let _ = bridge.out.read_to_string(&mut report);
+    if !status.is_some_and(|status| status.success()) {
+        tracing::warn!("the bridge ended abnormally ({status:?})");
+    }
+    report.lines().find_map(|line| serde_json::from_str(line).ok())
 }
 
 /// Starts the agents `ids` of a run on this machine and waits for them (`swarm agents`). Ctrl-C
 /// or SIGTERM, while they start or run, stops them all (and on ipc removes what they leave);
 /// returns how many ended abnormally.
-pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingArgs) -> Result<usize, LaunchError> {
+///
+/// With `bridge`, the agents run over ipc behind one bridge process (`swarm bridge`), which
+/// alone speaks zenoh for them; its traffic is printed at the end.
+pub fn run_agents(
+    ids: Vec<u32>,
+    link: &LinkArgs,
+    run: &RunId,
+    sizing: &SizingArgs,
+    bridge: bool,
+) -> Result<usize, LaunchError> {
     catch_interrupts();
-    let mut children = Children::new(link.transport);
+    let mut children = Children::new(if bridge { TransportKind::Ipc } else { link.transport });
     if children.ipc {
         clean_stale_nodes();
     }
+    let agents_link = if bridge {
+        let robots = one_range(&ids).ok_or_else(|| LaunchError::BridgeRange(format!("{ids:?}")))?;
+        let (started, agents_link) = spawn_bridge(&robots, link, run, sizing)?;
+        children.bridge = Some(started);
+        agents_link
+    } else {
+        link.clone()
+    };
     for id in ids {
         if interrupted() {
             children.stop_all(AGENTS_GRACE);
             return Err(LaunchError::Interrupted);
         }
-        children.agents.extend(spawn_agents([id], link, run, sizing)?);
+        children.agents.extend(spawn_agents([id], &agents_link, run, sizing)?);
     }
     let mut failed = 0;
     let mut running: Vec<usize> = (0..children.agents.len()).collect();
@@ -172,6 +271,14 @@ pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingAr
         if interrupted() {
             children.stop_all(AGENTS_GRACE);
             return Err(LaunchError::Interrupted);
+        }
+        if let Some(started) = children.bridge.as_mut()
+            && let Ok(Some(status)) = started.child.try_wait()
+        {
+            // Its robots cannot reach the world any more: they would wait out its silence.
+            eprintln!("the bridge ended ({status}) with robots still running: stopping them");
+            children.stop_all(AGENTS_GRACE);
+            return Ok(failed + running.len());
         }
         running.retain(|&index| {
             let (id, child) = &mut children.agents[index];
@@ -193,6 +300,12 @@ pub fn run_agents(ids: Vec<u32>, link: &LinkArgs, run: &RunId, sizing: &SizingAr
         });
         std::thread::sleep(Duration::from_millis(50));
     }
+    if let Some(started) = children.bridge.as_mut() {
+        match finish_bridge(started, Duration::from_secs(20)) {
+            Some(traffic) => println!("{}", serde_json::to_string(&traffic).unwrap_or_default()),
+            None => failed += 1,
+        }
+    }
     Ok(failed)
 }
 
@@ -207,6 +320,8 @@ pub struct Launch {
     pub outputs: OutputArgs,
     /// No progress bar.
     pub quiet: bool,
+    /// The agents over ipc behind one bridge, which speaks zenoh to the world for them.
+    pub bridge: bool,
 }
 
 /// How a launched run ended.
@@ -220,12 +335,15 @@ pub struct Ended {
     pub failed_agents: Vec<u32>,
     /// The world ended the run because every robot was lost.
     pub every_robot_lost: bool,
+    /// What went through the bridge, in a bridged run.
+    pub bridge: Option<crate::roles::bridge::Traffic>,
 }
 
 struct Children {
     observer: Option<Child>,
     world: Option<Child>,
     agents: Vec<(u32, Child)>,
+    bridge: Option<BridgeChild>,
     /// Whether the run is on ipc, where a process that had to be stopped may leave shared
     /// memory behind.
     ipc: bool,
@@ -240,6 +358,7 @@ impl Children {
             observer: None,
             world: None,
             agents: Vec::new(),
+            bridge: None,
             ipc: transport == TransportKind::Ipc,
             signalled: false,
         }
@@ -250,6 +369,7 @@ impl Children {
             .iter_mut()
             .chain(self.world.iter_mut())
             .chain(self.agents.iter_mut().map(|(_, child)| child))
+            .chain(self.bridge.iter_mut().map(|bridge| &mut bridge.child))
     }
 
     /// SIGTERM to everyone still running, SIGKILL after `grace`.
@@ -385,7 +505,14 @@ pub fn launch(options: &Launch) -> Result<Ended, LaunchError> {
         robots: scenario.robots.len(),
         direct: options.run.medium() == MediumMode::Direct,
     };
-    let mut children = Children::new(link_args.transport);
+    if options.bridge && link_args.transport != TransportKind::Zenoh {
+        return Err(LaunchError::BridgeNeedsZenoh);
+    }
+    let mut children = Children::new(if options.bridge {
+        TransportKind::Ipc
+    } else {
+        link_args.transport
+    });
 
     // The observer first: it must be subscribed before the world's first Truth.
     let mut observer = role_command("observer");
@@ -423,7 +550,15 @@ pub fn launch(options: &Launch) -> Result<Ended, LaunchError> {
         role: Peer::World,
         source,
     })?);
-    children.agents = spawn_agents(0..scenario.robots.len() as u32, &link_args, &run, &sizing)?;
+    let robots = 0..scenario.robots.len() as u32;
+    let agents_link = if options.bridge {
+        let (started, agents_link) = spawn_bridge(&(0..=robots.end - 1), &link_args, &run, &sizing)?;
+        children.bridge = Some(started);
+        agents_link
+    } else {
+        link_args.clone()
+    };
+    children.agents = spawn_agents(robots, &agents_link, &run, &sizing)?;
 
     let progress = (!options.quiet && std::io::stderr().is_terminal())
         .then(|| Progress::new(&link_args, &run, sizing.sizing(), scenario.max_steps))
@@ -448,8 +583,13 @@ pub fn launch(options: &Launch) -> Result<Ended, LaunchError> {
             _ => failed_agents.push(*id),
         }
     }
+    let bridge = children
+        .bridge
+        .as_mut()
+        .and_then(|started| finish_bridge(started, Duration::from_secs(20)));
+    let ipc = children.ipc;
     drop(children);
-    if link_args.transport == TransportKind::Ipc && !failed_agents.is_empty() {
+    if ipc && !failed_agents.is_empty() {
         // Agents that died leave shared memory behind: remove it.
         proto::ipc::remove_stale_resources().map_err(LaunchError::Cleanup)?;
     }
@@ -458,6 +598,7 @@ pub fn launch(options: &Launch) -> Result<Ended, LaunchError> {
         run,
         failed_agents,
         every_robot_lost,
+        bridge,
     })
 }
 
@@ -468,6 +609,11 @@ fn free_port() -> Result<u16, LaunchError> {
 
 /// Reads the observer's first line, `ready`.
 fn wait_ready(out: &mut BufReader<ChildStdout>, timeout: Duration) -> Result<(), LaunchError> {
+    read_ready(out, timeout).map_err(LaunchError::ObserverNotReady)
+}
+
+/// Reads a child's first line, which must be `ready`; else what it said, if anything.
+fn read_ready(out: &mut BufReader<ChildStdout>, timeout: Duration) -> Result<(), Option<String>> {
     let (sender, receiver) = std::sync::mpsc::channel();
     let mut line = String::new();
     // Reading blocks; the observer writes the line at once or dies (closing the pipe).
@@ -479,8 +625,8 @@ fn wait_ready(out: &mut BufReader<ChildStdout>, timeout: Duration) -> Result<(),
     });
     match result {
         Ok(Ok(())) if line.trim() == "ready" => Ok(()),
-        Ok(_) => Err(LaunchError::ObserverNotReady(Some(line.trim().to_string()))),
-        Err(_) => Err(LaunchError::ObserverNotReady(None)),
+        Ok(_) => Err(Some(line.trim().to_string())),
+        Err(_) => Err(None),
     }
 }
 

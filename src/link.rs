@@ -113,8 +113,11 @@ pub fn connect_transport(
 ) -> Result<Box<dyn Transport>, LinkError> {
     args.check_secure([peer])?;
     match args.transport {
-        TransportKind::Ipc => proto::ipc::connect(run, peer, sizing)
-            .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
+        TransportKind::Ipc => match &args.ipc_domain {
+            Some(domain) => proto::ipc::connect_in(run, domain, peer, sizing),
+            None => proto::ipc::connect(run, peer, sizing),
+        }
+        .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
             .map_err(|source| LinkError::Connect { peer, source }),
         TransportKind::Zenoh => crate::zenoh_link::connect(args, run, peer, sizing),
     }

@@ -108,6 +108,10 @@ pub struct LinkArgs {
     /// with an error; five times as long before its first tick.
     #[arg(long, default_value_t = DEFAULT_WORLD_SILENCE_S, value_parser = clap::value_parser!(u64).range(3..=86_400))]
     pub world_silence_s: u64,
+    /// ipc: the shared-memory domain of the robots behind one bridge (set by `swarm agents
+    /// --bridge` for the agents it starts): they meet their bridge there, and no one else.
+    #[arg(long, hide = true, value_name = "NAME")]
+    pub ipc_domain: Option<String>,
 }
 
 impl LinkArgs {
@@ -122,6 +126,7 @@ impl LinkArgs {
             multicast_scouting: false,
             secure: None,
             world_silence_s: DEFAULT_WORLD_SILENCE_S,
+            ipc_domain: None,
         }
     }
 
@@ -186,6 +191,9 @@ impl LinkArgs {
             args.extend(["--secure".into(), directory.into()]);
         }
         args.extend(["--world-silence-s".into(), self.world_silence_s.to_string().into()]);
+        if let Some(domain) = &self.ipc_domain {
+            args.extend(["--ipc-domain".into(), domain.into()]);
+        }
         args
     }
 }

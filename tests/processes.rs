@@ -497,6 +497,7 @@ fn a_forged_command_cannot_drive_a_robot_past_its_limit() {
         multicast_scouting: false,
         secure: None,
         world_silence_s: 60,
+        ipc_domain: None,
     };
     // The world listens once the launcher has started it.
     let deadline = Instant::now() + Duration::from_secs(60);

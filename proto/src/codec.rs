@@ -299,6 +299,13 @@ fn checked_header<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<(Header,
     Ok((header, rest))
 }
 
+/// A payload's header, checked as every decode checks it first (its size, version and run),
+/// without reading the message: for a bridge, which forwards what it need not read (its
+/// receivers decode and check the whole).
+pub fn read_header(payload: &[u8], accept: &Acceptance) -> Result<Header, DecodeError> {
+    checked_header(payload, accept).map(|(header, _)| header)
+}
+
 /// Decodes and checks a payload.
 pub fn decode(payload: &[u8], accept: &Acceptance) -> Result<Envelope, DecodeError> {
     checked_header(payload, accept)?;

@@ -20,8 +20,10 @@
 //! drained is held (zero-copy, a few at most; copied beyond that; of a Sense batch only the
 //! robot's record, copied) until that one is drained.
 //!
-//! Names: services `orca-swarm/<run>/<channel>`, nodes `<run>/<peer>`, all under the file
-//! prefix `orca_swarm_`, so that runs never meet.
+//! Names: services `orca-swarm/<space>/<channel>`, nodes `<space>/<peer>`, all under the file
+//! prefix `orca_swarm_`, so that runs never meet. The space is the run's id, or for the robots
+//! behind a bridge `<run>@<domain>` ([`connect_in`]): two bridges of one run on one machine
+//! (test hosts sharing a /dev/shm) then never meet either.
 //!
 //! Sizing: every limit (publishers, subscribers, nodes, queue depth) comes from [`Sizing`];
 //! every peer of a run must connect with the same sizing, or opening a service fails with a
@@ -316,7 +318,8 @@ fn receive_into(
 /// One peer's connection to a run over shared memory.
 pub struct Endpoint {
     peer: Peer,
-    run: RunId,
+    /// `<run>` or `<run>@<domain>`: the prefix of its services' and nodes' names.
+    space: String,
     sizing: Sizing,
     node: Node<ipc::Service>,
     config: Config,
@@ -347,20 +350,21 @@ fn backend_error(what: impl Into<String>, error: impl std::fmt::Debug) -> OpenEr
     }
 }
 
-/// The node name of a peer: `<run>/world`, `<run>/observer`, `<run>/launcher`,
-/// `<run>/robot-<id>`.
-fn node_name(run: &RunId, peer: Peer) -> String {
+/// The node name of a peer: `<space>/world`, `<space>/observer`, `<space>/launcher`,
+/// `<space>/robot-<id>`; a bridge's, which never joins as itself, `<space>/bridge-<first>-<last>`.
+fn node_name(space: &str, peer: Peer) -> String {
     match peer {
-        Peer::World => format!("{run}/world"),
-        Peer::Observer => format!("{run}/observer"),
-        Peer::Launcher => format!("{run}/launcher"),
-        Peer::Robot(id) => format!("{run}/robot-{id}"),
+        Peer::World => format!("{space}/world"),
+        Peer::Observer => format!("{space}/observer"),
+        Peer::Launcher => format!("{space}/launcher"),
+        Peer::Robot(id) => format!("{space}/robot-{id}"),
+        Peer::Bridge { first, last } => format!("{space}/bridge-{first}-{last}"),
     }
 }
 
-/// The peer of a node of `run`; `None` for other runs' nodes.
-fn peer_of(run: &RunId, node_name: &str) -> Option<Peer> {
-    let role = node_name.strip_prefix(run.as_str())?.strip_prefix('/')?;
+/// The peer of a node of `space`; `None` for other spaces' nodes.
+fn peer_of(space: &str, node_name: &str) -> Option<Peer> {
+    let role = node_name.strip_prefix(space)?.strip_prefix('/')?;
     match role {
         "world" => Some(Peer::World),
         "observer" => Some(Peer::Observer),
@@ -552,9 +556,9 @@ fn whole_channel_limits(channel: Channel, sizing: &Sizing) -> Limits {
 impl Endpoint {
     fn service_name(&self, service: Service) -> Result<ServiceName, OpenError> {
         let name = if shards(service.channel, &self.sizing) > 1 {
-            format!("orca-swarm/{}/{}-{}", self.run, service.channel.name(), service.shard)
+            format!("orca-swarm/{}/{}-{}", self.space, service.channel.name(), service.shard)
         } else {
-            format!("orca-swarm/{}/{}", self.run, service.channel.name())
+            format!("orca-swarm/{}/{}", self.space, service.channel.name())
         };
         ServiceName::new(&name).map_err(|error| backend_error(name, error))
     }
@@ -747,6 +751,22 @@ fn event_is_transient(error: &EventOpenOrCreateError) -> bool {
 
 /// Connects `peer` to `run`. Every peer of the run must pass the same `sizing`.
 pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, OpenError> {
+    open(run.as_str().to_string(), peer, sizing)
+}
+
+/// Connects `peer` to the robots of `run` behind one bridge, in their own `domain` (a name
+/// of the run id's characters): the bridge joins it as [`Peer::World`], for which it stands
+/// in there, and its robots as themselves. Peers of other domains, or of none, never meet them.
+pub fn connect_in(run: &RunId, domain: &str, peer: Peer, sizing: Sizing) -> Result<Endpoint, OpenError> {
+    RunId::new(domain).map_err(|error| OpenError::Backend {
+        backend: BACKEND,
+        what: format!("the domain {domain:?}"),
+        message: error.to_string(),
+    })?;
+    open(format!("{run}@{domain}"), peer, sizing)
+}
+
+fn open(space: String, peer: Peer, sizing: Sizing) -> Result<Endpoint, OpenError> {
     quiet_logs();
     crate::transport::raise_open_files_limit();
     let mut config = run_config()?;
@@ -757,7 +777,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
         // channel (Control's); below a subscriber's borrow limit iceoryx2 takes that instead.
         config.defaults.publish_subscribe.subscriber_expired_connection_buffer = AGENT_EXPIRED_CONNECTIONS;
     }
-    let name = NodeName::new(&node_name(run, peer)).map_err(|error| backend_error("node name", error))?;
+    let name = NodeName::new(&node_name(&space, peer)).map_err(|error| backend_error("node name", error))?;
     let node = NodeBuilder::new()
         .name(&name)
         .config(&config)
@@ -770,7 +790,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing) -> Result<Endpoint, Open
     }
     Ok(Endpoint {
         peer,
-        run: run.clone(),
+        space,
         sizing,
         node,
         config,
@@ -793,6 +813,143 @@ pub(crate) fn quiet_logs() {
     LOG_LEVEL.call_once(|| set_log_level_from_env_or(LogLevel::Error));
 }
 
+impl Endpoint {
+    /// As [`Transport::wait`], and also woken when `also` becomes readable (a process that
+    /// hears another transport too: the bridge, whose zenoh side signals a descriptor).
+    pub fn wait_on(&mut self, timeout: Duration, also: Option<std::os::fd::RawFd>) -> Result<(), WaitError> {
+        let failed = |error: &dyn std::fmt::Debug| WaitError::Backend {
+            backend: BACKEND,
+            message: format!("{error:?}"),
+        };
+        // Samples may already be waiting (held for a subscription, sent before this
+        // subscriber's listener existed, history, or notified and not yet drained): do not
+        // sleep on them.
+        let mut waiting = false;
+        for open in self.channel_subscribers.iter_mut().flatten() {
+            if open.sharded && !open.may_have_samples {
+                // A shard's listener can be left marked notified with no datagram to wake
+                // the poll (a notification that lands while the listener empties its
+                // socket): every later notifier then skips the datagram. Only a read clears
+                // that; the world reads its shards' listeners before it sleeps.
+                let _ = open.listener.try_wait(|_| open.may_have_samples = true);
+                waiting |= open.may_have_samples;
+                continue;
+            }
+            if !open.may_have_samples {
+                continue;
+            }
+            // If iceoryx2 cannot tell, the flag stays, so that the next drain receives and
+            // reports what fails; the wait still sleeps (a lasting failure must not spin).
+            if let Ok(has) = open.subscriber.has_samples() {
+                open.may_have_samples = has;
+                waiting |= has;
+            }
+        }
+        let pending = waiting || self.subscriptions.iter().flatten().any(|open| !open.held.is_empty());
+        // Whether to ask about termination whatever the time since the last look: a signal
+        // cut the wait short, or it slept its whole timeout (idle, the look costs nothing).
+        let mut must_ask = false;
+        if !pending {
+            // The listeners' descriptors, polled in one system call: what a WaitSet does,
+            // without building one (and opening /proc) on every wait.
+            self.poll_fds.clear();
+            let listeners = self
+                .channel_subscribers
+                .iter()
+                .flatten()
+                .map(|open| &open.listener)
+                .chain(self.joiners.iter());
+            for listener in listeners {
+                // SAFETY: the descriptor stays owned by the listener, which outlives the poll.
+                let fd = unsafe { listener.file_descriptor().native_handle() };
+                self.poll_fds.push(libc::pollfd {
+                    fd,
+                    events: libc::POLLIN,
+                    revents: 0,
+                });
+            }
+            self.poll_fds.extend(also.map(|fd| libc::pollfd {
+                fd,
+                events: libc::POLLIN,
+                revents: 0,
+            }));
+            if self.poll_fds.is_empty() {
+                // The node's own sleep reports a termination request.
+                if self.node.wait(timeout).is_err() {
+                    return Err(WaitError::Interrupted);
+                }
+            } else {
+                let timeout = libc::timespec {
+                    tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+                    tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+                };
+                // SAFETY: the array and the timespec live across the call; no signal mask.
+                let ready = unsafe {
+                    libc::ppoll(
+                        self.poll_fds.as_mut_ptr(),
+                        self.poll_fds.len() as libc::nfds_t,
+                        &timeout,
+                        std::ptr::null(),
+                    )
+                };
+                if ready < 0 {
+                    let error = std::io::Error::last_os_error();
+                    if error.kind() != std::io::ErrorKind::Interrupted {
+                        return Err(failed(&error));
+                    }
+                    must_ask = true;
+                }
+                must_ask |= ready == 0;
+            }
+        }
+        // Consume the notifications: the samples themselves are drained by `drain`.
+        for open in self.channel_subscribers.iter_mut().flatten() {
+            let mut notified = false;
+            let _ = open.listener.try_wait(|_| notified = true);
+            open.may_have_samples |= notified;
+        }
+        let mut joined = false;
+        if let Some(listener) = &self.joiners {
+            let _ = listener.try_wait(|activation| joined |= activation.id == JOINED);
+        }
+        // A late Setup subscriber: connect it, which hands it the retained Setup, and wake it.
+        // Only then: the other publishers connect new subscribers when they send.
+        if joined {
+            for open in self
+                .channel_publishers
+                .iter()
+                .filter(|open| open.service.channel == Channel::Setup)
+            {
+                let _ = open.publisher.update_connections();
+                let _ = open.notifier.notify();
+            }
+        }
+        // Ctrl-C and SIGTERM set iceoryx2's termination flag; the node reports it. Asking
+        // takes a process-wide lock, which was a few percent of an agent's time when asked
+        // on every wake-up: now when a signal cut the wait short or it timed out, and else
+        // once the last look is TERMINATION_CHECK_INTERVAL old.
+        let now = Instant::now();
+        if !must_ask && now.duration_since(self.termination_asked) < TERMINATION_CHECK_INTERVAL {
+            return Ok(());
+        }
+        self.termination_asked = now;
+        match self.node.wait(Duration::ZERO) {
+            Ok(()) => Ok(()),
+            Err(_) => Err(WaitError::Interrupted),
+        }
+    }
+
+    /// Opens a publisher on `topic` whatever this peer may publish itself: for a bridge,
+    /// which publishes here, standing in for the world, the States that robots elsewhere sent
+    /// (the direct medium). It vouches for nobody: receivers check every header, as always on
+    /// ipc.
+    pub fn advertise_forwarded(&mut self, topic: Topic) -> Result<PublisherId, OpenError> {
+        let channel = self.channel_publisher(service_of(topic, &self.sizing))?;
+        self.publishers.push((topic, channel));
+        Ok(PublisherId(self.publishers.len() - 1))
+    }
+}
+
 impl Transport for Endpoint {
     fn backend(&self) -> &'static str {
         BACKEND
@@ -806,9 +963,7 @@ impl Transport for Endpoint {
         if !may_publish(self.peer, topic) {
             return Err(OpenError::NotAllowed { peer: self.peer, topic });
         }
-        let channel = self.channel_publisher(service_of(topic, &self.sizing))?;
-        self.publishers.push((topic, channel));
-        Ok(PublisherId(self.publishers.len() - 1))
+        self.advertise_forwarded(topic)
     }
 
     fn subscribe(&mut self, subscription: Subscription) -> Result<SubscriberId, OpenError> {
@@ -936,133 +1091,19 @@ impl Transport for Endpoint {
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<(), WaitError> {
-        let failed = |error: &dyn std::fmt::Debug| WaitError::Backend {
-            backend: BACKEND,
-            message: format!("{error:?}"),
-        };
-        // Samples may already be waiting (held for a subscription, sent before this
-        // subscriber's listener existed, history, or notified and not yet drained): do not
-        // sleep on them.
-        let mut waiting = false;
-        for open in self.channel_subscribers.iter_mut().flatten() {
-            if open.sharded && !open.may_have_samples {
-                // A shard's listener can be left marked notified with no datagram to wake
-                // the poll (a notification that lands while the listener empties its
-                // socket): every later notifier then skips the datagram. Only a read clears
-                // that; the world reads its shards' listeners before it sleeps.
-                let _ = open.listener.try_wait(|_| open.may_have_samples = true);
-                waiting |= open.may_have_samples;
-                continue;
-            }
-            if !open.may_have_samples {
-                continue;
-            }
-            // If iceoryx2 cannot tell, the flag stays, so that the next drain receives and
-            // reports what fails; the wait still sleeps (a lasting failure must not spin).
-            if let Ok(has) = open.subscriber.has_samples() {
-                open.may_have_samples = has;
-                waiting |= has;
-            }
-        }
-        let pending = waiting || self.subscriptions.iter().flatten().any(|open| !open.held.is_empty());
-        // Whether to ask about termination whatever the time since the last look: a signal
-        // cut the wait short, or it slept its whole timeout (idle, the look costs nothing).
-        let mut must_ask = false;
-        if !pending {
-            // The listeners' descriptors, polled in one system call: what a WaitSet does,
-            // without building one (and opening /proc) on every wait.
-            self.poll_fds.clear();
-            let listeners = self
-                .channel_subscribers
-                .iter()
-                .flatten()
-                .map(|open| &open.listener)
-                .chain(self.joiners.iter());
-            for listener in listeners {
-                // SAFETY: the descriptor stays owned by the listener, which outlives the poll.
-                let fd = unsafe { listener.file_descriptor().native_handle() };
-                self.poll_fds.push(libc::pollfd {
-                    fd,
-                    events: libc::POLLIN,
-                    revents: 0,
-                });
-            }
-            if self.poll_fds.is_empty() {
-                // The node's own sleep reports a termination request.
-                if self.node.wait(timeout).is_err() {
-                    return Err(WaitError::Interrupted);
-                }
-            } else {
-                let timeout = libc::timespec {
-                    tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
-                    tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
-                };
-                // SAFETY: the array and the timespec live across the call; no signal mask.
-                let ready = unsafe {
-                    libc::ppoll(
-                        self.poll_fds.as_mut_ptr(),
-                        self.poll_fds.len() as libc::nfds_t,
-                        &timeout,
-                        std::ptr::null(),
-                    )
-                };
-                if ready < 0 {
-                    let error = std::io::Error::last_os_error();
-                    if error.kind() != std::io::ErrorKind::Interrupted {
-                        return Err(failed(&error));
-                    }
-                    must_ask = true;
-                }
-                must_ask |= ready == 0;
-            }
-        }
-        // Consume the notifications: the samples themselves are drained by `drain`.
-        for open in self.channel_subscribers.iter_mut().flatten() {
-            let mut notified = false;
-            let _ = open.listener.try_wait(|_| notified = true);
-            open.may_have_samples |= notified;
-        }
-        let mut joined = false;
-        if let Some(listener) = &self.joiners {
-            let _ = listener.try_wait(|activation| joined |= activation.id == JOINED);
-        }
-        // A late Setup subscriber: connect it, which hands it the retained Setup, and wake it.
-        // Only then: the other publishers connect new subscribers when they send.
-        if joined {
-            for open in self
-                .channel_publishers
-                .iter()
-                .filter(|open| open.service.channel == Channel::Setup)
-            {
-                let _ = open.publisher.update_connections();
-                let _ = open.notifier.notify();
-            }
-        }
-        // Ctrl-C and SIGTERM set iceoryx2's termination flag; the node reports it. Asking
-        // takes a process-wide lock, which was a few percent of an agent's time when asked
-        // on every wake-up: now when a signal cut the wait short or it timed out, and else
-        // once the last look is TERMINATION_CHECK_INTERVAL old.
-        let now = Instant::now();
-        if !must_ask && now.duration_since(self.termination_asked) < TERMINATION_CHECK_INTERVAL {
-            return Ok(());
-        }
-        self.termination_asked = now;
-        match self.node.wait(Duration::ZERO) {
-            Ok(()) => Ok(()),
-            Err(_) => Err(WaitError::Interrupted),
-        }
+        self.wait_on(timeout, None)
     }
 
     fn departed(&mut self) -> Result<Vec<Peer>, WaitError> {
         let mut now_alive = BTreeSet::new();
         let mut dead = Vec::new();
-        let (run, known) = (&self.run, &mut self.known_nodes);
+        let (space, known) = (self.space.as_str(), &mut self.known_nodes);
         // A node whose details cannot be read this time (being written, or momentarily
         // inaccessible) is the peer it was at the last listing: not a departure.
         let mut listed_ids = Vec::new();
         let mut peer_of_node = |id: &UniqueNodeId, details: Option<&NodeDetails>| {
             listed_ids.push(*id);
-            match details.and_then(|details| peer_of(run, details.name().as_str())) {
+            match details.and_then(|details| peer_of(space, details.name().as_str())) {
                 Some(peer) => {
                     known.insert(*id, peer);
                     Some(peer)

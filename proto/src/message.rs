@@ -21,6 +21,26 @@ pub enum Peer {
     Observer,
     /// The `swarm` launcher.
     Launcher,
+    /// A host's bridge (`swarm bridge`), carrying robots `first..=last` between that host's
+    /// shared memory and zenoh. It forwards its robots' messages and authors none: a message
+    /// whose header names a bridge is refused everywhere.
+    Bridge {
+        /// Its first robot.
+        first: u32,
+        /// Its last robot.
+        last: u32,
+    },
+}
+
+impl Peer {
+    /// Whether this peer speaks for robot `robot`: the robot itself, or its bridge.
+    pub fn speaks_for(self, robot: u32) -> bool {
+        match self {
+            Peer::Robot(id) => id == robot,
+            Peer::Bridge { first, last } => (first..=last).contains(&robot),
+            _ => false,
+        }
+    }
 }
 
 impl std::fmt::Display for Peer {
@@ -30,6 +50,7 @@ impl std::fmt::Display for Peer {
             Peer::Robot(id) => write!(f, "robot {id}"),
             Peer::Observer => f.write_str("observer"),
             Peer::Launcher => f.write_str("launcher"),
+            Peer::Bridge { first, last } => write!(f, "the bridge of robots {first}-{last}"),
         }
     }
 }

@@ -207,6 +207,7 @@ pub fn common_name(peer: Peer) -> String {
         Peer::Observer => "observer".into(),
         Peer::Launcher => "launcher".into(),
         Peer::Robot(id) => format!("robot-{id}"),
+        Peer::Bridge { first, last } => format!("bridge-{first}-{last}"),
     }
 }
 

@@ -281,9 +281,13 @@ pub trait Transport {
 }
 
 /// Whether `peer` may publish on `topic` ([`Route::senders`]): robots only their own State,
-/// Command and Ready, the world the rest, the launcher Control.
+/// Command and Ready, the world the rest, the launcher Control; a bridge what its robots may.
 pub fn may_publish(peer: Peer, topic: Topic) -> bool {
-    route(topic.kind()).senders.allow(peer, topic.robot())
+    let senders = route(topic.kind()).senders;
+    match (peer, topic.robot()) {
+        (Peer::Bridge { .. }, Some(robot)) => peer.speaks_for(robot) && senders.allow(Peer::Robot(robot), Some(robot)),
+        _ => senders.allow(peer, topic.robot()),
+    }
 }
 
 /// Raises the soft limit on open files to the hard limit, once per process (the world holds

@@ -267,6 +267,7 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
 
     Ok(Endpoint {
         _token: token,
+        robot_tokens: HashMap::new(),
         _liveliness: liveliness,
         _sync: sync,
         setup_queryable: None,
@@ -286,6 +287,8 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
 pub struct Endpoint {
     // Declared entities come first so that they are undeclared before the session closes.
     _token: LivelinessToken,
+    /// A bridge's: the liveliness token of each robot behind it that is alive there.
+    robot_tokens: HashMap<u32, LivelinessToken>,
     _liveliness: Subscriber<()>,
     _sync: Queryable<()>,
     /// The world's Setup queryable, once it advertises Setup.
@@ -335,6 +338,80 @@ pub(crate) fn declare_publisher(session: &zenoh::Session, key: String) -> Result
 }
 
 impl Endpoint {
+    /// A descriptor that becomes readable whenever a payload arrives or a peer departs, for a
+    /// process that waits on other descriptors too (a bridge, polling its shared memory's
+    /// as well) instead of in [`Transport::wait`]. Call [`prepare_wait`](Self::prepare_wait)
+    /// before each sleep on it.
+    pub fn arrival_descriptor(&mut self) -> Result<std::os::fd::RawFd, OpenError> {
+        use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+        if let Some(fd) = self.inbox.arrivals.get() {
+            return Ok(fd.as_raw_fd());
+        }
+        // SAFETY: eventfd has no preconditions; the descriptor it returns is owned at once.
+        let raw = unsafe { libc::eventfd(0, libc::EFD_NONBLOCK | libc::EFD_CLOEXEC) };
+        if raw < 0 {
+            return Err(open_error("an eventfd", std::io::Error::last_os_error()));
+        }
+        // SAFETY: `raw` is a fresh descriptor nothing else owns.
+        let fd = unsafe { OwnedFd::from_raw_fd(raw) };
+        let raw = fd.as_raw_fd();
+        let _ = self.inbox.arrivals.set(fd);
+        Ok(raw)
+    }
+
+    /// What [`Transport::wait`] does before it sleeps, for a process that sleeps on
+    /// [`arrival_descriptor`](Self::arrival_descriptor) instead: clears the descriptor, asks
+    /// again for a Setup that has not come if that is due, and returns how long the caller may
+    /// sleep at most (zero if something waits already).
+    pub fn prepare_wait(&mut self) -> Option<Duration> {
+        self.inbox.clear_arrivals();
+        let again = self.ask_for_setup_again();
+        if self.inbox.pending() {
+            return Some(Duration::ZERO);
+        }
+        again.map(|again| again.saturating_duration_since(Instant::now()))
+    }
+
+    /// A bridge: declares robot `robot` alive, as the robot's own process would (the token
+    /// `alive/robot/<robot>/<process>`), until [`robot_departed`](Self::robot_departed). Does
+    /// nothing if it is declared already; refuses a robot this bridge does not speak for.
+    pub fn robot_alive(&mut self, robot: u32) -> Result<(), OpenError> {
+        if !matches!(self.peer, Peer::Bridge { .. }) || !self.peer.speaks_for(robot) {
+            return Err(OpenError::NotAllowed {
+                peer: self.peer,
+                topic: Topic::State(robot),
+            });
+        }
+        if self.robot_tokens.contains_key(&robot) {
+            return Ok(());
+        }
+        // A token of its own for each incarnation: a robot declared again after it departed
+        // is a new process to its peers.
+        let key = format!(
+            "{}alive/{}/{:016x}",
+            self.prefix,
+            peer_key(Peer::Robot(robot)),
+            process_nonce() ^ rand_u64()
+        );
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(key)
+            .wait()
+            .map_err(|error| open_error("a robot's liveliness token", error))?;
+        self.robot_tokens.insert(robot, token);
+        Ok(())
+    }
+
+    /// A bridge: robot `robot`'s process is gone; its token goes, and its peers see it depart.
+    pub fn robot_departed(&mut self, robot: u32) {
+        if let Some(token) = self.robot_tokens.remove(&robot)
+            && let Err(error) = token.undeclare().wait()
+        {
+            tracing::debug!("zenoh: cannot undeclare robot {robot}'s liveliness token: {error}");
+        }
+    }
+
     /// Forgets the Setup subscriptions that have their Setup and asks again for the others
     /// that are due; returns when the next is due.
     fn ask_for_setup_again(&mut self) -> Option<Instant> {
@@ -355,7 +432,8 @@ impl Endpoint {
     fn barrier(&self, subscription: Subscription) {
         let publishers = match route(subscription.kind()).senders {
             Senders::World => "world",
-            Senders::OwnRobot => "robot/*",
+            // Robots, and the bridges that speak for them (`robot/<id>`, `bridge/<first>-<last>`).
+            Senders::OwnRobot => "*/*",
             Senders::WorldOrLauncher => "*",
         };
         let replies = match self
@@ -625,6 +703,9 @@ struct Inbox {
     state: Mutex<InboxState>,
     /// Signalled on every payload queued and every departure.
     changed: Condvar,
+    /// An eventfd made readable by every arrival and departure, once asked for
+    /// ([`Endpoint::arrival_descriptor`]); owned here, so that it outlives every callback.
+    arrivals: std::sync::OnceLock<std::os::fd::OwnedFd>,
 }
 
 struct InboxState {
@@ -667,7 +748,39 @@ impl Inbox {
                 strays: 0,
             }),
             changed: Condvar::new(),
+            arrivals: std::sync::OnceLock::new(),
         }
+    }
+
+    /// Wakes whoever waits: the condition variable, and the arrival descriptor if there is one.
+    fn wake(&self) {
+        self.changed.notify_all();
+        if let Some(fd) = self.arrivals.get() {
+            use std::os::fd::AsRawFd;
+            let one = 1u64.to_ne_bytes();
+            // SAFETY: writes 8 bytes from a live buffer to a descriptor this inbox owns. A
+            // full counter (never, at 2^64 - 1) or any error leaves it readable: no wake lost.
+            unsafe { libc::write(fd.as_raw_fd(), one.as_ptr().cast(), one.len()) };
+        }
+    }
+
+    /// Clears the arrival descriptor's readiness.
+    fn clear_arrivals(&self) {
+        if let Some(fd) = self.arrivals.get() {
+            use std::os::fd::AsRawFd;
+            let mut count = [0u8; 8];
+            // SAFETY: reads at most 8 bytes into a live buffer from a non-blocking eventfd.
+            unsafe { libc::read(fd.as_raw_fd(), count.as_mut_ptr().cast(), count.len()) };
+        }
+    }
+
+    /// Whether something waits to be drained, or a departure to be asked for; the latter is
+    /// reported once.
+    fn pending(&self) -> bool {
+        let mut state = lock(&self.state);
+        let pending = state.queues.iter().any(|queue| !queue.payloads.is_empty()) || state.departure_unseen;
+        state.departure_unseen = false;
+        pending
     }
 
     fn add_queue(&self, subscription: Subscription) -> usize {
@@ -705,7 +818,7 @@ impl Inbox {
             }
         }
         drop(guard);
-        self.changed.notify_all();
+        self.wake();
     }
 
     fn close_queue(&self, queue: usize) {
@@ -745,7 +858,7 @@ impl Inbox {
         state.departed.push(peer);
         state.departure_unseen = true;
         drop(state);
-        self.changed.notify_all();
+        self.wake();
     }
 
     fn departed(&self) -> Vec<Peer> {
@@ -778,6 +891,7 @@ fn peer_key(peer: Peer) -> String {
         Peer::Robot(id) => format!("robot/{id}"),
         Peer::Observer => "observer".into(),
         Peer::Launcher => "launcher".into(),
+        Peer::Bridge { first, last } => format!("bridge/{first}-{last}"),
     }
 }
 
@@ -786,7 +900,14 @@ fn parse_peer(key: &str) -> Option<Peer> {
         "world" => Some(Peer::World),
         "observer" => Some(Peer::Observer),
         "launcher" => Some(Peer::Launcher),
-        _ => key.strip_prefix("robot/").and_then(parse_robot).map(Peer::Robot),
+        _ => {
+            if let Some(robot) = key.strip_prefix("robot/") {
+                return parse_robot(robot).map(Peer::Robot);
+            }
+            let (first, last) = key.strip_prefix("bridge/")?.split_once('-')?;
+            let (first, last) = (parse_robot(first)?, parse_robot(last)?);
+            (first <= last).then_some(Peer::Bridge { first, last })
+        }
     }
 }
 
@@ -1034,6 +1155,14 @@ fn open_error(what: &str, error: impl std::fmt::Display) -> OpenError {
 }
 
 /// A random number for this endpoint's liveliness token (std's hasher keys are random).
+/// A number drawn afresh on every call.
+fn rand_u64() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
+    hasher.write_u64(0);
+    hasher.finish()
+}
+
 fn process_nonce() -> u64 {
     use std::hash::{BuildHasher, Hasher};
     let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();

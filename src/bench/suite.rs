@@ -112,14 +112,52 @@ pub struct Plan {
     pub quick: bool,
 }
 
-impl Plan {
-    /// The swarm rows: transport, robots, steps.
-    pub fn swarms(self) -> Vec<(TransportKind, usize, u64)> {
-        let mut rows = vec![(TransportKind::Ipc, 16, 200), (TransportKind::Ipc, 100, 200)];
-        if !self.quick {
-            rows.extend([(TransportKind::Ipc, 500, 100), (TransportKind::Ipc, 1000, 100)]);
+/// One swarm row of the plan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SwarmRow {
+    /// The transport the world speaks.
+    pub transport: TransportKind,
+    /// zenoh: the robots over ipc behind one bridge instead of a zenoh session each.
+    pub bridge: bool,
+    /// Robots.
+    pub agents: usize,
+    /// Steps.
+    pub steps: u64,
+}
+
+impl SwarmRow {
+    const fn new(transport: TransportKind, agents: usize, steps: u64) -> Self {
+        Self {
+            transport,
+            bridge: false,
+            agents,
+            steps,
         }
-        rows.extend([(TransportKind::Zenoh, 16, 200), (TransportKind::Zenoh, 100, 200)]);
+    }
+
+    /// Its name in the table: `ipc`, `zenoh`, `zenoh+bridge`.
+    pub fn name(&self) -> &'static str {
+        match (self.transport, self.bridge) {
+            (TransportKind::Zenoh, true) => "zenoh+bridge",
+            (transport, _) => transport.name(),
+        }
+    }
+}
+
+impl Plan {
+    /// The swarm rows.
+    pub fn swarms(self) -> Vec<SwarmRow> {
+        use TransportKind::{Ipc, Zenoh};
+        let mut rows = vec![SwarmRow::new(Ipc, 16, 200), SwarmRow::new(Ipc, 100, 200)];
+        if !self.quick {
+            rows.extend([SwarmRow::new(Ipc, 500, 100), SwarmRow::new(Ipc, 1000, 100)]);
+        }
+        rows.extend([SwarmRow::new(Zenoh, 16, 200), SwarmRow::new(Zenoh, 100, 200)]);
+        // The same 100 robots behind one bridge, just after those with a session each.
+        rows.push(SwarmRow {
+            bridge: true,
+            ..SwarmRow::new(Zenoh, 100, 200)
+        });
         rows
     }
 }
@@ -147,12 +185,16 @@ pub struct SwarmFigures {
     pub start_s: Option<f64>,
     /// From the last tick's Truth to every process gone (s; ipc only).
     pub exit_s: Option<f64>,
-    /// The floor's ticks per second, measured just before.
-    pub floor_ticks_per_s: f64,
+    /// The floor's ticks per second, measured just before (none for a bridged row: the floor
+    /// has no bridge).
+    pub floor_ticks_per_s: Option<f64>,
     /// The floor's median tick (µs).
-    pub floor_tick_p50_us: f64,
+    pub floor_tick_p50_us: Option<f64>,
     /// The floor's 99th percentile tick (µs).
-    pub floor_tick_p99_us: f64,
+    pub floor_tick_p99_us: Option<f64>,
+    /// A bridged row: the bridge's traffic, both ways, per tick (bytes, its own counters).
+    #[serde(default)]
+    pub bridge_bytes_per_tick: Option<f64>,
 }
 
 /// The ORCA core in-process.
@@ -200,18 +242,23 @@ pub fn measure(plan: Plan, scratch: &Path, mut progress: impl FnMut(&str)) -> Re
     progress("the fuzzy controllers");
     let fuzzy = fuzzy()?;
     let mut swarm = Vec::new();
-    for (transport, agents, steps) in plan.swarms() {
-        progress(&format!("the floor of {agents} agents over {}", transport.name()));
-        let floor = floor(transport, agents, steps)?;
-        progress(&format!("the swarm of {agents} robots over {}", transport.name()));
+    for row in plan.swarms() {
+        let SwarmRow { transport, agents, steps, .. } = row;
+        let floor = if row.bridge {
+            None
+        } else {
+            progress(&format!("the floor of {agents} agents over {}", transport.name()));
+            Some(floor(transport, agents, steps)?)
+        };
+        progress(&format!("the swarm of {agents} robots over {}", row.name()));
         // Ours again, whatever iceoryx2 installed meanwhile: the launch stops its children.
         launch::catch_interrupts();
-        let run = swarm_run(transport, agents, steps, scratch)?;
+        let run = swarm_run(row, scratch)?;
         if launch::interrupted() {
             return Err(SuiteError::Interrupted);
         }
         swarm.push(SwarmFigures {
-            transport: transport.name().to_string(),
+            transport: row.name().to_string(),
             agents,
             steps: run.steps,
             ticks_per_s: run.steps as f64 / run.wall_time_s.max(f64::MIN_POSITIVE),
@@ -220,9 +267,10 @@ pub fn measure(plan: Plan, scratch: &Path, mut progress: impl FnMut(&str)) -> Re
             agent_pss_kib: run.agent_pss_kib,
             start_s: run.start_s,
             exit_s: run.exit_s,
-            floor_ticks_per_s: floor.ticks_per_s,
-            floor_tick_p50_us: floor.p50_us,
-            floor_tick_p99_us: floor.p99_us,
+            floor_ticks_per_s: floor.as_ref().map(|floor| floor.ticks_per_s),
+            floor_tick_p50_us: floor.as_ref().map(|floor| floor.p50_us),
+            floor_tick_p99_us: floor.as_ref().map(|floor| floor.p99_us),
+            bridge_bytes_per_tick: run.bridge_bytes_per_tick,
         });
     }
     let ipc = || swarm.iter().filter(|row| row.transport == TransportKind::Ipc.name());
@@ -268,11 +316,19 @@ struct ReportFigures {
     start_s: Option<f64>,
     #[serde(skip)]
     exit_s: Option<f64>,
+    #[serde(skip)]
+    bridge_bytes_per_tick: Option<f64>,
 }
 
-fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path) -> Result<ReportFigures, SuiteError> {
+fn swarm_run(row: SwarmRow, scratch: &Path) -> Result<ReportFigures, SuiteError> {
+    let SwarmRow {
+        transport,
+        agents,
+        steps,
+        bridge,
+    } = row;
     let scenario = scratch.join(format!("bench-{agents}.toml"));
-    let report = scratch.join(format!("bench-{agents}-{}.json", transport.name()));
+    let report = scratch.join(format!("bench-{agents}-{}.json", row.name()));
     std::fs::write(&scenario, scenario_text(agents, steps)).map_err(|source| SuiteError::File {
         path: scenario.clone(),
         source,
@@ -289,9 +345,10 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
             ..OutputArgs::default()
         },
         quiet: true,
+        bridge,
     };
     let launch_error = |source| SuiteError::Launch {
-        transport: transport.name(),
+        transport: row.name(),
         agents,
         source,
     };
@@ -352,9 +409,10 @@ fn swarm_run(transport: TransportKind, agents: usize, steps: u64, scratch: &Path
     figures.agent_pss_kib = agent_pss_kib;
     figures.start_s = truths.0.map(|first| first.duration_since(began).as_secs_f64());
     figures.exit_s = truths.1.map(|last| gone.duration_since(last).as_secs_f64());
+    figures.bridge_bytes_per_tick = ended.bridge.as_ref().map(|traffic| traffic.bytes_per_tick());
     if figures.steps < steps {
         return Err(SuiteError::ShortRun {
-            transport: transport.name(),
+            transport: row.name(),
             agents,
             steps: figures.steps,
             wanted: steps,
@@ -622,26 +680,43 @@ impl Figures {
         let number = |value: Option<f64>| value.map_or("-".to_string(), |v| format!("{v:.0}"));
         let seconds = |value: Option<f64>| value.map_or("-".to_string(), |v| format!("{v:.2}"));
         let mut out = String::from(
-            "| transport | robots | steps | ticks/s | tick p50 (us) | tick p99 (us) | floor ticks/s | floor p50 (us) | floor p99 (us) | swarm / floor | agent PSS (KiB) | start (s) | exit (s) |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| transport | robots | steps | ticks/s | tick p50 (us) | tick p99 (us) | floor ticks/s | floor p50 (us) | floor p99 (us) | swarm / floor | agent PSS (KiB) | start (s) | exit (s) | bridge (B/tick) |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
+        let tenths = |value: Option<f64>| value.map_or("-".to_string(), |v| format!("{v:.1}"));
+        let hundredths = |value: Option<f64>| value.map_or("-".to_string(), |v| format!("{v:.2}"));
         for row in &self.swarm {
-            let ratio = row.ticks_per_s / row.floor_ticks_per_s.max(f64::MIN_POSITIVE);
+            let ratio = row
+                .floor_ticks_per_s
+                .map(|floor| row.ticks_per_s / floor.max(f64::MIN_POSITIVE));
             out.push_str(&format!(
-                "| {} | {} | {} | {:.1} | {} | {} | {:.1} | {:.0} | {:.0} | {:.2} | {} | {} | {} |\n",
+                "| {} | {} | {} | {:.1} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 row.transport,
                 row.agents,
                 row.steps,
                 row.ticks_per_s,
                 number(row.tick_p50_us),
                 number(row.tick_p99_us),
-                row.floor_ticks_per_s,
-                row.floor_tick_p50_us,
-                row.floor_tick_p99_us,
-                ratio,
+                tenths(row.floor_ticks_per_s),
+                number(row.floor_tick_p50_us),
+                number(row.floor_tick_p99_us),
+                hundredths(ratio),
                 row.agent_pss_kib.map_or("-".to_string(), |pss| pss.to_string()),
                 seconds(row.start_s),
                 seconds(row.exit_s),
+                number(row.bridge_bytes_per_tick),
+            ));
+        }
+        let zenoh_at = |name: &str| {
+            self.swarm
+                .iter()
+                .find(|row| row.transport == name && row.agents == 100)
+                .map(|row| row.ticks_per_s)
+        };
+        if let (Some(bridged), Some(sessions)) = (zenoh_at("zenoh+bridge"), zenoh_at("zenoh")) {
+            out.push_str(&format!(
+                "\n100 robots over zenoh: one bridge {bridged:.1} ticks/s, a session each {sessions:.1}: {:.1}x.\n",
+                bridged / sessions.max(f64::MIN_POSITIVE)
             ));
         }
         out.push_str(&format!(
@@ -663,7 +738,7 @@ mod tests {
 
     #[test]
     fn every_bench_scenario_reads_and_no_robot_arrives_within_its_steps() {
-        for (_, agents, steps) in (Plan { quick: false }).swarms() {
+        for SwarmRow { agents, steps, .. } in (Plan { quick: false }).swarms() {
             let scenario = world::scenario::Scenario::from_toml(&scenario_text(agents, steps), "bench.toml").unwrap();
             assert_eq!(scenario.robots.len(), agents);
             let crossing = scenario
@@ -687,7 +762,8 @@ mod tests {
     #[test]
     fn the_quick_plan_is_the_small_swarms_of_both_transports() {
         let quick = Plan { quick: true }.swarms();
-        assert!(quick.iter().all(|&(_, agents, _)| agents <= 100));
-        assert!(quick.iter().any(|&(transport, _, _)| transport == TransportKind::Zenoh));
+        assert!(quick.iter().all(|row| row.agents <= 100));
+        assert!(quick.iter().any(|row| row.transport == TransportKind::Zenoh && !row.bridge));
+        assert!(quick.iter().any(|row| row.bridge));
     }
 }

@@ -414,6 +414,7 @@ fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunEr
             ..batch.observer.clone()
         },
         quiet: true,
+        bridge: false,
     };
     let ended = launch::launch(&options);
     if launch::interrupted() {

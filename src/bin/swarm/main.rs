@@ -15,7 +15,7 @@ mod step_log;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use orca_swarm::commands::{AgentCommand, AgentsCommand, ObserverCommand, RunCommand, WorldCommand};
+use orca_swarm::commands::{AgentCommand, AgentsCommand, BridgeCommand, ObserverCommand, RunCommand, WorldCommand};
 use orca_swarm::experiments::sweep::SweepCommand;
 use orca_swarm::experiments::table::TableCommand;
 
@@ -40,6 +40,9 @@ enum Command {
     World(WorldCommand),
     /// Start agent processes for some robots of a run on this machine.
     Agents(AgentsCommand),
+    /// Carry one host's robots between their shared memory and zenoh (what `swarm agents
+    /// --bridge` starts beside them).
+    Bridge(BridgeCommand),
     /// Start one agent (what `swarm run` and `swarm agents` start per robot).
     #[command(hide = true)]
     Agent(AgentCommand),
@@ -81,6 +84,7 @@ fn main() -> ExitCode {
         Command::Run(command) => command.execute(),
         Command::World(command) => command.execute(),
         Command::Agents(command) => command.execute(),
+        Command::Bridge(command) => command.execute(),
         Command::Agent(command) => command.execute(),
         Command::Observer(command) => command.execute(),
         Command::Table(command) => command.execute(),

@@ -1,0 +1,675 @@
+//! A host's bridge (`swarm bridge`): the robots of one host talk over shared memory exactly as
+//! in a local run, and the bridge alone speaks zenoh for them. To those robots it stands in for
+//! the world (it joins their ipc domain as the world); to the world and the other hosts it
+//! speaks for those robots (robot `k`'s messages go out on robot `k`'s keys, and their
+//! liveliness tokens say which of them are alive), so that neither side knows it is there.
+//!
+//! What crosses the host's boundary, and nothing else:
+//!
+//! | from zenoh to the host          | from the host to zenoh                |
+//! |---------------------------------|---------------------------------------|
+//! | Setup, Control                  | its robots' States, Commands, Readys  |
+//! | `sense/<k>` for its robots only, as one batch per tick | liveliness of its robots |
+//! | the Frame, once for the host    |                                       |
+//! | direct medium: the other robots' States |                               |
+//!
+//! Every payload is forwarded as it came, byte for byte (its header names its author, never the
+//! bridge). The bridge reads only headers: a message that names another sender than its key,
+//! or a robot of another host, or another run, is refused and counted; the receivers check the
+//! whole as they always do. Its counters (messages and bytes each way, by kind) are its report.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
+use std::ops::RangeInclusive;
+use std::time::{Duration, Instant};
+
+use proto::batch::BatchBuilder;
+use proto::codec::{self, Acceptance, DecodeError, Rejections};
+use proto::message::{ControlKind, Header, Message, MessageKind, Peer};
+use proto::route::{Senders, route};
+use proto::transport::{OpenError, ReceiveError, SendError, WaitError};
+use proto::{PublisherId, RunId, Sizing, SubscriberId, Subscription, Topic, Transport};
+use serde::{Deserialize, Serialize};
+
+use crate::link::{LinkError, WorldGone, WorldWatch};
+use crate::options::LinkArgs;
+
+/// How often the bridge asks which of its robots' processes are gone (a listing of the
+/// domain's nodes).
+const DEPARTURES_EVERY: Duration = Duration::from_millis(200);
+
+/// The longest one wait sleeps.
+const LONGEST_WAIT: Duration = Duration::from_millis(200);
+
+/// Once the world has said stop: how long the robots have to leave before the bridge ends
+/// anyway.
+const STOP_GRACE: Duration = Duration::from_secs(10);
+
+/// The ipc domain of the robots `first..=last` behind a bridge, unless one is given.
+pub fn default_domain(robots: &RangeInclusive<u32>) -> String {
+    format!("bridge-{}-{}", robots.start(), robots.end())
+}
+
+/// Why a bridge ended before its run did.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// A side would not open.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// A publisher or subscription would not open.
+    #[error("cannot open {what}: {source}")]
+    Open {
+        /// On which side, for what.
+        what: String,
+        /// Why.
+        source: OpenError,
+    },
+    /// Forwarding failed.
+    #[error("cannot forward: {0}")]
+    Send(#[from] SendError),
+    /// Reading a side failed.
+    #[error("cannot receive: {0}")]
+    Receive(#[from] ReceiveError),
+    /// Waiting failed.
+    #[error("cannot wait: {0}")]
+    Wait(WaitError),
+    /// The world's process is gone (zenoh saw its session end).
+    #[error("the world is gone")]
+    WorldDeparted,
+    /// The world was silent beyond patience.
+    #[error(transparent)]
+    WorldGone(#[from] WorldGone),
+}
+
+/// Messages and bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Flow {
+    /// Payloads.
+    pub messages: u64,
+    /// Their bytes.
+    pub bytes: u64,
+}
+
+/// Counts a payload of `bytes` of `kind` (without a new key's allocation on every message).
+fn tally(flows: &mut BTreeMap<String, Flow>, kind: &str, bytes: usize) {
+    let flow = match flows.get_mut(kind) {
+        Some(flow) => flow,
+        None => flows.entry(kind.to_string()).or_default(),
+    };
+    flow.messages += 1;
+    flow.bytes += bytes as u64;
+}
+
+/// What went through a bridge.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Traffic {
+    /// Its robots.
+    pub robots: [u32; 2],
+    /// Ticks of the run it saw Sense of (the last one's tick).
+    pub ticks: u64,
+    /// Received from zenoh and forwarded to the host's robots, by kind (as received: a
+    /// tick's Senses are one ipc sample, and count here once per robot).
+    pub to_robots: BTreeMap<String, Flow>,
+    /// Received from the host's robots and forwarded to zenoh, by kind.
+    pub from_robots: BTreeMap<String, Flow>,
+    /// Payloads refused.
+    pub rejected: u64,
+    /// Why it ended: `stopped` (the world said so), `interrupted`.
+    pub ending: String,
+}
+
+impl Traffic {
+    /// Both directions' bytes, per tick seen.
+    pub fn bytes_per_tick(&self) -> f64 {
+        let bytes: u64 = self.to_robots.values().chain(self.from_robots.values()).map(|flow| flow.bytes).sum();
+        bytes as f64 / self.ticks.max(1) as f64
+    }
+}
+
+/// Checks a payload from zenoh, which the transport vouches came from `vouched` (the sender
+/// its key names): its header must be of this run and name that sender, one that may send
+/// `kind`. Returns the header.
+pub fn admit_from_wide(
+    payload: &[u8],
+    vouched: Option<Peer>,
+    kind: MessageKind,
+    accept: &Acceptance,
+) -> Result<Header, DecodeError> {
+    let header = codec::read_header(payload, accept)?;
+    let claimed = header.sender;
+    if let Some(vouched) = vouched
+        && vouched != claimed
+    {
+        return Err(DecodeError::Impostor { kind, claimed, vouched });
+    }
+    let robot = match claimed {
+        Peer::Robot(id) => Some(id),
+        _ => None,
+    };
+    if !route(kind).senders.allow(claimed, robot) {
+        return Err(DecodeError::WrongSender { kind, sender: claimed });
+    }
+    Ok(header)
+}
+
+/// What to do with a payload one of the host's robots sent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FromHost {
+    /// Forward it: robot `robot`'s, one of this bridge's.
+    Forward {
+        /// The robot.
+        robot: u32,
+        /// Its header.
+        header: Header,
+    },
+    /// A State of a robot elsewhere, which the bridge itself put here (the direct medium):
+    /// not news to zenoh.
+    Echo,
+}
+
+/// Checks a payload of `kind` from the host's shared memory: it must be of this run and
+/// name one of `robots` as its sender; a State of another robot is the bridge's own echo.
+pub fn admit_from_host(
+    payload: &[u8],
+    kind: MessageKind,
+    robots: &RangeInclusive<u32>,
+    accept: &Acceptance,
+) -> Result<FromHost, DecodeError> {
+    let header = codec::read_header(payload, accept)?;
+    debug_assert_eq!(route(kind).senders, Senders::OwnRobot);
+    match header.sender {
+        Peer::Robot(robot) if robots.contains(&robot) => Ok(FromHost::Forward { robot, header }),
+        Peer::Robot(_) if kind == MessageKind::State => Ok(FromHost::Echo),
+        sender => Err(DecodeError::WrongSender { kind, sender }),
+    }
+}
+
+/// The zenoh side: one session for the host.
+struct Wide {
+    endpoint: proto::zenoh::Endpoint,
+    /// Setup, Frame (relay) and Control, each with the kind it carries.
+    world: Vec<(MessageKind, SubscriberId)>,
+    /// Each robot's Sense, in id order.
+    senses: Vec<(u32, SubscriberId)>,
+    /// The direct medium: every robot's States.
+    states: Option<SubscriberId>,
+    publishers: HashMap<Topic, PublisherId>,
+}
+
+/// The host's side: the robots' ipc domain, where the bridge is the world.
+struct Local {
+    endpoint: proto::ipc::Endpoint,
+    /// Publishers of the kinds in [`Wide::world`], by kind.
+    world: HashMap<MessageKind, PublisherId>,
+    senses: PublisherId,
+    /// The direct medium: the States of robots elsewhere, per robot.
+    states: HashMap<u32, PublisherId>,
+    /// The robots' States, Commands and Readys.
+    from_robots: Vec<(MessageKind, SubscriberId)>,
+}
+
+/// A running bridge.
+struct Bridge {
+    robots: RangeInclusive<u32>,
+    run_robots: usize,
+    accept: Acceptance,
+    wide: Wide,
+    local: Local,
+    rejections: Rejections,
+    traffic: Traffic,
+    /// Robots whose process is alive on the host, as far as the bridge has seen (their
+    /// liveliness tokens are declared).
+    alive: BTreeSet<u32>,
+    /// When the world said stop.
+    stopped: Option<Instant>,
+    /// Scratch: each robot's Senses drained, oldest first.
+    senses: Vec<VecDeque<Vec<u8>>>,
+}
+
+/// Runs the bridge of `robots` of the run `link` names: zenoh as `link` says, the robots'
+/// ipc domain `domain` (or [`default_domain`]). Calls `ready` once both sides are open (the
+/// robots may start then). Returns what went through once the world has said stop and the
+/// robots have left, or on Ctrl-C.
+pub fn run(
+    robots: RangeInclusive<u32>,
+    domain: Option<&str>,
+    link: &LinkArgs,
+    sizing: Sizing,
+    ready: impl FnOnce(),
+) -> Result<Traffic, BridgeError> {
+    let run = link.run().map_err(LinkError::from)?;
+    crate::launch::catch_interrupts();
+    let mut bridge = Bridge::open(&run, robots, domain, link, sizing)?;
+    ready();
+    bridge.forward(link.world_silence())
+}
+
+fn open_error(what: impl Into<String>) -> impl FnOnce(OpenError) -> BridgeError {
+    let what = what.into();
+    move |source| BridgeError::Open { what, source }
+}
+
+impl Bridge {
+    fn open(
+        run: &RunId,
+        robots: RangeInclusive<u32>,
+        domain: Option<&str>,
+        link: &LinkArgs,
+        sizing: Sizing,
+    ) -> Result<Bridge, BridgeError> {
+        let peer = Peer::Bridge {
+            first: *robots.start(),
+            last: *robots.end(),
+        };
+        // zenoh first: its subscriptions are in place before the robots can say anything.
+        let mut endpoint = crate::zenoh_link::endpoint(link, run, peer, sizing)?;
+        let subscribe = |endpoint: &mut proto::zenoh::Endpoint, subscription| {
+            endpoint
+                .subscribe(subscription)
+                .map_err(open_error(format!("zenoh {subscription:?}")))
+        };
+        let mut world_kinds = vec![MessageKind::Setup, MessageKind::Control];
+        if !sizing.direct {
+            world_kinds.insert(1, MessageKind::Frame);
+        }
+        let mut world = Vec::new();
+        for &kind in &world_kinds {
+            let subscription = match kind {
+                MessageKind::Setup => Subscription::Setup,
+                MessageKind::Frame => Subscription::Frame,
+                _ => Subscription::Control,
+            };
+            world.push((kind, subscribe(&mut endpoint, subscription)?));
+        }
+        let senses = robots
+            .clone()
+            .map(|robot| Ok((robot, subscribe(&mut endpoint, Subscription::Sense(robot))?)))
+            .collect::<Result<Vec<_>, BridgeError>>()?;
+        let states = if sizing.direct {
+            Some(subscribe(&mut endpoint, Subscription::States)?)
+        } else {
+            None
+        };
+        let wide = Wide {
+            endpoint,
+            world,
+            senses,
+            states,
+            publishers: HashMap::new(),
+        };
+
+        let domain = domain.map_or_else(|| default_domain(&robots), str::to_string);
+        let mut endpoint = proto::ipc::connect_in(run, &domain, Peer::World, sizing).map_err(|source| {
+            LinkError::Connect {
+                peer: Peer::World,
+                source,
+            }
+        })?;
+        let mut local_world = HashMap::new();
+        for &kind in &world_kinds {
+            let topic = Topic::of(kind, 0);
+            local_world.insert(
+                kind,
+                endpoint.advertise(topic).map_err(open_error(format!("ipc {topic:?}")))?,
+            );
+        }
+        let senses_out = endpoint
+            .advertise(Topic::Senses)
+            .map_err(open_error("ipc Senses"))?;
+        let mut from_robots = Vec::new();
+        for (kind, subscription) in [
+            (MessageKind::State, Subscription::States),
+            (MessageKind::Command, Subscription::Commands),
+            (MessageKind::Ready, Subscription::Readys),
+        ] {
+            from_robots.push((
+                kind,
+                endpoint
+                    .subscribe(subscription)
+                    .map_err(open_error(format!("ipc {subscription:?}")))?,
+            ));
+        }
+        let local = Local {
+            endpoint,
+            world: local_world,
+            senses: senses_out,
+            states: HashMap::new(),
+            from_robots,
+        };
+        let count = robots.clone().count();
+        Ok(Bridge {
+            traffic: Traffic {
+                robots: [*robots.start(), *robots.end()],
+                ..Traffic::default()
+            },
+            robots,
+            run_robots: sizing.robots,
+            accept: Acceptance::new(run),
+            wide,
+            local,
+            rejections: Rejections::default(),
+            alive: BTreeSet::new(),
+            stopped: None,
+            senses: vec![VecDeque::new(); count],
+        })
+    }
+
+    /// The loop: wait on both sides at once, forward what came, watch who left.
+    fn forward(&mut self, world_silence: Duration) -> Result<Traffic, BridgeError> {
+        let arrivals = self
+            .wide
+            .endpoint
+            .arrival_descriptor()
+            .map_err(open_error("zenoh's arrival descriptor"))?;
+        let mut world_watch = WorldWatch::new(world_silence);
+        let mut departures_asked = Instant::now();
+        loop {
+            let sleep = self
+                .wide
+                .endpoint
+                .prepare_wait()
+                .map_or(LONGEST_WAIT, |due| due.min(LONGEST_WAIT));
+            match self.local.endpoint.wait_on(sleep, Some(arrivals)) {
+                Ok(()) => {}
+                Err(WaitError::Interrupted) => return Ok(self.ending("interrupted")),
+                Err(error) => return Err(BridgeError::Wait(error)),
+            }
+            let spoke = self.to_robots()?;
+            self.from_robots()?;
+            if departures_asked.elapsed() >= DEPARTURES_EVERY || self.stopped.is_some() {
+                departures_asked = Instant::now();
+                if self.departures()? {
+                    return match self.stopped {
+                        Some(_) => Ok(self.ending("stopped")),
+                        None => Err(BridgeError::WorldDeparted),
+                    };
+                }
+            }
+            if let Some(stopped) = self.stopped {
+                if self.alive.is_empty() || stopped.elapsed() >= STOP_GRACE {
+                    return Ok(self.ending("stopped"));
+                }
+            } else {
+                world_watch.silent_too_long(spoke, self.traffic.ticks > 0).map_or(Ok(()), Err)?;
+            }
+        }
+    }
+
+    fn ending(&mut self, ending: &'static str) -> Traffic {
+        self.traffic.ending = ending.to_string();
+        self.traffic.rejected = self.rejections.total();
+        self.traffic.clone()
+    }
+
+    /// Forwards what came from zenoh; returns whether the world said anything.
+    fn to_robots(&mut self) -> Result<bool, BridgeError> {
+        let Bridge {
+            robots,
+            wide,
+            local,
+            accept,
+            rejections,
+            traffic,
+            stopped,
+            senses,
+            run_robots,
+            ..
+        } = self;
+        let mut spoke = false;
+        let mut failed = None;
+
+        // The Senses first: in a tick the Frame (and a Control) follow them.
+        let mut any_sense = false;
+        for (index, &(robot, subscriber)) in wide.senses.iter().enumerate() {
+            wide.endpoint.drain_vouched(subscriber, &mut |vouched, payload| {
+                match admit_from_wide(payload, vouched, MessageKind::Sense, accept) {
+                    Ok(header) => {
+                        traffic.ticks = traffic.ticks.max(header.tick);
+                        tally(&mut traffic.to_robots, "sense", payload.len());
+                        senses[index].push_back(payload.to_vec());
+                        any_sense = true;
+                    }
+                    Err(error) => rejections.count(&format!("sense/{robot}"), &error),
+                }
+            })?;
+        }
+        if any_sense {
+            spoke = true;
+            // One sample per round of the robots' oldest Senses (one round a tick, unless the
+            // bridge fell behind).
+            while senses.iter().any(|queue| !queue.is_empty()) {
+                let mut batch = BatchBuilder::new(*run_robots);
+                for (index, &(robot, _)) in wide.senses.iter().enumerate() {
+                    if let Some(record) = senses[index].pop_front()
+                        && !batch.push(robot, &record)
+                    {
+                        rejections.count("sense", &DecodeError::UnknownId {
+                            what: "robot",
+                            id: robot,
+                            roster: *run_robots as u32,
+                        });
+                    }
+                }
+                local.endpoint.publish(local.senses, &batch.to_bytes())?;
+            }
+        }
+
+        for &(kind, subscriber) in &wide.world {
+            let publisher = local.world[&kind];
+            wide.endpoint.drain_vouched(subscriber, &mut |vouched, payload| {
+                if failed.is_some() {
+                    return;
+                }
+                if let Err(error) = admit_from_wide(payload, vouched, kind, accept) {
+                    rejections.count(kind.name(), &error);
+                    return;
+                }
+                if kind == MessageKind::Control
+                    && let Ok(envelope) = codec::decode_kind(payload, accept, kind)
+                    && let Message::Control(control) = &envelope.message
+                    && control.kind == ControlKind::Stop
+                    && envelope.header.sender == Peer::World
+                {
+                    stopped.get_or_insert_with(Instant::now);
+                }
+                spoke |= vouched == Some(Peer::World);
+                tally(&mut traffic.to_robots, kind.name(), payload.len());
+                if let Err(error) = local.endpoint.publish(publisher, payload) {
+                    failed = Some(error);
+                }
+            })?;
+        }
+
+        if let Some(subscriber) = wide.states {
+            wide.endpoint.drain_vouched(subscriber, &mut |vouched, payload| {
+                if failed.is_some() {
+                    return;
+                }
+                let robot = match admit_from_wide(payload, vouched, MessageKind::State, accept) {
+                    Ok(Header {
+                        sender: Peer::Robot(robot),
+                        ..
+                    }) => robot,
+                    Ok(_) => return,
+                    Err(error) => {
+                        rejections.count("state", &error);
+                        return;
+                    }
+                };
+                // This host's own, as zenoh hands a session what it put itself.
+                if robots.contains(&robot) {
+                    return;
+                }
+                let publisher = match local.states.get(&robot) {
+                    Some(&publisher) => publisher,
+                    None => match local.endpoint.advertise_forwarded(Topic::State(robot)) {
+                        Ok(publisher) => *local.states.entry(robot).or_insert(publisher),
+                        Err(error) => {
+                            tracing::warn!("bridge: cannot forward robot {robot}'s States: {error}");
+                            return;
+                        }
+                    },
+                };
+                tally(&mut traffic.to_robots, "state", payload.len());
+                if let Err(error) = local.endpoint.publish(publisher, payload) {
+                    failed = Some(error);
+                }
+            })?;
+        }
+        match failed {
+            Some(error) => Err(error.into()),
+            None => Ok(spoke),
+        }
+    }
+
+    /// Forwards what the host's robots sent; declares alive each robot heard from.
+    fn from_robots(&mut self) -> Result<(), BridgeError> {
+        let Bridge {
+            robots,
+            wide,
+            local,
+            accept,
+            rejections,
+            traffic,
+            alive,
+            ..
+        } = self;
+        let mut failed: Option<BridgeError> = None;
+        for &(kind, subscriber) in &local.from_robots {
+            local.endpoint.drain(subscriber, &mut |payload| {
+                if failed.is_some() {
+                    return;
+                }
+                let robot = match admit_from_host(payload, kind, robots, accept) {
+                    Ok(FromHost::Forward { robot, .. }) => robot,
+                    Ok(FromHost::Echo) => return,
+                    Err(error) => {
+                        rejections.count(kind.name(), &error);
+                        return;
+                    }
+                };
+                if alive.insert(robot)
+                    && let Err(error) = wide.endpoint.robot_alive(robot)
+                {
+                    tracing::warn!("bridge: cannot declare robot {robot} alive: {error}");
+                }
+                let topic = Topic::of(kind, robot);
+                let publisher = match wide.publishers.get(&topic) {
+                    Some(&publisher) => publisher,
+                    None => match wide.endpoint.advertise(topic) {
+                        Ok(publisher) => *wide.publishers.entry(topic).or_insert(publisher),
+                        Err(source) => {
+                            failed = Some(BridgeError::Open {
+                                what: format!("zenoh {topic:?}"),
+                                source,
+                            });
+                            return;
+                        }
+                    },
+                };
+                tally(&mut traffic.from_robots, kind.name(), payload.len());
+                if let Err(error) = wide.endpoint.publish(publisher, payload) {
+                    failed = Some(error.into());
+                }
+            })?;
+        }
+        failed.map_or(Ok(()), Err)
+    }
+
+    /// Robots whose process left the host lose their token; returns whether the world left.
+    fn departures(&mut self) -> Result<bool, BridgeError> {
+        match self.local.endpoint.departed() {
+            Ok(peers) => {
+                for peer in peers {
+                    if let Peer::Robot(robot) = peer
+                        && self.alive.remove(&robot)
+                    {
+                        self.wide.endpoint.robot_departed(robot);
+                    }
+                }
+            }
+            Err(WaitError::Interrupted) => return Err(BridgeError::Wait(WaitError::Interrupted)),
+            Err(error) => tracing::debug!("bridge: cannot tell which robots are gone yet: {error}"),
+        }
+        let wide_gone = self.wide.endpoint.departed().map_err(BridgeError::Wait)?;
+        Ok(wide_gone.contains(&Peer::World))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proto::message::{Frame, PROTOCOL_VERSION, Ready};
+
+    fn payload(run: &RunId, sender: Peer, message: &Message) -> Vec<u8> {
+        let header = Header {
+            version: PROTOCOL_VERSION,
+            run: run.token(),
+            tick: 7,
+            sender,
+            incarnation: 1,
+        };
+        codec::encode(header, message).unwrap()
+    }
+
+    fn ready() -> Message {
+        Message::Ready(Ready { robot: 3 })
+    }
+
+    #[test]
+    fn a_bridge_forwards_only_its_own_robots() {
+        let run = RunId::new("bridge-test").unwrap();
+        let accept = Acceptance::new(&run);
+        let robots = 0..=7;
+        let from = |sender, kind| admit_from_host(&payload(&run, sender, &ready()), kind, &robots, &accept);
+        assert!(matches!(
+            from(Peer::Robot(3), MessageKind::Command),
+            Ok(FromHost::Forward { robot: 3, .. })
+        ));
+        assert!(matches!(
+            from(Peer::Robot(9), MessageKind::Command),
+            Err(DecodeError::WrongSender { .. })
+        ));
+        assert_eq!(from(Peer::Robot(9), MessageKind::State), Ok(FromHost::Echo));
+        assert!(matches!(
+            from(Peer::World, MessageKind::Ready),
+            Err(DecodeError::WrongSender { .. })
+        ));
+        let bridge = Peer::Bridge { first: 0, last: 7 };
+        assert!(matches!(
+            from(bridge, MessageKind::Command),
+            Err(DecodeError::WrongSender { .. })
+        ));
+        let other_run = RunId::new("another").unwrap();
+        assert!(matches!(
+            admit_from_host(&payload(&other_run, Peer::Robot(3), &ready()), MessageKind::Command, &robots, &accept),
+            Err(DecodeError::WrongRun { .. })
+        ));
+        assert!(admit_from_host(b"\x01\x02", MessageKind::Command, &robots, &accept).is_err());
+    }
+
+    #[test]
+    fn a_bridge_refuses_from_zenoh_what_names_another_sender_than_its_key() {
+        let run = RunId::new("bridge-test").unwrap();
+        let accept = Acceptance::new(&run);
+        let frame = Message::Frame(Frame { broadcasts: Vec::new() });
+        let world = payload(&run, Peer::World, &frame);
+        assert!(admit_from_wide(&world, Some(Peer::World), MessageKind::Frame, &accept).is_ok());
+        // A robot's payload naming the world, on a key of the world's: zenoh's access control
+        // keeps the key the world's; the header must agree with it.
+        let forged = payload(&run, Peer::Robot(2), &frame);
+        assert!(matches!(
+            admit_from_wide(&forged, Some(Peer::World), MessageKind::Frame, &accept),
+            Err(DecodeError::Impostor { .. })
+        ));
+        // The key a robot's, the header the world's: refused too.
+        assert!(matches!(
+            admit_from_wide(&world, Some(Peer::Robot(2)), MessageKind::State, &accept),
+            Err(DecodeError::Impostor { .. })
+        ));
+        // No sender vouched for: the kind's own rule still holds.
+        assert!(matches!(
+            admit_from_wide(&forged, None, MessageKind::Frame, &accept),
+            Err(DecodeError::WrongSender { .. })
+        ));
+    }
+}
