@@ -231,7 +231,13 @@ impl BridgeCommand {
                 let _ = out.flush();
             };
             let domain = link.ipc_domain.clone();
-            Ok(crate::roles::bridge::run(robots, domain.as_deref(), &link, self.sizing.sizing(), ready)?)
+            Ok(crate::roles::bridge::run(
+                robots,
+                domain.as_deref(),
+                &link,
+                self.sizing.sizing(),
+                ready,
+            )?)
         })();
         match result {
             Ok(traffic) => {

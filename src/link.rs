@@ -118,7 +118,7 @@ pub fn connect_transport(
             None => proto::ipc::connect(run, peer, sizing),
         }
         .map(|endpoint| Box::new(endpoint) as Box<dyn Transport>)
-            .map_err(|source| LinkError::Connect { peer, source }),
+        .map_err(|source| LinkError::Connect { peer, source }),
         TransportKind::Zenoh => crate::zenoh_link::connect(args, run, peer, sizing),
     }
 }

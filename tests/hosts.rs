@@ -1,6 +1,7 @@
 //! Runs over several hosts (network namespaces joined by a bridge, `util::hosts`), over zenoh
 //! TCP as the README's multi-machine commands start them: the observer on one host, the world
-//! and robots 0-7 on a second, robots 8-15 on a third.
+//! and robots 0-7 on a second, robots 8-15 on a third; each host's robots with a zenoh session
+//! each, or over ipc behind the host's `swarm bridge` (`swarm agents --bridge`).
 
 use std::path::Path;
 use std::process::Stdio;
@@ -14,6 +15,15 @@ const WORLD_PORT: u16 = 7447;
 /// How long the partition test cuts a host off.
 const CUT_MS: u64 = 3000;
 
+/// How a host's robots reach the world.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Robots {
+    /// A zenoh session each.
+    Sessions,
+    /// Over ipc, behind the host's bridge.
+    Bridged,
+}
+
 /// The roles of one run spread over three hosts, each in the background; the observer's
 /// trace and report go to `dir`.
 struct Spread {
@@ -25,7 +35,7 @@ struct Spread {
 /// Starts the run `run_id` of `scenario` with `args` over `hosts`: the observer on host 0, the
 /// world and robots 0-7 on host 1, robots 8-15 on host 2, each waiting for the one it
 /// connects to to listen.
-fn spread(hosts: &Hosts, run_id: &str, scenario: &str, args: &[&str], dir: &Path) -> Spread {
+fn spread(hosts: &Hosts, run_id: &str, scenario: &str, args: &[&str], dir: &Path, robots: Robots) -> Spread {
     let swarm = env!("CARGO_BIN_EXE_swarm");
     let log = |name: &str| std::fs::File::create(dir.join(name)).unwrap();
     let link = |listen: Option<String>, connect: Option<String>| {
@@ -70,13 +80,20 @@ fn spread(hosts: &Hosts, run_id: &str, scenario: &str, args: &[&str], dir: &Path
             .expect("the world starts"),
     );
     hosts.await_listener(1, WORLD_PORT, Duration::from_secs(30));
+    let direct = args.windows(2).any(|pair| pair == ["--medium", "direct"]);
     let agents = [(1, "0-7"), (2, "8-15")].map(|(host, ids)| {
+        let mut command = hosts.command(host, swarm);
+        command.args(["agents", "--ids", ids, "--robots", "16"]);
+        if robots == Robots::Bridged {
+            command.arg("--bridge");
+        }
+        if direct {
+            command.arg("--direct");
+        }
         Background(
-            hosts
-                .command(host, swarm)
-                .args(["agents", "--ids", ids, "--robots", "16"])
+            command
                 .args(link(None, Some(world_at.clone())))
-                .stdout(Stdio::null())
+                .stdout(log(&format!("agents-{ids}.out")))
                 .stderr(log(&format!("agents-{ids}.log")))
                 .spawn()
                 .expect("the agents start"),
@@ -147,12 +164,68 @@ fn three_hosts_in_lockstep_give_the_local_ipc_trace() {
     let local = run("hosts-local", "circle", &args);
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let dir = scratch("hosts-three");
-    let roles = spread(&hosts, &run_id("hosts-three"), "circle", &args, &dir);
+    let roles = spread(&hosts, &run_id("hosts-three"), "circle", &args, &dir, Robots::Sessions);
     roles.finish(&dir, Duration::from_secs(120));
     if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
         panic!("three hosts and the local run differ at {parted}");
     }
     assert_eq!(report(&dir)["lost"], 0);
+}
+
+/// As above with each host's robots behind its bridge, on both media: in lockstep the trace is
+/// still the local ipc run's to the bit (in the direct medium the bridges carry each other's
+/// robots' States).
+#[test]
+fn three_hosts_with_bridges_in_lockstep_give_the_local_ipc_trace() {
+    let Some(hosts) = Hosts::new(3) else { return };
+    for medium in ["relay", "direct"] {
+        let args = [
+            "--algorithm",
+            "orca-fl",
+            "--max-steps",
+            "60",
+            "--seed",
+            "4",
+            "--medium",
+            medium,
+        ];
+        let local = run(&format!("bridged-local-{medium}"), "circle", &args);
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let name = format!("bridged-three-{medium}");
+        let dir = scratch(&name);
+        let roles = spread(&hosts, &run_id(&name), "circle", &args, &dir, Robots::Bridged);
+        roles.finish(&dir, Duration::from_secs(120));
+        if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
+            panic!("{medium}: three bridged hosts and the local run differ at {parted}");
+        }
+        assert_eq!(report(&dir)["lost"], 0);
+        assert_bridge_traffic(&dir, medium == "direct");
+    }
+}
+
+/// What each host's bridge reported (its last line of output, in its agents' log): its robots'
+/// traffic both ways, nothing refused; in the direct medium, the other host's States too.
+fn assert_bridge_traffic(dir: &Path, direct: bool) {
+    for ids in ["0-7", "8-15"] {
+        let log = std::fs::read_to_string(dir.join(format!("agents-{ids}.out"))).unwrap();
+        let traffic: serde_json::Value = log
+            .lines()
+            .rev()
+            .find_map(|line| serde_json::from_str(line).ok())
+            .unwrap_or_else(|| panic!("bridge {ids} reported nothing: {log}"));
+        assert_eq!(traffic["rejected"], 0, "{traffic}");
+        assert_eq!(traffic["ending"], "stopped", "{traffic}");
+        let kinds = |way: &str| -> Vec<String> { traffic[way].as_object().unwrap().keys().cloned().collect() };
+        let mut to_robots = vec!["control", "sense", "setup"];
+        to_robots.push(if direct { "state" } else { "frame" });
+        to_robots.sort();
+        assert_eq!(kinds("to_robots"), to_robots, "{traffic}");
+        assert_eq!(kinds("from_robots"), ["command", "ready", "state"], "{traffic}");
+        // A Sense for each of its 8 robots a tick, and no other robot's.
+        let senses = traffic["to_robots"]["sense"]["messages"].as_u64().unwrap();
+        let ticks = traffic["ticks"].as_u64().unwrap();
+        assert_eq!(senses, 8 * ticks, "{traffic}");
+    }
 }
 
 /// A host cut off for 3 s in lockstep: the ticks wait for its robots (the world waits up to
@@ -165,7 +238,14 @@ fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
     let local = run("partition-local", "circle", &args);
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let dir = scratch("partition-three");
-    let mut roles = spread(&hosts, &run_id("partition-three"), "circle", &args, &dir);
+    let mut roles = spread(
+        &hosts,
+        &run_id("partition-three"),
+        "circle",
+        &args,
+        &dir,
+        Robots::Sessions,
+    );
     roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
     roles.finish(&dir, Duration::from_secs(120));
     let report = report(&dir);
@@ -173,6 +253,32 @@ fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
     assert_eq!(report["steps"], crate::util::report(&local.1)["steps"], "{report}");
     if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
         panic!("the cut-off run and the local run differ at {parted}");
+    }
+}
+
+/// As above with each host's robots behind its bridge: the bridge's zenoh session rides out
+/// the cut as the robots' own sessions do.
+#[test]
+fn a_bridged_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
+    let Some(hosts) = Hosts::new(3) else { return };
+    let args = ["--algorithm", "orca-fl", "--max-steps", "300", "--seed", "4"];
+    let local = run("bridged-partition-local", "circle", &args);
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let dir = scratch("bridged-partition-three");
+    let mut roles = spread(
+        &hosts,
+        &run_id("bridged-partition-three"),
+        "circle",
+        &args,
+        &dir,
+        Robots::Bridged,
+    );
+    roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
+    roles.finish(&dir, Duration::from_secs(120));
+    let report = report(&dir);
+    assert_eq!(report["lost"], 0, "{report}");
+    if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
+        panic!("the cut-off bridged run and the local run differ at {parted}");
     }
 }
 
@@ -212,7 +318,7 @@ fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
     for cut in [false, true] {
         let name = if cut { "late-cut" } else { "late-uncut" };
         let dir = scratch(name);
-        let mut roles = spread(&hosts, &run_id(name), "circle", &args, &dir);
+        let mut roles = spread(&hosts, &run_id(name), "circle", &args, &dir, Robots::Sessions);
         if cut {
             roles.cut_off(&hosts, 2, Duration::from_millis(300), &dir);
         }
@@ -252,7 +358,7 @@ fn robots_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() {
         "--max-steps",
         "600",
     ];
-    let mut roles = spread(&hosts, &run_id("rejoin-three"), "circle", &args, &dir);
+    let mut roles = spread(&hosts, &run_id("rejoin-three"), "circle", &args, &dir, Robots::Sessions);
     roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
     roles.finish(&dir, Duration::from_secs(120));
     let report = report(&dir);
@@ -269,5 +375,41 @@ fn robots_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() {
         "the run did not end with every robot arrived: {report}"
     );
     // No collision with a robot while it was lost and stopped.
+    assert_eq!(report["collision_causes"]["lost"], 0, "{report}");
+}
+
+/// As above with each host's robots behind its bridge: the world loses robots 8-15 by their
+/// silence (their bridge's session, and its tokens for them, live on through the cut), and
+/// when the link returns they rejoin through the bridge and arrive.
+#[test]
+fn robots_behind_a_bridge_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() {
+    let Some(hosts) = Hosts::new(3) else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let dir = scratch("bridged-rejoin-three");
+    let args = [
+        "--algorithm",
+        "orca-fl",
+        "--clock",
+        "realtime",
+        "--speed",
+        "2",
+        "--max-steps",
+        "600",
+    ];
+    let mut roles = spread(
+        &hosts,
+        &run_id("bridged-rejoin-three"),
+        "circle",
+        &args,
+        &dir,
+        Robots::Bridged,
+    );
+    roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
+    roles.finish(&dir, Duration::from_secs(120));
+    let report = report(&dir);
+    let lost = report["lost"].as_u64().unwrap();
+    assert!(lost >= 8, "robots 8-15 were not lost: {report}");
+    assert_eq!(report["rejoined"].as_u64(), Some(lost), "{report}");
+    assert_eq!(report["arrived"], 16, "{report}");
     assert_eq!(report["collision_causes"]["lost"], 0, "{report}");
 }

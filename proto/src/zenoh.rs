@@ -134,6 +134,7 @@
 //! arrives.
 
 use std::collections::{HashMap, VecDeque};
+use std::ops::RangeInclusive;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -161,6 +162,9 @@ const BACKEND: &str = "zenoh";
 
 /// The first chunk of every key.
 const ROOT: &str = "orca-swarm";
+
+/// The first chunk after the run of a batch's key (`batch/<kind>/<first>-<last>`).
+const BATCH: &str = "batch";
 
 /// zenoh's link lease: a peer that sends nothing (not even a keep-alive) for this long is
 /// dropped, and with it its liveliness token.
@@ -234,20 +238,22 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
             .declare_subscriber(format!("{prefix}alive/**"))
             .history(true)
             .callback(move |sample: Sample| {
-                if sample.kind() != SampleKind::Delete {
-                    return;
-                }
-                let gone = sample
+                let token = sample
                     .key_expr()
                     .as_str()
                     .strip_prefix(&*prefix)
                     .and_then(|rest| rest.strip_prefix("alive/"))
                     .and_then(|rest| rest.rsplit_once('/'))
                     .and_then(|(peer, _process)| parse_peer(peer));
-                match gone {
-                    Some(gone) if gone != peer => inbox.depart(gone),
-                    Some(_) => {}
-                    None => tracing::debug!("zenoh: a liveliness token {} of no known peer", sample.key_expr()),
+                let Some(token) = token else {
+                    tracing::debug!("zenoh: a liveliness token {} of no known peer", sample.key_expr());
+                    return;
+                };
+                if let Peer::Bridge { first, last } = token {
+                    inbox.bridge(first..=last, sample.kind() == SampleKind::Put);
+                }
+                if sample.kind() == SampleKind::Delete && token != peer {
+                    inbox.depart(token);
                 }
             })
             .wait()
@@ -274,6 +280,10 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
         retained_setup: Arc::new(Mutex::new(None)),
         unanswered_setup: Vec::new(),
         subscribers: HashMap::new(),
+        batch_subscribers: HashMap::new(),
+        sense_batches: None,
+        sense_batch_publishers: HashMap::new(),
+        batch_publishers: HashMap::new(),
         publishers: Vec::new(),
         inbox,
         prefix,
@@ -299,6 +309,14 @@ pub struct Endpoint {
     unanswered_setup: Vec<SetupAsk>,
     /// By queue ([`SubscriberId`]).
     subscribers: HashMap<usize, Subscriber<()>>,
+    /// By queue: the subscriber of the batches of that subscription's kind.
+    batch_subscribers: HashMap<usize, Subscriber<()>>,
+    /// A bridge's: the subscriber of its robots' Senses in one batch a tick.
+    sense_batches: Option<Subscriber<()>>,
+    /// The world's: the publisher of each bridge's Senses, by its robots.
+    sense_batch_publishers: HashMap<(u32, u32), Publisher<'static>>,
+    /// A bridge's: its batch publisher of each kind.
+    batch_publishers: HashMap<MessageKind, Publisher<'static>>,
     publishers: Vec<Outlet>,
     inbox: Arc<Inbox>,
     /// `orca-swarm/<run>/`.
@@ -412,6 +430,87 @@ impl Endpoint {
         }
     }
 
+    /// Subscribes the batches a subscription receives too: for every robot's States, Commands
+    /// or Readys the bridges' batches of them; for a bridge's Sense of one of its robots, the
+    /// world's batch of its robots' Senses (declared at the first).
+    fn subscribe_batches(&mut self, subscription: Subscription, queue: usize) -> Result<(), OpenError> {
+        let prefix = Arc::clone(&self.prefix);
+        let inbox = Arc::clone(&self.inbox);
+        let declare = |key: String, queue: Option<usize>| {
+            let on = key.clone();
+            self.session
+                .declare_subscriber(key.clone())
+                .callback(move |sample: Sample| {
+                    if sample.kind() == SampleKind::Put {
+                        let key = sample.key_expr().as_str();
+                        inbox.push_batch(&prefix, key, &sample.payload().to_bytes(), queue);
+                    }
+                })
+                .wait()
+                .map_err(|error| open_error(&format!("a subscriber on {on}"), error))
+        };
+        match (subscription, self.peer) {
+            (Subscription::States | Subscription::Commands | Subscription::Readys, _) => {
+                let key = format!("{}{BATCH}/{}/*", self.prefix, subscription.kind().name());
+                let subscriber = declare(key, Some(queue))?;
+                self.batch_subscribers.insert(queue, subscriber);
+            }
+            (Subscription::Sense(robot), Peer::Bridge { first, last }) if (first..=last).contains(&robot) => {
+                lock(&self.inbox.state).sense_queues.insert(robot, queue);
+                if self.sense_batches.is_none() {
+                    let key = batch_key(&self.prefix, MessageKind::Sense, &(first..=last));
+                    self.sense_batches = Some(declare(key, None)?);
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// A bridge: publishes a [`Batch`] of its robots' messages of `kind` (States, Commands,
+    /// Readys) as one sample on `batch/<kind>/<first>-<last>`, instead of one a robot: every
+    /// subscriber of that kind receives each record as its robot's own message. Records of
+    /// robots it does not speak for are dropped by the receivers.
+    pub fn publish_batch(&mut self, kind: MessageKind, batch: &[u8]) -> Result<(), SendError> {
+        let Peer::Bridge { first, last } = self.peer else {
+            return Err(SendError::Backend {
+                backend: BACKEND,
+                message: format!("{} publishes no batches", self.peer),
+            });
+        };
+        if route(kind).senders != Senders::OwnRobot {
+            return Err(SendError::Backend {
+                backend: BACKEND,
+                message: format!("a bridge sends no batch of {}", kind.name()),
+            });
+        }
+        if batch.len() > DEFAULT_MAX_PAYLOAD {
+            return Err(SendError::Oversized {
+                len: batch.len(),
+                max: DEFAULT_MAX_PAYLOAD,
+            });
+        }
+        let publisher = match self.batch_publishers.entry(kind) {
+            std::collections::hash_map::Entry::Occupied(entry) => entry.into_mut(),
+            std::collections::hash_map::Entry::Vacant(entry) => {
+                let key = batch_key(&self.prefix, kind, &(first..=last));
+                entry.insert(
+                    declare_publisher(&self.session, key).map_err(|error| SendError::Backend {
+                        backend: BACKEND,
+                        message: error.to_string(),
+                    })?,
+                )
+            }
+        };
+        publisher
+            .put(ZBytes::from(batch))
+            .wait()
+            .map_err(|error| SendError::Backend {
+                backend: BACKEND,
+                message: error.to_string(),
+            })
+    }
+
     /// Forgets the Setup subscriptions that have their Setup and asks again for the others
     /// that are due; returns when the next is due.
     fn ask_for_setup_again(&mut self) -> Option<Instant> {
@@ -520,6 +619,7 @@ impl Transport for Endpoint {
                 .wait()
                 .map_err(|error| open_error(&format!("a subscriber on {key}"), error))?
         };
+        self.subscribe_batches(subscription, queue)?;
         if subscription == Subscription::Setup {
             ask_for_setup(&self.session, &key, &deliver)
                 .map_err(|error| open_error(&format!("the Setup query on {key}"), error))?;
@@ -564,7 +664,37 @@ impl Transport for Endpoint {
             }
             Outlet::PerRobot { publishers } => {
                 let batch = Batch::open(payload)?;
+                // The robots behind a live bridge: one sample for them all.
+                let bridges = self.inbox.bridges();
+                for robots in &bridges {
+                    let mut part = crate::batch::BatchBuilder::new(batch.robots());
+                    let mut any = false;
+                    for robot in robots.clone() {
+                        if let Some(record) = batch.delivery(robot) {
+                            any |= part.push(robot, record);
+                        }
+                    }
+                    if !any {
+                        continue;
+                    }
+                    let publisher = match self.sense_batch_publishers.entry((*robots.start(), *robots.end())) {
+                        std::collections::hash_map::Entry::Occupied(entry) => entry.into_mut(),
+                        std::collections::hash_map::Entry::Vacant(entry) => {
+                            let key = batch_key(&self.prefix, MessageKind::Sense, robots);
+                            entry.insert(
+                                declare_publisher(&self.session, key).map_err(|error| SendError::Backend {
+                                    backend: BACKEND,
+                                    message: error.to_string(),
+                                })?,
+                            )
+                        }
+                    };
+                    put(publisher, &part.to_bytes())?;
+                }
                 for robot in 0..batch.robots() as u32 {
+                    if bridges.iter().any(|robots| robots.contains(&robot)) {
+                        continue;
+                    }
                     // As on every backend, a record that cannot be read reaches its robot
                     // empty, for the codec to reject; the others go out all the same.
                     let Some(record) = batch.delivery(robot) else { continue };
@@ -619,6 +749,11 @@ impl Transport for Endpoint {
             .remove(&subscriber.0)
             .ok_or(ReceiveError::UnknownSubscriber(subscriber))?;
         self.unanswered_setup.retain(|ask| ask.deliver.queue != subscriber.0);
+        if let Some(batches) = self.batch_subscribers.remove(&subscriber.0)
+            && let Err(error) = batches.undeclare().wait()
+        {
+            tracing::debug!("zenoh: cannot undeclare a batch subscriber: {error}");
+        }
         // The queue goes first: what the callback still delivers is dropped.
         self.inbox.close_queue(subscriber.0);
         if let Err(error) = declared.undeclare().wait() {
@@ -720,6 +855,10 @@ struct InboxState {
     overflowed: u64,
     /// Samples dropped because their key is not one of ours.
     strays: u64,
+    /// The bridges alive, each with its count of live tokens (one per process).
+    bridges: Vec<(RangeInclusive<u32>, u32)>,
+    /// A bridge's: the queue of each of its robots' Sense subscription.
+    sense_queues: HashMap<u32, usize>,
 }
 
 struct Queue {
@@ -736,6 +875,32 @@ fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
     mutex.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
+impl InboxState {
+    /// Queues a payload; returns whether it was (not on a closed queue, nor a repeated Setup).
+    fn queue(&mut self, queue: usize, sender: Sender, payload: &[u8]) -> bool {
+        let Some(queue) = self.queues.get_mut(queue).filter(|queue| !queue.closed) else {
+            return false;
+        };
+        if queue.subscription == Subscription::Setup {
+            if queue.last_setup.as_deref() == Some(payload) {
+                return false;
+            }
+            queue.last_setup = Some(payload.to_vec());
+        }
+        if queue.payloads.push(sender, payload.to_vec()) {
+            self.overflowed += 1;
+            if crate::codec::is_power_of_ten(self.overflowed) {
+                tracing::warn!(
+                    "zenoh: {} payloads dropped so far, their subscriber's queue full ({} per sender)",
+                    self.overflowed,
+                    self.limit
+                );
+            }
+        }
+        true
+    }
+}
+
 impl Inbox {
     fn new(limit: usize) -> Self {
         Self {
@@ -746,6 +911,8 @@ impl Inbox {
                 departure_unseen: false,
                 overflowed: 0,
                 strays: 0,
+                bridges: Vec::new(),
+                sense_queues: HashMap::new(),
             }),
             changed: Condvar::new(),
             arrivals: std::sync::OnceLock::new(),
@@ -761,6 +928,66 @@ impl Inbox {
             // SAFETY: writes 8 bytes from a live buffer to a descriptor this inbox owns. A
             // full counter (never, at 2^64 - 1) or any error leaves it readable: no wake lost.
             unsafe { libc::write(fd.as_raw_fd(), one.as_ptr().cast(), one.len()) };
+        }
+    }
+
+    /// A bridge's token came (`alive`) or went.
+    fn bridge(&self, robots: RangeInclusive<u32>, alive: bool) {
+        let mut state = lock(&self.state);
+        let bridges = &mut state.bridges;
+        match bridges.iter().position(|(known, _)| *known == robots) {
+            Some(index) if alive => bridges[index].1 += 1,
+            Some(index) => {
+                bridges[index].1 -= 1;
+                if bridges[index].1 == 0 {
+                    bridges.remove(index);
+                }
+            }
+            None if alive => bridges.push((robots, 1)),
+            None => {}
+        }
+    }
+
+    /// The robots' ranges of the bridges alive.
+    fn bridges(&self) -> Vec<RangeInclusive<u32>> {
+        lock(&self.state)
+            .bridges
+            .iter()
+            .map(|(robots, _)| robots.clone())
+            .collect()
+    }
+
+    /// Queues each record of a batch on `key` (`batch/<kind>/<first>-<last>`) as its robot's
+    /// message, vouched for as that robot's (the bridge the key names speaks for it) or, for
+    /// Senses, the world's; records of robots outside the key's range, an unreadable batch or
+    /// a key not of this run are strays.
+    /// `queue`: the queue of a subscription of every robot's messages (States, Commands,
+    /// Readys), or `None` for a bridge's Senses, each to its robot's queue.
+    fn push_batch(&self, prefix: &str, key: &str, payload: &[u8], queue: Option<usize>) {
+        let (Some((kind, robots)), Ok(batch)) = (parse_batch_key(prefix, key), Batch::open(payload)) else {
+            return self.stray(key);
+        };
+        let mut state = lock(&self.state);
+        let (mut queued, mut strays) = (false, 0);
+        for robot in 0..batch.robots() as u32 {
+            let Some(record) = batch.delivery(robot) else { continue };
+            let target = queue.or_else(|| state.sense_queues.get(&robot).copied());
+            let Some(target) = target.filter(|_| robots.contains(&robot)) else {
+                strays += 1;
+                continue;
+            };
+            let sender = match kind {
+                MessageKind::Sense => Peer::World,
+                _ => Peer::Robot(robot),
+            };
+            queued |= state.queue(target, (Topic::of(kind, robot), sender), record);
+        }
+        drop(state);
+        for _ in 0..strays {
+            self.stray(key);
+        }
+        if queued {
+            self.wake();
         }
     }
 
@@ -796,29 +1023,12 @@ impl Inbox {
     }
 
     fn push(&self, queue: usize, sender: Sender, payload: &[u8]) {
-        let mut guard = lock(&self.state);
-        let state = &mut *guard;
-        let Some(queue) = state.queues.get_mut(queue).filter(|queue| !queue.closed) else {
-            return;
-        };
-        if queue.subscription == Subscription::Setup {
-            if queue.last_setup.as_deref() == Some(payload) {
-                return;
-            }
-            queue.last_setup = Some(payload.to_vec());
+        let mut state = lock(&self.state);
+        let queued = state.queue(queue, sender, payload);
+        drop(state);
+        if queued {
+            self.wake();
         }
-        if queue.payloads.push(sender, payload.to_vec()) {
-            state.overflowed += 1;
-            if crate::codec::is_power_of_ten(state.overflowed) {
-                tracing::warn!(
-                    "zenoh: {} payloads dropped so far, their subscriber's queue full ({} per sender)",
-                    state.overflowed,
-                    state.limit
-                );
-            }
-        }
-        drop(guard);
-        self.wake();
     }
 
     fn close_queue(&self, queue: usize) {
@@ -929,6 +1139,23 @@ fn topic_key(prefix: &str, topic: Topic, peer: Peer) -> String {
 }
 
 /// The key robot `robot`'s Sense is published on.
+/// The key of a batch of `kind` for or of robots `robots` (see [`Endpoint::publish_batch`]).
+fn batch_key(prefix: &str, kind: MessageKind, robots: &RangeInclusive<u32>) -> String {
+    format!("{prefix}{BATCH}/{}/{}-{}", kind.name(), robots.start(), robots.end())
+}
+
+/// The kind and robots of a batch key: Senses from the world, or what a bridge may send.
+fn parse_batch_key(prefix: &str, key: &str) -> Option<(MessageKind, RangeInclusive<u32>)> {
+    let rest = key.strip_prefix(prefix)?.strip_prefix(BATCH)?.strip_prefix('/')?;
+    let (name, robots) = rest.split_once('/')?;
+    let kind = kind_named(name)?;
+    let Peer::Bridge { first, last } = parse_peer(&format!("bridge/{robots}"))? else {
+        return None;
+    };
+    let batched = kind == MessageKind::Sense || route(kind).senders == Senders::OwnRobot;
+    batched.then_some((kind, first..=last))
+}
+
 fn sense_key(prefix: &str, robot: u32) -> String {
     format!("{prefix}{}/{robot}", MessageKind::Sense.name())
 }

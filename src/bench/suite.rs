@@ -243,7 +243,12 @@ pub fn measure(plan: Plan, scratch: &Path, mut progress: impl FnMut(&str)) -> Re
     let fuzzy = fuzzy()?;
     let mut swarm = Vec::new();
     for row in plan.swarms() {
-        let SwarmRow { transport, agents, steps, .. } = row;
+        let SwarmRow {
+            transport,
+            agents,
+            steps,
+            ..
+        } = row;
         let floor = if row.bridge {
             None
         } else {
@@ -763,7 +768,11 @@ mod tests {
     fn the_quick_plan_is_the_small_swarms_of_both_transports() {
         let quick = Plan { quick: true }.swarms();
         assert!(quick.iter().all(|row| row.agents <= 100));
-        assert!(quick.iter().any(|row| row.transport == TransportKind::Zenoh && !row.bridge));
+        assert!(
+            quick
+                .iter()
+                .any(|row| row.transport == TransportKind::Zenoh && !row.bridge)
+        );
         assert!(quick.iter().any(|row| row.bridge));
     }
 }

@@ -18,7 +18,7 @@
 //! or a robot of another host, or another run, is refused and counted; the receivers check the
 //! whole as they always do. Its counters (messages and bytes each way, by kind) are its report.
 
-use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::ops::RangeInclusive;
 use std::time::{Duration, Instant};
 
@@ -120,9 +120,36 @@ pub struct Traffic {
 impl Traffic {
     /// Both directions' bytes, per tick seen.
     pub fn bytes_per_tick(&self) -> f64 {
-        let bytes: u64 = self.to_robots.values().chain(self.from_robots.values()).map(|flow| flow.bytes).sum();
+        let bytes: u64 = self
+            .to_robots
+            .values()
+            .chain(self.from_robots.values())
+            .map(|flow| flow.bytes)
+            .sum();
         bytes as f64 / self.ticks.max(1) as f64
     }
+}
+
+/// The batches that carry `records` (robot, payload) of a run of `robots` robots: each robot's
+/// first record in the first, its second in the second, and so on (a batch holds one record a
+/// robot, in increasing id). Takes the records.
+fn batches(records: &mut Vec<(u32, Vec<u8>)>, robots: usize) -> Vec<Vec<u8>> {
+    // Stable: each robot's records stay in the order they came.
+    records.sort_by_key(|(robot, _)| *robot);
+    let mut rounds: Vec<BatchBuilder> = Vec::new();
+    let mut previous = None;
+    let mut round = 0;
+    for (robot, payload) in records.drain(..) {
+        round = if previous == Some(robot) { round + 1 } else { 0 };
+        previous = Some(robot);
+        if rounds.len() <= round {
+            rounds.push(BatchBuilder::new(robots));
+        }
+        // Ids were checked against the bridge's robots, which are within the run.
+        let pushed = rounds[round].push(robot, &payload);
+        debug_assert!(pushed, "robot {robot} outside a batch of {robots}");
+    }
+    rounds.iter().map(BatchBuilder::to_bytes).collect()
 }
 
 /// Checks a payload from zenoh, which the transport vouches came from `vouched` (the sender
@@ -192,7 +219,6 @@ struct Wide {
     senses: Vec<(u32, SubscriberId)>,
     /// The direct medium: every robot's States.
     states: Option<SubscriberId>,
-    publishers: HashMap<Topic, PublisherId>,
 }
 
 /// The host's side: the robots' ipc domain, where the bridge is the world.
@@ -221,8 +247,8 @@ struct Bridge {
     alive: BTreeSet<u32>,
     /// When the world said stop.
     stopped: Option<Instant>,
-    /// Scratch: each robot's Senses drained, oldest first.
-    senses: Vec<VecDeque<Vec<u8>>>,
+    /// Scratch: the Senses drained, by robot, oldest first.
+    senses: Vec<(u32, Vec<u8>)>,
 }
 
 /// Runs the bridge of `robots` of the run `link` names: zenoh as `link` says, the robots'
@@ -294,27 +320,25 @@ impl Bridge {
             world,
             senses,
             states,
-            publishers: HashMap::new(),
         };
 
         let domain = domain.map_or_else(|| default_domain(&robots), str::to_string);
-        let mut endpoint = proto::ipc::connect_in(run, &domain, Peer::World, sizing).map_err(|source| {
-            LinkError::Connect {
+        let mut endpoint =
+            proto::ipc::connect_in(run, &domain, Peer::World, sizing).map_err(|source| LinkError::Connect {
                 peer: Peer::World,
                 source,
-            }
-        })?;
+            })?;
         let mut local_world = HashMap::new();
         for &kind in &world_kinds {
             let topic = Topic::of(kind, 0);
             local_world.insert(
                 kind,
-                endpoint.advertise(topic).map_err(open_error(format!("ipc {topic:?}")))?,
+                endpoint
+                    .advertise(topic)
+                    .map_err(open_error(format!("ipc {topic:?}")))?,
             );
         }
-        let senses_out = endpoint
-            .advertise(Topic::Senses)
-            .map_err(open_error("ipc Senses"))?;
+        let senses_out = endpoint.advertise(Topic::Senses).map_err(open_error("ipc Senses"))?;
         let mut from_robots = Vec::new();
         for (kind, subscription) in [
             (MessageKind::State, Subscription::States),
@@ -349,7 +373,7 @@ impl Bridge {
             rejections: Rejections::default(),
             alive: BTreeSet::new(),
             stopped: None,
-            senses: vec![VecDeque::new(); count],
+            senses: Vec::with_capacity(count),
         })
     }
 
@@ -389,7 +413,9 @@ impl Bridge {
                     return Ok(self.ending("stopped"));
                 }
             } else {
-                world_watch.silent_too_long(spoke, self.traffic.ticks > 0).map_or(Ok(()), Err)?;
+                world_watch
+                    .silent_too_long(spoke, self.traffic.ticks > 0)
+                    .map_or(Ok(()), Err)?;
             }
         }
     }
@@ -418,38 +444,26 @@ impl Bridge {
         let mut failed = None;
 
         // The Senses first: in a tick the Frame (and a Control) follow them.
-        let mut any_sense = false;
-        for (index, &(robot, subscriber)) in wide.senses.iter().enumerate() {
-            wide.endpoint.drain_vouched(subscriber, &mut |vouched, payload| {
-                match admit_from_wide(payload, vouched, MessageKind::Sense, accept) {
+        for &(robot, subscriber) in &wide.senses {
+            wide.endpoint
+                .drain_vouched(subscriber, &mut |vouched, payload| match admit_from_wide(
+                    payload,
+                    vouched,
+                    MessageKind::Sense,
+                    accept,
+                ) {
                     Ok(header) => {
                         traffic.ticks = traffic.ticks.max(header.tick);
                         tally(&mut traffic.to_robots, "sense", payload.len());
-                        senses[index].push_back(payload.to_vec());
-                        any_sense = true;
+                        senses.push((robot, payload.to_vec()));
                     }
                     Err(error) => rejections.count(&format!("sense/{robot}"), &error),
-                }
-            })?;
+                })?;
         }
-        if any_sense {
+        if !senses.is_empty() {
             spoke = true;
-            // One sample per round of the robots' oldest Senses (one round a tick, unless the
-            // bridge fell behind).
-            while senses.iter().any(|queue| !queue.is_empty()) {
-                let mut batch = BatchBuilder::new(*run_robots);
-                for (index, &(robot, _)) in wide.senses.iter().enumerate() {
-                    if let Some(record) = senses[index].pop_front()
-                        && !batch.push(robot, &record)
-                    {
-                        rejections.count("sense", &DecodeError::UnknownId {
-                            what: "robot",
-                            id: robot,
-                            roster: *run_robots as u32,
-                        });
-                    }
-                }
-                local.endpoint.publish(local.senses, &batch.to_bytes())?;
+            for batch in batches(senses, *run_robots) {
+                local.endpoint.publish(local.senses, &batch)?;
             }
         }
 
@@ -521,10 +535,12 @@ impl Bridge {
         }
     }
 
-    /// Forwards what the host's robots sent; declares alive each robot heard from.
+    /// Forwards what the host's robots sent, one zenoh sample per kind and round (see
+    /// [`batches`]); declares alive each robot heard from.
     fn from_robots(&mut self) -> Result<(), BridgeError> {
         let Bridge {
             robots,
+            run_robots,
             wide,
             local,
             accept,
@@ -533,12 +549,9 @@ impl Bridge {
             alive,
             ..
         } = self;
-        let mut failed: Option<BridgeError> = None;
         for &(kind, subscriber) in &local.from_robots {
+            let mut records = Vec::new();
             local.endpoint.drain(subscriber, &mut |payload| {
-                if failed.is_some() {
-                    return;
-                }
                 let robot = match admit_from_host(payload, kind, robots, accept) {
                     Ok(FromHost::Forward { robot, .. }) => robot,
                     Ok(FromHost::Echo) => return,
@@ -552,27 +565,14 @@ impl Bridge {
                 {
                     tracing::warn!("bridge: cannot declare robot {robot} alive: {error}");
                 }
-                let topic = Topic::of(kind, robot);
-                let publisher = match wide.publishers.get(&topic) {
-                    Some(&publisher) => publisher,
-                    None => match wide.endpoint.advertise(topic) {
-                        Ok(publisher) => *wide.publishers.entry(topic).or_insert(publisher),
-                        Err(source) => {
-                            failed = Some(BridgeError::Open {
-                                what: format!("zenoh {topic:?}"),
-                                source,
-                            });
-                            return;
-                        }
-                    },
-                };
                 tally(&mut traffic.from_robots, kind.name(), payload.len());
-                if let Err(error) = wide.endpoint.publish(publisher, payload) {
-                    failed = Some(error.into());
-                }
+                records.push((robot, payload.to_vec()));
             })?;
+            for batch in batches(&mut records, *run_robots) {
+                wide.endpoint.publish_batch(kind, &batch)?;
+            }
         }
-        failed.map_or(Ok(()), Err)
+        Ok(())
     }
 
     /// Robots whose process left the host lose their token; returns whether the world left.
@@ -641,7 +641,12 @@ mod tests {
         ));
         let other_run = RunId::new("another").unwrap();
         assert!(matches!(
-            admit_from_host(&payload(&other_run, Peer::Robot(3), &ready()), MessageKind::Command, &robots, &accept),
+            admit_from_host(
+                &payload(&other_run, Peer::Robot(3), &ready()),
+                MessageKind::Command,
+                &robots,
+                &accept
+            ),
             Err(DecodeError::WrongRun { .. })
         ));
         assert!(admit_from_host(b"\x01\x02", MessageKind::Command, &robots, &accept).is_err());
