@@ -272,10 +272,12 @@ pub fn run_agents(
             children.stop_all(AGENTS_GRACE);
             return Err(LaunchError::Interrupted);
         }
+        // A bridge ends well once its robots have the world's Stop (they end on their own);
+        // otherwise they cannot reach the world any more.
         if let Some(started) = children.bridge.as_mut()
             && let Ok(Some(status)) = started.child.try_wait()
+            && !status.success()
         {
-            // Its robots cannot reach the world any more: they would wait out its silence.
             eprintln!("the bridge ended ({status}) with robots still running: stopping them");
             children.stop_all(AGENTS_GRACE);
             return Ok(failed + running.len());

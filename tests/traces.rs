@@ -47,6 +47,38 @@ fn zenoh_gives_the_same_trace_as_ipc() {
     assert_same_trace("ipc and zenoh", (&ipc.0, &ipc.1), (&zenoh.0, &zenoh.1));
 }
 
+/// The robots over ipc behind one bridge, the world over zenoh: in lockstep the same trace as
+/// a local ipc run, on both media, and the bridge refused nothing.
+#[test]
+fn a_bridge_gives_the_same_trace_as_ipc_on_both_media() {
+    for medium in ["relay", "direct"] {
+        let args = [
+            "--algorithm",
+            "orca-fl",
+            "--max-steps",
+            "60",
+            "--seed",
+            "3",
+            "--medium",
+            medium,
+        ];
+        let ipc = run(&format!("bridge-ipc-{medium}"), "circle", &args);
+        let bridged: Vec<&str> = args.iter().copied().chain(["--transport", "zenoh", "--bridge"]).collect();
+        let bridged = run(&format!("bridge-zenoh-{medium}"), "circle", &bridged);
+        assert_same_trace(
+            &format!("ipc and a bridge, {medium}"),
+            (&ipc.0, &ipc.1),
+            (&bridged.0, &bridged.1),
+        );
+        let said = stdout(&bridged.0);
+        assert!(
+            said.lines()
+                .any(|line| line.starts_with("bridge: ") && line.ends_with(", 0 rejected")),
+            "{said}"
+        );
+    }
+}
+
 #[test]
 fn ideal_instant_orca_swarm_equals_the_in_process_runner() {
     let (_, dir) = run(

@@ -401,11 +401,10 @@ impl Bridge {
             self.from_robots()?;
             if departures_asked.elapsed() >= DEPARTURES_EVERY || self.stopped.is_some() {
                 departures_asked = Instant::now();
-                if self.departures()? {
-                    return match self.stopped {
-                        Some(_) => Ok(self.ending("stopped")),
-                        None => Err(BridgeError::WorldDeparted),
-                    };
+                // Once the world has said stop it may leave before the robots have: they
+                // have the Stop, and the bridge waits for them below.
+                if self.departures()? && self.stopped.is_none() {
+                    return Err(BridgeError::WorldDeparted);
                 }
             }
             if let Some(stopped) = self.stopped {
