@@ -220,11 +220,12 @@ impl BridgeCommand {
                 }
                 .into());
             }
-            if self.link.secure.is_some() {
-                return Err(launch::LaunchError::BridgeSecure.into());
-            }
             let mut link = self.link.clone();
             link.transport = TransportKind::Zenoh;
+            link.check_secure([proto::message::Peer::Bridge {
+                first: *robots.start(),
+                last: *robots.end(),
+            }])?;
             let ready = || {
                 let mut out = std::io::stdout();
                 let _ = writeln!(out, "ready");
@@ -339,8 +340,12 @@ impl AgentsCommand {
                 }
                 .into());
             }
-            self.link
-                .check_secure(ids.iter().map(|&id| proto::message::Peer::Robot(id)))?;
+            // Behind a bridge the robots need no keys of their own: the bridge's role is
+            // checked when it starts.
+            if !self.bridge {
+                self.link
+                    .check_secure(ids.iter().map(|&id| proto::message::Peer::Robot(id)))?;
+            }
             let run = self.link.run()?;
             Ok(launch::run_agents(ids, &self.link, &run, &self.sizing, self.bridge)?)
         })();

@@ -154,9 +154,6 @@ pub enum LaunchError {
     /// `--bridge` for robots that are not one range.
     #[error("--bridge serves one range of robots (`8-15`), not {0}")]
     BridgeRange(String),
-    /// `--bridge` in a secured run.
-    #[error("--bridge does not take --secure yet: the run's access list has no bridge roles (docs/swarm.md)")]
-    BridgeSecure,
     /// The bridge did not say it was ready (what it said instead, if anything).
     #[error("the bridge did not start{}", .0.as_ref().map_or(" in time".to_string(), |said| format!(": {said:?}")))]
     BridgeNotReady(Option<String>),
@@ -185,9 +182,12 @@ fn spawn_bridge(
     if link.transport != TransportKind::Zenoh {
         return Err(LaunchError::BridgeNeedsZenoh);
     }
-    if link.secure.is_some() {
-        return Err(LaunchError::BridgeSecure);
-    }
+    let peer = Peer::Bridge {
+        first: *robots.start(),
+        last: *robots.end(),
+    };
+    // A secured run's bridge has a role of its own (`swarm secure init --bridge A-B`).
+    link.check_secure([peer])?;
     let mut command = role_command("bridge");
     command
         .arg("--ids")
@@ -196,13 +196,9 @@ fn spawn_bridge(
         .args(link_args_for(link, run, false))
         .stdin(Stdio::null())
         .stdout(Stdio::piped());
-    let mut child = command.spawn().map_err(|source| LaunchError::Spawn {
-        role: Peer::Bridge {
-            first: *robots.start(),
-            last: *robots.end(),
-        },
-        source,
-    })?;
+    let mut child = command
+        .spawn()
+        .map_err(|source| LaunchError::Spawn { role: peer, source })?;
     let Some(stdout) = child.stdout.take() else {
         return Err(LaunchError::BridgeNotReady(None));
     };
@@ -476,9 +472,17 @@ fn link_args_for(link: &LinkArgs, run: &RunId, world: bool) -> Vec<OsString> {
 /// Runs a whole swarm on this machine.
 pub fn launch(options: &Launch) -> Result<Ended, LaunchError> {
     let scenario = options.run.scenario()?;
-    options
-        .link
-        .check_secure(proto::secure::roles(scenario.robots.len() as u32))?;
+    let robots = scenario.robots.len() as u32;
+    if options.bridge {
+        // The robots are behind the bridge, over ipc: the bridge's role instead of theirs.
+        let roles = [Peer::World, Peer::Observer, Peer::Launcher];
+        options.link.check_secure(roles.into_iter().chain([Peer::Bridge {
+            first: 0,
+            last: robots.saturating_sub(1),
+        }]))?;
+    } else {
+        options.link.check_secure(proto::secure::roles(robots))?;
+    }
     if options.link.secure.is_some() && options.run.medium() == MediumMode::Direct {
         return Err(LaunchError::SecureDirect);
     }

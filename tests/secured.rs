@@ -38,12 +38,17 @@ impl std::ops::Deref for Keys {
 
 /// `swarm secure init` into a new directory (which init makes, private).
 fn keys(name: &str, robots: u32) -> Keys {
+    keys_with(name, robots, &[])
+}
+
+/// As [`keys`], with more flags (`--bridge A-B`).
+fn keys_with(name: &str, robots: u32, flags: &[&str]) -> Keys {
     let scratch = scratch(name);
     let dir = scratch.join("keys");
-    let output = swarm(
-        &["secure", "init", dir.to_str().unwrap(), "--robots", &robots.to_string()],
-        "",
-    );
+    let robots = robots.to_string();
+    let mut args = vec!["secure", "init", dir.to_str().unwrap(), "--robots", &robots];
+    args.extend_from_slice(flags);
+    let output = swarm(&args, "");
     assert!(output.status.success(), "{}", stderr(&output));
     Keys { dir, _scratch: scratch }
 }
@@ -112,6 +117,57 @@ fn robot_3_may_put_on_its_own_keys_only() {
         serde_json::json!(["command/3", "ready/3", "state/3"]),
         "{outcome}"
     );
+}
+
+/// A bridge's identity speaks for its own robots, one by one and in batches, and for no others.
+#[test]
+fn a_bridge_may_put_for_its_own_robots_only() {
+    let dir = keys_with("acl-bridge", 16, &["--bridge", "0-7", "--bridge", "8-15"]);
+    let outcome = attacker(&["acl", dir.to_str().unwrap(), &free_port().to_string(), "bridge-8-15"]);
+    assert_eq!(
+        outcome["received"],
+        serde_json::json!([
+            "batch/command/8-15",
+            "batch/ready/8-15",
+            "batch/state/8-15",
+            "command/9",
+            "state/15"
+        ]),
+        "{outcome}"
+    );
+}
+
+/// A secured run with its robots behind a bridge: the bridge's role (`--bridge` at `secure
+/// init`) carries them, the trace is the unsecured ipc run's; keys made without that role
+/// refuse the bridge before anything starts.
+#[test]
+fn a_secured_bridge_gives_the_ipc_trace_and_needs_its_role() {
+    let args = ["--algorithm", "orca-fl", "--max-steps", "60", "--seed", "2"];
+    let ipc = run("secured-bridge-ipc", "circle", &args);
+    let dir = keys_with("secured-bridge", 16, &["--bridge", "0-15"]);
+    let secured: Vec<&str> = args
+        .iter()
+        .copied()
+        .chain(["--transport", "zenoh", "--bridge", "--secure", dir.to_str().unwrap()])
+        .collect();
+    let secured = run("secured-bridge-zenoh", "circle", &secured);
+    assert_same_trace("ipc and a secured bridge", (&ipc.0, &ipc.1), (&secured.0, &secured.1));
+    let without = keys("secured-bridge-without", 16);
+    let refused = swarm(
+        &[
+            "run",
+            "circle",
+            "--quiet",
+            "--transport",
+            "zenoh",
+            "--bridge",
+            "--secure",
+            without.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(!refused.status.success());
+    assert!(stderr(&refused).contains("bridge-0-15.json5"), "{}", stderr(&refused));
 }
 
 #[test]

@@ -63,7 +63,11 @@ fn a_bridge_gives_the_same_trace_as_ipc_on_both_media() {
             medium,
         ];
         let ipc = run(&format!("bridge-ipc-{medium}"), "circle", &args);
-        let bridged: Vec<&str> = args.iter().copied().chain(["--transport", "zenoh", "--bridge"]).collect();
+        let bridged: Vec<&str> = args
+            .iter()
+            .copied()
+            .chain(["--transport", "zenoh", "--bridge"])
+            .collect();
         let bridged = run(&format!("bridge-zenoh-{medium}"), "circle", &bridged);
         assert_same_trace(
             &format!("ipc and a bridge, {medium}"),

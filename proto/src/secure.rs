@@ -28,6 +28,7 @@
 //! configuration file grows with the roster: about 0.5 KB per robot.
 
 use std::io::Write;
+use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
 use rcgen::{
@@ -68,9 +69,113 @@ pub enum InitError {
     /// The certificate library refused.
     #[error("cannot make the certificate of {role}: {source}")]
     Certificate { role: String, source: rcgen::Error },
+    /// The bridges asked for do not fit the roster.
+    #[error(transparent)]
+    Roster(#[from] RosterError),
 }
 
-/// Every role of a run of `robots` robots.
+/// The file of a secured run's directory that names the robots of each bridge (`swarm secure
+/// init --bridge A-B`): a JSON list of `[first, last]` pairs.
+pub const BRIDGES: &str = "bridges.json";
+
+/// Why a secured run's bridges cannot be.
+#[derive(Debug, thiserror::Error)]
+pub enum RosterError {
+    /// A bridge's robots are not all in the roster.
+    #[error("bridge {first}-{last}: robots 0 to {} only", .robots.saturating_sub(1))]
+    Outside {
+        /// Its first robot.
+        first: u32,
+        /// Its last robot.
+        last: u32,
+        /// Robots in the roster.
+        robots: u32,
+    },
+    /// Two bridges speak for one robot.
+    #[error("bridges {0} and {1} both speak for robot {2}")]
+    Overlap(String, String, u32),
+    /// The directory's bridges file is not what `swarm secure init` writes.
+    #[error("{}: {message}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Who the roles of a secured run are: robots `0..robots`, and the bridges that speak for
+/// ranges of them (one host's robots each, over its shared memory).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Roster {
+    robots: u32,
+    bridges: Vec<RangeInclusive<u32>>,
+}
+
+impl Roster {
+    /// Robots `0..robots` and `bridges` (in any order; within the roster, none sharing a
+    /// robot).
+    pub fn new(robots: u32, mut bridges: Vec<RangeInclusive<u32>>) -> Result<Self, RosterError> {
+        bridges.sort_by_key(|range| *range.start());
+        for range in &bridges {
+            if range.start() > range.end() || *range.end() >= robots {
+                return Err(RosterError::Outside {
+                    first: *range.start(),
+                    last: *range.end(),
+                    robots,
+                });
+            }
+        }
+        if let Some(pair) = bridges.windows(2).find(|pair| pair[1].start() <= pair[0].end()) {
+            let name = |range: &RangeInclusive<u32>| format!("{}-{}", range.start(), range.end());
+            return Err(RosterError::Overlap(name(&pair[0]), name(&pair[1]), *pair[1].start()));
+        }
+        Ok(Self { robots, bridges })
+    }
+
+    /// The roster of a secured run's `directory` for a run of `robots`: its bridges file's
+    /// bridges (none if it has no such file, as directories made before bridges).
+    pub fn of_directory(directory: &Path, robots: u32) -> Result<Self, RosterError> {
+        let path = directory.join(BRIDGES);
+        let bridges = match std::fs::read(&path) {
+            Ok(bytes) => {
+                let pairs: Vec<[u32; 2]> = serde_json::from_slice(&bytes).map_err(|error| RosterError::File {
+                    path: path.clone(),
+                    message: error.to_string(),
+                })?;
+                pairs.into_iter().map(|[first, last]| first..=last).collect()
+            }
+            Err(error) if error.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(error) => {
+                return Err(RosterError::File {
+                    path,
+                    message: error.to_string(),
+                });
+            }
+        };
+        Self::new(robots, bridges)
+    }
+
+    /// Robots in the run.
+    pub fn robots(&self) -> u32 {
+        self.robots
+    }
+
+    /// The bridges' robots, in increasing order.
+    pub fn bridges(&self) -> &[RangeInclusive<u32>] {
+        &self.bridges
+    }
+
+    /// Every role: world, observer, launcher, the robots, the bridges.
+    pub fn roles(&self) -> impl Iterator<Item = Peer> + '_ {
+        roles(self.robots).chain(self.bridges.iter().map(|range| Peer::Bridge {
+            first: *range.start(),
+            last: *range.end(),
+        }))
+    }
+}
+
+/// Every role of a run of `robots` robots but its bridges.
 pub fn roles(robots: u32) -> impl Iterator<Item = Peer> {
     [Peer::World, Peer::Observer, Peer::Launcher]
         .into_iter()
@@ -83,10 +188,14 @@ pub fn roles(robots: u32) -> impl Iterator<Item = Peer> {
 /// only) and zenoh configuration (`ROLE.json5`, naming the others by absolute path). The
 /// certificates are valid from a day ago for `days` days. Returns the directory's absolute
 /// path.
-pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitError> {
+///
+/// With `bridges`, also a role for the bridge of each range of robots (`bridge-A-B`), and the
+/// file [`BRIDGES`] that every process of the run reads its access list's bridges from.
+pub fn init(directory: &Path, robots: u64, bridges: &[RangeInclusive<u32>], days: u32) -> Result<PathBuf, InitError> {
     if robots == 0 || robots > MAX_ROBOTS as u64 {
         return Err(InitError::Robots(robots));
     }
+    let roster = Roster::new(robots as u32, bridges.to_vec())?;
     if days == 0 || days > 36_500 {
         return Err(InitError::Days(days));
     }
@@ -121,7 +230,6 @@ pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitErr
         }
     }
     let directory = std::fs::canonicalize(directory).map_err(write_error(directory))?;
-    let robots = robots as u32;
     let not_before = time::OffsetDateTime::now_utc() - time::Duration::days(1);
     let not_after = not_before + time::Duration::days(i64::from(days) + 1);
     let certificate_error = |role: &str| {
@@ -145,7 +253,15 @@ pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitErr
     write_file(&key_path, authority_key.serialize_pem().as_bytes(), true).map_err(write_error(&key_path))?;
     let issuer = Issuer::new(authority, authority_key);
 
-    for peer in roles(robots) {
+    let bridges_path = directory.join(BRIDGES);
+    let pairs: Vec<[u32; 2]> = roster
+        .bridges()
+        .iter()
+        .map(|range| [*range.start(), *range.end()])
+        .collect();
+    let pairs = serde_json::to_string(&pairs).unwrap_or_default();
+    write_file(&bridges_path, pairs.as_bytes(), false).map_err(write_error(&bridges_path))?;
+    for peer in roster.roles() {
         let name = common_name(peer);
         let key = KeyPair::generate().map_err(certificate_error(&name))?;
         // The name as a DNS name too, and loopback: a client that checks names can still
@@ -170,7 +286,7 @@ pub fn init(directory: &Path, robots: u64, days: u32) -> Result<PathBuf, InitErr
             certificate: &certificate_path,
             private_key: &private_key,
         };
-        let config = serde_json::to_string(&role_config(&identity, robots)).unwrap_or_default();
+        let config = serde_json::to_string(&role_config(&identity, &roster)).unwrap_or_default();
         let config_file = config_path(&directory, peer);
         write_file(&config_file, config.as_bytes(), false).map_err(write_error(&config_file))?;
     }
@@ -252,9 +368,10 @@ fn subject(id: &str, peer: Peer) -> Value {
     json!({ "id": id, "cert_common_names": [common_name(peer)] })
 }
 
-/// The access-control list of a secured run of `robots` robots (ids `0..robots`): zenoh's
-/// `access_control` section, the same in every role's configuration.
-pub fn access_control(robots: u32) -> Value {
+/// The access-control list of a secured run of `roster`'s robots (ids `0..robots`) and
+/// bridges: zenoh's `access_control` section, the same in every role's configuration.
+pub fn access_control(roster: &Roster) -> Value {
+    let robots = roster.robots();
     const IN: &str = "ingress";
     const OUT: &str = "egress";
     // What each role may put follows from who may send each kind (`route::ROUTES`); the
@@ -273,8 +390,19 @@ pub fn access_control(robots: u32) -> Value {
             })
             .collect()
     };
-    let world_puts = keys_sent_by(Peer::World, "world");
-    let robot_kinds: Vec<String> = keys_sent_by(Peer::Robot(0), "*");
+    // A bridge's batches of what its robots send (`batch/state/8-15`), and the world's of
+    // their Senses (`batch/sense/8-15`).
+    let batches_of = |chunk: &str| -> Vec<String> {
+        ROUTES
+            .iter()
+            .filter(|route| route.senders == Senders::OwnRobot)
+            .map(|route| format!("batch/{}/{chunk}", route.name))
+            .collect()
+    };
+    let mut world_puts = keys_sent_by(Peer::World, "world");
+    world_puts.push("batch/sense/*".into());
+    let mut robot_kinds: Vec<String> = keys_sent_by(Peer::Robot(0), "*");
+    robot_kinds.extend(batches_of("*"));
     fn as_str(keys: &[String]) -> Vec<&str> {
         keys.iter().map(String::as_str).collect()
     }
@@ -407,7 +535,39 @@ pub fn access_control(robots: u32) -> Value {
         policies.push(json!({ "rules": own, "subjects": [name] }));
         robot_subjects.push(Value::String(name));
     }
-    if robots > 0 {
+    // A bridge may do for its robots what each of them may, and send and hear their batches.
+    for range in roster.bridges() {
+        let (first, last) = (*range.start(), *range.end());
+        let name = format!("b{first}-{last}");
+        subjects.push(subject(&name, Peer::Bridge { first, last }));
+        let own = [
+            format!("{name}-put"),
+            format!("{name}-sense"),
+            format!("{name}-hears-sense"),
+            format!("{name}-answer"),
+        ];
+        let chunk = format!("{first}-{last}");
+        let mut puts = batches_of(&chunk);
+        let mut senses = vec![format!("batch/sense/{chunk}")];
+        let mut answers = vec![format!("sync/bridge/{chunk}"), format!("alive/bridge/{chunk}/*")];
+        for id in range.clone() {
+            puts.extend(keys_sent_by(Peer::Robot(id), &id.to_string()));
+            senses.push(format!("sense/{id}"));
+            answers.push(format!("alive/robot/{id}/*"));
+        }
+        rules.push(rule(&own[0], IN, &["put"], &as_str(&puts)));
+        rules.push(rule(&own[1], IN, &["declare_subscriber"], &as_str(&senses)));
+        rules.push(rule(&own[2], OUT, &["put"], &as_str(&senses)));
+        rules.push(rule(
+            &own[3],
+            IN,
+            &["declare_queryable", "reply", "liveliness_token"],
+            &as_str(&answers),
+        ));
+        policies.push(json!({ "rules": own, "subjects": [name.clone()] }));
+        robot_subjects.push(Value::String(name));
+    }
+    if !robot_subjects.is_empty() {
         let mut shared: Vec<&str> = everyone.to_vec();
         shared.extend(["setup-readers", "setup-readers-hear", "robots-subscribe", "robots-hear"]);
         policies.push(json!({ "rules": shared, "subjects": robot_subjects }));
@@ -424,7 +584,7 @@ pub fn access_control(robots: u32) -> Value {
 /// A complete zenoh configuration for one role of a secured run of `robots` robots: peer mode,
 /// TLS links with client authentication, and the run's access-control list. It names no
 /// endpoint: the process that opens it adds where to listen and connect (`tls/...` ones).
-pub fn role_config(identity: &Identity<'_>, robots: u32) -> Value {
+pub fn role_config(identity: &Identity<'_>, roster: &Roster) -> Value {
     let path = |path: &Path| Value::String(path.display().to_string());
     json!({
         "mode": "peer",
@@ -449,7 +609,7 @@ pub fn role_config(identity: &Identity<'_>, robots: u32) -> Value {
                 },
             },
         },
-        "access_control": access_control(robots),
+        "access_control": access_control(roster),
     })
 }
 
@@ -512,7 +672,7 @@ mod tests {
 
     #[test]
     fn a_robot_may_put_only_its_own_state_command_and_ready() {
-        let acl = access_control(8);
+        let acl = access_control(&Roster::new(8, Vec::new()).unwrap());
         let sent = |name, message| allowed(&acl, name, "ingress", message);
         let received = |name, message| allowed(&acl, name, "egress", message);
         assert_eq!(
@@ -521,7 +681,14 @@ mod tests {
         );
         assert_eq!(
             sent("world", "declare_subscriber"),
-            ["orca-swarm/*/command/*", "orca-swarm/*/ready/*", "orca-swarm/*/state/*"]
+            [
+                "orca-swarm/*/batch/command/*",
+                "orca-swarm/*/batch/ready/*",
+                "orca-swarm/*/batch/state/*",
+                "orca-swarm/*/command/*",
+                "orca-swarm/*/ready/*",
+                "orca-swarm/*/state/*"
+            ]
         );
         let subscriptions = sent("robot-3", "declare_subscriber");
         assert_eq!(
@@ -556,8 +723,65 @@ mod tests {
     }
 
     #[test]
+    fn a_bridge_may_put_and_hear_only_for_its_own_robots() {
+        let acl = access_control(&Roster::new(16, vec![8..=15, 0..=7]).unwrap());
+        let sent = |name, message| allowed(&acl, name, "ingress", message);
+        let received = |name, message| allowed(&acl, name, "egress", message);
+        let puts = sent("bridge-8-15", "put");
+        for key in [
+            "orca-swarm/*/state/8",
+            "orca-swarm/*/command/15",
+            "orca-swarm/*/ready/12",
+            "orca-swarm/*/batch/state/8-15",
+            "orca-swarm/*/batch/command/8-15",
+        ] {
+            assert!(puts.contains(&key.to_string()), "{key} not in {puts:?}");
+        }
+        assert!(
+            !puts.iter().any(|key| key.ends_with("/7")
+                || key.contains("0-7")
+                || key.contains("sense")
+                || key.contains("frame")),
+            "{puts:?}"
+        );
+        let heard = received("bridge-8-15", "put");
+        assert!(heard.contains(&"orca-swarm/*/sense/9".to_string()));
+        assert!(heard.contains(&"orca-swarm/*/batch/sense/8-15".to_string()));
+        assert!(
+            !heard
+                .iter()
+                .any(|key| key.ends_with("sense/3") || key.contains("sense/0-7") || key.contains("truth"))
+        );
+        let tokens = sent("bridge-8-15", "liveliness_token");
+        assert!(tokens.contains(&"orca-swarm/*/alive/robot/9/*".to_string()));
+        assert!(!tokens.contains(&"orca-swarm/*/alive/robot/3/*".to_string()));
+        assert!(!tokens.contains(&"orca-swarm/*/alive/world/*".to_string()));
+        // The world reads the bridges' batches and puts theirs of Senses; a robot, neither.
+        assert!(sent("world", "declare_subscriber").contains(&"orca-swarm/*/batch/state/*".to_string()));
+        assert!(sent("world", "put").contains(&"orca-swarm/*/batch/sense/*".to_string()));
+        assert!(!sent("robot-9", "put").iter().any(|key| key.contains("batch")));
+        // A bridge the roster does not name is nobody.
+        assert!(sent("bridge-0-15", "put").is_empty());
+    }
+
+    #[test]
+    fn a_roster_refuses_bridges_beyond_it_or_sharing_a_robot() {
+        assert!(matches!(
+            Roster::new(16, vec![8..=16]),
+            Err(RosterError::Outside { last: 16, .. })
+        ));
+        assert!(matches!(
+            Roster::new(16, vec![0..=8, 8..=15]),
+            Err(RosterError::Overlap(..))
+        ));
+        let roster = Roster::new(16, vec![8..=15, 0..=7]).unwrap();
+        assert_eq!(roster.bridges(), [0..=7, 8..=15]);
+        assert_eq!(roster.roles().count(), 3 + 16 + 2);
+    }
+
+    #[test]
     fn ids_are_unique_and_every_policy_names_known_rules_and_subjects() {
-        let acl = access_control(5);
+        let acl = access_control(&Roster::new(5, vec![1..=2]).unwrap());
         let ids = |section: &str| -> Vec<String> {
             acl[section]
                 .as_array()
@@ -592,7 +816,7 @@ mod tests {
             certificate: &dir.join("w.pem"),
             private_key: &dir.join("w-key.pem"),
         };
-        let text = serde_json::to_string(&role_config(&identity, 3)).unwrap();
+        let text = serde_json::to_string(&role_config(&identity, &Roster::new(3, vec![0..=2]).unwrap())).unwrap();
         zenoh::Config::from_json5(&text).expect("zenoh parses the role configuration");
     }
 }

@@ -1294,7 +1294,8 @@ fn secured_config(
     // The run's access-control list as this process knows it, not as the file says: a file
     // that was changed (to allow everything, say) must not open the run.
     let robots = u32::try_from(sizing.robots).unwrap_or(u32::MAX);
-    let list = serde_json::to_string(&crate::secure::access_control(robots)).unwrap_or_default();
+    let roster = crate::secure::Roster::of_directory(directory, robots).map_err(|error| open_error(&what, error))?;
+    let list = serde_json::to_string(&crate::secure::access_control(&roster)).unwrap_or_default();
     config
         .insert_json5("access_control", &list)
         .map_err(|error| open_error(&what, error))?;

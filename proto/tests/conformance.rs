@@ -685,7 +685,7 @@ mod backends {
     pub fn zenoh_secure(run: RunId) -> Zenoh {
         let keys = std::env::temp_dir().join(format!("orca-swarm-conformance-keys-{run}"));
         let _ = std::fs::remove_dir_all(&keys);
-        proto::secure::init(&keys, 16, 1).expect("the run's keys");
+        proto::secure::init(&keys, 16, &[], 1).expect("the run's keys");
         Zenoh {
             run,
             listening: std::sync::Mutex::new(Vec::new()),

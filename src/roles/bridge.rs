@@ -37,6 +37,10 @@ use crate::options::LinkArgs;
 /// domain's nodes).
 const DEPARTURES_EVERY: Duration = Duration::from_millis(200);
 
+/// How long the world may be silent after zenoh said its session ended before the bridge takes
+/// it for gone: its heartbeat comes every second, and a link that comes back carries it again.
+const WORLD_DEPARTED_GRACE: Duration = Duration::from_secs(5);
+
 /// The longest one wait sleeps.
 const LONGEST_WAIT: Duration = Duration::from_millis(200);
 
@@ -386,6 +390,8 @@ impl Bridge {
             .map_err(open_error("zenoh's arrival descriptor"))?;
         let mut world_watch = WorldWatch::new(world_silence);
         let mut departures_asked = Instant::now();
+        // When zenoh said the world's session ended, if nothing came from it since.
+        let mut world_departed: Option<Instant> = None;
         loop {
             let sleep = self
                 .wide
@@ -397,15 +403,26 @@ impl Bridge {
                 Err(WaitError::Interrupted) => return Ok(self.ending("interrupted")),
                 Err(error) => return Err(BridgeError::Wait(error)),
             }
-            let spoke = self.to_robots()?;
-            self.from_robots()?;
+            let spoke = self.forward_to_robots()?;
+            self.forward_from_robots()?;
             if departures_asked.elapsed() >= DEPARTURES_EVERY || self.stopped.is_some() {
                 departures_asked = Instant::now();
-                // Once the world has said stop it may leave before the robots have: they
-                // have the Stop, and the bridge waits for them below.
-                if self.departures()? && self.stopped.is_none() {
-                    return Err(BridgeError::WorldDeparted);
+                if self.departures()? && world_departed.is_none() && self.stopped.is_none() {
+                    tracing::warn!("zenoh says the world's session ended: it is gone unless it speaks again");
+                    world_departed = Some(Instant::now());
                 }
+            }
+            // A link that drops and comes back (a TLS handshake lost on a loaded machine was
+            // seen to) ends the world's session for a moment: the world is gone only if it
+            // stays silent after. Once it has said stop it may leave before the robots have:
+            // they have the Stop, and the bridge waits for them below.
+            if spoke {
+                world_departed = None;
+            }
+            if self.stopped.is_none()
+                && world_departed.is_some_and(|departed| departed.elapsed() >= WORLD_DEPARTED_GRACE)
+            {
+                return Err(BridgeError::WorldDeparted);
             }
             if let Some(stopped) = self.stopped {
                 if self.alive.is_empty() || stopped.elapsed() >= STOP_GRACE {
@@ -426,7 +443,7 @@ impl Bridge {
     }
 
     /// Forwards what came from zenoh; returns whether the world said anything.
-    fn to_robots(&mut self) -> Result<bool, BridgeError> {
+    fn forward_to_robots(&mut self) -> Result<bool, BridgeError> {
         let Bridge {
             robots,
             wide,
@@ -536,7 +553,7 @@ impl Bridge {
 
     /// Forwards what the host's robots sent, one zenoh sample per kind and round (see
     /// [`batches`]); declares alive each robot heard from.
-    fn from_robots(&mut self) -> Result<(), BridgeError> {
+    fn forward_from_robots(&mut self) -> Result<(), BridgeError> {
         let Bridge {
             robots,
             run_robots,

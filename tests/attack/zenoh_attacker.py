@@ -10,10 +10,10 @@ what it saw and did on stdout.
       and TLS with the certificate of another authority (FOREIGN_DIR, another `swarm secure
       init`); and, as the control, with robot 3's. Reports which opened.
 
-  acl DIR PORT
-      No swarm: opens the world's configuration listening on tls/127.0.0.1:PORT and robot 3's
-      as a client of it, then puts from robot 3 on its own keys and on others'. Reports which
-      keys the world's subscriber received.
+  acl DIR PORT [ROLE]
+      No swarm: opens the world's configuration listening on tls/127.0.0.1:PORT and ROLE's
+      (robot-3 unless given; bridge-8-15, say) as a client of it, then puts from it on its own
+      keys and on others'. Reports which keys the world's subscriber received.
 
   attack DIR ENDPOINT RUN PAYLOADS
       Joins a secured run as robot 3 (its configuration, client mode), retrying until the
@@ -97,7 +97,14 @@ def strangers(directory, foreign_dir, port):
     return outcome
 
 
-def acl(directory, port):
+ACL_KEYS = ["command/3", "state/3", "ready/3", "command/5", "state/5", "ready/5", "control/world",
+            "truth/world", "setup/world", "sense/5", "frame/world", "control/launcher",
+            # A bridge's, its robots' and others'.
+            "command/9", "state/15", "batch/state/8-15", "batch/command/8-15", "batch/ready/8-15",
+            "state/7", "batch/state/0-7", "batch/state/0-15", "batch/sense/8-15", "sense/9"]
+
+
+def acl(directory, port, role="robot-3"):
     endpoint = f"tls/127.0.0.1:{port}"
     world = world_listening(directory, endpoint)
     received = []
@@ -109,12 +116,10 @@ def acl(directory, port):
 
     with zenoh.open(world) as world_session:
         world_session.declare_subscriber("orca-swarm/acl/**", note)
-        with zenoh.open(client(zenoh.Config.from_file(f"{directory}/robot-3.json5"), endpoint)) as robot:
+        with zenoh.open(client(zenoh.Config.from_file(f"{directory}/{role}.json5"), endpoint)) as robot:
             time.sleep(1.0)
-            keys = ["command/3", "state/3", "ready/3", "command/5", "state/5", "ready/5", "control/world",
-                    "truth/world", "setup/world", "sense/5", "frame/world", "control/launcher"]
             for _ in range(3):
-                for key in keys:
+                for key in ACL_KEYS:
                     robot.put(f"orca-swarm/acl/{key}", b"x")
                 time.sleep(0.2)
             time.sleep(1.0)

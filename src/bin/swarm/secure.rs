@@ -18,12 +18,26 @@ impl SecureArgs {
             SecureCommand::Init {
                 directory,
                 robots,
+                bridges,
                 days,
             } => {
-                let directory = proto::secure::init(directory, *robots, *days)?;
+                let bridges = bridges
+                    .iter()
+                    .map(|text| {
+                        let ids = orca_swarm::commands::parse_ids(text)?;
+                        orca_swarm::launch::one_range(&ids)
+                            .ok_or_else(|| orca_swarm::launch::LaunchError::BridgeRange(text.clone()).into())
+                    })
+                    .collect::<Result<Vec<_>, Box<dyn std::error::Error>>>()?;
+                let directory = proto::secure::init(directory, *robots, &bridges, *days)?;
+                let bridges: Vec<String> = bridges
+                    .iter()
+                    .map(|range| format!(", bridge-{}-{}", range.start(), range.end()))
+                    .collect();
                 print(&format!(
                     "wrote a certificate authority and the keys and zenoh configurations of the world, observer, \
-                     launcher and robots 0..{robots} to {}\n",
+                     launcher and robots 0..{robots}{} to {}\n",
+                    bridges.concat(),
                     directory.display()
                 ))
             }
@@ -44,6 +58,10 @@ enum SecureCommand {
         /// The roster: robots 0..N get an identity.
         #[arg(long)]
         robots: u64,
+        /// A bridge (`swarm agents --bridge`) for robots A-B gets an identity that may speak
+        /// for them (`bridge-A-B`); once per host's range.
+        #[arg(long = "bridge", value_name = "A-B")]
+        bridges: Vec<String>,
         /// How long the certificates stay valid (days).
         #[arg(long, default_value_t = 365)]
         days: u32,
