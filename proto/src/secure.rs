@@ -14,6 +14,13 @@
 //! | robot K   | `state/K`, `command/K`, `ready/K`               | `setup/*`, `control/*`, `sense/K`, `frame/*` |
 //! | observer  | nothing                                          | `setup/*`, `truth/*`, `control/*`         |
 //! | launcher  | `control/launcher`                               | `truth/*`                                 |
+//! | bridge A-B | what robots A..=B may put, and `batch/{state,command,ready}/A-B` | what they may, and `batch/sense/A-B` |
+//!
+//! (The world also puts `batch/sense/*` and subscribes to the robots' batches.) Bridges are
+//! roles only if `swarm secure init --bridge A-B` named them: the run's directory then holds
+//! [`BRIDGES`], from which every process adds them to its access list. A changed file cannot
+//! give a certificate more than its name says: a bridge's rights follow from its common name
+//! (`bridge-A-B`), which only the authority can sign.
 //!
 //! (keys under `orca-swarm/<any run>/`). Each may also declare its own liveliness token
 //! (`alive/<peer>/<process>`) and barrier queryable (`sync/<peer>`), watch `alive/**` and query `sync/**`;

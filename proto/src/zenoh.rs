@@ -31,11 +31,26 @@
 //! | `orca-swarm/<run>/control/launcher`   | Control from the launcher              |
 //! | `orca-swarm/<run>/alive/<peer>/<process>` | liveliness token of every process  |
 //! | `orca-swarm/<run>/sync/<peer>`        | queryable used by `subscribe` (below)  |
+//! | `orca-swarm/<run>/batch/<kind>/<first>-<last>` | a batch of robots `first..=last` (below) |
 //!
-//! `<robot>` is the robot id in decimal; `<peer>` is `world`, `robot/<id>`, `observer` or
-//! `launcher`. Subscriptions use one-chunk wildcards (`orca-swarm/<run>/state/*`). A sample
+//! `<robot>` is the robot id in decimal; `<peer>` is `world`, `robot/<id>`, `observer`,
+//! `launcher` or `bridge/<first>-<last>` (a host's bridge, which speaks for those robots). Subscriptions use one-chunk wildcards (`orca-swarm/<run>/state/*`). A sample
 //! whose key does not parse, or names a sender that may not publish it (`frame/launcher`), is
 //! dropped by the receiving endpoint before it reaches a queue.
+//!
+//! # Batches between the world and the bridges
+//!
+//! A bridge (`swarm bridge`) carries the robots of one host; zenoh costs about 10 µs of CPU a
+//! message at each end, so what goes between it and the world goes in batches
+//! ([`crate::batch`], a record per robot): the bridge puts its robots' States, Commands and
+//! Readys as `batch/state/<first>-<last>` and so on ([`Endpoint::publish_batch`]), and the
+//! world's endpoint, which sees the bridges' liveliness tokens (`alive/bridge/<first>-<last>/..`),
+//! puts a tick's Senses of a live bridge's robots as one `batch/sense/<first>-<last>` instead of
+//! `sense/<robot>` each. Record `i` of such a batch is robot `first + i`'s. A subscription of every robot's States (Commands, Readys) also
+//! receives the batches, each record as its robot's message, vouched for as that robot's only
+//! if the key's range holds it; a bridge's Sense subscriptions receive its batch of Senses.
+//! A bridge also declares, for each of its robots alive on its host, the token
+//! `alive/robot/<id>/<process>` the robot's own process would.
 //!
 //! # Payload
 //!
@@ -469,8 +484,8 @@ impl Endpoint {
 
     /// A bridge: publishes a [`Batch`] of its robots' messages of `kind` (States, Commands,
     /// Readys) as one sample on `batch/<kind>/<first>-<last>`, instead of one a robot: every
-    /// subscriber of that kind receives each record as its robot's own message. Records of
-    /// robots it does not speak for are dropped by the receivers.
+    /// subscriber of that kind receives each record as its robot's own message. Record `i` is
+    /// robot `first + i`'s; records beyond `last` are dropped by the receivers.
     pub fn publish_batch(&mut self, kind: MessageKind, batch: &[u8]) -> Result<(), SendError> {
         let Peer::Bridge { first, last } = self.peer else {
             return Err(SendError::Backend {
@@ -667,11 +682,11 @@ impl Transport for Endpoint {
                 // The robots behind a live bridge: one sample for them all.
                 let bridges = self.inbox.bridges();
                 for robots in &bridges {
-                    let mut part = crate::batch::BatchBuilder::new(batch.robots());
+                    let mut part = crate::batch::BatchBuilder::new(robots.clone().count());
                     let mut any = false;
                     for robot in robots.clone() {
                         if let Some(record) = batch.delivery(robot) {
-                            any |= part.push(robot, record);
+                            any |= part.push(robot - robots.start(), record);
                         }
                     }
                     if !any {
@@ -969,8 +984,9 @@ impl Inbox {
         };
         let mut state = lock(&self.state);
         let (mut queued, mut strays) = (false, 0);
-        for robot in 0..batch.robots() as u32 {
-            let Some(record) = batch.delivery(robot) else { continue };
+        for index in 0..batch.robots() as u32 {
+            let Some(record) = batch.delivery(index) else { continue };
+            let robot = robots.start().saturating_add(index);
             let target = queue.or_else(|| state.sense_queues.get(&robot).copied());
             let Some(target) = target.filter(|_| robots.contains(&robot)) else {
                 strays += 1;

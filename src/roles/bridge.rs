@@ -33,13 +33,25 @@ use serde::{Deserialize, Serialize};
 use crate::link::{LinkError, WorldGone, WorldWatch};
 use crate::options::LinkArgs;
 
-/// How often the bridge asks which of its robots' processes are gone (a listing of the
-/// domain's nodes).
-const DEPARTURES_EVERY: Duration = Duration::from_millis(200);
+/// How often, at most, the bridge asks which of its robots' processes are gone: a listing of
+/// every iceoryx2 node on the machine, whose details iceoryx2 reads and parses one by one, so
+/// in a thread of its own ([`DepartureWatch`]), and less often where a listing is long (see
+/// [`LISTING_SHARE`]).
+const DEPARTURES_EVERY: Duration = Duration::from_millis(500);
+
+/// The most of its time the departures thread spends listing: it waits 1 / LISTING_SHARE - 1
+/// times as long as the last listing took. (Four bridges of 250 robots on one machine, each
+/// listing all 1000 nodes every 0.5 s, took 29 % of the machine's CPU: about 70 ms a listing.)
+const LISTING_SHARE: u32 = 40;
 
 /// How long the world may be silent after zenoh said its session ended before the bridge takes
 /// it for gone: its heartbeat comes every second, and a link that comes back carries it again.
 const WORLD_DEPARTED_GRACE: Duration = Duration::from_secs(5);
+
+/// How long what a robot sent may wait for the others' of its kind, to go out in one sample:
+/// until every robot alive on the host has sent one, or this long. (In lockstep all of them
+/// answer every tick; zenoh costs about 10 µs a sample at each end.)
+const FLUSH_AFTER: Duration = Duration::from_millis(2);
 
 /// The longest one wait sleeps.
 const LONGEST_WAIT: Duration = Duration::from_millis(200);
@@ -137,7 +149,9 @@ impl Traffic {
 /// The batches that carry `records` (robot, payload) of a run of `robots` robots: each robot's
 /// first record in the first, its second in the second, and so on (a batch holds one record a
 /// robot, in increasing id). Takes the records.
-fn batches(records: &mut Vec<(u32, Vec<u8>)>, robots: usize) -> Vec<Vec<u8>> {
+///
+/// Record `i` of a batch is robot `first + i`'s, of `count` records.
+fn batches(records: &mut Vec<(u32, Vec<u8>)>, first: u32, count: usize) -> Vec<Vec<u8>> {
     // Stable: each robot's records stay in the order they came.
     records.sort_by_key(|(robot, _)| *robot);
     let mut rounds: Vec<BatchBuilder> = Vec::new();
@@ -147,11 +161,11 @@ fn batches(records: &mut Vec<(u32, Vec<u8>)>, robots: usize) -> Vec<Vec<u8>> {
         round = if previous == Some(robot) { round + 1 } else { 0 };
         previous = Some(robot);
         if rounds.len() <= round {
-            rounds.push(BatchBuilder::new(robots));
+            rounds.push(BatchBuilder::new(count));
         }
         // Ids were checked against the bridge's robots, which are within the run.
-        let pushed = rounds[round].push(robot, &payload);
-        debug_assert!(pushed, "robot {robot} outside a batch of {robots}");
+        let pushed = robot >= first && rounds[round].push(robot - first, &payload);
+        debug_assert!(pushed, "robot {robot} outside a batch of {count} from {first}");
     }
     rounds.iter().map(BatchBuilder::to_bytes).collect()
 }
@@ -253,6 +267,114 @@ struct Bridge {
     stopped: Option<Instant>,
     /// Scratch: the Senses drained, by robot, oldest first.
     senses: Vec<(u32, Vec<u8>)>,
+    /// What the robots sent that waits to go out, by kind (see [`FLUSH_AFTER`]).
+    outgoing: Vec<Outgoing>,
+    watch: DepartureWatch,
+}
+
+/// Which robot processes left the bridge's domain, found by a thread of its own with a node of
+/// its own there (`<space>/bridge-<first>-<last>`): the forwarding never waits for a listing.
+struct DepartureWatch {
+    gone: std::sync::mpsc::Receiver<Vec<Peer>>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl DepartureWatch {
+    fn start(run: &RunId, domain: &str, peer: Peer, sizing: Sizing) -> Result<Self, BridgeError> {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let (run, domain) = (run.clone(), domain.to_string());
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let (report, gone) = std::sync::mpsc::channel();
+        let (opened, is_open) = std::sync::mpsc::channel();
+        let stopping = std::sync::Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("departures".into())
+            .spawn(move || {
+                let mut endpoint = match proto::ipc::connect_in(&run, &domain, peer, sizing) {
+                    Ok(endpoint) => {
+                        let _ = opened.send(Ok(()));
+                        endpoint
+                    }
+                    Err(error) => {
+                        let _ = opened.send(Err(error));
+                        return;
+                    }
+                };
+                let slice = Duration::from_millis(50);
+                let (mut asked, mut every) = (Instant::now(), DEPARTURES_EVERY);
+                while !stopping.load(Ordering::Relaxed) {
+                    std::thread::sleep(slice);
+                    if asked.elapsed() < every {
+                        continue;
+                    }
+                    asked = Instant::now();
+                    let departed = endpoint.departed();
+                    every = DEPARTURES_EVERY.max(asked.elapsed() * (LISTING_SHARE - 1));
+                    match departed {
+                        Ok(peers) if peers.is_empty() => {}
+                        Ok(peers) => {
+                            if report.send(peers).is_err() {
+                                return;
+                            }
+                        }
+                        Err(error) => tracing::debug!("bridge: cannot tell which robots are gone yet: {error}"),
+                    }
+                }
+            })
+            .map_err(|error| BridgeError::Open {
+                what: "the departures thread".into(),
+                source: OpenError::Backend {
+                    backend: "ipc",
+                    what: "a thread".into(),
+                    message: error.to_string(),
+                },
+            })?;
+        let watch = DepartureWatch {
+            gone,
+            stop,
+            thread: Some(thread),
+        };
+        match is_open.recv() {
+            Ok(Ok(())) => Ok(watch),
+            Ok(Err(source)) => Err(BridgeError::Open {
+                what: "ipc, to watch for departures".into(),
+                source,
+            }),
+            Err(_) => Err(BridgeError::Open {
+                what: "ipc, to watch for departures".into(),
+                source: OpenError::Backend {
+                    backend: "ipc",
+                    what: "a node".into(),
+                    message: "the thread ended".into(),
+                },
+            }),
+        }
+    }
+
+    /// The peers found gone since the last call.
+    fn take(&self) -> Vec<Peer> {
+        self.gone.try_iter().flatten().collect()
+    }
+}
+
+impl Drop for DepartureWatch {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// A kind's records from the host's robots not yet sent on.
+#[derive(Default)]
+struct Outgoing {
+    records: Vec<(u32, Vec<u8>)>,
+    /// The robots among them.
+    robots: BTreeSet<u32>,
+    /// When the oldest came.
+    since: Option<Instant>,
 }
 
 /// Runs the bridge of `robots` of the run `link` names: zenoh as `link` says, the robots'
@@ -364,6 +486,7 @@ impl Bridge {
             from_robots,
         };
         let count = robots.clone().count();
+        let watch = DepartureWatch::start(run, &domain, peer, sizing)?;
         Ok(Bridge {
             traffic: Traffic {
                 robots: [*robots.start(), *robots.end()],
@@ -378,6 +501,8 @@ impl Bridge {
             alive: BTreeSet::new(),
             stopped: None,
             senses: Vec::with_capacity(count),
+            outgoing: (0..3).map(|_| Outgoing::default()).collect(),
+            watch,
         })
     }
 
@@ -389,15 +514,18 @@ impl Bridge {
             .arrival_descriptor()
             .map_err(open_error("zenoh's arrival descriptor"))?;
         let mut world_watch = WorldWatch::new(world_silence);
-        let mut departures_asked = Instant::now();
         // When zenoh said the world's session ended, if nothing came from it since.
         let mut world_departed: Option<Instant> = None;
         loop {
-            let sleep = self
+            let flush_due = self.flush(false)?;
+            let mut sleep = self
                 .wide
                 .endpoint
                 .prepare_wait()
                 .map_or(LONGEST_WAIT, |due| due.min(LONGEST_WAIT));
+            if let Some(due) = flush_due {
+                sleep = sleep.min(due.saturating_duration_since(Instant::now()));
+            }
             match self.local.endpoint.wait_on(sleep, Some(arrivals)) {
                 Ok(()) => {}
                 Err(WaitError::Interrupted) => return Ok(self.ending("interrupted")),
@@ -405,12 +533,10 @@ impl Bridge {
             }
             let spoke = self.forward_to_robots()?;
             self.forward_from_robots()?;
-            if departures_asked.elapsed() >= DEPARTURES_EVERY || self.stopped.is_some() {
-                departures_asked = Instant::now();
-                if self.departures()? && world_departed.is_none() && self.stopped.is_none() {
-                    tracing::warn!("zenoh says the world's session ended: it is gone unless it speaks again");
-                    world_departed = Some(Instant::now());
-                }
+            self.flush(false)?;
+            if self.departures()? && world_departed.is_none() && self.stopped.is_none() {
+                tracing::warn!("zenoh says the world's session ended: it is gone unless it speaks again");
+                world_departed = Some(Instant::now());
             }
             // A link that drops and comes back (a TLS handshake lost on a loaded machine was
             // seen to) ends the world's session for a moment: the world is gone only if it
@@ -437,6 +563,9 @@ impl Bridge {
     }
 
     fn ending(&mut self, ending: &'static str) -> Traffic {
+        if let Err(error) = self.flush(true) {
+            tracing::warn!("bridge: cannot send on what its robots sent last: {error}");
+        }
         self.traffic.ending = ending.to_string();
         self.traffic.rejected = self.rejections.total();
         self.traffic.clone()
@@ -478,7 +607,7 @@ impl Bridge {
         }
         if !senses.is_empty() {
             spoke = true;
-            for batch in batches(senses, *run_robots) {
+            for batch in batches(senses, 0, *run_robots) {
                 local.endpoint.publish(local.senses, &batch)?;
             }
         }
@@ -551,22 +680,21 @@ impl Bridge {
         }
     }
 
-    /// Forwards what the host's robots sent, one zenoh sample per kind and round (see
-    /// [`batches`]); declares alive each robot heard from.
+    /// Takes in what the host's robots sent and declares alive each robot heard from; sends
+    /// it on ([`flush`](Self::flush)).
     fn forward_from_robots(&mut self) -> Result<(), BridgeError> {
         let Bridge {
             robots,
-            run_robots,
             wide,
             local,
             accept,
             rejections,
             traffic,
             alive,
+            outgoing,
             ..
         } = self;
-        for &(kind, subscriber) in &local.from_robots {
-            let mut records = Vec::new();
+        for (&(kind, subscriber), outgoing) in local.from_robots.iter().zip(outgoing.iter_mut()) {
             local.endpoint.drain(subscriber, &mut |payload| {
                 let robot = match admit_from_host(payload, kind, robots, accept) {
                     Ok(FromHost::Forward { robot, .. }) => robot,
@@ -582,29 +710,49 @@ impl Bridge {
                     tracing::warn!("bridge: cannot declare robot {robot} alive: {error}");
                 }
                 tally(&mut traffic.from_robots, kind.name(), payload.len());
-                records.push((robot, payload.to_vec()));
+                outgoing.records.push((robot, payload.to_vec()));
+                outgoing.robots.insert(robot);
+                outgoing.since.get_or_insert_with(Instant::now);
             })?;
-            for batch in batches(&mut records, *run_robots) {
-                wide.endpoint.publish_batch(kind, &batch)?;
-            }
         }
         Ok(())
     }
 
+    /// Sends on, one zenoh sample per kind and round (see [`batches`]), what is due: every
+    /// kind once each robot alive on the host has sent one of it, or once its oldest has
+    /// waited [`FLUSH_AFTER`]; Readys at once; everything if `all`. Returns when the next is
+    /// due.
+    fn flush(&mut self, all: bool) -> Result<Option<Instant>, BridgeError> {
+        let (first, count) = (*self.robots.start(), self.robots.clone().count());
+        let mut next: Option<Instant> = None;
+        for (&(kind, _), outgoing) in self.local.from_robots.iter().zip(self.outgoing.iter_mut()) {
+            let Some(since) = outgoing.since else { continue };
+            let due = all
+                || kind == MessageKind::Ready
+                || outgoing.robots.len() >= self.alive.len()
+                || since.elapsed() >= FLUSH_AFTER;
+            if !due {
+                let at = since + FLUSH_AFTER;
+                next = Some(next.map_or(at, |next| next.min(at)));
+                continue;
+            }
+            for batch in batches(&mut outgoing.records, first, count) {
+                self.wide.endpoint.publish_batch(kind, &batch)?;
+            }
+            outgoing.robots.clear();
+            outgoing.since = None;
+        }
+        Ok(next)
+    }
+
     /// Robots whose process left the host lose their token; returns whether the world left.
     fn departures(&mut self) -> Result<bool, BridgeError> {
-        match self.local.endpoint.departed() {
-            Ok(peers) => {
-                for peer in peers {
-                    if let Peer::Robot(robot) = peer
-                        && self.alive.remove(&robot)
-                    {
-                        self.wide.endpoint.robot_departed(robot);
-                    }
-                }
+        for peer in self.watch.take() {
+            if let Peer::Robot(robot) = peer
+                && self.alive.remove(&robot)
+            {
+                self.wide.endpoint.robot_departed(robot);
             }
-            Err(WaitError::Interrupted) => return Err(BridgeError::Wait(WaitError::Interrupted)),
-            Err(error) => tracing::debug!("bridge: cannot tell which robots are gone yet: {error}"),
         }
         let wide_gone = self.wide.endpoint.departed().map_err(BridgeError::Wait)?;
         Ok(wide_gone.contains(&Peer::World))
