@@ -1505,6 +1505,80 @@ mod tests {
     }
 
     #[test]
+    fn batch_keys_name_a_bridges_robots_and_only_kinds_that_batch() {
+        let key = batch_key(PREFIX, MessageKind::State, &(8..=15));
+        assert_eq!(key, "orca-swarm/r1/batch/state/8-15");
+        assert_eq!(parse_batch_key(PREFIX, &key), Some((MessageKind::State, 8..=15)));
+        assert_eq!(
+            parse_batch_key(PREFIX, "orca-swarm/r1/batch/sense/0-7"),
+            Some((MessageKind::Sense, 0..=7))
+        );
+        for stranger in [
+            "orca-swarm/r1/batch/frame/0-7",
+            "orca-swarm/r1/batch/truth/0-7",
+            "orca-swarm/r1/batch/control/0-7",
+            "orca-swarm/r1/batch/state/7-0",
+            "orca-swarm/r1/batch/state/8",
+            "orca-swarm/r1/batch/state/8-15/x",
+            "orca-swarm/r2/batch/state/8-15",
+            "orca-swarm/r1/batch/state/0-99999999999",
+        ] {
+            assert_eq!(parse_batch_key(PREFIX, stranger), None, "{stranger}");
+        }
+        let bridge = Peer::Bridge { first: 8, last: 15 };
+        assert_eq!(parse_peer(&peer_key(bridge)), Some(bridge));
+        assert_eq!(parse_peer("bridge/15-8"), None);
+    }
+
+    /// A bridge's batch reaches a subscriber as each robot's own message, vouched for as that
+    /// robot's, record `i` being robot `first + i`'s; a record beyond the key's range is a
+    /// stray, and so is a batch that does not read.
+    #[test]
+    fn a_batch_is_each_robots_message_within_its_keys_range_only() {
+        let inbox = Inbox::new(4);
+        let states = inbox.add_queue(Subscription::States);
+        let mut batch = crate::batch::BatchBuilder::new(9);
+        assert!(batch.push(0, b"robot 8"));
+        assert!(batch.push(7, b"robot 15"));
+        assert!(batch.push(8, b"robot 16, not the bridge's"));
+        inbox.push_batch(PREFIX, "orca-swarm/r1/batch/state/8-15", &batch.to_bytes(), Some(states));
+        let got: Vec<(Sender, Vec<u8>)> = inbox.take(states).unwrap().into_iter().collect();
+        assert_eq!(
+            got,
+            vec![
+                ((Topic::State(8), Peer::Robot(8)), b"robot 8".to_vec()),
+                ((Topic::State(15), Peer::Robot(15)), b"robot 15".to_vec()),
+            ]
+        );
+        assert_eq!(lock(&inbox.state).strays, 1);
+        inbox.push_batch(PREFIX, "orca-swarm/r1/batch/state/8-15", b"\xff\xff", Some(states));
+        inbox.push_batch(PREFIX, "orca-swarm/r1/batch/frame/8-15", &batch.to_bytes(), Some(states));
+        assert_eq!(lock(&inbox.state).strays, 3);
+        assert!(inbox.take(states).unwrap().is_empty());
+        // A bridge's Senses: each record to its robot's Sense queue, as the world's.
+        let sense = inbox.add_queue(Subscription::Sense(9));
+        lock(&inbox.state).sense_queues.insert(9, sense);
+        let mut senses = crate::batch::BatchBuilder::new(8);
+        assert!(senses.push(1, b"for 9"));
+        inbox.push_batch(PREFIX, "orca-swarm/r1/batch/sense/8-15", &senses.to_bytes(), None);
+        let got: Vec<(Sender, Vec<u8>)> = inbox.take(sense).unwrap().into_iter().collect();
+        assert_eq!(got, vec![((Topic::Senses, Peer::World), b"for 9".to_vec())]);
+    }
+
+    #[test]
+    fn the_world_counts_a_bridges_tokens_and_forgets_it_with_the_last() {
+        let inbox = Inbox::new(4);
+        inbox.bridge(0..=7, true);
+        inbox.bridge(0..=7, true);
+        inbox.bridge(8..=15, true);
+        inbox.bridge(0..=7, false);
+        assert_eq!(inbox.bridges(), vec![0..=7, 8..=15]);
+        inbox.bridge(0..=7, false);
+        inbox.bridge(20..=30, false);
+        assert_eq!(inbox.bridges(), vec![8..=15]);
+    }
+
+    #[test]
     fn a_full_queue_drops_its_senders_oldest_and_a_repeated_setup_is_dropped() {
         let inbox = Inbox::new(2);
         let states = inbox.add_queue(Subscription::States);
