@@ -156,7 +156,7 @@ impl RunCommand {
                     println!(
                         "bridge: {:.0} bytes a tick over {} ticks, {} rejected",
                         traffic.bytes_per_tick(),
-                        traffic.ticks,
+                        traffic.last_tick,
                         traffic.rejected
                     );
                 }
@@ -246,7 +246,7 @@ impl BridgeCommand {
                     "bridge of robots {}-{}: {} ticks, {:.0} bytes a tick, {} rejected ({})",
                     traffic.robots[0],
                     traffic.robots[1],
-                    traffic.ticks,
+                    traffic.last_tick,
                     traffic.bytes_per_tick(),
                     traffic.rejected,
                     traffic.ending

@@ -217,13 +217,23 @@ fn spawn_bridge(
     Ok((bridge, agents))
 }
 
-/// Waits up to `timeout` for a bridge to end, and reads the traffic it reports.
+/// Waits up to `timeout` for a bridge to end (then stops it: SIGTERM, SIGKILL 2 s later), and
+/// reads the traffic it reports. One that failed or had to be stopped may leave its node and
+/// services in shared memory: they are removed.
 fn finish_bridge(bridge: &mut BridgeChild, timeout: Duration) -> Option<crate::roles::bridge::Traffic> {
-    let status = wait_child(Some(&mut bridge.child), timeout);
+    let deadline = Instant::now() + timeout;
+    while matches!(bridge.child.try_wait(), Ok(None)) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let stopped = stop_children(&mut [&mut bridge.child], Duration::from_secs(2));
+    let status = bridge.child.wait().ok();
     let mut report = String::new();
     let _ = bridge.out.read_to_string(&mut report);
-    if !status.is_some_and(|status| status.success()) {
+    if stopped.signalled || !status.is_some_and(|status| status.success()) {
         tracing::warn!("the bridge ended abnormally ({status:?})");
+        if let Err(error) = proto::ipc::remove_stale_resources() {
+            tracing::warn!("cannot remove what the bridge left behind: {error}");
+        }
     }
     report.lines().find_map(|line| serde_json::from_str(line).ok())
 }
@@ -263,20 +273,23 @@ pub fn run_agents(
     }
     let mut failed = 0;
     let mut running: Vec<usize> = (0..children.agents.len()).collect();
+    let mut bridge_ended: Option<Instant> = None;
     while !running.is_empty() {
         if interrupted() {
             children.stop_all(AGENTS_GRACE);
             return Err(LaunchError::Interrupted);
         }
-        // A bridge ends well once its robots have the world's Stop (they end on their own);
-        // otherwise they cannot reach the world any more.
+        // A bridge ends well once its robots have the world's Stop: they end on their own,
+        // soon. One that failed leaves them no way to the world: they are stopped at once.
         if let Some(started) = children.bridge.as_mut()
             && let Ok(Some(status)) = started.child.try_wait()
-            && !status.success()
         {
-            eprintln!("the bridge ended ({status}) with robots still running: stopping them");
-            children.stop_all(AGENTS_GRACE);
-            return Ok(failed + running.len());
+            let ended = *bridge_ended.get_or_insert_with(Instant::now);
+            if !status.success() || ended.elapsed() >= 2 * AGENTS_GRACE {
+                eprintln!("the bridge ended ({status}) with robots still running: stopping them");
+                children.stop_all(AGENTS_GRACE);
+                return Ok(failed + running.len());
+            }
         }
         running.retain(|&index| {
             let (id, child) = &mut children.agents[index];
@@ -593,6 +606,9 @@ pub fn launch(options: &Launch) -> Result<Ended, LaunchError> {
         .bridge
         .as_mut()
         .and_then(|started| finish_bridge(started, Duration::from_secs(20)));
+    if children.bridge.is_some() && bridge.is_none() {
+        tracing::warn!("the bridge reported no traffic (it failed, or was stopped)");
+    }
     let ipc = children.ipc;
     drop(children);
     if ipc && !failed_agents.is_empty() {

@@ -223,7 +223,7 @@ fn assert_bridge_traffic(dir: &Path, direct: bool) {
         assert_eq!(kinds("from_robots"), ["command", "ready", "state"], "{traffic}");
         // A Sense for each of its 8 robots a tick, and no other robot's.
         let senses = traffic["to_robots"]["sense"]["messages"].as_u64().unwrap();
-        let ticks = traffic["ticks"].as_u64().unwrap();
+        let ticks = traffic["last_tick"].as_u64().unwrap();
         assert_eq!(senses, 8 * ticks, "{traffic}");
     }
 }

@@ -220,6 +220,57 @@ fn a_killed_agent_is_reported_lost_and_the_run_finishes() {
     );
 }
 
+/// Behind a bridge the world cannot see an agent's process end: the bridge watches its
+/// domain's nodes and withdraws the robot's liveliness token, so that a killed agent's robot
+/// is lost at once in lockstep too (else the world would wait out three tick timeouts, 90 s),
+/// and the bridge leaves nothing of the run in shared memory.
+#[test]
+fn an_agent_killed_behind_a_bridge_is_lost_and_the_run_finishes() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let dir = scratch("killed-bridged");
+    let trace = dir.join("trace.csv");
+    let args = [
+        "--algorithm",
+        "orca",
+        "--max-steps",
+        "200",
+        "--transport",
+        "zenoh",
+        "--bridge",
+        "--trace",
+        trace.to_str().unwrap(),
+    ];
+    let background = start("killed-bridged", "circle", &args, &dir);
+    let run = run_id("killed-bridged");
+    let agents = agents_up(&run, 16, Duration::ZERO);
+    // Only once it ticks: an agent killed before it joined is waited for at the start.
+    await_trace(&trace);
+    let victim = agents
+        .into_iter()
+        .find(|(_, line)| line.contains("--id 3 "))
+        .expect("agent 3")
+        .0;
+    let killed = Command::new("kill").args(["-9", &victim.to_string()]).status().unwrap();
+    assert!(killed.success());
+    let (status, errors) = finish(background, &dir, Duration::from_secs(60));
+    assert!(status.success(), "{errors}");
+    let report = report(&dir);
+    assert_eq!(report["lost"], 1, "{report}");
+    assert_eq!(report["steps"], 200, "{report}");
+    let leftovers: Vec<_> = std::fs::read_dir("/dev/shm")
+        .map(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(
+        !leftovers.iter().any(|name| name.contains(&run)),
+        "shared memory left behind: {leftovers:?}"
+    );
+}
+
 /// One agent process per robot, and a robot outlives its agent: in one run (realtime, so
 /// that it lasts), on each backend, agent 3 is killed and a new one started 3 s later,
 /// after robot 3 was declared lost; agent 5 is killed and a new one started at once; and

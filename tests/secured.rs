@@ -260,6 +260,9 @@ fn robot_3s_forgeries_change_nothing_in_a_secured_run() {
 
     let name = "forgeries-attacked";
     let scratch_dir = scratch(name);
+    // Before the port is chosen: another run starting meanwhile could take it (the launcher
+    // picks free ports for zenoh runs too).
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let port = free_port();
     let endpoint = format!("tls/127.0.0.1:{port}");
     let trace_path = scratch_dir.join("trace.csv");
@@ -344,7 +347,6 @@ fn robot_3s_forgeries_change_nothing_in_a_secured_run() {
     let payload_file = scratch_dir.join("payloads.json");
     std::fs::write(&payload_file, serde_json::Value::Object(payloads).to_string()).unwrap();
 
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     // The attacker first: it keeps trying until the world listens, and is in before
     // the agents have all joined.
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/attack/zenoh_attacker.py");

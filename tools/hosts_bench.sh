@@ -179,7 +179,7 @@ for path in sorted(glob.glob(f"{directory}/bridge-*.json")):
             traffic = json.loads(text)
         except ValueError:
             continue
-        ticks = max(traffic["ticks"], 1)
+        ticks = max(traffic["last_tick"], 1)
         way = lambda side: sum(flow["bytes"] for flow in traffic[side].values()) / ticks
         bridges.append(f"{traffic['robots'][0]}-{traffic['robots'][1]}: "
                        f"{way('to_robots'):.0f} B/tick in, {way('from_robots'):.0f} out")

@@ -141,7 +141,9 @@ impl Roster {
     }
 
     /// The roster of a secured run's `directory` for a run of `robots`: its bridges file's
-    /// bridges (none if it has no such file, as directories made before bridges).
+    /// bridges (none if it has no such file, as directories made before bridges). The keys
+    /// may be of a larger roster than the run, as its robots' are: a bridge is checked against
+    /// the protocol's limit here, not the run's size.
     pub fn of_directory(directory: &Path, robots: u32) -> Result<Self, RosterError> {
         let path = directory.join(BRIDGES);
         let bridges = match std::fs::read(&path) {
@@ -160,7 +162,8 @@ impl Roster {
                 });
             }
         };
-        Self::new(robots, bridges)
+        let bridges = Self::new(MAX_ROBOTS as u32, bridges)?.bridges;
+        Ok(Self { robots, bridges })
     }
 
     /// Robots in the run.

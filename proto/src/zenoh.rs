@@ -265,7 +265,11 @@ pub fn connect(run: &RunId, peer: Peer, sizing: Sizing, options: &ZenohOptions) 
                     return;
                 };
                 if let Peer::Bridge { first, last } = token {
-                    inbox.bridge(first..=last, sample.kind() == SampleKind::Put);
+                    inbox.bridge(
+                        sample.key_expr().as_str(),
+                        first..=last,
+                        sample.kind() == SampleKind::Put,
+                    );
                 }
                 if sample.kind() == SampleKind::Delete && token != peer {
                     inbox.depart(token);
@@ -360,6 +364,24 @@ enum Outlet {
     },
 }
 
+/// The publisher `id` of `publishers`, declared on the key `key` names at its first use.
+fn publisher_of<'a, K: std::hash::Hash + Eq>(
+    session: &zenoh::Session,
+    publishers: &'a mut HashMap<K, Publisher<'static>>,
+    id: K,
+    key: impl FnOnce() -> String,
+) -> Result<&'a Publisher<'static>, SendError> {
+    match publishers.entry(id) {
+        std::collections::hash_map::Entry::Occupied(entry) => Ok(entry.into_mut()),
+        std::collections::hash_map::Entry::Vacant(entry) => Ok(entry.insert(
+            declare_publisher(session, key()).map_err(|error| SendError::Backend {
+                backend: BACKEND,
+                message: error.to_string(),
+            })?,
+        )),
+    }
+}
+
 pub(crate) fn declare_publisher(session: &zenoh::Session, key: String) -> Result<Publisher<'static>, OpenError> {
     session
         .declare_publisher(key.clone())
@@ -424,7 +446,7 @@ impl Endpoint {
             "{}alive/{}/{:016x}",
             self.prefix,
             peer_key(Peer::Robot(robot)),
-            process_nonce() ^ rand_u64()
+            process_nonce()
         );
         let token = self
             .session
@@ -470,7 +492,7 @@ impl Endpoint {
                 let subscriber = declare(key, Some(queue))?;
                 self.batch_subscribers.insert(queue, subscriber);
             }
-            (Subscription::Sense(robot), Peer::Bridge { first, last }) if (first..=last).contains(&robot) => {
+            (Subscription::Sense(robot), Peer::Bridge { first, last }) if self.peer.speaks_for(robot) => {
                 lock(&self.inbox.state).sense_queues.insert(robot, queue);
                 if self.sense_batches.is_none() {
                     let key = batch_key(&self.prefix, MessageKind::Sense, &(first..=last));
@@ -505,18 +527,9 @@ impl Endpoint {
                 max: DEFAULT_MAX_PAYLOAD,
             });
         }
-        let publisher = match self.batch_publishers.entry(kind) {
-            std::collections::hash_map::Entry::Occupied(entry) => entry.into_mut(),
-            std::collections::hash_map::Entry::Vacant(entry) => {
-                let key = batch_key(&self.prefix, kind, &(first..=last));
-                entry.insert(
-                    declare_publisher(&self.session, key).map_err(|error| SendError::Backend {
-                        backend: BACKEND,
-                        message: error.to_string(),
-                    })?,
-                )
-            }
-        };
+        let publisher = publisher_of(&self.session, &mut self.batch_publishers, kind, || {
+            batch_key(&self.prefix, kind, &(first..=last))
+        })?;
         publisher
             .put(ZBytes::from(batch))
             .wait()
@@ -692,18 +705,12 @@ impl Transport for Endpoint {
                     if !any {
                         continue;
                     }
-                    let publisher = match self.sense_batch_publishers.entry((*robots.start(), *robots.end())) {
-                        std::collections::hash_map::Entry::Occupied(entry) => entry.into_mut(),
-                        std::collections::hash_map::Entry::Vacant(entry) => {
-                            let key = batch_key(&self.prefix, MessageKind::Sense, robots);
-                            entry.insert(
-                                declare_publisher(&self.session, key).map_err(|error| SendError::Backend {
-                                    backend: BACKEND,
-                                    message: error.to_string(),
-                                })?,
-                            )
-                        }
-                    };
+                    let publisher = publisher_of(
+                        &self.session,
+                        &mut self.sense_batch_publishers,
+                        (*robots.start(), *robots.end()),
+                        || batch_key(&self.prefix, MessageKind::Sense, robots),
+                    )?;
                     put(publisher, &part.to_bytes())?;
                 }
                 for robot in 0..batch.robots() as u32 {
@@ -713,18 +720,7 @@ impl Transport for Endpoint {
                     // As on every backend, a record that cannot be read reaches its robot
                     // empty, for the codec to reject; the others go out all the same.
                     let Some(record) = batch.delivery(robot) else { continue };
-                    let publisher = match publishers.entry(robot) {
-                        std::collections::hash_map::Entry::Occupied(entry) => entry.into_mut(),
-                        std::collections::hash_map::Entry::Vacant(entry) => {
-                            let key = sense_key(&self.prefix, robot);
-                            entry.insert(
-                                declare_publisher(&self.session, key).map_err(|error| SendError::Backend {
-                                    backend: BACKEND,
-                                    message: error.to_string(),
-                                })?,
-                            )
-                        }
-                    };
+                    let publisher = publisher_of(&self.session, publishers, robot, || sense_key(&self.prefix, robot))?;
                     put(publisher, record)?;
                 }
                 Ok(())
@@ -870,8 +866,9 @@ struct InboxState {
     overflowed: u64,
     /// Samples dropped because their key is not one of ours.
     strays: u64,
-    /// The bridges alive, each with its count of live tokens (one per process).
-    bridges: Vec<(RangeInclusive<u32>, u32)>,
+    /// The bridges alive: the robots of each live bridge token, by the token's key (one per
+    /// process; a token put twice is one).
+    bridges: HashMap<String, RangeInclusive<u32>>,
     /// A bridge's: the queue of each of its robots' Sense subscription.
     sense_queues: HashMap<u32, usize>,
 }
@@ -926,7 +923,7 @@ impl Inbox {
                 departure_unseen: false,
                 overflowed: 0,
                 strays: 0,
-                bridges: Vec::new(),
+                bridges: HashMap::new(),
                 sense_queues: HashMap::new(),
             }),
             changed: Condvar::new(),
@@ -946,30 +943,22 @@ impl Inbox {
         }
     }
 
-    /// A bridge's token came (`alive`) or went.
-    fn bridge(&self, robots: RangeInclusive<u32>, alive: bool) {
+    /// A bridge's token `key` came (`alive`) or went.
+    fn bridge(&self, key: &str, robots: RangeInclusive<u32>, alive: bool) {
         let mut state = lock(&self.state);
-        let bridges = &mut state.bridges;
-        match bridges.iter().position(|(known, _)| *known == robots) {
-            Some(index) if alive => bridges[index].1 += 1,
-            Some(index) => {
-                bridges[index].1 -= 1;
-                if bridges[index].1 == 0 {
-                    bridges.remove(index);
-                }
-            }
-            None if alive => bridges.push((robots, 1)),
-            None => {}
+        if alive {
+            state.bridges.insert(key.to_string(), robots);
+        } else {
+            state.bridges.remove(key);
         }
     }
 
-    /// The robots' ranges of the bridges alive.
+    /// The robots' ranges of the bridges alive, each once, in order.
     fn bridges(&self) -> Vec<RangeInclusive<u32>> {
-        lock(&self.state)
-            .bridges
-            .iter()
-            .map(|(robots, _)| robots.clone())
-            .collect()
+        let mut bridges: Vec<RangeInclusive<u32>> = lock(&self.state).bridges.values().cloned().collect();
+        bridges.sort_by_key(|robots| (*robots.start(), *robots.end()));
+        bridges.dedup();
+        bridges
     }
 
     /// Queues each record of a batch on `key` (`batch/<kind>/<first>-<last>`) as its robot's
@@ -1154,7 +1143,6 @@ fn topic_key(prefix: &str, topic: Topic, peer: Peer) -> String {
     }
 }
 
-/// The key robot `robot`'s Sense is published on.
 /// The key of a batch of `kind` for or of robots `robots` (see [`Endpoint::publish_batch`]).
 fn batch_key(prefix: &str, kind: MessageKind, robots: &RangeInclusive<u32>) -> String {
     format!("{prefix}{BATCH}/{}/{}-{}", kind.name(), robots.start(), robots.end())
@@ -1172,6 +1160,7 @@ fn parse_batch_key(prefix: &str, key: &str) -> Option<(MessageKind, RangeInclusi
     batched.then_some((kind, first..=last))
 }
 
+/// The key robot `robot`'s Sense is published on.
 fn sense_key(prefix: &str, robot: u32) -> String {
     format!("{prefix}{}/{robot}", MessageKind::Sense.name())
 }
@@ -1311,6 +1300,17 @@ fn secured_config(
     // that was changed (to allow everything, say) must not open the run.
     let robots = u32::try_from(sizing.robots).unwrap_or(u32::MAX);
     let roster = crate::secure::Roster::of_directory(directory, robots).map_err(|error| open_error(&what, error))?;
+    if let Peer::Bridge { first, last } = peer
+        && !roster.bridges().contains(&(first..=last))
+    {
+        return Err(open_error(
+            &what,
+            format!(
+                "{} names no bridge {first}-{last}: make the keys with `swarm secure init --bridge {first}-{last}`",
+                directory.join(crate::secure::BRIDGES).display()
+            ),
+        ));
+    }
     let list = serde_json::to_string(&crate::secure::access_control(&roster)).unwrap_or_default();
     config
         .insert_json5("access_control", &list)
@@ -1398,15 +1398,8 @@ fn open_error(what: &str, error: impl std::fmt::Display) -> OpenError {
     }
 }
 
-/// A random number for this endpoint's liveliness token (std's hasher keys are random).
-/// A number drawn afresh on every call.
-fn rand_u64() -> u64 {
-    use std::hash::{BuildHasher, Hasher};
-    let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
-    hasher.write_u64(0);
-    hasher.finish()
-}
-
+/// A random number for a liveliness token, drawn afresh on every call (std's hasher keys are
+/// random, and differ from one `RandomState` to the next).
 fn process_nonce() -> u64 {
     use std::hash::{BuildHasher, Hasher};
     let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
@@ -1541,7 +1534,12 @@ mod tests {
         assert!(batch.push(0, b"robot 8"));
         assert!(batch.push(7, b"robot 15"));
         assert!(batch.push(8, b"robot 16, not the bridge's"));
-        inbox.push_batch(PREFIX, "orca-swarm/r1/batch/state/8-15", &batch.to_bytes(), Some(states));
+        inbox.push_batch(
+            PREFIX,
+            "orca-swarm/r1/batch/state/8-15",
+            &batch.to_bytes(),
+            Some(states),
+        );
         let got: Vec<(Sender, Vec<u8>)> = inbox.take(states).unwrap().into_iter().collect();
         assert_eq!(
             got,
@@ -1552,7 +1550,12 @@ mod tests {
         );
         assert_eq!(lock(&inbox.state).strays, 1);
         inbox.push_batch(PREFIX, "orca-swarm/r1/batch/state/8-15", b"\xff\xff", Some(states));
-        inbox.push_batch(PREFIX, "orca-swarm/r1/batch/frame/8-15", &batch.to_bytes(), Some(states));
+        inbox.push_batch(
+            PREFIX,
+            "orca-swarm/r1/batch/frame/8-15",
+            &batch.to_bytes(),
+            Some(states),
+        );
         assert_eq!(lock(&inbox.state).strays, 3);
         assert!(inbox.take(states).unwrap().is_empty());
         // A bridge's Senses: each record to its robot's Sense queue, as the world's.
@@ -1565,16 +1568,19 @@ mod tests {
         assert_eq!(got, vec![((Topic::Senses, Peer::World), b"for 9".to_vec())]);
     }
 
+    /// A token put twice (its history reply racing its declaration) is one: the bridge is
+    /// forgotten once its tokens are gone, and its robots' Senses go out one by one again.
     #[test]
-    fn the_world_counts_a_bridges_tokens_and_forgets_it_with_the_last() {
+    fn the_world_knows_a_bridge_while_one_of_its_tokens_lives() {
         let inbox = Inbox::new(4);
-        inbox.bridge(0..=7, true);
-        inbox.bridge(0..=7, true);
-        inbox.bridge(8..=15, true);
-        inbox.bridge(0..=7, false);
+        inbox.bridge("alive/bridge/0-7/a", 0..=7, true);
+        inbox.bridge("alive/bridge/0-7/a", 0..=7, true);
+        inbox.bridge("alive/bridge/0-7/b", 0..=7, true);
+        inbox.bridge("alive/bridge/8-15/c", 8..=15, true);
+        inbox.bridge("alive/bridge/0-7/a", 0..=7, false);
         assert_eq!(inbox.bridges(), vec![0..=7, 8..=15]);
-        inbox.bridge(0..=7, false);
-        inbox.bridge(20..=30, false);
+        inbox.bridge("alive/bridge/0-7/b", 0..=7, false);
+        inbox.bridge("alive/bridge/20-30/d", 20..=30, false);
         assert_eq!(inbox.bridges(), vec![8..=15]);
     }
 

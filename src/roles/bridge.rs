@@ -1,8 +1,10 @@
 //! A host's bridge (`swarm bridge`): the robots of one host talk over shared memory exactly as
 //! in a local run, and the bridge alone speaks zenoh for them. To those robots it stands in for
 //! the world (it joins their ipc domain as the world); to the world and the other hosts it
-//! speaks for those robots (robot `k`'s messages go out on robot `k`'s keys, and their
-//! liveliness tokens say which of them are alive), so that neither side knows it is there.
+//! speaks for those robots (their messages go out in its batches, each record read as its
+//! robot's own, and their liveliness tokens say which of them are alive), so that neither the
+//! world's code nor the agents' knows it is there (the world's zenoh endpoint does: it batches
+//! a bridge's Senses).
 //!
 //! What crosses the host's boundary, and nothing else:
 //!
@@ -49,7 +51,8 @@ const LISTING_SHARE: u32 = 40;
 const WORLD_DEPARTED_GRACE: Duration = Duration::from_secs(5);
 
 /// How long what a robot sent may wait for the others' of its kind, to go out in one sample:
-/// until every robot alive on the host has sent one, or this long. (In lockstep all of them
+/// until as many robots have sent one as the world sensed of the host's live ones, or this
+/// long. (In lockstep all of them
 /// answer every tick; zenoh costs about 10 µs a sample at each end.)
 const FLUSH_AFTER: Duration = Duration::from_millis(2);
 
@@ -120,8 +123,9 @@ fn tally(flows: &mut BTreeMap<String, Flow>, kind: &str, bytes: usize) {
 pub struct Traffic {
     /// Its robots.
     pub robots: [u32; 2],
-    /// Ticks of the run it saw Sense of (the last one's tick).
-    pub ticks: u64,
+    /// The last tick it carried Senses of (ticks count from 1: the ticks it carried, unless
+    /// it joined late).
+    pub last_tick: u64,
     /// Received from zenoh and forwarded to the host's robots, by kind (as received: a
     /// tick's Senses are one ipc sample, and count here once per robot).
     pub to_robots: BTreeMap<String, Flow>,
@@ -142,7 +146,7 @@ impl Traffic {
             .chain(self.from_robots.values())
             .map(|flow| flow.bytes)
             .sum();
-        bytes as f64 / self.ticks.max(1) as f64
+        bytes as f64 / self.last_tick.max(1) as f64
     }
 }
 
@@ -245,8 +249,9 @@ struct Local {
     /// Publishers of the kinds in [`Wide::world`], by kind.
     world: HashMap<MessageKind, PublisherId>,
     senses: PublisherId,
-    /// The direct medium: the States of robots elsewhere, per robot.
-    states: HashMap<u32, PublisherId>,
+    /// The direct medium: the States of robots elsewhere, per robot (`None`: it could not be
+    /// opened).
+    states: HashMap<u32, Option<PublisherId>>,
     /// The robots' States, Commands and Readys.
     from_robots: Vec<(MessageKind, SubscriberId)>,
 }
@@ -267,6 +272,9 @@ struct Bridge {
     stopped: Option<Instant>,
     /// Scratch: the Senses drained, by robot, oldest first.
     senses: Vec<(u32, Vec<u8>)>,
+    /// The robots of the latest Senses forwarded: whose States and Commands are awaited (a
+    /// lost robot's agent lives on, unsensed and silent).
+    sensed: BTreeSet<u32>,
     /// What the robots sent that waits to go out, by kind (see [`FLUSH_AFTER`]).
     outgoing: Vec<Outgoing>,
     watch: DepartureWatch,
@@ -391,6 +399,9 @@ pub fn run(
     let run = link.run().map_err(LinkError::from)?;
     crate::launch::catch_interrupts();
     let mut bridge = Bridge::open(&run, robots, domain, link, sizing)?;
+    if crate::launch::interrupted() {
+        return Ok(bridge.ending("interrupted"));
+    }
     ready();
     bridge.forward(link.world_silence())
 }
@@ -501,6 +512,7 @@ impl Bridge {
             alive: BTreeSet::new(),
             stopped: None,
             senses: Vec::with_capacity(count),
+            sensed: BTreeSet::new(),
             outgoing: (0..3).map(|_| Outgoing::default()).collect(),
             watch,
         })
@@ -527,8 +539,9 @@ impl Bridge {
                 sleep = sleep.min(due.saturating_duration_since(Instant::now()));
             }
             match self.local.endpoint.wait_on(sleep, Some(arrivals)) {
-                Ok(()) => {}
-                Err(WaitError::Interrupted) => return Ok(self.ending("interrupted")),
+                Ok(()) if !crate::launch::interrupted() => {}
+                // iceoryx2's flag, or ours (a SIGTERM that came before iceoryx2 took over).
+                Ok(()) | Err(WaitError::Interrupted) => return Ok(self.ending("interrupted")),
                 Err(error) => return Err(BridgeError::Wait(error)),
             }
             let spoke = self.forward_to_robots()?;
@@ -556,14 +569,15 @@ impl Bridge {
                 }
             } else {
                 world_watch
-                    .silent_too_long(spoke, self.traffic.ticks > 0)
+                    .silent_too_long(spoke, self.traffic.last_tick > 0)
                     .map_or(Ok(()), Err)?;
             }
         }
     }
 
     fn ending(&mut self, ending: &'static str) -> Traffic {
-        if let Err(error) = self.flush(true) {
+        // What the robots sent since the last read, too.
+        if let Err(error) = self.forward_from_robots().and_then(|()| self.flush(true).map(|_| ())) {
             tracing::warn!("bridge: cannot send on what its robots sent last: {error}");
         }
         self.traffic.ending = ending.to_string();
@@ -582,13 +596,26 @@ impl Bridge {
             traffic,
             stopped,
             senses,
+            sensed,
             run_robots,
             ..
         } = self;
         let mut spoke = false;
         let mut failed = None;
 
-        // The Senses first: in a tick the Frame (and a Control) follow them.
+        // The world's Setup, Frames and Control taken first and sent after the Senses: a Frame
+        // (or the Stop) follows its tick's Senses, which are thus drained below if it was here.
+        let mut from_world = Vec::new();
+        for &(kind, subscriber) in &wide.world {
+            wide.endpoint
+                .drain_vouched(
+                    subscriber,
+                    &mut |vouched, payload| match admit_from_wide(payload, vouched, kind, accept) {
+                        Ok(_) => from_world.push((kind, vouched, payload.to_vec())),
+                        Err(error) => rejections.count(kind.name(), &error),
+                    },
+                )?;
+        }
         for &(robot, subscriber) in &wide.senses {
             wide.endpoint
                 .drain_vouched(subscriber, &mut |vouched, payload| match admit_from_wide(
@@ -598,7 +625,7 @@ impl Bridge {
                     accept,
                 ) {
                     Ok(header) => {
-                        traffic.ticks = traffic.ticks.max(header.tick);
+                        traffic.last_tick = traffic.last_tick.max(header.tick);
                         tally(&mut traffic.to_robots, "sense", payload.len());
                         senses.push((robot, payload.to_vec()));
                     }
@@ -607,35 +634,25 @@ impl Bridge {
         }
         if !senses.is_empty() {
             spoke = true;
+            // The robots the world sensed this time: those whose messages are awaited.
+            sensed.clear();
+            sensed.extend(senses.iter().map(|(robot, _)| *robot));
             for batch in batches(senses, 0, *run_robots) {
                 local.endpoint.publish(local.senses, &batch)?;
             }
         }
-
-        for &(kind, subscriber) in &wide.world {
-            let publisher = local.world[&kind];
-            wide.endpoint.drain_vouched(subscriber, &mut |vouched, payload| {
-                if failed.is_some() {
-                    return;
-                }
-                if let Err(error) = admit_from_wide(payload, vouched, kind, accept) {
-                    rejections.count(kind.name(), &error);
-                    return;
-                }
-                if kind == MessageKind::Control
-                    && let Ok(envelope) = codec::decode_kind(payload, accept, kind)
-                    && let Message::Control(control) = &envelope.message
-                    && control.kind == ControlKind::Stop
-                    && envelope.header.sender == Peer::World
-                {
-                    stopped.get_or_insert_with(Instant::now);
-                }
-                spoke |= vouched == Some(Peer::World);
-                tally(&mut traffic.to_robots, kind.name(), payload.len());
-                if let Err(error) = local.endpoint.publish(publisher, payload) {
-                    failed = Some(error);
-                }
-            })?;
+        for (kind, vouched, payload) in from_world {
+            if kind == MessageKind::Control
+                && let Ok(envelope) = codec::decode_kind(&payload, accept, kind)
+                && let Message::Control(control) = &envelope.message
+                && control.kind == ControlKind::Stop
+                && envelope.header.sender == Peer::World
+            {
+                stopped.get_or_insert_with(Instant::now);
+            }
+            spoke |= vouched == Some(Peer::World);
+            tally(&mut traffic.to_robots, kind.name(), payload.len());
+            local.endpoint.publish(local.world[&kind], &payload)?;
         }
 
         if let Some(subscriber) = wide.states {
@@ -659,11 +676,17 @@ impl Bridge {
                     return;
                 }
                 let publisher = match local.states.get(&robot) {
-                    Some(&publisher) => publisher,
+                    Some(&Some(publisher)) => publisher,
+                    Some(None) => return,
                     None => match local.endpoint.advertise_forwarded(Topic::State(robot)) {
-                        Ok(publisher) => *local.states.entry(robot).or_insert(publisher),
+                        Ok(publisher) => {
+                            local.states.insert(robot, Some(publisher));
+                            publisher
+                        }
                         Err(error) => {
+                            // Once: the robot's States are not forwarded from now on.
                             tracing::warn!("bridge: cannot forward robot {robot}'s States: {error}");
+                            local.states.insert(robot, None);
                             return;
                         }
                     },
@@ -719,18 +742,17 @@ impl Bridge {
     }
 
     /// Sends on, one zenoh sample per kind and round (see [`batches`]), what is due: every
-    /// kind once each robot alive on the host has sent one of it, or once its oldest has
+    /// kind once as many robots have sent one of it as the world sensed of the live ones, or once its oldest has
     /// waited [`FLUSH_AFTER`]; Readys at once; everything if `all`. Returns when the next is
     /// due.
     fn flush(&mut self, all: bool) -> Result<Option<Instant>, BridgeError> {
         let (first, count) = (*self.robots.start(), self.robots.clone().count());
         let mut next: Option<Instant> = None;
+        let awaited = self.sensed.iter().filter(|robot| self.alive.contains(robot)).count();
         for (&(kind, _), outgoing) in self.local.from_robots.iter().zip(self.outgoing.iter_mut()) {
             let Some(since) = outgoing.since else { continue };
-            let due = all
-                || kind == MessageKind::Ready
-                || outgoing.robots.len() >= self.alive.len()
-                || since.elapsed() >= FLUSH_AFTER;
+            let due =
+                all || kind == MessageKind::Ready || outgoing.robots.len() >= awaited || since.elapsed() >= FLUSH_AFTER;
             if !due {
                 let at = since + FLUSH_AFTER;
                 next = Some(next.map_or(at, |next| next.min(at)));
