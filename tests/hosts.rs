@@ -234,26 +234,7 @@ fn assert_bridge_traffic(dir: &Path, direct: bool) {
 #[test]
 fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
     let Some(hosts) = Hosts::new(3) else { return };
-    let args = ["--algorithm", "orca-fl", "--max-steps", "300", "--seed", "4"];
-    let local = run("partition-local", "circle", &args);
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let dir = scratch("partition-three");
-    let mut roles = spread(
-        &hosts,
-        &run_id("partition-three"),
-        "circle",
-        &args,
-        &dir,
-        Robots::Sessions,
-    );
-    roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
-    roles.finish(&dir, Duration::from_secs(120));
-    let report = report(&dir);
-    assert_eq!(report["lost"], 0, "{report}");
-    assert_eq!(report["steps"], crate::util::report(&local.1)["steps"], "{report}");
-    if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
-        panic!("the cut-off run and the local run differ at {parted}");
-    }
+    a_cut_in_lockstep_changes_nothing(&hosts, "partition", Robots::Sessions);
 }
 
 /// As above with each host's robots behind its bridge: the bridge's zenoh session rides out
@@ -261,24 +242,25 @@ fn a_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
 #[test]
 fn a_bridged_host_cut_off_for_three_seconds_in_lockstep_changes_nothing() {
     let Some(hosts) = Hosts::new(3) else { return };
+    a_cut_in_lockstep_changes_nothing(&hosts, "bridged-partition", Robots::Bridged);
+}
+
+/// Host 2 cut off for [`CUT_MS`] once a lockstep run ticks, its robots reaching the world as
+/// `robots` says: nothing lost, the same steps and trace as the local ipc run.
+fn a_cut_in_lockstep_changes_nothing(hosts: &Hosts, name: &str, robots: Robots) {
     let args = ["--algorithm", "orca-fl", "--max-steps", "300", "--seed", "4"];
-    let local = run("bridged-partition-local", "circle", &args);
+    let local = run(&format!("{name}-local"), "circle", &args);
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let dir = scratch("bridged-partition-three");
-    let mut roles = spread(
-        &hosts,
-        &run_id("bridged-partition-three"),
-        "circle",
-        &args,
-        &dir,
-        Robots::Bridged,
-    );
-    roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
+    let name = format!("{name}-three");
+    let dir = scratch(&name);
+    let mut roles = spread(hosts, &run_id(&name), "circle", &args, &dir, robots);
+    roles.cut_off(hosts, 2, Duration::from_millis(CUT_MS), &dir);
     roles.finish(&dir, Duration::from_secs(120));
     let report = report(&dir);
     assert_eq!(report["lost"], 0, "{report}");
+    assert_eq!(report["steps"], crate::util::report(&local.1)["steps"], "{report}");
     if let Some(parted) = parting(&trace(&local.1), &trace(&dir)) {
-        panic!("the cut-off bridged run and the local run differ at {parted}");
+        panic!("{robots:?}: the cut-off run and the local run differ at {parted}");
     }
 }
 
@@ -346,36 +328,7 @@ fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
 #[test]
 fn robots_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() {
     let Some(hosts) = Hosts::new(3) else { return };
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let dir = scratch("rejoin-three");
-    let args = [
-        "--algorithm",
-        "orca-fl",
-        "--clock",
-        "realtime",
-        "--speed",
-        "2",
-        "--max-steps",
-        "600",
-    ];
-    let mut roles = spread(&hosts, &run_id("rejoin-three"), "circle", &args, &dir, Robots::Sessions);
-    roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
-    roles.finish(&dir, Duration::from_secs(120));
-    let report = report(&dir);
-    let lost = report["lost"].as_u64().unwrap();
-    assert!(lost >= 8, "robots 8-15 were not lost: {report}");
-    assert_eq!(
-        report["rejoined"].as_u64(),
-        Some(lost),
-        "a lost robot did not come back: {report}"
-    );
-    assert_eq!(report["arrived"], 16, "{report}");
-    assert!(
-        report["steps"].as_u64().unwrap() < 600,
-        "the run did not end with every robot arrived: {report}"
-    );
-    // No collision with a robot while it was lost and stopped.
-    assert_eq!(report["collision_causes"]["lost"], 0, "{report}");
+    cut_off_in_realtime_lost_then_rejoined(&hosts, "rejoin-three", Robots::Sessions);
 }
 
 /// As above with each host's robots behind its bridge: the world loses robots 8-15 by their
@@ -384,8 +337,15 @@ fn robots_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() {
 #[test]
 fn robots_behind_a_bridge_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() {
     let Some(hosts) = Hosts::new(3) else { return };
+    cut_off_in_realtime_lost_then_rejoined(&hosts, "bridged-rejoin-three", Robots::Bridged);
+}
+
+/// Host 2 cut off for [`CUT_MS`] once a realtime run ticks, its robots reaching the world as
+/// `robots` says: they are lost, come back as many, and every robot arrives, none hit while
+/// it was lost and stopped.
+fn cut_off_in_realtime_lost_then_rejoined(hosts: &Hosts, name: &str, robots: Robots) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let dir = scratch("bridged-rejoin-three");
+    let dir = scratch(name);
     let args = [
         "--algorithm",
         "orca-fl",
@@ -396,20 +356,21 @@ fn robots_behind_a_bridge_cut_off_in_realtime_are_lost_then_rejoin_and_arrive() 
         "--max-steps",
         "600",
     ];
-    let mut roles = spread(
-        &hosts,
-        &run_id("bridged-rejoin-three"),
-        "circle",
-        &args,
-        &dir,
-        Robots::Bridged,
-    );
-    roles.cut_off(&hosts, 2, Duration::from_millis(CUT_MS), &dir);
+    let mut roles = spread(hosts, &run_id(name), "circle", &args, &dir, robots);
+    roles.cut_off(hosts, 2, Duration::from_millis(CUT_MS), &dir);
     roles.finish(&dir, Duration::from_secs(120));
     let report = report(&dir);
     let lost = report["lost"].as_u64().unwrap();
-    assert!(lost >= 8, "robots 8-15 were not lost: {report}");
-    assert_eq!(report["rejoined"].as_u64(), Some(lost), "{report}");
-    assert_eq!(report["arrived"], 16, "{report}");
-    assert_eq!(report["collision_causes"]["lost"], 0, "{report}");
+    assert!(lost >= 8, "{robots:?}: robots 8-15 were not lost: {report}");
+    assert_eq!(
+        report["rejoined"].as_u64(),
+        Some(lost),
+        "{robots:?}: a lost robot did not come back: {report}"
+    );
+    assert_eq!(report["arrived"], 16, "{robots:?}: {report}");
+    assert!(
+        report["steps"].as_u64().unwrap() < 600,
+        "{robots:?}: the run did not end with every robot arrived: {report}"
+    );
+    assert_eq!(report["collision_causes"]["lost"], 0, "{robots:?}: {report}");
 }

@@ -184,6 +184,19 @@ fn a_world_that_dies_is_noticed_by_its_agents_and_observer() {
     assert!(report.exists(), "the observer reported nothing of what it saw");
 }
 
+/// The files in /dev/shm of run `run` (iceoryx2's, whose names hold the run's id).
+fn shared_memory_of(run: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .map(|entry| entry.file_name().to_string_lossy().into_owned())
+                .filter(|name| name.starts_with("orca_swarm_") && !name.ends_with(".global_mgmt") && name.contains(run))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 #[test]
 fn a_killed_agent_is_reported_lost_and_the_run_finishes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
@@ -204,20 +217,8 @@ fn a_killed_agent_is_reported_lost_and_the_run_finishes() {
     let report = report(&dir);
     assert_eq!(report["lost"], 1, "{report}");
     assert_eq!(report["steps"], 200, "{report}");
-    let leftovers: Vec<_> = std::fs::read_dir("/dev/shm")
-        .map(|entries| {
-            entries
-                .filter_map(Result::ok)
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    assert!(
-        !leftovers
-            .iter()
-            .any(|name| name.starts_with("orca_swarm_") && !name.ends_with(".global_mgmt") && name.contains(&run)),
-        "shared memory left behind: {leftovers:?}"
-    );
+    let leftovers = shared_memory_of(&run);
+    assert!(leftovers.is_empty(), "shared memory left behind: {leftovers:?}");
 }
 
 /// Behind a bridge the world cannot see an agent's process end: the bridge watches its
@@ -257,18 +258,8 @@ fn an_agent_killed_behind_a_bridge_is_lost_and_the_run_finishes() {
     let report = report(&dir);
     assert_eq!(report["lost"], 1, "{report}");
     assert_eq!(report["steps"], 200, "{report}");
-    let leftovers: Vec<_> = std::fs::read_dir("/dev/shm")
-        .map(|entries| {
-            entries
-                .filter_map(Result::ok)
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    assert!(
-        !leftovers.iter().any(|name| name.contains(&run)),
-        "shared memory left behind: {leftovers:?}"
-    );
+    let leftovers = shared_memory_of(&run);
+    assert!(leftovers.is_empty(), "shared memory left behind: {leftovers:?}");
 }
 
 /// One agent process per robot, and a robot outlives its agent: in one run (realtime, so
