@@ -8,6 +8,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use crate::util::hosts::Hosts;
+use crate::util::impair::Impairment;
 use crate::util::*;
 
 const OBSERVER_PORT: u16 = 7448;
@@ -280,8 +281,7 @@ fn command_latency(report: &serde_json::Value) -> (Vec<u64>, u64) {
 /// run uncut: both complete, and the report's count of how late the Commands came shows the
 /// cut: robots 8-15 sent nothing for those ticks (an agent decides on the newest Sense it
 /// has, so the Senses that came late on TCP's resend were passed over, not answered late).
-/// `tc netem`'s delay, jitter and loss would be the fuller test; this machine's kernel has
-/// no netem.
+/// (A slow and lossy link is the next test's.)
 #[test]
 fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
     let Some(hosts) = Hosts::new(3) else { return };
@@ -320,6 +320,70 @@ fn a_link_cut_short_in_realtime_shows_in_the_commands_count() {
         cut >= uncut + 8 * 4,
         "the cut does not show: {cut} robot-ticks without a Command, {uncut} uncut"
     );
+}
+
+/// Realtime over three hosts, host 2's link as `tc netem delay 20ms 5ms loss 5%` would make it
+/// (both ways; in user space, `util::impair`, as this machine's kernel has no netem), its robots
+/// with a session each and then behind its bridge, beside the same run on a sound link: each
+/// completes, no robot is lost, and the report's count of how late the Commands came
+/// (`command_latency`, by ticks of 50 ms) shows the link: a round trip of 40 ms ± 10 ms makes
+/// some of the 8 robots' Commands a tick late, and a lost frame makes TCP resend after 200 ms
+/// or more, so that later Senses are answered instead (robot-ticks without a Command).
+#[test]
+fn a_slow_lossy_link_in_realtime_completes_and_shows_in_the_command_latency() {
+    let Some(hosts) = Hosts::new(3) else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let args = [
+        "--algorithm",
+        "orca-fl",
+        "--clock",
+        "realtime",
+        "--speed",
+        "2",
+        "--max-steps",
+        "120",
+    ];
+    let impairment = Impairment {
+        delay: Duration::from_millis(20),
+        jitter: Duration::from_millis(5),
+        loss: 0.05,
+        seed: 7,
+    };
+    let mut unanswered = Vec::new();
+    for (name, robots, impaired) in [
+        ("sound", Robots::Sessions, false),
+        ("lossy", Robots::Sessions, true),
+        ("lossy-bridged", Robots::Bridged, true),
+    ] {
+        let link = impaired.then(|| hosts.impair(2, impairment));
+        let dir = scratch(name);
+        let roles = spread(&hosts, &run_id(name), "circle", &args, &dir, robots);
+        roles.finish(&dir, Duration::from_secs(120));
+        let report = report(&dir);
+        let (ticks, none) = command_latency(&report);
+        eprintln!("{name}: command latency {ticks:?}, none {none}");
+        assert_eq!(report["steps"], 120, "{name}: {report}");
+        assert_eq!(report["lost"], 0, "{name}: {report}");
+        if let Some(link) = link {
+            let [from, to] = link.tally();
+            eprintln!("{name}: frames from host 2 {from:?}, to it {to:?}");
+            for way in [from, to] {
+                let share = way.lost as f64 / (way.lost + way.passed) as f64;
+                assert!((0.02..0.09).contains(&share), "{name}: {way:?} is not 5% lost");
+            }
+        }
+        // Robots 0-7, on the world's host, answer in time whatever host 2's link does.
+        assert!(ticks[0] >= 8 * 120 - 8, "{name}: {report}");
+        unanswered.push(ticks[1..].iter().sum::<u64>() + none);
+    }
+    // What came late or not at all, over 8 robots x 120 ticks on the slow link.
+    let sound = unanswered[0];
+    for (name, late) in ["lossy", "lossy-bridged"].iter().zip(&unanswered[1..]) {
+        assert!(
+            *late >= sound + 8 * 120 / 10,
+            "{name}: the slow link does not show: {late} robot-ticks late or without a Command, {sound} on a sound link"
+        );
+    }
 }
 
 /// Realtime over three hosts, host 2 cut off for 3 s: its robots are lost (a second without

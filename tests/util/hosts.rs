@@ -8,6 +8,8 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
+use super::impair::{ImpairedLink, Impairment, Tally, open_tap};
+
 /// Hosts made so far by this test process: part of every namespace's name.
 static MADE: AtomicU32 = AtomicU32::new(0);
 
@@ -153,6 +155,31 @@ impl Hosts {
         ]);
     }
 
+    /// Impairs host `k`'s link (delay, jitter and loss, both ways) while the guard lives: its
+    /// switch port leaves the switch for a bridge of its own (`wire<k>`), from which the frames
+    /// go through this process (`util::impair`) to the switch and back.
+    pub fn impair(&self, k: usize, impairment: Impairment) -> Impaired<'_> {
+        let (port, wire) = (format!("port{k}"), format!("wire{k}"));
+        let (host_end, switch_end) = (format!("tap{k}h"), format!("tap{k}s"));
+        let switch = &self.switch;
+        ip(&["-n", switch, "link", "add", &wire, "type", "bridge"]);
+        ip(&["-n", switch, "link", "set", &wire, "up"]);
+        ip(&["-n", switch, "link", "set", &port, "master", &wire]);
+        let open = |name: &str| {
+            let tap = open_tap(switch, name).unwrap_or_else(|error| panic!("TAP device {name}: {error}"));
+            ip(&["-n", switch, "link", "set", name, "up"]);
+            tap
+        };
+        let (host_tap, switch_tap) = (open(&host_end), open(&switch_end));
+        ip(&["-n", switch, "link", "set", &host_end, "master", &wire]);
+        ip(&["-n", switch, "link", "set", &switch_end, "master", "bridge"]);
+        Impaired {
+            hosts: self,
+            k,
+            link: Some(ImpairedLink::start(host_tap, switch_tap, impairment)),
+        }
+    }
+
     /// Waits until something on host `k` listens on TCP `port`.
     pub fn await_listener(&self, k: usize, port: u16, patience: Duration) {
         let deadline = Instant::now() + patience;
@@ -172,6 +199,35 @@ impl Hosts {
     }
 }
 
+/// Host `k`'s link impaired ([`Hosts::impair`]); dropped, the link is as it was.
+pub struct Impaired<'a> {
+    hosts: &'a Hosts,
+    k: usize,
+    link: Option<ImpairedLink>,
+}
+
+impl Impaired<'_> {
+    /// Frames from the host (`[0]`) and to it (`[1]`) so far.
+    pub fn tally(&self) -> [Tally; 2] {
+        self.link.as_ref().expect("the link is impaired until dropped").tally()
+    }
+}
+
+impl Drop for Impaired<'_> {
+    fn drop(&mut self) {
+        // Its threads end and close the TAP devices, which go with them.
+        drop(self.link.take());
+        let switch = &self.hosts.switch;
+        let (port, wire) = (format!("port{}", self.k), format!("wire{}", self.k));
+        for args in [
+            ["-n", switch, "link", "set", &port, "master", "bridge"].as_slice(),
+            &["-n", switch, "link", "del", &wire],
+        ] {
+            let _ = Command::new("ip").args(args).stderr(Stdio::null()).status();
+        }
+    }
+}
+
 impl Drop for Hosts {
     fn drop(&mut self) {
         // A namespace's links and bridge go with it.
@@ -182,6 +238,62 @@ impl Drop for Hosts {
                 .status();
         }
     }
+}
+
+/// Seconds a TCP connection from host `from` to port 9 of host `to` takes to be refused (a
+/// round trip: nothing listens there), or `None` if no answer comes within 2 s.
+fn refusal_time(hosts: &Hosts, from: usize, to: usize) -> Option<f64> {
+    let probe = "import socket, sys, time\n\
+                 start = time.monotonic()\n\
+                 try:\n    socket.create_connection((sys.argv[1], 9), timeout=2)\n\
+                 except ConnectionRefusedError:\n    print(time.monotonic() - start)\n\
+                 except OSError:\n    pass\n";
+    let output = hosts
+        .command(from, "python3")
+        .args(["-c", probe, &hosts.address(to)])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&output.stdout).trim().parse().ok()
+}
+
+/// An impaired link delays each frame both ways and loses what its chance says; dropped, the
+/// link is as fast as before.
+#[test]
+fn an_impaired_link_delays_and_loses_frames_and_heals() {
+    let Some(hosts) = Hosts::new(2) else { return };
+    let before = refusal_time(&hosts, 0, 1).expect("host 1 answers");
+    let delayed = Impairment {
+        delay: Duration::from_millis(40),
+        jitter: Duration::ZERO,
+        loss: 0.0,
+        seed: 1,
+    };
+    {
+        let link = hosts.impair(1, delayed);
+        let slow = refusal_time(&hosts, 0, 1).expect("host 1 answers, late");
+        // The SYN and the refusal each wait 40 ms (ARP's exchange, if any, 80 ms more).
+        assert!(slow >= 0.08, "a round trip took {slow} s through 2 x 40 ms");
+        let [from, to] = link.tally();
+        assert!(
+            from.passed >= 1 && to.passed >= 1 && from.lost + to.lost == 0,
+            "{from:?} {to:?}"
+        );
+    }
+    {
+        let link = hosts.impair(1, Impairment { loss: 1.0, ..delayed });
+        assert_eq!(
+            refusal_time(&hosts, 0, 1),
+            None,
+            "host 1 answers through a link that loses all"
+        );
+        let [_, to] = link.tally();
+        assert!(to.lost >= 1 && to.passed == 0, "{to:?}");
+    }
+    let after = refusal_time(&hosts, 0, 1).expect("host 1 answers once the link is healed");
+    assert!(
+        after < 0.04,
+        "healed, a round trip takes {after} s (before: {before} s)"
+    );
 }
 
 /// The hosts go with their guard, links and all, and the machine's network never saw them.

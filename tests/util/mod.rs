@@ -8,6 +8,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 pub mod hosts;
+pub mod impair;
 
 /// Runs `swarm` with `args`, feeding `stdin`.
 pub fn swarm(args: &[&str], stdin: &str) -> Output {
