@@ -11,3 +11,4 @@ pub mod goal;
 pub mod orca;
 pub mod policy;
 pub mod runner;
+pub mod tuning;
