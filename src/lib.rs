@@ -18,4 +18,5 @@ pub mod options;
 pub mod referee;
 pub mod roles;
 pub mod threads;
+pub mod tune;
 pub mod zenoh_link;

@@ -54,6 +54,12 @@ pub enum ArgsError {
     #[error("`{0}`: a run has 1 to {max} robots", max = world::scenario::MAX_ROBOTS)]
     RobotCount(String),
     /// `--contact-tolerance` is not a depth.
+    /// A controller given for an algorithm that has none.
+    #[error("{flag} is for the orca-fl algorithms, not {algorithm}")]
+    ControllersUnused {
+        flag: &'static str,
+        algorithm: &'static str,
+    },
     #[error("--contact-tolerance must be a number of metres >= 0, not {0}")]
     ContactTolerance(f32),
 }
@@ -311,6 +317,13 @@ pub struct RunArgs {
     /// How long the world waits for every robot to join (ms); the ones missing are lost.
     #[arg(long, default_value_t = 120_000)]
     pub join_timeout_ms: u64,
+    /// FLC1 (responsibility) as a .fis file, instead of the scenario's (`swarm tune` writes
+    /// them); for the orca-fl algorithms.
+    #[arg(long)]
+    pub flc1: Option<PathBuf>,
+    /// FLC2 (predicted velocity) as a .fis file, instead of the scenario's.
+    #[arg(long)]
+    pub flc2: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -328,6 +341,8 @@ impl RunArgs {
             medium: MediumArg::Relay,
             tick_timeout_ms: 30_000,
             join_timeout_ms: 120_000,
+            flc1: None,
+            flc2: None,
         }
     }
 
@@ -351,7 +366,22 @@ impl RunArgs {
         if let Some(max_steps) = self.max_steps {
             scenario.max_steps = max_steps;
         }
-        let scenario = Algorithm::from(self.algorithm).configure(scenario)?;
+        let algorithm = Algorithm::from(self.algorithm);
+        for (flag, path, named) in [
+            ("--flc1", &self.flc1, &mut scenario.fuzzy.flc1),
+            ("--flc2", &self.flc2, &mut scenario.fuzzy.flc2),
+        ] {
+            if let Some(path) = path {
+                if !algorithm.uses_fuzzy() {
+                    return Err(ArgsError::ControllersUnused {
+                        flag,
+                        algorithm: algorithm.name(),
+                    });
+                }
+                *named = Some(path.to_string_lossy().into_owned());
+            }
+        }
+        let scenario = algorithm.configure(scenario)?;
         // The controllers a scenario names are read and parsed before anything starts.
         agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map_err(|source| {
             ArgsError::Controllers {
@@ -417,6 +447,11 @@ impl RunArgs {
         }
         if let Some(max_steps) = self.max_steps {
             args.extend(["--max-steps".into(), max_steps.to_string().into()]);
+        }
+        for (flag, path) in [("--flc1", &self.flc1), ("--flc2", &self.flc2)] {
+            if let Some(path) = path {
+                args.extend([flag.into(), path.clone().into()]);
+            }
         }
         args
     }

@@ -12,3 +12,4 @@ mod secured;
 mod simulate;
 mod threads;
 mod traces;
+mod tune;

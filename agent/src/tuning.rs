@@ -56,7 +56,9 @@ pub enum TemplateError {
         controller: String,
     },
     /// Genes do not fit the controller they are applied to (another template).
-    #[error("{controller}: the genes have {found} parameters and {found_rules} rules, the controller {expected} and {expected_rules}")]
+    #[error(
+        "{controller}: the genes have {found} parameters and {found_rules} rules, the controller {expected} and {expected_rules}"
+    )]
     Mismatch {
         /// Which controller.
         controller: String,
@@ -326,7 +328,10 @@ pub fn next_generation(
             .copied()
             .collect();
         // The best-ranked of those drawn.
-        *order.iter().find(|i| drawn.contains(i)).expect("a drawn genome is ranked")
+        *order
+            .iter()
+            .find(|i| drawn.contains(i))
+            .expect("a drawn genome is ranked")
     };
     while next.len() < breeding.population {
         let (first, second) = (pick(rng), pick(rng));
@@ -429,7 +434,10 @@ mod tests {
         };
         let (first, best) = evolve(9);
         assert_eq!(first, evolve(9).0, "the same seed bred another population");
-        assert!(best.windows(2).all(|pair| pair[1] <= pair[0]), "the elite was lost: {best:?}");
+        assert!(
+            best.windows(2).all(|pair| pair[1] <= pair[0]),
+            "the elite was lost: {best:?}"
+        );
         assert!(best.last().unwrap() < &(best[0] * 0.8), "no progress: {best:?}");
     }
 

@@ -18,6 +18,7 @@ use clap::{Parser, Subcommand};
 use orca_swarm::commands::{AgentCommand, AgentsCommand, BridgeCommand, ObserverCommand, RunCommand, WorldCommand};
 use orca_swarm::experiments::sweep::SweepCommand;
 use orca_swarm::experiments::table::TableCommand;
+use orca_swarm::tune::TuneCommand;
 
 use crate::output::finish;
 
@@ -55,6 +56,10 @@ enum Command {
     /// Collisions against vmax for the algorithms on one scenario, plotted, each arm paired
     /// with the first by seed.
     Sweep(SweepCommand),
+    /// Tune ORCA-FL's controllers by a genetic algorithm on training scenarios, each genome
+    /// judged by whole swarm runs in this process, the best judged again on unseen test
+    /// scenarios and seeds; writes .fis files, a JSON of how, and the learning curve.
+    Tune(TuneCommand),
     /// Measurements of the whole system.
     Bench(bench::BenchArgs),
     /// Fuzzy inference systems in MATLAB's .fis format (`flc1`, `flc2` name the built-in ones).
@@ -89,6 +94,7 @@ fn main() -> ExitCode {
         Command::Observer(command) => command.execute(),
         Command::Table(command) => command.execute(),
         Command::Sweep(command) => command.execute(),
+        Command::Tune(command) => command.execute(),
         Command::Bench(command) => finish(command.execute()),
         Command::Fis(command) => finish(command.execute()),
         Command::Secure(command) => finish(command.execute()),

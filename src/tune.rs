@@ -1,0 +1,781 @@
+//! `swarm tune`: ORCA-FL's controllers tuned by a genetic algorithm ([`agent::tuning`]), each
+//! genome judged by whole swarm runs in this process ([`crate::threads`]: the roles' own code,
+//! sensing noise and all) on the training scenarios, and the best of each generation judged
+//! again on test scenarios and seeds it never saw.
+//!
+//! A genome's cost is lexicographic: first its collisions, each weighted by how long the
+//! pair stayed overlapping (1 per collision and 0.1 per tick of overlap: a deeper overlap takes
+//! longer to leave, and the observer reports no depth), then, below 0.1 in all, the time the
+//! runs took until every robot had arrived (1 for a run where some never did). The output is
+//! the best genome's FLC1 and FLC2 as .fis files, a JSON of how they were made, and the
+//! learning curve; after each generation the state is saved (`checkpoint.json`), and a tune
+//! started again with the same configuration and `--out` goes on from there.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use agent::fuzzy::{Fis, fis_file};
+use agent::tuning::{self, Breeding, Genome, OutputTerms};
+use clap::{Args, ValueEnum};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::options::{AlgorithmArg, OutputArgs, RunArgs};
+use crate::threads;
+
+/// How the controllers are tuned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// A genetic algorithm over the membership functions and the rules' consequents.
+    Ga,
+}
+
+/// `swarm tune`.
+#[derive(Args, Clone, Debug)]
+pub struct TuneCommand {
+    /// How: `ga`.
+    #[arg(long, value_enum, default_value_t = Method::Ga)]
+    pub method: Method,
+    /// Scenarios to tune on, comma-separated (built-in names or .toml paths).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub train: Vec<String>,
+    /// Scenarios to judge the tuned controllers on, none of them a training one.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub test: Vec<String>,
+    /// Seeds of the sensing noise per scenario and speed: 1..=K for training, K+1..=2K for the
+    /// test (default 3; 1 with --quick).
+    #[arg(long)]
+    pub seeds: Option<u64>,
+    /// Speed limits to run each scenario at (m/s), comma-separated (default 20,30; 20 with
+    /// --quick).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub vmax: Vec<f32>,
+    /// Generations (default 25, the paper's; 3 with --quick).
+    #[arg(long)]
+    pub generations: Option<usize>,
+    /// Genomes per generation (default 200, the paper's; 8 with --quick).
+    #[arg(long)]
+    pub population: Option<usize>,
+    /// The preset the tuned controllers run in: `orca-fl` (the paper's reading) or
+    /// `orca-fl-robust`.
+    #[arg(long, value_enum, default_value_t = AlgorithmArg::OrcaFl)]
+    pub base: AlgorithmArg,
+    /// Stop each run after this many steps at the latest (default the scenario's; 400 with
+    /// --quick).
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// Seed of the genetic algorithm's draws.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Swarm runs at once (default: the machine's cores).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Where the controllers, the JSON, the learning curve and the checkpoint go.
+    #[arg(long, default_value = "tuned")]
+    pub out: PathBuf,
+    /// A short tune to try the command: the smaller defaults above.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// Why a tune cannot start or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TuneError {
+    /// A set of scenarios is empty.
+    #[error("--{0} names no scenario")]
+    NoScenarios(&'static str),
+    /// A scenario is in both sets.
+    #[error("{0} is both a training and a test scenario: the test must be unseen")]
+    Overlap(String),
+    /// A scenario is named twice in one set.
+    #[error("{0} is named twice in --{1}")]
+    Repeated(String, &'static str),
+    /// A scenario does not load, or cannot run as asked.
+    #[error("{scenario}: {source}")]
+    Scenario {
+        scenario: String,
+        source: crate::options::ArgsError,
+    },
+    /// A count is out of its range.
+    #[error("{flag} must be at least {least}, not {value}")]
+    TooFew {
+        flag: &'static str,
+        least: usize,
+        value: usize,
+    },
+    /// A speed limit is not a positive number.
+    #[error("--vmax {0}: a speed limit must be a positive number")]
+    Speed(f32),
+    /// The base preset has no controllers to tune.
+    #[error("--base {0}: the controllers are tuned for orca-fl or orca-fl-robust")]
+    Base(&'static str),
+    /// The built-in controllers cannot be tuned (a programming error if it happens).
+    #[error(transparent)]
+    Template(#[from] tuning::TemplateError),
+    /// The checkpoint in `--out` is of another tune.
+    #[error(
+        "{path}: a checkpoint of another configuration ({what} differs); use another --out, or remove it to start afresh"
+    )]
+    OtherCheckpoint { path: PathBuf, what: String },
+    /// The checkpoint cannot be read.
+    #[error("{path}: not a checkpoint of swarm tune: {why}")]
+    BadCheckpoint { path: PathBuf, why: String },
+    /// A file could not be written.
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+    /// A swarm run failed.
+    #[error("{scenario} at vmax {vmax}, seed {seed}: {source}")]
+    Run {
+        scenario: String,
+        vmax: f32,
+        seed: u64,
+        source: Box<threads::ThreadsError>,
+    },
+    /// The learning curve could not be drawn.
+    #[error("the learning curve: {0}")]
+    Plot(String),
+}
+
+/// Everything that decides a tune's result: a checkpoint goes on only under the same.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Configuration {
+    pub method: Method,
+    pub train: Vec<String>,
+    pub test: Vec<String>,
+    pub train_seeds: Vec<u64>,
+    pub test_seeds: Vec<u64>,
+    pub vmax: Vec<f32>,
+    pub base: String,
+    pub max_steps: Option<u64>,
+    pub generations: usize,
+    pub breeding: Breeding,
+    pub seed: u64,
+    /// The controllers tuning starts from (MATLAB .fis text).
+    pub flc1: String,
+    pub flc2: String,
+}
+
+/// What the runs of one genome on one set came to.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Score {
+    /// Runs.
+    pub runs: usize,
+    /// Collision events, summed.
+    pub collisions: u64,
+    /// Ticks a pair stayed overlapping, summed.
+    pub overlap_ticks: u64,
+    /// The share of its steps each run took until all had arrived (1 where not all did), summed.
+    pub time: f64,
+    /// Runs in which every robot arrived.
+    pub completed: usize,
+}
+
+impl Score {
+    /// The cost: weighted collisions, then time below 0.1 in all.
+    pub fn cost(&self) -> f64 {
+        let weighted = self.collisions as f64 + 0.1 * self.overlap_ticks as f64;
+        weighted + 0.099 * self.time / self.runs.max(1) as f64
+    }
+}
+
+/// One generation's outcome.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Generation {
+    pub generation: usize,
+    /// The best genome's training score and the mean cost of the generation.
+    pub best: Score,
+    pub mean_cost: f64,
+    /// The best genome's score on the test set.
+    pub test: Score,
+    /// Seconds the generation took.
+    pub seconds: f64,
+}
+
+/// A tune's state between generations.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub configuration: Configuration,
+    /// The untuned controllers' scores: on training, on the test.
+    pub untuned: (Score, Score),
+    /// The population to judge next, of generation `history.len()`.
+    pub population: Vec<Genome>,
+    pub history: Vec<Generation>,
+    /// The best genome so far and its training score.
+    pub best: Option<(Genome, Score)>,
+}
+
+/// How the results were made, beside the .fis files.
+#[derive(Serialize)]
+struct Made<'a> {
+    configuration: &'a Configuration,
+    untuned: (Score, Score),
+    tuned: (Score, Score),
+    untuned_cost: (f64, f64),
+    tuned_cost: (f64, f64),
+    history: &'a [Generation],
+    seconds: f64,
+}
+
+impl TuneCommand {
+    /// Runs it, saying what failed.
+    pub fn execute(&self) -> ExitCode {
+        match self.tune() {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(error) => {
+                eprintln!("error: {error}");
+                ExitCode::FAILURE
+            }
+        }
+    }
+
+    /// The configuration the flags ask for, checked (every scenario loaded) before any run.
+    pub fn configuration(&self) -> Result<Configuration, TuneError> {
+        for (flag, set) in [("train", &self.train), ("test", &self.test)] {
+            if set.is_empty() || set.iter().all(|name| name.trim().is_empty()) {
+                return Err(TuneError::NoScenarios(flag));
+            }
+            for (i, name) in set.iter().enumerate() {
+                if set[..i].contains(name) {
+                    return Err(TuneError::Repeated(name.clone(), flag));
+                }
+            }
+        }
+        if let Some(both) = self.train.iter().find(|name| self.test.contains(name)) {
+            return Err(TuneError::Overlap(both.clone()));
+        }
+        let algorithm = proto::message::Algorithm::from(self.base);
+        if !algorithm.uses_fuzzy() {
+            return Err(TuneError::Base(algorithm.name()));
+        }
+        let quick = |full: usize, short: usize| if self.quick { short } else { full };
+        let population = self.population.unwrap_or(quick(200, 8));
+        let generations = self.generations.unwrap_or(quick(25, 3));
+        let seeds = self.seeds.unwrap_or(quick(3, 1) as u64);
+        for (flag, least, value) in [
+            ("--population", 2, population),
+            ("--generations", 1, generations),
+            ("--seeds", 1, seeds as usize),
+        ] {
+            if value < least {
+                return Err(TuneError::TooFew { flag, least, value });
+            }
+        }
+        let vmax = if self.vmax.is_empty() {
+            if self.quick { vec![20.0] } else { vec![20.0, 30.0] }
+        } else {
+            self.vmax.clone()
+        };
+        if let Some(&bad) = vmax.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+            return Err(TuneError::Speed(bad));
+        }
+        let max_steps = self.max_steps.or(self.quick.then_some(400));
+        // Each scenario as a run would load it, so that a bad one fails now, not mid-tune.
+        for scenario in self.train.iter().chain(&self.test) {
+            let mut args = RunArgs::new(scenario.clone());
+            args.algorithm = self.base;
+            args.vmax = Some(vmax[0]);
+            args.max_steps = max_steps;
+            args.scenario().map_err(|source| TuneError::Scenario {
+                scenario: scenario.clone(),
+                source,
+            })?;
+        }
+        let breeding = Breeding {
+            population,
+            elite: Breeding::default().elite.min(population - 1),
+            ..Breeding::default()
+        };
+        Ok(Configuration {
+            method: self.method,
+            train: self.train.clone(),
+            test: self.test.clone(),
+            train_seeds: (1..=seeds).collect(),
+            test_seeds: (seeds + 1..=2 * seeds).collect(),
+            vmax,
+            base: algorithm.name().to_string(),
+            max_steps,
+            generations,
+            breeding,
+            seed: self.seed,
+            flc1: agent::controllers::FLC1.to_string(),
+            flc2: agent::controllers::FLC2.to_string(),
+        })
+    }
+
+    fn tune(&self) -> Result<(), TuneError> {
+        let configuration = self.configuration()?;
+        let began = Instant::now();
+        std::fs::create_dir_all(&self.out).map_err(|source| TuneError::Write {
+            path: self.out.clone(),
+            source,
+        })?;
+        let templates = (parse(&configuration.flc1), parse(&configuration.flc2));
+        let terms = OutputTerms::of(&templates.0, &templates.1);
+        let checkpoint_path = self.out.join("checkpoint.json");
+        let workers = self
+            .workers
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from))
+            .max(1);
+        let judge = Judge {
+            configuration: &configuration,
+            templates: &templates,
+            base: self.base,
+            work: self.out.join("work"),
+            workers,
+        };
+        let mut state = match read_checkpoint(&checkpoint_path, &configuration)? {
+            Some(mut state) => {
+                state.configuration = configuration.clone();
+                eprintln!(
+                    "going on from generation {} of {} ({})",
+                    state.history.len(),
+                    configuration.generations,
+                    checkpoint_path.display()
+                );
+                state
+            }
+            None => {
+                let seed = Genome::of(&templates.0, &templates.1)?;
+                let mut rng = generation_rng(configuration.seed, 0);
+                let population = tuning::first_generation(&seed, &configuration.breeding, terms, &mut rng);
+                eprintln!("judging the untuned controllers");
+                let untuned = (
+                    judge.score(&seed, Set::Train, "untuned")?,
+                    judge.score(&seed, Set::Test, "untuned")?,
+                );
+                Checkpoint {
+                    configuration: configuration.clone(),
+                    untuned,
+                    population,
+                    history: Vec::new(),
+                    best: None,
+                }
+            }
+        };
+        let bar = progress(
+            ((configuration.generations - state.history.len().min(configuration.generations))
+                * configuration.breeding.population) as u64,
+        );
+        while state.history.len() < configuration.generations {
+            let generation = state.history.len();
+            let started = Instant::now();
+            let scores = judge.scores(&state.population, generation, bar.as_ref())?;
+            let costs: Vec<f64> = scores.iter().map(Score::cost).collect();
+            let order = tuning::ranking(&costs);
+            let (best, best_score) = (state.population[order[0]].clone(), scores[order[0]]);
+            let test = judge.score(&best, Set::Test, &format!("g{generation}-test"))?;
+            let mean_cost = costs.iter().sum::<f64>() / costs.len() as f64;
+            if state
+                .best
+                .as_ref()
+                .is_none_or(|(_, score)| best_score.cost() < score.cost())
+            {
+                state.best = Some((best.clone(), best_score));
+            }
+            state.history.push(Generation {
+                generation,
+                best: best_score,
+                mean_cost,
+                test,
+                seconds: started.elapsed().as_secs_f64(),
+            });
+            let line = format!(
+                "generation {generation}: best {:.3} (collisions {}, overlap ticks {}), mean {mean_cost:.3}, test {:.3}",
+                best_score.cost(),
+                best_score.collisions,
+                best_score.overlap_ticks,
+                test.cost()
+            );
+            match &bar {
+                Some(bar) => bar.println(line),
+                None => eprintln!("{line}"),
+            }
+            let mut rng = generation_rng(configuration.seed, generation as u64 + 1);
+            state.population =
+                tuning::next_generation(&state.population, &costs, &configuration.breeding, terms, &mut rng);
+            write_atomically(
+                &checkpoint_path,
+                &serde_json::to_string(&state).expect("a checkpoint serialises"),
+            )?;
+        }
+        if let Some(bar) = &bar {
+            bar.finish_and_clear();
+        }
+        let _ = std::fs::remove_dir_all(&judge.work);
+        let (best, best_score) = state.best.clone().expect("at least one generation ran");
+        let (flc1, flc2) = best.apply(&templates.0, &templates.1)?;
+        let tuned_test = judge.score(&best, Set::Test, "tuned-test")?;
+        let _ = std::fs::remove_dir_all(&judge.work);
+        write_atomically(&self.out.join("flc1.fis"), &fis_file::write(&flc1))?;
+        write_atomically(&self.out.join("flc2.fis"), &fis_file::write(&flc2))?;
+        let made = Made {
+            configuration: &configuration,
+            untuned: state.untuned,
+            tuned: (best_score, tuned_test),
+            untuned_cost: (state.untuned.0.cost(), state.untuned.1.cost()),
+            tuned_cost: (best_score.cost(), tuned_test.cost()),
+            history: &state.history,
+            seconds: began.elapsed().as_secs_f64(),
+        };
+        write_atomically(
+            &self.out.join("tuning.json"),
+            &(serde_json::to_string_pretty(&made).expect("a summary serialises") + "\n"),
+        )?;
+        plot_learning_curve(&self.out.join("learning-curve.svg"), &state)?;
+        println!(
+            "untuned: train {:.3}, test {:.3}\ntuned:   train {:.3}, test {:.3}\nwrote {}/flc1.fis, flc2.fis, tuning.json, learning-curve.svg ({:.0} s)",
+            made.untuned_cost.0,
+            made.untuned_cost.1,
+            made.tuned_cost.0,
+            made.tuned_cost.1,
+            self.out.display(),
+            made.seconds
+        );
+        Ok(())
+    }
+}
+
+/// The built-in controllers, which parse (a test says so).
+fn parse(text: &str) -> Fis {
+    fis_file::parse(text).expect("the built-in controllers parse")
+}
+
+/// The draws of generation `generation`'s breeding: one stream each, so that a tune gone on
+/// from a checkpoint breeds as one that never stopped.
+fn generation_rng(seed: u64, generation: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(generation);
+    rng
+}
+
+/// The checkpoint at `path` if it is of `configuration`; `None` if there is none.
+fn read_checkpoint(path: &Path, configuration: &Configuration) -> Result<Option<Checkpoint>, TuneError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(error) => {
+            return Err(TuneError::BadCheckpoint {
+                path: path.to_path_buf(),
+                why: error.to_string(),
+            });
+        }
+    };
+    let bad = |why: String| TuneError::BadCheckpoint {
+        path: path.to_path_buf(),
+        why,
+    };
+    let checkpoint: Checkpoint = serde_json::from_str(&text).map_err(|error| bad(error.to_string()))?;
+    // More generations (or fewer, down to those done) go on from the same state.
+    let theirs = Configuration {
+        generations: configuration.generations,
+        ..checkpoint.configuration.clone()
+    };
+    let theirs = serde_json::to_value(&theirs).expect("a configuration serialises");
+    let ours = serde_json::to_value(configuration).expect("a configuration serialises");
+    if theirs != ours {
+        let what = ours
+            .as_object()
+            .expect("a configuration is an object")
+            .iter()
+            .find(|(key, value)| theirs.get(key.as_str()) != Some(value))
+            .map_or("the configuration".to_string(), |(key, _)| key.clone());
+        return Err(TuneError::OtherCheckpoint {
+            path: path.to_path_buf(),
+            what,
+        });
+    }
+    if checkpoint.population.len() != configuration.breeding.population {
+        return Err(bad("its population does not fit its configuration".into()));
+    }
+    if checkpoint.history.len() > configuration.generations {
+        return Err(TuneError::OtherCheckpoint {
+            path: path.to_path_buf(),
+            what: format!("generations: it has run {}", checkpoint.history.len()),
+        });
+    }
+    let templates = (parse(&configuration.flc1), parse(&configuration.flc2));
+    for genome in &checkpoint.population {
+        genome
+            .apply(&templates.0, &templates.1)
+            .map_err(|error| bad(error.to_string()))?;
+    }
+    Ok(Some(checkpoint))
+}
+
+/// Writes `text` to `path` by way of a file beside it, so that a tune killed while writing
+/// leaves the old file or the new, never half of one.
+fn write_atomically(path: &Path, text: &str) -> Result<(), TuneError> {
+    let partial = path.with_extension("partial");
+    let failed = |source| TuneError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    std::fs::write(&partial, text).map_err(failed)?;
+    std::fs::rename(&partial, path).map_err(failed)
+}
+
+/// Which set a genome is judged on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Set {
+    Train,
+    Test,
+}
+
+/// Judges genomes by swarm runs.
+struct Judge<'a> {
+    configuration: &'a Configuration,
+    templates: &'a (Fis, Fis),
+    base: AlgorithmArg,
+    /// Where the candidates' .fis files go while they run.
+    work: PathBuf,
+    workers: usize,
+}
+
+impl Judge<'_> {
+    /// The runs of `set`: (scenario, vmax, seed).
+    fn runs(&self, set: Set) -> Vec<(String, f32, u64)> {
+        let c = self.configuration;
+        let (scenarios, seeds) = match set {
+            Set::Train => (&c.train, &c.train_seeds),
+            Set::Test => (&c.test, &c.test_seeds),
+        };
+        let mut runs = Vec::new();
+        for scenario in scenarios {
+            for &vmax in &c.vmax {
+                for &seed in seeds {
+                    runs.push((scenario.clone(), vmax, seed));
+                }
+            }
+        }
+        runs
+    }
+
+    /// Writes `genome`'s controllers under `work/<name>/`.
+    fn write(&self, genome: &Genome, name: &str) -> Result<(PathBuf, PathBuf), TuneError> {
+        let dir = self.work.join(name);
+        std::fs::create_dir_all(&dir).map_err(|source| TuneError::Write {
+            path: dir.clone(),
+            source,
+        })?;
+        let (flc1, flc2) = genome.apply(&self.templates.0, &self.templates.1)?;
+        let paths = (dir.join("flc1.fis"), dir.join("flc2.fis"));
+        for (path, fis) in [(&paths.0, &flc1), (&paths.1, &flc2)] {
+            std::fs::write(path, fis_file::write(fis)).map_err(|source| TuneError::Write {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        Ok(paths)
+    }
+
+    /// One swarm run of the controllers at `paths`.
+    fn run(&self, paths: &(PathBuf, PathBuf), (scenario, vmax, seed): &(String, f32, u64)) -> Result<Score, TuneError> {
+        let mut args = RunArgs::new(scenario.clone());
+        args.algorithm = self.base;
+        args.vmax = Some(*vmax);
+        args.seed = Some(*seed);
+        args.max_steps = self.configuration.max_steps;
+        args.flc1 = Some(paths.0.clone());
+        args.flc2 = Some(paths.1.clone());
+        let finished = threads::run(&args, &OutputArgs::default()).map_err(|source| TuneError::Run {
+            scenario: scenario.clone(),
+            vmax: *vmax,
+            seed: *seed,
+            source: Box::new(source),
+        })?;
+        let report = finished.report;
+        let time = match report.all_arrived_step {
+            Some(step) if report.lost == 0 => step as f64 / report.steps.max(1) as f64,
+            _ => 1.0,
+        };
+        Ok(Score {
+            runs: 1,
+            collisions: report.collisions.total,
+            overlap_ticks: report.overlap_ticks.robot_robot + report.overlap_ticks.robot_obstacle,
+            time: time.min(1.0),
+            completed: usize::from(report.all_arrived_step.is_some() && report.lost == 0),
+        })
+    }
+
+    /// `genome` on every run of `set`, one after another.
+    fn score(&self, genome: &Genome, set: Set, name: &str) -> Result<Score, TuneError> {
+        let paths = self.write(genome, name)?;
+        let runs = self.runs(set);
+        let scores = parallel(runs.len(), self.workers, |i| self.run(&paths, &runs[i]))?;
+        Ok(sum(&scores))
+    }
+
+    /// Every genome of `population` on the training runs, `workers` runs at once.
+    fn scores(
+        &self,
+        population: &[Genome],
+        generation: usize,
+        bar: Option<&indicatif::ProgressBar>,
+    ) -> Result<Vec<Score>, TuneError> {
+        let runs = self.runs(Set::Train);
+        let paths = population
+            .iter()
+            .enumerate()
+            .map(|(i, genome)| self.write(genome, &format!("g{generation}-{i}")))
+            .collect::<Result<Vec<_>, _>>()?;
+        let each = parallel(population.len() * runs.len(), self.workers, |k| {
+            let score = self.run(&paths[k / runs.len()], &runs[k % runs.len()]);
+            if let Some(bar) = bar
+                && k % runs.len() == runs.len() - 1
+            {
+                bar.inc(1);
+            }
+            score
+        })?;
+        Ok(each.chunks(runs.len()).map(sum).collect())
+    }
+}
+
+/// The sum of `scores`.
+fn sum(scores: &[Score]) -> Score {
+    scores.iter().fold(Score::default(), |total, score| Score {
+        runs: total.runs + score.runs,
+        collisions: total.collisions + score.collisions,
+        overlap_ticks: total.overlap_ticks + score.overlap_ticks,
+        time: total.time + score.time,
+        completed: total.completed + score.completed,
+    })
+}
+
+/// `job(0..count)` on `workers` threads, the results in order; the first error ends it.
+fn parallel<T: Send>(
+    count: usize,
+    workers: usize,
+    job: impl Fn(usize) -> Result<T, TuneError> + Sync,
+) -> Result<Vec<T>, TuneError> {
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<T, TuneError>>>> = Mutex::new((0..count).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..workers.min(count) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= count {
+                        return;
+                    }
+                    let result = job(k);
+                    let failed = result.is_err();
+                    results.lock().unwrap_or_else(|poisoned| poisoned.into_inner())[k] = Some(result);
+                    if failed {
+                        // No more work taken: the error ends the tune.
+                        next.store(count, Ordering::Relaxed);
+                    }
+                }
+            });
+        }
+    });
+    let results = results.into_inner().unwrap_or_else(|poisoned| poisoned.into_inner());
+    // After an error the jobs not taken are `None`: the first error in order is the answer.
+    if let Some(position) = results.iter().position(|result| matches!(result, Some(Err(_)))) {
+        return Err(results
+            .into_iter()
+            .nth(position)
+            .flatten()
+            .expect("found above")
+            .err()
+            .expect("an error"));
+    }
+    Ok(results
+        .into_iter()
+        .map(|result| match result {
+            Some(Ok(value)) => value,
+            _ => unreachable!("without an error every job runs"),
+        })
+        .collect())
+}
+
+/// A progress bar over `genomes` genomes on a terminal, else nothing.
+fn progress(genomes: u64) -> Option<indicatif::ProgressBar> {
+    std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(genomes);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] genome {pos}/{len} (eta {eta})")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar
+    })
+}
+
+/// What a line of the learning curve shows of a generation.
+type Measure = fn(&Generation) -> f64;
+
+/// The learning curve: the best and mean training cost and the best's test cost, by
+/// generation, the untuned controllers' as dashed lines.
+fn plot_learning_curve(path: &Path, state: &Checkpoint) -> Result<(), TuneError> {
+    use plotters::prelude::*;
+    observer::plot::register_font().map_err(|error| TuneError::Plot(error.to_string()))?;
+    let failed = |error: &dyn std::fmt::Display| TuneError::Plot(error.to_string());
+    let area = SVGBackend::new(path, (800, 500)).into_drawing_area();
+    area.fill(&WHITE).map_err(|e| failed(&e))?;
+    let history = &state.history;
+    let top = history
+        .iter()
+        .flat_map(|g| [g.best.cost(), g.mean_cost, g.test.cost()])
+        .chain([state.untuned.0.cost(), state.untuned.1.cost()])
+        .filter(|cost| cost.is_finite())
+        .fold(1.0, f64::max)
+        * 1.1;
+    let last = history.len().saturating_sub(1).max(1) as f64;
+    let mut chart = ChartBuilder::on(&area)
+        .caption("swarm tune: cost by generation (lower is better)", ("sans-serif", 18))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..last, 0.0..top)
+        .map_err(|e| failed(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("generation")
+        .y_desc("cost (weighted collisions, then time)")
+        .draw()
+        .map_err(|e| failed(&e))?;
+    let series: [(&str, RGBColor, Measure); 3] = [
+        ("best, training", BLUE, |g| g.best.cost()),
+        ("mean, training", RGBColor(120, 160, 230), |g| g.mean_cost),
+        ("best, test", RED, |g| g.test.cost()),
+    ];
+    for (label, color, value) in series {
+        chart
+            .draw_series(LineSeries::new(
+                history.iter().map(|g| (g.generation as f64, value(g))),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| failed(&e))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
+    for (label, color, cost) in [
+        ("untuned, training", BLUE, state.untuned.0.cost()),
+        ("untuned, test", RED, state.untuned.1.cost()),
+    ] {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(0.0, cost), (last, cost)],
+                6,
+                4,
+                color.stroke_width(1),
+            ))
+            .map_err(|e| failed(&e))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| failed(&e))?;
+    area.present().map_err(|e| failed(&e))
+}

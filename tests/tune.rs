@@ -1,0 +1,167 @@
+//! `swarm tune`: a genetic algorithm over ORCA-FL's controllers, judged by swarm runs in the
+//! process. Tiny tunes (two scenarios of 6 robots, a few genomes) on the test scenarios.
+
+use std::path::Path;
+
+use crate::util::*;
+
+fn scenario(n: u32) -> String {
+    format!("{}/tests/scenarios/tune-{n}.toml", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `swarm tune` on tune-1 (train) and tune-2 (test) into `out`, 3 genomes, 1 seed and vmax 5
+/// unless `extra` says otherwise.
+fn tune(out: &Path, extra: &[&str]) -> std::process::Output {
+    let (train, test) = (scenario(1), scenario(2));
+    let mut args = vec![
+        "tune",
+        "--train",
+        &train,
+        "--test",
+        &test,
+        "--workers",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    // The tiny tune's sizes, where `extra` does not set them.
+    for (flag, value) in [("--population", "3"), ("--seeds", "1"), ("--vmax", "5")] {
+        if !extra.contains(&flag) {
+            args.extend([flag, value]);
+        }
+    }
+    args.extend_from_slice(extra);
+    swarm(&args, "")
+}
+
+/// A tune writes its controllers (loadable by a run), its JSON and its learning curve; the
+/// same tune again gives the same controllers, and one stopped after a generation and gone on
+/// from its checkpoint gives what one that ran through gives.
+#[test]
+fn a_tune_is_deterministic_resumable_and_its_controllers_run() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let (through, stopped) = (scratch("tune-through"), scratch("tune-stopped"));
+    let output = tune(&through, &["--generations", "2"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    for file in [
+        "flc1.fis",
+        "flc2.fis",
+        "tuning.json",
+        "learning-curve.svg",
+        "checkpoint.json",
+    ] {
+        assert!(through.join(file).is_file(), "{file} is missing: {}", stderr(&output));
+    }
+    assert!(!through.join("work").exists(), "the candidates' files are left behind");
+    let made: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(through.join("tuning.json")).unwrap()).unwrap();
+    assert_eq!(made["history"].as_array().unwrap().len(), 2, "{made}");
+    assert_eq!(made["configuration"]["train_seeds"], serde_json::json!([1]));
+    assert_eq!(made["configuration"]["test_seeds"], serde_json::json!([2]));
+    // The elite is kept, and generation 0 holds the untuned controllers: never worse.
+    let cost = |value: &serde_json::Value| value.as_f64().unwrap();
+    assert!(cost(&made["tuned_cost"][0]) <= cost(&made["untuned_cost"][0]), "{made}");
+
+    let output = tune(&stopped, &["--generations", "1"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let output = tune(&stopped, &["--generations", "2"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("going on from generation 1"),
+        "{}",
+        stderr(&output)
+    );
+    // The next generation bred, and the best so far, are the same genomes to the bit.
+    let checkpoint = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("checkpoint.json")).unwrap()).unwrap()
+    };
+    let (once, twice) = (checkpoint(&through), checkpoint(&stopped));
+    for key in ["population", "best", "untuned"] {
+        assert_eq!(once[key], twice[key], "{key}: gone on from a checkpoint, the tune differs");
+    }
+    for file in ["flc1.fis", "flc2.fis"] {
+        assert_eq!(
+            std::fs::read_to_string(through.join(file)).unwrap(),
+            std::fs::read_to_string(stopped.join(file)).unwrap(),
+            "{file}: a tune gone on from its checkpoint differs from one that ran through"
+        );
+    }
+
+    // The tuned controllers run as the swarm.
+    let (flc1, flc2) = (through.join("flc1.fis"), through.join("flc2.fis"));
+    let run = swarm(
+        &[
+            "run",
+            &scenario(2),
+            "--algorithm",
+            "orca-fl",
+            "--max-steps",
+            "20",
+            "--flc1",
+            flc1.to_str().unwrap(),
+            "--flc2",
+            flc2.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+}
+
+/// What cannot make a tune is refused before any run, saying what is wrong.
+#[test]
+fn a_tune_that_cannot_be_right_is_refused_before_it_runs() {
+    let out = scratch("tune-refused");
+    for (extra, says) in [
+        (vec!["--population", "1"], "--population must be at least 2"),
+        (vec!["--generations", "0"], "--generations must be at least 1"),
+        (vec!["--seeds", "0"], "--seeds must be at least 1"),
+        (vec!["--vmax", "-3"], "a speed limit must be a positive number"),
+        (vec!["--base", "orca"], "tuned for orca-fl"),
+    ] {
+        let output = tune(&out, &extra);
+        assert!(!output.status.success(), "{extra:?} was taken");
+        assert!(stderr(&output).contains(says), "{extra:?}: {}", stderr(&output));
+    }
+    let (train, test) = (scenario(1), scenario(2));
+    for (args, says) in [
+        (
+            vec!["--train", &train, "--test", &train],
+            "both a training and a test scenario",
+        ),
+        (vec!["--train", "", "--test", &test], "--train names no scenario"),
+        (vec!["--train", "no-such-scenario", "--test", &test], "no-such-scenario"),
+        (vec!["--train", &train, "--test", &test, "--test", &test], "named twice"),
+    ] {
+        let output = swarm(
+            &[&["tune", "--out", out.to_str().unwrap()], args.as_slice()].concat(),
+            "",
+        );
+        assert!(!output.status.success(), "{args:?} was taken");
+        assert!(stderr(&output).contains(says), "{args:?}: {}", stderr(&output));
+    }
+    // A checkpoint of another configuration (another seed of the draws), and one that is not.
+    std::fs::create_dir_all(&*out).unwrap();
+    let checkpoint = out.join("checkpoint.json");
+    let output = tune(&out, &["--generations", "1", "--max-steps", "5"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let output = tune(&out, &["--generations", "1", "--max-steps", "5", "--seed", "2"]);
+    assert!(
+        stderr(&output).contains("a checkpoint of another configuration (seed differs)"),
+        "{}",
+        stderr(&output)
+    );
+    std::fs::write(&checkpoint, "{\"configuration\": 3}").unwrap();
+    let output = tune(&out, &["--generations", "1", "--max-steps", "5"]);
+    assert!(
+        stderr(&output).contains("not a checkpoint of swarm tune"),
+        "{}",
+        stderr(&output)
+    );
+    // `swarm run --flc1` with an algorithm that has no controllers.
+    let output = swarm(&["run", &test, "--algorithm", "orca", "--flc1", "x.fis"], "");
+    assert!(
+        stderr(&output).contains("--flc1 is for the orca-fl algorithms"),
+        "{}",
+        stderr(&output)
+    );
+}
