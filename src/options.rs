@@ -54,6 +54,9 @@ pub enum ArgsError {
     #[error("`{0}`: a run has 1 to {max} robots", max = world::scenario::MAX_ROBOTS)]
     RobotCount(String),
     /// `--contact-tolerance` is not a depth.
+    /// orca-fl-tuned without its controllers.
+    #[error("--algorithm orca-fl-tuned runs the controllers --flc1 and --flc2 name: give both")]
+    TunedWithoutControllers,
     /// A controller given for an algorithm that has none.
     #[error("{flag} is for the orca-fl algorithms, not {algorithm}")]
     ControllersUnused {
@@ -217,6 +220,10 @@ pub enum AlgorithmArg {
     OrcaRobust,
     /// ORCA-FL with reciprocal shares and reachable predictions, over orca-robust.
     OrcaFlRobust,
+    /// ORCA-FL with controllers `swarm tune` made: those --flc1 and --flc2 name in `swarm
+    /// run` (as orca-fl), those of --tuned DIR in `swarm table` and `swarm sweep` (in the
+    /// preset they were tuned in).
+    OrcaFlTuned,
 }
 
 impl From<AlgorithmArg> for Algorithm {
@@ -226,6 +233,8 @@ impl From<AlgorithmArg> for Algorithm {
             AlgorithmArg::OrcaFl => Algorithm::OrcaFl,
             AlgorithmArg::OrcaRobust => Algorithm::OrcaRobust,
             AlgorithmArg::OrcaFlRobust => Algorithm::OrcaFlRobust,
+            // Which controllers is for the command line to say (--flc1, --flc2, --tuned).
+            AlgorithmArg::OrcaFlTuned => Algorithm::OrcaFl,
         }
     }
 }
@@ -233,7 +242,10 @@ impl From<AlgorithmArg> for Algorithm {
 impl AlgorithmArg {
     /// Its name on the command line and in reports.
     pub fn name(self) -> &'static str {
-        Algorithm::from(self).name()
+        match self {
+            AlgorithmArg::OrcaFlTuned => "orca-fl-tuned",
+            _ => Algorithm::from(self).name(),
+        }
     }
 }
 
@@ -367,6 +379,9 @@ impl RunArgs {
             scenario.max_steps = max_steps;
         }
         let algorithm = Algorithm::from(self.algorithm);
+        if self.algorithm == AlgorithmArg::OrcaFlTuned && (self.flc1.is_none() || self.flc2.is_none()) {
+            return Err(ArgsError::TunedWithoutControllers);
+        }
         for (flag, path, named) in [
             ("--flc1", &self.flc1, &mut scenario.fuzzy.flc1),
             ("--flc2", &self.flc2, &mut scenario.fuzzy.flc2),

@@ -113,7 +113,7 @@ pub enum TuneError {
     #[error("--vmax {0}: a speed limit must be a positive number")]
     Speed(f32),
     /// The base preset has no controllers to tune.
-    #[error("--base {0}: the controllers are tuned for orca-fl or orca-fl-robust")]
+    #[error("--base {0}: the controllers are tuned in orca-fl or orca-fl-robust")]
     Base(&'static str),
     /// The built-in controllers cannot be tuned (a programming error if it happens).
     #[error(transparent)]
@@ -195,6 +195,9 @@ pub struct Generation {
     pub test: Score,
     /// Seconds the generation took.
     pub seconds: f64,
+    /// Every genome's training cost, in the population's order (genome 0 of generation 0 is
+    /// the untuned controllers).
+    pub costs: Vec<f64>,
 }
 
 /// A tune's state between generations.
@@ -250,8 +253,8 @@ impl TuneCommand {
             return Err(TuneError::Overlap(both.clone()));
         }
         let algorithm = proto::message::Algorithm::from(self.base);
-        if !algorithm.uses_fuzzy() {
-            return Err(TuneError::Base(algorithm.name()));
+        if !algorithm.uses_fuzzy() || self.base == AlgorithmArg::OrcaFlTuned {
+            return Err(TuneError::Base(self.base.name()));
         }
         let quick = |full: usize, short: usize| if self.quick { short } else { full };
         let population = self.population.unwrap_or(quick(200, 8));
@@ -384,6 +387,7 @@ impl TuneCommand {
                 mean_cost,
                 test,
                 seconds: started.elapsed().as_secs_f64(),
+                costs: costs.clone(),
             });
             let line = format!(
                 "generation {generation}: best {:.3} (collisions {}, overlap ticks {}), mean {mean_cost:.3}, test {:.3}",

@@ -61,6 +61,8 @@ fn a_tune_is_deterministic_resumable_and_its_controllers_run() {
     // The elite is kept, and generation 0 holds the untuned controllers: never worse.
     let cost = |value: &serde_json::Value| value.as_f64().unwrap();
     assert!(cost(&made["tuned_cost"][0]) <= cost(&made["untuned_cost"][0]), "{made}");
+    // Judged twice (alone, then as genome 0 of generation 0), the untuned cost the same.
+    assert_eq!(made["history"][0]["costs"][0], made["untuned_cost"][0], "{made}");
 
     let output = tune(&stopped, &["--generations", "1"]);
     assert!(output.status.success(), "{}", stderr(&output));
@@ -77,7 +79,10 @@ fn a_tune_is_deterministic_resumable_and_its_controllers_run() {
     };
     let (once, twice) = (checkpoint(&through), checkpoint(&stopped));
     for key in ["population", "best", "untuned"] {
-        assert_eq!(once[key], twice[key], "{key}: gone on from a checkpoint, the tune differs");
+        assert_eq!(
+            once[key], twice[key],
+            "{key}: gone on from a checkpoint, the tune differs"
+        );
     }
     for file in ["flc1.fis", "flc2.fis"] {
         assert_eq!(
@@ -116,7 +121,8 @@ fn a_tune_that_cannot_be_right_is_refused_before_it_runs() {
         (vec!["--generations", "0"], "--generations must be at least 1"),
         (vec!["--seeds", "0"], "--seeds must be at least 1"),
         (vec!["--vmax", "-3"], "a speed limit must be a positive number"),
-        (vec!["--base", "orca"], "tuned for orca-fl"),
+        (vec!["--base", "orca"], "tuned in orca-fl"),
+        (vec!["--base", "orca-fl-tuned"], "tuned in orca-fl"),
     ] {
         let output = tune(&out, &extra);
         assert!(!output.status.success(), "{extra:?} was taken");
@@ -164,4 +170,70 @@ fn a_tune_that_cannot_be_right_is_refused_before_it_runs() {
         "{}",
         stderr(&output)
     );
+}
+
+/// `swarm sweep` (and `swarm table`, which shares its batch) runs the orca-fl-tuned arm with
+/// the controllers of `--tuned DIR`, paired with the others by seed; without `--tuned`, or
+/// with a directory that is not a tune's, it is refused before any run.
+#[test]
+fn the_tuned_arm_runs_the_tuned_controllers_beside_the_others() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let tuned = scratch("tune-arm");
+    let output = tune(
+        &tuned,
+        &["--population", "2", "--generations", "1", "--max-steps", "30"],
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let sweep = |extra: &[&str]| {
+        let scenario = scenario(2);
+        let mut args = vec![
+            "sweep",
+            &scenario,
+            "--vmax",
+            "5",
+            "--algorithms",
+            "orca-fl,orca-fl-tuned",
+            "--seeds",
+            "2",
+            "--max-steps",
+            "30",
+        ];
+        args.extend_from_slice(extra);
+        swarm(&args, "")
+    };
+    let json = tuned.join("sweep.json");
+    let output = sweep(&["--tuned", tuned.to_str().unwrap(), "--json", json.to_str().unwrap()]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        stdout(&output).contains("orca-fl-tuned: the controllers in"),
+        "{}",
+        stdout(&output)
+    );
+    let points: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let tuned_point = points
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|point| point["algorithm"] == "orca-fl-tuned")
+        .unwrap_or_else(|| panic!("no tuned arm: {points}"));
+    assert_eq!(tuned_point["outcome"]["runs"], 2, "{tuned_point}");
+    assert!(
+        tuned_point["paired"].is_object(),
+        "not paired with orca-fl: {tuned_point}"
+    );
+
+    let output = sweep(&[]);
+    assert!(!output.status.success());
+    assert!(
+        stderr(&output).contains("runs the controllers of --tuned DIR"),
+        "{}",
+        stderr(&output)
+    );
+    let not_a_tune = scratch("tune-arm-empty");
+    std::fs::create_dir_all(&*not_a_tune).unwrap();
+    let output = sweep(&["--tuned", not_a_tune.to_str().unwrap()]);
+    assert!(!output.status.success());
+    assert!(stderr(&output).contains("tuning.json"), "{}", stderr(&output));
+    let output = swarm(&["run", &scenario(2), "--algorithm", "orca-fl-tuned"], "");
+    assert!(stderr(&output).contains("give both"), "{}", stderr(&output));
 }

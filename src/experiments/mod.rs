@@ -62,6 +62,53 @@ pub struct BatchArgs {
     /// Write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// The controllers of the orca-fl-tuned arm: a directory `swarm tune` wrote (its
+    /// flc1.fis, flc2.fis and tuning.json, which names the preset they were tuned in).
+    #[arg(long)]
+    pub tuned: Option<PathBuf>,
+}
+
+/// The tuned controllers of the orca-fl-tuned arm.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tuned {
+    /// Their .fis files.
+    pub flc1: PathBuf,
+    pub flc2: PathBuf,
+    /// The preset they were tuned in.
+    pub base: AlgorithmArg,
+}
+
+impl Tuned {
+    /// What `swarm tune` wrote into `dir`, checked: the files parse, the preset is ORCA-FL's.
+    pub fn load(dir: &Path) -> Result<Tuned, ExperimentError> {
+        let bad = |why: String| ExperimentError::Tuned {
+            path: dir.to_path_buf(),
+            why,
+        };
+        let made = dir.join("tuning.json");
+        let text = std::fs::read_to_string(&made).map_err(|error| bad(format!("{}: {error}", made.display())))?;
+        let made: serde_json::Value =
+            serde_json::from_str(&text).map_err(|error| bad(format!("tuning.json: {error}")))?;
+        let base = match made["configuration"]["base"].as_str() {
+            Some("orca-fl") => AlgorithmArg::OrcaFl,
+            Some("orca-fl-robust") => AlgorithmArg::OrcaFlRobust,
+            other => {
+                return Err(bad(format!(
+                    "tuning.json names no ORCA-FL preset as its base: {other:?}"
+                )));
+            }
+        };
+        let tuned = Tuned {
+            flc1: dir.join("flc1.fis"),
+            flc2: dir.join("flc2.fis"),
+            base,
+        };
+        for path in [&tuned.flc1, &tuned.flc2] {
+            let text = agent::controllers::read_fis(&path.to_string_lossy()).map_err(|error| bad(error.to_string()))?;
+            agent::fuzzy::fis_file::parse(&text).map_err(|error| bad(format!("{}: {error}", path.display())))?;
+        }
+        Ok(tuned)
+    }
 }
 
 impl BatchArgs {
@@ -75,6 +122,9 @@ impl BatchArgs {
     ) -> Result<(), ExperimentError> {
         if self.sensing == SensingArg::Ideal {
             markdown.push_str("Ideal sensing: no noise.\n");
+        }
+        if let Some(dir) = &self.tuned {
+            markdown.push_str(&format!("orca-fl-tuned: the controllers in {}.\n", dir.display()));
         }
         if finished.interrupted {
             markdown.push_str(&format!(
@@ -161,6 +211,8 @@ pub struct Batch {
     pub observer: OutputArgs,
     /// Where the runs' reports are written while they are read.
     pub scratch: PathBuf,
+    /// The orca-fl-tuned arm's controllers, if given.
+    pub tuned: Option<Tuned>,
 }
 
 impl Batch {
@@ -174,6 +226,7 @@ impl Batch {
             ..OutputArgs::default()
         };
         observer.settings()?;
+        let tuned = args.tuned.as_deref().map(Tuned::load).transpose()?;
         let scratch = std::env::temp_dir().join(format!("orca-swarm-{}", launch::fresh_run_id().as_str()));
         std::fs::create_dir_all(&scratch).map_err(|source| ExperimentError::Write {
             path: scratch.clone(),
@@ -186,6 +239,7 @@ impl Batch {
             sensing: args.sensing,
             observer,
             scratch,
+            tuned,
         })
     }
 
@@ -193,6 +247,13 @@ impl Batch {
     /// the configurations that ran over all their seeds. Every scenario is loaded first, so
     /// that a bad one is an error before any run.
     pub fn run_all(&self, configs: &[Config]) -> Result<Finished, ExperimentError> {
+        if self.tuned.is_none()
+            && configs
+                .iter()
+                .any(|config| config.algorithm == AlgorithmArg::OrcaFlTuned)
+        {
+            return Err(ExperimentError::TunedWithoutDirectory);
+        }
         let mut time_steps = Vec::new();
         for config in configs {
             let scenario =
@@ -366,6 +427,12 @@ pub enum ExperimentError {
         path: PathBuf,
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    /// `--tuned` does not hold what `swarm tune` writes.
+    #[error("--tuned {}: {why}", path.display())]
+    Tuned { path: PathBuf, why: String },
+    /// The orca-fl-tuned arm without `--tuned`.
+    #[error("the orca-fl-tuned arm runs the controllers of --tuned DIR (what `swarm tune --out DIR` wrote): give it")]
+    TunedWithoutDirectory,
     /// Ctrl-C or SIGTERM stopped it (what ran is written).
     #[error("interrupted after {ran} of {of} configurations (what ran is written)")]
     Interrupted { ran: usize, of: usize },
@@ -396,18 +463,31 @@ pub fn run_once(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, 
     Err(last.unwrap_or(RunError::Interrupted))
 }
 
+/// The run of `config` with `seed`: the orca-fl-tuned arm as its preset with the tuned files.
+fn run_args(config: &Config, seed: u64, batch: &Batch) -> RunArgs {
+    let mut run = RunArgs {
+        algorithm: config.algorithm,
+        vmax: Some(config.vmax),
+        seed: Some(seed),
+        max_steps: batch.max_steps,
+        sensing: batch.sensing,
+        ..RunArgs::new(&config.scenario)
+    };
+    if config.algorithm == AlgorithmArg::OrcaFlTuned
+        && let Some(tuned) = &batch.tuned
+    {
+        run.algorithm = tuned.base;
+        run.flc1 = Some(tuned.flc1.clone());
+        run.flc2 = Some(tuned.flc2.clone());
+    }
+    run
+}
+
 fn try_run(config: &Config, seed: u64, batch: &Batch) -> Result<RunResult, RunError> {
     let run_id = launch::fresh_run_id();
     let report = batch.scratch.join(format!("{}.json", run_id.as_str()));
     let options = Launch {
-        run: RunArgs {
-            algorithm: config.algorithm,
-            vmax: Some(config.vmax),
-            seed: Some(seed),
-            max_steps: batch.max_steps,
-            sensing: batch.sensing,
-            ..RunArgs::new(&config.scenario)
-        },
+        run: run_args(config, seed, batch),
         link: LinkArgs::local(run_id.as_str(), batch.transport),
         outputs: OutputArgs {
             report: Some(report.clone()),
