@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use observer::report::Report;
 use proto::inproc::Network;
 use proto::message::{Control, ControlKind, Message, Peer};
-use proto::{RunId, Topic, Transport};
+use proto::{RunId, Sizing, Topic, Transport};
 
 use crate::link::{Link, LinkError};
 use crate::options::{ArgsError, DEFAULT_WORLD_SILENCE_S, OutputArgs, RunArgs};
@@ -24,6 +24,9 @@ use crate::roles;
 use crate::roles::agent::AgentError;
 use crate::roles::observer::ObserverError;
 use crate::roles::world::WorldError;
+
+/// Payloads a subscriber may hold unread per publisher: 25 s of ticks at dt 0.1.
+const THREADS_QUEUE: usize = 256;
 
 /// After a world that failed, how long the launcher repeats its Stop for the other roles.
 const STOP_PATIENCE: Duration = Duration::from_secs(10);
@@ -74,7 +77,13 @@ pub struct Finished {
 /// Runs the swarm `args` describe, with the observer writing what `outputs` ask for.
 pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, ThreadsError> {
     let sizing = roles::world::sizing(args)?;
-    let network = Network::new(sizing);
+    // Deeper queues than the processes' (memory is cheap here): with two cores shared by
+    // many threads (`swarm tune` runs swarms side by side), the observer was starved for more
+    // ticks than 16 and missed their Truth, so that the run's counts left them out.
+    let network = Network::new(Sizing {
+        queue: sizing.queue.max(THREADS_QUEUE),
+        ..sizing
+    });
     let run = RunId::new("in-threads").map_err(ArgsError::from)?;
     // Made on the thread that uses it: a link is not `Send`.
     let link = |peer: Peer| {

@@ -84,6 +84,9 @@ pub struct TuneCommand {
     pub quick: bool,
 }
 
+/// How often a run whose observer missed ticks is tried.
+const RUN_ATTEMPTS: usize = 3;
+
 /// Why a tune cannot start or failed.
 #[derive(Debug, thiserror::Error)]
 pub enum TuneError {
@@ -136,6 +139,16 @@ pub enum TuneError {
         vmax: f32,
         seed: u64,
         source: Box<threads::ThreadsError>,
+    },
+    /// A run's observer missed ticks in every attempt.
+    #[error(
+        "{scenario} at vmax {vmax}, seed {seed}: the observer missed {missed} ticks in each of {RUN_ATTEMPTS} runs"
+    )]
+    Incomplete {
+        scenario: String,
+        vmax: f32,
+        seed: u64,
+        missed: u64,
     },
     /// The learning curve could not be drawn.
     #[error("the learning curve: {0}")]
@@ -587,13 +600,30 @@ impl Judge<'_> {
         args.max_steps = self.configuration.max_steps;
         args.flc1 = Some(paths.0.clone());
         args.flc2 = Some(paths.1.clone());
-        let finished = threads::run(&args, &OutputArgs::default()).map_err(|source| TuneError::Run {
+        let failed = |source| TuneError::Run {
             scenario: scenario.clone(),
             vmax: *vmax,
             seed: *seed,
             source: Box::new(source),
-        })?;
-        let report = finished.report;
+        };
+        // A lockstep run is deterministic, but an observer starved of the CPU can miss ticks'
+        // Truth, whose collisions would then go uncounted: such a run is run again.
+        let mut report = threads::run(&args, &OutputArgs::default()).map_err(failed)?.report;
+        for _ in 1..RUN_ATTEMPTS {
+            if report.missed_truths == 0 {
+                break;
+            }
+            tracing::warn!("{scenario} at vmax {vmax}, seed {seed}: the observer missed ticks; running it again");
+            report = threads::run(&args, &OutputArgs::default()).map_err(failed)?.report;
+        }
+        if report.missed_truths > 0 {
+            return Err(TuneError::Incomplete {
+                scenario: scenario.clone(),
+                vmax: *vmax,
+                seed: *seed,
+                missed: report.missed_truths,
+            });
+        }
         let time = match report.all_arrived_step {
             Some(step) if report.lost == 0 => step as f64 / report.steps.max(1) as f64,
             _ => 1.0,

@@ -76,6 +76,8 @@ pub struct RunInfo {
     pub causes: CauseCounts,
     /// The cause of each of the tally's events, in its order (as many as were classified).
     pub diagnoses: Vec<Diagnosis>,
+    /// Ticks whose Truth the observer never received (its counts cover the rest).
+    pub missed_truths: u64,
 }
 
 /// A collision event as the report lists it: what happened, and why.
@@ -180,6 +182,9 @@ pub struct Report {
     pub collision_events: Vec<ListedEvent>,
     /// Events beyond [`MAX_REPORTED_EVENTS`], not listed.
     pub collision_events_not_listed: usize,
+    /// Ticks whose Truth the observer never received: the counts above leave them out, so a
+    /// run with any is not a complete measurement.
+    pub missed_truths: u64,
     /// Each robot.
     pub per_robot: Vec<RobotOutcome>,
 }
@@ -251,6 +256,7 @@ impl Report {
                 })
                 .collect(),
             collision_events_not_listed: events.len().saturating_sub(MAX_REPORTED_EVENTS),
+            missed_truths: run.missed_truths,
             per_robot,
         }
     }

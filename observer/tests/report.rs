@@ -54,6 +54,7 @@ fn json_has_the_promised_fields() {
         "lost",
         "oscillating",
         "min_separation",
+        "missed_truths",
         "max_speed_seen",
         "max_accel_seen",
         "rejected_messages",

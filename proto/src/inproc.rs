@@ -22,8 +22,6 @@ pub struct Network {
 
 struct Shared {
     state: Mutex<State>,
-    /// Signalled whenever anything is published or a peer departs.
-    changed: Condvar,
 }
 
 #[derive(Default)]
@@ -33,6 +31,11 @@ struct State {
     setup: Option<Vec<u8>>,
     subscribers: Vec<Queue>,
     peers: Vec<PeerEntry>,
+    /// Each endpoint's own, by its index: signalled when something is queued for it or a peer
+    /// departs. One for all would wake every robot's thread at every robot's message: with a
+    /// swarm or two of tens of robots on two cores, most of the time went to threads woken
+    /// for nothing.
+    wakers: Vec<Arc<Condvar>>,
     /// Bumped on every publish and departure, so that a waiter knows whether to sleep.
     generation: u64,
 }
@@ -62,7 +65,6 @@ impl Network {
                     sizing: Some(sizing),
                     ..State::default()
                 }),
-                changed: Condvar::new(),
             }),
         }
     }
@@ -76,8 +78,11 @@ impl Network {
             alive: true,
             unseen_by: Vec::new(),
         });
+        let waker = Arc::new(Condvar::new());
+        state.wakers.push(Arc::clone(&waker));
         Endpoint {
             shared: Arc::clone(&self.shared),
+            waker,
             index,
             peer,
             publishers: Vec::new(),
@@ -95,6 +100,8 @@ fn lock(shared: &Shared) -> MutexGuard<'_, State> {
 /// One peer's connection to a [`Network`].
 pub struct Endpoint {
     shared: Arc<Shared>,
+    /// This endpoint's entry in the network's `wakers`.
+    waker: Arc<Condvar>,
     index: usize,
     peer: Peer,
     publishers: Vec<Topic>,
@@ -147,7 +154,8 @@ impl Transport for Endpoint {
             Topic::Senses => Some(Batch::open(payload)?),
             _ => None,
         };
-        let mut state = lock(&self.shared);
+        let mut guard = lock(&self.shared);
+        let state = &mut *guard;
         if topic == Topic::Setup {
             state.setup = Some(payload.to_vec());
         }
@@ -166,10 +174,10 @@ impl Transport for Endpoint {
                 _ => payload,
             };
             queue.payloads.push(topic, payload.to_vec());
+            // Under the lock, so that the waiter cannot miss it between its check and its sleep.
+            state.wakers[queue.endpoint].notify_one();
         }
         state.generation += 1;
-        drop(state);
-        self.shared.changed.notify_all();
         Ok(())
     }
 
@@ -220,8 +228,7 @@ impl Transport for Endpoint {
                 return Ok(());
             }
             state = self
-                .shared
-                .changed
+                .waker
                 .wait_timeout(state, deadline - now)
                 .unwrap_or_else(|poisoned| poisoned.into_inner())
                 .0;
@@ -265,7 +272,8 @@ impl Drop for Endpoint {
             queue.subscription = Subscription::Sense(u32::MAX);
         }
         state.generation += 1;
-        drop(state);
-        self.shared.changed.notify_all();
+        for waker in &state.wakers {
+            waker.notify_one();
+        }
     }
 }

@@ -378,6 +378,7 @@ impl Observation {
             },
             causes: self.classifier.counts(),
             diagnoses: self.diagnoses,
+            missed_truths: self.missed_truths,
         };
         let report = Report::new(&self.tally, info);
         (self.setup, self.paths, report)
