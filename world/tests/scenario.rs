@@ -900,6 +900,43 @@ radius = 10.0
     assert!((scenario.robots[2].start - Vec2::new(0.0, 10.0)).length() < 1e-4);
 }
 
+/// `[[random]]` with `extra` lines after its keys.
+fn random_block(extra: &str) -> String {
+    format!(
+        "name = \"t\"\ndt = 0.1\nmax_steps = 10\nseed = 3\n\n[[random]]\ncount = 12\nsize = [40.0, 20.0]\ncenter = [5.0, 5.0]\n{extra}"
+    )
+}
+
+#[test]
+fn random_generator_places_robots_apart_inside_its_rectangle_the_same_each_time() {
+    let scenario = load(&random_block("radius = 1.0\n"));
+    assert_eq!(scenario.robots.len(), 12);
+    let inside = |p: Vec2| (p.x - 5.0).abs() <= 20.0 && (p.y - 5.0).abs() <= 10.0;
+    for (i, robot) in scenario.robots.iter().enumerate() {
+        assert!(inside(robot.start) && inside(robot.goal), "robot {i}: {robot:?}");
+        assert_eq!(robot.params.radius, 1.0);
+        for other in &scenario.robots[..i] {
+            // A diameter and a metre apart by default.
+            assert!(robot.start.distance(other.start) >= 3.0, "starts too close: {robot:?} {other:?}");
+            assert!(robot.goal.distance(other.goal) >= 3.0, "goals too close: {robot:?} {other:?}");
+        }
+    }
+    assert_eq!(scenario.robots, load(&random_block("radius = 1.0\n")).robots, "another layout from the same text");
+    // The scenario's seed draws the layout unless `layout_seed` does.
+    let reseeded = load(&random_block("radius = 1.0\n").replace("seed = 3", "seed = 4"));
+    assert_ne!(scenario.robots, reseeded.robots);
+    let pinned = |seed: u32| load(&random_block("radius = 1.0\nlayout_seed = 9\n").replace("seed = 3", &format!("seed = {seed}")));
+    assert_eq!(pinned(3).robots, pinned(4).robots, "layout_seed did not pin the layout");
+}
+
+#[test]
+fn random_generator_that_cannot_fit_its_robots_says_so() {
+    let e = error(&random_block("spacing = 30.0\n"));
+    assert_error(&e, 7, "random[0].count", "do not fit 40 x 20 m, 30 m apart");
+    let e = error(&random_block("").replace("size = [40.0, 20.0]", "size = [40.0, 0.0]"));
+    assert_error(&e, 8, "random[0].size", "must be positive");
+}
+
 #[test]
 fn circle_generator_with_center_and_robot_radius() {
     let scenario = load(

@@ -22,6 +22,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("paper-pillars", include_str!("../../scenarios/paper-pillars.toml")),
     ("rvo2-circle", include_str!("../../scenarios/rvo2-circle.toml")),
     ("rvo2-blocks", include_str!("../../scenarios/rvo2-blocks.toml")),
+    ("random-a", include_str!("../../scenarios/random-a.toml")),
+    ("random-b", include_str!("../../scenarios/random-b.toml")),
+    ("corridor", include_str!("../../scenarios/corridor.toml")),
+    ("groups", include_str!("../../scenarios/groups.toml")),
 ];
 
 /// The TOML text of a built-in scenario.

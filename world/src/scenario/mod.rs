@@ -932,6 +932,10 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         read_grid(&mut table, defaults, seed, &mut robots)?;
         table.finish()?;
     }
+    for mut table in root.tables("random")? {
+        read_random(&mut table, defaults, seed, &mut robots)?;
+        table.finish()?;
+    }
 
     let mut obstacles = Vec::new();
     for mut table in root.tables("obstacles")? {
@@ -1166,6 +1170,66 @@ fn read_circle(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &
                 goal: center - offset,
                 params,
             },
+            span: table.span(),
+            key: key.clone(),
+        });
+    }
+    Ok(())
+}
+
+/// Draws before `[[random]]` gives up placing a robot.
+const RANDOM_ATTEMPTS: usize = 10_000;
+
+/// `[[random]]`: `count` robots whose starts, and whose goals, are drawn uniformly in the
+/// rectangle `size` around `center`, each at least `spacing` (centre to centre) from the
+/// others' of its kind and from the robots placed before; seeded by `layout_seed` (the
+/// scenario's `seed` by default), so that a file is one layout whatever the noise's seed.
+fn read_random(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &mut Vec<Placed>) -> reader::Result<()> {
+    let count = table.integer("count")?;
+    let count = table.required("count", count)?;
+    let size = table.point("size")?;
+    let (size, _) = table.required("size", size)?;
+    let center = table.point("center")?.map_or(Vec2::ZERO, |(c, _)| c);
+    let layout_seed = table.integer("layout_seed")?.map_or(seed, |value| value as u64);
+    let spacing = table.number("spacing", Bound::Positive)?.map(|v| v as f32);
+    let params = read_params(table, defaults)?.params;
+    if !(size.x > 0.0 && size.y > 0.0) {
+        return Err(table.complaint_about("size", "a rectangle's width and height must be positive"));
+    }
+    if count > room_for_robots(robots) {
+        return Err(table.complaint_about("count", too_many_robots(count, robots)));
+    }
+    // Apart by a robot's diameter and a metre of room, unless told.
+    let spacing = spacing.unwrap_or(2.0 * params.radius + 1.0);
+    let key = table.key_path("count");
+    let mut draws = 0usize;
+    let mut draw = |taken: &dyn Fn(Vec2) -> bool| -> Option<Vec2> {
+        for _ in 0..RANDOM_ATTEMPTS {
+            let unit = jitter_unit(layout_seed ^ 0x5EED_0F_1A70, draws);
+            draws += 1;
+            let point = center + unit * size * 0.5;
+            if !taken(point) {
+                return Some(point);
+            }
+        }
+        None
+    };
+    let first = robots.len();
+    for _ in 0..count {
+        let crowded = || {
+            table.complaint_about(
+                "count",
+                format!("{count} robots do not fit {} x {} m, {spacing} m apart", size.x, size.y),
+            )
+        };
+        let start = draw(&|point: Vec2| robots.iter().any(|placed| placed.spec.start.distance(point) < spacing))
+            .ok_or_else(crowded)?;
+        let goal = draw(&|point: Vec2| {
+            robots[first..].iter().any(|placed| placed.spec.goal.distance(point) < spacing)
+        })
+        .ok_or_else(crowded)?;
+        robots.push(Placed {
+            spec: RobotSpec { start, goal, params },
             span: table.span(),
             key: key.clone(),
         });
