@@ -183,7 +183,8 @@ pub struct Score {
     pub collisions: u64,
     /// Ticks a pair stayed overlapping, summed.
     pub overlap_ticks: u64,
-    /// The share of its steps each run took until all had arrived (1 where not all did), summed.
+    /// The share of its `max_steps` each run took until all had arrived (1 where not all
+    /// did), summed.
     pub time: f64,
     /// Runs in which every robot arrived.
     pub completed: usize,
@@ -624,8 +625,10 @@ impl Judge<'_> {
                 missed: report.missed_truths,
             });
         }
+        // A share of the steps the run may take (the run ends when all have arrived).
+        let max_steps = args.scenario().map_or(report.steps, |scenario| scenario.max_steps).max(1);
         let time = match report.all_arrived_step {
-            Some(step) if report.lost == 0 => step as f64 / report.steps.max(1) as f64,
+            Some(step) if report.lost == 0 => step as f64 / max_steps as f64,
             _ => 1.0,
         };
         Ok(Score {

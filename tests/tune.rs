@@ -61,6 +61,9 @@ fn a_tune_is_deterministic_resumable_and_its_controllers_run() {
     // The elite is kept, and generation 0 holds the untuned controllers: never worse.
     let cost = |value: &serde_json::Value| value.as_f64().unwrap();
     assert!(cost(&made["tuned_cost"][0]) <= cost(&made["untuned_cost"][0]), "{made}");
+    // The time to arrive counts below the collisions: a share of max_steps (120) per run.
+    let time = made["untuned"][0]["time"].as_f64().unwrap();
+    assert!(time > 0.0 && time < 1.0, "{made}");
     // Judged twice (alone, then as genome 0 of generation 0), the untuned cost the same.
     assert_eq!(made["history"][0]["costs"][0], made["untuned_cost"][0], "{made}");
 
