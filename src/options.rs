@@ -53,7 +53,6 @@ pub enum ArgsError {
     /// `--robots` is not a count a run may have.
     #[error("`{0}`: a run has 1 to {max} robots", max = world::scenario::MAX_ROBOTS)]
     RobotCount(String),
-    /// `--contact-tolerance` is not a depth.
     /// orca-fl-tuned without its controllers.
     #[error("--algorithm orca-fl-tuned runs the controllers --flc1 and --flc2 name: give both")]
     TunedWithoutControllers,
@@ -63,6 +62,7 @@ pub enum ArgsError {
         flag: &'static str,
         algorithm: &'static str,
     },
+    /// `--contact-tolerance` is not a depth.
     #[error("--contact-tolerance must be a number of metres >= 0, not {0}")]
     ContactTolerance(f32),
 }

@@ -84,6 +84,12 @@ pub struct TuneCommand {
     pub quick: bool,
 }
 
+/// The most genomes, generations or seeds a tune takes: more is a mistake, not a tune.
+const LARGEST: u64 = 10_000;
+
+/// The most swarms run at once (each is a thread per robot).
+const MAX_WORKERS: usize = 64;
+
 /// How often a run whose observer missed ticks is tried.
 const RUN_ATTEMPTS: usize = 3;
 
@@ -106,15 +112,17 @@ pub enum TuneError {
         source: crate::options::ArgsError,
     },
     /// A count is out of its range.
-    #[error("{flag} must be at least {least}, not {value}")]
-    TooFew {
-        flag: &'static str,
-        least: usize,
-        value: usize,
-    },
+    #[error("{flag} must be at least {least} and at most {LARGEST}, not {value}")]
+    Count { flag: &'static str, least: u64, value: u64 },
     /// A speed limit is not a positive number.
     #[error("--vmax {0}: a speed limit must be a positive number")]
     Speed(f32),
+    /// A speed limit is named twice (its runs would count twice).
+    #[error("--vmax {0} is named twice")]
+    SpeedTwice(f32),
+    /// `--workers` out of its range.
+    #[error("--workers must be between 1 and {MAX_WORKERS}, not {0}")]
+    Workers(usize),
     /// The base preset has no controllers to tune.
     #[error("--base {0}: the controllers are tuned in orca-fl or orca-fl-robust")]
     Base(&'static str),
@@ -140,16 +148,23 @@ pub enum TuneError {
         seed: u64,
         source: Box<threads::ThreadsError>,
     },
-    /// A run's observer missed ticks in every attempt.
+    /// A run's observer missed ticks, or its world lost a robot, in every attempt.
     #[error(
-        "{scenario} at vmax {vmax}, seed {seed}: the observer missed {missed} ticks in each of {RUN_ATTEMPTS} runs"
+        "{scenario} at vmax {vmax}, seed {seed}: incomplete in each of {RUN_ATTEMPTS} runs (the last missed {missed} ticks' Truth and lost {lost} robots)"
     )]
     Incomplete {
         scenario: String,
         vmax: f32,
         seed: u64,
         missed: u64,
+        lost: usize,
     },
+    /// A run panicked.
+    #[error("a run panicked: {0}")]
+    Panicked(String),
+    /// Another tune writes to the same `--out`.
+    #[error("{0}: another tune is writing here")]
+    Busy(PathBuf),
     /// The learning curve could not be drawn.
     #[error("the learning curve: {0}")]
     Plot(String),
@@ -172,6 +187,8 @@ pub struct Configuration {
     /// The controllers tuning starts from (MATLAB .fis text).
     pub flc1: String,
     pub flc2: String,
+    /// The text of every scenario, training then test: a file edited since is another tune.
+    pub scenario_texts: Vec<String>,
 }
 
 /// What the runs of one genome on one set came to.
@@ -188,13 +205,22 @@ pub struct Score {
     pub time: f64,
     /// Runs in which every robot arrived.
     pub completed: usize,
+    /// Robots that never arrived, summed over the runs.
+    pub unarrived: u64,
 }
 
 impl Score {
-    /// The cost: weighted collisions, then time below 0.1 in all.
+    /// The cost: weighted collisions and robots that never arrived (each as bad as a
+    /// collision: else a controller that stalls the swarm before it can collide would win),
+    /// then time below 0.1 in all.
     pub fn cost(&self) -> f64 {
-        let weighted = self.collisions as f64 + 0.1 * self.overlap_ticks as f64;
+        let weighted = self.collisions as f64 + 0.1 * self.overlap_ticks as f64 + self.unarrived as f64;
         weighted + 0.099 * self.time / self.runs.max(1) as f64
+    }
+
+    /// The cost per run, to compare sets of different sizes.
+    pub fn cost_per_run(&self) -> f64 {
+        self.cost() / self.runs.max(1) as f64
     }
 }
 
@@ -222,6 +248,8 @@ pub struct Checkpoint {
     pub untuned: (Score, Score),
     /// The population to judge next, of generation `history.len()`.
     pub population: Vec<Genome>,
+    /// The training scores already known of it (the elite's, carried over unchanged).
+    pub known: Vec<Option<Score>>,
     pub history: Vec<Generation>,
     /// The best genome so far and its training score.
     pub best: Option<(Genome, Score)>,
@@ -253,18 +281,23 @@ impl TuneCommand {
 
     /// The configuration the flags ask for, checked (every scenario loaded) before any run.
     pub fn configuration(&self) -> Result<Configuration, TuneError> {
-        for (flag, set) in [("train", &self.train), ("test", &self.test)] {
+        // A file is the same scenario by any path that names it.
+        let identity =
+            |name: &String| std::fs::canonicalize(name).map_or(name.clone(), |path| path.display().to_string());
+        let train: Vec<String> = self.train.iter().map(identity).collect();
+        let test: Vec<String> = self.test.iter().map(identity).collect();
+        for (flag, set, names) in [("train", &train, &self.train), ("test", &test, &self.test)] {
             if set.is_empty() || set.iter().all(|name| name.trim().is_empty()) {
                 return Err(TuneError::NoScenarios(flag));
             }
             for (i, name) in set.iter().enumerate() {
                 if set[..i].contains(name) {
-                    return Err(TuneError::Repeated(name.clone(), flag));
+                    return Err(TuneError::Repeated(names[i].clone(), flag));
                 }
             }
         }
-        if let Some(both) = self.train.iter().find(|name| self.test.contains(name)) {
-            return Err(TuneError::Overlap(both.clone()));
+        if let Some(both) = train.iter().position(|name| test.contains(name)) {
+            return Err(TuneError::Overlap(self.train[both].clone()));
         }
         let algorithm = proto::message::Algorithm::from(self.base);
         if !algorithm.uses_fuzzy() || self.base == AlgorithmArg::OrcaFlTuned {
@@ -275,12 +308,12 @@ impl TuneCommand {
         let generations = self.generations.unwrap_or(quick(25, 3));
         let seeds = self.seeds.unwrap_or(quick(3, 1) as u64);
         for (flag, least, value) in [
-            ("--population", 2, population),
-            ("--generations", 1, generations),
-            ("--seeds", 1, seeds as usize),
+            ("--population", 2, population as u64),
+            ("--generations", 1, generations as u64),
+            ("--seeds", 1, seeds),
         ] {
-            if value < least {
-                return Err(TuneError::TooFew { flag, least, value });
+            if !(least..=LARGEST).contains(&value) {
+                return Err(TuneError::Count { flag, least, value });
             }
         }
         let vmax = if self.vmax.is_empty() {
@@ -290,6 +323,9 @@ impl TuneCommand {
         };
         if let Some(&bad) = vmax.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
             return Err(TuneError::Speed(bad));
+        }
+        if let Some((_, &twice)) = vmax.iter().enumerate().find(|(i, v)| vmax[..*i].contains(v)) {
+            return Err(TuneError::SpeedTwice(twice));
         }
         let max_steps = self.max_steps.or(self.quick.then_some(400));
         // Each scenario as a run would load it, so that a bad one fails now, not mid-tune.
@@ -322,6 +358,17 @@ impl TuneCommand {
             seed: self.seed,
             flc1: agent::controllers::FLC1.to_string(),
             flc2: agent::controllers::FLC2.to_string(),
+            scenario_texts: self
+                .train
+                .iter()
+                .chain(&self.test)
+                .map(|name| {
+                    world::scenario::builtin(name)
+                        .map(str::to_string)
+                        .or_else(|| std::fs::read_to_string(name).ok())
+                        .unwrap_or_default()
+                })
+                .collect(),
         })
     }
 
@@ -335,10 +382,15 @@ impl TuneCommand {
         let templates = (parse(&configuration.flc1), parse(&configuration.flc2));
         let terms = OutputTerms::of(&templates.0, &templates.1);
         let checkpoint_path = self.out.join("checkpoint.json");
-        let workers = self
-            .workers
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from))
-            .max(1);
+        let workers = self.workers.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map_or(1, usize::from)
+                .min(MAX_WORKERS)
+        });
+        if !(1..=MAX_WORKERS).contains(&workers) {
+            return Err(TuneError::Workers(workers));
+        }
+        let _lock = lock(&self.out)?;
         let judge = Judge {
             configuration: &configuration,
             templates: &templates,
@@ -369,6 +421,7 @@ impl TuneCommand {
                 Checkpoint {
                     configuration: configuration.clone(),
                     untuned,
+                    known: vec![None; population.len()],
                     population,
                     history: Vec::new(),
                     best: None,
@@ -382,7 +435,8 @@ impl TuneCommand {
         while state.history.len() < configuration.generations {
             let generation = state.history.len();
             let started = Instant::now();
-            let scores = judge.scores(&state.population, generation, bar.as_ref())?;
+            let scores = judge.scores(&state.population, &state.known, generation, bar.as_ref())?;
+            let _ = std::fs::remove_dir_all(&judge.work);
             let costs: Vec<f64> = scores.iter().map(Score::cost).collect();
             let order = tuning::ranking(&costs);
             let (best, best_score) = (state.population[order[0]].clone(), scores[order[0]]);
@@ -417,6 +471,11 @@ impl TuneCommand {
             let mut rng = generation_rng(configuration.seed, generation as u64 + 1);
             state.population =
                 tuning::next_generation(&state.population, &costs, &configuration.breeding, terms, &mut rng);
+            // The elite come first, unchanged: their scores stand (a lockstep run repeats).
+            let elite = configuration.breeding.elite.min(order.len());
+            state.known = (0..state.population.len())
+                .map(|i| (i < elite).then(|| scores[order[i]]))
+                .collect();
             write_atomically(
                 &checkpoint_path,
                 &serde_json::to_string(&state).expect("a checkpoint serialises"),
@@ -517,13 +576,43 @@ fn read_checkpoint(path: &Path, configuration: &Configuration) -> Result<Option<
             what: format!("generations: it has run {}", checkpoint.history.len()),
         });
     }
+    if checkpoint.best.is_some() == checkpoint.history.is_empty() {
+        return Err(bad(
+            "a best genome with no generation run, or generations without one".into()
+        ));
+    }
+    if checkpoint.known.len() != checkpoint.population.len() {
+        return Err(bad("its known scores do not fit its population".into()));
+    }
     let templates = (parse(&configuration.flc1), parse(&configuration.flc2));
-    for genome in &checkpoint.population {
+    for genome in checkpoint
+        .population
+        .iter()
+        .chain(checkpoint.best.as_ref().map(|(genome, _)| genome))
+    {
         genome
-            .apply(&templates.0, &templates.1)
+            .check(&templates.0, &templates.1)
             .map_err(|error| bad(error.to_string()))?;
     }
     Ok(Some(checkpoint))
+}
+
+/// Holds `out/lock` locked while the tune runs, so that two tunes never write to one
+/// directory; the kernel releases it however the process ends.
+fn lock(out: &Path) -> Result<std::fs::File, TuneError> {
+    use std::os::fd::AsRawFd;
+    let path = out.join("lock");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|source| TuneError::Write { path, source })?;
+    // SAFETY: flock on a descriptor this function owns.
+    if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        return Err(TuneError::Busy(out.to_path_buf()));
+    }
+    Ok(file)
 }
 
 /// Writes `text` to `path` by way of a file beside it, so that a tune killed while writing
@@ -607,26 +696,32 @@ impl Judge<'_> {
             seed: *seed,
             source: Box::new(source),
         };
-        // A lockstep run is deterministic, but an observer starved of the CPU can miss ticks'
-        // Truth, whose collisions would then go uncounted: such a run is run again.
+        // A lockstep run is deterministic, but on a starved CPU an observer can miss ticks'
+        // Truth (whose collisions would go uncounted) or the world lose a robot that missed its
+        // tick timeout: such a run is run again.
+        let incomplete = |report: &observer::report::Report| report.missed_truths > 0 || report.lost > 0;
         let mut report = threads::run(&args, &OutputArgs::default()).map_err(failed)?.report;
         for _ in 1..RUN_ATTEMPTS {
-            if report.missed_truths == 0 {
+            if !incomplete(&report) {
                 break;
             }
-            tracing::warn!("{scenario} at vmax {vmax}, seed {seed}: the observer missed ticks; running it again");
+            tracing::warn!("{scenario} at vmax {vmax}, seed {seed}: ticks missed or a robot lost; running it again");
             report = threads::run(&args, &OutputArgs::default()).map_err(failed)?.report;
         }
-        if report.missed_truths > 0 {
+        if incomplete(&report) {
             return Err(TuneError::Incomplete {
                 scenario: scenario.clone(),
                 vmax: *vmax,
                 seed: *seed,
                 missed: report.missed_truths,
+                lost: report.lost,
             });
         }
         // A share of the steps the run may take (the run ends when all have arrived).
-        let max_steps = args.scenario().map_or(report.steps, |scenario| scenario.max_steps).max(1);
+        let max_steps = args
+            .scenario()
+            .map_or(report.steps, |scenario| scenario.max_steps)
+            .max(1);
         let time = match report.all_arrived_step {
             Some(step) if report.lost == 0 => step as f64 / max_steps as f64,
             _ => 1.0,
@@ -637,10 +732,11 @@ impl Judge<'_> {
             overlap_ticks: report.overlap_ticks.robot_robot + report.overlap_ticks.robot_obstacle,
             time: time.min(1.0),
             completed: usize::from(report.all_arrived_step.is_some() && report.lost == 0),
+            unarrived: report.robots.saturating_sub(report.arrived) as u64,
         })
     }
 
-    /// `genome` on every run of `set`, one after another.
+    /// `genome` on every run of `set`.
     fn score(&self, genome: &Genome, set: Set, name: &str) -> Result<Score, TuneError> {
         let paths = self.write(genome, name)?;
         let runs = self.runs(set);
@@ -649,19 +745,24 @@ impl Judge<'_> {
     }
 
     /// Every genome of `population` on the training runs, `workers` runs at once.
+    /// The genomes whose score is not `known` are run; the known ones keep theirs.
     fn scores(
         &self,
         population: &[Genome],
+        known: &[Option<Score>],
         generation: usize,
         bar: Option<&indicatif::ProgressBar>,
     ) -> Result<Vec<Score>, TuneError> {
         let runs = self.runs(Set::Train);
-        let paths = population
+        let unknown: Vec<usize> = (0..population.len()).filter(|&i| known[i].is_none()).collect();
+        if let Some(bar) = bar {
+            bar.inc((population.len() - unknown.len()) as u64);
+        }
+        let paths = unknown
             .iter()
-            .enumerate()
-            .map(|(i, genome)| self.write(genome, &format!("g{generation}-{i}")))
+            .map(|&i| self.write(&population[i], &format!("g{generation}-{i}")))
             .collect::<Result<Vec<_>, _>>()?;
-        let each = parallel(population.len() * runs.len(), self.workers, |k| {
+        let each = parallel(unknown.len() * runs.len(), self.workers, |k| {
             let score = self.run(&paths[k / runs.len()], &runs[k % runs.len()]);
             if let Some(bar) = bar
                 && k % runs.len() == runs.len() - 1
@@ -670,7 +771,11 @@ impl Judge<'_> {
             }
             score
         })?;
-        Ok(each.chunks(runs.len()).map(sum).collect())
+        let mut judged = each.chunks(runs.len()).map(sum);
+        Ok(known
+            .iter()
+            .map(|known| known.unwrap_or_else(|| judged.next().expect("one sum per genome run")))
+            .collect())
     }
 }
 
@@ -682,6 +787,7 @@ fn sum(scores: &[Score]) -> Score {
         overlap_ticks: total.overlap_ticks + score.overlap_ticks,
         time: total.time + score.time,
         completed: total.completed + score.completed,
+        unarrived: total.unarrived + score.unarrived,
     })
 }
 
@@ -701,7 +807,8 @@ fn parallel<T: Send>(
                     if k >= count {
                         return;
                     }
-                    let result = job(k);
+                    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(k)))
+                        .unwrap_or_else(|panic| Err(TuneError::Panicked(panic_message(panic))));
                     let failed = result.is_err();
                     results.lock().unwrap_or_else(|poisoned| poisoned.into_inner())[k] = Some(result);
                     if failed {
@@ -732,6 +839,15 @@ fn parallel<T: Send>(
         .collect())
 }
 
+/// What a panic said.
+fn panic_message(panic: Box<dyn std::any::Any + Send>) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|text| text.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_default()
+}
+
 /// A progress bar over `genomes` genomes on a terminal, else nothing.
 fn progress(genomes: u64) -> Option<indicatif::ProgressBar> {
     std::io::stderr().is_terminal().then(|| {
@@ -743,6 +859,40 @@ fn progress(genomes: u64) -> Option<indicatif::ProgressBar> {
         );
         bar
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run that stalls its robots costs more than one that collides once and arrives: else
+    /// the tune would breed controllers that never move.
+    #[test]
+    fn robots_that_never_arrive_cost_as_collisions_do() {
+        let stalled = Score {
+            runs: 1,
+            time: 1.0,
+            unarrived: 4,
+            ..Score::default()
+        };
+        let collided = Score {
+            runs: 1,
+            collisions: 1,
+            overlap_ticks: 3,
+            time: 0.2,
+            completed: 1,
+            ..Score::default()
+        };
+        assert!(
+            stalled.cost() > collided.cost(),
+            "{} against {}",
+            stalled.cost(),
+            collided.cost()
+        );
+        // Below the collisions, the sooner the better.
+        let slower = Score { time: 0.3, ..collided };
+        assert!(collided.cost() < slower.cost() && slower.cost() < collided.cost() + 0.1);
+    }
 }
 
 /// What a line of the learning curve shows of a generation.
@@ -757,16 +907,21 @@ fn plot_learning_curve(path: &Path, state: &Checkpoint) -> Result<(), TuneError>
     let area = SVGBackend::new(path, (800, 500)).into_drawing_area();
     area.fill(&WHITE).map_err(|e| failed(&e))?;
     let history = &state.history;
+    // Costs per run: the sets have different numbers of runs.
+    let train_runs = state.untuned.0.runs.max(1) as f64;
     let top = history
         .iter()
-        .flat_map(|g| [g.best.cost(), g.mean_cost, g.test.cost()])
-        .chain([state.untuned.0.cost(), state.untuned.1.cost()])
+        .flat_map(|g| [g.best.cost_per_run(), g.mean_cost / train_runs, g.test.cost_per_run()])
+        .chain([state.untuned.0.cost_per_run(), state.untuned.1.cost_per_run()])
         .filter(|cost| cost.is_finite())
         .fold(1.0, f64::max)
         * 1.1;
     let last = history.len().saturating_sub(1).max(1) as f64;
     let mut chart = ChartBuilder::on(&area)
-        .caption("swarm tune: cost by generation (lower is better)", ("sans-serif", 18))
+        .caption(
+            "swarm tune: cost per run by generation (lower is better)",
+            ("sans-serif", 18),
+        )
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -775,13 +930,15 @@ fn plot_learning_curve(path: &Path, state: &Checkpoint) -> Result<(), TuneError>
     chart
         .configure_mesh()
         .x_desc("generation")
-        .y_desc("cost (weighted collisions, then time)")
+        .y_desc("cost per run (weighted collisions and unarrived robots, then time)")
         .draw()
         .map_err(|e| failed(&e))?;
     let series: [(&str, RGBColor, Measure); 3] = [
-        ("best, training", BLUE, |g| g.best.cost()),
-        ("mean, training", RGBColor(120, 160, 230), |g| g.mean_cost),
-        ("best, test", RED, |g| g.test.cost()),
+        ("best, training", BLUE, |g| g.best.cost_per_run()),
+        ("mean, training", RGBColor(120, 160, 230), |g| {
+            g.mean_cost / g.best.runs.max(1) as f64
+        }),
+        ("best, test", RED, |g| g.test.cost_per_run()),
     ];
     for (label, color, value) in series {
         chart
@@ -794,8 +951,8 @@ fn plot_learning_curve(path: &Path, state: &Checkpoint) -> Result<(), TuneError>
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
     }
     for (label, color, cost) in [
-        ("untuned, training", BLUE, state.untuned.0.cost()),
-        ("untuned, test", RED, state.untuned.1.cost()),
+        ("untuned, training", BLUE, state.untuned.0.cost_per_run()),
+        ("untuned, test", RED, state.untuned.1.cost_per_run()),
     ] {
         chart
             .draw_series(DashedLineSeries::new(

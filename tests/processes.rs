@@ -191,7 +191,7 @@ fn shared_memory_of(run: &str) -> Vec<String> {
             entries
                 .filter_map(Result::ok)
                 .map(|entry| entry.file_name().to_string_lossy().into_owned())
-                .filter(|name| name.starts_with("orca_swarm_") && !name.ends_with(".global_mgmt") && name.contains(run))
+                .filter(|name| !name.ends_with(".global_mgmt") && name.contains(run))
                 .collect()
         })
         .unwrap_or_default()

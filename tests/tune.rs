@@ -19,13 +19,16 @@ fn tune(out: &Path, extra: &[&str]) -> std::process::Output {
         &train,
         "--test",
         &test,
-        "--workers",
-        "2",
         "--out",
         out.to_str().unwrap(),
     ];
     // The tiny tune's sizes, where `extra` does not set them.
-    for (flag, value) in [("--population", "3"), ("--seeds", "1"), ("--vmax", "5")] {
+    for (flag, value) in [
+        ("--population", "3"),
+        ("--seeds", "1"),
+        ("--vmax", "5"),
+        ("--workers", "2"),
+    ] {
         if !extra.contains(&flag) {
             args.extend([flag, value]);
         }
@@ -118,12 +121,16 @@ fn a_tune_is_deterministic_resumable_and_its_controllers_run() {
 /// What cannot make a tune is refused before any run, saying what is wrong.
 #[test]
 fn a_tune_that_cannot_be_right_is_refused_before_it_runs() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let out = scratch("tune-refused");
     for (extra, says) in [
         (vec!["--population", "1"], "--population must be at least 2"),
         (vec!["--generations", "0"], "--generations must be at least 1"),
         (vec!["--seeds", "0"], "--seeds must be at least 1"),
         (vec!["--vmax", "-3"], "a speed limit must be a positive number"),
+        (vec!["--vmax", "5,6,5"], "--vmax 5 is named twice"),
+        (vec!["--seeds", "100000"], "at most 10000"),
+        (vec!["--workers", "0"], "--workers must be between 1 and 64"),
         (vec!["--base", "orca"], "tuned in orca-fl"),
         (vec!["--base", "orca-fl-tuned"], "tuned in orca-fl"),
     ] {
@@ -159,6 +166,23 @@ fn a_tune_that_cannot_be_right_is_refused_before_it_runs() {
         "{}",
         stderr(&output)
     );
+    // Valid JSON of the right configuration, but wrong within: no best genome after a
+    // generation, then a genome's value out of bounds.
+    let good = std::fs::read_to_string(&checkpoint).unwrap();
+    let mut wrong: serde_json::Value = serde_json::from_str(&good).unwrap();
+    wrong["best"] = serde_json::Value::Null;
+    std::fs::write(&checkpoint, wrong.to_string()).unwrap();
+    let output = tune(&out, &["--generations", "2", "--max-steps", "5"]);
+    assert!(
+        stderr(&output).contains("a best genome with no generation run"),
+        "{}",
+        stderr(&output)
+    );
+    let mut wrong: serde_json::Value = serde_json::from_str(&good).unwrap();
+    wrong["population"][1]["flc1"]["parameters"][0] = serde_json::json!(1e300);
+    std::fs::write(&checkpoint, wrong.to_string()).unwrap();
+    let output = tune(&out, &["--generations", "2", "--max-steps", "5"]);
+    assert!(stderr(&output).contains("out of bounds"), "{}", stderr(&output));
     std::fs::write(&checkpoint, "{\"configuration\": 3}").unwrap();
     let output = tune(&out, &["--generations", "1", "--max-steps", "5"]);
     assert!(
@@ -166,6 +190,20 @@ fn a_tune_that_cannot_be_right_is_refused_before_it_runs() {
         "{}",
         stderr(&output)
     );
+    // Another tune holding the directory.
+    let held = std::fs::File::open(out.join("lock")).unwrap();
+    // SAFETY: flock on a descriptor this test owns; released when it is dropped.
+    assert_eq!(
+        unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&held), libc::LOCK_EX) },
+        0
+    );
+    let output = tune(&out, &["--generations", "1", "--max-steps", "5"]);
+    assert!(
+        stderr(&output).contains("another tune is writing here"),
+        "{}",
+        stderr(&output)
+    );
+    drop(held);
     // `swarm run --flc1` with an algorithm that has no controllers.
     let output = swarm(&["run", &test, "--algorithm", "orca", "--flc1", "x.fis"], "");
     assert!(

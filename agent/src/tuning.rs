@@ -55,9 +55,10 @@ pub enum TemplateError {
         /// Which controller.
         controller: String,
     },
-    /// Genes do not fit the controller they are applied to (another template).
+    /// Genes do not fit the controller they are applied to (another template), or hold a
+    /// value out of bounds.
     #[error(
-        "{controller}: the genes have {found} parameters and {found_rules} rules, the controller {expected} and {expected_rules}"
+        "{controller}: genes of {found} parameters and {found_rules} rules for {expected} and {expected_rules}, or out of bounds"
     )]
     Mismatch {
         /// Which controller.
@@ -75,6 +76,13 @@ pub enum TemplateError {
 
 /// The smallest Gaussian width and the smallest gap kept between corners, as shares of a range.
 const NARROWEST: f64 = 1e-3;
+
+/// The bounds of a parameter, as a share of its range: a whole range beyond either end, room
+/// for a shoulder term's outer corner, which only shapes the slope inside the range (the
+/// built-in FLC2's last output term reaches 1.83 of its range).
+pub const LOWEST: f64 = -1.0;
+/// See [`LOWEST`].
+pub const HIGHEST: f64 = 2.0;
 
 impl Genes {
     /// The genes of `fis` as it is.
@@ -109,6 +117,27 @@ impl Genes {
         Ok(Genes {
             parameters,
             consequents,
+        })
+    }
+
+    /// Whether these genes fit `template` and are all usable: as many as it has, every
+    /// parameter a number within [`LOWEST`, `HIGHEST`], every consequent one of its output
+    /// terms. Genes read from a file are checked so before they breed.
+    pub fn check(&self, template: &Fis) -> Result<(), TemplateError> {
+        let shape = Genes::of(template)?;
+        let output_terms = template.outputs[0].terms.len() as i32;
+        let fits = shape.parameters.len() == self.parameters.len() && shape.consequents.len() == self.consequents.len();
+        let usable = self.parameters.iter().all(|p| (LOWEST..=HIGHEST).contains(p))
+            && self.consequents.iter().all(|c| (1..=output_terms).contains(c));
+        if fits && usable {
+            return Ok(());
+        }
+        Err(TemplateError::Mismatch {
+            controller: template.name.clone(),
+            expected: shape.parameters.len(),
+            found: self.parameters.len(),
+            expected_rules: shape.consequents.len(),
+            found_rules: self.consequents.len(),
         })
     }
 
@@ -170,6 +199,12 @@ impl Genome {
         })
     }
 
+    /// [`Genes::check`] of both.
+    pub fn check(&self, flc1: &Fis, flc2: &Fis) -> Result<(), TemplateError> {
+        self.flc1.check(flc1)?;
+        self.flc2.check(flc2)
+    }
+
     /// Both controllers with these genes.
     pub fn apply(&self, flc1: &Fis, flc2: &Fis) -> Result<(Fis, Fis), TemplateError> {
         Ok((self.flc1.apply(flc1)?, self.flc2.apply(flc2)?))
@@ -215,7 +250,7 @@ impl Default for Breeding {
 fn mutate(genes: &mut Genes, breeding: &Breeding, output_terms: i32, rng: &mut impl Rng) {
     for parameter in &mut genes.parameters {
         if rng.random_bool(breeding.mutation) {
-            *parameter = (*parameter + breeding.step * standard_normal(rng)).clamp(-0.5, 1.5);
+            *parameter = (*parameter + breeding.step * standard_normal(rng)).clamp(LOWEST, HIGHEST);
         }
     }
     for consequent in &mut genes.consequents {
@@ -242,7 +277,7 @@ fn cross(first: &Genes, second: &Genes, rng: &mut impl Rng) -> Genes {
         .map(|(&a, &b)| {
             let (low, high) = (a.min(b), a.max(b));
             let spread = 0.5 * (high - low);
-            rng.random_range(low - spread..=high + spread)
+            rng.random_range(low - spread..=high + spread).clamp(LOWEST, HIGHEST)
         })
         .collect();
     let consequents = first
@@ -393,21 +428,38 @@ mod tests {
             population: 20,
             ..Breeding::default()
         };
-        for genome in first_generation(&seed, &wild, terms, &mut rng) {
-            let (tuned1, _) = genome.apply(&flc1, &flc2).unwrap();
-            // Written and read back as a .fis file, as the tuning hands it out.
-            let text = fis_file::write(&tuned1);
-            let reread = fis_file::parse(&text).unwrap_or_else(|error| panic!("{error}\n{text}"));
-            let share = reread.evaluate(&[20.0, 100.0, 0.0], Resolution::Exact).unwrap()[0];
-            assert!((0.0..=1.0).contains(&share), "{share}");
+        let population = first_generation(&seed, &wild, terms, &mut rng);
+        let costs: Vec<f64> = (0..population.len()).map(|i| i as f64).collect();
+        let children = next_generation(&population, &costs, &wild, terms, &mut rng);
+        for genome in population.iter().chain(&children) {
+            genome.check(&flc1, &flc2).unwrap();
+            let (tuned1, tuned2) = genome.apply(&flc1, &flc2).unwrap();
+            for tuned in [tuned1, tuned2] {
+                // Written and read back as a .fis file, as the tuning hands it out.
+                let text = fis_file::write(&tuned);
+                let reread = fis_file::parse(&text).unwrap_or_else(|error| panic!("{error}\n{text}"));
+                let output = reread.evaluate(&[20.0, 100.0, 0.0], Resolution::Exact).unwrap()[0];
+                let [low, high] = reread.outputs[0].range;
+                assert!(output >= low && output <= high, "{}: {output}", tuned.name);
+            }
         }
     }
 
     #[test]
-    fn genes_of_another_controller_are_refused() {
+    fn genes_of_another_controller_or_out_of_bounds_are_refused() {
         let (flc1, flc2) = controllers();
         let genes = Genes::of(&flc2).unwrap();
         assert!(matches!(genes.apply(&flc1), Err(TemplateError::Mismatch { .. })));
+        assert!(genes.check(&flc1).is_err());
+        let mut genes = Genes::of(&flc1).unwrap();
+        genes.check(&flc1).unwrap();
+        for (index, bad) in [(0, f64::NAN), (3, 1e308), (5, -1.1)] {
+            let mut wrong = genes.clone();
+            wrong.parameters[index] = bad;
+            assert!(wrong.check(&flc1).is_err(), "{bad} taken");
+        }
+        genes.consequents[7] = i32::MAX;
+        assert!(genes.check(&flc1).is_err(), "a consequent past the terms taken");
     }
 
     #[test]

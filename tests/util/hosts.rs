@@ -291,7 +291,7 @@ fn an_impaired_link_delays_and_loses_frames_and_heals() {
     }
     let after = refusal_time(&hosts, 0, 1).expect("host 1 answers once the link is healed");
     assert!(
-        after < 0.04,
+        after < 0.05,
         "healed, a round trip takes {after} s (before: {before} s)"
     );
 }

@@ -44,6 +44,12 @@ pub struct Tally {
 /// device lives as long as the returned descriptor. A thread of its own joins the namespace,
 /// so that the test process stays where it is.
 pub fn open_tap(namespace: &str, name: &str) -> std::io::Result<OwnedFd> {
+    if name.is_empty() || name.len() >= libc::IFNAMSIZ {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("a link name has 1 to 15 bytes: {name}"),
+        ));
+    }
     let namespace = format!("/run/netns/{namespace}");
     let name = name.to_string();
     std::thread::spawn(move || -> std::io::Result<OwnedFd> {
@@ -61,7 +67,6 @@ pub fn open_tap(namespace: &str, name: &str) -> std::io::Result<OwnedFd> {
         let tap = unsafe { OwnedFd::from_raw_fd(raw) };
         // SAFETY: ifreq is plain data, all zeros a valid value.
         let mut request: libc::ifreq = unsafe { std::mem::zeroed() };
-        assert!(name.len() < libc::IFNAMSIZ, "a link name has at most 15 bytes: {name}");
         for (slot, byte) in request.ifr_name.iter_mut().zip(name.bytes()) {
             *slot = byte as libc::c_char;
         }
@@ -85,15 +90,31 @@ struct Direction {
 /// How long a forwarding thread waits before it looks at the stop flag again.
 const PATIENCE_MS: i32 = 50;
 
+/// What waiting up to [`PATIENCE_MS`] on a descriptor found.
+#[derive(PartialEq)]
+enum Ready {
+    Readable,
+    Nothing,
+    /// The device is gone or failed: nothing more will come.
+    Broken,
+}
+
 /// Waits up to [`PATIENCE_MS`] for `fd` to be readable.
-fn readable(fd: RawFd) -> bool {
+fn readable(fd: RawFd) -> Ready {
     let mut poll = libc::pollfd {
         fd,
         events: libc::POLLIN,
         revents: 0,
     };
     // SAFETY: one pollfd, ours.
-    unsafe { libc::poll(&mut poll, 1, PATIENCE_MS) > 0 && poll.revents & libc::POLLIN != 0 }
+    let ready = unsafe { libc::poll(&mut poll, 1, PATIENCE_MS) };
+    if ready > 0 && poll.revents & (libc::POLLERR | libc::POLLHUP | libc::POLLNVAL) != 0 {
+        Ready::Broken
+    } else if ready > 0 && poll.revents & libc::POLLIN != 0 {
+        Ready::Readable
+    } else {
+        Ready::Nothing
+    }
 }
 
 impl Direction {
@@ -113,8 +134,10 @@ impl Direction {
             let mut frame = vec![0u8; 65536];
             let mut last_due = Instant::now();
             while !reader_stop.load(Ordering::Relaxed) {
-                if !readable(from.as_raw_fd()) {
-                    continue;
+                match readable(from.as_raw_fd()) {
+                    Ready::Readable => {}
+                    Ready::Nothing => continue,
+                    Ready::Broken => return,
                 }
                 // SAFETY: reads into a buffer of the length given.
                 let read = unsafe { libc::read(from.as_raw_fd(), frame.as_mut_ptr().cast(), frame.len()) };

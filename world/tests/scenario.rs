@@ -917,15 +917,27 @@ fn random_generator_places_robots_apart_inside_its_rectangle_the_same_each_time(
         assert_eq!(robot.params.radius, 1.0);
         for other in &scenario.robots[..i] {
             // A diameter and a metre apart by default.
-            assert!(robot.start.distance(other.start) >= 3.0, "starts too close: {robot:?} {other:?}");
-            assert!(robot.goal.distance(other.goal) >= 3.0, "goals too close: {robot:?} {other:?}");
+            assert!(
+                robot.start.distance(other.start) >= 3.0,
+                "starts too close: {robot:?} {other:?}"
+            );
+            assert!(
+                robot.goal.distance(other.goal) >= 3.0,
+                "goals too close: {robot:?} {other:?}"
+            );
         }
     }
-    assert_eq!(scenario.robots, load(&random_block("radius = 1.0\n")).robots, "another layout from the same text");
+    assert_eq!(
+        scenario.robots,
+        load(&random_block("radius = 1.0\n")).robots,
+        "another layout from the same text"
+    );
     // The scenario's seed draws the layout unless `layout_seed` does.
     let reseeded = load(&random_block("radius = 1.0\n").replace("seed = 3", "seed = 4"));
     assert_ne!(scenario.robots, reseeded.robots);
-    let pinned = |seed: u32| load(&random_block("radius = 1.0\nlayout_seed = 9\n").replace("seed = 3", &format!("seed = {seed}")));
+    let pinned = |seed: u32| {
+        load(&random_block("radius = 1.0\nlayout_seed = 9\n").replace("seed = 3", &format!("seed = {seed}")))
+    };
     assert_eq!(pinned(3).robots, pinned(4).robots, "layout_seed did not pin the layout");
 }
 

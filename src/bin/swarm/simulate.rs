@@ -37,6 +37,9 @@ impl SimulateArgs {
         if let Some(limit) = self.max_steps {
             scenario.max_steps = limit;
         }
+        if self.algorithm == AlgorithmArg::OrcaFlTuned {
+            return Err("swarm simulate runs the built-in controllers; run tuned ones with `swarm run --algorithm orca-fl-tuned --flc1 F --flc2 F`".into());
+        }
         let scenario = proto::message::Algorithm::from(self.algorithm).configure(scenario)?;
         simulate(&scenario, self.algorithm, self.trace.as_deref())
     }

@@ -1181,9 +1181,10 @@ fn read_circle(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &
 const RANDOM_ATTEMPTS: usize = 10_000;
 
 /// `[[random]]`: `count` robots whose starts, and whose goals, are drawn uniformly in the
-/// rectangle `size` around `center`, each at least `spacing` (centre to centre) from the
-/// others' of its kind and from the robots placed before; seeded by `layout_seed` (the
-/// scenario's `seed` by default), so that a file is one layout whatever the noise's seed.
+/// rectangle `size` around `center`, each start at least `spacing` (centre to centre) from
+/// every robot's start placed before, each goal from the goals of this block; seeded by
+/// `layout_seed` (the scenario's `seed` by default), so that a file is one layout whatever
+/// the noise's seed. Starts inside obstacles are refused after, as for every robot.
 fn read_random(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &mut Vec<Placed>) -> reader::Result<()> {
     let count = table.integer("count")?;
     let count = table.required("count", count)?;
@@ -1225,7 +1226,9 @@ fn read_random(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &
         let start = draw(&|point: Vec2| robots.iter().any(|placed| placed.spec.start.distance(point) < spacing))
             .ok_or_else(crowded)?;
         let goal = draw(&|point: Vec2| {
-            robots[first..].iter().any(|placed| placed.spec.goal.distance(point) < spacing)
+            robots[first..]
+                .iter()
+                .any(|placed| placed.spec.goal.distance(point) < spacing)
         })
         .ok_or_else(crowded)?;
         robots.push(Placed {
