@@ -1191,7 +1191,7 @@ fn read_random(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &
     let size = table.point("size")?;
     let (size, _) = table.required("size", size)?;
     let center = table.point("center")?.map_or(Vec2::ZERO, |(c, _)| c);
-    let layout_seed = table.integer("layout_seed")?.map_or(seed, |value| value as u64);
+    let layout_seed = table.integer("layout_seed")?.unwrap_or(seed);
     let spacing = table.number("spacing", Bound::Positive)?.map(|v| v as f32);
     let params = read_params(table, defaults)?.params;
     if !(size.x > 0.0 && size.y > 0.0) {
@@ -1206,7 +1206,7 @@ fn read_random(table: &mut Table<'_>, defaults: ParamsRead, seed: u64, robots: &
     let mut draws = 0usize;
     let mut draw = |taken: &dyn Fn(Vec2) -> bool| -> Option<Vec2> {
         for _ in 0..RANDOM_ATTEMPTS {
-            let unit = jitter_unit(layout_seed ^ 0x5EED_0F_1A70, draws);
+            let unit = jitter_unit(layout_seed ^ 0x005E_ED0F_1A70, draws);
             draws += 1;
             let point = center + unit * size * 0.5;
             if !taken(point) {
