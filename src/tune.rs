@@ -861,40 +861,6 @@ fn progress(genomes: u64) -> Option<indicatif::ProgressBar> {
     })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A run that stalls its robots costs more than one that collides once and arrives: else
-    /// the tune would breed controllers that never move.
-    #[test]
-    fn robots_that_never_arrive_cost_as_collisions_do() {
-        let stalled = Score {
-            runs: 1,
-            time: 1.0,
-            unarrived: 4,
-            ..Score::default()
-        };
-        let collided = Score {
-            runs: 1,
-            collisions: 1,
-            overlap_ticks: 3,
-            time: 0.2,
-            completed: 1,
-            ..Score::default()
-        };
-        assert!(
-            stalled.cost() > collided.cost(),
-            "{} against {}",
-            stalled.cost(),
-            collided.cost()
-        );
-        // Below the collisions, the sooner the better.
-        let slower = Score { time: 0.3, ..collided };
-        assert!(collided.cost() < slower.cost() && slower.cost() < collided.cost() + 0.1);
-    }
-}
-
 /// What a line of the learning curve shows of a generation.
 type Measure = fn(&Generation) -> f64;
 
@@ -972,4 +938,38 @@ fn plot_learning_curve(path: &Path, state: &Checkpoint) -> Result<(), TuneError>
         .draw()
         .map_err(|e| failed(&e))?;
     area.present().map_err(|e| failed(&e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run that stalls its robots costs more than one that collides once and arrives: else
+    /// the tune would breed controllers that never move.
+    #[test]
+    fn robots_that_never_arrive_cost_as_collisions_do() {
+        let stalled = Score {
+            runs: 1,
+            time: 1.0,
+            unarrived: 4,
+            ..Score::default()
+        };
+        let collided = Score {
+            runs: 1,
+            collisions: 1,
+            overlap_ticks: 3,
+            time: 0.2,
+            completed: 1,
+            ..Score::default()
+        };
+        assert!(
+            stalled.cost() > collided.cost(),
+            "{} against {}",
+            stalled.cost(),
+            collided.cost()
+        );
+        // Below the collisions, the sooner the better.
+        let slower = Score { time: 0.3, ..collided };
+        assert!(collided.cost() < slower.cost() && slower.cost() < collided.cost() + 0.1);
+    }
 }
