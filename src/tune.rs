@@ -11,7 +11,6 @@
 //! learning curve; after each generation the state is saved (`checkpoint.json`), and a tune
 //! started again with the same configuration and `--out` goes on from there.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Mutex;
@@ -428,9 +427,10 @@ impl TuneCommand {
                 }
             }
         };
-        let bar = progress(
+        let bar = crate::experiments::progress_of(
             ((configuration.generations - state.history.len().min(configuration.generations))
                 * configuration.breeding.population) as u64,
+            "genome",
         );
         while state.history.len() < configuration.generations {
             let generation = state.history.len();
@@ -846,19 +846,6 @@ fn panic_message(panic: Box<dyn std::any::Any + Send>) -> String {
         .map(|text| text.to_string())
         .or_else(|| panic.downcast_ref::<String>().cloned())
         .unwrap_or_default()
-}
-
-/// A progress bar over `genomes` genomes on a terminal, else nothing.
-fn progress(genomes: u64) -> Option<indicatif::ProgressBar> {
-    std::io::stderr().is_terminal().then(|| {
-        let bar = indicatif::ProgressBar::new(genomes);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] genome {pos}/{len} (eta {eta})")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        bar
-    })
 }
 
 /// What a line of the learning curve shows of a generation.

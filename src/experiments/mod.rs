@@ -773,11 +773,17 @@ pub fn algorithm_name(algorithm: AlgorithmArg) -> &'static str {
 
 /// A progress bar over `runs` runs on a terminal, else nothing.
 pub fn progress(runs: u64) -> Option<indicatif::ProgressBar> {
+    progress_of(runs, "run")
+}
+
+/// A progress bar over `count` things called `what` on a terminal, else nothing.
+pub fn progress_of(count: u64, what: &str) -> Option<indicatif::ProgressBar> {
     use std::io::IsTerminal;
     std::io::stderr().is_terminal().then(|| {
-        let bar = indicatif::ProgressBar::new(runs);
+        let bar = indicatif::ProgressBar::new(count);
+        let template = format!("{{elapsed_precise}} [{{bar:40}}] {what} {{pos}}/{{len}} {{msg}} (eta {{eta}})");
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] run {pos}/{len} {msg} (eta {eta})")
+            indicatif::ProgressStyle::with_template(&template)
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
                 .progress_chars("=> "),
         );
