@@ -377,6 +377,9 @@ pub enum RunError {
     /// The report is not the observer's JSON.
     #[error("no usable report: {}: {source}", path.display())]
     ReportInvalid { path: PathBuf, source: serde_json::Error },
+    /// The observer missed ticks: the report's counts leave them out.
+    #[error("incomplete report: {}: the observer missed {missed} ticks", path.display())]
+    Incomplete { path: PathBuf, missed: u64 },
     /// Ctrl-C or SIGTERM.
     #[error("interrupted")]
     Interrupted,
@@ -515,12 +518,30 @@ pub fn read_report(path: &Path, seed: u64) -> Result<RunResult, RunError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let mut result: RunResult = serde_json::from_str(&text).map_err(|source| RunError::ReportInvalid {
+    let invalid = |source| RunError::ReportInvalid {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let mut result: RunResult = serde_json::from_str(&text).map_err(invalid)?;
+    // Ticks whose Truth never reached the observer are missing from every count: such a run
+    // is no measurement (run_once runs it again).
+    let completeness: Completeness = serde_json::from_str(&text).map_err(invalid)?;
+    if completeness.missed_truths > 0 {
+        return Err(RunError::Incomplete {
+            path: path.to_path_buf(),
+            missed: completeness.missed_truths,
+        });
+    }
     result.seed = seed;
     Ok(result)
+}
+
+/// Whether a report covers every tick.
+#[derive(Deserialize)]
+struct Completeness {
+    /// Ticks whose Truth the observer missed (absent in reports from before it was counted).
+    #[serde(default)]
+    missed_truths: u64,
 }
 
 /// A configuration summarised over its seeds.
@@ -817,6 +838,29 @@ mod tests {
             collision_causes: Default::default(),
             overlap_ticks: Default::default(),
         }
+    }
+
+    /// A report whose observer missed ticks is no result (its collisions are undercounted);
+    /// one that missed none, or says nothing of it, is.
+    #[test]
+    fn a_report_with_missed_ticks_is_no_result() {
+        let dir = std::env::temp_dir().join(format!("orca-swarm-missed-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut report = serde_json::to_value(result(1, 3, Some(100))).unwrap();
+        let path = dir.join("report.json");
+        std::fs::write(&path, report.to_string()).unwrap();
+        assert_eq!(read_report(&path, 7).unwrap().collisions.total, 3);
+        report["missed_truths"] = serde_json::json!(0);
+        std::fs::write(&path, report.to_string()).unwrap();
+        assert!(read_report(&path, 7).is_ok());
+        report["missed_truths"] = serde_json::json!(4);
+        std::fs::write(&path, report.to_string()).unwrap();
+        let outcome = read_report(&path, 7);
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(
+            matches!(outcome, Err(RunError::Incomplete { missed: 4, .. })),
+            "{outcome:?}"
+        );
     }
 
     fn outcome(collisions: &[(u64, u64)], failed_seeds: Vec<u64>) -> Outcome {
