@@ -169,17 +169,19 @@ pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, ThreadsErro
 
 /// The value a role's thread returned, or what its panic said.
 fn join<T>(role: &str, handle: thread::ScopedJoinHandle<'_, T>) -> Result<T, ThreadsError> {
-    handle.join().map_err(|panic| {
-        let message = panic
-            .downcast_ref::<&str>()
-            .map(|text| text.to_string())
-            .or_else(|| panic.downcast_ref::<String>().cloned())
-            .unwrap_or_default();
-        ThreadsError::Panicked {
-            role: role.to_string(),
-            message,
-        }
+    handle.join().map_err(|panic| ThreadsError::Panicked {
+        role: role.to_string(),
+        message: panic_message(panic),
     })
+}
+
+/// What a panic said, if it said it in words.
+pub fn panic_message(panic: Box<dyn std::any::Any + Send>) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|text| text.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_default()
 }
 
 fn spawn_failed(role: &str, source: std::io::Error) -> ThreadsError {

@@ -484,7 +484,6 @@ impl TuneCommand {
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
-        let _ = std::fs::remove_dir_all(&judge.work);
         let (best, best_score) = state.best.clone().expect("at least one generation ran");
         let (flc1, flc2) = best.apply(&templates.0, &templates.1)?;
         let tuned_test = judge.score(&best, Set::Test, "tuned-test")?;
@@ -808,7 +807,7 @@ fn parallel<T: Send>(
                         return;
                     }
                     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(k)))
-                        .unwrap_or_else(|panic| Err(TuneError::Panicked(panic_message(panic))));
+                        .unwrap_or_else(|panic| Err(TuneError::Panicked(threads::panic_message(panic))));
                     let failed = result.is_err();
                     results.lock().unwrap_or_else(|poisoned| poisoned.into_inner())[k] = Some(result);
                     if failed {
@@ -837,15 +836,6 @@ fn parallel<T: Send>(
             _ => unreachable!("without an error every job runs"),
         })
         .collect())
-}
-
-/// What a panic said.
-fn panic_message(panic: Box<dyn std::any::Any + Send>) -> String {
-    panic
-        .downcast_ref::<&str>()
-        .map(|text| text.to_string())
-        .or_else(|| panic.downcast_ref::<String>().cloned())
-        .unwrap_or_default()
 }
 
 /// What a line of the learning curve shows of a generation.
