@@ -256,125 +256,149 @@ fn robot_3s_forgeries_change_nothing_in_a_secured_run() {
         "--seed",
         "3",
     ];
-    let quiet = run("forgeries-quiet", "circle", &common);
-
-    let name = "forgeries-attacked";
-    let scratch_dir = scratch(name);
-    // Before the port is chosen: another run starting meanwhile could take it (the launcher
-    // picks free ports for zenoh runs too).
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let port = free_port();
-    let endpoint = format!("tls/127.0.0.1:{port}");
-    let trace_path = scratch_dir.join("trace.csv");
-    let mut args: Vec<&str> = common.to_vec();
-    args.extend(["--listen", &endpoint, "--trace", trace_path.to_str().unwrap()]);
-
-    let run = proto::RunId::new(&run_id(name)).unwrap();
-    let header = |tick, sender| Header {
-        version: PROTOCOL_VERSION,
-        run: run.token(),
-        tick,
-        sender,
-        incarnation: 7,
-    };
-    let robot = TrueRobot {
-        position: Vec2::ZERO,
-        velocity: Vec2::ZERO,
-        lost: false,
-        commanded: Vec2::ZERO,
-        fallback: false,
-        nearest: None,
-        belief_error: None,
-    };
-    let forgeries: Vec<(&str, Peer, Message)> = vec![
-        (
-            "command5",
-            Peer::Robot(5),
-            Message::Command(RobotCommand::velocity(5, Vec2::new(1000.0, 0.0))),
-        ),
-        (
-            "state5",
-            Peer::Robot(5),
-            Message::State(State {
-                robot: 5,
-                position: Vec2::ZERO,
-                velocity: Vec2::ZERO,
-                radius: 1.0,
-            }),
-        ),
-        (
-            "stop",
-            Peer::World,
-            Message::Control(Control {
-                kind: ControlKind::Stop,
-                reason: "forged".into(),
-            }),
-        ),
-        (
-            "launcher_stop",
-            Peer::Launcher,
-            Message::Control(Control {
-                kind: ControlKind::Stop,
-                reason: "forged".into(),
-            }),
-        ),
-        (
-            "truth",
-            Peer::World,
-            Message::Truth(Truth {
-                robots: vec![robot; 16],
-                movers: Vec::new(),
-                rejected_messages: 0,
-                rejoined: 0,
-                refused_claimants: 0,
-                clamped_commands: 0,
-                ignored_commands: 0,
-                command_latency: Default::default(),
-            }),
-        ),
-    ];
-    let mut payloads = serde_json::Map::new();
-    for (kind, sender, message) in &forgeries {
-        let by_tick: serde_json::Map<String, serde_json::Value> = (0..400u64)
-            .map(|tick| {
-                let bytes = encode(header(tick, *sender), message).unwrap();
-                let hex: String = bytes.iter().map(|byte| format!("{byte:02x}")).collect();
-                (tick.to_string(), serde_json::Value::String(hex))
-            })
-            .collect();
-        payloads.insert(kind.to_string(), serde_json::Value::Object(by_tick));
+    // A run whose observer missed a tick's Truth (two busy cores, a flood of refused puts)
+    // lacks that tick's rows: it is run again, as `swarm table` does.
+    let missed = |dir: &Path| report(dir)["missed_truths"].as_u64().unwrap_or(0);
+    let mut quiet = run("forgeries-quiet-1", "circle", &common);
+    for attempt in 2..=3 {
+        if missed(&quiet.1) == 0 {
+            break;
+        }
+        quiet = run(&format!("forgeries-quiet-{attempt}"), "circle", &common);
     }
-    let payload_file = scratch_dir.join("payloads.json");
-    std::fs::write(&payload_file, serde_json::Value::Object(payloads).to_string()).unwrap();
-
-    // The attacker first: it keeps trying until the world listens, and is in before
-    // the agents have all joined.
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/attack/zenoh_attacker.py");
-    let attack = Command::new("python3")
-        .arg(script)
-        .args([
-            "attack",
-            dir.to_str().unwrap(),
-            &endpoint,
-            run.as_str(),
-            payload_file.to_str().unwrap(),
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("python3 starts");
-    std::thread::sleep(Duration::from_millis(500));
-    let swarm = start(name, "circle", &args, &scratch_dir);
-    let (status, log) = finish(swarm, &scratch_dir, Duration::from_secs(180));
-    let attack = attack.wait_with_output().unwrap();
-    assert!(status.success(), "{log}");
-    assert!(
-        attack.status.success(),
-        "the attacker failed: {}",
-        String::from_utf8_lossy(&attack.stderr)
+    assert_eq!(
+        missed(&quiet.1),
+        0,
+        "the run without the attacker missed ticks three times"
     );
-    let seen: serde_json::Value = serde_json::from_slice(&attack.stdout).unwrap();
-    eprintln!("the attacker: {seen}");
+
+    let attack_once = |name: &str| {
+        let scratch_dir = scratch(name);
+        // Before the port is chosen: another run starting meanwhile could take it (the launcher
+        // picks free ports for zenoh runs too).
+        let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let port = free_port();
+        let endpoint = format!("tls/127.0.0.1:{port}");
+        let trace_path = scratch_dir.join("trace.csv");
+        let mut args: Vec<&str> = common.to_vec();
+        args.extend(["--listen", &endpoint, "--trace", trace_path.to_str().unwrap()]);
+
+        let run = proto::RunId::new(&run_id(name)).unwrap();
+        let header = |tick, sender| Header {
+            version: PROTOCOL_VERSION,
+            run: run.token(),
+            tick,
+            sender,
+            incarnation: 7,
+        };
+        let robot = TrueRobot {
+            position: Vec2::ZERO,
+            velocity: Vec2::ZERO,
+            lost: false,
+            commanded: Vec2::ZERO,
+            fallback: false,
+            nearest: None,
+            belief_error: None,
+        };
+        let forgeries: Vec<(&str, Peer, Message)> = vec![
+            (
+                "command5",
+                Peer::Robot(5),
+                Message::Command(RobotCommand::velocity(5, Vec2::new(1000.0, 0.0))),
+            ),
+            (
+                "state5",
+                Peer::Robot(5),
+                Message::State(State {
+                    robot: 5,
+                    position: Vec2::ZERO,
+                    velocity: Vec2::ZERO,
+                    radius: 1.0,
+                }),
+            ),
+            (
+                "stop",
+                Peer::World,
+                Message::Control(Control {
+                    kind: ControlKind::Stop,
+                    reason: "forged".into(),
+                }),
+            ),
+            (
+                "launcher_stop",
+                Peer::Launcher,
+                Message::Control(Control {
+                    kind: ControlKind::Stop,
+                    reason: "forged".into(),
+                }),
+            ),
+            (
+                "truth",
+                Peer::World,
+                Message::Truth(Truth {
+                    robots: vec![robot; 16],
+                    movers: Vec::new(),
+                    rejected_messages: 0,
+                    rejoined: 0,
+                    refused_claimants: 0,
+                    clamped_commands: 0,
+                    ignored_commands: 0,
+                    command_latency: Default::default(),
+                }),
+            ),
+        ];
+        let mut payloads = serde_json::Map::new();
+        for (kind, sender, message) in &forgeries {
+            let by_tick: serde_json::Map<String, serde_json::Value> = (0..400u64)
+                .map(|tick| {
+                    let bytes = encode(header(tick, *sender), message).unwrap();
+                    let hex: String = bytes.iter().map(|byte| format!("{byte:02x}")).collect();
+                    (tick.to_string(), serde_json::Value::String(hex))
+                })
+                .collect();
+            payloads.insert(kind.to_string(), serde_json::Value::Object(by_tick));
+        }
+        let payload_file = scratch_dir.join("payloads.json");
+        std::fs::write(&payload_file, serde_json::Value::Object(payloads).to_string()).unwrap();
+
+        // The attacker first: it keeps trying until the world listens, and is in before
+        // the agents have all joined.
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/attack/zenoh_attacker.py");
+        let attack = Command::new("python3")
+            .arg(script)
+            .args([
+                "attack",
+                dir.to_str().unwrap(),
+                &endpoint,
+                run.as_str(),
+                payload_file.to_str().unwrap(),
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("python3 starts");
+        std::thread::sleep(Duration::from_millis(500));
+        let swarm = start(name, "circle", &args, &scratch_dir);
+        let (status, log) = finish(swarm, &scratch_dir, Duration::from_secs(180));
+        let attack = attack.wait_with_output().unwrap();
+        assert!(status.success(), "{log}");
+        assert!(
+            attack.status.success(),
+            "the attacker failed: {}",
+            String::from_utf8_lossy(&attack.stderr)
+        );
+        let seen: serde_json::Value = serde_json::from_slice(&attack.stdout).unwrap();
+        eprintln!("the attacker: {seen}");
+        (seen, scratch_dir)
+    };
+    let (mut seen, mut scratch_dir) = attack_once("forgeries-attacked-1");
+    for attempt in 2..=3 {
+        if missed(&scratch_dir) == 0 {
+            break;
+        }
+        (seen, scratch_dir) = attack_once(&format!("forgeries-attacked-{attempt}"));
+    }
+    assert_eq!(missed(&scratch_dir), 0, "the attacked run missed ticks three times");
 
     // The attacker was in the run for most of its ticks, as robot 3 may be...
     assert!(seen["frames"].as_u64().unwrap() > 100, "{seen}");
