@@ -8,6 +8,7 @@ pub mod decide;
 pub mod estimator;
 pub mod fuzzy;
 pub mod goal;
+pub mod learning;
 pub mod orca;
 pub mod policy;
 pub mod runner;

@@ -94,6 +94,23 @@ pub struct OrcaFl {
     sensor_range: f32,
     /// Reused by every evaluation, so that deciding allocates nothing.
     scratch: RefCell<(Scratch, Vec<f64>)>,
+    /// While learning: the firing of the decision under way (see [`OrcaFl::take_firing`]).
+    firing: Option<RefCell<Recorded>>,
+}
+
+/// The rules' firing summed over a decision's evaluations, per controller, and how many
+/// evaluations each had.
+#[derive(Clone, Debug, Default)]
+struct Recorded {
+    shares: [Vec<f64>; 2],
+    evaluations: [usize; 2],
+}
+
+/// Which of ORCA-FL's controllers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Controller {
+    Flc1 = 0,
+    Flc2 = 1,
 }
 
 /// The controllers' fallback when an input is unusable or no rule fires at all: ORCA's
@@ -122,7 +139,41 @@ impl OrcaFl {
             settings: settings.clone(),
             sensor_range,
             scratch: RefCell::default(),
+            firing: None,
         })
+    }
+
+    /// Records from now on how the rules fire (for [`crate::learning`]).
+    pub fn record_firing(&mut self) {
+        let recorded = Recorded {
+            shares: [vec![0.0; self.flc1.rule_count()], vec![0.0; self.flc2.rule_count()]],
+            evaluations: [0; 2],
+        };
+        self.firing = Some(RefCell::new(recorded));
+    }
+
+    /// How the rules fired since the last call (each rule's share of each evaluation's firing,
+    /// averaged over the evaluations), if recording.
+    pub fn take_firing(&self) -> Option<crate::learning::Firing> {
+        let mut recorded = self.firing.as_ref()?.borrow_mut();
+        let Recorded { shares, evaluations } = &mut *recorded;
+        let mut averaged = [Vec::new(), Vec::new()];
+        for ((shares, &evaluations), averaged) in shares.iter_mut().zip(evaluations.iter()).zip(&mut averaged) {
+            if evaluations > 0 {
+                averaged.extend(shares.iter().map(|share| share / evaluations as f64));
+            }
+            shares.fill(0.0);
+        }
+        *evaluations = [0; 2];
+        let [flc1, flc2] = averaged;
+        Some(crate::learning::Firing { flc1, flc2 })
+    }
+
+    /// Makes each rule's consequent the one given (1-based terms, in rule order), FLC1's and
+    /// FLC2's, as a learner picks them.
+    pub fn set_consequents(&mut self, flc1: &[i32], flc2: &[i32]) {
+        self.flc1.set_consequents(0, flc1);
+        self.flc2.set_consequents(0, flc2);
     }
 
     /// The settings it runs with.
@@ -159,7 +210,11 @@ impl OrcaFl {
     }
 
     /// Evaluates one controller's only output; `None` when an input is unusable.
-    fn run(&self, fis: &CompiledFis, ranges: &[[f64; 2]; 3], mut inputs: [f64; 3]) -> Option<f32> {
+    fn run(&self, controller: Controller, mut inputs: [f64; 3]) -> Option<f32> {
+        let (fis, ranges) = match controller {
+            Controller::Flc1 => (&self.flc1, &self.flc1_ranges),
+            Controller::Flc2 => (&self.flc2, &self.flc2_ranges),
+        };
         if !inputs.iter().all(|x| x.is_finite()) {
             return None;
         }
@@ -171,6 +226,19 @@ impl OrcaFl {
         let mut guard = self.scratch.borrow_mut();
         let (scratch, outputs) = &mut *guard;
         fis.evaluate_with(&inputs, Resolution::Exact, scratch, outputs).ok()?;
+        if let Some(firing) = &self.firing {
+            let total: f64 = scratch.fired().iter().map(|&(_, strength)| strength).sum();
+            if total > 0.0 {
+                let mut firing = firing.borrow_mut();
+                let index = controller as usize;
+                firing.evaluations[index] += 1;
+                for &(rule, strength) in scratch.fired() {
+                    if let Some(share) = firing.shares[index].get_mut(rule) {
+                        *share += strength / total;
+                    }
+                }
+            }
+        }
         Some(outputs[0] as f32)
     }
 
@@ -179,7 +247,7 @@ impl OrcaFl {
     fn flc1(&self, gap: f32, velocity: Vec2, acceleration: Vec2, max_speed: f32, max_accel: f32, dt: f32) -> f32 {
         let distance = f64::from(gap.max(0.0) / self.sensor_range * self.settings.distance_at_range);
         let (speed, accel) = self.motion_inputs(velocity, acceleration, max_speed, max_accel, dt);
-        self.run(&self.flc1, &self.flc1_ranges, [distance, speed, accel])
+        self.run(Controller::Flc1, [distance, speed, accel])
             .filter(|share| share.is_finite())
             .map_or(ORCA_DEFAULTS.0, |share| share.clamp(0.0, 1.0))
     }
@@ -188,7 +256,7 @@ impl OrcaFl {
     fn flc2(&self, velocity: Vec2, acceleration: Vec2, max_speed: f32, max_accel: f32, dt: f32, density: usize) -> f32 {
         let (speed, accel) = self.motion_inputs(velocity, acceleration, max_speed, max_accel, dt);
         let density = density as f64 * f64::from(self.settings.density_per_neighbor);
-        self.run(&self.flc2, &self.flc2_ranges, [speed, density, accel])
+        self.run(Controller::Flc2, [speed, density, accel])
             .filter(|factor| factor.is_finite())
             .map_or(ORCA_DEFAULTS.1, |factor| factor.max(0.0))
     }

@@ -68,6 +68,14 @@ pub struct CompiledFis {
     outputs: Vec<Output>,
 }
 
+impl Scratch {
+    /// The rules that fired in the last evaluation, as (rule, strength), in rule order (rules
+    /// left out did not fire).
+    pub fn fired(&self) -> &[(usize, f64)] {
+        &self.fired
+    }
+}
+
 /// Space an evaluation needs, kept between evaluations (see [`CompiledFis::evaluate_with`]).
 #[derive(Clone, Debug, Default)]
 pub struct Scratch {
@@ -186,6 +194,28 @@ impl CompiledFis {
     /// The number of outputs.
     pub fn output_count(&self) -> usize {
         self.outputs.len()
+    }
+
+    /// The number of rules.
+    pub fn rule_count(&self) -> usize {
+        self.rules.len()
+    }
+
+    /// Makes output `output`'s consequent of each rule the term (1-based, as in
+    /// [`super::Rule`]) `terms` gives, in rule order; a term the output lacks, or a rule
+    /// beyond `terms`, keeps its own.
+    pub fn set_consequents(&mut self, output: usize, terms: &[i32]) {
+        let outputs = self.outputs.len();
+        let Some(variable) = self.outputs.get(output) else {
+            return;
+        };
+        let count = variable.terms.len() as i32;
+        for (rule, &term) in terms.iter().enumerate().take(self.rules.len()) {
+            if (1..=count).contains(&term) {
+                self.consequents[rule * outputs + output] = term;
+            }
+        }
+        self.negated_consequents = self.consequents.iter().any(|&t| t < 0);
     }
 
     /// How strongly each rule fires for `inputs` (already clipped to the ranges), into
