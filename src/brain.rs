@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use agent::decide::{Decider, PerceivedMover, Rules};
 use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
-use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet};
+use agent::learning::{Learner, Reward};
+use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet, select_obstacle_neighbors};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
 use proto::medium::Radio;
@@ -109,7 +110,26 @@ pub struct Brain {
     neighbors: Vec<Neighbor>,
     motions: Vec<Motion>,
     candidates: Vec<State>,
+    /// While it learns (ORCA-FL-RL): the learner and what it is rewarded for.
+    learning: Option<Learning>,
 }
+
+/// A robot learning as it decides ([`agent::learning`]).
+struct Learning {
+    learner: Learner,
+    reward: Reward,
+    /// Its believed distance to its goal at the last decision.
+    last_distance: Option<f32>,
+    /// Whether it has been at its goal (the arrival is rewarded once).
+    arrived: bool,
+    /// Scratch for the obstacle edges near.
+    edges: Vec<(f32, usize)>,
+}
+
+/// A robot whose policy has no fuzzy controllers cannot learn them.
+#[derive(Debug, thiserror::Error)]
+#[error("robot {0} runs no fuzzy controllers to learn")]
+pub struct NothingToLearn(pub u32);
 
 impl Brain {
     /// Robot `id`'s mind for the run `setup` describes, hearing through `radio`.
@@ -162,8 +182,76 @@ impl Brain {
             neighbors: Vec::new(),
             motions: Vec::new(),
             candidates: Vec::new(),
+            learning: None,
             setup,
         })
+    }
+
+    /// From now on the robot learns its controllers' consequents as it decides, with
+    /// `learner`, rewarded as `reward` says.
+    pub fn learn(&mut self, learner: Learner, reward: Reward) -> Result<(), NothingToLearn> {
+        let Policy::OrcaFl(orca_fl) = &mut self.policy else {
+            return Err(NothingToLearn(self.id));
+        };
+        orca_fl.record_firing();
+        self.learning = Some(Learning {
+            learner,
+            reward,
+            last_distance: None,
+            arrived: false,
+            edges: Vec::new(),
+        });
+        Ok(())
+    }
+
+    /// The learner, done learning (the run is over), if the robot learns.
+    pub fn into_learner(self) -> Option<Learner> {
+        let mut learning = self.learning?;
+        learning.learner.finish();
+        Some(learning.learner)
+    }
+
+    /// What the last decision led to, as the robot perceives it now: it is at `own`, hears
+    /// `candidates`, senses the movers and lost robots of `sensed`.
+    fn reward(
+        learning: &mut Learning,
+        spec: &RobotSpec,
+        obstacles: &ObstacleSet,
+        own: Body,
+        candidates: &[State],
+        sensed: &Sense,
+        scenario: &Scenario,
+    ) -> f64 {
+        let params = &spec.params;
+        let radius = params.radius;
+        let distance = own.position.distance(spec.goal);
+        let step = (params.pref_speed * scenario.dt).max(1e-6);
+        let progress = learning
+            .last_distance
+            .map_or(0.0, |last| f64::from((last - distance) / step));
+        learning.last_distance = Some(distance);
+        let arrived = !learning.arrived && spec.has_arrived(own);
+        learning.arrived |= arrived;
+        let reach = radius * (1.0 + learning.reward.near as f32);
+        select_obstacle_neighbors(obstacles, own.position, reach, &mut learning.edges);
+        let obstacle_gap = learning
+            .edges
+            .iter()
+            .map(|&(distance_sq, _)| distance_sq.sqrt() - radius)
+            .reduce(f32::min);
+        let robots = candidates
+            .iter()
+            .map(|state| own.position.distance(state.position) - radius - state.radius);
+        let movers = sensed.movers.iter().filter_map(|mover| {
+            let shape = &scenario.movers.get(mover.index as usize)?.shape;
+            Some(own.position.distance(mover.position) - radius - shape.bounding_radius())
+        });
+        let lost = sensed.lost_in_range.iter().filter_map(|lost| {
+            let other = scenario.robots.get(lost.robot as usize)?.params.radius;
+            Some(own.position.distance(lost.position) - radius - other)
+        });
+        let gaps = robots.chain(movers).chain(lost).chain(obstacle_gap).map(f64::from);
+        learning.reward.of(progress, gaps, f64::from(radius), arrived)
     }
 
     /// Whether a Sense of `tick` is news: past the last tick decided, and newer than the one
@@ -486,6 +574,25 @@ impl Brain {
                     position_sigma: sensed_sigma,
                 })
             }));
+        let reward = match &mut self.learning {
+            Some(learning) => {
+                let reward = Self::reward(
+                    learning,
+                    &self.spec,
+                    &self.obstacles,
+                    own,
+                    &self.candidates,
+                    sensed,
+                    scenario,
+                );
+                if let Policy::OrcaFl(orca_fl) = &mut self.policy {
+                    let [flc1, flc2] = learning.learner.choose();
+                    orca_fl.set_consequents(flc1, flc2);
+                }
+                Some(reward)
+            }
+            None => None,
+        };
         let choice = self.decider.decide(
             &self.spec,
             &self.rules,
@@ -497,6 +604,11 @@ impl Brain {
             movers,
             &self.policy,
         );
+        if let (Some(learning), Some(reward), Policy::OrcaFl(orca_fl)) = (&mut self.learning, reward, &self.policy)
+            && let Some(firing) = orca_fl.take_firing()
+        {
+            learning.learner.learn(reward, &firing);
+        }
         let nearest = self
             .nearest
             .ids()

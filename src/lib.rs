@@ -17,6 +17,7 @@ pub mod link;
 pub mod options;
 pub mod referee;
 pub mod roles;
+pub mod stepped;
 pub mod threads;
 pub mod tune;
 pub mod zenoh_link;

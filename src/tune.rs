@@ -24,8 +24,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::options::{AlgorithmArg, OutputArgs, RunArgs};
+use crate::options::{AlgorithmArg, RunArgs};
 use crate::threads;
+
+pub mod fql;
 
 /// How the controllers are tuned.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
@@ -33,14 +35,33 @@ use crate::threads;
 pub enum Method {
     /// A genetic algorithm over the membership functions and the rules' consequents.
     Ga,
+    /// Fuzzy Q-learning of the rules' consequents, each robot learning as it decides.
+    Fql,
 }
 
 /// `swarm tune`.
 #[derive(Args, Clone, Debug)]
 pub struct TuneCommand {
-    /// How: `ga`.
+    /// How: `ga` (a genetic algorithm) or `fql` (fuzzy Q-learning).
     #[arg(long, value_enum, default_value_t = Method::Ga)]
     pub method: Method,
+    /// fql: rounds of episodes (default 30; 3 with --quick). A round runs every training
+    /// scenario at every speed once, side by side, from the same tables.
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// fql: each robot learns its own table (`per-robot`), or all share one (`shared`).
+    #[arg(long, value_enum, default_value_t = fql::Tables::PerRobot)]
+    pub tables: fql::Tables,
+    /// fql: the step size of the q-values.
+    #[arg(long, default_value_t = agent::learning::Rates::default().alpha)]
+    pub alpha: f64,
+    /// fql: which controllers learn: `both`, `flc1` or `flc2`.
+    #[arg(long, value_enum, default_value_t = fql::Learn::Both)]
+    pub learn: fql::Learn,
+    /// fql: the chance of exploring at the first round (it falls to a tenth of it by the
+    /// last).
+    #[arg(long, default_value_t = agent::learning::Rates::default().epsilon)]
+    pub epsilon: f64,
     /// Scenarios to tune on, comma-separated (built-in names or .toml paths).
     #[arg(long, value_delimiter = ',', required = true)]
     pub train: Vec<String>,
@@ -89,9 +110,6 @@ const LARGEST: u64 = 10_000;
 /// The most swarms run at once (each is a thread per robot).
 const MAX_WORKERS: usize = 64;
 
-/// How often a run whose observer missed ticks is tried.
-const RUN_ATTEMPTS: usize = 3;
-
 /// Why a tune cannot start or failed.
 #[derive(Debug, thiserror::Error)]
 pub enum TuneError {
@@ -139,25 +157,6 @@ pub enum TuneError {
     /// A file could not be written.
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
-    /// A swarm run failed.
-    #[error("{scenario} at vmax {vmax}, seed {seed}: {source}")]
-    Run {
-        scenario: String,
-        vmax: f32,
-        seed: u64,
-        source: Box<threads::ThreadsError>,
-    },
-    /// A run's observer missed ticks, or its world lost a robot, in every attempt.
-    #[error(
-        "{scenario} at vmax {vmax}, seed {seed}: incomplete in each of {RUN_ATTEMPTS} runs (the last missed {missed} ticks' Truth and lost {lost} robots)"
-    )]
-    Incomplete {
-        scenario: String,
-        vmax: f32,
-        seed: u64,
-        missed: u64,
-        lost: usize,
-    },
     /// A run panicked.
     #[error("a run panicked: {0}")]
     Panicked(String),
@@ -167,6 +166,23 @@ pub enum TuneError {
     /// The learning curve could not be drawn.
     #[error("the learning curve: {0}")]
     Plot(String),
+    /// A flag of the other method.
+    #[error("{0} is a flag of --method {1}")]
+    NotForMethod(&'static str, &'static str),
+    /// `--epsilon` or `--alpha` is not between 0 and 1.
+    #[error("{0} {1}: must be between 0 and 1")]
+    Rate(&'static str, f64),
+    /// The built-in controllers cannot be learned (a programming error if it happens).
+    #[error(transparent)]
+    Table(#[from] agent::learning::TableError),
+    /// A stepped run failed.
+    #[error("{scenario} at vmax {vmax}, seed {seed}: {source}")]
+    Stepped {
+        scenario: String,
+        vmax: f32,
+        seed: u64,
+        source: Box<crate::stepped::SteppedError>,
+    },
 }
 
 /// Everything that decides a tune's result: a checkpoint goes on only under the same.
@@ -209,6 +225,23 @@ pub struct Score {
 }
 
 impl Score {
+    /// The score of one run's `report`, of a scenario of `max_steps`.
+    pub fn of(report: &observer::report::Report, max_steps: u64) -> Score {
+        // A share of the steps the run may take (the run ends when all have arrived).
+        let time = match report.all_arrived_step {
+            Some(step) if report.lost == 0 => step as f64 / max_steps.max(1) as f64,
+            _ => 1.0,
+        };
+        Score {
+            runs: 1,
+            collisions: report.collisions.total,
+            overlap_ticks: report.overlap_ticks.robot_robot + report.overlap_ticks.robot_obstacle,
+            time: time.min(1.0),
+            completed: usize::from(report.all_arrived_step.is_some() && report.lost == 0),
+            unarrived: report.robots.saturating_sub(report.arrived) as u64,
+        }
+    }
+
     /// The cost: weighted collisions and robots that never arrived (each as bad as a
     /// collision: else a controller that stalls the swarm before it can collide would win),
     /// then time below 0.1 in all.
@@ -269,7 +302,11 @@ struct Made<'a> {
 impl TuneCommand {
     /// Runs it, saying what failed.
     pub fn execute(&self) -> ExitCode {
-        match self.tune() {
+        let tuned = match self.method {
+            Method::Ga => self.tune(),
+            Method::Fql => fql::tune(self),
+        };
+        match tuned {
             Ok(()) => ExitCode::SUCCESS,
             Err(error) => {
                 eprintln!("error: {error}");
@@ -280,6 +317,32 @@ impl TuneCommand {
 
     /// The configuration the flags ask for, checked (every scenario loaded) before any run.
     pub fn configuration(&self) -> Result<Configuration, TuneError> {
+        match self.method {
+            Method::Ga => {
+                let defaults = (fql::Tables::PerRobot, agent::learning::Rates::default().epsilon);
+                for (flag, given) in [
+                    ("--episodes", self.episodes.is_some()),
+                    ("--tables", self.tables != defaults.0),
+                    ("--learn", self.learn != fql::Learn::Both),
+                    ("--alpha", self.alpha != agent::learning::Rates::default().alpha),
+                    ("--epsilon", self.epsilon != defaults.1),
+                ] {
+                    if given {
+                        return Err(TuneError::NotForMethod(flag, "fql"));
+                    }
+                }
+            }
+            Method::Fql => {
+                for (flag, given) in [
+                    ("--population", self.population.is_some()),
+                    ("--generations", self.generations.is_some()),
+                ] {
+                    if given {
+                        return Err(TuneError::NotForMethod(flag, "ga"));
+                    }
+                }
+            }
+        }
         // A file is the same scenario by any path that names it.
         let identity =
             |name: &String| std::fs::canonicalize(name).map_or(name.clone(), |path| path.display().to_string());
@@ -371,6 +434,19 @@ impl TuneCommand {
         })
     }
 
+    /// Runs at once: `--workers`, or the machine's cores.
+    fn workers(&self) -> Result<usize, TuneError> {
+        let workers = self.workers.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map_or(1, usize::from)
+                .min(MAX_WORKERS)
+        });
+        if !(1..=MAX_WORKERS).contains(&workers) {
+            return Err(TuneError::Workers(workers));
+        }
+        Ok(workers)
+    }
+
     fn tune(&self) -> Result<(), TuneError> {
         let configuration = self.configuration()?;
         let began = Instant::now();
@@ -381,14 +457,7 @@ impl TuneCommand {
         let templates = (parse(&configuration.flc1), parse(&configuration.flc2));
         let terms = OutputTerms::of(&templates.0, &templates.1);
         let checkpoint_path = self.out.join("checkpoint.json");
-        let workers = self.workers.unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map_or(1, usize::from)
-                .min(MAX_WORKERS)
-        });
-        if !(1..=MAX_WORKERS).contains(&workers) {
-            return Err(TuneError::Workers(workers));
-        }
+        let workers = self.workers()?;
         let _lock = lock(&self.out)?;
         let judge = Judge {
             configuration: &configuration,
@@ -530,8 +599,8 @@ fn generation_rng(seed: u64, generation: u64) -> ChaCha8Rng {
     rng
 }
 
-/// The checkpoint at `path` if it is of `configuration`; `None` if there is none.
-fn read_checkpoint(path: &Path, configuration: &Configuration) -> Result<Option<Checkpoint>, TuneError> {
+/// The text of the checkpoint at `path`, if it is one of `method`; `None` if there is none.
+fn read_text(path: &Path, method: Method) -> Result<Option<String>, TuneError> {
     let text = match std::fs::read_to_string(path) {
         Ok(text) => text,
         Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -541,6 +610,46 @@ fn read_checkpoint(path: &Path, configuration: &Configuration) -> Result<Option<
                 why: error.to_string(),
             });
         }
+    };
+    // A checkpoint of the other method has other fields: say so, not which field is missing.
+    if let Ok(value) = serde_json::from_str::<serde_json::Value>(&text)
+        && let Some(theirs) = value["configuration"]["method"].as_str()
+        && serde_json::to_value(method)
+            .ok()
+            .and_then(|ours| ours.as_str().map(|ours| ours != theirs))
+            == Some(true)
+    {
+        return Err(TuneError::OtherCheckpoint {
+            path: path.to_path_buf(),
+            what: "method".to_string(),
+        });
+    }
+    Ok(Some(text))
+}
+
+/// Whether a checkpoint's configuration (`theirs`) is `ours`; if not, which key differs.
+fn same_configuration<C: Serialize>(path: &Path, theirs: &C, ours: &C) -> Result<(), TuneError> {
+    let theirs = serde_json::to_value(theirs).expect("a configuration serialises");
+    let ours = serde_json::to_value(ours).expect("a configuration serialises");
+    if theirs == ours {
+        return Ok(());
+    }
+    let what = ours
+        .as_object()
+        .expect("a configuration is an object")
+        .iter()
+        .find(|(key, value)| theirs.get(key.as_str()) != Some(value))
+        .map_or("the configuration".to_string(), |(key, _)| key.clone());
+    Err(TuneError::OtherCheckpoint {
+        path: path.to_path_buf(),
+        what,
+    })
+}
+
+/// The checkpoint at `path` if it is of `configuration`; `None` if there is none.
+fn read_checkpoint(path: &Path, configuration: &Configuration) -> Result<Option<Checkpoint>, TuneError> {
+    let Some(text) = read_text(path, Method::Ga)? else {
+        return Ok(None);
     };
     let bad = |why: String| TuneError::BadCheckpoint {
         path: path.to_path_buf(),
@@ -552,20 +661,7 @@ fn read_checkpoint(path: &Path, configuration: &Configuration) -> Result<Option<
         generations: configuration.generations,
         ..checkpoint.configuration.clone()
     };
-    let theirs = serde_json::to_value(&theirs).expect("a configuration serialises");
-    let ours = serde_json::to_value(configuration).expect("a configuration serialises");
-    if theirs != ours {
-        let what = ours
-            .as_object()
-            .expect("a configuration is an object")
-            .iter()
-            .find(|(key, value)| theirs.get(key.as_str()) != Some(value))
-            .map_or("the configuration".to_string(), |(key, _)| key.clone());
-        return Err(TuneError::OtherCheckpoint {
-            path: path.to_path_buf(),
-            what,
-        });
-    }
+    same_configuration(path, &theirs, configuration)?;
     if checkpoint.population.len() != configuration.breeding.population {
         return Err(bad("its population does not fit its configuration".into()));
     }
@@ -689,50 +785,18 @@ impl Judge<'_> {
         args.max_steps = self.configuration.max_steps;
         args.flc1 = Some(paths.0.clone());
         args.flc2 = Some(paths.1.clone());
-        let failed = |source| TuneError::Run {
-            scenario: scenario.clone(),
-            vmax: *vmax,
-            seed: *seed,
-            source: Box::new(source),
-        };
-        // A lockstep run is deterministic, but on a starved CPU an observer can miss ticks'
-        // Truth (whose collisions would go uncounted) or the world lose a robot that missed its
-        // tick timeout: such a run is run again.
-        let incomplete = |report: &observer::report::Report| report.missed_truths > 0 || report.lost > 0;
-        let mut report = threads::run(&args, &OutputArgs::default()).map_err(failed)?.report;
-        for _ in 1..RUN_ATTEMPTS {
-            if !incomplete(&report) {
-                break;
-            }
-            tracing::warn!("{scenario} at vmax {vmax}, seed {seed}: ticks missed or a robot lost; running it again");
-            report = threads::run(&args, &OutputArgs::default()).map_err(failed)?.report;
-        }
-        if incomplete(&report) {
-            return Err(TuneError::Incomplete {
+        // Stepped in this thread: the same decisions as a lockstep swarm of threads or
+        // processes (a test compares their reports), without a transport to wait on.
+        let report = crate::stepped::run(&args, Vec::new(), Default::default())
+            .map_err(|source| TuneError::Stepped {
                 scenario: scenario.clone(),
                 vmax: *vmax,
                 seed: *seed,
-                missed: report.missed_truths,
-                lost: report.lost,
-            });
-        }
-        // A share of the steps the run may take (the run ends when all have arrived).
-        let max_steps = args
-            .scenario()
-            .map_or(report.steps, |scenario| scenario.max_steps)
-            .max(1);
-        let time = match report.all_arrived_step {
-            Some(step) if report.lost == 0 => step as f64 / max_steps as f64,
-            _ => 1.0,
-        };
-        Ok(Score {
-            runs: 1,
-            collisions: report.collisions.total,
-            overlap_ticks: report.overlap_ticks.robot_robot + report.overlap_ticks.robot_obstacle,
-            time: time.min(1.0),
-            completed: usize::from(report.all_arrived_step.is_some() && report.lost == 0),
-            unarrived: report.robots.saturating_sub(report.arrived) as u64,
-        })
+                source: Box::new(source),
+            })?
+            .report;
+        let max_steps = args.scenario().map_or(report.steps, |scenario| scenario.max_steps);
+        Ok(Score::of(&report, max_steps))
     }
 
     /// `genome` on every run of `set`.
@@ -838,33 +902,66 @@ fn parallel<T: Send>(
         .collect())
 }
 
-/// What a line of the learning curve shows of a generation.
-type Measure = fn(&Generation) -> f64;
-
 /// The learning curve: the best and mean training cost and the best's test cost, by
 /// generation, the untuned controllers' as dashed lines.
 fn plot_learning_curve(path: &Path, state: &Checkpoint) -> Result<(), TuneError> {
+    use plotters::style::{BLUE, RED, RGBColor};
+    // Costs per run: the sets have different numbers of runs.
+    let history = &state.history;
+    let series = [
+        (
+            "best, training",
+            BLUE,
+            history.iter().map(|g| g.best.cost_per_run()).collect(),
+        ),
+        (
+            "mean, training",
+            RGBColor(120, 160, 230),
+            history
+                .iter()
+                .map(|g| g.mean_cost / g.best.runs.max(1) as f64)
+                .collect(),
+        ),
+        (
+            "best, test",
+            RED,
+            history.iter().map(|g| g.test.cost_per_run()).collect(),
+        ),
+    ];
+    plot_curves(
+        path,
+        "swarm tune: cost per run by generation (lower is better)",
+        "generation",
+        &series,
+        (state.untuned.0.cost_per_run(), state.untuned.1.cost_per_run()),
+    )
+}
+
+/// Draws `series` (a label, a colour and a value per step each) against the step, with the
+/// untuned controllers' (training, test) cost per run as dashed lines.
+fn plot_curves(
+    path: &Path,
+    caption: &str,
+    steps: &str,
+    series: &[(&str, plotters::style::RGBColor, Vec<f64>)],
+    untuned: (f64, f64),
+) -> Result<(), TuneError> {
     use plotters::prelude::*;
     observer::plot::register_font().map_err(|error| TuneError::Plot(error.to_string()))?;
     let failed = |error: &dyn std::fmt::Display| TuneError::Plot(error.to_string());
     let area = SVGBackend::new(path, (800, 500)).into_drawing_area();
     area.fill(&WHITE).map_err(|e| failed(&e))?;
-    let history = &state.history;
-    // Costs per run: the sets have different numbers of runs.
-    let train_runs = state.untuned.0.runs.max(1) as f64;
-    let top = history
+    let top = series
         .iter()
-        .flat_map(|g| [g.best.cost_per_run(), g.mean_cost / train_runs, g.test.cost_per_run()])
-        .chain([state.untuned.0.cost_per_run(), state.untuned.1.cost_per_run()])
+        .flat_map(|(_, _, values)| values.iter().copied())
+        .chain([untuned.0, untuned.1])
         .filter(|cost| cost.is_finite())
         .fold(1.0, f64::max)
         * 1.1;
-    let last = history.len().saturating_sub(1).max(1) as f64;
+    let count = series.iter().map(|(_, _, values)| values.len()).max().unwrap_or(0);
+    let last = count.saturating_sub(1).max(1) as f64;
     let mut chart = ChartBuilder::on(&area)
-        .caption(
-            "swarm tune: cost per run by generation (lower is better)",
-            ("sans-serif", 18),
-        )
+        .caption(caption, ("sans-serif", 18))
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -872,30 +969,24 @@ fn plot_learning_curve(path: &Path, state: &Checkpoint) -> Result<(), TuneError>
         .map_err(|e| failed(&e))?;
     chart
         .configure_mesh()
-        .x_desc("generation")
+        .x_desc(steps)
         .y_desc("cost per run (weighted collisions and unarrived robots, then time)")
         .draw()
         .map_err(|e| failed(&e))?;
-    let series: [(&str, RGBColor, Measure); 3] = [
-        ("best, training", BLUE, |g| g.best.cost_per_run()),
-        ("mean, training", RGBColor(120, 160, 230), |g| {
-            g.mean_cost / g.best.runs.max(1) as f64
-        }),
-        ("best, test", RED, |g| g.test.cost_per_run()),
-    ];
-    for (label, color, value) in series {
+    for (label, color, values) in series {
+        let color = *color;
         chart
             .draw_series(LineSeries::new(
-                history.iter().map(|g| (g.generation as f64, value(g))),
+                values.iter().enumerate().map(|(step, &value)| (step as f64, value)),
                 color.stroke_width(2),
             ))
             .map_err(|e| failed(&e))?
-            .label(label)
+            .label(*label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
     }
     for (label, color, cost) in [
-        ("untuned, training", BLUE, state.untuned.0.cost_per_run()),
-        ("untuned, test", RED, state.untuned.1.cost_per_run()),
+        ("untuned, training", BLUE, untuned.0),
+        ("untuned, test", RED, untuned.1),
     ] {
         chart
             .draw_series(DashedLineSeries::new(

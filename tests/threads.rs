@@ -76,3 +76,34 @@ fn a_swarm_of_threads_with_ideal_sensing_equals_the_in_process_runner_for_every_
         }
     }
 }
+
+/// The report without what the clock decides.
+fn untimed(report: &observer::report::Report) -> serde_json::Value {
+    let mut value = serde_json::to_value(report).unwrap();
+    for field in ["wall_time_s", "tick_p50_us", "tick_p99_us"] {
+        value.as_object_mut().unwrap().remove(field);
+    }
+    value
+}
+
+#[test]
+fn a_stepped_swarm_gives_the_threads_report_for_every_preset() {
+    for (scenario, algorithm) in [
+        ("circle", AlgorithmArg::Orca),
+        ("circle", AlgorithmArg::OrcaFl),
+        ("moving-disc", AlgorithmArg::OrcaFlRobust),
+        ("blocks", AlgorithmArg::OrcaRobust),
+    ] {
+        let mut args = RunArgs::new(scenario);
+        args.algorithm = algorithm;
+        args.max_steps = Some(120);
+        let threads = threads::run(&args, &OutputArgs::default()).expect("the swarm of threads runs");
+        let stepped = orca_swarm::stepped::run(&args, Vec::new(), Default::default()).expect("the stepped swarm runs");
+        assert_eq!(
+            untimed(&stepped.report),
+            untimed(&threads.report),
+            "{scenario}, {}",
+            algorithm.name()
+        );
+    }
+}

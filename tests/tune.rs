@@ -1,5 +1,5 @@
 //! `swarm tune`: a genetic algorithm over ORCA-FL's controllers, judged by swarm runs in the
-//! process. Tiny tunes (two scenarios of 6 robots, a few genomes) on the test scenarios.
+//! process, and fuzzy Q-learning of their rules by the robots as they run. Tiny tunes (two scenarios of 6 robots, a few genomes) on the test scenarios.
 
 use std::path::Path;
 
@@ -22,13 +22,14 @@ fn tune(out: &Path, extra: &[&str]) -> std::process::Output {
         "--out",
         out.to_str().unwrap(),
     ];
-    // The tiny tune's sizes, where `extra` does not set them.
-    for (flag, value) in [
-        ("--population", "3"),
-        ("--seeds", "1"),
-        ("--vmax", "5"),
-        ("--workers", "2"),
-    ] {
+    // The tiny tune's sizes, where `extra` does not set them (a learning tune has no
+    // population).
+    let learning = extra.windows(2).any(|pair| pair == ["--method", "fql"]);
+    let population = if learning { None } else { Some(("--population", "3")) };
+    for (flag, value) in population
+        .into_iter()
+        .chain([("--seeds", "1"), ("--vmax", "5"), ("--workers", "2")])
+    {
         if !extra.contains(&flag) {
             args.extend([flag, value]);
         }
@@ -116,6 +117,171 @@ fn a_tune_is_deterministic_resumable_and_its_controllers_run() {
         "",
     );
     assert!(run.status.success(), "{}", stderr(&run));
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// A learning tune writes its controllers (loadable by a run), its table, its JSON and its
+/// learning curve; the same tune again learns the same table to the bit, and so does one
+/// stopped after a round and gone on from its checkpoint.
+#[test]
+fn a_learning_tune_is_deterministic_resumable_and_its_controllers_run() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let (through, again, stopped) = (
+        scratch("learn-through"),
+        scratch("learn-again"),
+        scratch("learn-stopped"),
+    );
+    let learn = |out: &Path, rounds: &str| {
+        let output = tune(out, &["--method", "fql", "--episodes", rounds]);
+        assert!(output.status.success(), "{}", stderr(&output));
+        output
+    };
+    learn(&through, "2");
+    for file in [
+        "flc1.fis",
+        "flc2.fis",
+        "q-table.json",
+        "tuning.json",
+        "learning-curve.svg",
+        "checkpoint.json",
+    ] {
+        assert!(through.join(file).is_file(), "{file} is missing");
+    }
+    assert!(
+        !through.join("work").exists(),
+        "the judged controllers' files are left behind"
+    );
+    let made = json(&through.join("tuning.json"));
+    assert_eq!(made["history"].as_array().unwrap().len(), 2, "{made}");
+    assert_eq!(made["configuration"]["method"], "fql", "{made}");
+    assert_eq!(made["configuration"]["tables"], "per-robot", "{made}");
+    // It learned: firing was credited to the rules' candidates.
+    let table = json(&through.join("q-table.json"));
+    let visited: f64 = ["flc1", "flc2"]
+        .iter()
+        .flat_map(|flc| table[flc]["visits"].as_array().unwrap().iter())
+        .map(|visits| visits.as_f64().unwrap())
+        .sum();
+    assert!(visited > 0.0, "{table}");
+    // One table per robot of the training scenario.
+    let checkpoint = json(&through.join("checkpoint.json"));
+    assert_eq!(checkpoint["tables"].as_array().unwrap().len(), 6);
+
+    learn(&again, "2");
+    learn(&stopped, "1");
+    let output = learn(&stopped, "2");
+    assert!(stderr(&output).contains("going on from round 1"), "{}", stderr(&output));
+    for dir in [&again, &stopped] {
+        assert_eq!(
+            json(&through.join("checkpoint.json"))["tables"],
+            json(&dir.join("checkpoint.json"))["tables"],
+            "{}: the tables differ from a tune that ran through",
+            dir.display()
+        );
+        for file in ["flc1.fis", "flc2.fis", "q-table.json"] {
+            assert_eq!(
+                std::fs::read_to_string(through.join(file)).unwrap(),
+                std::fs::read_to_string(dir.join(file)).unwrap(),
+                "{file} differs"
+            );
+        }
+    }
+
+    // One shared table learns too.
+    let shared = scratch("learn-shared");
+    let output = tune(&shared, &["--method", "fql", "--episodes", "1", "--tables", "shared"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert_eq!(
+        json(&shared.join("checkpoint.json"))["tables"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+
+    // The learned controllers run as the swarm.
+    let (flc1, flc2) = (through.join("flc1.fis"), through.join("flc2.fis"));
+    let run = swarm(
+        &[
+            "run",
+            &scenario(2),
+            "--algorithm",
+            "orca-fl",
+            "--max-steps",
+            "20",
+            "--flc1",
+            flc1.to_str().unwrap(),
+            "--flc2",
+            flc2.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+}
+
+/// A learning tune's flags and checkpoints that cannot be right are refused before any run.
+#[test]
+fn a_learning_tune_that_cannot_be_right_is_refused_before_it_runs() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let out = scratch("learn-refused");
+    for (extra, says) in [
+        (
+            vec!["--method", "fql", "--population", "4"],
+            "--population is a flag of --method ga",
+        ),
+        (
+            vec!["--method", "fql", "--generations", "4"],
+            "--generations is a flag of --method ga",
+        ),
+        (vec!["--episodes", "3"], "--episodes is a flag of --method fql"),
+        (vec!["--tables", "shared"], "--tables is a flag of --method fql"),
+        (
+            vec!["--method", "fql", "--episodes", "0"],
+            "--episodes must be at least 1",
+        ),
+        (
+            vec!["--method", "fql", "--epsilon", "1.5"],
+            "--epsilon 1.5: must be between 0 and 1",
+        ),
+        (
+            vec!["--method", "fql", "--alpha", "NaN"],
+            "--alpha NaN: must be between 0 and 1",
+        ),
+    ] {
+        let output = tune(&out, &extra);
+        assert!(!output.status.success(), "{extra:?} was taken");
+        assert!(stderr(&output).contains(says), "{extra:?}: {}", stderr(&output));
+    }
+    let fql = ["--method", "fql", "--episodes", "1", "--max-steps", "5"];
+    let output = tune(&out, &fql);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let output = tune(&out, &[&fql[..], &["--seed", "2"]].concat());
+    assert!(
+        stderr(&output).contains("a checkpoint of another configuration (seed differs)"),
+        "{}",
+        stderr(&output)
+    );
+    // The other method's checkpoint, either way.
+    let output = tune(&out, &["--generations", "1", "--max-steps", "5"]);
+    assert!(
+        stderr(&output).contains("a checkpoint of another configuration (method differs)"),
+        "{}",
+        stderr(&output)
+    );
+    // A table that does not fit the controllers.
+    let checkpoint = out.join("checkpoint.json");
+    let mut wrong = json(&checkpoint);
+    wrong["tables"][0]["flc1"]["q"] = serde_json::json!([1.0]);
+    std::fs::write(&checkpoint, wrong.to_string()).unwrap();
+    let output = tune(&out, &["--method", "fql", "--episodes", "2", "--max-steps", "5"]);
+    assert!(
+        stderr(&output).contains("FLC1: the table has 1 q-values"),
+        "{}",
+        stderr(&output)
+    );
 }
 
 /// What cannot make a tune is refused before any run, saying what is wrong.

@@ -31,9 +31,10 @@ pub struct Rates {
 
 impl Default for Rates {
     fn default() -> Self {
-        // A horizon of about 20 decisions (2 s at dt 0.1): the time a crossing takes to play out.
+        // A horizon of about 20 decisions (2 s at dt 0.1): the time a crossing takes to play
+        // out. A step of 0.1 made the greedy controllers swing from round to round; 0.02 did not.
         Self {
-            alpha: 0.1,
+            alpha: 0.02,
             gamma: 0.95,
             lambda: 0.7,
             epsilon: 0.1,
@@ -119,9 +120,12 @@ pub enum TableError {
     /// A controller has no output, or a rule no consequent.
     #[error("{0}: a controller to learn needs one output and a consequent in every rule")]
     Shape(&'static str),
+    /// A table's rules or terms are not its controller's.
+    #[error("{0}: the table is of other rules or terms than the controller's")]
+    OtherRules(&'static str),
     /// A table's size is not its controller's.
-    #[error("{0}: the table has {1} rules and {2} terms, the controller {3} and {4}")]
-    Size(&'static str, usize, usize, usize, usize),
+    #[error("{0}: the table has {1} q-values and {2} visits, its controller {3} cells")]
+    Size(&'static str, usize, usize, usize),
     /// A q-value or a visit is not a finite number, or a visit is negative.
     #[error("{0}: a q-value or a visit count is not a finite number (or is negative)")]
     NotFinite(&'static str),
@@ -156,19 +160,12 @@ impl RuleValues {
 
     fn check(&self, fis: &Fis, name: &'static str) -> Result<(), TableError> {
         let expected = RuleValues::of(fis, name)?;
+        if self.terms != expected.terms || self.template != expected.template {
+            return Err(TableError::OtherRules(name));
+        }
         let cells = self.rules() * self.terms;
-        if self.terms != expected.terms
-            || self.template != expected.template
-            || self.q.len() != cells
-            || self.visits.len() != cells
-        {
-            return Err(TableError::Size(
-                name,
-                self.rules(),
-                self.terms,
-                expected.rules(),
-                expected.terms,
-            ));
+        if self.q.len() != cells || self.visits.len() != cells {
+            return Err(TableError::Size(name, self.q.len(), self.visits.len(), cells));
         }
         if !self.q.iter().all(|q| q.is_finite()) || !self.visits.iter().all(|v| v.is_finite() && *v >= 0.0) {
             return Err(TableError::NotFinite(name));
@@ -176,42 +173,55 @@ impl RuleValues {
         Ok(())
     }
 
-    /// The best candidate of `rule` (1-based term) among those tried, ties to the template's
-    /// and then to the lowest; the template's if none was tried.
-    fn best(&self, rule: usize) -> i32 {
-        let row = rule * self.terms..(rule + 1) * self.terms;
-        let template = self.template[rule];
-        let mut best: Option<(usize, f64)> = None;
-        for (column, (&q, &visits)) in self.q[row.clone()].iter().zip(&self.visits[row]).enumerate() {
-            if visits <= 0.0 {
-                continue;
-            }
-            let better = match best {
-                None => true,
-                Some((at, value)) => {
-                    q > value || (q == value && column as i32 + 1 == template && at as i32 + 1 != template)
-                }
-            };
-            if better {
-                best = Some((column, q));
-            }
-        }
-        best.map_or(template, |(column, _)| column as i32 + 1)
+    /// The cell of `rule`'s candidate `term` (1-based).
+    fn cell(&self, rule: usize, term: i32) -> usize {
+        rule * self.terms + (term - 1) as usize
     }
 
-    /// The candidate of highest q-value (untried ones at 0), for acting greedily.
-    fn greedy(&self, rule: usize) -> i32 {
-        let row = &self.q[rule * self.terms..(rule + 1) * self.terms];
+    /// The value of a cell: its q-value once tried; before, the template's candidate's (no
+    /// evidence yet that another consequent does better or worse than the hand-made one).
+    fn value(&self, cell: usize) -> f64 {
+        if self.visits[cell] > 0.0 {
+            return self.q[cell];
+        }
+        let rule = cell / self.terms;
+        let template = self.cell(rule, self.template[rule]);
+        if self.visits[template] > 0.0 {
+            self.q[template]
+        } else {
+            0.0
+        }
+    }
+
+    /// The candidate of highest value among those tried at least `least` (firing credited),
+    /// ties to the template's and then to the lowest term.
+    fn best_tried(&self, rule: usize, least: f64) -> i32 {
         let template = self.template[rule];
-        let mut best = (template - 1) as usize;
-        for (column, &q) in row.iter().enumerate() {
-            if q > row[best] {
-                best = column;
+        let mut best = (template, self.value(self.cell(rule, template)));
+        for term in 1..=self.terms as i32 {
+            let cell = self.cell(rule, term);
+            if term != template && self.visits[cell] >= least && self.value(cell) > best.1 {
+                best = (term, self.value(cell));
             }
         }
-        best as i32 + 1
+        best.0
+    }
+
+    /// The best candidate of `rule` (1-based term), for the controllers learned: one tried
+    /// too little is no evidence.
+    fn best(&self, rule: usize) -> i32 {
+        self.best_tried(rule, LEAST_EVIDENCE)
+    }
+
+    /// The best candidate for acting greedily.
+    fn greedy(&self, rule: usize) -> i32 {
+        self.best_tried(rule, 0.0)
     }
 }
+
+/// The firing a candidate must have been credited with before it replaces the template's
+/// consequent in the learned controllers: a few decisions of a rule firing alone.
+pub const LEAST_EVIDENCE: f64 = 5.0;
 
 /// FLC1's and FLC2's q-values.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -310,10 +320,6 @@ impl Firing {
     fn controllers(&self) -> [&[f64]; 2] {
         [&self.flc1, &self.flc2]
     }
-
-    fn is_empty(&self) -> bool {
-        self.controllers().iter().all(|shares| shares.iter().all(|&s| s == 0.0))
-    }
 }
 
 /// One robot learning: its table, its traces, the candidates it acts on.
@@ -321,6 +327,8 @@ impl Firing {
 pub struct Learner {
     table: QTable,
     rates: Rates,
+    /// Whether FLC1, FLC2 learn.
+    learned: [bool; 2],
     rng: ChaCha8Rng,
     /// Per controller, per (rule, candidate).
     traces: [Vec<f64>; 2],
@@ -340,13 +348,15 @@ struct Pending {
 }
 
 impl Learner {
-    /// A robot learning from `table` at `rates`, its draws from `seed`.
-    pub fn new(table: QTable, rates: Rates, seed: u64) -> Learner {
+    /// A robot learning from `table` at `rates` the controllers `learned` says (FLC1, FLC2:
+    /// the others keep the template's consequents), its draws from `seed`.
+    pub fn new(table: QTable, rates: Rates, learned: [bool; 2], seed: u64) -> Learner {
         let chosen = [table.flc1.template.clone(), table.flc2.template.clone()];
         let traces = [vec![0.0; table.flc1.q.len()], vec![0.0; table.flc2.q.len()]];
         Learner {
             table,
             rates,
+            learned,
             rng: ChaCha8Rng::seed_from_u64(seed),
             traces,
             chosen,
@@ -369,7 +379,11 @@ impl Learner {
     /// one at random; (FLC1's, FLC2's) consequents, one per rule.
     pub fn choose(&mut self) -> [&[i32]; 2] {
         let epsilon = self.rates.epsilon;
-        for (values, chosen) in self.table.controllers().into_iter().zip(&mut self.chosen) {
+        let controllers = self.table.controllers().into_iter().zip(&mut self.chosen);
+        for ((values, chosen), learned) in controllers.zip(self.learned) {
+            if !learned {
+                continue;
+            }
             for (rule, pick) in chosen.iter_mut().enumerate() {
                 *pick = if epsilon > 0.0 && self.rng.random_bool(epsilon.clamp(0.0, 1.0)) {
                     self.rng.random_range(1..=values.terms as i32)
@@ -381,31 +395,33 @@ impl Learner {
         [&self.chosen[0], &self.chosen[1]]
     }
 
+    /// The firing the learner credits: a controller that does not learn takes none.
+    fn credited<'a>(&self, firing: &'a Firing) -> [&'a [f64]; 2] {
+        let [flc1, flc2] = firing.controllers();
+        [
+            if self.learned[0] { flc1 } else { &[] },
+            if self.learned[1] { flc2 } else { &[] },
+        ]
+    }
+
     /// The controllers' weights in a decision's value: each controller evaluated counts alike.
-    fn weights(firing: &Firing) -> [f64; 2] {
-        let used = firing.controllers().map(|shares| shares.iter().any(|&s| s > 0.0));
+    fn weights(firing: [&[f64]; 2]) -> [f64; 2] {
+        let used = firing.map(|shares| shares.iter().any(|&s| s > 0.0));
         let count = used.iter().filter(|&&u| u).count().max(1) as f64;
         used.map(|u| if u { 1.0 / count } else { 0.0 })
     }
 
     /// The value of acting on `pick` (None: the best) at `firing`.
-    fn value(&self, firing: &Firing, pick: Option<&[Vec<i32>; 2]>) -> f64 {
+    fn value(&self, firing: [&[f64]; 2], pick: Option<&[Vec<i32>; 2]>) -> f64 {
         let weights = Self::weights(firing);
         let mut value = 0.0;
-        for (c, (values, shares)) in self
-            .table
-            .controllers()
-            .into_iter()
-            .zip(firing.controllers())
-            .enumerate()
-        {
+        for (c, (values, shares)) in self.table.controllers().into_iter().zip(firing).enumerate() {
             for (rule, &share) in shares.iter().enumerate().filter(|(_, s)| **s > 0.0) {
-                let row = &values.q[rule * values.terms..(rule + 1) * values.terms];
-                let q = match pick {
-                    Some(pick) => row[(pick[c][rule] - 1) as usize],
-                    None => row.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                let term = match pick {
+                    Some(pick) => pick[c][rule],
+                    None => values.greedy(rule),
                 };
-                value += weights[c] * share * q;
+                value += weights[c] * share * values.value(values.cell(rule, term));
             }
         }
         value
@@ -416,6 +432,7 @@ impl Learner {
     /// one. A decision in which no rule fired (no neighbour near) is no choice: its reward is
     /// carried, discounted, to the next one that is.
     pub fn learn(&mut self, reward: f64, firing: &Firing) {
+        let firing = self.credited(firing);
         let reward = if reward.is_finite() { reward } else { 0.0 };
         self.returned += reward;
         let Rates {
@@ -425,7 +442,7 @@ impl Learner {
             pending.reward += pending.discount * reward;
             pending.discount *= gamma;
         }
-        if firing.is_empty() {
+        if firing.iter().all(|shares| shares.iter().all(|&s| s == 0.0)) {
             for traces in &mut self.traces {
                 traces.iter_mut().for_each(|e| *e *= gamma * lambda);
             }
@@ -439,7 +456,7 @@ impl Learner {
             traces.iter_mut().for_each(|e| *e *= gamma * lambda);
         }
         let weights = Self::weights(firing);
-        for (c, shares) in firing.controllers().into_iter().enumerate() {
+        for (c, shares) in firing.into_iter().enumerate() {
             let values = self.table.controllers_mut()[c].terms;
             for (rule, &share) in shares.iter().enumerate().filter(|(_, s)| **s > 0.0) {
                 let Some(&pick) = self.chosen[c].get(rule) else {
@@ -449,7 +466,12 @@ impl Learner {
                 if let Some(trace) = self.traces[c].get_mut(cell) {
                     *trace += weights[c] * share;
                 }
-                self.table.controllers_mut()[c].visits[cell] += share;
+                let table = &mut *self.table.controllers_mut()[c];
+                if table.visits[cell] == 0.0 {
+                    // First tried: from the value it was taken to have.
+                    table.q[cell] = table.value(cell);
+                }
+                table.visits[cell] += share;
             }
         }
         let value = self.value(firing, Some(&self.chosen));
@@ -520,6 +542,7 @@ mod tests {
                 epsilon: 1.0,
                 ..Rates::default()
             },
+            [true; 2],
             7,
         );
         let firing = one_rule_firing(&table, rule);
@@ -554,6 +577,7 @@ mod tests {
                 epsilon: 0.0,
                 ..Rates::default()
             },
+            [true; 2],
             1,
         );
         let firing = one_rule_firing(&table, 0);

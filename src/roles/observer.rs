@@ -228,7 +228,7 @@ struct WorldCounts {
 /// The tally of one run as its Truth comes, tick by tick: collisions and metrics
 /// (`observer::metrics`), their causes (`observer::causes`), the paths for the plot, and
 /// what the world counted. Pure: no IO, the time handed in.
-struct Observation {
+pub(crate) struct Observation {
     setup: Setup,
     tally: Tally,
     classifier: Classifier,
@@ -254,7 +254,7 @@ struct Observation {
 }
 
 impl Observation {
-    fn new(setup: Setup, settings: Settings) -> Self {
+    pub(crate) fn new(setup: Setup, settings: Settings) -> Self {
         Self {
             tally: Tally::with_settings(&setup.scenario, settings),
             classifier: Classifier::new(&setup.scenario),
@@ -291,7 +291,7 @@ impl Observation {
 
     /// Tallies the Truth of `tick`, come at `now`: the robots' bodies of that tick, or `None`
     /// for a tick tallied already (ticks skipped are counted missed).
-    fn take(&mut self, tick: u64, truth: &Truth, now: Instant) -> Option<&[Body]> {
+    pub(crate) fn take(&mut self, tick: u64, truth: &Truth, now: Instant) -> Option<&[Body]> {
         if tick < self.next_tick {
             return None;
         }
@@ -354,7 +354,7 @@ impl Observation {
 
     /// The run's report (with `rejected` messages of the observer's own), and what the plot
     /// needs.
-    fn report(self, rejected: u64) -> (Setup, Paths, Report) {
+    pub(crate) fn report(self, rejected: u64) -> (Setup, Paths, Report) {
         if self.missed_truths > 0 {
             tracing::warn!(
                 "observer missed {} ticks of Truth: the counts cover the rest",

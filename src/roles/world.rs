@@ -93,6 +93,21 @@ pub fn sizing(args: &RunArgs) -> Result<Sizing, ArgsError> {
     })
 }
 
+/// The Setup of the run `args` describe: what every role is told of it.
+pub fn setup(args: &RunArgs) -> Result<Setup, WorldError> {
+    let scenario = args.scenario()?;
+    let (flc1, flc2) = agent::controllers::texts(&scenario.fuzzy)?;
+    Ok(Setup {
+        scenario,
+        algorithm: args.algorithm.into(),
+        flc1,
+        flc2,
+        clock: args.clock(),
+        medium: args.medium(),
+        ideal_sensing: args.sensing == SensingArg::Ideal,
+    })
+}
+
 /// Connects the world to the run the link arguments name, and runs it until it ends.
 pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, WorldError> {
     let link = Link::connect(link_args, Peer::World, sizing(args)?)?;
@@ -101,9 +116,9 @@ pub fn run(args: &RunArgs, link_args: &LinkArgs) -> Result<Outcome, WorldError> 
 
 /// Runs the world over `link` until the run ends, then tells everyone to stop.
 pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
-    let scenario = args.scenario()?;
-    let (flc1, flc2) = agent::controllers::texts(&scenario.fuzzy)?;
-    let medium = args.medium();
+    let setup = setup(args)?;
+    let scenario = setup.scenario.clone();
+    let medium = setup.medium;
     link.set_roster(&scenario);
     let commands = link.subscribe(Subscription::Commands)?;
     let readys = link.subscribe(Subscription::Readys)?;
@@ -119,15 +134,6 @@ pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
     };
     let truth = link.advertise(Topic::Truth)?;
     let control = link.advertise(Topic::Control)?;
-    let setup = Setup {
-        scenario: scenario.clone(),
-        algorithm: args.algorithm.into(),
-        flc1,
-        flc2,
-        clock: args.clock(),
-        medium,
-        ideal_sensing: args.sensing == SensingArg::Ideal,
-    };
     link.send(setup_publisher, 0, &Message::Setup(Box::new(setup)))?;
 
     let mut world = World {
