@@ -39,12 +39,32 @@ pub enum Method {
     Fql,
 }
 
+/// Where a genome's training cost comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Fitness {
+    /// Swarm runs of the training scenarios.
+    #[default]
+    Runs,
+    /// The paper's Monte Carlo simulation of Ornstein-Uhlenbeck inputs: one robot of each
+    /// training scenario crossing a neighbour whose velocity is such a process
+    /// ([`agent::encounters`]). The test is judged by runs all the same.
+    MonteCarlo,
+}
+
 /// `swarm tune`.
 #[derive(Args, Clone, Debug)]
 pub struct TuneCommand {
     /// How: `ga` (a genetic algorithm) or `fql` (fuzzy Q-learning).
     #[arg(long, value_enum, default_value_t = Method::Ga)]
     pub method: Method,
+    /// ga: where the training cost comes from: `runs` or `monte-carlo`.
+    #[arg(long, value_enum, default_value_t = Fitness::Runs)]
+    pub fitness: Fitness,
+    /// ga with --fitness monte-carlo: encounters per training scenario, speed and seed
+    /// (default 50).
+    #[arg(long)]
+    pub encounters: Option<usize>,
     /// fql: rounds of episodes (default 30; 3 with --quick). A round runs every training
     /// scenario at every speed once, side by side, from the same tables.
     #[arg(long)]
@@ -166,6 +186,9 @@ pub enum TuneError {
     /// The learning curve could not be drawn.
     #[error("the learning curve: {0}")]
     Plot(String),
+    /// Controllers that do not fit ORCA-FL (a programming error if it happens).
+    #[error("the controllers: {0}")]
+    Controllers(String),
     /// A flag of the other method.
     #[error("{0} is a flag of --method {1}")]
     NotForMethod(&'static str, &'static str),
@@ -198,6 +221,12 @@ pub struct Configuration {
     pub max_steps: Option<u64>,
     pub generations: usize,
     pub breeding: Breeding,
+    /// Where the training cost comes from: swarm runs, or Monte Carlo encounters (how many
+    /// per training scenario, speed and seed).
+    #[serde(default)]
+    pub fitness: Fitness,
+    #[serde(default)]
+    pub encounters: Option<usize>,
     pub seed: u64,
     /// The controllers tuning starts from (MATLAB .fis text).
     pub flc1: String,
@@ -336,6 +365,8 @@ impl TuneCommand {
                 for (flag, given) in [
                     ("--population", self.population.is_some()),
                     ("--generations", self.generations.is_some()),
+                    ("--fitness", self.fitness != Fitness::Runs),
+                    ("--encounters", self.encounters.is_some()),
                 ] {
                     if given {
                         return Err(TuneError::NotForMethod(flag, "ga"));
@@ -389,6 +420,18 @@ impl TuneCommand {
         if let Some((_, &twice)) = vmax.iter().enumerate().find(|(i, v)| vmax[..*i].contains(v)) {
             return Err(TuneError::SpeedTwice(twice));
         }
+        if self.fitness == Fitness::Runs && self.encounters.is_some() {
+            return Err(TuneError::NotForMethod("--encounters", "ga --fitness monte-carlo"));
+        }
+        if let Some(count) = self.encounters
+            && !(1..=LARGEST).contains(&(count as u64))
+        {
+            return Err(TuneError::Count {
+                flag: "--encounters",
+                least: 1,
+                value: count as u64,
+            });
+        }
         let max_steps = self.max_steps.or(self.quick.then_some(400));
         // Each scenario as a run would load it, so that a bad one fails now, not mid-tune.
         for scenario in self.train.iter().chain(&self.test) {
@@ -417,6 +460,14 @@ impl TuneCommand {
             max_steps,
             generations,
             breeding,
+            fitness: self.fitness,
+            encounters: match self.fitness {
+                Fitness::Runs => None,
+                Fitness::MonteCarlo => Some(
+                    self.encounters
+                        .unwrap_or(agent::encounters::Encounters::default().count),
+                ),
+            },
             seed: self.seed,
             flc1: agent::controllers::FLC1.to_string(),
             flc2: agent::controllers::FLC2.to_string(),
@@ -799,10 +850,52 @@ impl Judge<'_> {
         Ok(Score::of(&report, max_steps))
     }
 
+    /// `genome` in the Monte Carlo encounters of one training scenario at one speed and seed:
+    /// its first robot's parameters and the scenario's rules and fuzzy settings.
+    fn monte_carlo(&self, genome: &Genome, (scenario, vmax, seed): &(String, f32, u64)) -> Result<Score, TuneError> {
+        let mut args = RunArgs::new(scenario.clone());
+        args.algorithm = self.base;
+        args.vmax = Some(*vmax);
+        args.seed = Some(*seed);
+        let loaded = args.scenario().map_err(|source| TuneError::Scenario {
+            scenario: scenario.clone(),
+            source,
+        })?;
+        let (flc1, flc2) = genome.apply(&self.templates.0, &self.templates.1)?;
+        let policy = agent::policy::OrcaFl::new(flc1, flc2, &loaded.fuzzy, loaded.sensing.range)
+            .map_err(|error| TuneError::Controllers(error.to_string()))?;
+        let encounters = agent::encounters::Encounters {
+            count: self.configuration.encounters.unwrap_or_default(),
+            ..agent::encounters::Encounters::default()
+        };
+        let Some(spec) = loaded.robots.first() else {
+            return Ok(Score::default());
+        };
+        let outcome = agent::encounters::run(
+            &agent::policy::Policy::OrcaFl(policy),
+            spec,
+            &agent::decide::Rules::of(&loaded),
+            &encounters,
+            *seed,
+        );
+        Ok(Score {
+            runs: outcome.encounters,
+            collisions: outcome.collisions,
+            overlap_ticks: outcome.overlap_ticks,
+            time: outcome.time,
+            completed: outcome.encounters - outcome.unarrived as usize,
+            unarrived: outcome.unarrived,
+        })
+    }
+
     /// `genome` on every run of `set`.
     fn score(&self, genome: &Genome, set: Set, name: &str) -> Result<Score, TuneError> {
-        let paths = self.write(genome, name)?;
         let runs = self.runs(set);
+        if set == Set::Train && self.configuration.fitness == Fitness::MonteCarlo {
+            let scores = parallel(runs.len(), self.workers, |i| self.monte_carlo(genome, &runs[i]))?;
+            return Ok(sum(&scores));
+        }
+        let paths = self.write(genome, name)?;
         let scores = parallel(runs.len(), self.workers, |i| self.run(&paths, &runs[i]))?;
         Ok(sum(&scores))
     }
@@ -821,12 +914,21 @@ impl Judge<'_> {
         if let Some(bar) = bar {
             bar.inc((population.len() - unknown.len()) as u64);
         }
-        let paths = unknown
-            .iter()
-            .map(|&i| self.write(&population[i], &format!("g{generation}-{i}")))
-            .collect::<Result<Vec<_>, _>>()?;
+        let monte_carlo = self.configuration.fitness == Fitness::MonteCarlo;
+        let paths = if monte_carlo {
+            Vec::new()
+        } else {
+            unknown
+                .iter()
+                .map(|&i| self.write(&population[i], &format!("g{generation}-{i}")))
+                .collect::<Result<Vec<_>, _>>()?
+        };
         let each = parallel(unknown.len() * runs.len(), self.workers, |k| {
-            let score = self.run(&paths[k / runs.len()], &runs[k % runs.len()]);
+            let score = if monte_carlo {
+                self.monte_carlo(&population[unknown[k / runs.len()]], &runs[k % runs.len()])
+            } else {
+                self.run(&paths[k / runs.len()], &runs[k % runs.len()])
+            };
             if let Some(bar) = bar
                 && k % runs.len() == runs.len() - 1
             {

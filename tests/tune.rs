@@ -123,6 +123,31 @@ fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+/// With the paper's Monte Carlo fitness, a genome's training cost comes from encounters with
+/// a neighbour whose velocity is an Ornstein-Uhlenbeck process, its test from runs.
+#[test]
+fn a_monte_carlo_tune_trains_on_encounters_and_tests_on_runs() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let (out, again) = (scratch("tune-monte-carlo"), scratch("tune-monte-carlo-again"));
+    let flags = ["--fitness", "monte-carlo", "--encounters", "5", "--generations", "2"];
+    for dir in [&out, &again] {
+        let output = tune(dir, &flags);
+        assert!(output.status.success(), "{}", stderr(&output));
+    }
+    let made = json(&out.join("tuning.json"));
+    assert_eq!(made["configuration"]["fitness"], "monte-carlo", "{made}");
+    // One training scenario, speed and seed: 5 encounters; the test: one run.
+    assert_eq!(made["untuned"][0]["runs"], 5, "{made}");
+    assert_eq!(made["untuned"][1]["runs"], 1, "{made}");
+    for file in ["flc1.fis", "flc2.fis"] {
+        assert_eq!(
+            std::fs::read_to_string(out.join(file)).unwrap(),
+            std::fs::read_to_string(again.join(file)).unwrap(),
+            "{file}: the same tune gave other controllers"
+        );
+    }
+}
+
 /// A learning tune writes its controllers (loadable by a run), its table, its JSON and its
 /// learning curve; the same tune again learns the same table to the bit, and so does one
 /// stopped after a round and gone on from its checkpoint.
@@ -241,6 +266,10 @@ fn a_learning_tune_that_cannot_be_right_is_refused_before_it_runs() {
         (
             vec!["--method", "fql", "--episodes", "0"],
             "--episodes must be at least 1",
+        ),
+        (
+            vec!["--method", "fql", "--fitness", "monte-carlo"],
+            "--fitness is a flag of --method ga",
         ),
         (
             vec!["--method", "fql", "--epsilon", "1.5"],

@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod controllers;
 pub mod decide;
+pub mod encounters;
 pub mod estimator;
 pub mod fuzzy;
 pub mod goal;
