@@ -650,17 +650,16 @@ fn generation_rng(seed: u64, generation: u64) -> ChaCha8Rng {
     rng
 }
 
-/// The text of the checkpoint at `path`, if it is one of `method`; `None` if there is none.
-fn read_text(path: &Path, method: Method) -> Result<Option<String>, TuneError> {
+/// The checkpoint at `path`, if it is one of `method`; `None` if there is none.
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path, method: Method) -> Result<Option<T>, TuneError> {
+    let bad = |why: String| TuneError::BadCheckpoint {
+        path: path.to_path_buf(),
+        why,
+    };
     let text = match std::fs::read_to_string(path) {
         Ok(text) => text,
         Err(error) if error.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(error) => {
-            return Err(TuneError::BadCheckpoint {
-                path: path.to_path_buf(),
-                why: error.to_string(),
-            });
-        }
+        Err(error) => return Err(bad(error.to_string())),
     };
     // A checkpoint of the other method has other fields: say so, not which field is missing.
     if let Ok(value) = serde_json::from_str::<serde_json::Value>(&text)
@@ -675,7 +674,9 @@ fn read_text(path: &Path, method: Method) -> Result<Option<String>, TuneError> {
             what: "method".to_string(),
         });
     }
-    Ok(Some(text))
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|error| bad(error.to_string()))
 }
 
 /// Whether a checkpoint's configuration (`theirs`) is `ours`; if not, which key differs.
@@ -699,14 +700,13 @@ fn same_configuration<C: Serialize>(path: &Path, theirs: &C, ours: &C) -> Result
 
 /// The checkpoint at `path` if it is of `configuration`; `None` if there is none.
 fn read_checkpoint(path: &Path, configuration: &Configuration) -> Result<Option<Checkpoint>, TuneError> {
-    let Some(text) = read_text(path, Method::Ga)? else {
+    let Some(checkpoint) = read_json::<Checkpoint>(path, Method::Ga)? else {
         return Ok(None);
     };
     let bad = |why: String| TuneError::BadCheckpoint {
         path: path.to_path_buf(),
         why,
     };
-    let checkpoint: Checkpoint = serde_json::from_str(&text).map_err(|error| bad(error.to_string()))?;
     // More generations (or fewer, down to those done) go on from the same state.
     let theirs = Configuration {
         generations: configuration.generations,

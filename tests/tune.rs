@@ -99,8 +99,12 @@ fn a_tune_is_deterministic_resumable_and_its_controllers_run() {
         );
     }
 
-    // The tuned controllers run as the swarm.
-    let (flc1, flc2) = (through.join("flc1.fis"), through.join("flc2.fis"));
+    assert_controllers_run(&through);
+}
+
+/// The controllers a tune wrote into `dir` run as the swarm.
+fn assert_controllers_run(dir: &Path) {
+    let (flc1, flc2) = (dir.join("flc1.fis"), dir.join("flc2.fis"));
     let run = swarm(
         &[
             "run",
@@ -227,24 +231,7 @@ fn a_learning_tune_is_deterministic_resumable_and_its_controllers_run() {
         1
     );
 
-    // The learned controllers run as the swarm.
-    let (flc1, flc2) = (through.join("flc1.fis"), through.join("flc2.fis"));
-    let run = swarm(
-        &[
-            "run",
-            &scenario(2),
-            "--algorithm",
-            "orca-fl",
-            "--max-steps",
-            "20",
-            "--flc1",
-            flc1.to_str().unwrap(),
-            "--flc2",
-            flc2.to_str().unwrap(),
-        ],
-        "",
-    );
-    assert!(run.status.success(), "{}", stderr(&run));
+    assert_controllers_run(&through);
 }
 
 /// A learning tune's flags and checkpoints that cannot be right are refused before any run.

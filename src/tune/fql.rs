@@ -491,14 +491,13 @@ fn read_checkpoint(
     configuration: &Configuration,
     templates: &(Fis, Fis),
 ) -> Result<Option<Checkpoint>, TuneError> {
-    let Some(text) = super::read_text(path, super::Method::Fql)? else {
+    let Some(checkpoint) = super::read_json::<Checkpoint>(path, super::Method::Fql)? else {
         return Ok(None);
     };
     let bad = |why: String| TuneError::BadCheckpoint {
         path: path.to_path_buf(),
         why,
     };
-    let checkpoint: Checkpoint = serde_json::from_str(&text).map_err(|error| bad(error.to_string()))?;
     // More rounds (or fewer, down to those done) go on from the same state.
     let theirs = Configuration {
         episodes: configuration.episodes,
