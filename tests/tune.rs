@@ -287,8 +287,19 @@ fn a_learning_tune_that_cannot_be_right_is_refused_before_it_runs() {
         "{}",
         stderr(&output)
     );
-    // A table that does not fit the controllers.
+    // A table that does not fit the controllers, and tables for fewer robots.
     let checkpoint = out.join("checkpoint.json");
+    let good = std::fs::read_to_string(&checkpoint).unwrap();
+    let mut wrong = json(&checkpoint);
+    wrong["tables"].as_array_mut().unwrap().pop();
+    std::fs::write(&checkpoint, wrong.to_string()).unwrap();
+    let output = tune(&out, &["--method", "fql", "--episodes", "2", "--max-steps", "5"]);
+    assert!(
+        stderr(&output).contains("it holds 5 tables, not one per robot"),
+        "{}",
+        stderr(&output)
+    );
+    std::fs::write(&checkpoint, good).unwrap();
     let mut wrong = json(&checkpoint);
     wrong["tables"][0]["flc1"]["q"] = serde_json::json!([1.0]);
     std::fs::write(&checkpoint, wrong.to_string()).unwrap();

@@ -180,6 +180,15 @@ pub fn tune(command: &TuneCommand) -> Result<(), TuneError> {
     };
     let checkpoint_path = out.join("checkpoint.json");
     let mut state = match read_checkpoint(&checkpoint_path, &configuration, &templates)? {
+        Some(state) if configuration.tables == Tables::PerRobot && state.tables.len() != school.most_robots()? => {
+            return Err(TuneError::BadCheckpoint {
+                path: checkpoint_path,
+                why: format!(
+                    "it holds {} tables, not one per robot of the training scenarios",
+                    state.tables.len()
+                ),
+            });
+        }
         Some(state) => {
             eprintln!(
                 "going on from round {} of {} ({})",
