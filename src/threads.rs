@@ -78,8 +78,8 @@ pub struct Finished {
 pub fn run(args: &RunArgs, outputs: &OutputArgs) -> Result<Finished, ThreadsError> {
     let sizing = roles::world::sizing(args)?;
     // Deeper queues than the processes' (memory is cheap here): with two cores shared by
-    // many threads (`swarm tune` runs swarms side by side), the observer was starved for more
-    // ticks than 16 and missed their Truth, so that the run's counts left them out.
+    // many threads (swarms run side by side, as the tests do), the observer was starved for
+    // more ticks than 16 and missed their Truth, so that the run's counts left them out.
     let network = Network::new(Sizing {
         queue: sizing.queue.max(THREADS_QUEUE),
         ..sizing
