@@ -126,10 +126,20 @@ struct Learning {
     edges: Vec<(f32, usize)>,
 }
 
-/// A robot whose policy has no fuzzy controllers cannot learn them.
+/// Why a robot cannot learn with a learner.
 #[derive(Debug, thiserror::Error)]
-#[error("robot {0} runs no fuzzy controllers to learn")]
-pub struct NothingToLearn(pub u32);
+pub enum CannotLearn {
+    /// Its policy has no fuzzy controllers.
+    #[error("robot {0} runs no fuzzy controllers to learn")]
+    NoControllers(u32),
+    /// The learner's table is of other rules or terms than the robot's controllers.
+    #[error("robot {robot}: the learner's table is for {table:?} (rules, terms), the controllers have {controllers:?}")]
+    OtherControllers {
+        robot: u32,
+        table: [(usize, usize); 2],
+        controllers: [(usize, usize); 2],
+    },
+}
 
 impl Brain {
     /// Robot `id`'s mind for the run `setup` describes, hearing through `radio`.
@@ -189,10 +199,18 @@ impl Brain {
 
     /// From now on the robot learns its controllers' consequents as it decides, with
     /// `learner`, rewarded as `reward` says.
-    pub fn learn(&mut self, learner: Learner, reward: Reward) -> Result<(), NothingToLearn> {
+    pub fn learn(&mut self, learner: Learner, reward: Reward) -> Result<(), CannotLearn> {
         let Policy::OrcaFl(orca_fl) = &mut self.policy else {
-            return Err(NothingToLearn(self.id));
+            return Err(CannotLearn::NoControllers(self.id));
         };
+        let (table, controllers) = (learner.table().rule_shape(), orca_fl.rule_shape());
+        if table != controllers {
+            return Err(CannotLearn::OtherControllers {
+                robot: self.id,
+                table,
+                controllers,
+            });
+        }
         orca_fl.record_firing();
         self.learning = Some(Learning {
             learner,
@@ -842,6 +860,40 @@ mod tests {
         assert!(brain.left_out());
         brain.sense(4, sense(0, Vec2::new(-10.0, 0.0), LostSet::new(2)), Instant::now());
         assert!(!brain.left_out(), "tick 5 is the next");
+    }
+
+    #[test]
+    fn a_learner_of_other_controllers_is_refused() {
+        use agent::fuzzy::fis_file;
+        use agent::learning::{Learner, QTable, Rates, Reward};
+        let templates = (
+            fis_file::parse(agent::controllers::FLC1).unwrap(),
+            fis_file::parse(agent::controllers::FLC2).unwrap(),
+        );
+        let learner = |table: QTable| Learner::new(table, Rates::default(), [true; 2], 1);
+        let table = QTable::of(&templates.0, &templates.1).unwrap();
+        // ORCA has no controllers to learn.
+        let orca = setup(Clock::Lockstep, MediumMode::Relay);
+        let error = brain(orca.clone(), perfect(&orca))
+            .learn(learner(table.clone()), Reward::default())
+            .unwrap_err();
+        assert!(matches!(error, CannotLearn::NoControllers(0)), "{error}");
+        let fuzzy = Setup {
+            algorithm: Algorithm::OrcaFl,
+            flc1: agent::controllers::FLC1.to_string(),
+            flc2: agent::controllers::FLC2.to_string(),
+            ..orca
+        };
+        let mut fewer = templates.0.clone();
+        fewer.rules.pop();
+        let other = QTable::of(&fewer, &templates.1).unwrap();
+        let error = brain(fuzzy.clone(), perfect(&fuzzy))
+            .learn(learner(other), Reward::default())
+            .unwrap_err();
+        assert!(matches!(error, CannotLearn::OtherControllers { .. }), "{error}");
+        brain(fuzzy.clone(), perfect(&fuzzy))
+            .learn(learner(table), Reward::default())
+            .expect("a table of its controllers is taken");
     }
 
     #[test]

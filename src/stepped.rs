@@ -13,7 +13,7 @@ use observer::report::Report;
 use proto::medium::Simulated;
 use proto::message::{Broadcast, Clock, MediumMode, Message};
 
-use crate::brain::{Brain, NothingToLearn, SetupError};
+use crate::brain::{Brain, CannotLearn, SetupError};
 use crate::options::{ArgsError, OutputArgs, RunArgs};
 use crate::referee::Referee;
 use crate::roles::observer::Observation;
@@ -40,8 +40,8 @@ pub enum SteppedError {
     Learners(String),
 }
 
-impl From<NothingToLearn> for SteppedError {
-    fn from(error: NothingToLearn) -> Self {
+impl From<CannotLearn> for SteppedError {
+    fn from(error: CannotLearn) -> Self {
         SteppedError::Learners(error.to_string())
     }
 }

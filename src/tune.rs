@@ -1,7 +1,9 @@
 //! `swarm tune`: ORCA-FL's controllers tuned by a genetic algorithm ([`agent::tuning`]), each
-//! genome judged by whole swarm runs in this process ([`crate::threads`]: the roles' own code,
-//! sensing noise and all) on the training scenarios, and the best of each generation judged
-//! again on test scenarios and seeds it never saw.
+//! genome judged by whole swarm runs stepped in this process ([`crate::stepped`]: the roles'
+//! own state machines, sensing noise and all) on the training scenarios (or, with
+//! `--fitness monte-carlo`, by [`agent::encounters`]), and the best of each generation judged
+//! again on test scenarios and seeds it never saw; or learned by the robots themselves
+//! ([`fql`]).
 //!
 //! A genome's cost is lexicographic: first its collisions, each weighted by how long the
 //! pair stayed overlapping (1 per collision and 0.1 per tick of overlap: a deeper overlap takes
@@ -72,16 +74,16 @@ pub struct TuneCommand {
     /// fql: each robot learns its own table (`per-robot`), or all share one (`shared`).
     #[arg(long, value_enum, default_value_t = fql::Tables::PerRobot)]
     pub tables: fql::Tables,
-    /// fql: the step size of the q-values.
-    #[arg(long, default_value_t = agent::learning::Rates::default().alpha)]
-    pub alpha: f64,
+    /// fql: the step size of the q-values (default 0.02).
+    #[arg(long)]
+    pub alpha: Option<f64>,
     /// fql: which controllers learn: `both`, `flc1` or `flc2`.
     #[arg(long, value_enum, default_value_t = fql::Learn::Both)]
     pub learn: fql::Learn,
-    /// fql: the chance of exploring at the first round (it falls to a tenth of it by the
-    /// last).
-    #[arg(long, default_value_t = agent::learning::Rates::default().epsilon)]
-    pub epsilon: f64,
+    /// fql: the chance of exploring at the first round (default 0.1; it falls to a tenth of
+    /// it by round 29).
+    #[arg(long)]
+    pub epsilon: Option<f64>,
     /// Scenarios to tune on, comma-separated (built-in names or .toml paths).
     #[arg(long, value_delimiter = ',', required = true)]
     pub train: Vec<String>,
@@ -348,13 +350,12 @@ impl TuneCommand {
     pub fn configuration(&self) -> Result<Configuration, TuneError> {
         match self.method {
             Method::Ga => {
-                let defaults = (fql::Tables::PerRobot, agent::learning::Rates::default().epsilon);
                 for (flag, given) in [
                     ("--episodes", self.episodes.is_some()),
-                    ("--tables", self.tables != defaults.0),
+                    ("--tables", self.tables != fql::Tables::PerRobot),
                     ("--learn", self.learn != fql::Learn::Both),
-                    ("--alpha", self.alpha != agent::learning::Rates::default().alpha),
-                    ("--epsilon", self.epsilon != defaults.1),
+                    ("--alpha", self.alpha.is_some()),
+                    ("--epsilon", self.epsilon.is_some()),
                 ] {
                     if given {
                         return Err(TuneError::NotForMethod(flag, "fql"));

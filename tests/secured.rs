@@ -258,7 +258,11 @@ fn robot_3s_forgeries_change_nothing_in_a_secured_run() {
     ];
     // A run whose observer missed a tick's Truth (two busy cores, a flood of refused puts)
     // lacks that tick's rows: it is run again, as `swarm table` does.
-    let missed = |dir: &Path| report(dir)["missed_truths"].as_u64().unwrap_or(0);
+    let missed = |dir: &Path| {
+        report(dir)["missed_truths"]
+            .as_u64()
+            .expect("a report counts the ticks its observer missed")
+    };
     let mut quiet = run("forgeries-quiet-1", "circle", &common);
     for attempt in 2..=3 {
         if missed(&quiet.1) == 0 {

@@ -1,5 +1,6 @@
-//! `swarm tune`: a genetic algorithm over ORCA-FL's controllers, judged by swarm runs in the
-//! process, and fuzzy Q-learning of their rules by the robots as they run. Tiny tunes (two scenarios of 6 robots, a few genomes) on the test scenarios.
+//! `swarm tune`: a genetic algorithm over ORCA-FL's controllers, judged by swarm runs in
+//! the process, and fuzzy Q-learning of their rules by the robots as they run. Tiny tunes
+//! (two scenarios of 6 robots, a few genomes or rounds) on the test scenarios.
 
 use std::path::Path;
 
@@ -168,7 +169,7 @@ fn a_learning_tune_is_deterministic_resumable_and_its_controllers_run() {
         assert!(output.status.success(), "{}", stderr(&output));
         output
     };
-    learn(&through, "2");
+    learn(&through, "3");
     for file in [
         "flc1.fis",
         "flc2.fis",
@@ -184,7 +185,7 @@ fn a_learning_tune_is_deterministic_resumable_and_its_controllers_run() {
         "the judged controllers' files are left behind"
     );
     let made = json(&through.join("tuning.json"));
-    assert_eq!(made["history"].as_array().unwrap().len(), 2, "{made}");
+    assert_eq!(made["history"].as_array().unwrap().len(), 3, "{made}");
     assert_eq!(made["configuration"]["method"], "fql", "{made}");
     assert_eq!(made["configuration"]["tables"], "per-robot", "{made}");
     // It learned: firing was credited to the rules' candidates.
@@ -199,10 +200,11 @@ fn a_learning_tune_is_deterministic_resumable_and_its_controllers_run() {
     let checkpoint = json(&through.join("checkpoint.json"));
     assert_eq!(checkpoint["tables"].as_array().unwrap().len(), 6);
 
-    learn(&again, "2");
-    learn(&stopped, "1");
-    let output = learn(&stopped, "2");
-    assert!(stderr(&output).contains("going on from round 1"), "{}", stderr(&output));
+    learn(&again, "3");
+    // Stopped after two rounds and gone on to three: the exploration of round 2 is the same.
+    learn(&stopped, "2");
+    let output = learn(&stopped, "3");
+    assert!(stderr(&output).contains("going on from round 2"), "{}", stderr(&output));
     for dir in [&again, &stopped] {
         assert_eq!(
             json(&through.join("checkpoint.json"))["tables"],

@@ -101,6 +101,10 @@ impl Reward {
     }
 }
 
+/// The largest q-value a table may hold: returns are tens of rewards of about 1, so a value
+/// beyond this is no table of ours (and merging it could overflow).
+const MOST_VALUE: f64 = 1e6;
+
 /// One controller's q-values: a row per rule, a column per output term.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RuleValues {
@@ -126,8 +130,8 @@ pub enum TableError {
     /// A table's size is not its controller's.
     #[error("{0}: the table has {1} q-values and {2} visits, its controller {3} cells")]
     Size(&'static str, usize, usize, usize),
-    /// A q-value or a visit is not a finite number, or a visit is negative.
-    #[error("{0}: a q-value or a visit count is not a finite number (or is negative)")]
+    /// A q-value is not a finite number of a sane size, or a visit count is negative.
+    #[error("{0}: a q-value or a visit count is not a finite number (or is out of its range)")]
     NotFinite(&'static str),
 }
 
@@ -167,7 +171,9 @@ impl RuleValues {
         if self.q.len() != cells || self.visits.len() != cells {
             return Err(TableError::Size(name, self.q.len(), self.visits.len(), cells));
         }
-        if !self.q.iter().all(|q| q.is_finite()) || !self.visits.iter().all(|v| v.is_finite() && *v >= 0.0) {
+        if !self.q.iter().all(|q| q.is_finite() && q.abs() <= MOST_VALUE)
+            || !self.visits.iter().all(|v| v.is_finite() && *v >= 0.0)
+        {
             return Err(TableError::NotFinite(name));
         }
         Ok(())
@@ -241,6 +247,14 @@ impl QTable {
         })
     }
 
+    /// Per controller (FLC1, FLC2): the rules and output terms it is made for.
+    pub fn rule_shape(&self) -> [(usize, usize); 2] {
+        [
+            (self.flc1.rules(), self.flc1.terms),
+            (self.flc2.rules(), self.flc2.terms),
+        ]
+    }
+
     /// Whether it fits these controllers (a table read from a file may not).
     pub fn check(&self, flc1: &Fis, flc2: &Fis) -> Result<(), TableError> {
         self.flc1.check(flc1, "FLC1")?;
@@ -279,26 +293,27 @@ impl QTable {
     }
 
     /// The table `start` moved by what `learned` (each grown from `start`) learned: per
-    /// (rule, candidate), the mean change among the learners that tried it, so that many robots
-    /// learning at once move a value as far as one would; the visits add up.
+    /// (rule, candidate), the mean change among the learners that tried it, each weighted by
+    /// how much it tried it, so that many robots learning at once move a value as far as one
+    /// would, and one that brushed a rule once counts for little; the visits add up.
     pub fn merge(start: &QTable, learned: &[&QTable]) -> QTable {
         let mut merged = start.clone();
         for (c, merged_values) in merged.controllers_mut().into_iter().enumerate() {
             let start_values = start.controllers()[c];
             for cell in 0..merged_values.q.len() {
                 let mut change = 0.0;
-                let mut learners = 0;
+                let mut weight = 0.0;
                 for table in learned {
                     let values = table.controllers()[c];
                     let visited = values.visits[cell] - start_values.visits[cell];
                     if visited > 0.0 {
-                        change += values.q[cell] - start_values.q[cell];
-                        learners += 1;
+                        change += visited * (values.q[cell] - start_values.q[cell]);
+                        weight += visited;
                         merged_values.visits[cell] += visited;
                     }
                 }
-                if learners > 0 {
-                    merged_values.q[cell] += change / f64::from(learners);
+                if weight > 0.0 {
+                    merged_values.q[cell] += change / weight;
                 }
             }
         }
@@ -443,9 +458,8 @@ impl Learner {
             pending.discount *= gamma;
         }
         if firing.iter().all(|shares| shares.iter().all(|&s| s == 0.0)) {
-            for traces in &mut self.traces {
-                traces.iter_mut().for_each(|e| *e *= gamma * lambda);
-            }
+            // The traces wait too: the pending decision's reward is discounted already, and
+            // its credit must not be discounted twice.
             return;
         }
         if let Some(pending) = self.pending.take() {
@@ -457,12 +471,12 @@ impl Learner {
         }
         let weights = Self::weights(firing);
         for (c, shares) in firing.into_iter().enumerate() {
-            let values = self.table.controllers_mut()[c].terms;
+            let terms = self.table.controllers_mut()[c].terms;
             for (rule, &share) in shares.iter().enumerate().filter(|(_, s)| **s > 0.0) {
                 let Some(&pick) = self.chosen[c].get(rule) else {
                     continue;
                 };
-                let cell = rule * values + (pick - 1) as usize;
+                let cell = rule * terms + (pick - 1) as usize;
                 if let Some(trace) = self.traces[c].get_mut(cell) {
                     *trace += weights[c] * share;
                 }
@@ -482,12 +496,11 @@ impl Learner {
         });
     }
 
-    /// The run ended after the last decision: its reward since, with nothing to follow.
+    /// The run ended after the last decision. It was cut off (at the step limit, or when the
+    /// last robot arrived), not ended by the decision: with no value to bootstrap from, the
+    /// last decision is not learned from rather than pulled toward a return of 0.
     pub fn finish(&mut self) {
-        if let Some(pending) = self.pending.take() {
-            let error = pending.reward - pending.value;
-            self.update(self.rates.alpha * error);
-        }
+        self.pending = None;
         self.traces.iter_mut().for_each(|traces| traces.fill(0.0));
     }
 
@@ -590,14 +603,22 @@ mod tests {
         }
         learner.choose();
         learner.learn(-1.0, &Firing::default());
+        // The rule fires again: the first decision learns of the collision.
+        learner.choose();
+        learner.learn(0.0, &firing);
         learner.finish();
+        // Its full credit: the reward three decisions on, discounted three times, at the step
+        // size (its trace not decayed meanwhile; the next value still 0).
         let cell = (table.flc1.template[0] - 1) as usize;
-        assert!(learner.table().flc1.q[cell] < 0.0, "{:?}", &learner.table().flc1.q[..6]);
+        let rates = Rates::default();
+        let expected = -rates.alpha * rates.gamma.powi(3);
+        let learned = learner.table().flc1.q[cell];
+        assert!((learned - expected).abs() < 1e-12, "{learned} against {expected}");
         assert_eq!(learner.returned(), -1.0);
     }
 
     #[test]
-    fn a_merge_moves_a_value_by_the_mean_change_of_those_that_tried_it() {
+    fn a_merge_moves_a_value_by_the_mean_change_of_those_that_tried_it_as_much_as_they_did() {
         let (flc1, flc2) = controllers();
         let start = QTable::of(&flc1, &flc2).unwrap();
         let mut a = start.clone();
@@ -609,7 +630,8 @@ mod tests {
         b.flc2.q[5] = 0.5;
         b.flc2.visits[5] = 1.0;
         let merged = QTable::merge(&start, &[&a, &b]);
-        assert_eq!(merged.flc1.q[0], -2.0);
+        // Weighted by how much each tried it: (2 x -1 + 1 x -3) / 3.
+        assert!((merged.flc1.q[0] + 5.0 / 3.0).abs() < 1e-12, "{}", merged.flc1.q[0]);
         assert_eq!(merged.flc1.visits[0], 3.0);
         assert_eq!(merged.flc2.q[5], 0.5, "only b tried it");
     }

@@ -96,6 +96,9 @@ pub struct OrcaFl {
     scratch: RefCell<(Scratch, Vec<f64>)>,
     /// While learning: the firing of the decision under way (see [`OrcaFl::take_firing`]).
     firing: Option<RefCell<Recorded>>,
+    /// Whether the evaluations under way are credited to the rules (see
+    /// [`OrcaFl::uncredited`]).
+    crediting: std::cell::Cell<bool>,
 }
 
 /// The rules' firing summed over a decision's evaluations, per controller, and how many
@@ -140,7 +143,17 @@ impl OrcaFl {
             sensor_range,
             scratch: RefCell::default(),
             firing: None,
+            crediting: std::cell::Cell::new(true),
         })
+    }
+
+    /// Per controller (FLC1, FLC2): its rules and its output's terms, what a learner's table
+    /// must be made for.
+    pub fn rule_shape(&self) -> [(usize, usize); 2] {
+        [
+            (self.flc1.rule_count(), self.flc1.output_terms(0)),
+            (self.flc2.rule_count(), self.flc2.output_terms(0)),
+        ]
     }
 
     /// Records from now on how the rules fire (for [`crate::learning`]).
@@ -167,6 +180,16 @@ impl OrcaFl {
         *evaluations = [0; 2];
         let [flc1, flc2] = averaged;
         Some(crate::learning::Firing { flc1, flc2 })
+    }
+
+    /// `evaluate` without crediting its firing to the rules: an evaluation whose output is
+    /// subtracted (the neighbour's share as the robot reckons it, a prediction's steady part)
+    /// acts against its rules' consequents, and a learner would credit them the wrong way.
+    fn uncredited<T>(&self, evaluate: impl FnOnce() -> T) -> T {
+        let was = self.crediting.replace(false);
+        let value = evaluate();
+        self.crediting.set(was);
+        value
     }
 
     /// Makes each rule's consequent the one given (1-based terms, in rule order), FLC1's and
@@ -226,7 +249,7 @@ impl OrcaFl {
         let mut guard = self.scratch.borrow_mut();
         let (scratch, outputs) = &mut *guard;
         fis.evaluate_with(&inputs, Resolution::Exact, scratch, outputs).ok()?;
-        if let Some(firing) = &self.firing {
+        if let Some(firing) = self.firing.as_ref().filter(|_| self.crediting.get()) {
             let total: f64 = scratch.fired().iter().map(|&(_, strength)| strength).sum();
             if total > 0.0 {
                 let mut firing = firing.borrow_mut();
@@ -278,7 +301,7 @@ impl OrcaFl {
         density: usize,
     ) -> Vec2 {
         let factor = self.flc2(velocity, acceleration, max_speed, max_accel, dt, density);
-        let steady = self.flc2(velocity, Vec2::ZERO, max_speed, max_accel, dt, density);
+        let steady = self.uncredited(|| self.flc2(velocity, Vec2::ZERO, max_speed, max_accel, dt, density));
         let target = velocity * (1.0 + factor - steady);
         reachable_velocity(velocity, target, max_speed, max_accel, lead)
     }
@@ -374,7 +397,9 @@ impl OrcaFl {
                 Shares::Half => 0.5,
                 Shares::Reciprocal => {
                     let mine = self.flc1(gap, neighbor.velocity, motion.acceleration, max_speed, max_accel, dt);
-                    let theirs = self.flc1(gap, robot.velocity, own.acceleration, own.max_speed, own.max_accel, dt);
+                    let theirs = self.uncredited(|| {
+                        self.flc1(gap, robot.velocity, own.acceleration, own.max_speed, own.max_accel, dt)
+                    });
                     0.5 + 0.5 * (mine - theirs)
                 }
             };

@@ -129,7 +129,12 @@ pub fn configuration(command: &TuneCommand) -> Result<Configuration, TuneError> 
             value: episodes as u64,
         });
     }
-    for (flag, value) in [("--epsilon", command.epsilon), ("--alpha", command.alpha)] {
+    let defaults = Rates::default();
+    let (epsilon, alpha) = (
+        command.epsilon.unwrap_or(defaults.epsilon),
+        command.alpha.unwrap_or(defaults.alpha),
+    );
+    for (flag, value) in [("--epsilon", epsilon), ("--alpha", alpha)] {
         if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
             return Err(TuneError::Rate(flag, value));
         }
@@ -147,9 +152,9 @@ pub fn configuration(command: &TuneCommand) -> Result<Configuration, TuneError> 
         tables: command.tables,
         learn: command.learn,
         rates: Rates {
-            epsilon: command.epsilon,
-            alpha: command.alpha,
-            ..Rates::default()
+            epsilon,
+            alpha,
+            ..defaults
         },
         reward: Reward::default(),
         seed: common.seed,
@@ -172,10 +177,12 @@ pub fn tune(command: &TuneCommand) -> Result<(), TuneError> {
     let _lock = lock(out)?;
     let templates = (parse(&configuration.flc1), parse(&configuration.flc2));
     let fresh = QTable::of(&templates.0, &templates.1)?;
+    let work = out.join("work");
     let school = School {
         configuration: &configuration,
         command,
-        work: out.join("work"),
+        templates: write_controllers(&work.join("templates"), &templates)?,
+        work,
         workers,
     };
     let checkpoint_path = out.join("checkpoint.json");
@@ -317,12 +324,15 @@ pub fn tune(command: &TuneCommand) -> Result<(), TuneError> {
     Ok(())
 }
 
-/// The round's exploration chance: from `epsilon` at the first round down to a tenth of it at
-/// the last, in a line.
+/// Rounds over which exploration falls to a tenth: the default tune's.
+const EXPLORATION_ROUNDS: f64 = 29.0;
+
+/// The round's exploration chance: from `epsilon` at the first round down to a tenth of it
+/// at round 29 (the default tune's last), geometrically, and a tenth from there on. It does
+/// not depend on `--episodes`, so that a tune gone on with more rounds explores as one asked
+/// for them from the start.
 fn epsilon_of(configuration: &Configuration, round: usize) -> f64 {
-    let epsilon = configuration.rates.epsilon;
-    let last = configuration.episodes.saturating_sub(1).max(1) as f64;
-    epsilon * (1.0 - 0.9 * (round as f64 / last).min(1.0))
+    configuration.rates.epsilon * 0.1f64.powf((round as f64 / EXPLORATION_ROUNDS).min(1.0))
 }
 
 /// The tables after a round: each moved by what its robots learned in the round's episodes.
@@ -364,6 +374,8 @@ struct School<'a> {
     command: &'a TuneCommand,
     /// Where controllers being judged are written.
     work: PathBuf,
+    /// The template controllers, written into `work`.
+    templates: (PathBuf, PathBuf),
     workers: usize,
 }
 
@@ -380,12 +392,16 @@ impl School<'_> {
             .collect()
     }
 
+    /// A run of `scenario` with the template controllers (whatever the scenario names: the
+    /// tables are of the templates' rules).
     fn args(&self, scenario: &str, vmax: f32, seed: u64) -> RunArgs {
         let mut args = RunArgs::new(scenario.to_string());
         args.algorithm = self.command.base;
         args.vmax = Some(vmax);
         args.seed = Some(seed);
         args.max_steps = self.configuration.max_steps;
+        args.flc1 = Some(self.templates.0.clone());
+        args.flc2 = Some(self.templates.1.clone());
         args
     }
 
@@ -447,15 +463,7 @@ impl School<'_> {
 
     /// `controllers` (not learning) on every run of `set`.
     fn judge(&self, controllers: &(Fis, Fis), set: Set, name: &str) -> Result<Score, TuneError> {
-        let dir = self.work.join(name);
-        std::fs::create_dir_all(&dir).map_err(|source| TuneError::Write {
-            path: dir.clone(),
-            source,
-        })?;
-        let paths = (dir.join("flc1.fis"), dir.join("flc2.fis"));
-        for (path, fis) in [(&paths.0, &controllers.0), (&paths.1, &controllers.1)] {
-            write_atomically(path, &fis_file::write(fis))?;
-        }
+        let paths = write_controllers(&self.work.join(name), controllers)?;
         let c = self.configuration;
         let (scenarios, seeds) = match set {
             Set::Train => (&c.train, &c.train_seeds),
@@ -480,6 +488,19 @@ impl School<'_> {
         })?;
         Ok(sum(&scores))
     }
+}
+
+/// Writes `controllers` into `dir` as flc1.fis and flc2.fis; their paths.
+fn write_controllers(dir: &Path, controllers: &(Fis, Fis)) -> Result<(PathBuf, PathBuf), TuneError> {
+    std::fs::create_dir_all(dir).map_err(|source| TuneError::Write {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let paths = (dir.join("flc1.fis"), dir.join("flc2.fis"));
+    for (path, fis) in [(&paths.0, &controllers.0), (&paths.1, &controllers.1)] {
+        write_atomically(path, &fis_file::write(fis))?;
+    }
+    Ok(paths)
 }
 
 /// The seed of robot `robot`'s draws in episode `episode` of round `round`: every learner its
@@ -572,7 +593,7 @@ mod tests {
     }
 
     #[test]
-    fn exploration_falls_to_a_tenth_by_the_last_round() {
+    fn exploration_falls_to_a_tenth_by_round_29_whatever_the_rounds() {
         let mut configuration = Configuration {
             method: super::super::Method::Fql,
             train: Vec::new(),
@@ -593,8 +614,11 @@ mod tests {
             scenario_texts: Vec::new(),
         };
         assert_eq!(epsilon_of(&configuration, 0), 0.1);
-        assert!((epsilon_of(&configuration, 10) - 0.01).abs() < 1e-12);
-        configuration.episodes = 1;
-        assert_eq!(epsilon_of(&configuration, 0), 0.1);
+        assert!((epsilon_of(&configuration, 29) - 0.01).abs() < 1e-12);
+        assert!((epsilon_of(&configuration, 100) - 0.01).abs() < 1e-12);
+        // However many rounds are asked for.
+        let at_ten = epsilon_of(&configuration, 10);
+        configuration.episodes = 100;
+        assert_eq!(epsilon_of(&configuration, 10), at_ten);
     }
 }

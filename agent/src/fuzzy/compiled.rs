@@ -68,14 +68,6 @@ pub struct CompiledFis {
     outputs: Vec<Output>,
 }
 
-impl Scratch {
-    /// The rules that fired in the last evaluation, as (rule, strength), in rule order (rules
-    /// left out did not fire).
-    pub fn fired(&self) -> &[(usize, f64)] {
-        &self.fired
-    }
-}
-
 /// Space an evaluation needs, kept between evaluations (see [`CompiledFis::evaluate_with`]).
 #[derive(Clone, Debug, Default)]
 pub struct Scratch {
@@ -87,6 +79,14 @@ pub struct Scratch {
     strongest: Vec<f64>,
     parts: Vec<Part>,
     buffers: Buffers,
+}
+
+impl Scratch {
+    /// The rules that fired in the last evaluation, as (rule, strength), in rule order (rules
+    /// left out did not fire).
+    pub fn fired(&self) -> &[(usize, f64)] {
+        &self.fired
+    }
 }
 
 impl CompiledFis {
@@ -199,6 +199,11 @@ impl CompiledFis {
     /// The number of rules.
     pub fn rule_count(&self) -> usize {
         self.rules.len()
+    }
+
+    /// The number of terms of output `output` (0 if there is no such output).
+    pub fn output_terms(&self, output: usize) -> usize {
+        self.outputs.get(output).map_or(0, |variable| variable.terms.len())
     }
 
     /// Makes output `output`'s consequent of each rule the term (1-based, as in
