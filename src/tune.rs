@@ -795,19 +795,10 @@ impl Judge<'_> {
     /// The runs of `set`: (scenario, vmax, seed).
     fn runs(&self, set: Set) -> Vec<(String, f32, u64)> {
         let c = self.configuration;
-        let (scenarios, seeds) = match set {
-            Set::Train => (&c.train, &c.train_seeds),
-            Set::Test => (&c.test, &c.test_seeds),
-        };
-        let mut runs = Vec::new();
-        for scenario in scenarios {
-            for &vmax in &c.vmax {
-                for &seed in seeds {
-                    runs.push((scenario.clone(), vmax, seed));
-                }
-            }
+        match set {
+            Set::Train => runs_of(&c.train, &c.vmax, &c.train_seeds),
+            Set::Test => runs_of(&c.test, &c.vmax, &c.test_seeds),
         }
-        runs
     }
 
     /// Writes `genome`'s controllers under `work/<name>/`.
@@ -943,6 +934,19 @@ impl Judge<'_> {
             .map(|known| known.unwrap_or_else(|| judged.next().expect("one sum per genome run")))
             .collect())
     }
+}
+
+/// Every (scenario, vmax, seed) of `scenarios` at the speeds and seeds given, in that order.
+fn runs_of(scenarios: &[String], vmax: &[f32], seeds: &[u64]) -> Vec<(String, f32, u64)> {
+    let mut runs = Vec::new();
+    for scenario in scenarios {
+        for &vmax in vmax {
+            for &seed in seeds {
+                runs.push((scenario.clone(), vmax, seed));
+            }
+        }
+    }
+    runs
 }
 
 /// The sum of `scores`.

@@ -88,13 +88,26 @@ fn untimed(report: &observer::report::Report) -> serde_json::Value {
 
 #[test]
 fn a_stepped_swarm_gives_the_threads_report_for_every_preset() {
+    // And a radio that delays, loses and reaches only so far: the robots decide on broadcasts
+    // of two ticks ago, before the tick's Frame has come.
+    let dir = scratch("stepped-delayed");
+    let delayed = dir.join("delayed.toml");
+    let text = std::fs::read_to_string(format!("{}/tests/scenarios/tune-1.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    std::fs::write(
+        &delayed,
+        text + "\n[medium]\ndelay_ticks = 2\nloss = 0.2\nrange = 12.0\n",
+    )
+    .unwrap();
+    let delayed = delayed.to_str().unwrap().to_string();
     for (scenario, algorithm) in [
-        ("circle", AlgorithmArg::Orca),
-        ("circle", AlgorithmArg::OrcaFl),
-        ("moving-disc", AlgorithmArg::OrcaFlRobust),
-        ("blocks", AlgorithmArg::OrcaRobust),
+        ("circle".to_string(), AlgorithmArg::Orca),
+        ("circle".to_string(), AlgorithmArg::OrcaFl),
+        ("moving-disc".to_string(), AlgorithmArg::OrcaFlRobust),
+        ("blocks".to_string(), AlgorithmArg::OrcaRobust),
+        (delayed.clone(), AlgorithmArg::OrcaFl),
+        (delayed, AlgorithmArg::OrcaFlRobust),
     ] {
-        let mut args = RunArgs::new(scenario);
+        let mut args = RunArgs::new(scenario.clone());
         args.algorithm = algorithm;
         args.max_steps = Some(120);
         let threads = threads::run(&args, &OutputArgs::default()).expect("the swarm of threads runs");

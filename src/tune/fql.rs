@@ -17,7 +17,7 @@ use agent::learning::{Learner, QTable, Rates, Reward};
 use clap::ValueEnum;
 use serde::{Deserialize, Serialize};
 
-use super::{Score, Set, TuneCommand, TuneError, lock, parallel, parse, sum, write_atomically};
+use super::{Score, Set, TuneCommand, TuneError, lock, parallel, parse, runs_of, sum, write_atomically};
 use crate::options::RunArgs;
 
 /// Whose experience a table holds.
@@ -465,18 +465,10 @@ impl School<'_> {
     fn judge(&self, controllers: &(Fis, Fis), set: Set, name: &str) -> Result<Score, TuneError> {
         let paths = write_controllers(&self.work.join(name), controllers)?;
         let c = self.configuration;
-        let (scenarios, seeds) = match set {
-            Set::Train => (&c.train, &c.train_seeds),
-            Set::Test => (&c.test, &c.test_seeds),
+        let runs = match set {
+            Set::Train => runs_of(&c.train, &c.vmax, &c.train_seeds),
+            Set::Test => runs_of(&c.test, &c.vmax, &c.test_seeds),
         };
-        let runs: Vec<(String, f32, u64)> = scenarios
-            .iter()
-            .flat_map(|scenario| {
-                c.vmax
-                    .iter()
-                    .flat_map(move |&vmax| seeds.iter().map(move |&seed| (scenario.clone(), vmax, seed)))
-            })
-            .collect();
         let scores = parallel(runs.len(), self.workers, |i| {
             let (scenario, vmax, seed) = &runs[i];
             let mut args = self.args(scenario, *vmax, *seed);
