@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use agent::decide::{Decider, PerceivedMover, Rules};
 use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
 use agent::learning::{Learner, Reward};
+use agent::navigate::Navigator;
 use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet, select_obstacle_neighbors};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
@@ -112,6 +113,9 @@ pub struct Brain {
     candidates: Vec<State>,
     /// While it learns (ORCA-FL-RL): the learner and what it is rewarded for.
     learning: Option<Learning>,
+    /// Its way to its goal (a planned path, or straight), and its stuck timers.
+    navigator: Navigator,
+    nearby: Vec<(Vec2, Vec2, f32)>,
 }
 
 /// A robot learning as it decides ([`agent::learning`]).
@@ -193,6 +197,14 @@ impl Brain {
             motions: Vec::new(),
             candidates: Vec::new(),
             learning: None,
+            // Every robot plans for itself, on the walls its Setup holds.
+            navigator: Navigator::new(
+                id as usize,
+                &spec,
+                &scenario.planner,
+                agent::navigate::shared_grid(scenario),
+            ),
+            nearby: Vec::new(),
             setup,
         })
     }
@@ -611,11 +623,16 @@ impl Brain {
             }
             None => None,
         };
+        self.nearby.clear();
+        self.nearby
+            .extend(self.neighbors.iter().map(|n| (n.position, n.velocity, n.radius)));
+        let heading = self.navigator.heading(&self.spec, own, scenario.dt, &self.nearby);
         let choice = self.decider.decide(
             &self.spec,
             &self.rules,
             &self.obstacles,
             own,
+            heading,
             &own_motion,
             &self.neighbors,
             &self.motions,

@@ -62,6 +62,15 @@ pub enum ArgsError {
         flag: &'static str,
         algorithm: &'static str,
     },
+    /// A `--goal` that is not `ID=X,Y`, or names no robot, or a point in a wall.
+    #[error("--goal {given}: {message}")]
+    Goal { given: String, message: String },
+    /// A robot that plans has no path to its goal.
+    #[error("{scenario}: {source}")]
+    Route {
+        scenario: String,
+        source: agent::planner::PlanError,
+    },
     /// `--contact-tolerance` is not a depth.
     #[error("--contact-tolerance must be a number of metres >= 0, not {0}")]
     ContactTolerance(f32),
@@ -318,6 +327,13 @@ pub struct RunArgs {
     /// `noisy` (the scenario's sensing noise) or `ideal`.
     #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
     pub sensing: SensingArg,
+    /// `straight` at the goal (the paper's robots) or along `planned` paths, instead of the
+    /// scenario's `[planner] route`.
+    #[arg(long, value_enum)]
+    pub route: Option<RouteArg>,
+    /// Robot ID's goal instead of the scenario's, as `ID=X,Y` (m; repeat for more robots).
+    #[arg(long = "goal", value_name = "ID=X,Y", allow_hyphen_values = true)]
+    pub goals: Vec<String>,
     /// `relay` (the world's medium) or `direct` (agent to agent).
     #[arg(long, value_enum, default_value_t = MediumArg::Relay)]
     pub medium: MediumArg,
@@ -338,6 +354,43 @@ pub struct RunArgs {
     pub flc2: Option<PathBuf>,
 }
 
+/// How robots find their way (`--route`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum RouteArg {
+    /// Straight at the goal, as the paper's robots.
+    Straight,
+    /// Along a path each robot plans around the static obstacles.
+    Planned,
+}
+
+impl From<RouteArg> for world::scenario::Route {
+    fn from(route: RouteArg) -> Self {
+        match route {
+            RouteArg::Straight => world::scenario::Route::Straight,
+            RouteArg::Planned => world::scenario::Route::Planned,
+        }
+    }
+}
+
+/// `ID=X,Y` of `--goal`.
+fn parse_goal(given: &str) -> Result<(usize, glam::Vec2), String> {
+    let shape = || "expected ID=X,Y, such as 3=12.5,-4".to_string();
+    let (id, point) = given.split_once('=').ok_or_else(shape)?;
+    let (x, y) = point.split_once(',').ok_or_else(shape)?;
+    let id = id
+        .trim()
+        .parse::<usize>()
+        .map_err(|_| format!("`{id}` is not a robot number"))?;
+    let coordinate = |text: &str| {
+        text.trim()
+            .parse::<f32>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{text}` is not a finite number"))
+    };
+    Ok((id, glam::Vec2::new(coordinate(x)?, coordinate(y)?)))
+}
+
 impl RunArgs {
     /// A run of `scenario` with every other setting at its default (as the command line has it).
     pub fn new(scenario: impl Into<String>) -> Self {
@@ -350,6 +403,8 @@ impl RunArgs {
             clock: ClockArg::Lockstep,
             speed: 1.0,
             sensing: SensingArg::Noisy,
+            route: None,
+            goals: Vec::new(),
             medium: MediumArg::Relay,
             tick_timeout_ms: 30_000,
             join_timeout_ms: 120_000,
@@ -378,6 +433,17 @@ impl RunArgs {
         if let Some(max_steps) = self.max_steps {
             scenario.max_steps = max_steps;
         }
+        if let Some(route) = self.route {
+            scenario.planner.route = route.into();
+        }
+        for given in &self.goals {
+            let goal = |message: String| ArgsError::Goal {
+                given: given.clone(),
+                message,
+            };
+            let (robot, point) = parse_goal(given).map_err(goal)?;
+            scenario.set_goal(robot, point).map_err(goal)?;
+        }
         let algorithm = Algorithm::from(self.algorithm);
         if self.algorithm == AlgorithmArg::OrcaFlTuned && (self.flc1.is_none() || self.flc2.is_none()) {
             return Err(ArgsError::TunedWithoutControllers);
@@ -397,6 +463,11 @@ impl RunArgs {
             }
         }
         let scenario = algorithm.configure(scenario)?;
+        // A robot that plans must have a way to its goal before anything starts.
+        agent::planner::check_routes(&scenario).map_err(|source| ArgsError::Route {
+            scenario: self.scenario.clone(),
+            source,
+        })?;
         // The controllers a scenario names are read and parsed before anything starts.
         agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map_err(|source| {
             ArgsError::Controllers {

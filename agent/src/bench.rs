@@ -43,6 +43,8 @@ pub fn rvo2_circle(robots: usize) -> Scenario {
         medium: Medium::default(),
         fuzzy: Default::default(),
         avoidance: Default::default(),
+        map: None,
+        planner: Default::default(),
     }
 }
 

@@ -6,6 +6,7 @@ use world::physics::Body;
 use world::scenario::{Avoidance, OrcaVariant, RobotSpec, Scenario};
 
 use crate::goal::preferred_velocity;
+use crate::navigate::Heading;
 use crate::orca::{self, Decision, Neighbor, ObstacleSet, Robot, Workspace, select_obstacle_neighbors};
 use crate::policy::{Motion, Policy};
 
@@ -92,7 +93,8 @@ impl Decider {
         &self.neighbors
     }
 
-    /// Chooses a velocity for the robot `spec` in state `body`.
+    /// Chooses a velocity for the robot `spec` in state `body`, heading for `heading` (its
+    /// goal, or a waypoint of its path: [`crate::navigate`]).
     ///
     /// `robot_neighbors` are the robots it considers, nearest first, with the reciprocal
     /// share; `motions` what it knows of each (same order), `own` of itself. `movers` are the
@@ -106,6 +108,7 @@ impl Decider {
         rules: &Rules,
         obstacles: &ObstacleSet,
         body: Body,
+        heading: Heading,
         own: &Motion,
         robot_neighbors: &[Neighbor],
         motions: &[Motion],
@@ -118,14 +121,19 @@ impl Decider {
         let robot = Robot {
             position: body.position,
             velocity: body.velocity,
-            preferred_velocity: preferred_velocity(
+            preferred_velocity: Vec2::from_angle(heading.turn).rotate(preferred_velocity(
                 body.position,
-                spec.goal,
+                heading.point,
                 params.pref_speed,
                 params.max_accel,
-                params.approach,
+                // Full speed through waypoints; the approach to the goal as the scenario says.
+                if heading.is_goal {
+                    params.approach
+                } else {
+                    world::scenario::GoalApproach::Rvo2
+                },
                 dt,
-            ),
+            )),
             radius: params.radius,
             max_speed: params.max_speed,
             time_horizon: params.time_horizon,

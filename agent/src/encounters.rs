@@ -114,6 +114,7 @@ pub fn run(policy: &Policy, spec: &RobotSpec, rules: &Rules, encounters: &Encoun
                 rules,
                 &obstacles,
                 body,
+                crate::navigate::Heading::goal(robot.goal),
                 &own,
                 &neighbors[..count],
                 &motions[..count],

@@ -12,6 +12,7 @@ use world::scenario::{Prediction, Scenario};
 use world::simulation::{Order, Simulation};
 
 use crate::decide::{Choice, Decider, PerceivedMover, Rules};
+use crate::navigate::Navigator;
 use crate::orca::{Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet};
 use crate::policy::{Motion, Policy};
 
@@ -63,6 +64,8 @@ pub struct Runner {
     limits: Vec<(f32, usize)>,
     rules: Rules,
     decider: Decider,
+    navigators: Vec<Navigator>,
+    nearby: Vec<(Vec2, Vec2, f32)>,
 }
 
 impl Runner {
@@ -106,8 +109,15 @@ impl Runner {
                 ..Rules::of(scenario)
             },
             decider: Decider::default(),
+            navigators: crate::navigate::navigators(scenario),
+            nearby: Vec::new(),
             scenario: scenario.clone(),
         }
+    }
+
+    /// Each robot's navigator: its path, how often it was stuck.
+    pub fn navigators(&self) -> &[Navigator] {
+        &self.navigators
     }
 
     /// The scenario being run.
@@ -200,11 +210,16 @@ impl Runner {
                         position_sigma: 0.0,
                     })
                 });
+            self.nearby.clear();
+            self.nearby
+                .extend(self.neighbors.iter().map(|n| (n.position, n.velocity, n.radius)));
+            let heading = self.navigators[id].heading(spec, body, self.scenario.dt, &self.nearby);
             let Choice { robot, decision } = self.decider.decide(
                 spec,
                 &self.rules,
                 &self.obstacles,
                 body,
+                heading,
                 &own,
                 &self.neighbors,
                 &self.motions,

@@ -22,6 +22,8 @@ fn scenario(dt: f32, robots: Vec<RobotSpec>, obstacles: Vec<Obstacle>, max_steps
         medium: Medium::default(),
         fuzzy: Default::default(),
         avoidance: Default::default(),
+        map: None,
+        planner: Default::default(),
     }
 }
 

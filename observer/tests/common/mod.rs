@@ -36,6 +36,8 @@ pub fn scenario(radii: &[f32], obstacles: Vec<Obstacle>, movers: Vec<Mover>) -> 
         medium: Medium::default(),
         fuzzy: Fuzzy::default(),
         avoidance: Default::default(),
+        map: None,
+        planner: Default::default(),
     }
 }
 

@@ -26,6 +26,18 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("random-b", include_str!("../../scenarios/random-b.toml")),
     ("corridor", include_str!("../../scenarios/corridor.toml")),
     ("groups", include_str!("../../scenarios/groups.toml")),
+    ("gate", include_str!("../../scenarios/gate.toml")),
+    ("maze", include_str!("../../scenarios/maze.toml")),
+    ("office", include_str!("../../scenarios/office.toml")),
+];
+
+/// (file name, bytes) of every built-in map's YAML and image, as the built-in scenarios name
+/// them (`world/maps/`).
+pub const BUILTIN_MAPS: &[(&str, &[u8])] = &[
+    ("maze.yaml", include_bytes!("../../scenarios/maze.yaml")),
+    ("maze.pgm", include_bytes!("../../scenarios/maze.pgm")),
+    ("office.yaml", include_bytes!("../../scenarios/office.yaml")),
+    ("office.pgm", include_bytes!("../../scenarios/office.pgm")),
 ];
 
 /// The TOML text of a built-in scenario.

@@ -13,10 +13,11 @@ use glam::Vec2;
 use serde::{Deserialize, Serialize};
 use toml::de::DeTable;
 
-pub use builtin::{BUILTIN, builtin, builtin_names};
+pub use builtin::{BUILTIN, BUILTIN_MAPS, builtin, builtin_names};
 use reader::{Bound, Complaint, Table};
 
 use crate::geometry;
+use crate::map::{self, MapError};
 
 /// Which rules decide the corner cases where RVO2 2.0.3 lets robots touch.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -337,6 +338,75 @@ impl Avoidance {
     }
 }
 
+/// Where a scenario's walls came from when it names a map (`map = "maze.yaml"`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MapInfo {
+    /// The map's YAML, as the scenario names it.
+    pub file: String,
+    /// Its cell size (m): the planner's grid follows it.
+    pub resolution: f32,
+    /// Its lower-left corner (m).
+    pub lower: Vec2,
+    /// Its upper-right corner (m).
+    pub upper: Vec2,
+    /// The obstacles from `first_obstacle` on are its walls.
+    pub first_obstacle: usize,
+}
+
+/// How a robot picks the point it heads for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Route {
+    /// Straight at the goal, as the paper's robots (the default without a map).
+    #[default]
+    Straight,
+    /// Along a shortest path around the static obstacles, planned by the robot itself on a
+    /// grid of them (the default with a map): see `agent::planner`.
+    Planned,
+}
+
+/// What a robot does once it finds itself stuck.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Unstick {
+    /// Nothing (the paper's robots).
+    #[default]
+    Nothing,
+    /// Keep right: turn the preferred velocity to the right for a while, every stuck robot
+    /// the same way, so that symmetric pairs and queues part as traffic does.
+    RightHand,
+}
+
+/// The planner and the deadlock rules (`[planner]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Planner {
+    /// Straight at the goal or along a planned path.
+    pub route: Route,
+    /// The grid's cell (m); `None`: the map's, else half the smallest robot radius.
+    pub resolution: Option<f32>,
+    /// Room kept from walls beyond a robot's radius where the path has it (m).
+    pub clearance: f32,
+    /// A robot is stuck while slower than this fraction of its preferred speed, away from its
+    /// goal ...
+    pub stuck_speed: f32,
+    /// ... for this long (s): the observer counts a deadlock, and the robot replans (with
+    /// the robots about it as obstacles) and unsticks.
+    pub stuck_after: f32,
+    /// What a stuck robot does.
+    pub unstick: Unstick,
+}
+
+impl Default for Planner {
+    fn default() -> Self {
+        Self {
+            route: Route::Straight,
+            resolution: None,
+            clearance: 0.5,
+            stuck_speed: 0.1,
+            stuck_after: 2.0,
+            unstick: Unstick::Nothing,
+        }
+    }
+}
+
 /// How ORCA-FL sets a robot's share of the avoidance (FLC1).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -515,6 +585,10 @@ pub struct Scenario {
     pub fuzzy: Fuzzy,
     /// What ORCA takes into account beyond RVO2.
     pub avoidance: Avoidance,
+    /// The map the walls came from, if the scenario names one.
+    pub map: Option<MapInfo>,
+    /// How robots find their way, and what they do when stuck.
+    pub planner: Planner,
 }
 
 /// Which controller the robots run: the two of the paper, and each with the robust parts.
@@ -698,7 +772,7 @@ impl Scenario {
     /// A built-in scenario by name, or else a TOML file by path.
     pub fn load(name_or_path: &str) -> Result<Scenario, LoadError> {
         if let Some(text) = builtin(name_or_path) {
-            return Scenario::from_toml(text, name_or_path).map_err(LoadError::Invalid);
+            return Scenario::read(text, name_or_path, Maps::Builtin).map_err(LoadError::Invalid);
         }
         let path = Path::new(name_or_path);
         if !path.exists() {
@@ -711,15 +785,21 @@ impl Scenario {
         Scenario::from_toml(&text, name_or_path).map_err(LoadError::Invalid)
     }
 
-    /// Parses and checks a scenario; `file` names it in errors.
+    /// Parses and checks a scenario; `file` names it in errors, and a map it names is found
+    /// relative to `file`'s directory.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
+        let directory = Path::new(file).parent().unwrap_or(Path::new(""));
+        Scenario::read(text, file, Maps::Directory(directory))
+    }
+
+    fn read(text: &str, file: &str, maps: Maps<'_>) -> Result<Scenario, ScenarioError> {
         let document = DeTable::parse(text).map_err(|error| ScenarioError {
             file: file.to_string(),
             line: error.span().map_or(1, |span| line_of(text, span.start)),
             key: String::new(),
             message: error.message().trim().to_string(),
         })?;
-        read_scenario(Table::root(&document)).map_err(|complaint| ScenarioError {
+        read_scenario(Table::root(&document), maps).map_err(|complaint| ScenarioError {
             file: file.to_string(),
             line: line_of(text, complaint.span.start),
             key: complaint.key,
@@ -803,6 +883,28 @@ impl Scenario {
         widest + density
     }
 
+    /// Sends robot `robot` to `goal` instead (`--goal`); an error says why not: no such
+    /// robot, or a goal in a wall or off the map.
+    pub fn set_goal(&mut self, robot: usize, goal: Vec2) -> Result<(), String> {
+        let Some(spec) = self.robots.get(robot) else {
+            return Err(format!("no robot {robot}: the scenario has {}", self.robots.len()));
+        };
+        if !goal.is_finite() {
+            return Err(format!("({}, {}) is not a point", goal.x, goal.y));
+        }
+        if let Some(message) = walled_in(
+            goal,
+            spec.params.radius,
+            "has its goal",
+            &self.obstacles,
+            self.map.as_ref(),
+        ) {
+            return Err(format!("robot {robot}: {message}"));
+        }
+        self.robots[robot].goal = goal;
+        Ok(())
+    }
+
     /// The static obstacles as the polygons ORCA avoids.
     pub fn obstacle_polygons(&self) -> Vec<Vec<Vec2>> {
         self.obstacles.iter().map(Obstacle::polygon).collect()
@@ -877,7 +979,41 @@ struct Placed {
     key: String,
 }
 
-fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
+/// Where the maps a scenario names are found.
+#[derive(Clone, Copy, Debug)]
+enum Maps<'a> {
+    /// Among the built-in maps (a built-in scenario's).
+    Builtin,
+    /// Relative to this directory (a scenario file's).
+    Directory(&'a Path),
+}
+
+impl Maps<'_> {
+    fn load(self, name: &str) -> Result<map::LoadedMap, MapError> {
+        match self {
+            Maps::Directory(directory) => map::load(&directory.join(name)),
+            Maps::Builtin => {
+                let text = BUILTIN_MAPS
+                    .iter()
+                    .find(|(file, _)| *file == name)
+                    .and_then(|(_, bytes)| std::str::from_utf8(bytes).ok())
+                    .ok_or_else(|| MapError::Read {
+                        path: name.to_string(),
+                        source: std::io::Error::from(std::io::ErrorKind::NotFound),
+                    })?;
+                map::from_yaml(text, name, |image| {
+                    BUILTIN_MAPS
+                        .iter()
+                        .find(|(file, _)| *file == image)
+                        .map(|(_, bytes)| bytes.to_vec())
+                        .ok_or_else(|| (image.to_string(), std::io::Error::from(std::io::ErrorKind::NotFound)))
+                })
+            }
+        }
+    }
+}
+
+fn read_scenario(mut root: Table<'_>, maps: Maps<'_>) -> reader::Result<Scenario> {
     let name = root.string("name")?.map(|(name, _)| name);
     let name = root.required("name", name)?;
     let description = root.string("description")?.map_or(String::new(), |(d, _)| d);
@@ -941,6 +1077,23 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
     for mut table in root.tables("obstacles")? {
         obstacles.push(read_obstacle(&mut table)?);
         table.finish()?;
+    }
+    let mut map = None;
+    if let Some((name, span)) = root.string("map")? {
+        let loaded = maps.load(&name).map_err(|error| Complaint {
+            span,
+            key: "map".into(),
+            message: error.to_string(),
+        })?;
+        let (lower, upper) = loaded.grid.bounds();
+        map = Some(MapInfo {
+            file: name,
+            resolution: loaded.grid.resolution,
+            lower,
+            upper,
+            first_obstacle: obstacles.len(),
+        });
+        obstacles.extend(loaded.grid.rectangles().into_iter().map(Obstacle::Polygon));
     }
     let mut movers = Vec::new();
     for mut table in root.tables("movers")? {
@@ -1090,6 +1243,34 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         }
         table.finish()?;
     }
+    let mut planner = Planner {
+        route: if map.is_some() { Route::Planned } else { Route::Straight },
+        ..Planner::default()
+    };
+    if let Some(mut table) = root.table("planner")? {
+        if let Some(route) = table.choice("route", &[("straight", Route::Straight), ("planned", Route::Planned)])? {
+            planner.route = route;
+        }
+        if let Some(v) = table.number("resolution", Bound::Positive)? {
+            planner.resolution = Some(v as f32);
+        }
+        if let Some(v) = table.number("clearance", Bound::NonNegative)? {
+            planner.clearance = v as f32;
+        }
+        if let Some(v) = table.number("stuck_speed", Bound::Probability)? {
+            planner.stuck_speed = v as f32;
+        }
+        if let Some(v) = table.number("stuck_after", Bound::Positive)? {
+            planner.stuck_after = v as f32;
+        }
+        if let Some(unstick) = table.choice(
+            "unstick",
+            &[("nothing", Unstick::Nothing), ("right-hand", Unstick::RightHand)],
+        )? {
+            planner.unstick = unstick;
+        }
+        table.finish()?;
+    }
     let root_span = root.span();
     root.finish()?;
 
@@ -1100,7 +1281,7 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
             message: "no robots: add [[agents]], [[circle]] or [[grid]]".into(),
         });
     }
-    check_placement(&robots, &obstacles, &movers)?;
+    check_placement(&robots, &obstacles, &movers, map.as_ref())?;
 
     Ok(Scenario {
         name,
@@ -1116,6 +1297,8 @@ fn read_scenario(mut root: Table<'_>) -> reader::Result<Scenario> {
         medium,
         fuzzy,
         avoidance,
+        map,
+        planner,
     })
 }
 
@@ -1395,9 +1578,47 @@ fn jitter_unit(seed: u64, index: usize) -> Vec2 {
 }
 
 /// No robot may start inside an obstacle, a mover's starting place, or another robot.
-fn check_placement(robots: &[Placed], obstacles: &[Obstacle], movers: &[Mover]) -> reader::Result<()> {
+/// What is wrong with a robot of `radius` that `what`s ("starts", "has its goal") at `point`:
+/// inside a static obstacle (a map's wall), or outside the map.
+fn walled_in(point: Vec2, radius: f32, what: &str, obstacles: &[Obstacle], map: Option<&MapInfo>) -> Option<String> {
+    let walls = map.map_or(usize::MAX, |map| map.first_obstacle);
+    for (index, obstacle) in obstacles.iter().enumerate() {
+        if obstacle.signed_distance(point) < radius {
+            let name = match map {
+                Some(map) if index >= walls => format!("a wall of map {}", map.file),
+                _ => format!("obstacles[{index}]"),
+            };
+            return Some(format!(
+                "a robot of radius {radius} {what} at ({}, {}), inside {name}",
+                point.x, point.y
+            ));
+        }
+    }
+    if let Some(map) = map
+        && !(point.cmpge(map.lower + radius).all() && point.cmple(map.upper - radius).all())
+    {
+        return Some(format!(
+            "a robot of radius {radius} {what} at ({}, {}), outside map {} ({}, {}) to ({}, {})",
+            point.x, point.y, map.file, map.lower.x, map.lower.y, map.upper.x, map.upper.y
+        ));
+    }
+    None
+}
+
+fn check_placement(
+    robots: &[Placed],
+    obstacles: &[Obstacle],
+    movers: &[Mover],
+    map: Option<&MapInfo>,
+) -> reader::Result<()> {
     for placed in robots {
         let spec = &placed.spec;
+        let complaint = |message: String| Complaint {
+            span: placed.span.clone(),
+            key: placed.key.clone(),
+            message,
+        };
+        let radius = spec.params.radius;
         for (index, mover) in movers.iter().enumerate() {
             let at = mover.waypoints[0];
             let distance = match &mover.shape {
@@ -1407,28 +1628,16 @@ fn check_placement(robots: &[Placed], obstacles: &[Obstacle], movers: &[Mover]) 
                     geometry::polygon_signed_distance(&placed, spec.start)
                 }
             };
-            if distance < spec.params.radius {
-                return Err(Complaint {
-                    span: placed.span.clone(),
-                    key: placed.key.clone(),
-                    message: format!(
-                        "a robot at ({}, {}) of radius {} starts inside movers[{index}]",
-                        spec.start.x, spec.start.y, spec.params.radius
-                    ),
-                });
+            if distance < radius {
+                return Err(complaint(format!(
+                    "a robot at ({}, {}) of radius {radius} starts inside movers[{index}]",
+                    spec.start.x, spec.start.y
+                )));
             }
         }
-        for (index, obstacle) in obstacles.iter().enumerate() {
-            let distance = obstacle.signed_distance(spec.start);
-            if distance < spec.params.radius {
-                return Err(Complaint {
-                    span: placed.span.clone(),
-                    key: placed.key.clone(),
-                    message: format!(
-                        "a robot at ({}, {}) of radius {} starts inside obstacles[{index}]",
-                        spec.start.x, spec.start.y, spec.params.radius
-                    ),
-                });
+        for (what, point) in [("starts", spec.start), ("has its goal", spec.goal)] {
+            if let Some(message) = walled_in(point, radius, what, obstacles, map) {
+                return Err(complaint(message));
             }
         }
     }

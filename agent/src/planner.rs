@@ -1,0 +1,611 @@
+//! A robot's own global planner: a grid of the static obstacles, each free cell knowing how far
+//! the nearest wall is, and A* over the cells a robot's disc fits in, its path then pulled
+//! straight wherever the robot can see along it. Every robot plans for itself from the
+//! scenario it was given (the walls are known to all, as a map is); pure, no IO.
+//!
+//! The grid is conservative: a cell is a wall if any obstacle edge crosses it or its centre is
+//! inside an obstacle, and a free cell's clearance is the distance from its centre to the
+//! nearest wall cell's centre less half a cell. A cell is open to a robot whose radius its
+//! clearance holds; cells with less than `radius + clearance` cost more, so paths keep the
+//! planner's clearance from walls where there is room.
+
+use glam::Vec2;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use world::map::MAX_CELLS;
+use world::scenario::Scenario;
+
+/// Cells of less than the wanted clearance cost this many times their length.
+const TIGHT_COST: f32 = 3.0;
+
+/// Why a robot has no path.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The grid over the scenario would have too many cells.
+    #[error(
+        "a planning grid of {columns} x {rows} cells of {resolution} m is more than the {MAX_CELLS} allowed: set a coarser [planner] resolution"
+    )]
+    GridTooLarge {
+        /// Cells per row.
+        columns: usize,
+        /// Rows.
+        rows: usize,
+        /// The cell (m).
+        resolution: f32,
+    },
+    /// No cell near the start or the goal has room for the robot.
+    #[error("robot {robot}: no room for a robot of radius {radius} m near ({}, {})", at.x, at.y)]
+    NoRoom {
+        /// The robot.
+        robot: usize,
+        /// Its radius (m).
+        radius: f32,
+        /// The start or goal.
+        at: Vec2,
+    },
+    /// Start and goal are not connected by cells the robot fits through.
+    #[error(
+        "robot {robot}: no path from ({}, {}) to its goal ({}, {}) wide enough for its radius {radius} m",
+        start.x, start.y, goal.x, goal.y
+    )]
+    NoPath {
+        /// The robot.
+        robot: usize,
+        /// Its radius (m).
+        radius: f32,
+        /// Where it starts.
+        start: Vec2,
+        /// Where it is going.
+        goal: Vec2,
+    },
+}
+
+/// The static obstacles of a scenario as cells, with each cell's clearance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanningGrid {
+    columns: usize,
+    rows: usize,
+    resolution: f32,
+    origin: Vec2,
+    /// Distance from the cell's centre to the nearest wall (m), conservative; negative in walls.
+    clearance: Vec<f32>,
+}
+
+/// A cell index and its A* priority, ordered so that the heap pops the lowest first.
+#[derive(Clone, Copy, PartialEq)]
+struct Open {
+    estimate: f32,
+    cell: usize,
+}
+
+impl Eq for Open {}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .estimate
+            .total_cmp(&self.estimate)
+            .then(other.cell.cmp(&self.cell))
+    }
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl PlanningGrid {
+    /// The grid of `scenario`'s static obstacles: over its map, or else over everything it
+    /// holds (obstacles, starts, goals) and a margin; cells of the scenario's `[planner]
+    /// resolution`, else the map's, else half the smallest robot radius.
+    pub fn of(scenario: &Scenario) -> Result<PlanningGrid, PlanError> {
+        let smallest = scenario
+            .robots
+            .iter()
+            .map(|r| r.params.radius)
+            .fold(f32::INFINITY, f32::min);
+        let resolution = scenario
+            .planner
+            .resolution
+            .or(scenario.map.as_ref().map(|map| map.resolution))
+            .unwrap_or(0.5 * smallest);
+        let polygons = scenario.obstacle_polygons();
+        let (lower, upper) = match &scenario.map {
+            Some(map) => (map.lower, map.upper),
+            None => {
+                let widest = scenario.robots.iter().map(|r| r.params.radius).fold(0.0, f32::max);
+                let points = polygons
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .chain(scenario.robots.iter().flat_map(|r| [r.start, r.goal]));
+                let (lower, upper) = points.fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p), hi.max(p))
+                });
+                let margin = Vec2::splat(4.0 * widest + 2.0 * resolution);
+                (lower - margin, upper + margin)
+            }
+        };
+        let size = (upper - lower) / resolution;
+        let (columns, rows) = (size.x.ceil().max(1.0) as usize, size.y.ceil().max(1.0) as usize);
+        if !(size.x.is_finite() && size.y.is_finite()) || columns.saturating_mul(rows) > MAX_CELLS {
+            return Err(PlanError::GridTooLarge {
+                columns,
+                rows,
+                resolution,
+            });
+        }
+        let mut grid = PlanningGrid {
+            columns,
+            rows,
+            resolution,
+            origin: lower,
+            clearance: Vec::new(),
+        };
+        let mut walls = vec![false; columns * rows];
+        for polygon in &polygons {
+            grid.rasterize(polygon, &mut walls);
+        }
+        grid.clearance = distances(&walls, columns, rows)
+            .into_iter()
+            .map(|cells| cells * resolution - 0.5 * resolution)
+            .collect();
+        Ok(grid)
+    }
+
+    /// The cell's side (m).
+    pub fn resolution(&self) -> f32 {
+        self.resolution
+    }
+
+    fn cell_of(&self, point: Vec2) -> Option<usize> {
+        let at = (point - self.origin) / self.resolution;
+        (at.x >= 0.0 && at.y >= 0.0 && (at.x as usize) < self.columns && (at.y as usize) < self.rows)
+            .then(|| at.y as usize * self.columns + at.x as usize)
+    }
+
+    fn centre(&self, cell: usize) -> Vec2 {
+        let (column, row) = (cell % self.columns, cell / self.columns);
+        self.origin + (Vec2::new(column as f32, row as f32) + 0.5) * self.resolution
+    }
+
+    /// The clearance at `point` (m): the conservative distance to the nearest wall from the
+    /// centre of its cell; negative in a wall, and outside the grid.
+    pub fn clearance_at(&self, point: Vec2) -> f32 {
+        self.cell_of(point).map_or(-1.0, |cell| self.clearance[cell])
+    }
+
+    /// Marks the cells `polygon` covers: each its centre inside, and each an edge crosses
+    /// (the edges sampled at a quarter cell, nudged into the polygon so that an edge on a cell
+    /// boundary marks the cell inside only).
+    fn rasterize(&self, polygon: &[Vec2], walls: &mut [bool]) {
+        if polygon.len() >= 3 {
+            let (lo, hi) = polygon
+                .iter()
+                .fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(*p), hi.max(*p))
+                });
+            let first = ((lo - self.origin) / self.resolution).floor().max(Vec2::ZERO);
+            let last = ((hi - self.origin) / self.resolution).ceil();
+            for row in first.y as usize..(last.y as usize).min(self.rows) {
+                for column in first.x as usize..(last.x as usize).min(self.columns) {
+                    let cell = row * self.columns + column;
+                    if world::geometry::polygon_contains(polygon, self.centre(cell)) {
+                        walls[cell] = true;
+                    }
+                }
+            }
+        }
+        let step = 0.25 * self.resolution;
+        for (i, &a) in polygon.iter().enumerate() {
+            let b = polygon[(i + 1) % polygon.len()];
+            let along = b - a;
+            let length = along.length();
+            if length == 0.0 {
+                continue;
+            }
+            let inward = if polygon.len() >= 3 {
+                along.perp() / length * (1e-3 * self.resolution)
+            } else {
+                Vec2::ZERO
+            };
+            let samples = (length / step).ceil() as usize;
+            for k in 0..=samples {
+                let point = a + along * (k as f32 / samples as f32) + inward;
+                if let Some(cell) = self.cell_of(point) {
+                    walls[cell] = true;
+                }
+            }
+            if polygon.len() == 2 {
+                break;
+            }
+        }
+    }
+
+    /// The nearest cell to `point` (within `reach` m) whose clearance holds `radius`.
+    fn nearest_open(&self, point: Vec2, radius: f32, reach: f32, blocked: &[bool]) -> Option<usize> {
+        let span = (reach / self.resolution).ceil() as i64;
+        let at = ((point - self.origin) / self.resolution).floor();
+        let mut best: Option<(f32, usize)> = None;
+        for dy in -span..=span {
+            for dx in -span..=span {
+                let (column, row) = (at.x as i64 + dx, at.y as i64 + dy);
+                if column < 0 || row < 0 || column >= self.columns as i64 || row >= self.rows as i64 {
+                    continue;
+                }
+                let cell = row as usize * self.columns + column as usize;
+                if self.clearance[cell] < radius || blocked.get(cell).copied().unwrap_or(false) {
+                    continue;
+                }
+                let distance = self.centre(cell).distance(point);
+                if distance <= reach && best.is_none_or(|(d, _)| distance < d) {
+                    best = Some((distance, cell));
+                }
+            }
+        }
+        best.map(|(_, cell)| cell)
+    }
+
+    /// Whether a robot of `radius` can go straight from `a` to `b`: every cell along the way
+    /// has a clearance of at least `radius` (sampled at a quarter cell).
+    pub fn sees(&self, a: Vec2, b: Vec2, radius: f32) -> bool {
+        let samples = (a.distance(b) / (0.25 * self.resolution)).ceil().max(1.0) as usize;
+        (0..=samples).all(|k| self.clearance_at(a.lerp(b, k as f32 / samples as f32)) >= radius)
+    }
+
+    /// A path of waypoints from `start` to `goal` (both included) for robot `robot` of
+    /// `radius`, keeping `radius + clearance` from walls where it can; `blockers` are discs
+    /// (centre, radius) the path must also stay `radius` clear of (robots in the way).
+    pub fn plan(
+        &self,
+        robot: usize,
+        start: Vec2,
+        goal: Vec2,
+        radius: f32,
+        clearance: f32,
+        blockers: &[(Vec2, f32)],
+    ) -> Result<Vec<Vec2>, PlanError> {
+        let cells = self.columns * self.rows;
+        let mut blocked = Vec::new();
+        if !blockers.is_empty() {
+            blocked = vec![false; cells];
+            for &(centre, other) in blockers {
+                let reach = other + radius;
+                let span = (reach / self.resolution).ceil() as i64 + 1;
+                let at = ((centre - self.origin) / self.resolution).floor();
+                for dy in -span..=span {
+                    for dx in -span..=span {
+                        let (column, row) = (at.x as i64 + dx, at.y as i64 + dy);
+                        if column < 0 || row < 0 || column >= self.columns as i64 || row >= self.rows as i64 {
+                            continue;
+                        }
+                        let cell = row as usize * self.columns + column as usize;
+                        if self.centre(cell).distance(centre) < reach {
+                            blocked[cell] = true;
+                        }
+                    }
+                }
+            }
+        }
+        // The start and goal are where the robot is and must be; their cells may lie a little
+        // closer to walls than the grid's conservative clearance allows: the nearest open cell
+        // within a robot's radius and two cells stands in for each.
+        let reach = radius + 2.0 * self.resolution;
+        let no_room = |at: Vec2| PlanError::NoRoom { robot, radius, at };
+        let from = self
+            .nearest_open(start, radius, reach, &blocked)
+            .ok_or_else(|| no_room(start))?;
+        let to = self
+            .nearest_open(goal, radius, reach, &[])
+            .ok_or_else(|| no_room(goal))?;
+        let open = |cell: usize| self.clearance[cell] >= radius && !blocked.get(cell).copied().unwrap_or(false);
+        let wanted = radius + clearance;
+        let goal_centre = self.centre(to);
+        let heuristic = |cell: usize| {
+            let d = (self.centre(cell) - goal_centre).abs();
+            d.max_element() + (std::f32::consts::SQRT_2 - 1.0) * d.min_element()
+        };
+        let mut cost = vec![f32::INFINITY; cells];
+        let mut came_from = vec![usize::MAX; cells];
+        let mut heap = BinaryHeap::new();
+        cost[from] = 0.0;
+        heap.push(Open {
+            estimate: heuristic(from),
+            cell: from,
+        });
+        let (columns, rows) = (self.columns as i64, self.rows as i64);
+        while let Some(Open { estimate, cell }) = heap.pop() {
+            if cell == to {
+                break;
+            }
+            if estimate - heuristic(cell) > cost[cell] + 1e-3 {
+                continue;
+            }
+            let (column, row) = ((cell % self.columns) as i64, (cell / self.columns) as i64);
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let (c, r) = (column + dx, row + dy);
+                if c < 0 || r < 0 || c >= columns || r >= rows {
+                    continue;
+                }
+                let next = (r * columns + c) as usize;
+                if !open(next) {
+                    continue;
+                }
+                // No corner cutting: a diagonal step needs both cells beside it open.
+                if dx != 0 && dy != 0 && !(open((row * columns + c) as usize) && open((r * columns + column) as usize))
+                {
+                    continue;
+                }
+                let length = if dx != 0 && dy != 0 {
+                    std::f32::consts::SQRT_2
+                } else {
+                    1.0
+                } * self.resolution;
+                let weight = if self.clearance[next] < wanted { TIGHT_COST } else { 1.0 };
+                let through = cost[cell] + length * weight;
+                if through < cost[next] {
+                    cost[next] = through;
+                    came_from[next] = cell;
+                    heap.push(Open {
+                        estimate: through + heuristic(next),
+                        cell: next,
+                    });
+                }
+            }
+        }
+        if cost[to].is_infinite() {
+            return Err(PlanError::NoPath {
+                robot,
+                radius,
+                start,
+                goal,
+            });
+        }
+        let mut cells_back = vec![to];
+        while let Some(&cell) = cells_back.last()
+            && cell != from
+        {
+            cells_back.push(came_from[cell]);
+        }
+        let mut path: Vec<Vec2> = Vec::with_capacity(cells_back.len() + 2);
+        path.push(start);
+        path.extend(cells_back.iter().rev().map(|&cell| self.centre(cell)));
+        path.push(goal);
+        Ok(self.pull_straight(&path, radius, wanted))
+    }
+
+    /// Drops the waypoints a robot can do without: from each kept one, on to the farthest it
+    /// sees keeping the clearance the path had on the way there (at most `wanted`).
+    fn pull_straight(&self, path: &[Vec2], radius: f32, wanted: f32) -> Vec<Vec2> {
+        let mut kept = vec![path[0]];
+        let mut anchor = 0;
+        while anchor + 1 < path.len() {
+            let mut tightest = wanted;
+            let mut reach = anchor + 1;
+            for next in anchor + 1..path.len() {
+                tightest = tightest.min(self.clearance_at(path[next]).max(radius));
+                if next > anchor + 1 && !self.sees(path[anchor], path[next], tightest.max(radius)) {
+                    break;
+                }
+                reach = next;
+            }
+            kept.push(path[reach]);
+            anchor = reach;
+        }
+        kept
+    }
+}
+
+/// For every cell, the distance (in cells) from its centre to the nearest wall cell's centre:
+/// the exact Euclidean distance transform of Felzenszwalb and Huttenlocher, a column pass then
+/// a row pass of lower envelopes of parabolas. Infinite without walls.
+fn distances(walls: &[bool], columns: usize, rows: usize) -> Vec<f32> {
+    const FAR: f32 = 1e20;
+    let mut squared: Vec<f32> = walls.iter().map(|&wall| if wall { 0.0 } else { FAR }).collect();
+    let longest = columns.max(rows);
+    let mut line = vec![0.0; longest];
+    let mut out = vec![0.0; longest];
+    let mut hull = vec![0usize; longest];
+    let mut bounds = vec![0.0f32; longest + 1];
+    for column in 0..columns {
+        for row in 0..rows {
+            line[row] = squared[row * columns + column];
+        }
+        envelope(&line[..rows], &mut out[..rows], &mut hull, &mut bounds);
+        for row in 0..rows {
+            squared[row * columns + column] = out[row];
+        }
+    }
+    for row in 0..rows {
+        line[..columns].copy_from_slice(&squared[row * columns..(row + 1) * columns]);
+        envelope(&line[..columns], &mut out[..columns], &mut hull, &mut bounds);
+        squared[row * columns..(row + 1) * columns].copy_from_slice(&out[..columns]);
+    }
+    squared
+        .into_iter()
+        .map(|d| if d >= FAR * 0.5 { f32::INFINITY } else { d.sqrt() })
+        .collect()
+}
+
+/// One dimension of the distance transform: `out[q] = min_p (q - p)² + f[p]`.
+fn envelope(f: &[f32], out: &mut [f32], hull: &mut [usize], bounds: &mut [f32]) {
+    let n = f.len();
+    let mut k = 0;
+    hull[0] = 0;
+    bounds[0] = f32::NEG_INFINITY;
+    bounds[1] = f32::INFINITY;
+    let meet = |p: usize, q: usize| {
+        let (p, q) = (p as f32, q as f32);
+        ((f[q as usize] + q * q) - (f[p as usize] + p * p)) / (2.0 * (q - p))
+    };
+    for q in 1..n {
+        let mut s = meet(hull[k], q);
+        while s <= bounds[k] {
+            if k == 0 {
+                break;
+            }
+            k -= 1;
+            s = meet(hull[k], q);
+        }
+        if s <= bounds[k] {
+            // k == 0 and the new parabola lies below the first everywhere.
+            hull[0] = q;
+            bounds[1] = f32::INFINITY;
+            continue;
+        }
+        k += 1;
+        hull[k] = q;
+        bounds[k] = s;
+        bounds[k + 1] = f32::INFINITY;
+    }
+    let mut k = 0;
+    for (q, value) in out.iter_mut().enumerate() {
+        while bounds[k + 1] < q as f32 {
+            k += 1;
+        }
+        let p = hull[k];
+        let d = q as f32 - p as f32;
+        *value = d * d + f[p];
+    }
+}
+
+/// Checks that every robot of `scenario` that plans has a path to its goal: run before any
+/// process starts, so that a goal behind a wall is an error, not a robot stuck for the run.
+pub fn check_routes(scenario: &Scenario) -> Result<(), PlanError> {
+    if scenario.planner.route != world::scenario::Route::Planned {
+        return Ok(());
+    }
+    let grid = PlanningGrid::of(scenario)?;
+    for (robot, spec) in scenario.robots.iter().enumerate() {
+        grid.plan(
+            robot,
+            spec.start,
+            spec.goal,
+            spec.params.radius,
+            scenario.planner.clearance,
+            &[],
+        )?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute_force(walls: &[bool], columns: usize, rows: usize) -> Vec<f32> {
+        (0..walls.len())
+            .map(|cell| {
+                let (x, y) = ((cell % columns) as f32, (cell / columns) as f32);
+                (0..walls.len())
+                    .filter(|&w| walls[w])
+                    .map(|w| Vec2::new((w % columns) as f32 - x, (w / columns) as f32 - y).length())
+                    .fold(f32::INFINITY, f32::min)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_distance_transform_is_exact() {
+        let (columns, rows) = (13, 9);
+        let mut state = 7u32;
+        for _ in 0..20 {
+            let walls: Vec<bool> = (0..columns * rows)
+                .map(|_| {
+                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                    (state >> 16) % 11 == 0
+                })
+                .collect();
+            let fast = distances(&walls, columns, rows);
+            let slow = brute_force(&walls, columns, rows);
+            for (cell, (a, b)) in fast.iter().zip(&slow).enumerate() {
+                assert!(a == b || (a - b).abs() < 1e-4, "cell {cell}: {a} vs {b}");
+            }
+        }
+        assert!(distances(&[false; 6], 3, 2).iter().all(|d| d.is_infinite()));
+    }
+
+    fn gate(gap: f32) -> Scenario {
+        let text = format!(
+            r#"
+            name = "gate"
+            dt = 0.1
+            max_steps = 100
+            [planner]
+            route = "planned"
+            [[obstacles]]
+            vertices = [[-0.5, {gap}], [0.5, {gap}], [0.5, 30.0], [-0.5, 30.0]]
+            [[obstacles]]
+            vertices = [[-0.5, -30.0], [0.5, -30.0], [0.5, -{gap}], [-0.5, -{gap}]]
+            [[agents]]
+            start = [-10.0, 20.0]
+            goal = [10.0, 20.0]
+            radius = 1.0
+            "#
+        );
+        Scenario::from_toml(&text, "gate.toml").unwrap()
+    }
+
+    #[test]
+    fn a_path_goes_through_the_gate_and_keeps_off_the_wall() {
+        let scenario = gate(3.0);
+        let grid = PlanningGrid::of(&scenario).unwrap();
+        let path = grid
+            .plan(0, Vec2::new(-10.0, 20.0), Vec2::new(10.0, 20.0), 1.0, 0.5, &[])
+            .unwrap();
+        assert_eq!(path.first(), Some(&Vec2::new(-10.0, 20.0)));
+        assert_eq!(path.last(), Some(&Vec2::new(10.0, 20.0)));
+        assert!(path.len() <= 6, "pulled straight: {path:?}");
+        let crossing = path
+            .windows(2)
+            .find(|w| w[0].x < 0.0 && w[1].x >= 0.0 || w[0].x <= 0.0 && w[1].x > 0.0);
+        let [a, b] = crossing.expect("crosses the wall's line") else {
+            unreachable!()
+        };
+        let y = a.y + (b.y - a.y) * (0.0 - a.x) / (b.x - a.x);
+        assert!(y.abs() < 3.0 - 1.0, "crosses at y = {y}, not within the gate with room");
+        for pair in path.windows(2) {
+            for k in 0..=100 {
+                let point = pair[0].lerp(pair[1], k as f32 / 100.0);
+                for polygon in scenario.obstacle_polygons() {
+                    let distance = world::geometry::polygon_signed_distance(&polygon, point);
+                    assert!(distance >= 1.0 - 1e-3, "{point} is {distance} m from a wall");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_gate_narrower_than_the_robot_has_no_path() {
+        let scenario = gate(0.9);
+        let error = check_routes(&scenario).unwrap_err();
+        assert!(matches!(error, PlanError::NoPath { robot: 0, .. }), "{error}");
+        assert!(
+            error
+                .to_string()
+                .contains("no path from (-10, 20) to its goal (10, 20)"),
+            "{error}"
+        );
+        check_routes(&gate(1.5)).expect("a 3 m gate lets a 2 m robot through");
+    }
+
+    #[test]
+    fn blockers_send_the_path_around_them() {
+        let scenario = gate(3.0);
+        let grid = PlanningGrid::of(&scenario).unwrap();
+        // Beyond the wall's end at y = 30 there is a way around; a robot parked in the gate
+        // closes the short way.
+        let around = grid
+            .plan(
+                0,
+                Vec2::new(-10.0, 20.0),
+                Vec2::new(10.0, 20.0),
+                1.0,
+                0.5,
+                &[(Vec2::ZERO, 2.5)],
+            )
+            .unwrap();
+        assert!(around.iter().any(|p| p.y > 30.0), "{around:?}");
+    }
+}
