@@ -539,6 +539,12 @@ impl RunArgs {
                 args.extend([flag.into(), path.clone().into()]);
             }
         }
+        if let Some(route) = self.route {
+            args.extend(["--route".into(), name(route.to_possible_value())]);
+        }
+        for goal in &self.goals {
+            args.extend(["--goal".into(), goal.into()]);
+        }
         args
     }
 }
@@ -659,6 +665,7 @@ mod tests {
 
     #[test]
     fn run_arguments_survive_their_way_to_a_child_process() {
+        // Every field set to other than its default.
         let mut args = RunArgs::new("pillars");
         args.algorithm = AlgorithmArg::OrcaFl;
         args.vmax = Some(-3.5);
@@ -670,6 +677,9 @@ mod tests {
         args.medium = MediumArg::Direct;
         args.tick_timeout_ms = 9;
         args.join_timeout_ms = 8;
+        // The route and the goals once stayed behind: a sweep's --route straight ran planned.
+        args.route = Some(RouteArg::Straight);
+        args.goals = vec!["0=-1.5,2".into(), "3=4,-5".into()];
         let text: Vec<String> = args
             .to_args()
             .iter()

@@ -163,3 +163,53 @@ fn negative_numbers_reach_our_own_messages() {
         assert!(stderr(&output).contains(name), "{flag}: {}", stderr(&output));
     }
 }
+
+/// A goal no path reaches, a goal in a wall, and a `--goal` that is no goal: refused by
+/// `check` and `run` with the scenario and what is wrong, before any process starts.
+#[test]
+fn goals_no_robot_can_reach_are_refused_before_anything_starts() {
+    let dir = scratch("goals");
+    // The goal is in a closed room: walls all round (x = 20..30, y = -5..5).
+    let boxed = dir.join("boxed.toml");
+    std::fs::write(
+        &boxed,
+        "name = \"boxed\"\ndt = 0.1\nmax_steps = 10\n[defaults]\nradius = 1.0\nmax_speed = 1.0\n\
+         [planner]\nroute = \"planned\"\n\
+         [[obstacles]]\nvertices = [[19.0, -6.0], [31.0, -6.0], [31.0, -5.0], [19.0, -5.0]]\n\
+         [[obstacles]]\nvertices = [[19.0, 5.0], [31.0, 5.0], [31.0, 6.0], [19.0, 6.0]]\n\
+         [[obstacles]]\nvertices = [[19.0, -5.0], [20.0, -5.0], [20.0, 5.0], [19.0, 5.0]]\n\
+         [[obstacles]]\nvertices = [[30.0, -5.0], [31.0, -5.0], [31.0, 5.0], [30.0, 5.0]]\n\
+         [[agents]]\nstart = [0.0, 0.0]\ngoal = [25.0, 0.0]\n",
+    )
+    .unwrap();
+    let boxed = boxed.to_str().unwrap();
+    let cases: [(&[&str], &str); 6] = [
+        (&["check", boxed], "no path from (0, 0) to its goal (25, 0)"),
+        (&["run", boxed, "--quiet"], "no path from (0, 0) to its goal (25, 0)"),
+        (&["run", "gate", "--quiet", "--goal", "0=0,30"], "inside obstacles[0]"),
+        (
+            &["run", "maze", "--quiet", "--goal", "3=0.1,10"],
+            "inside a wall of map maze.yaml",
+        ),
+        (
+            &["run", "gate", "--quiet", "--goal", "0=a,1"],
+            "`a` is not a finite number",
+        ),
+        (&["run", "gate", "--quiet", "--goal", "99=1,1"], "no robot 99"),
+    ];
+    for (args, expected) in cases {
+        let started = std::time::Instant::now();
+        let output = swarm(args, "");
+        assert!(!output.status.success(), "{args:?} passed");
+        let said = stderr(&output);
+        assert!(said.contains(expected), "{args:?}: {said}");
+        if args[1] == boxed {
+            assert!(said.contains(boxed), "{args:?} does not name the file: {said}");
+        }
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(10),
+            "{args:?} took {:?}",
+            started.elapsed()
+        );
+    }
+}

@@ -6,6 +6,7 @@ mod bench;
 mod experiments;
 mod fis;
 mod hosts;
+mod maps;
 mod processes;
 mod run_flags;
 mod secured;

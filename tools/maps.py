@@ -40,7 +40,7 @@ def fill(rows, x0, y0, x1, y1):
 
 
 def maze():
-    cells, pitch, thick = 6, 6.0, 0.5
+    cells, pitch, thick = 8, 5.0, 0.5
     size = cells * pitch + thick
     rows = blank(size, size)
     # Every wall of the grid of cells, then a seeded depth-first carve, then a few more
@@ -63,9 +63,9 @@ def maze():
             north.discard((i, min(b, j)))
         seen.add((a, b))
         stack.append((a, b))
-    for wall in rng.sample(sorted(east), 3):
+    for wall in rng.sample(sorted(east), 2):
         east.discard(wall)
-    for wall in rng.sample(sorted(north), 3):
+    for wall in rng.sample(sorted(north), 2):
         north.discard(wall)
     fill(rows, 0, 0, size, thick)
     fill(rows, 0, size - thick, size, size)
@@ -77,7 +77,7 @@ def maze():
     for i, j in north:
         y = (j + 1) * pitch
         fill(rows, i * pitch, y, (i + 1) * pitch + thick, y + thick)
-    write("maze", rows, "a 6 x 6 maze of 6 m cells, 0.5 m walls, carved from seed 7 with 6 extra openings")
+    write("maze", rows, "an 8 x 8 maze of 5 m cells, 0.5 m walls, carved from seed 7 with 4 extra openings")
 
 
 def office():

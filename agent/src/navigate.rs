@@ -79,6 +79,8 @@ pub struct Navigator {
     /// How often it found itself stuck, and how often it found another path then.
     stuck: u32,
     replanned: u32,
+    /// Time since the path was last planned (s).
+    since_replan: f32,
 }
 
 impl Navigator {
@@ -97,12 +99,14 @@ impl Navigator {
             robot,
             planner: *planner,
             grid,
+            // The first waypoint is the start itself.
+            next: usize::from(path.len() > 1),
             path,
-            next: 0,
             slow_for: 0.0,
             keep_right_for: 0.0,
             stuck: 0,
             replanned: 0,
+            since_replan: 0.0,
         }
     }
 
@@ -116,7 +120,7 @@ impl Navigator {
         self.stuck
     }
 
-    /// How often it found another path when stuck.
+    /// How often it took a way around the robots in its way when stuck.
     pub fn times_replanned(&self) -> u32 {
         self.replanned
     }
@@ -140,12 +144,17 @@ impl Navigator {
                 self.keep_right_for = self.planner.stuck_after;
             }
         }
-        if let Some(grid) = &self.grid {
+        self.since_replan += dt;
+        if let Some(grid) = self.grid.clone() {
+            let sees = |point: Vec2| grid.sees(body.position, point, params.radius - grid.resolution());
             while self.next + 1 < self.path.len()
-                && (body.position.distance(self.path[self.next]) <= params.radius
-                    || grid.sees(body.position, self.path[self.next + 1], params.radius))
+                && (body.position.distance(self.path[self.next]) <= params.radius || sees(self.path[self.next + 1]))
             {
                 self.next += 1;
+            }
+            // Pushed where it cannot see its waypoint (behind a corner): a path from here.
+            if !sees(self.path[self.next]) && self.since_replan >= RESIGHT_EVERY {
+                self.replan(spec, body, &[], slow_below);
             }
         }
         let turn = if self.keep_right_for > 0.0 {
@@ -161,10 +170,16 @@ impl Navigator {
         }
     }
 
-    /// A new path from where the robot is, around the slow robots within its neighbour
-    /// range; kept only if there is one.
+    /// A new path from where the robot is: around the slow robots within its neighbour range
+    /// if that way is at most [`DETOUR`] times as long as the way past them, else past them
+    /// (better to wait and keep right than to go the long way round a queue that clears);
+    /// the old path is kept if there is none.
     fn replan(&mut self, spec: &RobotSpec, body: Body, nearby: &[(Vec2, Vec2, f32)], slow_below: f32) {
         let Some(grid) = &self.grid else {
+            return;
+        };
+        let (radius, clearance) = (spec.params.radius, self.planner.clearance);
+        let Ok(past) = grid.plan(self.robot, body.position, spec.goal, radius, clearance, &[]) else {
             return;
         };
         let reach = spec.params.neighbor_dist;
@@ -175,20 +190,107 @@ impl Navigator {
             })
             .map(|&(position, _, radius)| (position, radius))
             .collect();
-        if blockers.is_empty() {
-            return;
+        let around = (!blockers.is_empty())
+            .then(|| {
+                grid.plan(self.robot, body.position, spec.goal, radius, clearance, &blockers)
+                    .ok()
+            })
+            .flatten()
+            .filter(|around| length(around) <= DETOUR * length(&past));
+        self.replanned += u32::from(around.is_some());
+        self.path = around.unwrap_or(past);
+        // The first waypoint is where the robot is.
+        self.next = 1;
+        self.since_replan = 0.0;
+    }
+}
+
+/// How much longer than the way past the robots in the way a way around them may be.
+pub const DETOUR: f32 = 1.5;
+
+/// A robot that lost sight of its next waypoint (pushed behind a corner) replans, at most
+/// once in this long (s).
+const RESIGHT_EVERY: f32 = 1.0;
+
+fn length(path: &[Vec2]) -> f32 {
+    path.windows(2).map(|pair| pair[0].distance(pair[1])).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use world::scenario::{Route, Scenario};
+
+    fn at(position: Vec2, velocity: Vec2) -> Body {
+        Body { position, velocity }
+    }
+
+    /// The built-in gate: robot 9 starts at (40, 5) and goes to (-40, 5) through the gate
+    /// (|y| < 6 in the wall along x = 0).
+    fn gate() -> (Scenario, Navigator) {
+        let scenario = Scenario::load("gate").unwrap();
+        let mut navigators = navigators(&scenario);
+        (scenario, navigators.swap_remove(9))
+    }
+
+    #[test]
+    fn a_robot_slow_away_from_its_goal_is_stuck_and_keeps_right_for_a_while() {
+        let (mut scenario, _) = gate();
+        scenario.planner.route = Route::Straight;
+        let spec = scenario.robots[9];
+        let mut navigator = navigators(&scenario).swap_remove(9);
+        let dt = scenario.dt;
+        let steps = (scenario.planner.stuck_after / dt).round() as usize;
+        let still = at(spec.start, Vec2::ZERO);
+        let turns: Vec<f32> = (0..3 * steps)
+            .map(|_| navigator.heading(&spec, still, dt, &[]).turn)
+            .collect();
+        assert!(turns[..steps - 1].iter().all(|&t| t == 0.0), "{turns:?}");
+        assert!(turns[steps - 1..].iter().all(|&t| t == -RIGHT_HAND_TURN), "{turns:?}");
+        assert_eq!(
+            navigator.times_stuck(),
+            3,
+            "stuck again every stuck_after while it stays"
+        );
+        // At speed, nobody is stuck.
+        let mut moving = navigators(&scenario).swap_remove(9);
+        let fast = at(spec.start, Vec2::new(-spec.params.pref_speed, 0.0));
+        assert!((0..3 * steps).all(|_| moving.heading(&spec, fast, dt, &[]).turn == 0.0));
+        assert_eq!(moving.times_stuck(), 0);
+    }
+
+    #[test]
+    fn a_stuck_robot_replans_from_where_it_is_with_nobody_about() {
+        // Pushed up the wall beside the gate, heading for a waypoint it cannot reach: it once
+        // replanned only with slow robots about it, and slid along the wall for the whole run.
+        let (scenario, mut navigator) = gate();
+        let spec = scenario.robots[9];
+        let pushed = at(Vec2::new(2.7, 8.0), Vec2::ZERO);
+        let steps = (scenario.planner.stuck_after / scenario.dt).round() as usize;
+        for _ in 0..steps {
+            navigator.heading(&spec, pushed, scenario.dt, &[]);
         }
-        if let Ok(path) = grid.plan(
-            self.robot,
-            body.position,
-            spec.goal,
-            spec.params.radius,
-            self.planner.clearance,
-            &blockers,
-        ) {
-            self.path = path;
-            self.next = 0;
-            self.replanned += 1;
+        assert_eq!(navigator.times_stuck(), 1);
+        assert_eq!(navigator.path()[0], pushed.position, "{:?}", navigator.path());
+        assert_eq!(navigator.path().last(), Some(&spec.goal));
+    }
+
+    #[test]
+    fn a_robot_out_of_sight_of_its_waypoint_replans() {
+        let (scenario, mut navigator) = gate();
+        let spec = scenario.robots[9];
+        let first = navigator.path().to_vec();
+        assert_eq!(first[0], spec.start);
+        // Moving (not stuck), but north of the gate by the wall: the waypoint before the gate
+        // is hidden by nothing, the one beyond it is. After a second it plans from there.
+        let pushed = at(Vec2::new(2.7, 20.0), Vec2::new(0.0, -5.0));
+        let mut replanned = false;
+        for _ in 0..20 {
+            let heading = navigator.heading(&spec, pushed, scenario.dt, &[]);
+            replanned |= navigator.path()[0] == pushed.position;
+            assert_eq!(heading.turn, 0.0);
         }
+        assert!(replanned, "still on {first:?}");
+        assert_eq!(navigator.times_stuck(), 0);
     }
 }

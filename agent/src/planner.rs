@@ -248,10 +248,17 @@ impl PlanningGrid {
     }
 
     /// Whether a robot of `radius` can go straight from `a` to `b`: every cell along the way
-    /// has a clearance of at least `radius` (sampled at a quarter cell).
+    /// has a clearance of at least `radius` (sampled at a quarter cell), or, within `radius`
+    /// of `a`, at least the clearance at `a` (a robot pressed to a wall still sees the way
+    /// out along it).
     pub fn sees(&self, a: Vec2, b: Vec2, radius: f32) -> bool {
+        let near = radius.min(self.clearance_at(a));
         let samples = (a.distance(b) / (0.25 * self.resolution)).ceil().max(1.0) as usize;
-        (0..=samples).all(|k| self.clearance_at(a.lerp(b, k as f32 / samples as f32)) >= radius)
+        (0..=samples).all(|k| {
+            let point = a.lerp(b, k as f32 / samples as f32);
+            let keep = if point.distance(a) <= radius { near } else { radius };
+            self.clearance_at(point) >= keep
+        })
     }
 
     /// A path of waypoints from `start` to `goal` (both included) for robot `robot` of
@@ -376,7 +383,8 @@ impl PlanningGrid {
     }
 
     /// Drops the waypoints a robot can do without: from each kept one, on to the farthest it
-    /// sees keeping the clearance the path had on the way there (at most `wanted`).
+    /// sees keeping the clearance the path had on the way there (at most `wanted`, less a
+    /// cell).
     fn pull_straight(&self, path: &[Vec2], radius: f32, wanted: f32) -> Vec<Vec2> {
         let mut kept = vec![path[0]];
         let mut anchor = 0;
@@ -385,7 +393,10 @@ impl PlanningGrid {
             let mut reach = anchor + 1;
             for next in anchor + 1..path.len() {
                 tightest = tightest.min(self.clearance_at(path[next]).max(radius));
-                if next > anchor + 1 && !self.sees(path[anchor], path[next], tightest.max(radius)) {
+                // A straight line crosses other cells than the path's, so it may come a cell
+                // closer to a wall than the path did; never closer than the radius.
+                let keep = (tightest - self.resolution).max(radius);
+                if next > anchor + 1 && !self.sees(path[anchor], path[next], keep) {
                     break;
                 }
                 reach = next;
@@ -494,7 +505,7 @@ pub fn check_routes(scenario: &Scenario) -> Result<(), PlanError> {
 mod tests {
     use super::*;
 
-    fn brute_force(walls: &[bool], columns: usize, rows: usize) -> Vec<f32> {
+    fn brute_force(walls: &[bool], columns: usize) -> Vec<f32> {
         (0..walls.len())
             .map(|cell| {
                 let (x, y) = ((cell % columns) as f32, (cell / columns) as f32);
@@ -518,7 +529,7 @@ mod tests {
                 })
                 .collect();
             let fast = distances(&walls, columns, rows);
-            let slow = brute_force(&walls, columns, rows);
+            let slow = brute_force(&walls, columns);
             for (cell, (a, b)) in fast.iter().zip(&slow).enumerate() {
                 assert!(a == b || (a - b).abs() < 1e-4, "cell {cell}: {a} vs {b}");
             }
@@ -526,7 +537,21 @@ mod tests {
         assert!(distances(&[false; 6], 3, 2).iter().all(|d| d.is_infinite()));
     }
 
-    fn gate(gap: f32) -> Scenario {
+    /// A wall along x = 0 from y = -30 to 30, open for |y| < `gap`; with `closed`, the goal
+    /// side is a room (walls at y = +-30 and x = 30), so that the opening is the only way.
+    fn gate(gap: f32, closed: bool) -> Scenario {
+        let room = if closed {
+            r#"
+            [[obstacles]]
+            vertices = [[-0.5, 30.0], [30.5, 30.0], [30.5, 31.0], [-0.5, 31.0]]
+            [[obstacles]]
+            vertices = [[-0.5, -31.0], [30.5, -31.0], [30.5, -30.0], [-0.5, -30.0]]
+            [[obstacles]]
+            vertices = [[30.0, -30.0], [31.0, -30.0], [31.0, 30.0], [30.0, 30.0]]
+            "#
+        } else {
+            ""
+        };
         let text = format!(
             r#"
             name = "gate"
@@ -538,9 +563,10 @@ mod tests {
             vertices = [[-0.5, {gap}], [0.5, {gap}], [0.5, 30.0], [-0.5, 30.0]]
             [[obstacles]]
             vertices = [[-0.5, -30.0], [0.5, -30.0], [0.5, -{gap}], [-0.5, -{gap}]]
+            {room}
             [[agents]]
-            start = [-10.0, 20.0]
-            goal = [10.0, 20.0]
+            start = [-10.0, 0.0]
+            goal = [10.0, 0.0]
             radius = 1.0
             "#
         );
@@ -549,17 +575,15 @@ mod tests {
 
     #[test]
     fn a_path_goes_through_the_gate_and_keeps_off_the_wall() {
-        let scenario = gate(3.0);
+        let scenario = gate(3.0, false);
         let grid = PlanningGrid::of(&scenario).unwrap();
-        let path = grid
-            .plan(0, Vec2::new(-10.0, 20.0), Vec2::new(10.0, 20.0), 1.0, 0.5, &[])
-            .unwrap();
-        assert_eq!(path.first(), Some(&Vec2::new(-10.0, 20.0)));
-        assert_eq!(path.last(), Some(&Vec2::new(10.0, 20.0)));
-        assert!(path.len() <= 6, "pulled straight: {path:?}");
-        let crossing = path
-            .windows(2)
-            .find(|w| w[0].x < 0.0 && w[1].x >= 0.0 || w[0].x <= 0.0 && w[1].x > 0.0);
+        let (start, goal) = (Vec2::new(-10.0, 0.0), Vec2::new(10.0, 0.0));
+        // Off the gate's line, so that the path must turn into it.
+        let from = Vec2::new(-10.0, 12.0);
+        let path = grid.plan(0, from, goal, 1.0, 0.5, &[]).unwrap();
+        assert_eq!((path.first(), path.last()), (Some(&from), Some(&goal)));
+        assert!(path.len() <= 5, "pulled straight: {path:?}");
+        let crossing = path.windows(2).find(|w| w[0].x < 0.0 && w[1].x >= 0.0);
         let [a, b] = crossing.expect("crosses the wall's line") else {
             unreachable!()
         };
@@ -574,27 +598,27 @@ mod tests {
                 }
             }
         }
+        // In the open, straight: start and goal only.
+        assert_eq!(grid.plan(0, start, goal, 1.0, 0.5, &[]).unwrap(), vec![start, goal]);
     }
 
     #[test]
     fn a_gate_narrower_than_the_robot_has_no_path() {
-        let scenario = gate(0.9);
-        let error = check_routes(&scenario).unwrap_err();
+        let error = check_routes(&gate(0.9, true)).unwrap_err();
         assert!(matches!(error, PlanError::NoPath { robot: 0, .. }), "{error}");
         assert!(
-            error
-                .to_string()
-                .contains("no path from (-10, 20) to its goal (10, 20)"),
+            error.to_string().contains("no path from (-10, 0) to its goal (10, 0)"),
             "{error}"
         );
-        check_routes(&gate(1.5)).expect("a 3 m gate lets a 2 m robot through");
+        // Conservative by up to a cell (0.5 m here): a 4 m gate lets a 2 m robot through.
+        check_routes(&gate(2.0, true)).expect("a path through a 4 m gate");
     }
 
     #[test]
     fn blockers_send_the_path_around_them() {
-        let scenario = gate(3.0);
+        let scenario = gate(3.0, false);
         let grid = PlanningGrid::of(&scenario).unwrap();
-        // Beyond the wall's end at y = 30 there is a way around; a robot parked in the gate
+        // Beyond the wall's ends at y = +-30 there is a way around; a robot parked in the gate
         // closes the short way.
         let around = grid
             .plan(
@@ -606,6 +630,6 @@ mod tests {
                 &[(Vec2::ZERO, 2.5)],
             )
             .unwrap();
-        assert!(around.iter().any(|p| p.y > 30.0), "{around:?}");
+        assert!(around.iter().any(|p| p.y.abs() > 30.0), "{around:?}");
     }
 }

@@ -150,6 +150,19 @@ enum GoalRegion {
     Left,
 }
 
+/// A stretch of time a robot was stuck: slower than its scenario's `[planner] stuck_speed`
+/// share of its preferred speed, away from its goal, for `stuck_after` seconds or more (the
+/// rule robots unstick by, applied here to the true states).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Deadlock {
+    /// The robot.
+    pub robot: usize,
+    /// The tick it became slow.
+    pub from_tick: u64,
+    /// The last tick it was still slow (so far, while it lasts).
+    pub to_tick: u64,
+}
+
 /// What the shell needs to know after a tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Observed {
@@ -204,6 +217,13 @@ pub struct Tally {
     max_speed: f32,
     max_accel: f32,
     invalid_states: u64,
+    /// Each robot's stuck speed (m/s), and how long it must last (s).
+    stuck_speed: Vec<f32>,
+    stuck_after: f32,
+    /// The tick each robot became slow away from its goal, and its deadlock under way.
+    slow_since: Vec<Option<u64>>,
+    open_deadlock: Vec<Option<usize>>,
+    deadlocks: Vec<Deadlock>,
 
     contacts: TickContacts,
     robot_travel: Vec<Option<Travel>>,
@@ -215,6 +235,33 @@ fn valid(body: &Body) -> bool {
 }
 
 impl Tally {
+    /// Robot `id` at `tick` is slow away from its goal, or not.
+    fn track_deadlock(&mut self, id: usize, tick: u64, slow: bool) {
+        if !slow {
+            self.slow_since[id] = None;
+            self.open_deadlock[id] = None;
+            return;
+        }
+        let since = *self.slow_since[id].get_or_insert(tick);
+        match self.open_deadlock[id] {
+            Some(index) => self.deadlocks[index].to_tick = tick,
+            None if (tick - since) as f32 * self.dt >= self.stuck_after - 1e-4 => {
+                self.open_deadlock[id] = Some(self.deadlocks.len());
+                self.deadlocks.push(Deadlock {
+                    robot: id,
+                    from_tick: since,
+                    to_tick: tick,
+                });
+            }
+            None => {}
+        }
+    }
+
+    /// The deadlocks seen, in the order they began to count.
+    pub fn deadlocks(&self) -> &[Deadlock] {
+        &self.deadlocks
+    }
+
     /// A tally for the scenario with the default settings.
     pub fn new(scenario: &Scenario) -> Tally {
         Tally::with_settings(scenario, Settings::default())
@@ -248,6 +295,15 @@ impl Tally {
             max_speed: 0.0,
             max_accel: 0.0,
             invalid_states: 0,
+            stuck_speed: scenario
+                .robots
+                .iter()
+                .map(|r| scenario.planner.stuck_speed * r.params.pref_speed)
+                .collect(),
+            stuck_after: scenario.planner.stuck_after,
+            slow_since: vec![None; robots],
+            open_deadlock: vec![None; robots],
+            deadlocks: Vec::new(),
             contacts: TickContacts::default(),
             robot_travel: Vec::with_capacity(robots),
             mover_travel: Vec::new(),
@@ -408,6 +464,11 @@ impl Tally {
                 live += 1;
                 live_arrived += usize::from(arrived);
             }
+            self.track_deadlock(
+                id,
+                tick,
+                speed < self.stuck_speed[id] && distance_sq > tolerance * tolerance && !is_lost(id),
+            );
         }
         let all_arrived = live > 0 && live_arrived == live;
         if all_arrived && self.all_arrived_tick.is_none() {

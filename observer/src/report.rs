@@ -108,6 +108,8 @@ pub struct RobotOutcome {
     pub path_length: f64,
     /// Ever flagged lost.
     pub lost: bool,
+    /// Times it was stuck (see [`crate::metrics::Deadlock`]).
+    pub deadlocks: u32,
 }
 
 /// The report of a run (the JSON of `--report`).
@@ -148,6 +150,13 @@ pub struct Report {
     pub lost: usize,
     /// Robots oscillating at their goals.
     pub oscillating: usize,
+    /// Deadlocks: stretches of a robot slower than the scenario's stuck speed, away from its
+    /// goal, for at least its `stuck_after` (see [`crate::metrics::Deadlock`]).
+    pub deadlocks: usize,
+    /// Their summed length (s), each from the tick its robot became slow to the last it was.
+    pub deadlock_time_s: f64,
+    /// The longest (s).
+    pub longest_deadlock_s: Option<f64>,
     /// Smallest surface distance of two robots (m), continuous within ticks; negative when
     /// they overlapped; `null` with fewer than two robots.
     pub min_separation: Option<f64>,
@@ -203,8 +212,12 @@ impl Report {
                 oscillating: tally.is_oscillating(id),
                 path_length: tally.path_lengths()[id],
                 lost: tally.ever_lost()[id],
+                deadlocks: tally.deadlocks().iter().filter(|d| d.robot == id).count() as u32,
             })
             .collect();
+        let lasted = |deadlock: &crate::metrics::Deadlock| {
+            f64::from(tick_time(deadlock.to_tick - deadlock.from_tick, tally.dt()))
+        };
         let succeeded = per_robot.iter().filter(|r| r.at_goal && !r.lost).count();
         let share = |count: usize| {
             if robots == 0 { 0.0 } else { count as f64 / robots as f64 }
@@ -228,6 +241,9 @@ impl Report {
             all_arrived_time_s: tally.all_arrived_tick().map(|t| tick_time(t, tally.dt())),
             lost: run.lost,
             oscillating: tally.oscillating_count(),
+            deadlocks: tally.deadlocks().len(),
+            deadlock_time_s: tally.deadlocks().iter().map(lasted).sum(),
+            longest_deadlock_s: tally.deadlocks().iter().map(lasted).reduce(f64::max),
             min_separation: tally.min_separation().map(|s| s.gap),
             closest_pair: tally.min_separation(),
             max_speed_seen: tally.max_speed(),
@@ -285,7 +301,16 @@ impl Report {
             ),
             None => "-".to_string(),
         };
-        let rows: [(&str, String); 19] = [
+        let deadlocks = match self.longest_deadlock_s {
+            Some(longest) => format!(
+                "{} ({} s in all, the longest {} s)",
+                self.deadlocks,
+                human(self.deadlock_time_s),
+                human(longest)
+            ),
+            None => "0".to_string(),
+        };
+        let rows: [(&str, String); 20] = [
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("robots", self.robots.to_string()),
@@ -323,6 +348,7 @@ impl Report {
             ("success rate", format!("{}%", human(100.0 * self.success_rate))),
             ("lost", self.lost.to_string()),
             ("oscillating", self.oscillating.to_string()),
+            ("deadlocks", deadlocks),
             ("min separation", separation),
             (
                 "max speed seen",

@@ -144,3 +144,39 @@ fn the_stop_of_a_lost_robot_is_not_its_acceleration() {
     assert_eq!(tally.max_accel(), 0.0);
     assert_eq!(tally.lost_count(), 1);
 }
+
+/// One robot going to (10, 0) (preferred speed 2 m/s: stuck below 0.2 m/s, after 2 s by the
+/// default `[planner]` rule), with speed `vx` at each tick and standing at x = 0.
+fn speeds(vxs: &[f32]) -> Tally {
+    let mut s = with_goals(&[Vec2::new(10.0, 0.0)], 0.5, 1.0, 0.5);
+    s.robots[0].params.pref_speed = 2.0;
+    let mut tally = Tally::new(&s);
+    for (tick, &vx) in vxs.iter().enumerate() {
+        tally
+            .observe(tick as u64, &[moving(0.0, 0.0, vx, 0.0)], &[], &[])
+            .unwrap();
+    }
+    tally
+}
+
+#[test]
+fn a_robot_slow_away_from_its_goal_for_long_enough_is_a_deadlock() {
+    // Slow for 2.5 s (ticks 0 to 25), moving, slow for 1.5 s (too short), slow again 3 s.
+    let mut vxs = vec![0.1; 26];
+    vxs.extend([1.0; 5]);
+    vxs.extend([0.0; 15]);
+    vxs.extend([1.0; 5]);
+    vxs.extend([0.19; 31]);
+    let tally = speeds(&vxs);
+    let deadlocks = tally.deadlocks();
+    assert_eq!(deadlocks.len(), 2, "{deadlocks:?}");
+    assert_eq!((deadlocks[0].from_tick, deadlocks[0].to_tick), (0, 25));
+    assert_eq!((deadlocks[1].from_tick, deadlocks[1].to_tick), (51, 81));
+    // At its goal it may stand still for good.
+    let s = with_goals(&[Vec2::new(0.0, 0.0)], 0.5, 1.0, 0.5);
+    let mut resting = Tally::new(&s);
+    for tick in 0..100 {
+        resting.observe(tick, &[moving(0.0, 0.0, 0.0, 0.0)], &[], &[]).unwrap();
+    }
+    assert!(resting.deadlocks().is_empty());
+}

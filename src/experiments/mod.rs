@@ -52,6 +52,10 @@ pub struct BatchArgs {
     /// where the scenario has radio loss).
     #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
     pub sensing: SensingArg,
+    /// `straight` at the goal or along `planned` paths, instead of each scenario's
+    /// `[planner] route`.
+    #[arg(long, value_enum)]
+    pub route: Option<crate::options::RouteArg>,
     /// Overlaps shallower than this are contact, not collision (m; the observer's default
     /// 0.0001 otherwise).
     #[arg(long, allow_negative_numbers = true)]
@@ -207,6 +211,8 @@ pub struct Batch {
     pub transport: TransportKind,
     /// Sensing noise: the scenario's, or none.
     pub sensing: SensingArg,
+    /// The route, instead of the scenario's.
+    pub route: Option<crate::options::RouteArg>,
     /// How the observer counts (the report path is set per run).
     pub observer: OutputArgs,
     /// Where the runs' reports are written while they are read.
@@ -237,6 +243,7 @@ impl Batch {
             max_steps: args.max_steps,
             transport: args.transport,
             sensing: args.sensing,
+            route: args.route,
             observer,
             scratch,
             tuned,
@@ -339,6 +346,9 @@ pub struct RunResult {
     pub all_arrived_step: Option<u64>,
     /// Robots oscillating at their goals.
     pub oscillating: usize,
+    /// Deadlocks (stretches of a robot stuck away from its goal).
+    #[serde(default)]
+    pub deadlocks: usize,
     /// Highest robot speed (m/s).
     pub max_speed_seen: f32,
     /// Highest acceleration (m/s²).
@@ -474,6 +484,7 @@ fn run_args(config: &Config, seed: u64, batch: &Batch) -> RunArgs {
         seed: Some(seed),
         max_steps: batch.max_steps,
         sensing: batch.sensing,
+        route: batch.route,
         ..RunArgs::new(&config.scenario)
     };
     if config.algorithm == AlgorithmArg::OrcaFlTuned
@@ -572,6 +583,8 @@ pub struct Outcome {
     pub arrived: Summary,
     /// Robots oscillating at their goals, per run.
     pub oscillating: Summary,
+    /// Deadlocks per run.
+    pub deadlocks: Summary,
     /// Robots lost, per run.
     pub lost: Summary,
     /// Highest robot speed in any run (m/s).
@@ -616,6 +629,7 @@ impl Outcome {
             robot_robot: values(&|result| result.collisions.robot_robot as f64),
             arrived: values(&|result| result.arrived as f64),
             oscillating: values(&|result| result.oscillating as f64),
+            deadlocks: values(&|result| result.deadlocks as f64),
             lost: values(&|result| result.lost as f64),
             max_speed_seen: results.iter().map(|result| result.max_speed_seen).fold(0.0, f32::max),
             max_accel_seen: results.iter().map(|result| result.max_accel_seen).fold(0.0, f32::max),
@@ -832,6 +846,7 @@ mod tests {
             arrived: 10,
             all_arrived_step: arrived,
             oscillating: 0,
+            deadlocks: 0,
             max_speed_seen: 10.0,
             max_accel_seen: 20.0,
             lost: 0,

@@ -170,9 +170,9 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "| scenario | vmax | algorithm | collisions | robot-robot | causes (all runs) | steps | arrived | oscillating |"
+        "| scenario | vmax | algorithm | collisions | robot-robot | causes (all runs) | steps | arrived | oscillating | deadlocks |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
     for point in points {
         let outcome = &point.outcome;
         let steps = outcome.steps.map_or_else(
@@ -182,7 +182,7 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
         let failed = outcome.failed_note();
         let _ = writeln!(
             out,
-            "| {scenario} | {} | {} | {}{failed} | {} | {} | {steps} | {:.1}/{} | {:.1} |",
+            "| {scenario} | {} | {} | {}{failed} | {} | {} | {steps} | {:.1}/{} | {:.1} | {} |",
             point.vmax,
             point.algorithm,
             outcome.collisions.display(1),
@@ -191,6 +191,7 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
             outcome.arrived.mean,
             outcome.robots,
             outcome.oscillating.mean,
+            outcome.deadlocks.display(1),
         );
     }
     let _ = writeln!(
@@ -347,6 +348,7 @@ mod tests {
             arrived: 4,
             all_arrived_step: None,
             oscillating: 0,
+            deadlocks: 0,
             max_speed_seen: 1.0,
             max_accel_seen: 1.0,
             lost: 0,

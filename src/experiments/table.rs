@@ -241,6 +241,7 @@ mod tests {
             arrived: 10,
             all_arrived_step,
             oscillating: 0,
+            deadlocks: 0,
             max_speed_seen: 10.0,
             max_accel_seen: 20.0,
             lost: 0,

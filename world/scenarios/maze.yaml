@@ -1,4 +1,4 @@
-# a 6 x 6 maze of 6 m cells, 0.5 m walls, carved from seed 7 with 6 extra openings
+# an 8 x 8 maze of 5 m cells, 0.5 m walls, carved from seed 7 with 4 extra openings
 image: maze.pgm
 resolution: 0.25
 origin: [0.0, 0.0, 0.0]

@@ -37,12 +37,14 @@ pub fn print(text: &str) -> Outcome {
     quiet_pipe(stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()))
 }
 
-/// The scenario `name`, with the controllers it names read (a scenario that passes `check`
-/// must run), and the speed limit `vmax` if given.
+/// The scenario `name`, with the controllers it names read and the paths of its planning
+/// robots found (a scenario that passes `check` must run), and the speed limit `vmax` if
+/// given.
 pub fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, Box<dyn Error>> {
     let scenario = Scenario::load(name)?;
     agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
         .map_err(|error| format!("{name}: [fuzzy]: {error}"))?;
+    agent::planner::check_routes(&scenario).map_err(|error| format!("{name}: {error}"))?;
     match vmax {
         Some(v) if !(v.is_finite() && v > 0.0) => Err(format!("--vmax must be a positive number, got {v}").into()),
         Some(v) => Ok(scenario.with_vmax(v)),
