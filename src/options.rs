@@ -69,7 +69,7 @@ pub enum ArgsError {
     #[error("{scenario}: {source}")]
     Route {
         scenario: String,
-        source: agent::planner::PlanError,
+        source: world::planning::PlanError,
     },
     /// `--contact-tolerance` is not a depth.
     #[error("--contact-tolerance must be a number of metres >= 0, not {0}")]
@@ -464,7 +464,7 @@ impl RunArgs {
         }
         let scenario = algorithm.configure(scenario)?;
         // A robot that plans must have a way to its goal before anything starts.
-        agent::planner::check_routes(&scenario).map_err(|source| ArgsError::Route {
+        world::planning::check_routes(&scenario).map_err(|source| ArgsError::Route {
             scenario: self.scenario.clone(),
             source,
         })?;

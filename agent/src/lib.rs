@@ -12,7 +12,6 @@ pub mod goal;
 pub mod learning;
 pub mod navigate;
 pub mod orca;
-pub mod planner;
 pub mod policy;
 pub mod runner;
 pub mod tuning;

@@ -1,5 +1,5 @@
 //! Where a robot heads, step by step: its goal, or the next waypoint of the path it planned
-//! ([`crate::planner`]), and what it does once it finds itself stuck. Pure: handed the robot's
+//! ([`world::planning`]), and what it does once it finds itself stuck. Pure: handed the robot's
 //! own state and the robots about it, it keeps its path and its timers.
 //!
 //! A robot is stuck while it is slower than `stuck_speed` of its preferred speed, away from
@@ -16,7 +16,7 @@ use glam::Vec2;
 use world::physics::Body;
 use world::scenario::{Planner, RobotSpec, Unstick};
 
-use crate::planner::PlanningGrid;
+use world::planning::PlanningGrid;
 
 /// How far a stuck robot turns its preferred velocity with the right-hand rule (rad).
 pub const RIGHT_HAND_TURN: f32 = std::f32::consts::FRAC_PI_4;
@@ -33,7 +33,7 @@ pub struct Heading {
 }
 
 /// The planning grid robots of `scenario` share, if they plan (`None` also when the grid
-/// cannot be built, which [`crate::planner::check_routes`] rules out before a run).
+/// cannot be built, which [`world::planning::check_routes`] rules out before a run).
 pub fn shared_grid(scenario: &world::scenario::Scenario) -> Option<Arc<PlanningGrid>> {
     (scenario.planner.route == world::scenario::Route::Planned)
         .then(|| PlanningGrid::of(scenario).ok().map(Arc::new))
@@ -85,7 +85,7 @@ pub struct Navigator {
 
 impl Navigator {
     /// The navigator of robot `robot`: straight at its goal, or along the path it plans on
-    /// `grid` (if it has none, which [`crate::planner::check_routes`] rules out before a run,
+    /// `grid` (if it has none, which [`world::planning::check_routes`] rules out before a run,
     /// straight at its goal).
     pub fn new(robot: usize, spec: &RobotSpec, planner: &Planner, grid: Option<Arc<PlanningGrid>>) -> Self {
         let path = grid

@@ -163,6 +163,11 @@ pub struct Deadlock {
     pub to_tick: u64,
 }
 
+/// A robot closer than this to a mover (surface to surface, m) is too close for comfort, if
+/// the mover is a person: CrowdNav's discomfort distance is 0.2 m for a robot of 0.3 m; ours
+/// are larger and faster, so half a metre.
+pub const COMFORT_DISTANCE: f32 = 0.5;
+
 /// What the shell needs to know after a tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Observed {
@@ -224,6 +229,12 @@ pub struct Tally {
     slow_since: Vec<Option<u64>>,
     open_deadlock: Vec<Option<usize>>,
     deadlocks: Vec<Deadlock>,
+    /// The radius of the disc around each mover (m).
+    mover_radius: Vec<f32>,
+    /// Robot-seconds spent closer than [`COMFORT_DISTANCE`] to a mover.
+    discomfort_s: f64,
+    /// The smallest gap between a robot and a mover at a tick (m).
+    closest_mover: Option<f32>,
 
     contacts: TickContacts,
     robot_travel: Vec<Option<Travel>>,
@@ -255,6 +266,16 @@ impl Tally {
             }
             None => {}
         }
+    }
+
+    /// Robot-seconds spent closer than [`COMFORT_DISTANCE`] to a mover, surface to surface.
+    pub fn discomfort_s(&self) -> f64 {
+        self.discomfort_s
+    }
+
+    /// The smallest gap between a robot and a mover seen at a tick (m); `None` without movers.
+    pub fn closest_mover(&self) -> Option<f32> {
+        self.closest_mover
     }
 
     /// The deadlocks seen, in the order they began to count.
@@ -304,6 +325,9 @@ impl Tally {
             slow_since: vec![None; robots],
             open_deadlock: vec![None; robots],
             deadlocks: Vec::new(),
+            mover_radius: scenario.movers.iter().map(|m| m.shape.bounding_radius()).collect(),
+            discomfort_s: 0.0,
+            closest_mover: None,
             contacts: TickContacts::default(),
             robot_travel: Vec::with_capacity(robots),
             mover_travel: Vec::new(),
@@ -469,6 +493,18 @@ impl Tally {
                 tick,
                 speed < self.stuck_speed[id] && distance_sq > tolerance * tolerance && !is_lost(id),
             );
+            // CrowdNav's discomfort: time within a comfort distance of a mover (a person).
+            let radius = self.specs[id].params.radius;
+            for ((mover, &mover_radius), &ok) in movers.iter().zip(&self.mover_radius).zip(&mover_valid) {
+                if !ok {
+                    continue;
+                }
+                let gap = body.position.distance(mover.position) - radius - mover_radius;
+                self.closest_mover = Some(self.closest_mover.map_or(gap, |closest| closest.min(gap)));
+                if gap < COMFORT_DISTANCE {
+                    self.discomfort_s += step_time;
+                }
+            }
         }
         let all_arrived = live > 0 && live_arrived == live;
         if all_arrived && self.all_arrived_tick.is_none() {

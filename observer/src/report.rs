@@ -157,6 +157,11 @@ pub struct Report {
     pub deadlock_time_s: f64,
     /// The longest (s).
     pub longest_deadlock_s: Option<f64>,
+    /// Robot-seconds closer than [`crate::metrics::COMFORT_DISTANCE`] to a mover (a person),
+    /// surface to surface: CrowdNav's discomfort.
+    pub discomfort_s: f64,
+    /// The smallest robot-mover gap at a tick (m); `null` without movers.
+    pub min_mover_separation: Option<f32>,
     /// Smallest surface distance of two robots (m), continuous within ticks; negative when
     /// they overlapped; `null` with fewer than two robots.
     pub min_separation: Option<f64>,
@@ -244,6 +249,8 @@ impl Report {
             deadlocks: tally.deadlocks().len(),
             deadlock_time_s: tally.deadlocks().iter().map(lasted).sum(),
             longest_deadlock_s: tally.deadlocks().iter().map(lasted).reduce(f64::max),
+            discomfort_s: tally.discomfort_s(),
+            min_mover_separation: tally.closest_mover(),
             min_separation: tally.min_separation().map(|s| s.gap),
             closest_pair: tally.min_separation(),
             max_speed_seen: tally.max_speed(),
@@ -310,7 +317,16 @@ impl Report {
             ),
             None => "0".to_string(),
         };
-        let rows: [(&str, String); 20] = [
+        let movers = match self.min_mover_separation {
+            Some(gap) => format!(
+                "closest {} m; {} robot-s within {} m",
+                human(f64::from(gap)),
+                human(self.discomfort_s),
+                crate::metrics::COMFORT_DISTANCE
+            ),
+            None => "-".to_string(),
+        };
+        let rows: [(&str, String); 21] = [
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("robots", self.robots.to_string()),
@@ -350,6 +366,7 @@ impl Report {
             ("oscillating", self.oscillating.to_string()),
             ("deadlocks", deadlocks),
             ("min separation", separation),
+            ("movers", movers),
             (
                 "max speed seen",
                 format!("{} m/s", human(f64::from(self.max_speed_seen))),

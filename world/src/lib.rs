@@ -7,6 +7,7 @@ pub mod claims;
 pub mod geometry;
 pub mod map;
 pub mod physics;
+pub mod planning;
 pub mod presence;
 pub mod scenario;
 pub mod sensing;

@@ -81,14 +81,14 @@ pub fn step_body(body: Body, commanded: Vec2, max_accel: f32, dt: f32) -> Body {
 
 /// Where a mover is after travelling `distance` along its path, and its velocity there.
 /// The path is the waypoints in order, closed for [`Motion::Loop`], and walked back for
-/// [`Motion::BackAndForth`]. Distance is kept in f64 so that long runs do not drift.
+/// [`Motion::BackAndForth`] and [`Motion::Walk`] (whose waypoints are its planned route). Distance is kept in f64 so that long runs do not drift.
 pub fn mover_pose(mover: &Mover, distance: f64) -> Body {
     let points = &mover.waypoints;
     let segments = || {
         let count = points.len();
         let forward = (0..count.saturating_sub(1)).map(move |i| (points[i], points[i + 1]));
         let closing = (mover.motion == Motion::Loop && count > 1).then(|| (points[count - 1], points[0]));
-        let back = (mover.motion == Motion::BackAndForth)
+        let back = matches!(mover.motion, Motion::BackAndForth | Motion::Walk)
             .then(|| {
                 (0..count.saturating_sub(1))
                     .rev()

@@ -152,3 +152,55 @@ fn a_goal_can_be_moved_but_not_into_a_wall() {
     assert!(scenario.set_goal(99, Vec2::ZERO).unwrap_err().contains("no robot 99"));
     assert!(scenario.set_goal(0, Vec2::NAN).is_err());
 }
+
+#[test]
+fn a_walking_person_keeps_to_the_free_space_for_the_whole_run() {
+    let scenario = Scenario::load("maze").unwrap();
+    let person = &scenario.movers[0];
+    assert_eq!(person.motion, world::scenario::Motion::Walk);
+    assert_eq!(person.waypoints[0], Vec2::new(22.75, 22.75));
+    let route = &person.waypoints;
+    let length: f32 = route.windows(2).map(|pair| pair[0].distance(pair[1])).sum();
+    let run = person.speed * scenario.dt * scenario.max_steps as f32;
+    assert!(length >= run, "a route of {length} m for a run of {run} m");
+    let radius = person.shape.bounding_radius();
+    for pair in route.windows(2) {
+        for k in 0..=20 {
+            let point = pair[0].lerp(pair[1], k as f32 / 20.0);
+            let clear = scenario
+                .obstacles
+                .iter()
+                .map(|w| w.signed_distance(point))
+                .fold(f32::INFINITY, f32::min);
+            assert!(clear >= radius - 1e-3, "{point} is {clear} m from a wall");
+        }
+    }
+    // The same file, the same walk; another walk_seed, another walk.
+    assert_eq!(Scenario::load("maze").unwrap().movers[0].waypoints, *route);
+    let dir = Scratch::new("walk");
+    for (name, bytes) in world::scenario::BUILTIN_MAPS {
+        dir.write(name, bytes);
+    }
+    let text = world::scenario::builtin("maze").unwrap();
+    let other = text.replace("motion = \"walk\"", "motion = \"walk\"\nwalk_seed = 99");
+    let path = dir.write("maze.toml", other.as_bytes());
+    let other = Scenario::load(path.to_str().unwrap()).unwrap();
+    assert_ne!(other.movers[0].waypoints, *route);
+    // In a wall, a walker is refused; a walk_seed is only for a walker.
+    let walled = text.replace("waypoints = [[22.75, 22.75]]", "waypoints = [[0.2, 22.75]]");
+    let said = Scenario::load(dir.write("walled.toml", walled.as_bytes()).to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        said.contains("`movers[0].waypoints`: a walker of radius 0.3 m starts at (0.2, 22.75), in or against a wall"),
+        "{said}"
+    );
+    let seeded = text.replace("motion = \"walk\"", "motion = \"loop\"\nwalk_seed = 3");
+    let said = Scenario::load(dir.write("seeded.toml", seeded.as_bytes()).to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        said.contains("`movers[0].walk_seed`: only for motion = \"walk\""),
+        "{said}"
+    );
+}

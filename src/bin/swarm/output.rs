@@ -44,7 +44,7 @@ pub fn load(name: &str, vmax: Option<f32>) -> Result<Scenario, Box<dyn Error>> {
     let scenario = Scenario::load(name)?;
     agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range)
         .map_err(|error| format!("{name}: [fuzzy]: {error}"))?;
-    agent::planner::check_routes(&scenario).map_err(|error| format!("{name}: {error}"))?;
+    world::planning::check_routes(&scenario).map_err(|error| format!("{name}: {error}"))?;
     match vmax {
         Some(v) if !(v.is_finite() && v > 0.0) => Err(format!("--vmax must be a positive number, got {v}").into()),
         Some(v) => Ok(scenario.with_vmax(v)),

@@ -188,6 +188,11 @@ pub enum Motion {
     Loop,
     /// After the last waypoint, back the way it came.
     BackAndForth,
+    /// A walking person: from its first waypoint, between random free places, each by a
+    /// shortest path around the static obstacles (random waypoints, drawn from `walk_seed`
+    /// when the scenario is read). Resolved, the waypoints are that route, long enough for
+    /// the whole run, walked back at its end as `BackAndForth`.
+    Walk,
 }
 
 /// A moving obstacle: it does not avoid anyone.
@@ -360,7 +365,7 @@ pub enum Route {
     #[default]
     Straight,
     /// Along a shortest path around the static obstacles, planned by the robot itself on a
-    /// grid of them (the default with a map): see `agent::planner`.
+    /// grid of them (the default with a map): see `world::planning`.
     Planned,
 }
 
@@ -1096,8 +1101,9 @@ fn read_scenario(mut root: Table<'_>, maps: Maps<'_>) -> reader::Result<Scenario
         obstacles.extend(loaded.grid.rectangles().into_iter().map(Obstacle::Polygon));
     }
     let mut movers = Vec::new();
+    let mut walkers = Vec::new();
     for mut table in root.tables("movers")? {
-        movers.push(read_mover(&mut table)?);
+        movers.push(read_mover(&mut table, movers.len(), seed, &mut walkers)?);
         table.finish()?;
     }
 
@@ -1283,7 +1289,7 @@ fn read_scenario(mut root: Table<'_>, maps: Maps<'_>) -> reader::Result<Scenario
     }
     check_placement(&robots, &obstacles, &movers, map.as_ref())?;
 
-    Ok(Scenario {
+    let mut scenario = Scenario {
         name,
         description,
         dt,
@@ -1299,7 +1305,35 @@ fn read_scenario(mut root: Table<'_>, maps: Maps<'_>) -> reader::Result<Scenario
         avoidance,
         map,
         planner,
-    })
+    };
+    route_walkers(&mut scenario, &walkers)?;
+    Ok(scenario)
+}
+
+/// Plans each walker's route over the scenario's static obstacles, long enough for the run.
+fn route_walkers(scenario: &mut Scenario, walkers: &[Walker]) -> reader::Result<()> {
+    if walkers.is_empty() {
+        return Ok(());
+    }
+    let grid = crate::planning::PlanningGrid::of(scenario).map_err(|error| Complaint {
+        span: walkers[0].2.clone(),
+        key: walkers[0].3.clone(),
+        message: error.to_string(),
+    })?;
+    let run = scenario.dt * scenario.max_steps.min(u64::from(u32::MAX)) as f32;
+    for (index, seed, span, key) in walkers {
+        let mover = &scenario.movers[*index];
+        let length = mover.speed * run;
+        let route = grid
+            .walk(mover.waypoints[0], mover.shape.bounding_radius(), length, *seed)
+            .map_err(|message| Complaint {
+                span: span.clone(),
+                key: key.clone(),
+                message,
+            })?;
+        scenario.movers[*index].waypoints = route;
+    }
+    Ok(())
 }
 
 /// The longest delay of the medium (ticks): an hour at dt 0.1, and far from any integer's end.
@@ -1528,7 +1562,11 @@ fn read_obstacle(table: &mut Table<'_>) -> reader::Result<Obstacle> {
     }
 }
 
-fn read_mover(table: &mut Table<'_>) -> reader::Result<Mover> {
+/// A walker to route once the obstacles are known: the mover's index, its seed, and where it
+/// was written (for errors).
+type Walker = (usize, u64, Range<usize>, String);
+
+fn read_mover(table: &mut Table<'_>, index: usize, seed: u64, walkers: &mut Vec<Walker>) -> reader::Result<Mover> {
     let shape = if let Some(vertices) = read_polygon(table, "vertices")? {
         MoverShape::Polygon(vertices)
     } else if let Some(radius) = table.number("radius", Bound::Positive)? {
@@ -1550,9 +1588,21 @@ fn read_mover(table: &mut Table<'_>) -> reader::Result<Mover> {
     let motion = table
         .choice(
             "motion",
-            &[("loop", Motion::Loop), ("back-and-forth", Motion::BackAndForth)],
+            &[
+                ("loop", Motion::Loop),
+                ("back-and-forth", Motion::BackAndForth),
+                ("walk", Motion::Walk),
+            ],
         )?
         .unwrap_or(Motion::BackAndForth);
+    let walk_seed = table.integer("walk_seed")?;
+    if walk_seed.is_some() && motion != Motion::Walk {
+        return Err(table.complaint_about("walk_seed", "only for motion = \"walk\""));
+    }
+    if motion == Motion::Walk {
+        let seed = walk_seed.unwrap_or(seed);
+        walkers.push((index, seed, table.span(), table.key_path("waypoints")));
+    }
     Ok(Mover {
         shape,
         waypoints,

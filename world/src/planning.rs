@@ -1,7 +1,8 @@
-//! A robot's own global planner: a grid of the static obstacles, each free cell knowing how far
-//! the nearest wall is, and A* over the cells a robot's disc fits in, its path then pulled
-//! straight wherever the robot can see along it. Every robot plans for itself from the
-//! scenario it was given (the walls are known to all, as a map is); pure, no IO.
+//! Shortest paths among the static obstacles: a grid of them, each free cell knowing how far
+//! the nearest wall is, and A* over the cells a disc fits in, its path then pulled straight
+//! wherever the disc can see along it. Every robot plans for itself from the scenario it was
+//! given (the walls are known to all, as a map is: `agent::navigate`); a walking person's
+//! route is planned here when the scenario is read. Pure, no IO.
 //!
 //! The grid is conservative: a cell is a wall if any obstacle edge crosses it or its centre is
 //! inside an obstacle, and a free cell's clearance is the distance from its centre to the
@@ -9,11 +10,11 @@
 //! clearance holds; cells with less than `radius + clearance` cost more, so paths keep the
 //! planner's clearance from walls where there is room.
 
+use crate::map::MAX_CELLS;
+use crate::scenario::Scenario;
 use glam::Vec2;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-use world::map::MAX_CELLS;
-use world::scenario::Scenario;
 
 /// Cells of less than the wanted clearance cost this many times their length.
 const TIGHT_COST: f32 = 3.0;
@@ -191,7 +192,7 @@ impl PlanningGrid {
             for row in first.y as usize..(last.y as usize).min(self.rows) {
                 for column in first.x as usize..(last.x as usize).min(self.columns) {
                     let cell = row * self.columns + column;
-                    if world::geometry::polygon_contains(polygon, self.centre(cell)) {
+                    if crate::geometry::polygon_contains(polygon, self.centre(cell)) {
                         walls[cell] = true;
                     }
                 }
@@ -408,6 +409,56 @@ impl PlanningGrid {
     }
 }
 
+/// Legs at most in a walker's route.
+const MOST_LEGS: usize = 1000;
+
+/// Draws before a walker gives up finding its next place.
+const PLACE_ATTEMPTS: usize = 200;
+
+impl PlanningGrid {
+    /// A walker's route from `start`: shortest paths (for a disc of `radius`) to one random
+    /// free place after another, drawn from `seed`, until it is `length` m long (or has
+    /// [`MOST_LEGS`] legs). An error says why there is none.
+    pub fn walk(&self, start: Vec2, radius: f32, length: f32, seed: u64) -> Result<Vec<Vec2>, String> {
+        use rand::{Rng, SeedableRng};
+        if self.clearance_at(start) < radius {
+            return Err(format!(
+                "a walker of radius {radius} m starts at ({}, {}), in or against a wall",
+                start.x, start.y
+            ));
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let size = Vec2::new(self.columns as f32, self.rows as f32) * self.resolution;
+        let mut route = vec![start];
+        let mut walked = 0.0;
+        for _ in 0..MOST_LEGS {
+            if walked >= length {
+                break;
+            }
+            let from = *route.last().unwrap_or(&start);
+            let leg = (0..PLACE_ATTEMPTS).find_map(|_| {
+                let place = self.origin + Vec2::new(rng.random::<f32>(), rng.random::<f32>()) * size;
+                if self.clearance_at(place) < radius + self.resolution || place.distance(from) < 4.0 * radius {
+                    return None;
+                }
+                self.plan(0, from, place, radius, 0.5 * radius, &[]).ok()
+            });
+            let Some(leg) = leg else {
+                if route.len() == 1 {
+                    return Err(format!(
+                        "a walker of radius {radius} m at ({}, {}) has nowhere to go",
+                        start.x, start.y
+                    ));
+                }
+                break;
+            };
+            walked += leg.windows(2).map(|pair| pair[0].distance(pair[1])).sum::<f32>();
+            route.extend_from_slice(&leg[1..]);
+        }
+        Ok(route)
+    }
+}
+
 /// For every cell, the distance (in cells) from its centre to the nearest wall cell's centre:
 /// the exact Euclidean distance transform of Felzenszwalb and Huttenlocher, a column pass then
 /// a row pass of lower envelopes of parabolas. Infinite without walls.
@@ -484,7 +535,7 @@ fn envelope(f: &[f32], out: &mut [f32], hull: &mut [usize], bounds: &mut [f32]) 
 /// Checks that every robot of `scenario` that plans has a path to its goal: run before any
 /// process starts, so that a goal behind a wall is an error, not a robot stuck for the run.
 pub fn check_routes(scenario: &Scenario) -> Result<(), PlanError> {
-    if scenario.planner.route != world::scenario::Route::Planned {
+    if scenario.planner.route != crate::scenario::Route::Planned {
         return Ok(());
     }
     let grid = PlanningGrid::of(scenario)?;
@@ -593,7 +644,7 @@ mod tests {
             for k in 0..=100 {
                 let point = pair[0].lerp(pair[1], k as f32 / 100.0);
                 for polygon in scenario.obstacle_polygons() {
-                    let distance = world::geometry::polygon_signed_distance(&polygon, point);
+                    let distance = crate::geometry::polygon_signed_distance(&polygon, point);
                     assert!(distance >= 1.0 - 1e-3, "{point} is {distance} m from a wall");
                 }
             }
