@@ -161,6 +161,8 @@ impl Brain {
                 &scenario.fuzzy,
                 scenario.sensing.range,
             )?)
+        } else if let Some(baseline) = agent::policy::baseline(setup.algorithm) {
+            Policy::Baseline(baseline)
         } else {
             Policy::Orca
         };

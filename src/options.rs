@@ -233,6 +233,14 @@ pub enum AlgorithmArg {
     /// run` (as orca-fl), those of --tuned DIR in `swarm table` and `swarm sweep` (in the
     /// preset they were tuned in).
     OrcaFlTuned,
+    /// The velocity obstacle (Fiorini and Shiller): each robot avoids alone.
+    Vo,
+    /// The reciprocal velocity obstacle (van den Berg et al.): each takes half.
+    Rvo,
+    /// The hybrid reciprocal velocity obstacle (Snape et al.).
+    Hrvo,
+    /// The dynamic window approach (Fox et al.), holonomic.
+    Dwa,
 }
 
 impl From<AlgorithmArg> for Algorithm {
@@ -244,6 +252,10 @@ impl From<AlgorithmArg> for Algorithm {
             AlgorithmArg::OrcaFlRobust => Algorithm::OrcaFlRobust,
             // Which controllers is for the command line to say (--flc1, --flc2, --tuned).
             AlgorithmArg::OrcaFlTuned => Algorithm::OrcaFl,
+            AlgorithmArg::Vo => Algorithm::Vo,
+            AlgorithmArg::Rvo => Algorithm::Rvo,
+            AlgorithmArg::Hrvo => Algorithm::Hrvo,
+            AlgorithmArg::Dwa => Algorithm::Dwa,
         }
     }
 }

@@ -56,6 +56,7 @@ pub struct Decider {
     neighbors: Vec<Neighbor>,
     mover_sigmas: Vec<f32>,
     workspace: Workspace,
+    baseline: crate::baselines::BaselineScratch,
 }
 
 /// What [`Decider::decide`] chose, and from what.
@@ -195,14 +196,33 @@ impl Decider {
         );
         self.edges.clear();
         self.edges.extend(self.obstacle_neighbors.iter().map(|&(_, edge)| edge));
-        let decision = orca::compute_new_velocity(
-            &deciding,
-            obstacles,
-            &self.edges,
-            &self.neighbors,
-            dt,
-            &mut self.workspace,
-        );
+        let decision = match policy {
+            Policy::Baseline(kind) => {
+                let choice = crate::baselines::choose(
+                    *kind,
+                    &deciding,
+                    obstacles,
+                    &self.edges,
+                    &self.neighbors,
+                    params.max_accel,
+                    dt,
+                    &mut self.baseline,
+                );
+                Decision {
+                    velocity: choice.velocity,
+                    used_fallback: choice.no_free_candidate,
+                    degenerate_lines: 0,
+                }
+            }
+            Policy::Orca | Policy::OrcaFl(_) => orca::compute_new_velocity(
+                &deciding,
+                obstacles,
+                &self.edges,
+                &self.neighbors,
+                dt,
+                &mut self.workspace,
+            ),
+        };
         Choice { robot, decision }
     }
 }

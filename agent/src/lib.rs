@@ -2,6 +2,7 @@
 //! goal ([`goal`]), and an in-process runner ([`runner`]) that steps a whole scenario with the
 //! same cores the robot processes use.
 
+pub mod baselines;
 pub mod bench;
 pub mod controllers;
 pub mod decide;

@@ -474,4 +474,19 @@ pub enum Policy {
     Orca,
     /// ORCA-FL.
     OrcaFl(OrcaFl),
+    /// A method ORCA is compared with (VO, RVO, HRVO, DWA).
+    Baseline(crate::baselines::Baseline),
+}
+
+/// The baseline `algorithm` names, if it names one.
+pub fn baseline(algorithm: world::scenario::Algorithm) -> Option<crate::baselines::Baseline> {
+    use crate::baselines::Baseline;
+    use world::scenario::Algorithm;
+    match algorithm {
+        Algorithm::Vo => Some(Baseline::Vo),
+        Algorithm::Rvo => Some(Baseline::Rvo),
+        Algorithm::Hrvo => Some(Baseline::Hrvo),
+        Algorithm::Dwa => Some(Baseline::Dwa),
+        Algorithm::Orca | Algorithm::OrcaFl | Algorithm::OrcaRobust | Algorithm::OrcaFlRobust => None,
+    }
 }

@@ -46,7 +46,11 @@ impl SimulateArgs {
 }
 
 fn policy(algorithm: AlgorithmArg, scenario: &Scenario) -> Result<agent::policy::Policy, Box<dyn Error>> {
-    if !proto::message::Algorithm::from(algorithm).uses_fuzzy() {
+    let algorithm = proto::message::Algorithm::from(algorithm);
+    if let Some(baseline) = agent::policy::baseline(algorithm) {
+        return Ok(agent::policy::Policy::Baseline(baseline));
+    }
+    if !algorithm.uses_fuzzy() {
         return Ok(agent::policy::Policy::Orca);
     }
     Ok(agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map(agent::policy::Policy::OrcaFl)?)

@@ -610,15 +610,28 @@ pub enum Algorithm {
     /// ORCA-FL that keeps reciprocity, over robust ORCA: `[avoidance]` all on and
     /// [`Fuzzy::robust`].
     OrcaFlRobust,
+    /// The velocity obstacle (a baseline: see `agent::baselines`), with the scenario's
+    /// `[avoidance]` margins.
+    Vo,
+    /// The reciprocal velocity obstacle (a baseline).
+    Rvo,
+    /// The hybrid reciprocal velocity obstacle (a baseline).
+    Hrvo,
+    /// The dynamic window approach (a baseline).
+    Dwa,
 }
 
 impl Algorithm {
     /// Every algorithm, in the order tables list them.
-    pub const ALL: [Algorithm; 4] = [
+    pub const ALL: [Algorithm; 8] = [
         Algorithm::Orca,
         Algorithm::OrcaFl,
         Algorithm::OrcaRobust,
         Algorithm::OrcaFlRobust,
+        Algorithm::Vo,
+        Algorithm::Rvo,
+        Algorithm::Hrvo,
+        Algorithm::Dwa,
     ];
 
     /// The name used on the command line and in reports.
@@ -628,6 +641,10 @@ impl Algorithm {
             Algorithm::OrcaFl => "orca-fl",
             Algorithm::OrcaRobust => "orca-robust",
             Algorithm::OrcaFlRobust => "orca-fl-robust",
+            Algorithm::Vo => "vo",
+            Algorithm::Rvo => "rvo",
+            Algorithm::Hrvo => "hrvo",
+            Algorithm::Dwa => "dwa",
         }
     }
 
