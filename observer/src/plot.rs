@@ -73,6 +73,8 @@ pub fn register_font() -> Result<(), FontError> {
 pub struct Paths {
     robots: Vec<Vec<Vec2>>,
     movers: Vec<Vec<Vec2>>,
+    /// Where collisions happened, and their causes' names.
+    collisions: Vec<(Vec2, &'static str)>,
 }
 
 impl Paths {
@@ -81,6 +83,22 @@ impl Paths {
         Paths {
             robots: vec![Vec::new(); scenario.robots.len()],
             movers: vec![Vec::new(); scenario.movers.len()],
+            collisions: Vec::new(),
+        }
+    }
+
+    /// Marks a collision of `robot` at `tick` (where its path was then, the paths being
+    /// recorded from tick 0), drawn with `cause` beside it.
+    pub fn mark_collision(&mut self, robot: usize, tick: u64, cause: &'static str) {
+        let Some(path) = self.robots.get(robot) else {
+            return;
+        };
+        let at = usize::try_from(tick)
+            .ok()
+            .and_then(|tick| path.get(tick))
+            .or(path.last());
+        if let Some(&at) = at {
+            self.collisions.push((at, cause));
         }
     }
 
@@ -406,6 +424,21 @@ fn draw_on<DB: DrawingBackend>(
                 )))
                 .map_err(failed)?;
         }
+    }
+    // Collisions last, on top: a red ring where each happened, its cause beside it.
+    let red = RGBColor(200, 20, 20);
+    for &(at, cause) in &paths.collisions {
+        let at = (f64::from(at.x), f64::from(at.y));
+        chart
+            .draw_series([Circle::new(at, 6, red.stroke_width(2))])
+            .map_err(failed)?;
+        chart
+            .draw_series([Text::new(
+                cause.to_string(),
+                at,
+                ("sans-serif", 11).into_font().color(&red),
+            )])
+            .map_err(failed)?;
     }
     root.present().map_err(failed)
 }

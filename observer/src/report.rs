@@ -146,6 +146,9 @@ pub struct Report {
     pub all_arrived_step: Option<u64>,
     /// Its simulated time (s).
     pub all_arrived_time_s: Option<f32>,
+    /// CrowdNav's time to goal: the mean over the robots that arrived of when each first did
+    /// (s); `null` when none did.
+    pub mean_time_to_goal_s: Option<f64>,
     /// Robots lost.
     pub lost: usize,
     /// Robots oscillating at their goals.
@@ -244,6 +247,14 @@ impl Report {
             success_rate: share(succeeded),
             all_arrived_step: tally.all_arrived_tick(),
             all_arrived_time_s: tally.all_arrived_tick().map(|t| tick_time(t, tally.dt())),
+            mean_time_to_goal_s: {
+                let times: Vec<f64> = arrivals
+                    .iter()
+                    .flatten()
+                    .map(|&tick| f64::from(tick_time(tick, tally.dt())))
+                    .collect();
+                (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64)
+            },
             lost: run.lost,
             oscillating: tally.oscillating_count(),
             deadlocks: tally.deadlocks().len(),

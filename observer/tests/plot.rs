@@ -91,3 +91,28 @@ fn paths_from_a_trace_are_the_paths_recorded() {
     assert_eq!(from_trace.robots(), paths.robots());
     assert_eq!(from_trace.movers()[0].len(), ticks.len());
 }
+
+#[test]
+fn collisions_are_marked_with_their_cause_and_the_map_drawn() {
+    register_font().expect("a font for the plots");
+    let scenario = Scenario::load("maze").unwrap();
+    let (mut paths, _) = straight_run(&scenario);
+    let plain = scratch("maze-plain.svg");
+    draw(&scenario, &paths, &plain, &PlotOptions::default()).unwrap();
+    paths.mark_collision(2, 10, "infeasible");
+    paths.mark_collision(99, 10, "never drawn: no such robot");
+    let marked = scratch("maze-marked.svg");
+    draw(&scenario, &paths, &marked, &PlotOptions::default()).unwrap();
+    let (plain, marked) = (
+        std::fs::read_to_string(&plain).unwrap(),
+        std::fs::read_to_string(&marked).unwrap(),
+    );
+    assert!(marked.contains(">infeasible<") && !plain.contains("infeasible"));
+    assert!(!marked.contains("never drawn"));
+    // The map's walls: a filled polygon each.
+    let walls = scenario.obstacles.len();
+    assert!(
+        plain.matches("<polygon").count() >= walls,
+        "fewer polygons than the {walls} walls"
+    );
+}

@@ -349,6 +349,21 @@ pub struct RunResult {
     /// Deadlocks (stretches of a robot stuck away from its goal).
     #[serde(default)]
     pub deadlocks: usize,
+    /// Share of the robots at their goals at the end, never lost.
+    #[serde(default)]
+    pub success_rate: f64,
+    /// Mean time to goal of the robots that arrived (s).
+    #[serde(default)]
+    pub mean_time_to_goal_s: Option<f64>,
+    /// Mean distance travelled per robot (m).
+    #[serde(default)]
+    pub mean_path_length: f64,
+    /// Smallest surface distance of two robots (m).
+    #[serde(default)]
+    pub min_separation: Option<f64>,
+    /// Robot-seconds within the comfort distance of a mover.
+    #[serde(default)]
+    pub discomfort_s: f64,
     /// Highest robot speed (m/s).
     pub max_speed_seen: f32,
     /// Highest acceleration (m/s²).
@@ -585,6 +600,16 @@ pub struct Outcome {
     pub oscillating: Summary,
     /// Deadlocks per run.
     pub deadlocks: Summary,
+    /// Success rate per run (CrowdNav's metrics, these five).
+    pub success_rate: Summary,
+    /// Mean time to goal per run, over the runs where some robot arrived (s).
+    pub time_to_goal_s: Option<Summary>,
+    /// Mean path length per run (m).
+    pub path_length: Summary,
+    /// The smallest robot-robot gap per run (m), over the runs with two robots or more.
+    pub min_separation: Option<Summary>,
+    /// Discomfort per run (robot-s).
+    pub discomfort_s: Summary,
     /// Robots lost, per run.
     pub lost: Summary,
     /// Highest robot speed in any run (m/s).
@@ -595,6 +620,12 @@ pub struct Outcome {
     pub per_seed: Vec<RunResult>,
     /// Collision events by cause, summed over the runs.
     pub collision_causes: observer::causes::CauseCounts,
+}
+
+/// The summary of what `pick` gives, over the results that have it.
+fn some_of(results: &[RunResult], pick: &dyn Fn(&RunResult) -> Option<f64>) -> Option<Summary> {
+    let values: Vec<f64> = results.iter().filter_map(pick).collect();
+    (!values.is_empty()).then(|| Summary::of(&values))
 }
 
 impl Outcome {
@@ -630,6 +661,11 @@ impl Outcome {
             arrived: values(&|result| result.arrived as f64),
             oscillating: values(&|result| result.oscillating as f64),
             deadlocks: values(&|result| result.deadlocks as f64),
+            success_rate: values(&|result| result.success_rate),
+            time_to_goal_s: some_of(&results, &|result| result.mean_time_to_goal_s),
+            path_length: values(&|result| result.mean_path_length),
+            min_separation: some_of(&results, &|result| result.min_separation),
+            discomfort_s: values(&|result| result.discomfort_s),
             lost: values(&|result| result.lost as f64),
             max_speed_seen: results.iter().map(|result| result.max_speed_seen).fold(0.0, f32::max),
             max_accel_seen: results.iter().map(|result| result.max_accel_seen).fold(0.0, f32::max),
@@ -847,6 +883,11 @@ mod tests {
             all_arrived_step: arrived,
             oscillating: 0,
             deadlocks: 0,
+            success_rate: 1.0,
+            mean_time_to_goal_s: None,
+            mean_path_length: 0.0,
+            min_separation: None,
+            discomfort_s: 0.0,
             max_speed_seen: 10.0,
             max_accel_seen: 20.0,
             lost: 0,

@@ -198,6 +198,32 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
         out,
         "\n{seeds} seed(s) per point; collisions: mean ± half the 95% interval over seeds; causes: the observer's class of each collision event, summed over the runs."
     );
+    let _ = writeln!(
+        out,
+        "\n| scenario | vmax | algorithm | success rate | time to goal (s) | path length (m) | min separation (m) | discomfort (robot-s) |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    let or_dash =
+        |summary: Option<crate::experiments::Summary>| summary.map_or_else(|| "-".to_string(), |s| s.display(2));
+    for point in points {
+        let outcome = &point.outcome;
+        let _ = writeln!(
+            out,
+            "| {scenario} | {} | {} | {} | {} | {} | {} | {} |",
+            point.vmax,
+            point.algorithm,
+            outcome.success_rate.display(2),
+            or_dash(outcome.time_to_goal_s),
+            outcome.path_length.display(1),
+            or_dash(outcome.min_separation),
+            outcome.discomfort_s.display(1),
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nCrowdNav's metrics, mean ± half the 95% interval over seeds: success rate, the share of robots at their goals at the end; time to goal, of the robots that arrived; path length per robot; min separation, the smallest surface gap of two robots in a run; discomfort, robot-seconds within {} m of a mover (the walking person).",
+        observer::metrics::COMFORT_DISTANCE
+    );
     let paired = paired_markdown(points.iter().filter_map(|point| point.paired.as_ref()));
     if !paired.is_empty() {
         let _ = write!(out, "\n{paired}");
@@ -349,6 +375,11 @@ mod tests {
             all_arrived_step: None,
             oscillating: 0,
             deadlocks: 0,
+            success_rate: 1.0,
+            mean_time_to_goal_s: None,
+            mean_path_length: 0.0,
+            min_separation: None,
+            discomfort_s: 0.0,
             max_speed_seen: 1.0,
             max_accel_seen: 1.0,
             lost: 0,

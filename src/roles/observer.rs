@@ -199,7 +199,12 @@ fn write_outputs(outputs: &OutputArgs, setup: &Setup, paths: &Paths, report: &Re
     }
     if let Some(path) = &outputs.plot {
         observer::plot::register_font()?;
-        observer::plot::draw(&setup.scenario, paths, path, &PlotOptions::default())?;
+        let mut paths = paths.clone();
+        for listed in &report.collision_events {
+            let cause = listed.diagnosis.map_or("collision", |diagnosis| diagnosis.cause.name());
+            paths.mark_collision(listed.event.robot, listed.event.tick, cause);
+        }
+        observer::plot::draw(&setup.scenario, &paths, path, &PlotOptions::default())?;
     }
     Ok(())
 }
