@@ -91,6 +91,17 @@ pub struct ListedEvent {
     pub diagnosis: Option<Diagnosis>,
 }
 
+/// A deadlock as the report lists it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ListedDeadlock {
+    /// The robot.
+    pub robot: usize,
+    /// When it became slow (s).
+    pub from_s: f32,
+    /// The last time it still was (s).
+    pub to_s: f32,
+}
+
 /// One robot's outcome.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct RobotOutcome {
@@ -160,6 +171,8 @@ pub struct Report {
     pub deadlock_time_s: f64,
     /// The longest (s).
     pub longest_deadlock_s: Option<f64>,
+    /// The first deadlocks (at most [`MAX_REPORTED_EVENTS`]): which robot, from when to when.
+    pub deadlock_events: Vec<ListedDeadlock>,
     /// Robot-seconds closer than [`crate::metrics::COMFORT_DISTANCE`] to a mover (a person),
     /// surface to surface: CrowdNav's discomfort.
     pub discomfort_s: f64,
@@ -260,6 +273,16 @@ impl Report {
             deadlocks: tally.deadlocks().len(),
             deadlock_time_s: tally.deadlocks().iter().map(lasted).sum(),
             longest_deadlock_s: tally.deadlocks().iter().map(lasted).reduce(f64::max),
+            deadlock_events: tally
+                .deadlocks()
+                .iter()
+                .take(MAX_REPORTED_EVENTS)
+                .map(|deadlock| ListedDeadlock {
+                    robot: deadlock.robot,
+                    from_s: tick_time(deadlock.from_tick, tally.dt()),
+                    to_s: tick_time(deadlock.to_tick, tally.dt()),
+                })
+                .collect(),
             discomfort_s: tally.discomfort_s(),
             min_mover_separation: tally.closest_mover(),
             min_separation: tally.min_separation().map(|s| s.gap),
