@@ -11,6 +11,7 @@ pub mod estimator;
 pub mod fuzzy;
 pub mod goal;
 pub mod learning;
+pub mod localize;
 pub mod navigate;
 pub mod orca;
 pub mod policy;

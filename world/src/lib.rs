@@ -5,6 +5,7 @@
 
 pub mod claims;
 pub mod geometry;
+pub mod lidar;
 pub mod map;
 pub mod physics;
 pub mod planning;

@@ -1,0 +1,372 @@
+//! A robot's own position from what a robot has: its odometry, and a LIDAR scan matched
+//! against the map it knows (a Kalman filter: odometry predicts, the scan corrects); and what
+//! of the scan is neither the map nor a robot it hears from: obstacles of unknown intent, such
+//! as a walking person, tracked from scan to scan. Pure.
+//!
+//! The scan is matched by point-to-line ICP: each return's end point is paired with the
+//! nearest wall within a gate, and the position moved to put the end points on their walls in
+//! the least-squares sense, a few times over. The fit's information matrix, the sum of the
+//! walls' normals' outer products, says how well each direction is held: in a long corridor
+//! the scan fixes the position across it and hardly along it, and the filter then trusts
+//! odometry along it.
+
+use glam::{Mat2, Vec2};
+use world::lidar::{Lidar, OdometryNoise, beam_direction};
+
+use crate::decide::PerceivedMover;
+
+/// ICP passes per scan.
+const PASSES: usize = 4;
+
+/// An end point farther than this from every wall (m), or than three standard deviations of
+/// the position, is not the map's.
+const LEAST_GATE: f32 = 0.3;
+
+/// Fewer matched returns than this make no correction.
+const LEAST_MATCHES: usize = 8;
+
+/// Returns of one blob are at most this far apart (m).
+const BLOB_JOIN: f32 = 0.6;
+
+/// A blob this near (m, beyond its radius) to a robot heard from is that robot.
+const ROBOT_MATCH: f32 = 0.5;
+
+/// A blob is a track's if within this of where the track was going (m).
+const TRACK_GATE: f32 = 1.0;
+
+/// A track unseen for this many scans is dropped.
+const FORGET_AFTER: u32 = 5;
+
+/// What a robot believes of its own position.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Localizer {
+    position: Vec2,
+    covariance: Mat2,
+    /// Walls near the robot at the last correction (indices into the map's segments).
+    near: Vec<usize>,
+}
+
+/// What a correction did with a scan.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Correction {
+    /// Returns matched to a wall.
+    pub matched: usize,
+    /// The end points of the returns no wall explains, with their beams.
+    pub unexplained: Vec<(usize, Vec2)>,
+}
+
+impl Localizer {
+    /// A robot that knows where it starts, to within `sigma` (m).
+    pub fn new(start: Vec2, sigma: f32) -> Localizer {
+        Localizer {
+            position: start,
+            covariance: Mat2::from_diagonal(Vec2::splat(sigma * sigma)),
+            near: Vec::new(),
+        }
+    }
+
+    /// Where it believes it is.
+    pub fn position(&self) -> Vec2 {
+        self.position
+    }
+
+    /// The standard deviation of that belief along its least certain direction (m).
+    pub fn sigma(&self) -> f32 {
+        let c = self.covariance;
+        let (a, b, d) = (c.x_axis.x, c.y_axis.x, c.y_axis.y);
+        let mean = 0.5 * (a + d);
+        let spread = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+        (mean + spread).max(0.0).sqrt()
+    }
+
+    /// Odometry says the robot moved `displacement` in a step of `dt`.
+    pub fn predict(&mut self, displacement: Vec2, dt: f32, noise: &OdometryNoise) {
+        self.position += displacement;
+        let moved = displacement.length();
+        let sigma = (noise.scale_sigma + noise.step_sigma) * moved + noise.bias_walk * dt;
+        self.covariance += Mat2::from_diagonal(Vec2::splat(sigma * sigma + 1e-8));
+    }
+
+    /// Corrects the belief with `scan` (one range per beam of `lidar`, infinite for none)
+    /// against the map's `walls`.
+    pub fn correct(&mut self, scan: &[f32], lidar: &Lidar, walls: &[(Vec2, Vec2)]) -> Correction {
+        let beams = scan.len();
+        let reach = lidar.range + 3.0 * self.sigma() + LEAST_GATE;
+        self.near.clear();
+        self.near.extend(
+            walls
+                .iter()
+                .enumerate()
+                .filter(|(_, (a, b))| world::geometry::segment_distance_squared(*a, *b, self.position) <= reach * reach)
+                .map(|(index, _)| index),
+        );
+        let gate = LEAST_GATE.max(3.0 * self.sigma());
+        let nearest = |point: Vec2| -> Option<(f32, Vec2)> {
+            self.near
+                .iter()
+                .map(|&index| {
+                    let (a, b) = walls[index];
+                    let along = b - a;
+                    let t = ((point - a).dot(along) / along.length_squared().max(1e-12)).clamp(0.0, 1.0);
+                    let closest = a + along * t;
+                    (point.distance(closest), closest)
+                })
+                .min_by(|x, y| x.0.total_cmp(&y.0))
+        };
+        let mut fitted = self.position;
+        let mut information = Mat2::ZERO;
+        let mut matched = 0;
+        for _ in 0..PASSES {
+            information = Mat2::ZERO;
+            let mut pull = Vec2::ZERO;
+            matched = 0;
+            for (k, &range) in scan.iter().enumerate() {
+                if !range.is_finite() {
+                    continue;
+                }
+                let end = fitted + beam_direction(k, beams) * range;
+                let Some((distance, closest)) = nearest(end) else {
+                    continue;
+                };
+                if distance > gate || distance <= 0.0 {
+                    continue;
+                }
+                let normal = (end - closest) / distance;
+                information += outer(normal);
+                pull += normal * distance;
+                matched += 1;
+            }
+            if matched < LEAST_MATCHES {
+                break;
+            }
+            let regularised = information + Mat2::from_diagonal(Vec2::splat(1e-3 * matched as f32));
+            fitted -= regularised.inverse() * pull;
+        }
+        if matched >= LEAST_MATCHES {
+            // The fit's covariance: the range noise (and a cell of map) through the geometry.
+            let sigma = lidar.range_sigma + 0.02;
+            let regularised = information + Mat2::from_diagonal(Vec2::splat(1e-3 * matched as f32));
+            let measurement = regularised.inverse() * (sigma * sigma);
+            let gain = self.covariance * (self.covariance + measurement).inverse();
+            if gain.is_finite() {
+                self.position += gain * (fitted - self.position);
+                self.covariance = (Mat2::IDENTITY - gain) * self.covariance;
+            }
+        }
+        let mut unexplained = Vec::new();
+        for (k, &range) in scan.iter().enumerate() {
+            if !range.is_finite() {
+                continue;
+            }
+            let end = self.position + beam_direction(k, beams) * range;
+            if nearest(end).is_none_or(|(distance, _)| distance > gate) {
+                unexplained.push((k, end));
+            }
+        }
+        Correction { matched, unexplained }
+    }
+}
+
+fn outer(v: Vec2) -> Mat2 {
+    Mat2::from_cols(v * v.x, v * v.y)
+}
+
+/// A run of neighbouring returns, seen as a disc.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Blob {
+    /// Its estimated centre (m).
+    pub centre: Vec2,
+    /// Its estimated radius (m).
+    pub radius: f32,
+}
+
+/// The unexplained end points of a scan from `origin` as blobs: runs of neighbouring beams
+/// whose end points are near each other (a scan wraps around), each a disc behind its visible
+/// arc.
+pub fn blobs(unexplained: &[(usize, Vec2)], beams: usize, origin: Vec2) -> Vec<Blob> {
+    let mut groups: Vec<Vec<Vec2>> = Vec::new();
+    let mut last: Option<(usize, Vec2)> = None;
+    for &(k, point) in unexplained {
+        let joins = last.is_some_and(|(j, previous)| k == j + 1 && previous.distance(point) <= BLOB_JOIN);
+        match groups.last_mut() {
+            Some(group) if joins => group.push(point),
+            _ => groups.push(vec![point]),
+        }
+        last = Some((k, point));
+    }
+    // The last beam's run may continue at beam 0.
+    if groups.len() > 1
+        && let (Some(&(first, a)), Some(&(end, b))) = (unexplained.first(), unexplained.last())
+        && first == 0
+        && end + 1 == beams
+        && a.distance(b) <= BLOB_JOIN
+    {
+        let tail = groups.pop().unwrap_or_default();
+        groups[0].extend(tail);
+    }
+    groups
+        .into_iter()
+        .map(|points| {
+            let mean = points.iter().copied().sum::<Vec2>() / points.len() as f32;
+            let extent = points
+                .iter()
+                .flat_map(|a| points.iter().map(move |b| a.distance(*b)))
+                .fold(0.0, f32::max);
+            let radius = (0.5 * extent).max(0.15);
+            let away = (mean - origin).normalize_or_zero();
+            Blob {
+                centre: mean + away * (0.5 * radius),
+                radius,
+            }
+        })
+        .collect()
+}
+
+/// One obstacle of unknown intent, followed from scan to scan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Track {
+    position: Vec2,
+    velocity: Vec2,
+    radius: f32,
+    missed: u32,
+}
+
+/// The obstacles of unknown intent a robot follows.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BlobTracker {
+    tracks: Vec<Track>,
+}
+
+impl BlobTracker {
+    /// Takes a scan's `blobs`, less those within [`ROBOT_MATCH`] of a robot heard from
+    /// (`robots`: position, radius), a step of `dt` after the last.
+    pub fn update(&mut self, blobs: &[Blob], robots: &[(Vec2, f32)], dt: f32) {
+        let unknown: Vec<Blob> = blobs
+            .iter()
+            .copied()
+            .filter(|blob| {
+                robots
+                    .iter()
+                    .all(|&(position, radius)| blob.centre.distance(position) > radius + blob.radius + ROBOT_MATCH)
+            })
+            .collect();
+        let mut taken = vec![false; unknown.len()];
+        for track in &mut self.tracks {
+            let expected = track.position + track.velocity * dt;
+            let best = unknown
+                .iter()
+                .enumerate()
+                .filter(|(index, blob)| !taken[*index] && blob.centre.distance(expected) <= TRACK_GATE)
+                .min_by(|(_, a), (_, b)| a.centre.distance(expected).total_cmp(&b.centre.distance(expected)));
+            match best {
+                Some((index, blob)) => {
+                    taken[index] = true;
+                    let residual = blob.centre - expected;
+                    track.position = expected + 0.5 * residual;
+                    track.velocity += 0.3 * residual / dt.max(1e-6);
+                    track.radius = 0.8 * track.radius + 0.2 * blob.radius;
+                    track.missed = 0;
+                }
+                None => {
+                    track.position = expected;
+                    track.missed += 1;
+                }
+            }
+        }
+        self.tracks.retain(|track| track.missed <= FORGET_AFTER);
+        for (blob, taken) in unknown.iter().zip(taken) {
+            if !taken {
+                self.tracks.push(Track {
+                    position: blob.centre,
+                    velocity: Vec2::ZERO,
+                    radius: blob.radius,
+                    missed: 0,
+                });
+            }
+        }
+    }
+
+    /// The tracks as moving obstacles to avoid, each of position sigma `sigma`.
+    pub fn movers(&self, sigma: f32) -> impl Iterator<Item = PerceivedMover> + '_ {
+        self.tracks.iter().map(move |track| PerceivedMover {
+            position: track.position,
+            velocity: track.velocity,
+            radius: track.radius,
+            position_sigma: sigma,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use world::lidar::{Odometry, scan, segments_of};
+
+    /// A 20 x 10 m room.
+    fn room() -> Vec<(Vec2, Vec2)> {
+        segments_of(&[vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(20.0, 0.0),
+            Vec2::new(20.0, 10.0),
+            Vec2::new(0.0, 10.0),
+        ]])
+    }
+
+    #[test]
+    fn the_scan_holds_what_odometry_lets_drift() {
+        // Odometry ten times worse than the default's bias, so that it drifts within the run.
+        let (walls, lidar, noise) = (room(), Lidar::default(), OdometryNoise {
+            scale_sigma: 0.05,
+            bias_walk: 0.02,
+            ..OdometryNoise::default()
+        });
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let mut odometry = Odometry::new(&noise, &mut rng);
+        let start = Vec2::new(2.0, 5.0);
+        let (mut truth, mut dead_reckoned) = (start, start);
+        let mut localizer = Localizer::new(start, 0.05);
+        let mut worst: f32 = 0.0;
+        for step in 0..400 {
+            // Back and forth along the room at 1.5 m/s.
+            let velocity = if (step / 100) % 2 == 0 { 1.5 } else { -1.5 };
+            let displacement = Vec2::new(velocity * 0.1, 0.02 * ((step as f32) * 0.1).sin());
+            truth += displacement;
+            let measured = odometry.measure(displacement, 0.1, &noise, &mut rng);
+            dead_reckoned += measured;
+            localizer.predict(measured, 0.1, &noise);
+            let ranges = scan(truth, &lidar, &walls, &[], &mut rng);
+            localizer.correct(&ranges, &lidar, &walls);
+            worst = worst.max(localizer.position().distance(truth));
+        }
+        let drift = dead_reckoned.distance(truth);
+        assert!(drift > 0.3, "odometry alone drifted only {drift} m");
+        assert!(worst < 0.1, "the fused estimate was {worst} m off at worst (odometry: {drift} m)");
+    }
+
+    #[test]
+    fn a_person_in_the_scan_is_a_blob_and_a_robot_heard_from_is_not() {
+        let (walls, lidar) = (room(), Lidar {
+            dropout: 0.0,
+            ..Lidar::default()
+        });
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let me = Vec2::new(5.0, 5.0);
+        let person = (Vec2::new(9.0, 5.0), 0.3);
+        let robot = (Vec2::new(5.0, 8.0), 0.5);
+        let mut tracker = BlobTracker::default();
+        let mut walked = person.0;
+        for _ in 0..20 {
+            walked += Vec2::new(0.0, 0.12);
+            let ranges = scan(me, &lidar, &walls, &[(walked, person.1), robot], &mut rng);
+            let mut localizer = Localizer::new(me, 0.01);
+            let correction = localizer.correct(&ranges, &lidar, &walls);
+            let found = blobs(&correction.unexplained, ranges.len(), localizer.position());
+            tracker.update(&found, &[robot], 0.1);
+        }
+        let movers: Vec<PerceivedMover> = tracker.movers(0.1).collect();
+        assert_eq!(movers.len(), 1, "{movers:?}");
+        assert!(movers[0].position.distance(walked) < 0.4, "{movers:?} for a person at {walked}");
+        assert!((movers[0].velocity - Vec2::new(0.0, 1.2)).length() < 0.5, "{movers:?}");
+    }
+}
