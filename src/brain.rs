@@ -115,7 +115,6 @@ pub struct Brain {
     learning: Option<Learning>,
     /// Its way to its goal (a planned path, or straight), and its stuck timers.
     navigator: Navigator,
-    nearby: Vec<(Vec2, Vec2, f32)>,
 }
 
 /// A robot learning as it decides ([`agent::learning`]).
@@ -206,7 +205,6 @@ impl Brain {
                 &scenario.planner,
                 agent::navigate::shared_grid(scenario),
             ),
-            nearby: Vec::new(),
             setup,
         })
     }
@@ -625,10 +623,9 @@ impl Brain {
             }
             None => None,
         };
-        self.nearby.clear();
-        self.nearby
-            .extend(self.neighbors.iter().map(|n| (n.position, n.velocity, n.radius)));
-        let heading = self.navigator.heading(&self.spec, own, scenario.dt, &self.nearby);
+        // The stuck timers run on simulated time: a realtime robot may skip ticks.
+        let since = tick.saturating_sub(self.decided_tick).max(1) as f32 * dt;
+        let heading = self.navigator.heading(&self.spec, own, since, &self.neighbors);
         let choice = self.decider.decide(
             &self.spec,
             &self.rules,

@@ -7,8 +7,8 @@
 //! The three velocity obstacles differ only in each neighbour's cone apex: its velocity (VO),
 //! the mean of both velocities (RVO: each robot takes half), or, for HRVO, the apex that keeps
 //! RVO's leg on the side the robot is already passing on and VO's on the other, so that
-//! changing sides costs the whole avoidance (what stops RVO's reciprocal dances). A neighbour
-//! that does not avoid (a mover: responsibility 1) has its VO in all three. As in the RVO
+//! changing sides costs the whole avoidance (what stops RVO's reciprocal dances). A mover, which
+//! does not avoid, has its VO in all three (whatever the scenario's `mover_share`). As in the RVO
 //! library, a fixed set of candidate velocities is tried: the one nearest the preferred
 //! velocity that collides with nothing within the time horizons, or, if every one does, the
 //! one of least `AGGRESSION / time to collision + |preferred - candidate|`.
@@ -63,14 +63,15 @@ pub struct BaselineChoice {
 }
 
 /// The time at which a point leaving the origin at `velocity` first comes within `radius` of
-/// `centre` (0 if it already is); infinite if never.
+/// `centre`; if it already is, 0 while it closes in and infinite while it draws away (so that
+/// a robot already overlapping prefers the way out); infinite if never.
 fn time_to_disc(centre: Vec2, velocity: Vec2, radius: f32) -> f32 {
     let c = centre.length_squared() - radius * radius;
-    if c <= 0.0 {
-        return 0.0;
-    }
     let a = velocity.length_squared();
     let b = velocity.dot(centre);
+    if c <= 0.0 {
+        return if b > 0.0 { 0.0 } else { f32::INFINITY };
+    }
     if a <= 0.0 || b <= 0.0 {
         return f32::INFINITY;
     }
@@ -82,7 +83,8 @@ fn time_to_disc(centre: Vec2, velocity: Vec2, radius: f32) -> f32 {
 }
 
 /// The time at which a disc of `radius` at `position` moving at `velocity` first touches the
-/// segment from `a` to `b` (0 if it already does); infinite if never.
+/// segment from `a` to `b`; if it already does, 0 while it closes in and infinite while it
+/// draws away; infinite if never.
 fn time_to_segment(position: Vec2, velocity: Vec2, radius: f32, a: Vec2, b: Vec2) -> f32 {
     let ends = time_to_disc(a - position, velocity, radius).min(time_to_disc(b - position, velocity, radius));
     let along = b - a;
@@ -97,7 +99,7 @@ fn time_to_segment(position: Vec2, velocity: Vec2, radius: f32, a: Vec2, b: Vec2
     if offset.abs() <= radius {
         let projection = (position - a).dot(unit);
         if (0.0..=length).contains(&projection) {
-            return 0.0;
+            return if offset * approach < 0.0 { 0.0 } else { f32::INFINITY };
         }
         return ends;
     }
@@ -114,11 +116,11 @@ fn time_to_segment(position: Vec2, velocity: Vec2, radius: f32, a: Vec2, b: Vec2
     }
 }
 
-/// The cone apex of `other` for `kind` (VO, RVO, HRVO), seen from `robot`.
-fn apex(kind: Baseline, robot: &Robot, other: &Neighbor) -> Vec2 {
+/// The cone apex of `other` for `kind` (VO, RVO, HRVO), seen from `robot`; a mover, which
+/// does not avoid, is avoided whole (its VO) whatever the kind.
+fn apex(kind: Baseline, robot: &Robot, other: &Neighbor, is_mover: bool) -> Vec2 {
     let vo = other.velocity;
-    // A neighbour that does not avoid (a mover) is avoided whole.
-    if kind == Baseline::Vo || other.responsibility >= 1.0 {
+    if kind == Baseline::Vo || is_mover {
         return vo;
     }
     let rvo = 0.5 * (robot.velocity + other.velocity);
@@ -157,14 +159,23 @@ pub struct BaselineScratch {
     candidates: Vec<Vec2>,
 }
 
-/// The velocity `kind` chooses for `robot` among `neighbors` and the obstacle `edges` near it
-/// (indices of `obstacles`' vertices), with its acceleration reaching `max_accel * dt`.
+/// The segment of obstacle edge `edge` (the index of its first vertex).
+fn edge_of(obstacles: &ObstacleSet, edge: usize) -> (Vec2, Vec2) {
+    let vertices = obstacles.vertices();
+    (vertices[edge].point, vertices[vertices[edge].next].point)
+}
+
+/// The velocity `kind` chooses for `robot` among `neighbors` (the first `robots` of them
+/// robots, the rest movers) and the obstacle `edges` near it (indices of `obstacles`'
+/// vertices), with its acceleration reaching `max_accel * dt`.
+#[allow(clippy::too_many_arguments)]
 pub fn choose(
     kind: Baseline,
     robot: &Robot,
     obstacles: &ObstacleSet,
     edges: &[usize],
     neighbors: &[Neighbor],
+    robots: usize,
     max_accel: f32,
     dt: f32,
     scratch: &mut BaselineScratch,
@@ -172,11 +183,22 @@ pub fn choose(
     if kind == Baseline::Dwa {
         return dynamic_window(robot, obstacles, edges, neighbors, max_accel, dt, scratch);
     }
-    let vertices = obstacles.vertices();
     scratch.apexes.clear();
-    scratch
-        .apexes
-        .extend(neighbors.iter().map(|other| apex(kind, robot, other)));
+    scratch.apexes.extend(
+        neighbors
+            .iter()
+            .enumerate()
+            .map(|(index, other)| apex(kind, robot, other, index >= robots)),
+    );
+    // RVO's cone is that of twice the velocity change (each robot takes half): contact comes
+    // at the time of 2 (v - apex), as the RVO library computes it.
+    let scale = |index: usize| {
+        if kind == Baseline::Rvo && index < robots {
+            2.0
+        } else {
+            1.0
+        }
+    };
     let limit = robot.max_speed * (1.0 - 1e-5);
     let preferred = robot.preferred_velocity.clamp_length_max(limit);
     scratch.candidates.clear();
@@ -195,14 +217,14 @@ pub fn choose(
     let mut least_bad: Option<(f32, Vec2)> = None;
     for &candidate in &scratch.candidates {
         let mut robots_time = f32::INFINITY;
-        for (other, &apex) in neighbors.iter().zip(&scratch.apexes) {
+        for (index, (other, &apex)) in neighbors.iter().zip(&scratch.apexes).enumerate() {
             let relative = other.position - robot.position;
-            robots_time = robots_time.min(time_to_disc(relative, candidate - apex, robot.radius + other.radius));
+            let closing = scale(index) * (candidate - apex);
+            robots_time = robots_time.min(time_to_disc(relative, closing, robot.radius + other.radius));
         }
         let mut walls_time = f32::INFINITY;
         for &edge in edges {
-            let a = vertices[edge].point;
-            let b = vertices[vertices[edge].next].point;
+            let (a, b) = edge_of(obstacles, edge);
             walls_time = walls_time.min(time_to_segment(robot.position, candidate, robot.radius, a, b));
         }
         let away = preferred.distance(candidate);
@@ -240,7 +262,6 @@ fn dynamic_window(
     dt: f32,
     scratch: &mut BaselineScratch,
 ) -> BaselineChoice {
-    let vertices = obstacles.vertices();
     let reach = if max_accel.is_finite() {
         max_accel * dt
     } else {
@@ -278,8 +299,7 @@ fn dynamic_window(
         }
         let mut walls_contact = f32::INFINITY;
         for &edge in edges {
-            let a = vertices[edge].point;
-            let b = vertices[vertices[edge].next].point;
+            let (a, b) = edge_of(obstacles, edge);
             walls_contact = walls_contact.min(time_to_segment(robot.position, candidate, robot.radius, a, b));
         }
         let speed = candidate.length();
@@ -310,8 +330,7 @@ fn dynamic_window(
                 gap = gap.min(at.distance(there) - robot.radius - other.radius);
             }
             for &edge in edges {
-                let a = vertices[edge].point;
-                let b = vertices[vertices[edge].next].point;
+                let (a, b) = edge_of(obstacles, edge);
                 gap = gap.min(world::geometry::segment_distance_squared(a, b, at).sqrt() - robot.radius);
             }
         }
@@ -355,13 +374,29 @@ mod tests {
 
     #[test]
     fn times_to_contact_are_exact() {
+        // Overlapping: contact now while closing in, never while drawing away (a robot pressed
+        // to a wall once found every velocity colliding at once, the way out among them).
+        assert_eq!(time_to_disc(Vec2::new(0.5, 0.0), Vec2::new(1.0, 0.0), 1.0), 0.0);
+        assert_eq!(
+            time_to_disc(Vec2::new(0.5, 0.0), Vec2::new(-1.0, 0.0), 1.0),
+            f32::INFINITY
+        );
+        let wall = (Vec2::new(-1.0, 0.3), Vec2::new(1.0, 0.3));
+        assert_eq!(
+            time_to_segment(Vec2::ZERO, Vec2::new(0.0, 1.0), 0.5, wall.0, wall.1),
+            0.0
+        );
+        assert_eq!(
+            time_to_segment(Vec2::ZERO, Vec2::new(0.0, -1.0), 0.5, wall.0, wall.1),
+            f32::INFINITY
+        );
         // A point 10 m from a disc of 1 m, closing at 3 m/s: 3 s.
         assert!((time_to_disc(Vec2::new(10.0, 0.0), Vec2::new(3.0, 0.0), 1.0) - 3.0).abs() < 1e-5);
         assert_eq!(
             time_to_disc(Vec2::new(10.0, 0.0), Vec2::new(-3.0, 0.0), 1.0),
             f32::INFINITY
         );
-        assert_eq!(time_to_disc(Vec2::new(0.5, 0.0), Vec2::ZERO, 1.0), 0.0);
+        assert_eq!(time_to_disc(Vec2::new(0.5, 0.0), Vec2::ZERO, 1.0), f32::INFINITY);
         // A disc of 0.5 m, 3 m below a wall from (-1, 3) to (1, 3), rising at 1 m/s: 2.5 s.
         let wall = (Vec2::new(-1.0, 3.0), Vec2::new(1.0, 3.0));
         let t = time_to_segment(Vec2::ZERO, Vec2::new(0.0, 1.0), 0.5, wall.0, wall.1);
@@ -383,9 +418,9 @@ mod tests {
         let obstacles = ObstacleSet::default();
         for kind in [Baseline::Vo, Baseline::Rvo, Baseline::Hrvo, Baseline::Dwa] {
             let mut scratch = BaselineScratch::default();
-            let free = choose(kind, &me, &obstacles, &[], &[], 4.0, 0.1, &mut scratch);
+            let free = choose(kind, &me, &obstacles, &[], &[], 0, 4.0, 0.1, &mut scratch);
             assert!(free.velocity.distance(Vec2::new(2.0, 0.0)) < 1e-4, "{kind:?}: {free:?}");
-            let avoiding = choose(kind, &me, &obstacles, &[], &[oncoming], 4.0, 0.1, &mut scratch);
+            let avoiding = choose(kind, &me, &obstacles, &[], &[oncoming], 1, 4.0, 0.1, &mut scratch);
             let miss = time_to_disc(Vec2::new(4.0, 0.1), avoiding.velocity - Vec2::new(-2.0, 0.0), 1.0);
             // VO alone clears the whole cone; the reciprocal ones at least turn; DWA, whose
             // window reaches 0.4 m/s in a step, turns or brakes.
@@ -406,14 +441,16 @@ mod tests {
         // the right side only, so HRVO's apex lies between RVO's and VO's.
         let me = robot(Vec2::ZERO, Vec2::new(2.0, 0.5), Vec2::new(2.0, 0.0));
         let other = Neighbor::reciprocal(Vec2::new(4.0, 0.0), Vec2::new(-2.0, 0.0), 0.5);
-        let hrvo = apex(Baseline::Hrvo, &me, &other);
-        let rvo = apex(Baseline::Rvo, &me, &other);
-        let vo = apex(Baseline::Vo, &me, &other);
+        let hrvo = apex(Baseline::Hrvo, &me, &other, false);
+        let rvo = apex(Baseline::Rvo, &me, &other, false);
+        let vo = apex(Baseline::Vo, &me, &other, false);
         assert_ne!(hrvo, rvo);
         assert!(hrvo.distance(rvo) < rvo.distance(vo) * 2.0, "{hrvo} {rvo} {vo}");
         // Mirrored, mirrored apex.
         let mirrored = robot(Vec2::ZERO, Vec2::new(2.0, -0.5), Vec2::new(2.0, 0.0));
-        let mirror = apex(Baseline::Hrvo, &mirrored, &other);
+        let mirror = apex(Baseline::Hrvo, &mirrored, &other, false);
+        // A mover is avoided whole by every kind.
+        assert_eq!(apex(Baseline::Hrvo, &me, &other, true), other.velocity);
         assert!(
             (mirror.x - hrvo.x).abs() < 1e-5 && (mirror.y + hrvo.y).abs() < 1e-5,
             "{mirror} {hrvo}"

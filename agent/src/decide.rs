@@ -204,6 +204,7 @@ impl Decider {
                     obstacles,
                     &self.edges,
                     &self.neighbors,
+                    robots,
                     params.max_accel,
                     dt,
                     &mut self.baseline,

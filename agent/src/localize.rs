@@ -316,11 +316,15 @@ mod tests {
     #[test]
     fn the_scan_holds_what_odometry_lets_drift() {
         // Odometry ten times worse than the default's bias, so that it drifts within the run.
-        let (walls, lidar, noise) = (room(), Lidar::default(), OdometryNoise {
-            scale_sigma: 0.05,
-            bias_walk: 0.02,
-            ..OdometryNoise::default()
-        });
+        let (walls, lidar, noise) = (
+            room(),
+            Lidar::default(),
+            OdometryNoise {
+                scale_sigma: 0.05,
+                bias_walk: 0.02,
+                ..OdometryNoise::default()
+            },
+        );
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
         let mut odometry = Odometry::new(&noise, &mut rng);
         let start = Vec2::new(2.0, 5.0);
@@ -341,15 +345,21 @@ mod tests {
         }
         let drift = dead_reckoned.distance(truth);
         assert!(drift > 0.3, "odometry alone drifted only {drift} m");
-        assert!(worst < 0.1, "the fused estimate was {worst} m off at worst (odometry: {drift} m)");
+        assert!(
+            worst < 0.1,
+            "the fused estimate was {worst} m off at worst (odometry: {drift} m)"
+        );
     }
 
     #[test]
     fn a_person_in_the_scan_is_a_blob_and_a_robot_heard_from_is_not() {
-        let (walls, lidar) = (room(), Lidar {
-            dropout: 0.0,
-            ..Lidar::default()
-        });
+        let (walls, lidar) = (
+            room(),
+            Lidar {
+                dropout: 0.0,
+                ..Lidar::default()
+            },
+        );
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let me = Vec2::new(5.0, 5.0);
         let person = (Vec2::new(9.0, 5.0), 0.3);
@@ -366,7 +376,10 @@ mod tests {
         }
         let movers: Vec<PerceivedMover> = tracker.movers(0.1).collect();
         assert_eq!(movers.len(), 1, "{movers:?}");
-        assert!(movers[0].position.distance(walked) < 0.4, "{movers:?} for a person at {walked}");
+        assert!(
+            movers[0].position.distance(walked) < 0.4,
+            "{movers:?} for a person at {walked}"
+        );
         assert!((movers[0].velocity - Vec2::new(0.0, 1.2)).length() < 0.5, "{movers:?}");
     }
 }

@@ -4,9 +4,11 @@
 //!
 //! A robot is stuck while it is slower than `stuck_speed` of its preferred speed, away from
 //! its goal, for `stuck_after` seconds (the observer counts deadlocks by the same rule from
-//! the true states). It then replans with the slow robots about it as obstacles (another way
-//! round, if the map has one) and, with `unstick = "right-hand"`, turns its preferred velocity
-//! to the right by [`RIGHT_HAND_TURN`] for `stuck_after` seconds. Every robot turning the same
+//! the true states, one per stretch of being stuck; the robot acts again every `stuck_after`
+//! while the stretch lasts). It then plans again from where it is, around the slow robots
+//! about it if that way is at most [`DETOUR`] times as long as the way past them, and, with
+//! `unstick = "right-hand"`, turns its preferred velocity to the right by [`RIGHT_HAND_TURN`]
+//! for `stuck_after` seconds. Every robot turning the same
 //! way is what parts a symmetric pair (two robots head-on, each the other's mirror image,
 //! which ORCA alone keeps stopped face to face) and lets queues at a door fall into lanes.
 
@@ -16,7 +18,8 @@ use glam::Vec2;
 use world::physics::Body;
 use world::scenario::{Planner, RobotSpec, Unstick};
 
-use world::planning::PlanningGrid;
+use crate::orca::Neighbor;
+use world::planning::{PlanningGrid, path_length};
 
 /// How far a stuck robot turns its preferred velocity with the right-hand rule (rad).
 pub const RIGHT_HAND_TURN: f32 = std::f32::consts::FRAC_PI_4;
@@ -125,9 +128,9 @@ impl Navigator {
         self.replanned
     }
 
-    /// What robot `spec` in state `body` heads for in the step of `dt` to come; `nearby` are
-    /// the robots it knows of (position, velocity, radius).
-    pub fn heading(&mut self, spec: &RobotSpec, body: Body, dt: f32, nearby: &[(Vec2, Vec2, f32)]) -> Heading {
+    /// What robot `spec` in state `body` heads for in the step of `dt` to come (the time since
+    /// it last decided); `nearby` are the robots it knows of.
+    pub fn heading(&mut self, spec: &RobotSpec, body: Body, dt: f32, nearby: &[Neighbor]) -> Heading {
         let params = &spec.params;
         let slow_below = self.planner.stuck_speed * params.pref_speed;
         let away = body.position.distance(spec.goal) > params.goal_tolerance;
@@ -146,7 +149,9 @@ impl Navigator {
         }
         self.since_replan += dt;
         if let Some(grid) = self.grid.clone() {
-            let sees = |point: Vec2| grid.sees(body.position, point, params.radius - grid.resolution());
+            // A cell's leeway for the grid's rounding, never below half the radius.
+            let keep = (params.radius - grid.resolution()).max(0.5 * params.radius);
+            let sees = |point: Vec2| grid.sees(body.position, point, keep);
             while self.next + 1 < self.path.len()
                 && (body.position.distance(self.path[self.next]) <= params.radius || sees(self.path[self.next + 1]))
             {
@@ -174,10 +179,12 @@ impl Navigator {
     /// if that way is at most [`DETOUR`] times as long as the way past them, else past them
     /// (better to wait and keep right than to go the long way round a queue that clears);
     /// the old path is kept if there is none.
-    fn replan(&mut self, spec: &RobotSpec, body: Body, nearby: &[(Vec2, Vec2, f32)], slow_below: f32) {
+    fn replan(&mut self, spec: &RobotSpec, body: Body, nearby: &[Neighbor], slow_below: f32) {
         let Some(grid) = &self.grid else {
             return;
         };
+        // Whether or not a path comes of it: a robot that finds none waits as long to try again.
+        self.since_replan = 0.0;
         let (radius, clearance) = (spec.params.radius, self.planner.clearance);
         let Ok(past) = grid.plan(self.robot, body.position, spec.goal, radius, clearance, &[]) else {
             return;
@@ -185,10 +192,8 @@ impl Navigator {
         let reach = spec.params.neighbor_dist;
         let blockers: Vec<(Vec2, f32)> = nearby
             .iter()
-            .filter(|(position, velocity, _)| {
-                position.distance(body.position) <= reach && velocity.length() < slow_below
-            })
-            .map(|&(position, _, radius)| (position, radius))
+            .filter(|other| other.position.distance(body.position) <= reach && other.velocity.length() < slow_below)
+            .map(|other| (other.position, other.radius))
             .collect();
         let around = (!blockers.is_empty())
             .then(|| {
@@ -196,12 +201,11 @@ impl Navigator {
                     .ok()
             })
             .flatten()
-            .filter(|around| length(around) <= DETOUR * length(&past));
+            .filter(|around| path_length(around) <= DETOUR * path_length(&past));
         self.replanned += u32::from(around.is_some());
         self.path = around.unwrap_or(past);
         // The first waypoint is where the robot is.
         self.next = 1;
-        self.since_replan = 0.0;
     }
 }
 
@@ -211,10 +215,6 @@ pub const DETOUR: f32 = 1.5;
 /// A robot that lost sight of its next waypoint (pushed behind a corner) replans, at most
 /// once in this long (s).
 const RESIGHT_EVERY: f32 = 1.0;
-
-fn length(path: &[Vec2]) -> f32 {
-    path.windows(2).map(|pair| pair[0].distance(pair[1])).sum()
-}
 
 #[cfg(test)]
 mod tests {

@@ -65,7 +65,6 @@ pub struct Runner {
     rules: Rules,
     decider: Decider,
     navigators: Vec<Navigator>,
-    nearby: Vec<(Vec2, Vec2, f32)>,
 }
 
 impl Runner {
@@ -110,7 +109,6 @@ impl Runner {
             },
             decider: Decider::default(),
             navigators: crate::navigate::navigators(scenario),
-            nearby: Vec::new(),
             scenario: scenario.clone(),
         }
     }
@@ -210,10 +208,7 @@ impl Runner {
                         position_sigma: 0.0,
                     })
                 });
-            self.nearby.clear();
-            self.nearby
-                .extend(self.neighbors.iter().map(|n| (n.position, n.velocity, n.radius)));
-            let heading = self.navigators[id].heading(spec, body, self.scenario.dt, &self.nearby);
+            let heading = self.navigators[id].heading(spec, body, self.scenario.dt, &self.neighbors);
             let Choice { robot, decision } = self.decider.decide(
                 spec,
                 &self.rules,

@@ -256,7 +256,8 @@ impl Tally {
         let since = *self.slow_since[id].get_or_insert(tick);
         match self.open_deadlock[id] {
             Some(index) => self.deadlocks[index].to_tick = tick,
-            None if (tick - since) as f32 * self.dt >= self.stuck_after - 1e-4 => {
+            // Slow at every tick from `since` to this one: that many steps of time.
+            None if (tick - since + 1) as f32 * self.dt >= self.stuck_after - 1e-4 => {
                 self.open_deadlock[id] = Some(self.deadlocks.len());
                 self.deadlocks.push(Deadlock {
                     robot: id,
@@ -493,17 +494,19 @@ impl Tally {
                 tick,
                 speed < self.stuck_speed[id] && distance_sq > tolerance * tolerance && !is_lost(id),
             );
-            // CrowdNav's discomfort: time within a comfort distance of a mover (a person).
+            // CrowdNav's discomfort: time within a comfort distance of any mover (a person).
             let radius = self.specs[id].params.radius;
+            let mut too_close = false;
             for ((mover, &mover_radius), &ok) in movers.iter().zip(&self.mover_radius).zip(&mover_valid) {
                 if !ok {
                     continue;
                 }
                 let gap = body.position.distance(mover.position) - radius - mover_radius;
                 self.closest_mover = Some(self.closest_mover.map_or(gap, |closest| closest.min(gap)));
-                if gap < COMFORT_DISTANCE {
-                    self.discomfort_s += step_time;
-                }
+                too_close |= gap < COMFORT_DISTANCE;
+            }
+            if too_close {
+                self.discomfort_s += step_time;
             }
         }
         let all_arrived = live > 0 && live_arrived == live;

@@ -236,8 +236,9 @@ impl Report {
                 deadlocks: tally.deadlocks().iter().filter(|d| d.robot == id).count() as u32,
             })
             .collect();
+        // Each slow tick a step of time.
         let lasted = |deadlock: &crate::metrics::Deadlock| {
-            f64::from(tick_time(deadlock.to_tick - deadlock.from_tick, tally.dt()))
+            f64::from(tick_time(deadlock.to_tick - deadlock.from_tick + 1, tally.dt()))
         };
         let succeeded = per_robot.iter().filter(|r| r.at_goal && !r.lost).count();
         let share = |count: usize| {

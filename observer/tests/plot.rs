@@ -107,7 +107,7 @@ fn collisions_are_marked_with_their_cause_and_the_map_drawn() {
         std::fs::read_to_string(&plain).unwrap(),
         std::fs::read_to_string(&marked).unwrap(),
     );
-    assert!(marked.contains(">infeasible<") && !plain.contains("infeasible"));
+    assert!(marked.contains("infeasible\n</text>") && !plain.contains("infeasible"));
     assert!(!marked.contains("never drawn"));
     // The map's walls: a filled polygon each.
     let walls = scenario.obstacles.len();

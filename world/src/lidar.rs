@@ -67,7 +67,13 @@ pub fn beam_direction(k: usize, beams: usize) -> Vec2 {
 
 /// The distance along the ray from `origin` in unit `direction` to the nearest of the
 /// `segments` and `discs` (centre, radius), if within `range`.
-pub fn cast(origin: Vec2, direction: Vec2, range: f32, segments: &[(Vec2, Vec2)], discs: &[(Vec2, f32)]) -> Option<f32> {
+pub fn cast(
+    origin: Vec2,
+    direction: Vec2,
+    range: f32,
+    segments: &[(Vec2, Vec2)],
+    discs: &[(Vec2, f32)],
+) -> Option<f32> {
     let mut nearest = range;
     let mut hit = false;
     for &(a, b) in segments {
@@ -178,7 +184,11 @@ mod tests {
         assert_eq!(cast(Vec2::ZERO, Vec2::X, 10.0, &walls, &discs), Some(2.5));
         assert_eq!(cast(Vec2::ZERO, Vec2::X, 4.0, &walls, &[]), None, "beyond range");
         assert_eq!(cast(Vec2::ZERO, -Vec2::X, 10.0, &walls, &discs), None, "behind");
-        assert_eq!(cast(Vec2::ZERO, Vec2::Y, 10.0, &walls, &discs), None, "past the wall's end");
+        assert_eq!(
+            cast(Vec2::ZERO, Vec2::Y, 10.0, &walls, &discs),
+            None,
+            "past the wall's end"
+        );
     }
 
     #[test]

@@ -13,9 +13,41 @@ use std::path::{Path, PathBuf};
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
-/// The most cells a map may have (a 4096 x 4096 image): a hostile header cannot make the
-/// loader allocate more.
+/// The most cells a map may have (as many as a 4096 x 4096 image): a hostile header cannot
+/// make the loader allocate more.
 pub const MAX_CELLS: usize = 1 << 24;
+
+/// The largest map description read (bytes).
+const MAX_YAML_BYTES: u64 = 1 << 20;
+
+/// The largest image read (bytes): an ASCII PGM of [`MAX_CELLS`] pixels of up to 3 digits.
+const MAX_IMAGE_BYTES: u64 = 4 * MAX_CELLS as u64 + 4096;
+
+/// The largest cell side accepted (m).
+const MAX_RESOLUTION: f64 = 1000.0;
+
+/// The farthest origin accepted (m): within it, single precision still tells apart the
+/// corners of cells of a millimetre.
+const MAX_ORIGIN: f64 = 1e4;
+
+/// Reads a regular file of at most `limit` bytes: a device, a FIFO or a file too large is an
+/// error, never an endless read.
+fn read_bounded(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let metadata = std::fs::metadata(path)?;
+    if !metadata.is_file() {
+        return Err(std::io::Error::other("not a regular file"));
+    }
+    if metadata.len() > limit {
+        return Err(std::io::Error::other(format!("larger than {limit} bytes")));
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?.take(limit + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(std::io::Error::other(format!("larger than {limit} bytes")));
+    }
+    Ok(bytes)
+}
 
 /// Why a map could not be loaded. Every message names the file.
 #[derive(Debug, thiserror::Error)]
@@ -287,14 +319,17 @@ pub struct LoadedMap {
 /// Reads a map from its YAML file; the image is found relative to the YAML's directory.
 pub fn load(yaml_path: &Path) -> Result<LoadedMap, MapError> {
     let file = yaml_path.display().to_string();
-    let text = std::fs::read_to_string(yaml_path).map_err(|source| MapError::Read {
+    let read_error = |source| MapError::Read {
         path: file.clone(),
         source,
-    })?;
+    };
+    let bytes = read_bounded(yaml_path, MAX_YAML_BYTES).map_err(read_error)?;
+    let text = String::from_utf8(bytes)
+        .map_err(|_| read_error(std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8 text")))?;
     let directory = yaml_path.parent().map_or_else(PathBuf::new, Path::to_path_buf);
     from_yaml(&text, &file, |image| {
         let path = directory.join(image);
-        std::fs::read(&path).map_err(|source| (path.display().to_string(), source))
+        read_bounded(&path, MAX_IMAGE_BYTES).map_err(|source| (path.display().to_string(), source))
     })
 }
 
@@ -311,9 +346,9 @@ pub fn from_yaml(
     };
     let description: Description = yaml_serde::from_str(text).map_err(|error| wrong(error.to_string()))?;
     let resolution = description.resolution;
-    if !(resolution.is_finite() && resolution > 0.0 && resolution as f32 > 0.0) {
+    if !(resolution.is_finite() && (1e-3..=MAX_RESOLUTION).contains(&resolution)) {
         return Err(wrong(format!(
-            "`resolution`: must be a positive number of metres, got {resolution}"
+            "`resolution`: must be 0.001 to {MAX_RESOLUTION} metres, got {resolution}"
         )));
     }
     let [x, y, yaw] = description.origin[..] else {
@@ -322,9 +357,9 @@ pub fn from_yaml(
             description.origin.len()
         )));
     };
-    if ![x, y, yaw].iter().all(|v| v.is_finite() && v.abs() < 1e7) {
+    if ![x, y, yaw].iter().all(|v| v.is_finite() && v.abs() <= MAX_ORIGIN) {
         return Err(wrong(format!(
-            "`origin`: [{x}, {y}, {yaw}] is not three finite numbers"
+            "`origin`: [{x}, {y}, {yaw}] is not three numbers within {MAX_ORIGIN} m"
         )));
     }
     if yaw != 0.0 {
@@ -370,6 +405,13 @@ pub fn from_yaml(
     );
     let greymap = read_pgm(&bytes, &image_name)?;
     let (width, height) = (greymap.width, greymap.height);
+    // Every cell's corners apart in single precision, where the cores compute.
+    let farthest = x.abs().max(y.abs()) + width.max(height) as f64 * resolution;
+    if resolution < farthest * 8.0 * f64::from(f32::EPSILON) {
+        return Err(wrong(format!(
+            "`resolution`: {resolution} m cells reach {farthest} m from 0, too far for single precision to keep their corners apart"
+        )));
+    }
     let mut walls = vec![false; width * height];
     for (index, &value) in greymap.pixels.iter().enumerate() {
         let (column, image_row) = (index % width, index / width);
@@ -513,6 +555,16 @@ mod tests {
                 "image: m.pgm\nresolution: 1\norigin: [0, 0, 0.5]\n".into(),
                 image(),
                 "rotated maps",
+            ),
+            (
+                "image: m.pgm\nresolution: 1e39\norigin: [0, 0, 0]\n".into(),
+                image(),
+                "must be 0.001 to 1000",
+            ),
+            (
+                "image: m.pgm\nresolution: 0.01\norigin: [1e6, 0, 0]\n".into(),
+                image(),
+                "within 10000 m",
             ),
             (yaml("free_thresh: 0.9\n"), image(), "above `occupied_thresh`"),
             (yaml("negate: 2\n"), image(), "must be 0 or 1"),

@@ -4,11 +4,13 @@
 //! given (the walls are known to all, as a map is: `agent::navigate`); a walking person's
 //! route is planned here when the scenario is read. Pure, no IO.
 //!
-//! The grid is conservative: a cell is a wall if any obstacle edge crosses it or its centre is
-//! inside an obstacle, and a free cell's clearance is the distance from its centre to the
-//! nearest wall cell's centre less half a cell. A cell is open to a robot whose radius its
-//! clearance holds; cells with less than `radius + clearance` cost more, so paths keep the
-//! planner's clearance from walls where there is room.
+//! A cell is a wall if an obstacle edge crosses it (sampled at a quarter cell) or its centre
+//! is inside an obstacle, and a free cell's clearance is the distance from its centre to the
+//! nearest wall cell's centre less half a cell's diagonal: no more than the true distance from
+//! its centre, though a point elsewhere in the cell may be up to that much closer to a wall.
+//! A cell is open to a robot whose radius its clearance holds; cells with less than `radius +
+//! clearance` cost more, so paths keep the planner's clearance from walls where there is room.
+//! The path is a guide: ORCA keeps the robot off the walls.
 
 use crate::map::MAX_CELLS;
 use crate::scenario::Scenario;
@@ -68,7 +70,8 @@ pub struct PlanningGrid {
     rows: usize,
     resolution: f32,
     origin: Vec2,
-    /// Distance from the cell's centre to the nearest wall (m), conservative; negative in walls.
+    /// Distance from the cell's centre to the nearest wall (m), at most the true one; negative
+    /// in walls.
     clearance: Vec<f32>,
 }
 
@@ -76,6 +79,9 @@ pub struct PlanningGrid {
 #[derive(Clone, Copy, PartialEq)]
 struct Open {
     estimate: f32,
+    /// The cost to the cell when it was pushed: a popped entry whose cost is above the cell's
+    /// best is stale.
+    cost: f32,
     cell: usize,
 }
 
@@ -94,6 +100,20 @@ impl PartialOrd for Open {
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
     }
+}
+
+/// The lower-left and upper-right corners of the box around `points`.
+fn bounding_box(points: impl IntoIterator<Item = Vec2>) -> (Vec2, Vec2) {
+    points
+        .into_iter()
+        .fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p), hi.max(p))
+        })
+}
+
+/// A path's length (m).
+pub fn path_length(path: &[Vec2]) -> f32 {
+    path.windows(2).map(|pair| pair[0].distance(pair[1])).sum()
 }
 
 impl PlanningGrid {
@@ -121,9 +141,7 @@ impl PlanningGrid {
                     .flatten()
                     .copied()
                     .chain(scenario.robots.iter().flat_map(|r| [r.start, r.goal]));
-                let (lower, upper) = points.fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| {
-                    (lo.min(p), hi.max(p))
-                });
+                let (lower, upper) = bounding_box(points);
                 let margin = Vec2::splat(4.0 * widest + 2.0 * resolution);
                 (lower - margin, upper + margin)
             }
@@ -148,9 +166,10 @@ impl PlanningGrid {
         for polygon in &polygons {
             grid.rasterize(polygon, &mut walls);
         }
+        // Less half a cell's diagonal: the wall cell's nearest point may be its corner.
         grid.clearance = distances(&walls, columns, rows)
             .into_iter()
-            .map(|cells| cells * resolution - 0.5 * resolution)
+            .map(|cells| (cells - std::f64::consts::FRAC_1_SQRT_2) as f32 * resolution)
             .collect();
         Ok(grid)
     }
@@ -171,8 +190,8 @@ impl PlanningGrid {
         self.origin + (Vec2::new(column as f32, row as f32) + 0.5) * self.resolution
     }
 
-    /// The clearance at `point` (m): the conservative distance to the nearest wall from the
-    /// centre of its cell; negative in a wall, and outside the grid.
+    /// The clearance at `point` (m): that of the centre of its cell; negative in a wall, and
+    /// outside the grid.
     pub fn clearance_at(&self, point: Vec2) -> f32 {
         self.cell_of(point).map_or(-1.0, |cell| self.clearance[cell])
     }
@@ -182,11 +201,7 @@ impl PlanningGrid {
     /// boundary marks the cell inside only).
     fn rasterize(&self, polygon: &[Vec2], walls: &mut [bool]) {
         if polygon.len() >= 3 {
-            let (lo, hi) = polygon
-                .iter()
-                .fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| {
-                    (lo.min(*p), hi.max(*p))
-                });
+            let (lo, hi) = bounding_box(polygon.iter().copied());
             let first = ((lo - self.origin) / self.resolution).floor().max(Vec2::ZERO);
             let last = ((hi - self.origin) / self.resolution).ceil();
             for row in first.y as usize..(last.y as usize).min(self.rows) {
@@ -211,9 +226,14 @@ impl PlanningGrid {
             } else {
                 Vec2::ZERO
             };
-            let samples = (length / step).ceil() as usize;
+            // Only the part over the grid (an edge may reach far past a map).
+            let Some((from, to)) = self.clip(a, b) else {
+                continue;
+            };
+            let samples = ((to - from) * length / step).ceil() as usize;
             for k in 0..=samples {
-                let point = a + along * (k as f32 / samples as f32) + inward;
+                let share = from + (to - from) * (k as f32 / samples.max(1) as f32);
+                let point = a + along * share + inward;
                 if let Some(cell) = self.cell_of(point) {
                     walls[cell] = true;
                 }
@@ -224,28 +244,47 @@ impl PlanningGrid {
         }
     }
 
+    /// The shares of the segment from `a` to `b` between which it lies over the grid (and a
+    /// cell around it): Liang and Barsky's clipping; `None` if it misses the grid.
+    fn clip(&self, a: Vec2, b: Vec2) -> Option<(f32, f32)> {
+        let lower = self.origin - self.resolution;
+        let upper = self.origin + Vec2::new(self.columns as f32 + 1.0, self.rows as f32 + 1.0) * self.resolution;
+        let along = b - a;
+        let (mut from, mut to) = (0.0_f32, 1.0_f32);
+        for (delta, start, low, high) in [(along.x, a.x, lower.x, upper.x), (along.y, a.y, lower.y, upper.y)] {
+            if delta == 0.0 {
+                if start < low || start > high {
+                    return None;
+                }
+                continue;
+            }
+            let (t0, t1) = ((low - start) / delta, (high - start) / delta);
+            from = from.max(t0.min(t1));
+            to = to.min(t0.max(t1));
+        }
+        (from <= to).then_some((from, to))
+    }
+
+    /// The cells whose centres lie within `reach` of `point`.
+    fn cells_within(&self, point: Vec2, reach: f32) -> impl Iterator<Item = usize> + '_ {
+        let lower = ((point - reach - self.origin) / self.resolution)
+            .floor()
+            .max(Vec2::ZERO);
+        let upper = ((point + reach - self.origin) / self.resolution).ceil();
+        let columns = lower.x as usize..(upper.x.max(0.0) as usize).min(self.columns);
+        let rows = lower.y as usize..(upper.y.max(0.0) as usize).min(self.rows);
+        rows.flat_map(move |row| columns.clone().map(move |column| row * self.columns + column))
+            .filter(move |&cell| self.centre(cell).distance(point) <= reach)
+    }
+
     /// The nearest cell to `point` (within `reach` m) whose clearance holds `radius`.
     fn nearest_open(&self, point: Vec2, radius: f32, reach: f32, blocked: &[bool]) -> Option<usize> {
-        let span = (reach / self.resolution).ceil() as i64;
-        let at = ((point - self.origin) / self.resolution).floor();
-        let mut best: Option<(f32, usize)> = None;
-        for dy in -span..=span {
-            for dx in -span..=span {
-                let (column, row) = (at.x as i64 + dx, at.y as i64 + dy);
-                if column < 0 || row < 0 || column >= self.columns as i64 || row >= self.rows as i64 {
-                    continue;
-                }
-                let cell = row as usize * self.columns + column as usize;
-                if self.clearance[cell] < radius || blocked.get(cell).copied().unwrap_or(false) {
-                    continue;
-                }
-                let distance = self.centre(cell).distance(point);
-                if distance <= reach && best.is_none_or(|(d, _)| distance < d) {
-                    best = Some((distance, cell));
-                }
-            }
-        }
-        best.map(|(_, cell)| cell)
+        self.cells_within(point, reach)
+            .filter(|&cell| self.clearance[cell] >= radius && !blocked.get(cell).copied().unwrap_or(false))
+            .min_by(|&a, &b| {
+                let (da, db) = (self.centre(a).distance(point), self.centre(b).distance(point));
+                da.total_cmp(&db).then(a.cmp(&b))
+            })
     }
 
     /// Whether a robot of `radius` can go straight from `a` to `b`: every cell along the way
@@ -279,20 +318,8 @@ impl PlanningGrid {
         if !blockers.is_empty() {
             blocked = vec![false; cells];
             for &(centre, other) in blockers {
-                let reach = other + radius;
-                let span = (reach / self.resolution).ceil() as i64 + 1;
-                let at = ((centre - self.origin) / self.resolution).floor();
-                for dy in -span..=span {
-                    for dx in -span..=span {
-                        let (column, row) = (at.x as i64 + dx, at.y as i64 + dy);
-                        if column < 0 || row < 0 || column >= self.columns as i64 || row >= self.rows as i64 {
-                            continue;
-                        }
-                        let cell = row as usize * self.columns + column as usize;
-                        if self.centre(cell).distance(centre) < reach {
-                            blocked[cell] = true;
-                        }
-                    }
+                for cell in self.cells_within(centre, other + radius) {
+                    blocked[cell] = true;
                 }
             }
         }
@@ -320,14 +347,15 @@ impl PlanningGrid {
         cost[from] = 0.0;
         heap.push(Open {
             estimate: heuristic(from),
+            cost: 0.0,
             cell: from,
         });
         let (columns, rows) = (self.columns as i64, self.rows as i64);
-        while let Some(Open { estimate, cell }) = heap.pop() {
+        while let Some(Open { cost: pushed, cell, .. }) = heap.pop() {
             if cell == to {
                 break;
             }
-            if estimate - heuristic(cell) > cost[cell] + 1e-3 {
+            if pushed > cost[cell] {
                 continue;
             }
             let (column, row) = ((cell % self.columns) as i64, (cell / self.columns) as i64);
@@ -357,6 +385,7 @@ impl PlanningGrid {
                     came_from[next] = cell;
                     heap.push(Open {
                         estimate: through + heuristic(next),
+                        cost: through,
                         cell: next,
                     });
                 }
@@ -421,6 +450,12 @@ impl PlanningGrid {
     /// [`MOST_LEGS`] legs). An error says why there is none.
     pub fn walk(&self, start: Vec2, radius: f32, length: f32, seed: u64) -> Result<Vec<Vec2>, String> {
         use rand::{Rng, SeedableRng};
+        if self.cell_of(start).is_none() {
+            return Err(format!(
+                "a walker starts at ({}, {}), off the planning grid (the map, or the box around the scenario)",
+                start.x, start.y
+            ));
+        }
         if self.clearance_at(start) < radius {
             return Err(format!(
                 "a walker of radius {radius} m starts at ({}, {}), in or against a wall",
@@ -452,7 +487,7 @@ impl PlanningGrid {
                 }
                 break;
             };
-            walked += leg.windows(2).map(|pair| pair[0].distance(pair[1])).sum::<f32>();
+            walked += path_length(&leg);
             route.extend_from_slice(&leg[1..]);
         }
         Ok(route)
@@ -461,15 +496,16 @@ impl PlanningGrid {
 
 /// For every cell, the distance (in cells) from its centre to the nearest wall cell's centre:
 /// the exact Euclidean distance transform of Felzenszwalb and Huttenlocher, a column pass then
-/// a row pass of lower envelopes of parabolas. Infinite without walls.
-fn distances(walls: &[bool], columns: usize, rows: usize) -> Vec<f32> {
-    const FAR: f32 = 1e20;
-    let mut squared: Vec<f32> = walls.iter().map(|&wall| if wall { 0.0 } else { FAR }).collect();
+/// a row pass of lower envelopes of parabolas, in double precision (squared distances of a
+/// 4096-cell line are past single precision's integers). Infinite without walls.
+fn distances(walls: &[bool], columns: usize, rows: usize) -> Vec<f64> {
+    const FAR: f64 = 1e20;
+    let mut squared: Vec<f64> = walls.iter().map(|&wall| if wall { 0.0 } else { FAR }).collect();
     let longest = columns.max(rows);
     let mut line = vec![0.0; longest];
     let mut out = vec![0.0; longest];
     let mut hull = vec![0usize; longest];
-    let mut bounds = vec![0.0f32; longest + 1];
+    let mut bounds = vec![0.0f64; longest + 1];
     for column in 0..columns {
         for row in 0..rows {
             line[row] = squared[row * columns + column];
@@ -486,48 +522,40 @@ fn distances(walls: &[bool], columns: usize, rows: usize) -> Vec<f32> {
     }
     squared
         .into_iter()
-        .map(|d| if d >= FAR * 0.5 { f32::INFINITY } else { d.sqrt() })
+        .map(|d| if d >= FAR * 0.5 { f64::INFINITY } else { d.sqrt() })
         .collect()
 }
 
 /// One dimension of the distance transform: `out[q] = min_p (q - p)² + f[p]`.
-fn envelope(f: &[f32], out: &mut [f32], hull: &mut [usize], bounds: &mut [f32]) {
+fn envelope(f: &[f64], out: &mut [f64], hull: &mut [usize], bounds: &mut [f64]) {
     let n = f.len();
     let mut k = 0;
     hull[0] = 0;
-    bounds[0] = f32::NEG_INFINITY;
-    bounds[1] = f32::INFINITY;
+    bounds[0] = f64::NEG_INFINITY;
+    bounds[1] = f64::INFINITY;
+    // Where the parabolas of p and q meet.
     let meet = |p: usize, q: usize| {
-        let (p, q) = (p as f32, q as f32);
-        ((f[q as usize] + q * q) - (f[p as usize] + p * p)) / (2.0 * (q - p))
+        let (pf, qf) = (p as f64, q as f64);
+        (f[q] - f[p]) / (2.0 * (qf - pf)) + 0.5 * (qf + pf)
     };
     for q in 1..n {
         let mut s = meet(hull[k], q);
-        while s <= bounds[k] {
-            if k == 0 {
-                break;
-            }
+        while s <= bounds[k] && k > 0 {
             k -= 1;
             s = meet(hull[k], q);
-        }
-        if s <= bounds[k] {
-            // k == 0 and the new parabola lies below the first everywhere.
-            hull[0] = q;
-            bounds[1] = f32::INFINITY;
-            continue;
         }
         k += 1;
         hull[k] = q;
         bounds[k] = s;
-        bounds[k + 1] = f32::INFINITY;
+        bounds[k + 1] = f64::INFINITY;
     }
     let mut k = 0;
     for (q, value) in out.iter_mut().enumerate() {
-        while bounds[k + 1] < q as f32 {
+        while bounds[k + 1] < q as f64 {
             k += 1;
         }
         let p = hull[k];
-        let d = q as f32 - p as f32;
+        let d = q as f64 - p as f64;
         *value = d * d + f[p];
     }
 }
@@ -582,7 +610,10 @@ mod tests {
             let fast = distances(&walls, columns, rows);
             let slow = brute_force(&walls, columns);
             for (cell, (a, b)) in fast.iter().zip(&slow).enumerate() {
-                assert!(a == b || (a - b).abs() < 1e-4, "cell {cell}: {a} vs {b}");
+                assert!(
+                    *a == f64::from(*b) || (a - f64::from(*b)).abs() < 1e-4,
+                    "cell {cell}: {a} vs {b}"
+                );
             }
         }
         assert!(distances(&[false; 6], 3, 2).iter().all(|d| d.is_infinite()));

@@ -204,3 +204,33 @@ fn a_walking_person_keeps_to_the_free_space_for_the_whole_run() {
         "{said}"
     );
 }
+
+#[test]
+fn a_map_that_names_a_device_or_a_fifo_is_refused_not_read_forever() {
+    let dir = Scratch::new("devices");
+    let fifo = dir.0.join("fifo.pgm");
+    assert!(
+        std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    for image in ["/dev/zero", fifo.to_str().unwrap()] {
+        let yaml = ROOM_YAML.replace("image: room.pgm", &format!("image: {image}"));
+        dir.write("room.yaml", yaml.as_bytes());
+        let said = load(&dir, &scenario_text("room.yaml", [2.0, 2.0], [8.0, 8.0])).unwrap_err();
+        assert!(
+            said.contains("which cannot be read: not a regular file"),
+            "{image}: {said}"
+        );
+    }
+    dir.write("room.yaml", b"image: /dev/zero\nresolution: 1\norigin: [0, 0, 0]\n");
+    std::fs::remove_file(dir.0.join("room.yaml")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", dir.0.join("room.yaml")).unwrap();
+    let said = load(&dir, &scenario_text("room.yaml", [2.0, 2.0], [8.0, 8.0])).unwrap_err();
+    assert!(
+        said.contains("cannot read") && said.contains("not a regular file"),
+        "{said}"
+    );
+}

@@ -32,7 +32,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
 ];
 
 /// (file name, bytes) of every built-in map's YAML and image, as the built-in scenarios name
-/// them (`world/maps/`).
+/// them (beside the scenarios in `world/scenarios/`).
 pub const BUILTIN_MAPS: &[(&str, &[u8])] = &[
     ("maze.yaml", include_bytes!("../../scenarios/maze.yaml")),
     ("maze.pgm", include_bytes!("../../scenarios/maze.pgm")),

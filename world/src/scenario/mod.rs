@@ -191,7 +191,8 @@ pub enum Motion {
     /// A walking person: from its first waypoint, between random free places, each by a
     /// shortest path around the static obstacles (random waypoints, drawn from `walk_seed`
     /// when the scenario is read). Resolved, the waypoints are that route, long enough for
-    /// the whole run, walked back at its end as `BackAndForth`.
+    /// the whole run (or of at most 1000 legs, or as far as it found places to go), walked
+    /// back at its end as `BackAndForth`.
     Walk,
 }
 
@@ -1015,20 +1016,23 @@ impl Maps<'_> {
         match self {
             Maps::Directory(directory) => map::load(&directory.join(name)),
             Maps::Builtin => {
-                let text = BUILTIN_MAPS
-                    .iter()
-                    .find(|(file, _)| *file == name)
-                    .and_then(|(_, bytes)| std::str::from_utf8(bytes).ok())
-                    .ok_or_else(|| MapError::Read {
-                        path: name.to_string(),
-                        source: std::io::Error::from(std::io::ErrorKind::NotFound),
-                    })?;
-                map::from_yaml(text, name, |image| {
+                let file = |name: &str| {
                     BUILTIN_MAPS
                         .iter()
-                        .find(|(file, _)| *file == image)
-                        .map(|(_, bytes)| bytes.to_vec())
-                        .ok_or_else(|| (image.to_string(), std::io::Error::from(std::io::ErrorKind::NotFound)))
+                        .find(|(file, _)| *file == name)
+                        .map(|(_, bytes)| *bytes)
+                };
+                let not_found = || std::io::Error::from(std::io::ErrorKind::NotFound);
+                let text = file(name)
+                    .and_then(|bytes| std::str::from_utf8(bytes).ok())
+                    .ok_or_else(|| MapError::Read {
+                        path: name.to_string(),
+                        source: not_found(),
+                    })?;
+                map::from_yaml(text, name, |image| {
+                    file(image)
+                        .map(<[u8]>::to_vec)
+                        .ok_or_else(|| (image.to_string(), not_found()))
                 })
             }
         }
@@ -1333,12 +1337,12 @@ fn route_walkers(scenario: &mut Scenario, walkers: &[Walker]) -> reader::Result<
         return Ok(());
     }
     let grid = crate::planning::PlanningGrid::of(scenario).map_err(|error| Complaint {
-        span: walkers[0].2.clone(),
-        key: walkers[0].3.clone(),
+        span: walkers[0].span.clone(),
+        key: walkers[0].key.clone(),
         message: error.to_string(),
     })?;
     let run = scenario.dt * scenario.max_steps.min(u64::from(u32::MAX)) as f32;
-    for (index, seed, span, key) in walkers {
+    for Walker { index, seed, span, key } in walkers {
         let mover = &scenario.movers[*index];
         let length = mover.speed * run;
         let route = grid
@@ -1579,9 +1583,16 @@ fn read_obstacle(table: &mut Table<'_>) -> reader::Result<Obstacle> {
     }
 }
 
-/// A walker to route once the obstacles are known: the mover's index, its seed, and where it
-/// was written (for errors).
-type Walker = (usize, u64, Range<usize>, String);
+/// A walker to route once the obstacles are known.
+struct Walker {
+    /// The mover's index.
+    index: usize,
+    /// The seed of its places.
+    seed: u64,
+    /// Where it was written, and its key (for errors).
+    span: Range<usize>,
+    key: String,
+}
 
 fn read_mover(table: &mut Table<'_>, index: usize, seed: u64, walkers: &mut Vec<Walker>) -> reader::Result<Mover> {
     let shape = if let Some(vertices) = read_polygon(table, "vertices")? {
@@ -1617,8 +1628,13 @@ fn read_mover(table: &mut Table<'_>, index: usize, seed: u64, walkers: &mut Vec<
         return Err(table.complaint_about("walk_seed", "only for motion = \"walk\""));
     }
     if motion == Motion::Walk {
-        let seed = walk_seed.unwrap_or(seed);
-        walkers.push((index, seed, table.span(), table.key_path("waypoints")));
+        // Two walkers of one scenario walk apart unless their seeds say otherwise.
+        walkers.push(Walker {
+            index,
+            seed: walk_seed.unwrap_or(seed.wrapping_add(index as u64)),
+            span: table.span(),
+            key: table.key_path("waypoints"),
+        });
     }
     Ok(Mover {
         shape,
@@ -1644,7 +1660,6 @@ fn jitter_unit(seed: u64, index: usize) -> Vec2 {
     Vec2::new(unit(next()), unit(next()))
 }
 
-/// No robot may start inside an obstacle, a mover's starting place, or another robot.
 /// What is wrong with a robot of `radius` that `what`s ("starts", "has its goal") at `point`:
 /// inside a static obstacle (a map's wall), or outside the map.
 fn walled_in(point: Vec2, radius: f32, what: &str, obstacles: &[Obstacle], map: Option<&MapInfo>) -> Option<String> {
@@ -1672,6 +1687,8 @@ fn walled_in(point: Vec2, radius: f32, what: &str, obstacles: &[Obstacle], map: 
     None
 }
 
+/// No robot may start inside an obstacle, a mover's starting place, or another robot, nor
+/// have its goal inside an obstacle; with a map, both lie on it.
 fn check_placement(
     robots: &[Placed],
     obstacles: &[Obstacle],
