@@ -604,7 +604,7 @@ mod tests {
             let walls: Vec<bool> = (0..columns * rows)
                 .map(|_| {
                     state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
-                    (state >> 16) % 11 == 0
+                    (state >> 16).is_multiple_of(11)
                 })
                 .collect();
             let fast = distances(&walls, columns, rows);
