@@ -62,6 +62,16 @@ pub struct BaselineChoice {
     pub no_free_candidate: bool,
 }
 
+impl BaselineChoice {
+    /// The best free candidate, or else the least bad one (rest if there is none at all).
+    fn of(free: Option<Vec2>, least_bad: Option<Vec2>) -> Self {
+        BaselineChoice {
+            velocity: free.or(least_bad).unwrap_or(Vec2::ZERO),
+            no_free_candidate: free.is_none(),
+        }
+    }
+}
+
 /// The time at which a point leaving the origin at `velocity` first comes within `radius` of
 /// `centre`; if it already is, 0 while it closes in and infinite while it draws away (so that
 /// a robot already overlapping prefers the way out); infinite if never.
@@ -240,16 +250,7 @@ pub fn choose(
             least_bad = Some((penalty, candidate));
         }
     }
-    match best_free {
-        Some((_, velocity)) => BaselineChoice {
-            velocity,
-            no_free_candidate: false,
-        },
-        None => BaselineChoice {
-            velocity: least_bad.map_or(Vec2::ZERO, |(_, velocity)| velocity),
-            no_free_candidate: true,
-        },
-    }
+    BaselineChoice::of(best_free.map(|(_, velocity)| velocity), least_bad.map(|(_, velocity)| velocity))
 }
 
 /// DWA over the velocities reachable within a step.
@@ -341,16 +342,7 @@ fn dynamic_window(
             best = Some((score, candidate));
         }
     }
-    match best {
-        Some((_, velocity)) => BaselineChoice {
-            velocity,
-            no_free_candidate: false,
-        },
-        None => BaselineChoice {
-            velocity: safest.map_or(Vec2::ZERO, |(_, velocity)| velocity),
-            no_free_candidate: true,
-        },
-    }
+    BaselineChoice::of(best.map(|(_, velocity)| velocity), safest.map(|(_, velocity)| velocity))
 }
 
 #[cfg(test)]
