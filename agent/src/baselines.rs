@@ -250,7 +250,10 @@ pub fn choose(
             least_bad = Some((penalty, candidate));
         }
     }
-    BaselineChoice::of(best_free.map(|(_, velocity)| velocity), least_bad.map(|(_, velocity)| velocity))
+    BaselineChoice::of(
+        best_free.map(|(_, velocity)| velocity),
+        least_bad.map(|(_, velocity)| velocity),
+    )
 }
 
 /// DWA over the velocities reachable within a step.

@@ -11,7 +11,11 @@ use world::physics::Body;
 use world::scenario::{Prediction, Scenario};
 use world::simulation::{Order, Simulation};
 
+use rand::SeedableRng;
+use world::lidar::{Lidar, Odometry, OdometryNoise};
+
 use crate::decide::{Choice, Decider, PerceivedMover, Rules};
+use crate::localize::{BlobTracker, Localizer};
 use crate::navigate::Navigator;
 use crate::orca::{Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet};
 use crate::policy::{Motion, Policy};
@@ -65,6 +69,72 @@ pub struct Runner {
     rules: Rules,
     decider: Decider,
     navigators: Vec<Navigator>,
+    /// With LIDAR and odometry instead of exact states ([`Runner::with_lidar`]).
+    lidar: Option<Box<LidarPerception>>,
+    /// What the robots decide from this step: the true states, or what each believes.
+    view: Vec<Body>,
+    perceived: Vec<PerceivedMover>,
+}
+
+/// Robots that know where they are from odometry and a LIDAR scan against the map only, and
+/// of the movers only what their scans show ([`crate::localize`]); they hear each other's
+/// beliefs as broadcasts.
+#[derive(Clone)]
+struct LidarPerception {
+    lidar: Lidar,
+    noise: OdometryNoise,
+    rng: rand_chacha::ChaCha8Rng,
+    walls: Vec<(Vec2, Vec2)>,
+    odometry: Vec<Odometry>,
+    localizers: Vec<Localizer>,
+    trackers: Vec<BlobTracker>,
+    believed: Vec<Body>,
+    last_true: Vec<Vec2>,
+    squared_error: f64,
+    samples: u64,
+}
+
+/// The standard deviation of a tracked blob's position, as a robot takes it (m).
+const BLOB_SIGMA: f32 = 0.1;
+
+impl LidarPerception {
+    /// Each robot's odometry and scan of this step, fused into what it believes.
+    fn sense(&mut self, bodies: &[Body], radii: &[f32], movers: &[(Vec2, f32)], dt: f32) {
+        let count = bodies.len();
+        let mut discs = Vec::with_capacity(count + movers.len());
+        let mut heard = Vec::with_capacity(count);
+        for id in 0..count {
+            let truth = bodies[id].position;
+            let moved = truth - self.last_true[id];
+            self.last_true[id] = truth;
+            let measured = self.odometry[id].measure(moved, dt, &self.noise, &mut self.rng);
+            self.localizers[id].predict(measured, dt, &self.noise);
+            discs.clear();
+            discs.extend(
+                (0..count)
+                    .filter(|&other| other != id)
+                    .map(|other| (bodies[other].position, radii[other])),
+            );
+            discs.extend_from_slice(movers);
+            let ranges = world::lidar::scan(truth, &self.lidar, &self.walls, &discs, &mut self.rng);
+            let correction = self.localizers[id].correct(&ranges, &self.lidar, &self.walls);
+            let position = self.localizers[id].position();
+            let blobs = crate::localize::blobs(&correction.unexplained, ranges.len(), position);
+            heard.clear();
+            heard.extend(
+                (0..count)
+                    .filter(|&other| other != id)
+                    .map(|other| (self.believed[other].position, radii[other])),
+            );
+            self.trackers[id].update(&blobs, &heard, dt);
+            self.believed[id] = Body {
+                position,
+                velocity: measured / dt,
+            };
+            self.squared_error += f64::from(position.distance_squared(truth));
+            self.samples += 1;
+        }
+    }
 }
 
 impl Runner {
@@ -109,8 +179,41 @@ impl Runner {
             },
             decider: Decider::default(),
             navigators: crate::navigate::navigators(scenario),
+            lidar: None,
+            view: Vec::new(),
+            perceived: Vec::new(),
             scenario: scenario.clone(),
         }
+    }
+
+    /// A runner whose robots know where they are from odometry (drifting by `noise`) and a
+    /// scan of `lidar` matched against the map, and of the movers only what their scans show;
+    /// the noise seeded by `seed`. Each starts knowing its start to within 5 cm.
+    pub fn with_lidar(scenario: &Scenario, policy: Policy, lidar: Lidar, noise: OdometryNoise, seed: u64) -> Self {
+        let mut runner = Self::with_policy(scenario, policy);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let robots = &scenario.robots;
+        runner.lidar = Some(Box::new(LidarPerception {
+            lidar,
+            noise,
+            walls: world::lidar::segments_of(&scenario.obstacle_polygons()),
+            odometry: robots.iter().map(|_| Odometry::new(&noise, &mut rng)).collect(),
+            localizers: robots.iter().map(|r| Localizer::new(r.start, 0.05)).collect(),
+            trackers: vec![BlobTracker::default(); robots.len()],
+            believed: runner.bodies.clone(),
+            last_true: robots.iter().map(|r| r.start).collect(),
+            squared_error: 0.0,
+            samples: 0,
+            rng,
+        }));
+        runner
+    }
+
+    /// The root mean square of the robots' own position errors over every robot-step (m):
+    /// `None` without LIDAR ([`Runner::with_lidar`]), where every robot knows its position.
+    pub fn localization_rms(&self) -> Option<f64> {
+        let lidar = self.lidar.as_ref()?;
+        Some((lidar.squared_error / lidar.samples.max(1) as f64).sqrt())
     }
 
     /// Each robot's navigator: its path, how often it was stuck.
@@ -167,8 +270,24 @@ impl Runner {
 
     /// One step: every robot chooses from the same states, then all move.
     pub fn step(&mut self) {
+        self.view.clear();
+        match &mut self.lidar {
+            Some(lidar) => {
+                let radii: Vec<f32> = self.scenario.robots.iter().map(|r| r.params.radius).collect();
+                let movers: Vec<(Vec2, f32)> = self
+                    .scenario
+                    .movers
+                    .iter()
+                    .zip(self.simulation.movers())
+                    .map(|(mover, body)| (body.position, mover.shape.bounding_radius()))
+                    .collect();
+                lidar.sense(&self.bodies, &radii, &movers, self.scenario.dt);
+                self.view.extend_from_slice(&lidar.believed);
+            }
+            None => self.view.extend_from_slice(&self.bodies),
+        }
         self.positions.clear();
-        self.positions.extend(self.bodies.iter().map(|body| body.position));
+        self.positions.extend(self.view.iter().map(|body| body.position));
         self.grid
             .rebuild_adaptive(&self.positions, self.cell_size, CELL_CROWDING);
         self.last_step.clear();
@@ -176,7 +295,7 @@ impl Runner {
 
         for id in 0..self.bodies.len() {
             let spec = &self.scenario.robots[id];
-            let body = self.bodies[id];
+            let body = self.view[id];
 
             let (range, count) = self.limits[id];
             self.nearest.reset(count, range);
@@ -184,7 +303,7 @@ impl Runner {
             self.neighbors.clear();
             self.motions.clear();
             for other in self.nearest.ids() {
-                let other_body = self.bodies[other];
+                let other_body = self.view[other];
                 self.neighbors.push(Neighbor::reciprocal(
                     other_body.position,
                     other_body.velocity,
@@ -192,22 +311,35 @@ impl Runner {
                 ));
                 self.motions.push(self.motion_of(other));
             }
-            let own = self.motion_of(id);
+            let mut own = self.motion_of(id);
+            // With LIDAR, each robot's uncertainty is its localizer's, and it broadcasts it.
+            if let Some(lidar) = &self.lidar {
+                own.position_sigma = lidar.localizers[id].sigma();
+                for (motion, other) in self.motions.iter_mut().zip(self.nearest.ids()) {
+                    motion.position_sigma = lidar.localizers[other].sigma();
+                }
+            }
             let sensing_range = self.scenario.sensing.range;
-            let movers = self
-                .scenario
-                .movers
-                .iter()
-                .zip(self.simulation.movers())
-                .filter_map(|(mover, mover_body)| {
-                    let radius = mover.shape.bounding_radius();
-                    (mover_body.position.distance(body.position) - radius <= sensing_range).then_some(PerceivedMover {
-                        position: mover_body.position,
-                        velocity: mover_body.velocity,
-                        radius,
-                        position_sigma: 0.0,
-                    })
-                });
+            self.perceived.clear();
+            match &self.lidar {
+                Some(lidar) => self.perceived.extend(lidar.trackers[id].movers(BLOB_SIGMA)),
+                None => self
+                    .perceived
+                    .extend(self.scenario.movers.iter().zip(self.simulation.movers()).filter_map(
+                        |(mover, mover_body)| {
+                            let radius = mover.shape.bounding_radius();
+                            (mover_body.position.distance(body.position) - radius <= sensing_range).then_some(
+                                PerceivedMover {
+                                    position: mover_body.position,
+                                    velocity: mover_body.velocity,
+                                    radius,
+                                    position_sigma: 0.0,
+                                },
+                            )
+                        },
+                    )),
+            }
+            let movers = self.perceived.iter().copied();
             let heading = self.navigators[id].heading(spec, body, self.scenario.dt, &self.neighbors);
             let Choice { robot, decision } = self.decider.decide(
                 spec,

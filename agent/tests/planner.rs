@@ -64,3 +64,24 @@ fn every_robot_of_the_builtin_maps_reaches_its_goal_clear_of_the_walls() {
         }
     }
 }
+
+#[test]
+fn robots_that_localize_by_lidar_and_odometry_find_their_way_too() {
+    let scenario = Algorithm::OrcaRobust
+        .configure(Scenario::load("office").unwrap())
+        .unwrap();
+    let lidar = world::lidar::Lidar::default();
+    let noise = world::lidar::OdometryNoise::default();
+    let mut runner = Runner::with_lidar(&scenario, Policy::Orca, lidar, noise, 7);
+    runner.run(|_| {});
+    let arrived = runner
+        .bodies()
+        .iter()
+        .zip(&scenario.robots)
+        .filter(|(body, spec)| spec.has_arrived(**body))
+        .count();
+    assert_eq!(arrived, scenario.robots.len());
+    let rms = runner.localization_rms().unwrap();
+    assert!(rms > 0.0 && rms < 0.1, "RMS position error {rms} m");
+    assert_eq!(Runner::new(&scenario).localization_rms(), None);
+}

@@ -28,6 +28,23 @@ pub struct SimulateArgs {
     /// Write the trace CSV here (`tick,time,id,x,y,vx,vy`, as `swarm run --trace`).
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// `exact`: every robot knows every state of the step; `lidar`: each knows itself from
+    /// drifting odometry and a LIDAR scan matched against the map, the movers only from its
+    /// scans, the others from their beliefs (`agent::localize`).
+    #[arg(long, value_enum, default_value_t = Perception::Exact)]
+    sensing: Perception,
+    /// The seed of the LIDAR's and odometry's noise (default the scenario's).
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+/// How the robots of `swarm simulate` know where they are.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Perception {
+    /// Every state exactly.
+    Exact,
+    /// Odometry and a LIDAR against the map.
+    Lidar,
 }
 
 impl SimulateArgs {
@@ -41,7 +58,13 @@ impl SimulateArgs {
             return Err("swarm simulate runs the built-in controllers; run tuned ones with `swarm run --algorithm orca-fl-tuned --flc1 F --flc2 F`".into());
         }
         let scenario = proto::message::Algorithm::from(self.algorithm).configure(scenario)?;
-        simulate(&scenario, self.algorithm, self.trace.as_deref())
+        let seed = self.seed.unwrap_or(scenario.seed);
+        simulate(
+            &scenario,
+            self.algorithm,
+            self.trace.as_deref(),
+            (self.sensing == Perception::Lidar).then_some(seed),
+        )
     }
 }
 
@@ -56,9 +79,27 @@ fn policy(algorithm: AlgorithmArg, scenario: &Scenario) -> Result<agent::policy:
     Ok(agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map(agent::policy::Policy::OrcaFl)?)
 }
 
-fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::path::Path>) -> Outcome {
+fn simulate(
+    scenario: &Scenario,
+    algorithm: AlgorithmArg,
+    trace: Option<&std::path::Path>,
+    lidar_seed: Option<u64>,
+) -> Outcome {
     let algorithm_name = algorithm.name();
-    let mut runner = agent::runner::Runner::with_policy(scenario, policy(algorithm, scenario)?);
+    let policy = policy(algorithm, scenario)?;
+    let mut runner = match lidar_seed {
+        Some(seed) => agent::runner::Runner::with_lidar(
+            scenario,
+            policy,
+            world::lidar::Lidar::default(),
+            world::lidar::OdometryNoise::default(),
+            seed,
+        ),
+        None => agent::runner::Runner::with_policy(scenario, policy),
+    };
+    // Collisions as the observer counts them, from the true states.
+    let mut tally = observer::metrics::Tally::new(scenario);
+    tally.observe(0, runner.bodies(), &[], runner.movers())?;
     let mut trace = match trace {
         Some(path) => {
             let file =
@@ -77,7 +118,11 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
     let mut grid = agent::orca::NeighborGrid::default();
     let mut nearest = agent::orca::NearestNeighbors::default();
     let max_radius = scenario.robots.iter().map(|r| r.params.radius).fold(0.0, f32::max);
+    let mut tally_error = None;
     runner.run(|r| {
+        if let Err(error) = tally.observe(r.tick(), r.bodies(), &[], r.movers()) {
+            tally_error.get_or_insert(error);
+        }
         if let Some(writer) = trace.as_mut()
             && let Err(error) = writer.write_tick(r.tick(), r.bodies())
         {
@@ -96,6 +141,9 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
         }
     });
     let wall = began.elapsed().as_secs_f64();
+    if let Some(error) = tally_error {
+        return Err(format!("tally: {error}").into());
+    }
     if let Some(error) = trace_error {
         return Err(format!("trace: {error}").into());
     }
@@ -114,9 +162,15 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
     } else {
         "-".into()
     };
+    let collisions = tally.collisions();
+    let localization = runner.localization_rms().map_or_else(
+        || "exact".to_string(),
+        |rms| format!("{rms:.3} m RMS position error (LIDAR and odometry)"),
+    );
     print(&format!(
         "scenario          {}\nalgorithm         {algorithm_name}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
          arrived           {arrived} of {}\nclosest robots    {gap} between surfaces (negative: overlap)\n\
+         collisions        {} ({} robot-robot, {} robot-obstacle)\nlocalization      {localization}\n\
          fallback choices  {} robot-steps\nwall time         {wall:.3} s ({:.0} ns per robot-step)\n",
         scenario.name,
         scenario.robots.len(),
@@ -128,6 +182,9 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
         },
         runner.tick() as f64 * f64::from(scenario.dt),
         scenario.robots.len(),
+        collisions.total,
+        collisions.robot_robot,
+        collisions.robot_obstacle,
         runner.fallbacks(),
         wall * 1e9 / robot_steps.max(1.0),
     ))
