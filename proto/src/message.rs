@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 9;
+pub const PROTOCOL_VERSION: u16 = 10;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
