@@ -50,8 +50,9 @@ fn gate_robots_get_through_on_planned_paths_only() {
     let straight = report(&dir);
     assert!(straight["arrived"].as_u64().unwrap() < 12, "{straight}");
     assert!(straight["deadlocks"].as_u64().unwrap() > 0, "{straight}");
-    // Each listed with its robot and how long it lasted: at least the 2 s of the rule.
+    // Each listed with its robot and its first and last slow ticks: at least the 2 s of the
+    // rule, each tick a step of 0.1 s.
     let first = &straight["deadlock_events"][0];
-    let lasted = first["to_s"].as_f64().unwrap() - first["from_s"].as_f64().unwrap();
+    let lasted = first["to_s"].as_f64().unwrap() - first["from_s"].as_f64().unwrap() + 0.1;
     assert!(first["robot"].is_u64() && lasted >= 2.0 - 1e-3, "{first}");
 }

@@ -96,9 +96,9 @@ pub struct ListedEvent {
 pub struct ListedDeadlock {
     /// The robot.
     pub robot: usize,
-    /// When it became slow (s).
+    /// The time of its first slow tick (s).
     pub from_s: f32,
-    /// The last time it still was (s).
+    /// The time of its last (s): it lasted `to_s - from_s` and a step.
     pub to_s: f32,
 }
 
