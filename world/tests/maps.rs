@@ -234,3 +234,19 @@ fn a_map_that_names_a_device_or_a_fifo_is_refused_not_read_forever() {
         "{said}"
     );
 }
+
+#[test]
+fn a_goal_inside_an_obstacle_is_refused_only_where_robots_plan_or_a_map_walls_it() {
+    // RVO2's crowds put goals where a robot can only push against an obstacle: kept for
+    // straight routes; a robot that plans has no path there.
+    let text = |route: &str| {
+        format!(
+            "name = \"g\"\ndt = 0.1\nmax_steps = 10\n[planner]\nroute = \"{route}\"\n\
+             [[obstacles]]\nvertices = [[4.0, -1.0], [6.0, -1.0], [6.0, 1.0], [4.0, 1.0]]\n\
+             [[agents]]\nstart = [0.0, 0.0]\ngoal = [5.0, 0.0]\nradius = 0.5\n"
+        )
+    };
+    assert!(Scenario::from_toml(&text("straight"), "g.toml").is_ok());
+    let said = Scenario::from_toml(&text("planned"), "g.toml").unwrap_err().to_string();
+    assert!(said.contains("has its goal at (5, 0), inside obstacles[0]"), "{said}");
+}

@@ -915,7 +915,9 @@ impl Scenario {
         if !goal.is_finite() {
             return Err(format!("({}, {}) is not a point", goal.x, goal.y));
         }
+        let first = first_goal_obstacle(self.planner.route, &self.obstacles, self.map.as_ref());
         if let Some(message) = walled_in(
+            first,
             goal,
             spec.params.radius,
             "has its goal",
@@ -1308,7 +1310,7 @@ fn read_scenario(mut root: Table<'_>, maps: Maps<'_>) -> reader::Result<Scenario
             message: "no robots: add [[agents]], [[circle]] or [[grid]]".into(),
         });
     }
-    check_placement(&robots, &obstacles, &movers, map.as_ref())?;
+    check_placement(&robots, &obstacles, &movers, map.as_ref(), planner.route)?;
 
     let mut scenario = Scenario {
         name,
@@ -1660,11 +1662,29 @@ fn jitter_unit(seed: u64, index: usize) -> Vec2 {
     Vec2::new(unit(next()), unit(next()))
 }
 
+/// The first obstacle a goal may not lie in: any, for a robot that plans (no path reaches a
+/// goal inside an obstacle); else only a map's walls, for RVO2's examples and crowds put
+/// goals where robots can only push against an obstacle, and the paper's robots do so.
+fn first_goal_obstacle(route: Route, obstacles: &[Obstacle], map: Option<&MapInfo>) -> usize {
+    match (route, map) {
+        (Route::Planned, _) => 0,
+        (Route::Straight, Some(map)) => map.first_obstacle,
+        (Route::Straight, None) => obstacles.len(),
+    }
+}
+
 /// What is wrong with a robot of `radius` that `what`s ("starts", "has its goal") at `point`:
-/// inside a static obstacle (a map's wall), or outside the map.
-fn walled_in(point: Vec2, radius: f32, what: &str, obstacles: &[Obstacle], map: Option<&MapInfo>) -> Option<String> {
+/// inside a static obstacle from the `first` on (a map's wall), or outside the map.
+fn walled_in(
+    first: usize,
+    point: Vec2,
+    radius: f32,
+    what: &str,
+    obstacles: &[Obstacle],
+    map: Option<&MapInfo>,
+) -> Option<String> {
     let walls = map.map_or(usize::MAX, |map| map.first_obstacle);
-    for (index, obstacle) in obstacles.iter().enumerate() {
+    for (index, obstacle) in obstacles.iter().enumerate().skip(first) {
         if obstacle.signed_distance(point) < radius {
             let name = match map {
                 Some(map) if index >= walls => format!("a wall of map {}", map.file),
@@ -1688,13 +1708,16 @@ fn walled_in(point: Vec2, radius: f32, what: &str, obstacles: &[Obstacle], map: 
 }
 
 /// No robot may start inside an obstacle, a mover's starting place, or another robot, nor
-/// have its goal inside an obstacle; with a map, both lie on it.
+/// have its goal inside a map's wall (or, when robots plan, inside any obstacle); with a map,
+/// both lie on it.
 fn check_placement(
     robots: &[Placed],
     obstacles: &[Obstacle],
     movers: &[Mover],
     map: Option<&MapInfo>,
+    route: Route,
 ) -> reader::Result<()> {
+    let goals_from = first_goal_obstacle(route, obstacles, map);
     for placed in robots {
         let spec = &placed.spec;
         let complaint = |message: String| Complaint {
@@ -1719,8 +1742,8 @@ fn check_placement(
                 )));
             }
         }
-        for (what, point) in [("starts", spec.start), ("has its goal", spec.goal)] {
-            if let Some(message) = walled_in(point, radius, what, obstacles, map) {
+        for (first, what, point) in [(0, "starts", spec.start), (goals_from, "has its goal", spec.goal)] {
+            if let Some(message) = walled_in(first, point, radius, what, obstacles, map) {
                 return Err(complaint(message));
             }
         }
