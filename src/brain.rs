@@ -10,14 +10,16 @@ use std::time::{Duration, Instant};
 use agent::decide::{Decider, PerceivedMover, Rules};
 use agent::estimator::{KalmanConfig, KalmanTrack, NeighborEstimator};
 use agent::learning::{Learner, Reward};
+use agent::localize::Perception;
 use agent::navigate::Navigator;
 use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet, select_obstacle_neighbors};
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
 use proto::medium::Radio;
-use proto::message::{Broadcast, Clock, Command, Frame, MediumMode, Sense, Setup, Share, State};
+use proto::message::{Broadcast, Clock, Command, Frame, MediumMode, OwnReading, Sense, Setup, Share, State};
 use world::physics::Body;
 use world::scenario::{RobotSpec, Scenario};
+use world::sensing::Mode;
 
 /// Direct medium, lockstep: how long to wait for the other robots' States of a tick.
 pub const DIRECT_PATIENCE: Duration = Duration::from_secs(2);
@@ -115,6 +117,21 @@ pub struct Brain {
     learning: Option<Learning>,
     /// Its way to its goal (a planned path, or straight), and its stuck timers.
     navigator: Navigator,
+    /// Once it reads odometry and scans: what it makes of them.
+    scanning: Option<Box<Scanning>>,
+    /// Scratch: the movers and lost robots it avoids this decision.
+    perceived: Vec<PerceivedMover>,
+}
+
+/// A robot that localises itself by odometry and LIDAR against its map ([`Mode::Lidar`]).
+struct Scanning {
+    perception: Perception,
+    /// The map's walls, as the scans see them.
+    walls: Vec<(Vec2, Vec2)>,
+    /// The tick of its last reading.
+    tick: u64,
+    /// Scratch: the robots it last heard from (position, radius).
+    heard: Vec<(Vec2, f32)>,
 }
 
 /// A robot learning as it decides ([`agent::learning`]).
@@ -205,6 +222,8 @@ impl Brain {
                 &scenario.planner,
                 agent::navigate::shared_grid(scenario),
             ),
+            scanning: None,
+            perceived: Vec::new(),
             setup,
         })
     }
@@ -242,14 +261,14 @@ impl Brain {
     }
 
     /// What the last decision led to, as the robot perceives it now: it is at `own`, hears
-    /// `candidates`, senses the movers and lost robots of `sensed`.
+    /// `candidates`, avoids `perceived` (the movers and lost robots it senses).
     fn reward(
         learning: &mut Learning,
         spec: &RobotSpec,
         obstacles: &ObstacleSet,
         own: Body,
         candidates: &[State],
-        sensed: &Sense,
+        perceived: &[PerceivedMover],
         scenario: &Scenario,
     ) -> f64 {
         let params = &spec.params;
@@ -272,15 +291,10 @@ impl Brain {
         let robots = candidates
             .iter()
             .map(|state| own.position.distance(state.position) - radius - state.radius);
-        let movers = sensed.movers.iter().filter_map(|mover| {
-            let shape = &scenario.movers.get(mover.index as usize)?.shape;
-            Some(own.position.distance(mover.position) - radius - shape.bounding_radius())
-        });
-        let lost = sensed.lost_in_range.iter().filter_map(|lost| {
-            let other = scenario.robots.get(lost.robot as usize)?.params.radius;
-            Some(own.position.distance(lost.position) - radius - other)
-        });
-        let gaps = robots.chain(movers).chain(lost).chain(obstacle_gap).map(f64::from);
+        let movers = perceived
+            .iter()
+            .map(|mover| own.position.distance(mover.position) - radius - mover.radius);
+        let gaps = robots.chain(movers).chain(obstacle_gap).map(f64::from);
         learning.reward.of(progress, gaps, f64::from(radius), arrived)
     }
 
@@ -392,14 +406,16 @@ impl Brain {
         Some(command)
     }
 
-    /// What the robot believes of itself: the reading itself when sensing is ideal, else the
-    /// reading filtered (constant-acceleration Kalman).
+    /// What the robot believes of itself: a pose reading itself when sensing is ideal, else
+    /// the reading filtered (constant-acceleration Kalman); from odometry and a scan, what its
+    /// perception makes of them.
     fn believe(&mut self, tick: u64, sensed: &Sense) -> Body {
-        let reading = Body {
-            position: sensed.position,
-            velocity: sensed.velocity,
+        let (position, velocity) = match &sensed.own {
+            OwnReading::Pose { position, velocity } => (*position, *velocity),
+            OwnReading::Scan { odometer, ranges } => return self.localize(tick, *odometer, ranges),
         };
-        if self.setup.ideal_sensing {
+        let reading = Body { position, velocity };
+        if self.setup.sensing == Mode::Ideal {
             return reading;
         }
         let dt = self.setup.scenario.dt;
@@ -424,6 +440,41 @@ impl Brain {
                 }
             }
         }
+    }
+
+    /// Where the robot is by its `odometer` and scan `ranges` of `tick`, the returns of the
+    /// robots it last heard from taken for theirs.
+    fn localize(&mut self, tick: u64, odometer: Vec2, ranges: &[f32]) -> Body {
+        let scenario = &self.setup.scenario;
+        let scanning = self.scanning.get_or_insert_with(|| {
+            Box::new(Scanning {
+                perception: Perception::new(self.spec.start),
+                walls: world::lidar::segments_of(&scenario.obstacle_polygons()),
+                tick: tick.saturating_sub(1),
+                heard: Vec::new(),
+            })
+        });
+        scanning.heard.clear();
+        if let Some((_, heard)) = self.heard.range(..=tick).next_back() {
+            scanning.heard.extend(
+                heard
+                    .states()
+                    .iter()
+                    .filter(|state| state.robot != self.id)
+                    .map(|state| (state.position, state.radius)),
+            );
+        }
+        // A skipped tick (realtime) is one longer step: the odometer counted it all.
+        let dt = scenario.dt * tick.saturating_sub(scanning.tick).max(1) as f32;
+        scanning.tick = tick;
+        scanning.perception.update(
+            odometer,
+            ranges,
+            &scanning.heard,
+            dt,
+            &scenario.sensing,
+            &scanning.walls,
+        )
     }
 
     /// The tick whose broadcasts the robot uses at `tick` (the medium's delay).
@@ -481,7 +532,8 @@ impl Brain {
         // Track the candidates (within twice the neighbour distance), so that a robot's
         // acceleration is known by the time it becomes a neighbour; farther ones cost filter
         // updates for nothing (with 100 robots they were most of an agent's time).
-        if !self.setup.ideal_sensing {
+        let ideal = self.setup.sensing == Mode::Ideal;
+        if !ideal {
             for state in &self.candidates {
                 let _ = self
                     .estimator
@@ -493,7 +545,7 @@ impl Brain {
         // accelerations from consecutive broadcasts (an estimator's are each robot's own), and
         // the robots around each robot as broadcast.
         let fuzzy = &scenario.fuzzy;
-        let from_broadcasts = self.setup.ideal_sensing
+        let from_broadcasts = ideal
             || fuzzy.shares == world::scenario::Shares::Reciprocal
             || fuzzy.prediction == world::scenario::Prediction::Reachable;
         let count_density = fuzzy.prediction == world::scenario::Prediction::Reachable;
@@ -515,10 +567,11 @@ impl Brain {
         };
         // A robot's own position error (none with ideal sensing: no filter); its neighbours'
         // broadcasts err alike (same sensors, same filter), so theirs is taken to be the same.
-        let position_sigma = self
-            .own_track
-            .as_ref()
-            .map_or(0.0, |track| track.position_std().max_element());
+        let position_sigma = match (&self.scanning, &self.own_track) {
+            (Some(scanning), _) => scanning.perception.sigma(),
+            (None, Some(track)) => track.position_std().max_element(),
+            (None, None) => 0.0,
+        };
         self.nearest.reset(count, range);
         for (index, state) in self.candidates.iter().enumerate() {
             self.nearest
@@ -579,31 +632,30 @@ impl Brain {
             },
             position_sigma,
         };
-        let sensed_sigma = if self.setup.ideal_sensing {
-            0.0
-        } else {
-            scenario.sensing.position_sigma
-        };
-        let movers = sensed
-            .movers
-            .iter()
-            .filter_map(|mover| {
-                let shape = &scenario.movers.get(mover.index as usize)?.shape;
-                Some(PerceivedMover {
-                    position: mover.position,
-                    velocity: mover.velocity,
-                    radius: shape.bounding_radius(),
-                    position_sigma: sensed_sigma,
-                })
+        let sensed_sigma = if ideal { 0.0 } else { scenario.sensing.position_sigma };
+        self.perceived.clear();
+        // What a scan makes out, or the movers the world senses for the robot (a Sense of
+        // scans has none).
+        if let Some(scanning) = &self.scanning {
+            self.perceived.extend(scanning.perception.movers());
+        }
+        self.perceived.extend(sensed.movers.iter().filter_map(|mover| {
+            let shape = &scenario.movers.get(mover.index as usize)?.shape;
+            Some(PerceivedMover {
+                position: mover.position,
+                velocity: mover.velocity,
+                radius: shape.bounding_radius(),
+                position_sigma: sensed_sigma,
             })
-            .chain(sensed.lost_in_range.iter().filter_map(|lost| {
-                Some(PerceivedMover {
-                    position: lost.position,
-                    velocity: Vec2::ZERO,
-                    radius: scenario.robots.get(lost.robot as usize)?.params.radius,
-                    position_sigma: sensed_sigma,
-                })
-            }));
+        }));
+        self.perceived.extend(sensed.lost_in_range.iter().filter_map(|lost| {
+            Some(PerceivedMover {
+                position: lost.position,
+                velocity: Vec2::ZERO,
+                radius: scenario.robots.get(lost.robot as usize)?.params.radius,
+                position_sigma: sensed_sigma,
+            })
+        }));
         let reward = match &mut self.learning {
             Some(learning) => {
                 let reward = Self::reward(
@@ -612,7 +664,7 @@ impl Brain {
                     &self.obstacles,
                     own,
                     &self.candidates,
-                    sensed,
+                    &self.perceived,
                     scenario,
                 );
                 if let Policy::OrcaFl(orca_fl) = &mut self.policy {
@@ -635,7 +687,7 @@ impl Brain {
             &own_motion,
             &self.neighbors,
             &self.motions,
-            movers,
+            self.perceived.iter().copied(),
             &self.policy,
         );
         if let (Some(learning), Some(reward), Policy::OrcaFl(orca_fl)) = (&mut self.learning, reward, &self.policy)
@@ -740,7 +792,7 @@ mod tests {
             flc2: String::new(),
             clock,
             medium,
-            ideal_sensing: true,
+            sensing: Mode::Ideal,
         }
     }
 
@@ -767,8 +819,10 @@ mod tests {
     fn sense(robot: u32, position: Vec2, lost: LostSet) -> Sense {
         Sense {
             robot,
-            position,
-            velocity: Vec2::ZERO,
+            own: OwnReading::Pose {
+                position,
+                velocity: Vec2::ZERO,
+            },
             movers: Vec::new(),
             lost,
             lost_in_range: Vec::new(),

@@ -71,6 +71,17 @@ pub enum ArgsError {
         scenario: String,
         source: world::planning::PlanError,
     },
+    /// `--sensing lidar` for more robots and beams than a tick's scans can carry.
+    #[error(
+        "{scenario}: --sensing lidar: {robots} robots' scans of {beams} beams take {bytes} bytes a tick, more than the {max}-byte largest message (fewer beams in [sensing.lidar], or fewer robots)"
+    )]
+    ScansTooLarge {
+        scenario: String,
+        robots: usize,
+        beams: u32,
+        bytes: usize,
+        max: usize,
+    },
     /// `--contact-tolerance` is not a depth.
     #[error("--contact-tolerance must be a number of metres >= 0, not {0}")]
     ContactTolerance(f32),
@@ -280,14 +291,28 @@ pub enum ClockArg {
     Realtime,
 }
 
-/// Sensing noise.
+/// How robots sense themselves and the movers.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
 pub enum SensingArg {
-    /// The scenario's noise.
+    /// A localised pose and the movers in range, with the scenario's noise.
     #[default]
     Noisy,
     /// No noise.
     Ideal,
+    /// Odometry and a LIDAR scan (the scenario's `sensing.lidar`, `sensing.odometry`): each
+    /// robot localises itself against the map and makes out the movers in its scans.
+    Lidar,
+}
+
+impl SensingArg {
+    /// As the world's sensing mode.
+    pub fn mode(self) -> world::sensing::Mode {
+        match self {
+            SensingArg::Noisy => world::sensing::Mode::Noisy,
+            SensingArg::Ideal => world::sensing::Mode::Ideal,
+            SensingArg::Lidar => world::sensing::Mode::Lidar,
+        }
+    }
 }
 
 /// How broadcasts travel.
@@ -480,6 +505,21 @@ impl RunArgs {
             scenario: self.scenario.clone(),
             source,
         })?;
+        if self.sensing == SensingArg::Lidar {
+            // Each robot's record of the tick's Sense batch: its ranges and some room for the
+            // rest (its odometer, the lost set, the batch's offset).
+            let beams = scenario.sensing.lidar.beams;
+            let bytes = scenario.robots.len() * (4 * beams as usize + 64 + scenario.robots.len().div_ceil(8));
+            if bytes > proto::codec::DEFAULT_MAX_PAYLOAD {
+                return Err(ArgsError::ScansTooLarge {
+                    scenario: self.scenario.clone(),
+                    robots: scenario.robots.len(),
+                    beams,
+                    bytes,
+                    max: proto::codec::DEFAULT_MAX_PAYLOAD,
+                });
+            }
+        }
         // The controllers a scenario names are read and parsed before anything starts.
         agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map_err(|source| {
             ArgsError::Controllers {

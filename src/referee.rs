@@ -10,6 +10,7 @@ use std::time::Instant;
 use proto::message::{Command, CommandLatency, LostSet, Message, Sense, State, TrueMover, TrueRobot, Truth};
 use world::presence::{Presence, Verdict};
 use world::scenario::Scenario;
+use world::sensing::Mode;
 use world::simulation::{Event, Simulation};
 
 /// Why a run ended.
@@ -94,10 +95,10 @@ pub struct Referee {
 }
 
 impl Referee {
-    /// A run of `scenario` (noiseless sensing if `ideal`), no robot driven yet.
-    pub fn new(scenario: &Scenario, ideal: bool) -> Self {
+    /// A run of `scenario`, sensed as `mode` says, no robot driven yet.
+    pub fn new(scenario: &Scenario, mode: Mode) -> Self {
         Self {
-            simulation: Simulation::new(scenario, ideal),
+            simulation: Simulation::new(scenario, mode),
             presence: Presence::new(scenario.robots.len()),
             command_latency: CommandLatency::default(),
         }
@@ -342,7 +343,7 @@ mod tests {
 
     fn referee() -> Referee {
         let scenario = Scenario::load("circle").unwrap();
-        Referee::new(&scenario, true)
+        Referee::new(&scenario, Mode::Ideal)
     }
 
     fn command(robot: u32) -> Command {

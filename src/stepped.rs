@@ -83,7 +83,7 @@ pub fn run(args: &RunArgs, learners: Vec<Learner>, reward: Reward) -> Result<Ste
         brain.learn(learner, reward)?;
     }
     let mut observation = Observation::new(setup, OutputArgs::default().settings()?);
-    let mut referee = Referee::new(&scenario, args.sensing == crate::options::SensingArg::Ideal);
+    let mut referee = Referee::new(&scenario, args.sensing.mode());
     referee.start(&(0..robots as u32).collect::<BTreeSet<_>>());
     let now = Instant::now();
     observation.take(0, &referee.truth(0), now);

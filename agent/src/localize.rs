@@ -12,8 +12,16 @@
 
 use glam::{Mat2, Vec2};
 use world::lidar::{Lidar, OdometryNoise, beam_direction};
+use world::physics::Body;
+use world::scenario::Sensing;
 
 use crate::decide::PerceivedMover;
+
+/// How well a robot knows where it starts (m).
+const START_SIGMA: f32 = 0.05;
+
+/// The standard deviation of a tracked blob's position, as a robot takes it (m).
+const BLOB_SIGMA: f32 = 0.1;
 
 /// ICP passes per scan.
 const PASSES: usize = 4;
@@ -294,6 +302,63 @@ impl BlobTracker {
             radius: track.radius,
             position_sigma: sigma,
         })
+    }
+}
+
+/// What a robot makes of its odometer and scans: where it is, and the obstacles of unknown
+/// intent about it. The in-process runner and a robot's own process run the same.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Perception {
+    localizer: Localizer,
+    tracker: BlobTracker,
+    /// The odometer's last reading.
+    odometer: Vec2,
+}
+
+impl Perception {
+    /// A robot at `start`, its odometer reading `start` (it counts from there).
+    pub fn new(start: Vec2) -> Perception {
+        Perception {
+            localizer: Localizer::new(start, START_SIGMA),
+            tracker: BlobTracker::default(),
+            odometer: start,
+        }
+    }
+
+    /// Takes the odometer's reading and a scan (one range per beam of `sensing`'s LIDAR,
+    /// infinite for none) `dt` after the last, the map's `walls` and the robots heard from
+    /// (`robots`: position, radius), whose returns are theirs: what the robot now believes of
+    /// itself (its velocity the odometer's over `dt`).
+    pub fn update(
+        &mut self,
+        odometer: Vec2,
+        ranges: &[f32],
+        robots: &[(Vec2, f32)],
+        dt: f32,
+        sensing: &Sensing,
+        walls: &[(Vec2, Vec2)],
+    ) -> Body {
+        let moved = odometer - self.odometer;
+        self.odometer = odometer;
+        self.localizer.predict(moved, dt, &sensing.odometry);
+        let correction = self.localizer.correct(ranges, &sensing.lidar, walls);
+        let position = self.localizer.position();
+        self.tracker
+            .update(&blobs(&correction.unexplained, ranges.len(), position), robots, dt);
+        Body {
+            position,
+            velocity: moved / dt.max(1e-6),
+        }
+    }
+
+    /// The standard deviation of its own position (m), as [`Localizer::sigma`].
+    pub fn sigma(&self) -> f32 {
+        self.localizer.sigma()
+    }
+
+    /// The obstacles of unknown intent it follows, to avoid.
+    pub fn movers(&self) -> impl Iterator<Item = PerceivedMover> + '_ {
+        self.tracker.movers(BLOB_SIGMA)
     }
 }
 

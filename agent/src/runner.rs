@@ -9,13 +9,11 @@
 use glam::Vec2;
 use world::physics::Body;
 use world::scenario::{Prediction, Scenario};
-use world::simulation::{Order, Simulation};
-
-use rand::SeedableRng;
-use world::lidar::{Lidar, Odometry, OdometryNoise};
+use world::sensing::{Mode, Reading};
+use world::simulation::{Order, Sensed, Simulation};
 
 use crate::decide::{Choice, Decider, PerceivedMover, Rules};
-use crate::localize::{BlobTracker, Localizer};
+use crate::localize::Perception;
 use crate::navigate::Navigator;
 use crate::orca::{Decision, NearestNeighbors, Neighbor, NeighborGrid, ObstacleSet};
 use crate::policy::{Motion, Policy};
@@ -76,62 +74,44 @@ pub struct Runner {
     perceived: Vec<PerceivedMover>,
 }
 
-/// Robots that know where they are from odometry and a LIDAR scan against the map only, and
-/// of the movers only what their scans show ([`crate::localize`]); they hear each other's
-/// beliefs as broadcasts.
+/// Robots that know where they are from their odometers and LIDAR scans against the map only
+/// (the world's [`Mode::Lidar`] readings), and of the movers only what their scans show
+/// ([`crate::localize`]); they hear each other's beliefs as broadcasts.
 #[derive(Clone)]
 struct LidarPerception {
-    lidar: Lidar,
-    noise: OdometryNoise,
-    rng: rand_chacha::ChaCha8Rng,
     walls: Vec<(Vec2, Vec2)>,
-    odometry: Vec<Odometry>,
-    localizers: Vec<Localizer>,
-    trackers: Vec<BlobTracker>,
+    perceptions: Vec<Perception>,
     believed: Vec<Body>,
-    last_true: Vec<Vec2>,
+    /// Scratch: the robots one robot hears from (position, radius).
+    heard: Vec<(Vec2, f32)>,
     squared_error: f64,
     samples: u64,
 }
 
-/// The standard deviation of a tracked blob's position, as a robot takes it (m).
-const BLOB_SIGMA: f32 = 0.1;
-
 impl LidarPerception {
-    /// Each robot's odometry and scan of this step, fused into what it believes.
-    fn sense(&mut self, bodies: &[Body], radii: &[f32], movers: &[(Vec2, f32)], dt: f32) {
-        let count = bodies.len();
-        let mut discs = Vec::with_capacity(count + movers.len());
-        let mut heard = Vec::with_capacity(count);
-        for id in 0..count {
-            let truth = bodies[id].position;
-            let moved = truth - self.last_true[id];
-            self.last_true[id] = truth;
-            let measured = self.odometry[id].measure(moved, dt, &self.noise, &mut self.rng);
-            self.localizers[id].predict(measured, dt, &self.noise);
-            discs.clear();
-            discs.extend(
-                (0..count)
-                    .filter(|&other| other != id)
-                    .map(|other| (bodies[other].position, radii[other])),
-            );
-            discs.extend_from_slice(movers);
-            let ranges = world::lidar::scan(truth, &self.lidar, &self.walls, &discs, &mut self.rng);
-            let correction = self.localizers[id].correct(&ranges, &self.lidar, &self.walls);
-            let position = self.localizers[id].position();
-            let blobs = crate::localize::blobs(&correction.unexplained, ranges.len(), position);
-            heard.clear();
-            heard.extend(
-                (0..count)
-                    .filter(|&other| other != id)
-                    .map(|other| (self.believed[other].position, radii[other])),
-            );
-            self.trackers[id].update(&blobs, &heard, dt);
-            self.believed[id] = Body {
-                position,
-                velocity: measured / dt,
+    /// Each robot's reading of this step (`senses`), fused into what it believes.
+    fn sense(&mut self, senses: &[Sensed], bodies: &[Body], scenario: &Scenario) {
+        for sensed in senses {
+            let id = sensed.robot as usize;
+            let Reading::Scan { odometer, ranges } = &sensed.own else {
+                continue;
             };
-            self.squared_error += f64::from(position.distance_squared(truth));
+            self.heard.clear();
+            self.heard.extend(
+                (0..bodies.len())
+                    .filter(|&other| other != id)
+                    .map(|other| (self.believed[other].position, scenario.robots[other].params.radius)),
+            );
+            let believed = self.perceptions[id].update(
+                *odometer,
+                ranges,
+                &self.heard,
+                scenario.dt,
+                &scenario.sensing,
+                &self.walls,
+            );
+            self.believed[id] = believed;
+            self.squared_error += f64::from(believed.position.distance_squared(bodies[id].position));
             self.samples += 1;
         }
     }
@@ -147,7 +127,7 @@ impl Runner {
     pub fn with_policy(scenario: &Scenario, policy: Policy) -> Self {
         let obstacles = ObstacleSet::new(scenario.obstacle_polygons().iter().map(Vec::as_slice));
         // No noise: every robot knows every state of this very step.
-        let simulation = Simulation::new(scenario, true);
+        let simulation = Simulation::new(scenario, Mode::Ideal);
         // A third of the widest neighbour distance: small enough that a crowded query skips
         // most cells once its nearest are found, large enough that a sparse one visits few.
         let limits = scenario.all_neighbor_limits();
@@ -186,25 +166,23 @@ impl Runner {
         }
     }
 
-    /// A runner whose robots know where they are from odometry (drifting by `noise`) and a
-    /// scan of `lidar` matched against the map, and of the movers only what their scans show;
-    /// the noise seeded by `seed`. Each starts knowing its start to within 5 cm.
-    pub fn with_lidar(scenario: &Scenario, policy: Policy, lidar: Lidar, noise: OdometryNoise, seed: u64) -> Self {
+    /// A runner whose robots know where they are from their odometers and LIDAR scans matched
+    /// against the map (the scenario's `sensing.lidar` and `sensing.odometry`, the noise seeded
+    /// by its seed), and of the movers only what their scans show.
+    pub fn with_lidar(scenario: &Scenario, policy: Policy) -> Self {
         let mut runner = Self::with_policy(scenario, policy);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let robots = &scenario.robots;
+        runner.simulation = Simulation::new(scenario, Mode::Lidar);
         runner.lidar = Some(Box::new(LidarPerception {
-            lidar,
-            noise,
             walls: world::lidar::segments_of(&scenario.obstacle_polygons()),
-            odometry: robots.iter().map(|_| Odometry::new(&noise, &mut rng)).collect(),
-            localizers: robots.iter().map(|r| Localizer::new(r.start, 0.05)).collect(),
-            trackers: vec![BlobTracker::default(); robots.len()],
+            perceptions: scenario
+                .robots
+                .iter()
+                .map(|robot| Perception::new(robot.start))
+                .collect(),
             believed: runner.bodies.clone(),
-            last_true: robots.iter().map(|r| r.start).collect(),
+            heard: Vec::new(),
             squared_error: 0.0,
             samples: 0,
-            rng,
         }));
         runner
     }
@@ -263,6 +241,16 @@ impl Runner {
         self.simulation.all_arrived()
     }
 
+    /// How many robots are at their goals now (`RobotSpec::has_arrived`).
+    pub fn arrived_count(&self) -> usize {
+        self.scenario
+            .robots
+            .iter()
+            .zip(&self.bodies)
+            .filter(|(spec, body)| spec.has_arrived(**body))
+            .count()
+    }
+
     /// Whether the run is over: everyone arrived, or `max_steps` reached.
     pub fn finished(&self) -> bool {
         self.tick >= self.scenario.max_steps || self.all_arrived()
@@ -273,15 +261,8 @@ impl Runner {
         self.view.clear();
         match &mut self.lidar {
             Some(lidar) => {
-                let radii: Vec<f32> = self.scenario.robots.iter().map(|r| r.params.radius).collect();
-                let movers: Vec<(Vec2, f32)> = self
-                    .scenario
-                    .movers
-                    .iter()
-                    .zip(self.simulation.movers())
-                    .map(|(mover, body)| (body.position, mover.shape.bounding_radius()))
-                    .collect();
-                lidar.sense(&self.bodies, &radii, &movers, self.scenario.dt);
+                let senses = self.simulation.sense();
+                lidar.sense(&senses, &self.bodies, &self.scenario);
                 self.view.extend_from_slice(&lidar.believed);
             }
             None => self.view.extend_from_slice(&self.bodies),
@@ -314,15 +295,15 @@ impl Runner {
             let mut own = self.motion_of(id);
             // With LIDAR, each robot's uncertainty is its localizer's, and it broadcasts it.
             if let Some(lidar) = &self.lidar {
-                own.position_sigma = lidar.localizers[id].sigma();
+                own.position_sigma = lidar.perceptions[id].sigma();
                 for (motion, other) in self.motions.iter_mut().zip(self.nearest.ids()) {
-                    motion.position_sigma = lidar.localizers[other].sigma();
+                    motion.position_sigma = lidar.perceptions[other].sigma();
                 }
             }
             let sensing_range = self.scenario.sensing.range;
             self.perceived.clear();
             match &self.lidar {
-                Some(lidar) => self.perceived.extend(lidar.trackers[id].movers(BLOB_SIGMA)),
+                Some(lidar) => self.perceived.extend(lidar.perceptions[id].movers()),
                 None => self
                     .perceived
                     .extend(self.scenario.movers.iter().zip(self.simulation.movers()).filter_map(

@@ -27,12 +27,7 @@ fn run(scenario: Scenario, algorithm: Algorithm) -> (usize, f32) {
             }
         }
     });
-    let arrived = runner
-        .bodies()
-        .iter()
-        .zip(&scenario.robots)
-        .filter(|(body, spec)| spec.has_arrived(**body))
-        .count();
+    let arrived = runner.arrived_count();
     (arrived, deepest)
 }
 
@@ -70,16 +65,9 @@ fn robots_that_localize_by_lidar_and_odometry_find_their_way_too() {
     let scenario = Algorithm::OrcaRobust
         .configure(Scenario::load("office").unwrap())
         .unwrap();
-    let lidar = world::lidar::Lidar::default();
-    let noise = world::lidar::OdometryNoise::default();
-    let mut runner = Runner::with_lidar(&scenario, Policy::Orca, lidar, noise, 7);
+    let mut runner = Runner::with_lidar(&scenario, Policy::Orca);
     runner.run(|_| {});
-    let arrived = runner
-        .bodies()
-        .iter()
-        .zip(&scenario.robots)
-        .filter(|(body, spec)| spec.has_arrived(**body))
-        .count();
+    let arrived = runner.arrived_count();
     assert_eq!(arrived, scenario.robots.len());
     let rms = runner.localization_rms().unwrap();
     assert!(rms > 0.0 && rms < 0.1, "RMS position error {rms} m");

@@ -16,7 +16,7 @@ use proto::batch::{Batch, BatchBuilder};
 use proto::codec::{self, Acceptance};
 use proto::message::{
     Algorithm, Broadcast, Clock, Command, CommandLatency, Control, ControlKind, Frame, Header, LostSet, MediumMode,
-    Message, PROTOCOL_VERSION, Peer, Ready, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
+    Message, OwnReading, PROTOCOL_VERSION, Peer, Ready, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -133,7 +133,7 @@ fn messages() -> Vec<(Peer, Message)> {
                 flc2: agent::controllers::FLC2.to_string(),
                 clock: Clock::Realtime { speed: 2.0 },
                 medium: MediumMode::Relay,
-                ideal_sensing: false,
+                sensing: world::sensing::Mode::Lidar,
             })),
         ),
         (Peer::Robot(3), Message::State(state)),
@@ -153,8 +153,10 @@ fn messages() -> Vec<(Peer, Message)> {
             Peer::World,
             Message::Sense(Sense {
                 robot: 3,
-                position: Vec2::new(1.5, -2.0),
-                velocity: Vec2::new(0.5, 0.25),
+                own: OwnReading::Pose {
+                    position: Vec2::new(1.5, -2.0),
+                    velocity: Vec2::new(0.5, 0.25),
+                },
                 movers: vec![SensedMover {
                     index: 0,
                     position: Vec2::new(0.0, 10.0),
@@ -165,6 +167,27 @@ fn messages() -> Vec<(Peer, Message)> {
                     robot: 5,
                     position: Vec2::new(3.0, 3.0),
                 }],
+            }),
+        ),
+        (
+            Peer::World,
+            Message::Sense(Sense {
+                robot: 3,
+                own: OwnReading::Scan {
+                    odometer: Vec2::new(1.25, -2.0),
+                    ranges: (0..scenario.sensing.lidar.beams)
+                        .map(|beam| {
+                            if beam % 7 == 0 {
+                                f32::INFINITY
+                            } else {
+                                2.0 + beam as f32 * 0.01
+                            }
+                        })
+                        .collect(),
+                },
+                movers: Vec::new(),
+                lost: LostSet::new(robots),
+                lost_in_range: Vec::new(),
             }),
         ),
         (

@@ -78,6 +78,38 @@ pub struct RunInfo {
     pub diagnoses: Vec<Diagnosis>,
     /// Ticks whose Truth the observer never received (its counts cover the rest).
     pub missed_truths: u64,
+    /// How the robots sensed: `noisy`, `ideal` or `lidar`.
+    pub sensing: String,
+    /// How far the robots' broadcast positions were from the truth, over every robot-tick the
+    /// world saw one.
+    pub belief_errors: BeliefErrors,
+}
+
+/// How far robots believed themselves from where they were: a running sum.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BeliefErrors {
+    /// Robot-ticks with an error known.
+    pub count: u64,
+    /// The sum of their squares (m²).
+    pub sum_squares: f64,
+    /// The largest (m).
+    pub max: f32,
+}
+
+impl BeliefErrors {
+    /// Adds one robot-tick's error (m); a non-finite one is left out.
+    pub fn add(&mut self, error: f32) {
+        if error.is_finite() {
+            self.count += 1;
+            self.sum_squares += f64::from(error) * f64::from(error);
+            self.max = self.max.max(error);
+        }
+    }
+
+    /// Their root mean square (m), if any.
+    pub fn rms(&self) -> Option<f64> {
+        (self.count > 0).then(|| (self.sum_squares / self.count as f64).sqrt())
+    }
 }
 
 /// A collision event as the report lists it: what happened, and why.
@@ -215,6 +247,15 @@ pub struct Report {
     /// Ticks whose Truth the observer never received: the counts above leave them out, so a
     /// run with any is not a complete measurement.
     pub missed_truths: u64,
+    /// How the robots sensed: `noisy` (a pose with the scenario's noise), `ideal`, or `lidar`
+    /// (odometry and a scan, each robot localising itself).
+    pub sensing: String,
+    /// The root mean square of the robots' position errors (m): each broadcast position
+    /// against the truth of its tick, over every robot-tick the world saw one; `null` when
+    /// none was seen.
+    pub localization_rms: Option<f64>,
+    /// The largest of those errors (m); `null` when none was seen.
+    pub localization_max: Option<f32>,
     /// Each robot.
     pub per_robot: Vec<RobotOutcome>,
 }
@@ -315,6 +356,9 @@ impl Report {
                 .collect(),
             collision_events_not_listed: events.len().saturating_sub(MAX_REPORTED_EVENTS),
             missed_truths: run.missed_truths,
+            sensing: run.sensing,
+            localization_rms: run.belief_errors.rms(),
+            localization_max: (run.belief_errors.count > 0).then_some(run.belief_errors.max),
             per_robot,
         }
     }
@@ -361,7 +405,16 @@ impl Report {
             ),
             None => "-".to_string(),
         };
-        let rows: [(&str, String); 21] = [
+        let sensing = match (self.localization_rms, self.localization_max) {
+            (Some(rms), Some(max)) => format!(
+                "{}; position error {} m RMS, {} m at most",
+                self.sensing,
+                human(rms),
+                human(f64::from(max))
+            ),
+            _ => self.sensing.clone(),
+        };
+        let rows: [(&str, String); 22] = [
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("robots", self.robots.to_string()),
@@ -402,6 +455,7 @@ impl Report {
             ("deadlocks", deadlocks),
             ("min separation", separation),
             ("movers", movers),
+            ("sensing", sensing),
             (
                 "max speed seen",
                 format!("{} m/s", human(f64::from(self.max_speed_seen))),

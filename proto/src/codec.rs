@@ -7,10 +7,10 @@ use std::fmt;
 
 use glam::Vec2;
 use serde::Serialize;
-use world::scenario::{MoverShape, Obstacle, Scenario};
+use world::scenario::{MAX_BEAMS, MoverShape, Obstacle, Scenario};
 
 use crate::frame::{FrameView, LayoutError};
-use crate::message::{Broadcast, Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer};
+use crate::message::{Broadcast, Envelope, Header, Message, MessageKind, OwnReading, PROTOCOL_VERSION, Peer};
 use crate::route::route;
 
 /// Payloads larger than this are rejected before decoding (bytes).
@@ -145,6 +145,8 @@ pub struct Acceptance {
     pub robots: Option<u32>,
     /// Movers in the run, once known.
     pub movers: Option<u32>,
+    /// Beams of the run's LIDAR (a scan has one range each), once known.
+    pub beams: Option<u32>,
     /// Largest payload accepted (bytes).
     pub max_payload: usize,
 }
@@ -156,6 +158,7 @@ impl Acceptance {
             run: run.token(),
             robots: None,
             movers: None,
+            beams: None,
             max_payload: DEFAULT_MAX_PAYLOAD,
         }
     }
@@ -165,6 +168,7 @@ impl Acceptance {
         Self {
             robots: Some(scenario.robots.len() as u32),
             movers: Some(scenario.movers.len() as u32),
+            beams: Some(scenario.sensing.lidar.beams),
             ..self
         }
     }
@@ -249,6 +253,14 @@ pub enum DecodeError {
     /// A Sense places a robot in range as lost that its lost set does not hold.
     #[error("robot {0} sensed as lost but not in the lost set")]
     NotLost(u32),
+    /// A Sense's scan has not one range per beam of the run's LIDAR.
+    #[error("a scan of {ranges} ranges from a LIDAR of {beams} beams")]
+    ScanLength {
+        /// The ranges it has.
+        ranges: usize,
+        /// The beams the run's LIDAR has.
+        beams: u32,
+    },
     /// Another kind of message than the channel carries.
     #[error("expected {expected:?}, got {found:?}")]
     WrongKind {
@@ -275,6 +287,7 @@ impl DecodeError {
             DecodeError::Impostor { .. } => "impostor",
             DecodeError::WrongKind { .. } => "wrong-kind",
             DecodeError::NotLost(_) => "not-lost",
+            DecodeError::ScanLength { .. } => "scan-length",
         }
     }
 }
@@ -489,6 +502,29 @@ pub fn view_frame<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<FrameEnv
     Ok(FrameEnvelope { header, frame })
 }
 
+/// A scan's ranges: as many as the run's LIDAR has beams (at most [`MAX_BEAMS`] before the
+/// Setup told), each a distance or infinity (no return); never NaN or negative.
+fn check_scan(ranges: &[f32], accept: &Acceptance) -> Result<(), DecodeError> {
+    match accept.beams {
+        Some(beams) if ranges.len() != beams as usize => {
+            return Err(DecodeError::ScanLength {
+                ranges: ranges.len(),
+                beams,
+            });
+        }
+        _ => at_most("scan ranges", ranges.len(), MAX_BEAMS as usize)?,
+    }
+    for &range in ranges {
+        if range.is_nan() || range < 0.0 {
+            return Err(DecodeError::OutOfRange {
+                field: "scan range",
+                value: f64::from(range),
+            });
+        }
+    }
+    Ok(())
+}
+
 fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
     let kind = envelope.message.kind();
     check_sender(envelope.header.sender, kind, envelope.message.own_robot(), accept)?;
@@ -504,8 +540,16 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
         }
         Message::Sense(sense) => {
             known("robot", sense.robot, accept.robots)?;
-            finite_vec("sensed position", sense.position)?;
-            finite_vec("sensed velocity", sense.velocity)?;
+            match &sense.own {
+                OwnReading::Pose { position, velocity } => {
+                    finite_vec("sensed position", *position)?;
+                    finite_vec("sensed velocity", *velocity)?;
+                }
+                OwnReading::Scan { odometer, ranges } => {
+                    finite_vec("odometer", *odometer)?;
+                    check_scan(ranges, accept)?;
+                }
+            }
             at_most(
                 "sensed movers",
                 sense.movers.len(),
@@ -671,6 +715,26 @@ fn check_scenario(scenario: &Scenario) -> Result<(), DecodeError> {
     not_negative("velocity_sigma", sensing.velocity_sigma)?;
     not_negative("sensing range", sensing.range)?;
     probability("dropout", sensing.dropout)?;
+    let lidar = &sensing.lidar;
+    if !(1..=MAX_BEAMS).contains(&lidar.beams) {
+        return Err(DecodeError::OutOfRange {
+            field: "lidar beams",
+            value: f64::from(lidar.beams),
+        });
+    }
+    positive("lidar range", lidar.range)?;
+    finite("lidar range_sigma", lidar.range_sigma)?;
+    not_negative("lidar range_sigma", lidar.range_sigma)?;
+    probability("lidar dropout", lidar.dropout)?;
+    let odometry = &sensing.odometry;
+    for (field, value) in [
+        ("odometry scale_sigma", odometry.scale_sigma),
+        ("odometry step_sigma", odometry.step_sigma),
+        ("odometry bias_walk", odometry.bias_walk),
+    ] {
+        finite(field, value)?;
+        not_negative(field, value)?;
+    }
     not_negative("medium range", scenario.medium.range)?;
     probability("loss", scenario.medium.loss)?;
     at_most(

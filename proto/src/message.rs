@@ -6,9 +6,10 @@ use std::time::Duration;
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
+use world::sensing::{Mode, Reading};
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
-pub const PROTOCOL_VERSION: u16 = 10;
+pub const PROTOCOL_VERSION: u16 = 11;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -116,8 +117,9 @@ pub struct Setup {
     pub clock: Clock,
     /// Whether broadcasts go through the world's medium.
     pub medium: MediumMode,
-    /// Whether sensing is noiseless.
-    pub ideal_sensing: bool,
+    /// How robots sense themselves and the movers: with the scenario's noise, without, or by
+    /// odometry and LIDAR.
+    pub sensing: Mode,
 }
 
 /// A moving obstacle as a robot senses it.
@@ -131,16 +133,37 @@ pub struct SensedMover {
     pub velocity: Vec2,
 }
 
+/// What a robot reads of itself in a tick.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum OwnReading {
+    /// Its position as localised and its velocity as measured (noisy unless sensing is
+    /// ideal).
+    Pose {
+        /// Position (m).
+        position: Vec2,
+        /// Velocity (m/s).
+        velocity: Vec2,
+    },
+    /// Its odometer (where its wheels say it is, counted from its start) and a LIDAR scan,
+    /// one range per beam from +x counter-clockwise, infinite for no return: the robot
+    /// localises itself ([`Mode::Lidar`]).
+    Scan {
+        /// The odometer's reading (m).
+        odometer: Vec2,
+        /// Each beam's range (m).
+        ranges: Vec<f32>,
+    },
+}
+
 /// What robot `robot` senses at the start of a tick.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Sense {
     /// The robot it is for.
     pub robot: u32,
-    /// Its own position as localised (noisy).
-    pub position: Vec2,
-    /// Its own velocity as measured (noisy).
-    pub velocity: Vec2,
-    /// Moving obstacles within sensor range.
+    /// What it reads of itself.
+    pub own: OwnReading,
+    /// Moving obstacles within sensor range (none with [`Mode::Lidar`]: they are in the
+    /// scan).
     pub movers: Vec<SensedMover>,
     /// Every robot declared lost so far: no broadcast will come from them.
     pub lost: LostSet,
@@ -154,8 +177,13 @@ impl Sense {
     pub fn of(sensed: Sensed, lost: LostSet) -> Sense {
         Sense {
             robot: sensed.robot,
-            position: sensed.own.position,
-            velocity: sensed.own.velocity,
+            own: match sensed.own {
+                Reading::Pose(body) => OwnReading::Pose {
+                    position: body.position,
+                    velocity: body.velocity,
+                },
+                Reading::Scan { odometer, ranges } => OwnReading::Scan { odometer, ranges },
+            },
             movers: sensed
                 .movers
                 .into_iter()

@@ -63,8 +63,10 @@ fn lost_set(robots: &[u32]) -> msg::LostSet {
 fn sense() -> Message {
     Message::Sense(msg::Sense {
         robot: 3,
-        position: Vec2::new(1.0, 2.0),
-        velocity: Vec2::new(3.0, 4.0),
+        own: msg::OwnReading::Pose {
+            position: Vec2::new(1.0, 2.0),
+            velocity: Vec2::new(3.0, 4.0),
+        },
         movers: vec![msg::SensedMover {
             index: 1,
             position: Vec2::ZERO,
@@ -192,6 +194,71 @@ fn lost_set_holds_and_lists_its_robots() {
     let mut grown = msg::LostSet::new(0);
     grown.insert(1000);
     assert_eq!((grown.byte_len(), grown.iter().collect::<Vec<_>>()), (126, vec![1000]));
+}
+
+fn scan(ranges: Vec<f32>) -> Message {
+    Message::Sense(msg::Sense {
+        robot: 3,
+        own: msg::OwnReading::Scan {
+            odometer: Vec2::new(1.0, 2.0),
+            ranges,
+        },
+        movers: Vec::new(),
+        lost: lost_set(&[]),
+        lost_in_range: Vec::new(),
+    })
+}
+
+#[test]
+fn a_scan_of_the_runs_beams_round_trips_with_its_missing_returns() {
+    let accept = Acceptance {
+        beams: Some(4),
+        ..accept()
+    };
+    let message = scan(vec![1.5, f32::INFINITY, 0.0, 11.99]);
+    let bytes = codec::encode(header(2, Peer::World), &message).unwrap();
+    assert_eq!(codec::decode(&bytes, &accept).unwrap().message, message);
+}
+
+#[test]
+fn a_scan_of_another_length_or_with_nan_or_negative_ranges_is_rejected() {
+    let accept = Acceptance {
+        beams: Some(4),
+        ..accept()
+    };
+    let decode = |message: Message| codec::decode(&codec::encode(header(2, Peer::World), &message).unwrap(), &accept);
+    assert!(matches!(
+        decode(scan(vec![1.0; 5])),
+        Err(DecodeError::ScanLength { ranges: 5, beams: 4 })
+    ));
+    for bad in [f32::NAN, -0.5, f32::NEG_INFINITY] {
+        assert!(
+            matches!(
+                decode(scan(vec![1.0, bad, 1.0, 1.0])),
+                Err(DecodeError::OutOfRange { .. })
+            ),
+            "{bad}"
+        );
+    }
+    // Before the Setup told the beams, any count up to the most a LIDAR may have.
+    let unknown = Acceptance { beams: None, ..accept };
+    let too_many = scan(vec![1.0; world::scenario::MAX_BEAMS as usize + 1]);
+    let bytes = codec::encode(header(2, Peer::World), &too_many).unwrap();
+    assert!(matches!(
+        codec::decode(&bytes, &unknown),
+        Err(DecodeError::TooMany { .. })
+    ));
+    let Message::Sense(mut odd) = scan(vec![1.0; 4]) else {
+        unreachable!()
+    };
+    odd.own = msg::OwnReading::Scan {
+        odometer: Vec2::new(f32::NAN, 0.0),
+        ranges: vec![1.0; 4],
+    };
+    assert!(matches!(
+        decode(Message::Sense(odd)),
+        Err(DecodeError::OutOfRange { .. })
+    ));
 }
 
 #[test]

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use observer::causes::{Classifier, Diagnosis, Reported};
 use observer::metrics::{Settings, Tally};
 use observer::plot::{Paths, PlotOptions};
-use observer::report::{Report, RunInfo};
+use observer::report::{BeliefErrors, Report, RunInfo};
 use observer::trace::TraceWriter;
 use proto::message::{ControlKind, Message, Peer, Setup, Truth};
 use proto::transport::WaitError;
@@ -243,6 +243,7 @@ pub(crate) struct Observation {
     next_tick: u64,
     /// Ticks whose Truth never came.
     missed_truths: u64,
+    belief_errors: BeliefErrors,
     /// When the first Truth came.
     started: Option<Instant>,
     /// When the last Truth came, and the time since the one before for each tick after the
@@ -268,6 +269,7 @@ impl Observation {
             diagnoses: Vec::new(),
             next_tick: 0,
             missed_truths: 0,
+            belief_errors: BeliefErrors::default(),
             started: None,
             last_truth: None,
             tick_intervals_us: Vec::new(),
@@ -324,6 +326,9 @@ impl Observation {
             position: mover.position,
             velocity: mover.velocity,
         }));
+        for error in truth.robots.iter().filter_map(|robot| robot.belief_error) {
+            self.belief_errors.add(error);
+        }
         self.reported.clear();
         self.reported.extend(truth.robots.iter().map(|robot| Reported {
             commanded: robot.commanded,
@@ -384,6 +389,8 @@ impl Observation {
             causes: self.classifier.counts(),
             diagnoses: self.diagnoses,
             missed_truths: self.missed_truths,
+            sensing: self.setup.sensing.name().to_string(),
+            belief_errors: self.belief_errors,
         };
         let report = Report::new(&self.tally, info);
         (self.setup, self.paths, report)
@@ -409,7 +416,7 @@ mod tests {
             flc2: String::new(),
             clock: Clock::Lockstep,
             medium: MediumMode::Relay,
-            ideal_sensing: true,
+            sensing: world::sensing::Mode::Ideal,
         }
     }
 

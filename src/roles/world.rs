@@ -14,7 +14,7 @@ use proto::{PublisherId, Sizing, SubscriberId, Subscription, Topic};
 use world::simulation;
 
 use crate::link::{Link, LinkError};
-use crate::options::{ArgsError, LinkArgs, RunArgs, SensingArg};
+use crate::options::{ArgsError, LinkArgs, RunArgs};
 pub use crate::referee::Ending;
 use crate::referee::{Heard, Referee, Refusal, Uplink, Wanted};
 
@@ -104,7 +104,7 @@ pub fn setup(args: &RunArgs) -> Result<Setup, WorldError> {
         flc2,
         clock: args.clock(),
         medium: args.medium(),
-        ideal_sensing: args.sensing == SensingArg::Ideal,
+        sensing: args.sensing.mode(),
     })
 }
 
@@ -137,7 +137,7 @@ pub fn serve(args: &RunArgs, mut link: Link) -> Result<Outcome, WorldError> {
     link.send(setup_publisher, 0, &Message::Setup(Box::new(setup)))?;
 
     let mut world = World {
-        referee: Referee::new(&scenario, args.sensing == SensingArg::Ideal),
+        referee: Referee::new(&scenario, args.sensing.mode()),
         clock: args.clock(),
         link,
         sense,

@@ -5,9 +5,45 @@
 
 use glam::Vec2;
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::physics::Body;
 use crate::scenario::{Mover, Sensing};
+
+/// How robots sense themselves and the movers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// A pose from a localisation the world simulates, and the movers in range, with the
+    /// scenario's noise.
+    #[default]
+    Noisy,
+    /// The same without noise: every reading is the truth.
+    Ideal,
+    /// Odometry and a LIDAR scan ([`crate::lidar`]): each robot localises itself against the
+    /// map and makes out the movers in its scan; nobody tells it where it is.
+    Lidar,
+}
+
+impl Mode {
+    /// Its name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Noisy => "noisy",
+            Mode::Ideal => "ideal",
+            Mode::Lidar => "lidar",
+        }
+    }
+}
+
+/// What a robot reads of itself in a tick.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Reading {
+    /// Its position and velocity as localised ([`Mode::Noisy`], [`Mode::Ideal`]).
+    Pose(Body),
+    /// Its odometer (where its wheels say it is, counted from its start and drifting) and a
+    /// scan, one range per beam, infinite for no return ([`Mode::Lidar`]).
+    Scan { odometer: Vec2, ranges: Vec<f32> },
+}
 
 /// One draw of a standard normal (Box-Muller; one value per call keeps the order of draws
 /// simple to reason about).

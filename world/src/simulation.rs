@@ -9,9 +9,14 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::lidar::{self, Odometry};
 use crate::physics::{self, Admitted, Body};
 use crate::scenario::Scenario;
-use crate::sensing;
+use crate::sensing::{self, Mode, Reading};
+
+/// Mixed into the scenario's seed for the LIDAR's and odometry's draws: a stream of their
+/// own, so that they leave the other sensing noise as it was.
+const LIDAR_STREAM: u64 = 0x6c69_6461_7221;
 
 /// Ticks in a row a robot may miss in lockstep before it is declared lost.
 pub const LOST_AFTER_MISSED_TICKS: u32 = 3;
@@ -86,8 +91,8 @@ pub struct Driven {
 pub struct Sensed {
     /// The robot.
     pub robot: u32,
-    /// Its own position and velocity, as its sensors read them.
-    pub own: Body,
+    /// What it reads of itself.
+    pub own: Reading,
     /// The movers within range, by index, as read.
     pub movers: Vec<(u32, Body)>,
     /// The lost robots within range, ascending, and where they are read to be.
@@ -111,7 +116,9 @@ pub enum Event {
 #[derive(Clone, Debug)]
 pub struct Simulation {
     scenario: Scenario,
-    ideal: bool,
+    mode: Mode,
+    /// With [`Mode::Lidar`]: the walls, each robot's odometer, and their generator.
+    lidar: Option<Box<LidarSensing>>,
     robots: Vec<Driven>,
     movers: Vec<Body>,
     mover_distance: Vec<f64>,
@@ -120,9 +127,86 @@ pub struct Simulation {
     ignored_orders: u64,
 }
 
+/// The world's side of [`Mode::Lidar`]: what each robot's wheels and LIDAR read.
+#[derive(Clone, Debug)]
+struct LidarSensing {
+    walls: Vec<(Vec2, Vec2)>,
+    odometers: Vec<Odometer>,
+    rng: ChaCha8Rng,
+    /// Scratch: the discs one robot's scan may hit.
+    discs: Vec<(Vec2, f32)>,
+}
+
+/// One robot's wheel odometry.
+#[derive(Clone, Copy, Debug)]
+struct Odometer {
+    odometry: Odometry,
+    /// Where the wheels say the robot is: its start plus every displacement measured.
+    reading: Vec2,
+    /// Where it truly was at its last reading.
+    last_true: Vec2,
+}
+
+impl LidarSensing {
+    fn new(scenario: &Scenario) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed ^ LIDAR_STREAM);
+        let noise = scenario.sensing.odometry;
+        let odometers = scenario
+            .robots
+            .iter()
+            .map(|robot| Odometer {
+                odometry: Odometry::new(&noise, &mut rng),
+                reading: robot.start,
+                last_true: robot.start,
+            })
+            .collect();
+        LidarSensing {
+            walls: lidar::segments_of(&scenario.obstacle_polygons()),
+            odometers,
+            rng,
+            discs: Vec::new(),
+        }
+    }
+
+    /// Robot `id`'s odometer, moved on by what its wheels measured since its last reading,
+    /// and its scan of the walls, the other robots (lost ones too) and the movers in range.
+    fn read(&mut self, id: usize, robots: &[Driven], scenario: &Scenario, movers: &[Body]) -> Reading {
+        let sensing = &scenario.sensing;
+        let truth = robots[id].body.position;
+        let odometer = &mut self.odometers[id];
+        let moved = truth - odometer.last_true;
+        odometer.last_true = truth;
+        odometer.reading += odometer
+            .odometry
+            .measure(moved, scenario.dt, &sensing.odometry, &mut self.rng);
+        let reach = sensing.lidar.range;
+        let near = |centre: Vec2, radius: f32| centre.distance(truth) - radius <= reach;
+        self.discs.clear();
+        for (other, robot) in robots.iter().enumerate() {
+            let radius = scenario.robots[other].params.radius;
+            if other != id && near(robot.body.position, radius) {
+                self.discs.push((robot.body.position, radius));
+            }
+        }
+        for (mover, body) in scenario.movers.iter().zip(movers) {
+            // A mover is seen as its bounding disc.
+            let radius = mover.shape.bounding_radius();
+            if near(body.position, radius) {
+                self.discs.push((body.position, radius));
+            }
+        }
+        let ranges = lidar::scan(truth, &sensing.lidar, &self.walls, &self.discs, &mut self.rng);
+        Reading::Scan {
+            odometer: odometer.reading,
+            ranges,
+        }
+    }
+}
+
 impl Simulation {
-    /// Tick 0: every robot at its start, at rest, none lost. `ideal`: sensing without noise.
-    pub fn new(scenario: &Scenario, ideal: bool) -> Self {
+    /// Tick 0: every robot at its start, at rest, none lost, sensing as `mode` says.
+    pub fn new(scenario: &Scenario, mode: Mode) -> Self {
+        let lidar = (mode == Mode::Lidar).then(|| Box::new(LidarSensing::new(scenario)));
         Self {
             robots: scenario
                 .robots
@@ -146,7 +230,8 @@ impl Simulation {
                 .collect(),
             mover_distance: vec![0.0; scenario.movers.len()],
             rng: ChaCha8Rng::seed_from_u64(scenario.seed),
-            ideal,
+            mode,
+            lidar,
             scenario: scenario.clone(),
             clamped_orders: 0,
             ignored_orders: 0,
@@ -242,20 +327,28 @@ impl Simulation {
             }
             self.robots[id].awaiting_sense = false;
             let truth = self.robots[id].body;
-            let own = sensing::own_pose(truth, &sensing, self.ideal, &mut self.rng);
+            let ideal = self.mode == Mode::Ideal;
             let mut movers = Vec::new();
-            for (index, (mover, &mover_truth)) in self.scenario.movers.iter().zip(&self.movers).enumerate() {
-                if let Some(seen) =
-                    sensing::sense_mover(truth.position, mover, mover_truth, &sensing, self.ideal, &mut self.rng)
-                {
-                    movers.push((index as u32, seen));
+            let own = match &mut self.lidar {
+                // The movers are in the scan, for the robot to make out.
+                Some(lidar) => lidar.read(id, &self.robots, &self.scenario, &self.movers),
+                None => {
+                    let own = Reading::Pose(sensing::own_pose(truth, &sensing, ideal, &mut self.rng));
+                    for (index, (mover, &mover_truth)) in self.scenario.movers.iter().zip(&self.movers).enumerate() {
+                        if let Some(seen) =
+                            sensing::sense_mover(truth.position, mover, mover_truth, &sensing, ideal, &mut self.rng)
+                        {
+                            movers.push((index as u32, seen));
+                        }
+                    }
+                    own
                 }
-            }
+            };
             let radius = self.scenario.robots[id].params.radius;
             let mut lost_in_range = Vec::new();
             for &(other, position) in &lost {
                 if sensing::in_range(truth.position, position, radius, sensing.range) {
-                    let position = if self.ideal {
+                    let position = if ideal {
                         position
                     } else {
                         sensing::perturb(position, sensing.position_sigma, &mut self.rng)
@@ -394,7 +487,7 @@ mod tests {
 
     #[test]
     fn an_order_moves_its_robot_and_a_missing_one_holds_the_last() {
-        let mut sim = Simulation::new(&two_robots(), true);
+        let mut sim = Simulation::new(&two_robots(), Mode::Ideal);
         let forward = Order::velocity(Vec2::new(1.0, 0.0));
         assert!(events(&mut sim, &[Some(forward), Some(Order::velocity(Vec2::ZERO))], 3).is_empty());
         sim.integrate();
@@ -413,7 +506,7 @@ mod tests {
 
     #[test]
     fn a_robot_missing_its_orders_is_lost_and_stops() {
-        let mut sim = Simulation::new(&two_robots(), true);
+        let mut sim = Simulation::new(&two_robots(), Mode::Ideal);
         events(&mut sim, &[Some(Order::velocity(Vec2::new(1.0, 0.0))), None], 2);
         let seen = events(&mut sim, &[None, None], 2);
         assert!(seen.contains(&Event::Lost { robot: 1 }), "{seen:?}");
@@ -430,7 +523,7 @@ mod tests {
 
     #[test]
     fn orders_past_the_limit_are_cut_and_non_finite_ones_refused() {
-        let mut sim = Simulation::new(&two_robots(), true);
+        let mut sim = Simulation::new(&two_robots(), Mode::Ideal);
         let seen = events(
             &mut sim,
             &[
@@ -457,7 +550,7 @@ mod tests {
 
     #[test]
     fn arrival_needs_the_goal_and_a_slow_speed() {
-        let mut sim = Simulation::new(&two_robots(), true);
+        let mut sim = Simulation::new(&two_robots(), Mode::Ideal);
         assert!(!sim.all_arrived(), "robot 0 is 10 m from its goal");
         sim.set_bodies(&[
             Body {
@@ -485,10 +578,60 @@ mod tests {
     fn the_same_seed_senses_the_same_noise() {
         let mut scenario = two_robots();
         scenario.sensing.position_sigma = 0.1;
-        let (mut a, mut b) = (Simulation::new(&scenario, false), Simulation::new(&scenario, false));
+        let (mut a, mut b) = (
+            Simulation::new(&scenario, Mode::Noisy),
+            Simulation::new(&scenario, Mode::Noisy),
+        );
         assert_eq!(a.sense(), b.sense());
-        assert_ne!(a.sense()[0].own.position, Vec2::ZERO, "noise was drawn");
-        assert_eq!(Simulation::new(&scenario, true).sense()[0].own.position, Vec2::ZERO);
+        let position = |sensed: &Sensed| match &sensed.own {
+            Reading::Pose(body) => body.position,
+            Reading::Scan { .. } => panic!("a pose was asked for"),
+        };
+        assert_ne!(position(&a.sense()[0]), Vec2::ZERO, "noise was drawn");
+        assert_eq!(
+            position(&Simulation::new(&scenario, Mode::Ideal).sense()[0]),
+            Vec2::ZERO
+        );
+    }
+
+    #[test]
+    fn lidar_sensing_reads_the_odometer_and_a_scan_of_the_other_robot() {
+        let scenario = two_robots();
+        let (mut a, mut b) = (
+            Simulation::new(&scenario, Mode::Lidar),
+            Simulation::new(&scenario, Mode::Lidar),
+        );
+        let sensed = a.sense();
+        assert_eq!(sensed, b.sense(), "a seed gives one scan");
+        let Reading::Scan { odometer, ranges } = &sensed[0].own else {
+            panic!("no scan: {:?}", sensed[0].own);
+        };
+        assert_eq!(*odometer, scenario.robots[0].start, "not moved yet");
+        assert_eq!(ranges.len(), scenario.sensing.lidar.beams as usize);
+        // Robot 1 stands 5 m up the y axis; beam a quarter turn round looks at it.
+        let up = ranges[ranges.len() / 4];
+        let radius = scenario.robots[1].params.radius;
+        assert!((up - (5.0 - radius)).abs() < 0.1, "{up} m to the robot 5 m away");
+        assert!(sensed[0].movers.is_empty(), "movers are only in the scan");
+        // The wheels count what the robot moved, with an error.
+        let moved = Vec2::new(0.3, 0.0);
+        a.set_bodies(&[
+            Body {
+                position: moved,
+                velocity: Vec2::ZERO,
+            },
+            Body {
+                position: Vec2::new(0.0, 5.0),
+                velocity: Vec2::ZERO,
+            },
+        ]);
+        let Reading::Scan { odometer, .. } = a.sense()[0].own.clone() else {
+            panic!("no scan");
+        };
+        assert!(
+            odometer != moved && odometer.distance(moved) < 0.05,
+            "odometer {odometer}"
+        );
     }
 
     #[test]

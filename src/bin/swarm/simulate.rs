@@ -33,7 +33,7 @@ pub struct SimulateArgs {
     /// scans, the others from their beliefs (`agent::localize`).
     #[arg(long, value_enum, default_value_t = Perception::Exact)]
     sensing: Perception,
-    /// The seed of the LIDAR's and odometry's noise (default the scenario's).
+    /// The seed of the noise of the LIDAR and odometry, instead of the scenario's.
     #[arg(long)]
     seed: Option<u64>,
 }
@@ -57,13 +57,15 @@ impl SimulateArgs {
         if self.algorithm == AlgorithmArg::OrcaFlTuned {
             return Err("swarm simulate runs the built-in controllers; run tuned ones with `swarm run --algorithm orca-fl-tuned --flc1 F --flc2 F`".into());
         }
-        let scenario = proto::message::Algorithm::from(self.algorithm).configure(scenario)?;
-        let seed = self.seed.unwrap_or(scenario.seed);
+        let mut scenario = proto::message::Algorithm::from(self.algorithm).configure(scenario)?;
+        if let Some(seed) = self.seed {
+            scenario.seed = seed;
+        }
         simulate(
             &scenario,
             self.algorithm,
             self.trace.as_deref(),
-            (self.sensing == Perception::Lidar).then_some(seed),
+            self.sensing == Perception::Lidar,
         )
     }
 }
@@ -79,23 +81,13 @@ fn policy(algorithm: AlgorithmArg, scenario: &Scenario) -> Result<agent::policy:
     Ok(agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map(agent::policy::Policy::OrcaFl)?)
 }
 
-fn simulate(
-    scenario: &Scenario,
-    algorithm: AlgorithmArg,
-    trace: Option<&std::path::Path>,
-    lidar_seed: Option<u64>,
-) -> Outcome {
+fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::path::Path>, lidar: bool) -> Outcome {
     let algorithm_name = algorithm.name();
     let policy = policy(algorithm, scenario)?;
-    let mut runner = match lidar_seed {
-        Some(seed) => agent::runner::Runner::with_lidar(
-            scenario,
-            policy,
-            world::lidar::Lidar::default(),
-            world::lidar::OdometryNoise::default(),
-            seed,
-        ),
-        None => agent::runner::Runner::with_policy(scenario, policy),
+    let mut runner = if lidar {
+        agent::runner::Runner::with_lidar(scenario, policy)
+    } else {
+        agent::runner::Runner::with_policy(scenario, policy)
     };
     // Collisions as the observer counts them, from the true states.
     let mut tally = observer::metrics::Tally::new(scenario);
@@ -150,12 +142,7 @@ fn simulate(
     if let Some(writer) = trace {
         writer.finish().map_err(|error| format!("trace: {error}"))?;
     }
-    let arrived = scenario
-        .robots
-        .iter()
-        .zip(runner.bodies())
-        .filter(|(spec, body)| spec.has_arrived(**body))
-        .count();
+    let arrived = runner.arrived_count();
     let robot_steps = runner.tick() as f64 * scenario.robots.len() as f64;
     let gap = if min_gap.is_finite() {
         format!("{min_gap:.3} m")

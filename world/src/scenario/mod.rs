@@ -17,6 +17,7 @@ pub use builtin::{BUILTIN, BUILTIN_MAPS, builtin, builtin_names};
 use reader::{Bound, Complaint, Table};
 
 use crate::geometry;
+use crate::lidar::{Lidar, OdometryNoise};
 use crate::map::{self, MapError};
 
 /// Which rules decide the corner cases where RVO2 2.0.3 lets robots touch.
@@ -220,6 +221,10 @@ pub struct Sensing {
     pub range: f32,
     /// Probability that a reading is missing in a tick.
     pub dropout: f32,
+    /// The LIDAR each robot carries when it localises itself (`--sensing lidar`).
+    pub lidar: Lidar,
+    /// Its odometry's error then.
+    pub odometry: OdometryNoise,
 }
 
 impl Default for Sensing {
@@ -229,6 +234,8 @@ impl Default for Sensing {
             velocity_sigma: 0.05,
             range: 15.0,
             dropout: 0.0,
+            lidar: Lidar::default(),
+            odometry: OdometryNoise::default(),
         }
     }
 }
@@ -1144,6 +1151,36 @@ fn read_scenario(mut root: Table<'_>, maps: Maps<'_>) -> reader::Result<Scenario
         if let Some(v) = table.number("dropout", Bound::Probability)? {
             sensing.dropout = v as f32;
         }
+        if let Some(mut lidar) = table.table("lidar")? {
+            if let Some(v) = lidar.integer("beams")? {
+                sensing.lidar.beams = u32::try_from(v)
+                    .ok()
+                    .filter(|beams| (1..=MAX_BEAMS).contains(beams))
+                    .ok_or_else(|| lidar.complaint_about("beams", format!("{v} is not 1 to {MAX_BEAMS}")))?;
+            }
+            if let Some(v) = lidar.number("range", Bound::Positive)? {
+                sensing.lidar.range = v as f32;
+            }
+            if let Some(v) = lidar.number("range_sigma", Bound::NonNegative)? {
+                sensing.lidar.range_sigma = v as f32;
+            }
+            if let Some(v) = lidar.number("dropout", Bound::Probability)? {
+                sensing.lidar.dropout = v as f32;
+            }
+            lidar.finish()?;
+        }
+        if let Some(mut odometry) = table.table("odometry")? {
+            if let Some(v) = odometry.number("scale_sigma", Bound::NonNegative)? {
+                sensing.odometry.scale_sigma = v as f32;
+            }
+            if let Some(v) = odometry.number("step_sigma", Bound::NonNegative)? {
+                sensing.odometry.step_sigma = v as f32;
+            }
+            if let Some(v) = odometry.number("bias_walk", Bound::NonNegative)? {
+                sensing.odometry.bias_walk = v as f32;
+            }
+            odometry.finish()?;
+        }
         table.finish()?;
     }
     let mut medium = Medium::default();
@@ -1365,6 +1402,10 @@ pub const MAX_DELAY_TICKS: u32 = 36_000;
 /// At most this many robots in a run (the protocol's roster, `proto::codec::MAX_ROBOTS`, is
 /// this one limit): checked while a scenario is read, before any robot is placed.
 pub const MAX_ROBOTS: usize = 1 << 16;
+
+/// The most beams a LIDAR may have: a quarter of a degree apart (a thousand robots' scans of a
+/// tick then fit the largest message).
+pub const MAX_BEAMS: u32 = 1440;
 
 /// How many more robots a scenario that has `robots` may place.
 fn room_for_robots(robots: &[Placed]) -> u64 {
