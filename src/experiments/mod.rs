@@ -20,7 +20,7 @@ use crate::launch::{self, Launch, LaunchError};
 use crate::options::{AlgorithmArg, ArgsError, LinkArgs, OutputArgs, RunArgs, SensingArg, TransportKind};
 use stats::Summary;
 
-/// One configuration: a scenario, a speed and an algorithm.
+/// One configuration: a scenario, a speed, an algorithm and how its robots sense.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Config {
     /// A built-in scenario name or a .toml path.
@@ -29,6 +29,20 @@ pub struct Config {
     pub vmax: f32,
     /// The controller.
     pub algorithm: AlgorithmArg,
+    /// How the robots sense.
+    pub sensing: SensingArg,
+}
+
+impl Config {
+    /// The arm it belongs to, by name: its algorithm, and its sensing too when an experiment
+    /// compares several (`orca-fl-robust lidar`).
+    pub fn arm(&self, with_sensing: bool) -> String {
+        if with_sensing {
+            format!("{} {}", algorithm_name(self.algorithm), self.sensing.mode().name())
+        } else {
+            algorithm_name(self.algorithm).to_string()
+        }
+    }
 }
 
 /// The most runs per configuration: more is a mistake, not an experiment.
@@ -48,10 +62,11 @@ pub struct BatchArgs {
     /// The transport of the runs.
     #[arg(long, value_enum, default_value_t = TransportKind::Ipc)]
     pub transport: TransportKind,
-    /// `noisy` (the scenario's sensing noise) or `ideal` (none: the seeds then differ only
-    /// where the scenario has radio loss).
-    #[arg(long, value_enum, default_value_t = SensingArg::Noisy)]
-    pub sensing: SensingArg,
+    /// `noisy` (the scenario's sensing noise), `ideal` (none: the seeds then differ only
+    /// where the scenario has radio loss) or `lidar` (odometry and scans); `swarm sweep` takes
+    /// a list, each an arm of every algorithm (`ideal,lidar`), paired with the first.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "noisy")]
+    pub sensing: Vec<SensingArg>,
     /// `straight` at the goal or along `planned` paths, instead of each scenario's
     /// `[planner] route`.
     #[arg(long, value_enum)]
@@ -124,8 +139,10 @@ impl BatchArgs {
         results: &impl Serialize,
         finished: &Finished,
     ) -> Result<(), ExperimentError> {
-        if self.sensing == SensingArg::Ideal {
+        if self.sensing == [SensingArg::Ideal] {
             markdown.push_str("Ideal sensing: no noise.\n");
+        } else if self.sensing == [SensingArg::Lidar] {
+            markdown.push_str("LIDAR sensing: every robot localises itself by odometry and scans.\n");
         }
         if let Some(dir) = &self.tuned {
             markdown.push_str(&format!("orca-fl-tuned: the controllers in {}.\n", dir.display()));
@@ -209,8 +226,6 @@ pub struct Batch {
     pub max_steps: Option<u64>,
     /// The transport.
     pub transport: TransportKind,
-    /// Sensing noise: the scenario's, or none.
-    pub sensing: SensingArg,
     /// The route, instead of the scenario's.
     pub route: Option<crate::options::RouteArg>,
     /// How the observer counts (the report path is set per run).
@@ -242,7 +257,6 @@ impl Batch {
             seeds: (1..=seeds).collect(),
             max_steps: args.max_steps,
             transport: args.transport,
-            sensing: args.sensing,
             route: args.route,
             observer,
             scratch,
@@ -274,12 +288,7 @@ impl Batch {
         let mut outcomes = Vec::new();
         let mut interrupted = false;
         'configs: for (config, dt) in configs.iter().zip(time_steps) {
-            let label = format!(
-                "{} {} m/s {}",
-                config.scenario,
-                config.vmax,
-                algorithm_name(config.algorithm)
-            );
+            let label = format!("{} {} m/s {}", config.scenario, config.vmax, config.arm(true));
             if let Some(bar) = &bar {
                 bar.set_message(label.clone());
             }
@@ -364,6 +373,9 @@ pub struct RunResult {
     /// Robot-seconds within the comfort distance of a mover.
     #[serde(default)]
     pub discomfort_s: f64,
+    /// The root mean square of the robots' position errors (m).
+    #[serde(default)]
+    pub localization_rms: Option<f64>,
     /// Highest robot speed (m/s).
     pub max_speed_seen: f32,
     /// Highest acceleration (m/s²).
@@ -425,6 +437,12 @@ pub enum ExperimentError {
     /// `--algorithms` names one twice.
     #[error("--algorithms: {} is listed twice", .0.name())]
     AlgorithmTwice(AlgorithmArg),
+    /// `--sensing` names one twice, or none.
+    #[error("--sensing: {0}")]
+    Sensing(&'static str),
+    /// `swarm table` given other than one `--sensing`.
+    #[error("swarm table runs one --sensing, not {0} (compare several with swarm sweep)")]
+    TableSensing(usize),
     /// `--vmax` is not a list or range of speeds.
     #[error("{0}")]
     Speeds(#[from] sweep::SpeedsError),
@@ -498,7 +516,7 @@ fn run_args(config: &Config, seed: u64, batch: &Batch) -> RunArgs {
         vmax: Some(config.vmax),
         seed: Some(seed),
         max_steps: batch.max_steps,
-        sensing: batch.sensing,
+        sensing: config.sensing,
         route: batch.route,
         ..RunArgs::new(&config.scenario)
     };
@@ -610,6 +628,9 @@ pub struct Outcome {
     pub min_separation: Option<Summary>,
     /// Discomfort per run (robot-s).
     pub discomfort_s: Summary,
+    /// The robots' position error per run (m, RMS over its robot-ticks), over the runs that
+    /// had one.
+    pub localization_rms: Option<Summary>,
     /// Robots lost, per run.
     pub lost: Summary,
     /// Highest robot speed in any run (m/s).
@@ -666,6 +687,7 @@ impl Outcome {
             path_length: values(&|result| result.mean_path_length),
             min_separation: some_of(&results, &|result| result.min_separation),
             discomfort_s: values(&|result| result.discomfort_s),
+            localization_rms: some_of(&results, &|result| result.localization_rms),
             lost: values(&|result| result.lost as f64),
             max_speed_seen: results.iter().map(|result| result.max_speed_seen).fold(0.0, f32::max),
             max_accel_seen: results.iter().map(|result| result.max_accel_seen).fold(0.0, f32::max),
@@ -731,8 +753,8 @@ pub struct Paired {
 }
 
 impl Paired {
-    /// `arm` against `baseline` in the cell `scenario` at `vmax`.
-    pub fn of(scenario: &str, vmax: f32, baseline: (AlgorithmArg, &Outcome), arm: (AlgorithmArg, &Outcome)) -> Paired {
+    /// `arm` against `baseline` (each its name and outcome) in the cell `scenario` at `vmax`.
+    pub fn of(scenario: &str, vmax: f32, baseline: (&str, &Outcome), arm: (&str, &Outcome)) -> Paired {
         let (seeds, collisions) =
             stats::paired_differences(&baseline.1.collisions_by_seed(), &arm.1.collisions_by_seed());
         let (_, steps) = stats::paired_differences(&baseline.1.arrival_steps_by_seed(), &arm.1.arrival_steps_by_seed());
@@ -741,8 +763,8 @@ impl Paired {
         Paired {
             scenario: scenario.to_string(),
             vmax,
-            baseline: algorithm_name(baseline.0).to_string(),
-            algorithm: algorithm_name(arm.0).to_string(),
+            baseline: baseline.0.to_string(),
+            algorithm: arm.0.to_string(),
             pairs: seeds.len(),
             seeds,
             collisions_below_zero: collisions_difference
@@ -755,30 +777,40 @@ impl Paired {
 }
 
 /// For each configuration that ran (`outcomes[i]` is `configs[i]`'s), its paired difference
-/// against the baseline, the first of `algorithms`, in the same scenario and speed: `None` for
-/// the baseline's own and where the baseline did not run.
-pub fn pair_with_baseline(
-    configs: &[Config],
-    outcomes: &[Outcome],
-    algorithms: &[AlgorithmArg],
-) -> Vec<Option<Paired>> {
+/// against its baseline in the same scenario and speed: the first configuration's algorithm,
+/// or, for a sensing other than the first configuration's, its own algorithm sensing as that
+/// one does. `None` for the first configuration's arm and where the baseline did not run.
+/// Arms are named with their sensing when `with_sensing`.
+pub fn pair_with_baseline(configs: &[Config], outcomes: &[Outcome], with_sensing: bool) -> Vec<Option<Paired>> {
     let ran: Vec<(&Config, &Outcome)> = configs.iter().zip(outcomes).collect();
-    let Some(&baseline) = algorithms.first() else {
-        return vec![None; ran.len()];
+    let Some(first) = configs.first() else {
+        return Vec::new();
+    };
+    // An arm of another sensing is paired with its own algorithm sensing as the first does:
+    // what the sensing costs; an arm of the first sensing with the first algorithm.
+    let baseline_of = |config: &Config| {
+        if config.sensing == first.sensing {
+            (first.algorithm, first.sensing)
+        } else {
+            (config.algorithm, first.sensing)
+        }
     };
     ran.iter()
         .map(|&(config, outcome)| {
-            if config.algorithm == baseline {
+            let baseline = baseline_of(config);
+            if (config.algorithm, config.sensing) == baseline {
                 return None;
             }
-            let &(_, base) = ran.iter().find(|(other, _)| {
-                other.algorithm == baseline && other.scenario == config.scenario && other.vmax == config.vmax
+            let &(base_config, base) = ran.iter().find(|(other, _)| {
+                (other.algorithm, other.sensing) == baseline
+                    && other.scenario == config.scenario
+                    && other.vmax == config.vmax
             })?;
             Some(Paired::of(
                 &config.scenario,
                 config.vmax,
-                (baseline, base),
-                (config.algorithm, outcome),
+                (&base_config.arm(with_sensing), base),
+                (&config.arm(with_sensing), outcome),
             ))
         })
         .collect()
@@ -837,6 +869,19 @@ pub fn check_algorithms(algorithms: &[AlgorithmArg]) -> Result<(), ExperimentErr
     Ok(())
 }
 
+/// `--sensing`'s list: at least one, none twice.
+pub fn check_sensings(sensings: &[SensingArg]) -> Result<(), ExperimentError> {
+    if sensings.is_empty() {
+        return Err(ExperimentError::Sensing("no sensing named"));
+    }
+    for (index, sensing) in sensings.iter().enumerate() {
+        if sensings[..index].contains(sensing) {
+            return Err(ExperimentError::Sensing("one named twice"));
+        }
+    }
+    Ok(())
+}
+
 /// The algorithm's name on the command line and in the JSON.
 pub fn algorithm_name(algorithm: AlgorithmArg) -> &'static str {
     algorithm.name()
@@ -863,7 +908,7 @@ pub fn progress_of(count: u64, what: &str) -> Option<indicatif::ProgressBar> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A run of `seed` with `collisions`, every robot arrived at `arrived` if some.
@@ -888,6 +933,7 @@ mod tests {
             mean_path_length: 0.0,
             min_separation: None,
             discomfort_s: 0.0,
+            localization_rms: None,
             max_speed_seen: 10.0,
             max_accel_seen: 20.0,
             lost: 0,
@@ -937,8 +983,8 @@ mod tests {
         let paired = Paired::of(
             "circle",
             20.0,
-            (AlgorithmArg::Orca, &baseline),
-            (AlgorithmArg::OrcaRobust, &arm),
+            (algorithm_name(AlgorithmArg::Orca), &baseline),
+            (algorithm_name(AlgorithmArg::OrcaRobust), &arm),
         );
         assert_eq!((paired.pairs, paired.seeds.clone()), (3, vec![1, 2, 3]));
         let difference = paired.collisions_difference.unwrap();
@@ -971,8 +1017,8 @@ mod tests {
         let paired = Paired::of(
             "blocks",
             10.0,
-            (AlgorithmArg::Orca, &baseline),
-            (AlgorithmArg::OrcaFl, &arm),
+            (algorithm_name(AlgorithmArg::Orca), &baseline),
+            (algorithm_name(AlgorithmArg::OrcaFl), &arm),
         );
         assert_eq!(baseline.failed_seeds, [3]);
         assert_eq!(baseline.runs_failed, 1);
@@ -987,16 +1033,16 @@ mod tests {
         let one = Paired::of(
             "blocks",
             10.0,
-            (AlgorithmArg::Orca, &baseline),
-            (AlgorithmArg::OrcaFl, &lone),
+            (algorithm_name(AlgorithmArg::Orca), &baseline),
+            (algorithm_name(AlgorithmArg::OrcaFl), &lone),
         );
         assert_eq!((one.pairs, one.collisions_below_zero), (1, None));
         assert!(paired_markdown([&one]).contains("| orca-fl - orca | 1 | 4.00 | - |"));
         let none = Paired::of(
             "blocks",
             10.0,
-            (AlgorithmArg::Orca, &baseline),
-            (AlgorithmArg::OrcaFl, &outcome(&[], vec![1])),
+            (algorithm_name(AlgorithmArg::Orca), &baseline),
+            (algorithm_name(AlgorithmArg::OrcaFl), &outcome(&[], vec![1])),
         );
         assert_eq!(
             (none.pairs, none.collisions_difference, none.collisions_below_zero),
@@ -1021,8 +1067,8 @@ mod tests {
         let paired = Paired::of(
             "circle",
             10.0,
-            (AlgorithmArg::Orca, &baseline),
-            (AlgorithmArg::OrcaFl, &arm),
+            (algorithm_name(AlgorithmArg::Orca), &baseline),
+            (algorithm_name(AlgorithmArg::OrcaFl), &arm),
         );
         assert_eq!((paired.pairs, paired.steps_pairs), (3, 2));
         assert_eq!(paired.steps_difference.unwrap().mean, -15.0);
@@ -1032,11 +1078,49 @@ mod tests {
     }
 
     #[test]
+    fn an_arm_of_another_sensing_is_paired_with_its_algorithm_sensing_as_the_first() {
+        let config = |algorithm, sensing| Config {
+            scenario: "maze".into(),
+            vmax: 2.0,
+            algorithm,
+            sensing,
+        };
+        let configs = [
+            config(AlgorithmArg::OrcaFlRobust, SensingArg::Ideal),
+            config(AlgorithmArg::OrcaRobust, SensingArg::Ideal),
+            config(AlgorithmArg::OrcaFlRobust, SensingArg::Lidar),
+            config(AlgorithmArg::OrcaRobust, SensingArg::Lidar),
+        ];
+        let outcomes: Vec<Outcome> = (0..4).map(|index| outcome(&[(1, index), (2, index)], vec![])).collect();
+        let paired = pair_with_baseline(&configs, &outcomes, true);
+        let names: Vec<Option<(String, String)>> = paired
+            .iter()
+            .map(|pair| {
+                pair.as_ref()
+                    .map(|pair| (pair.algorithm.clone(), pair.baseline.clone()))
+            })
+            .collect();
+        let pair = |arm: &str, baseline: &str| Some((arm.to_string(), baseline.to_string()));
+        assert_eq!(
+            names,
+            [
+                None,
+                pair("orca-robust ideal", "orca-fl-robust ideal"),
+                pair("orca-fl-robust lidar", "orca-fl-robust ideal"),
+                pair("orca-robust lidar", "orca-robust ideal"),
+            ]
+        );
+        // orca-robust lidar (3 a run) against orca-robust ideal (1 a run).
+        assert_eq!(paired[3].as_ref().unwrap().collisions_difference.unwrap().mean, 2.0);
+    }
+
+    #[test]
     fn every_arm_is_paired_with_the_first_algorithm_in_its_cell() {
         let config = |vmax, algorithm| Config {
             scenario: "circle".into(),
             vmax,
             algorithm,
+            sensing: SensingArg::Noisy,
         };
         let algorithms = [AlgorithmArg::OrcaFl, AlgorithmArg::Orca, AlgorithmArg::OrcaRobust];
         let configs: Vec<Config> = [10.0, 20.0]
@@ -1047,7 +1131,7 @@ mod tests {
         let outcomes: Vec<Outcome> = (0..5)
             .map(|index| outcome(&[(1, index), (2, 2 * index)], vec![]))
             .collect();
-        let paired = pair_with_baseline(&configs, &outcomes, &algorithms);
+        let paired = pair_with_baseline(&configs, &outcomes, false);
         assert_eq!(paired.len(), 5);
         assert!(paired[0].is_none() && paired[3].is_none());
         let robust_10 = paired[2].as_ref().unwrap();

@@ -14,7 +14,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::{
-    Batch, BatchArgs, Config, ExperimentError, Outcome, Paired, algorithm_name, check_algorithms, exit_code,
+    Batch, BatchArgs, Config, ExperimentError, Outcome, Paired, check_algorithms, check_sensings, exit_code,
     pair_with_baseline, paired_markdown,
 };
 use crate::launch;
@@ -121,31 +121,37 @@ impl SweepCommand {
     fn run(&self) -> Result<Vec<Outcome>, ExperimentError> {
         let speeds = parse_speeds(&self.vmax)?;
         check_algorithms(&self.algorithms)?;
+        check_sensings(&self.batch.sensing)?;
         // An unusable font is an error now, not after an hour of runs.
         if self.plot.is_some() {
             observer::plot::register_font()?;
         }
         let seeds = self.batch.seeds.unwrap_or(5);
         let batch = Batch::new(&self.batch, seeds)?;
+        let sensings = &self.batch.sensing;
         let configs: Vec<Config> = speeds
             .iter()
             .flat_map(|&vmax| {
-                self.algorithms.iter().map(move |&algorithm| Config {
-                    scenario: self.scenario.clone(),
-                    vmax,
-                    algorithm,
+                sensings.iter().flat_map(move |&sensing| {
+                    self.algorithms.iter().map(move |&algorithm| Config {
+                        scenario: self.scenario.clone(),
+                        vmax,
+                        algorithm,
+                        sensing,
+                    })
                 })
             })
             .collect();
         let finished = batch.run_all(&configs)?;
-        let paired = pair_with_baseline(&configs, &finished.outcomes, &self.algorithms);
+        let with_sensing = sensings.len() > 1;
+        let paired = pair_with_baseline(&configs, &finished.outcomes, with_sensing);
         let points: Vec<Point> = configs
             .iter()
             .zip(finished.outcomes.iter().cloned())
             .zip(paired)
             .map(|((config, outcome), paired)| Point {
                 vmax: config.vmax,
-                algorithm: algorithm_name(config.algorithm).to_string(),
+                algorithm: config.arm(with_sensing),
                 outcome,
                 paired,
             })
@@ -200,16 +206,16 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
     );
     let _ = writeln!(
         out,
-        "\n| scenario | vmax | algorithm | success rate | time to goal (s) | path length (m) | min separation (m) | discomfort (robot-s) |"
+        "\n| scenario | vmax | algorithm | success rate | time to goal (s) | path length (m) | min separation (m) | discomfort (robot-s) | position error (m RMS) |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
     let or_dash =
         |summary: Option<crate::experiments::Summary>| summary.map_or_else(|| "-".to_string(), |s| s.display(2));
     for point in points {
         let outcome = &point.outcome;
         let _ = writeln!(
             out,
-            "| {scenario} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {scenario} | {} | {} | {} | {} | {} | {} | {} | {} |",
             point.vmax,
             point.algorithm,
             outcome.success_rate.display(2),
@@ -217,11 +223,14 @@ pub fn markdown(scenario: &str, points: &[Point], seeds: u64) -> String {
             outcome.path_length.display(1),
             or_dash(outcome.min_separation),
             outcome.discomfort_s.display(1),
+            outcome
+                .localization_rms
+                .map_or_else(|| "-".to_string(), |summary| summary.display(3)),
         );
     }
     let _ = writeln!(
         out,
-        "\nCrowdNav's metrics, mean ± half the 95% interval over seeds: success rate, the share of robots at their goals at the end; time to goal, of the robots that arrived; path length per robot; min separation, the smallest surface gap of two robots in a run; discomfort, robot-seconds within {} m of a mover (the walking person).",
+        "\nCrowdNav's metrics, mean ± half the 95% interval over seeds: success rate, the share of robots at their goals at the end; time to goal, of the robots that arrived; path length per robot; min separation, the smallest surface gap of two robots in a run; discomfort, robot-seconds within {} m of a mover (the walking person); position error, the root mean square of each broadcast position's distance from the truth in a run.",
         observer::metrics::COMFORT_DISTANCE
     );
     let paired = paired_markdown(points.iter().filter_map(|point| point.paired.as_ref()));
@@ -359,52 +368,27 @@ mod tests {
 
     #[test]
     fn the_markdown_has_the_paired_table_after_the_points() {
-        use crate::experiments::{CollisionCount, RunResult};
-        let run = |seed, collisions| RunResult {
-            seed,
-            robots: 4,
-            steps: 100,
-            sim_time_s: 10.0,
-            wall_time_s: 1.0,
-            collisions: CollisionCount {
-                robot_robot: collisions,
-                robot_obstacle: 0,
-                total: collisions,
-            },
-            arrived: 4,
-            all_arrived_step: None,
-            oscillating: 0,
-            deadlocks: 0,
-            success_rate: 1.0,
-            mean_time_to_goal_s: None,
-            mean_path_length: 0.0,
-            min_separation: None,
-            discomfort_s: 0.0,
-            max_speed_seen: 1.0,
-            max_accel_seen: 1.0,
-            lost: 0,
-            collision_causes: Default::default(),
-            overlap_ticks: Default::default(),
-        };
+        let run = |seed, collisions| crate::experiments::tests::result(seed, collisions, None);
         let configs: Vec<Config> = [AlgorithmArg::Orca, AlgorithmArg::OrcaFl]
             .map(|algorithm| Config {
                 scenario: "circle".into(),
                 vmax: 15.0,
                 algorithm,
+                sensing: crate::options::SensingArg::Noisy,
             })
             .to_vec();
         let outcomes = vec![
             Outcome::of(vec![run(1, 3), run(2, 5), run(3, 4)], vec![], 0.1),
             Outcome::of(vec![run(1, 1), run(2, 2), run(3, 2), run(4, 0)], vec![], 0.1),
         ];
-        let paired = pair_with_baseline(&configs, &outcomes, &[AlgorithmArg::Orca, AlgorithmArg::OrcaFl]);
+        let paired = pair_with_baseline(&configs, &outcomes, false);
         let points: Vec<Point> = configs
             .iter()
             .zip(outcomes)
             .zip(paired)
             .map(|((config, outcome), paired)| Point {
                 vmax: config.vmax,
-                algorithm: algorithm_name(config.algorithm).to_string(),
+                algorithm: config.arm(false),
                 outcome,
                 paired,
             })

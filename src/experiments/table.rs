@@ -18,7 +18,7 @@ use super::{
     pair_with_baseline, paired_markdown,
 };
 use crate::launch;
-use crate::options::AlgorithmArg;
+use crate::options::{AlgorithmArg, SensingArg};
 
 /// The speeds of the table (m/s).
 pub const SPEEDS: [f32; 3] = [10.0, 20.0, 30.0];
@@ -51,7 +51,7 @@ pub struct Planned {
 
 /// Every configuration of the table: experiment by experiment, speed by speed as the paper's
 /// table reads, and in each the `algorithms` in their order.
-pub fn plan(algorithms: &[AlgorithmArg]) -> Result<Vec<Planned>, ExperimentError> {
+pub fn plan(algorithms: &[AlgorithmArg], sensing: SensingArg) -> Result<Vec<Planned>, ExperimentError> {
     let cells = table_iii()?;
     let mut experiments: Vec<(u8, f32, String)> = cells
         .iter()
@@ -69,6 +69,7 @@ pub fn plan(algorithms: &[AlgorithmArg]) -> Result<Vec<Planned>, ExperimentError
                     scenario: scenario.clone(),
                     vmax,
                     algorithm,
+                    sensing,
                 },
                 paper: cells
                     .iter()
@@ -144,11 +145,14 @@ impl TableCommand {
     fn run(&self) -> Result<Vec<Outcome>, ExperimentError> {
         let seeds = if self.quick { 1 } else { self.batch.seeds.unwrap_or(10) };
         check_algorithms(&self.algorithms)?;
-        let planned = plan(&self.algorithms)?;
+        let &[sensing] = self.batch.sensing.as_slice() else {
+            return Err(ExperimentError::TableSensing(self.batch.sensing.len()));
+        };
+        let planned = plan(&self.algorithms, sensing)?;
         let batch = Batch::new(&self.batch, seeds)?;
         let configs: Vec<Config> = planned.iter().map(|planned| planned.config.clone()).collect();
         let finished = batch.run_all(&configs)?;
-        let paired = pair_with_baseline(&configs, &finished.outcomes, &self.algorithms);
+        let paired = pair_with_baseline(&configs, &finished.outcomes, false);
         let rows: Vec<Row> = planned
             .iter()
             .zip(finished.outcomes.iter().cloned())
@@ -223,37 +227,8 @@ pub fn markdown(rows: &[Row], seeds: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiments::{CollisionCount, RunResult};
+    use crate::experiments::tests::result;
     use crate::options::AlgorithmArg;
-
-    fn result(seed: u64, collisions: u64, all_arrived_step: Option<u64>) -> RunResult {
-        RunResult {
-            seed,
-            robots: 10,
-            steps: all_arrived_step.unwrap_or(2000),
-            sim_time_s: 0.0,
-            wall_time_s: 1.0,
-            collisions: CollisionCount {
-                robot_robot: collisions,
-                robot_obstacle: 0,
-                total: collisions,
-            },
-            arrived: 10,
-            all_arrived_step,
-            oscillating: 0,
-            deadlocks: 0,
-            success_rate: 1.0,
-            mean_time_to_goal_s: None,
-            mean_path_length: 0.0,
-            min_separation: None,
-            discomfort_s: 0.0,
-            max_speed_seen: 10.0,
-            max_accel_seen: 20.0,
-            lost: 0,
-            collision_causes: Default::default(),
-            overlap_ticks: Default::default(),
-        }
-    }
 
     fn cell() -> Planned {
         Planned {
@@ -262,6 +237,7 @@ mod tests {
                 scenario: "moving-disc".into(),
                 vmax: 20.0,
                 algorithm: AlgorithmArg::OrcaFl,
+                sensing: SensingArg::Noisy,
             },
             paper: Some(PaperCell {
                 experiment: 4,
@@ -346,7 +322,7 @@ mod tests {
 
     #[test]
     fn the_default_plan_is_the_papers_table_in_its_order() {
-        let planned = plan(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFl]).unwrap();
+        let planned = plan(&[AlgorithmArg::Orca, AlgorithmArg::OrcaFl], SensingArg::Noisy).unwrap();
         assert_eq!(planned.len(), 30);
         assert!(planned.iter().all(|planned| {
             planned.paper.as_ref().is_some_and(|cell| {
@@ -374,7 +350,7 @@ mod tests {
 
     #[test]
     fn a_row_for_orca_robust_has_no_paper_numbers() {
-        let planned = plan(&[AlgorithmArg::Orca, AlgorithmArg::OrcaRobust]).unwrap();
+        let planned = plan(&[AlgorithmArg::Orca, AlgorithmArg::OrcaRobust], SensingArg::Noisy).unwrap();
         assert_eq!(planned.len(), 30);
         for pair in planned.chunks(2) {
             assert_eq!(
@@ -401,12 +377,7 @@ mod tests {
             vec![],
             0.1,
         );
-        let paired = Paired::of(
-            "blocks",
-            10.0,
-            (AlgorithmArg::Orca, &baseline),
-            (AlgorithmArg::OrcaRobust, &arm),
-        );
+        let paired = Paired::of("blocks", 10.0, ("orca", &baseline), ("orca-robust", &arm));
         let rows = [
             Row::new(blocks[0], baseline, None),
             Row::new(blocks[1], arm, Some(paired)),
