@@ -844,6 +844,43 @@ mod tests {
         }
     }
 
+    /// Wheels slipping a centimetre a tick, 40 cm in all: the scans against the map keep the
+    /// robot's belief where it is, and it broadcasts that.
+    #[test]
+    fn a_robot_that_scans_stays_on_the_map_while_its_wheels_slip() {
+        let scenario = Scenario::load("office").unwrap();
+        let setup = Setup {
+            scenario: scenario.clone(),
+            sensing: Mode::Lidar,
+            ..setup(Clock::Lockstep, MediumMode::Relay)
+        };
+        let mut brain = brain(setup.clone(), perfect(&setup));
+        let mut world = world::simulation::Simulation::new(&scenario, Mode::Lidar);
+        let mut bodies: Vec<Body> = world.bodies().collect();
+        let start = bodies[0].position;
+        let step = (scenario.robots[0].goal - start).normalize_or_zero() * 0.01;
+        let slip = Vec2::new(0.01, 0.0);
+        let now = Instant::now();
+        let mut errors = Vec::new();
+        for tick in 1..=40u64 {
+            bodies[0].position += step;
+            world.set_bodies(&bodies);
+            let sensed = world.sense().remove(0);
+            let mut message = Sense::of(sensed, LostSet::new(scenario.robots.len()));
+            let OwnReading::Scan { odometer, .. } = &mut message.own else {
+                panic!("no scan: {:?}", message.own);
+            };
+            *odometer += slip * tick as f32;
+            let broadcast = brain.sense(tick, message, now);
+            errors.push(broadcast.position.distance(bodies[0].position));
+        }
+        let worst = errors.iter().copied().fold(0.0, f32::max);
+        assert!(
+            worst < 0.1,
+            "{worst} m off, the odometer 0.4 m off at the end: {errors:?}"
+        );
+    }
+
     #[test]
     fn a_tick_is_broadcast_at_its_sense_and_decided_when_its_frame_comes() {
         let setup = setup(Clock::Lockstep, MediumMode::Relay);

@@ -715,6 +715,38 @@ mod tests {
         );
     }
 
+    /// Scans too many to carry in a tick's largest message are an error before anything
+    /// starts, naming the fix; the same robots sensing poses run.
+    #[test]
+    fn lidar_runs_whose_scans_outgrow_a_message_are_refused() {
+        let dir = std::env::temp_dir().join(format!("orca-swarm-scans-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("crowd.toml");
+        std::fs::write(
+            &path,
+            "name = \"crowd\"\ndt = 0.1\nmax_steps = 10\n\n[[circle]]\ncount = 2000\nradius = 3000.0\n\n\
+             [sensing.lidar]\nbeams = 1440\n",
+        )
+        .unwrap();
+        let mut args = RunArgs::new(path.to_str().unwrap());
+        assert!(args.scenario().is_ok(), "poses fit");
+        args.sensing = SensingArg::Lidar;
+        let error = args.scenario().unwrap_err();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(
+            matches!(
+                error,
+                ArgsError::ScansTooLarge {
+                    robots: 2000,
+                    beams: 1440,
+                    ..
+                }
+            ),
+            "{error}"
+        );
+        assert!(error.to_string().contains("fewer beams"), "{error}");
+    }
+
     #[test]
     fn run_arguments_survive_their_way_to_a_child_process() {
         // Every field set to other than its default.
@@ -725,7 +757,7 @@ mod tests {
         args.max_steps = Some(12);
         args.clock = ClockArg::Realtime;
         args.speed = 2.5;
-        args.sensing = SensingArg::Ideal;
+        args.sensing = SensingArg::Lidar;
         args.medium = MediumArg::Direct;
         args.tick_timeout_ms = 9;
         args.join_timeout_ms = 8;

@@ -56,3 +56,25 @@ fn gate_robots_get_through_on_planned_paths_only() {
     let lasted = first["to_s"].as_f64().unwrap() - first["from_s"].as_f64().unwrap() + 0.1;
     assert!(first["robot"].is_u64() && lasted >= 2.0 - 1e-3, "{first}");
 }
+
+/// Robots that localise themselves by odometry and LIDAR in their own processes (the world
+/// casts the scans, each agent fuses them against the map it was sent): all reach their
+/// goals in the office, and the report has how far their beliefs were from the truth.
+#[test]
+fn office_robots_that_localize_by_lidar_find_their_way() {
+    let (_, dir) = run(
+        "office-lidar",
+        "office",
+        &["--algorithm", "orca-robust", "--sensing", "lidar"],
+    );
+    let report = report(&dir);
+    assert_eq!(report["arrived"], 8, "{report}");
+    assert_eq!(report["collisions"]["total"], 0, "{report}");
+    assert_eq!(report["sensing"], "lidar", "{report}");
+    let rms = report["localization_rms"].as_f64().unwrap();
+    let max = report["localization_max"].as_f64().unwrap();
+    assert!(
+        rms > 0.0 && rms < 0.1 && max < 0.5,
+        "position error {rms} m RMS, {max} m at most"
+    );
+}

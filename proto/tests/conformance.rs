@@ -272,6 +272,34 @@ pub fn each_robot_gets_its_record_of_a_batch(backend: &dyn Backend) {
     ));
 }
 
+/// Scans make a Sense batch many times larger than one of poses: each robot's record of the
+/// largest LIDAR (a range of 4 bytes a beam) reaches it whole, after a batch of small ones.
+pub fn batches_of_the_largest_scans_arrive_whole(backend: &dyn Backend) {
+    const AGENTS: u32 = 4;
+    let (mut world, publisher, mut agents, subscribers) = sensed_swarm(backend, AGENTS);
+    let small = |robot: u32| vec![robot as u8; 40];
+    let scan = |robot: u32| -> Vec<u8> {
+        (0..4 * world::scenario::MAX_BEAMS as usize + 64)
+            .map(|byte| (byte as u32 * 7 + robot) as u8)
+            .collect()
+    };
+    for record in [&small as &dyn Fn(u32) -> Vec<u8>, &scan] {
+        let mut batch = BatchBuilder::new(AGENTS as usize);
+        for robot in 0..AGENTS {
+            assert!(batch.push(robot, &record(robot)));
+        }
+        world.publish(publisher, &batch.to_bytes()).unwrap();
+    }
+    for (robot, (agent, subscriber)) in agents.iter_mut().zip(subscribers).enumerate() {
+        let robot = robot as u32;
+        assert_eq!(
+            collect(agent.as_mut(), subscriber, 2),
+            vec![small(robot), scan(robot)],
+            "robot {robot}"
+        );
+    }
+}
+
 pub fn a_bad_record_of_a_batch_reaches_its_robot_empty(backend: &dyn Backend) {
     const AGENTS: u32 = 4;
     let (mut world, publisher, mut agents, subscribers) = sensed_swarm(backend, AGENTS);
@@ -553,6 +581,10 @@ macro_rules! conformance {
             #[test]
             fn each_robot_gets_its_record_of_a_batch() {
                 check("batch", super::each_robot_gets_its_record_of_a_batch);
+            }
+            #[test]
+            fn batches_of_the_largest_scans_arrive_whole() {
+                check("scans", super::batches_of_the_largest_scans_arrive_whole);
             }
             #[test]
             fn a_bad_record_of_a_batch_reaches_its_robot_empty() {

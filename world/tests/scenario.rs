@@ -1341,6 +1341,40 @@ delay_ticks = 3
 }
 
 #[test]
+fn the_lidar_and_odometry_are_read_and_bounded() {
+    let head = "name = \"t\"\ndt = 0.1\nmax_steps = 10\n\n[[agents]]\nstart = [0.0, 0.0]\ngoal = [5.0, 0.0]\n\n";
+    let scenario = load(&format!(
+        "{head}[sensing.lidar]\nbeams = 360\nrange = 8.0\nrange_sigma = 0.01\ndropout = 0.1\n\n\
+         [sensing.odometry]\nscale_sigma = 0.02\nstep_sigma = 0.0\nbias_walk = 0.001\n"
+    ));
+    let (lidar, odometry) = (scenario.sensing.lidar, scenario.sensing.odometry);
+    assert_eq!(
+        (lidar.beams, lidar.range, lidar.range_sigma, lidar.dropout),
+        (360, 8.0, 0.01, 0.1)
+    );
+    assert_eq!(
+        (odometry.scale_sigma, odometry.step_sigma, odometry.bias_walk),
+        (0.02, 0.0, 0.001)
+    );
+    // Unset, the defaults: a TurtleBot's order of LIDAR.
+    let plain = load(head);
+    assert_eq!(plain.sensing.lidar, world::lidar::Lidar::default());
+    for (line, key, word) in [
+        ("beams = 0", "sensing.lidar.beams", "not 1 to 1440"),
+        ("beams = 5000", "sensing.lidar.beams", "not 1 to 1440"),
+        ("range = 0.0", "sensing.lidar.range", "positive"),
+        ("range = \"inf\"", "sensing.lidar.range", "expected a number"),
+        ("dropout = 2.0", "sensing.lidar.dropout", "between 0 and 1"),
+        ("mirrors = 2", "sensing.lidar.mirrors", "unknown"),
+    ] {
+        let e = error(&format!("{head}[sensing.lidar]\n{line}\n"));
+        assert_error(&e, 10, key, word);
+    }
+    let e = error(&format!("{head}[sensing.odometry]\nscale_sigma = -0.1\n"));
+    assert_error(&e, 10, "sensing.odometry.scale_sigma", "negative");
+}
+
+#[test]
 fn probability_above_one_is_an_error() {
     let e = error(
         r#"name = "t"
