@@ -85,6 +85,8 @@ struct LidarPerception {
     /// Scratch: the robots one robot hears from (position, radius).
     heard: Vec<(Vec2, f32)>,
     squared_error: f64,
+    /// The same of the odometers' readings: where odometry alone would have put the robots.
+    odometer_squared_error: f64,
     samples: u64,
 }
 
@@ -112,6 +114,7 @@ impl LidarPerception {
             );
             self.believed[id] = believed;
             self.squared_error += f64::from(believed.position.distance_squared(bodies[id].position));
+            self.odometer_squared_error += f64::from(odometer.distance_squared(bodies[id].position));
             self.samples += 1;
         }
     }
@@ -182,6 +185,7 @@ impl Runner {
             believed: runner.bodies.clone(),
             heard: Vec::new(),
             squared_error: 0.0,
+            odometer_squared_error: 0.0,
             samples: 0,
         }));
         runner
@@ -192,6 +196,13 @@ impl Runner {
     pub fn localization_rms(&self) -> Option<f64> {
         let lidar = self.lidar.as_ref()?;
         Some((lidar.squared_error / lidar.samples.max(1) as f64).sqrt())
+    }
+
+    /// The root mean square of the robots' odometers' errors over every robot-step (m): where
+    /// odometry alone would have put them, along the same paths; `None` without LIDAR.
+    pub fn odometry_rms(&self) -> Option<f64> {
+        let lidar = self.lidar.as_ref()?;
+        Some((lidar.odometer_squared_error / lidar.samples.max(1) as f64).sqrt())
     }
 
     /// Each robot's navigator: its path, how often it was stuck.

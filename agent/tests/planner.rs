@@ -71,5 +71,8 @@ fn robots_that_localize_by_lidar_and_odometry_find_their_way_too() {
     assert_eq!(arrived, scenario.robots.len());
     let rms = runner.localization_rms().unwrap();
     assert!(rms > 0.0 && rms < 0.1, "RMS position error {rms} m");
+    // The scans are what hold it: the odometers alone drift farther.
+    let odometry = runner.odometry_rms().unwrap();
+    assert!(odometry > rms, "odometers {odometry} m RMS, fused {rms} m");
     assert_eq!(Runner::new(&scenario).localization_rms(), None);
 }

@@ -150,10 +150,12 @@ fn simulate(scenario: &Scenario, algorithm: AlgorithmArg, trace: Option<&std::pa
         "-".into()
     };
     let collisions = tally.collisions();
-    let localization = runner.localization_rms().map_or_else(
-        || "exact".to_string(),
-        |rms| format!("{rms:.3} m RMS position error (LIDAR and odometry)"),
-    );
+    let localization = match (runner.localization_rms(), runner.odometry_rms()) {
+        (Some(rms), Some(odometry)) => {
+            format!("{rms:.3} m RMS position error (LIDAR and odometry; the odometers alone {odometry:.3} m)")
+        }
+        _ => "exact".to_string(),
+    };
     print(&format!(
         "scenario          {}\nalgorithm         {algorithm_name}\nrobots            {}\nsteps             {}{}\nsimulated time    {:.2} s\n\
          arrived           {arrived} of {}\nclosest robots    {gap} between surfaces (negative: overlap)\n\
