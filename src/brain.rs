@@ -16,7 +16,7 @@ use agent::orca::{NearestNeighbors, Neighbor, ObstacleSet, select_obstacle_neigh
 use agent::policy::{Motion, Policy};
 use glam::Vec2;
 use proto::medium::Radio;
-use proto::message::{Broadcast, Clock, Command, Frame, MediumMode, OwnReading, Sense, Setup, Share, State};
+use proto::message::{Broadcast, Clock, Command, Frame, LostRobot, MediumMode, Reading, Sense, Setup, Share, State};
 use world::physics::Body;
 use world::scenario::{RobotSpec, Scenario};
 use world::sensing::Mode;
@@ -130,8 +130,8 @@ struct Scanning {
     walls: Vec<(Vec2, Vec2)>,
     /// The tick of its last reading.
     tick: u64,
-    /// Scratch: the robots it last heard from (position, radius).
-    heard: Vec<(Vec2, f32)>,
+    /// Scratch: the robots whose returns are theirs, not a mover's (position, radius).
+    heard_discs: Vec<(Vec2, f32)>,
 }
 
 /// A robot learning as it decides ([`agent::learning`]).
@@ -411,8 +411,10 @@ impl Brain {
     /// perception makes of them.
     fn believe(&mut self, tick: u64, sensed: &Sense) -> Body {
         let (position, velocity) = match &sensed.own {
-            OwnReading::Pose { position, velocity } => (*position, *velocity),
-            OwnReading::Scan { odometer, ranges } => return self.localize(tick, *odometer, ranges),
+            Reading::Pose { position, velocity } => (*position, *velocity),
+            Reading::Scan { odometer, ranges } => {
+                return self.localize(tick, *odometer, ranges, &sensed.lost_in_range);
+            }
         };
         let reading = Body { position, velocity };
         if self.setup.sensing == Mode::Ideal {
@@ -442,35 +444,49 @@ impl Brain {
         }
     }
 
-    /// Where the robot is by its `odometer` and scan `ranges` of `tick`, the returns of the
-    /// robots it last heard from taken for theirs.
-    fn localize(&mut self, tick: u64, odometer: Vec2, ranges: &[f32]) -> Body {
+    /// Where the robot is by its `odometer` and scan `ranges` of `tick`: the returns near the
+    /// robots it hears from (where their last whole tick's broadcasts put them, moved on by
+    /// their velocities since) and near the lost robots `lost_in_range` are theirs.
+    fn localize(&mut self, tick: u64, odometer: Vec2, ranges: &[f32], lost_in_range: &[LostRobot]) -> Body {
         let scenario = &self.setup.scenario;
+        let spec = &self.spec;
         let scanning = self.scanning.get_or_insert_with(|| {
             Box::new(Scanning {
-                perception: Perception::new(self.spec.start),
+                // An agent taken on mid-run knows only its robot's odometer.
+                perception: if tick <= 1 {
+                    Perception::new(spec.start, spec.params.max_speed)
+                } else {
+                    Perception::resumed(odometer, spec.params.max_speed)
+                },
                 walls: world::lidar::segments_of(&scenario.obstacle_polygons()),
                 tick: tick.saturating_sub(1),
-                heard: Vec::new(),
+                heard_discs: Vec::new(),
             })
         });
-        scanning.heard.clear();
-        if let Some((_, heard)) = self.heard.range(..=tick).next_back() {
-            scanning.heard.extend(
+        scanning.heard_discs.clear();
+        // The tick under way may be heard only in part (direct medium): the one before.
+        if let Some((&heard_tick, heard)) = self.heard.range(..tick).next_back() {
+            let ahead = scenario.dt * tick.saturating_sub(heard_tick) as f32;
+            scanning.heard_discs.extend(
                 heard
                     .states()
                     .iter()
                     .filter(|state| state.robot != self.id)
-                    .map(|state| (state.position, state.radius)),
+                    .map(|state| (state.position + state.velocity * ahead, state.radius)),
             );
         }
+        scanning.heard_discs.extend(
+            lost_in_range
+                .iter()
+                .filter_map(|lost| Some((lost.position, scenario.robots.get(lost.robot as usize)?.params.radius))),
+        );
         // A skipped tick (realtime) is one longer step: the odometer counted it all.
         let dt = scenario.dt * tick.saturating_sub(scanning.tick).max(1) as f32;
         scanning.tick = tick;
         scanning.perception.update(
             odometer,
             ranges,
-            &scanning.heard,
+            &scanning.heard_discs,
             dt,
             &scenario.sensing,
             &scanning.walls,
@@ -819,7 +835,7 @@ mod tests {
     fn sense(robot: u32, position: Vec2, lost: LostSet) -> Sense {
         Sense {
             robot,
-            own: OwnReading::Pose {
+            own: Reading::Pose {
                 position,
                 velocity: Vec2::ZERO,
             },
@@ -867,7 +883,7 @@ mod tests {
             world.set_bodies(&bodies);
             let sensed = world.sense().remove(0);
             let mut message = Sense::of(sensed, LostSet::new(scenario.robots.len()));
-            let OwnReading::Scan { odometer, .. } = &mut message.own else {
+            let Reading::Scan { odometer, .. } = &mut message.own else {
                 panic!("no scan: {:?}", message.own);
             };
             *odometer += slip * tick as f32;
@@ -879,6 +895,29 @@ mod tests {
             worst < 0.1,
             "{worst} m off, the odometer 0.4 m off at the end: {errors:?}"
         );
+    }
+
+    /// A new agent process taking over a robot mid-run (its last one died) knows only the
+    /// odometer: it starts there at rest, not at the start with the whole way as one step.
+    #[test]
+    fn a_robot_taken_over_mid_run_starts_at_its_odometer_at_rest() {
+        let scenario = Scenario::load("office").unwrap();
+        let setup = Setup {
+            scenario: scenario.clone(),
+            sensing: Mode::Lidar,
+            ..setup(Clock::Lockstep, MediumMode::Relay)
+        };
+        let mut brain = brain(setup.clone(), perfect(&setup));
+        let mut world = world::simulation::Simulation::new(&scenario, Mode::Lidar);
+        let mut bodies: Vec<Body> = world.bodies().collect();
+        let start = bodies[0].position;
+        bodies[0].position += (scenario.robots[0].goal - start).normalize_or_zero() * 1.0;
+        world.set_bodies(&bodies);
+        let message = Sense::of(world.sense().remove(0), LostSet::new(scenario.robots.len()));
+        let broadcast = brain.sense(50, message, Instant::now());
+        assert_eq!(broadcast.velocity, Vec2::ZERO);
+        let error = broadcast.position.distance(bodies[0].position);
+        assert!(error < 0.1, "{error} m off");
     }
 
     #[test]

@@ -506,10 +506,8 @@ impl RunArgs {
             source,
         })?;
         if self.sensing == SensingArg::Lidar {
-            // Each robot's record of the tick's Sense batch: its ranges and some room for the
-            // rest (its odometer, the lost set, the batch's offset).
             let beams = scenario.sensing.lidar.beams;
-            let bytes = scenario.robots.len() * (4 * beams as usize + 64 + scenario.robots.len().div_ceil(8));
+            let bytes = proto::codec::scan_batch_len(&scenario);
             if bytes > proto::codec::DEFAULT_MAX_PAYLOAD {
                 return Err(ArgsError::ScansTooLarge {
                     scenario: self.scenario.clone(),

@@ -20,6 +20,18 @@ use crate::decide::PerceivedMover;
 /// How well a robot knows where it starts (m).
 const START_SIGMA: f32 = 0.05;
 
+/// How well a robot taken over mid-run (a new agent process for it) knows where it is at
+/// first: its odometer has drifted over the way so far, by tens of centimetres in a room (m).
+const RESUMED_SIGMA: f32 = 0.5;
+
+/// A return this many range deviations past the LIDAR's range is no return: no beam of the
+/// LIDAR reads so far (a hostile or corrupt scan might).
+const PAST_RANGE_SIGMAS: f32 = 10.0;
+
+/// At most this many blobs a scan (the nearest) and tracks: a scan of a thousand stray returns
+/// must not become a thousand obstacles.
+const MOST_BLOBS: usize = 32;
+
 /// The standard deviation of a tracked blob's position, as a robot takes it (m).
 const BLOB_SIGMA: f32 = 0.1;
 
@@ -190,7 +202,7 @@ pub struct Blob {
 
 /// The unexplained end points of a scan from `origin` as blobs: runs of neighbouring beams
 /// whose end points are near each other (a scan wraps around), each a disc behind its visible
-/// arc.
+/// arc; the nearest [`MOST_BLOBS`] of them.
 pub fn blobs(unexplained: &[(usize, Vec2)], beams: usize, origin: Vec2) -> Vec<Blob> {
     let mut groups: Vec<Vec<Vec2>> = Vec::new();
     let mut last: Option<(usize, Vec2)> = None;
@@ -212,7 +224,7 @@ pub fn blobs(unexplained: &[(usize, Vec2)], beams: usize, origin: Vec2) -> Vec<B
         let tail = groups.pop().unwrap_or_default();
         groups[0].extend(tail);
     }
-    groups
+    let mut found: Vec<Blob> = groups
         .into_iter()
         .map(|points| {
             let mean = points.iter().copied().sum::<Vec2>() / points.len() as f32;
@@ -227,7 +239,12 @@ pub fn blobs(unexplained: &[(usize, Vec2)], beams: usize, origin: Vec2) -> Vec<B
                 radius,
             }
         })
-        .collect()
+        .collect();
+    if found.len() > MOST_BLOBS {
+        found.sort_by(|a, b| a.centre.distance(origin).total_cmp(&b.centre.distance(origin)));
+        found.truncate(MOST_BLOBS);
+    }
+    found
 }
 
 /// One obstacle of unknown intent, followed from scan to scan.
@@ -283,7 +300,7 @@ impl BlobTracker {
         }
         self.tracks.retain(|track| track.missed <= FORGET_AFTER);
         for (blob, taken) in unknown.iter().zip(taken) {
-            if !taken {
+            if !taken && self.tracks.len() < MOST_BLOBS {
                 self.tracks.push(Track {
                     position: blob.centre,
                     velocity: Vec2::ZERO,
@@ -313,15 +330,31 @@ pub struct Perception {
     tracker: BlobTracker,
     /// The odometer's last reading.
     odometer: Vec2,
+    /// The robot's speed limit (m/s): an odometer that says it went much farther is wrong.
+    max_speed: f32,
+    /// Scratch: the scan, returns past the LIDAR's reach made none.
+    ranges: Vec<f32>,
 }
 
 impl Perception {
-    /// A robot at `start`, its odometer reading `start` (it counts from there).
-    pub fn new(start: Vec2) -> Perception {
+    /// A robot at `start`, its odometer reading `start` (it counts from there), that moves at
+    /// most `max_speed` (m/s).
+    pub fn new(start: Vec2, max_speed: f32) -> Perception {
         Perception {
             localizer: Localizer::new(start, START_SIGMA),
             tracker: BlobTracker::default(),
             odometer: start,
+            max_speed,
+            ranges: Vec::new(),
+        }
+    }
+
+    /// A robot taken over mid-run whose odometer reads `odometer`: it believes it is there, to
+    /// within [`RESUMED_SIGMA`], until its scans say better.
+    pub fn resumed(odometer: Vec2, max_speed: f32) -> Perception {
+        Perception {
+            localizer: Localizer::new(odometer, RESUMED_SIGMA),
+            ..Perception::new(odometer, max_speed)
         }
     }
 
@@ -338,10 +371,24 @@ impl Perception {
         sensing: &Sensing,
         walls: &[(Vec2, Vec2)],
     ) -> Body {
-        let moved = odometer - self.odometer;
-        self.odometer = odometer;
+        let mut moved = odometer - self.odometer;
+        // Twice the speed limit, and a metre for the odometer's own error: farther is no
+        // displacement but a corrupt reading, and the next is taken from the last good one.
+        if moved.length() <= 2.0 * self.max_speed * dt + 1.0 {
+            self.odometer = odometer;
+        } else {
+            moved = Vec2::ZERO;
+        }
         self.localizer.predict(moved, dt, &sensing.odometry);
-        let correction = self.localizer.correct(ranges, &sensing.lidar, walls);
+        let lidar = &sensing.lidar;
+        let reach = lidar.range + PAST_RANGE_SIGMAS * lidar.range_sigma;
+        self.ranges.clear();
+        self.ranges.extend(
+            ranges
+                .iter()
+                .map(|&range| if range <= reach { range } else { f32::INFINITY }),
+        );
+        let correction = self.localizer.correct(&self.ranges, lidar, walls);
         let position = self.localizer.position();
         self.tracker
             .update(&blobs(&correction.unexplained, ranges.len(), position), robots, dt);
@@ -446,5 +493,57 @@ mod tests {
             "{movers:?} for a person at {walked}"
         );
         assert!((movers[0].velocity - Vec2::new(0.0, 1.2)).length() < 0.5, "{movers:?}");
+    }
+
+    /// A scan that is all strays (every other beam a return in the open, farther ones past any
+    /// LIDAR's reach) and an odometer that leaps by 1e38 m: the robot stays where it was,
+    /// finite, and follows at most [`MOST_BLOBS`] obstacles.
+    #[test]
+    fn a_hostile_scan_and_odometer_leave_the_belief_finite_and_the_obstacles_few() {
+        let sensing = Sensing {
+            lidar: Lidar {
+                beams: 1440,
+                ..Lidar::default()
+            },
+            ..Sensing::default()
+        };
+        let walls = room();
+        let start = Vec2::new(10.0, 5.0);
+        let mut perception = Perception::new(start, 2.0);
+        let ranges: Vec<f32> = (0..1440)
+            .map(|beam| match beam % 4 {
+                0 => 1.0 + (beam % 7) as f32 * 0.3,
+                2 => 3.0e38,
+                _ => f32::INFINITY,
+            })
+            .collect();
+        for step in 0..3 {
+            let odometer = if step == 1 { Vec2::splat(1.0e38) } else { start };
+            let belief = perception.update(odometer, &ranges, &[], 0.1, &sensing, &walls);
+            assert!(belief.position.is_finite() && belief.velocity.is_finite(), "{belief:?}");
+            assert!(belief.position.distance(start) < 0.5, "{belief:?}");
+            let movers: Vec<PerceivedMover> = perception.movers().collect();
+            assert!(
+                !movers.is_empty() && movers.len() <= MOST_BLOBS,
+                "{} obstacles",
+                movers.len()
+            );
+            assert!(
+                movers
+                    .iter()
+                    .all(|mover| mover.position.is_finite() && mover.velocity.is_finite())
+            );
+        }
+    }
+
+    /// A robot taken over mid-run starts at its odometer, at rest, uncertain enough for its
+    /// scans to pull it in.
+    #[test]
+    fn a_resumed_robot_starts_at_its_odometer_at_rest() {
+        let mut perception = Perception::resumed(Vec2::new(12.0, 5.0), 2.0);
+        assert!(perception.sigma() >= RESUMED_SIGMA - 1e-6);
+        let belief = perception.update(Vec2::new(12.0, 5.0), &[], &[], 0.1, &Sensing::default(), &room());
+        assert_eq!(belief.velocity, Vec2::ZERO);
+        assert_eq!(belief.position, Vec2::new(12.0, 5.0));
     }
 }

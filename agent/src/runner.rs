@@ -82,6 +82,8 @@ struct LidarPerception {
     walls: Vec<(Vec2, Vec2)>,
     perceptions: Vec<Perception>,
     believed: Vec<Body>,
+    /// Scratch: where the beliefs of the step before put the robots now.
+    last_beliefs: Vec<Vec2>,
     /// Scratch: the robots one robot hears from (position, radius).
     heard: Vec<(Vec2, f32)>,
     squared_error: f64,
@@ -91,8 +93,16 @@ struct LidarPerception {
 }
 
 impl LidarPerception {
-    /// Each robot's reading of this step (`senses`), fused into what it believes.
+    /// Each robot's reading of this step (`senses`), fused into what it believes; each hears
+    /// the others' beliefs of the step before, moved on by their velocities (as a robot's
+    /// process hears the last tick's broadcasts).
     fn sense(&mut self, senses: &[Sensed], bodies: &[Body], scenario: &Scenario) {
+        self.last_beliefs.clear();
+        self.last_beliefs.extend(
+            self.believed
+                .iter()
+                .map(|belief| belief.position + belief.velocity * scenario.dt),
+        );
         for sensed in senses {
             let id = sensed.robot as usize;
             let Reading::Scan { odometer, ranges } = &sensed.own else {
@@ -102,7 +112,7 @@ impl LidarPerception {
             self.heard.extend(
                 (0..bodies.len())
                     .filter(|&other| other != id)
-                    .map(|other| (self.believed[other].position, scenario.robots[other].params.radius)),
+                    .map(|other| (self.last_beliefs[other], scenario.robots[other].params.radius)),
             );
             let believed = self.perceptions[id].update(
                 *odometer,
@@ -180,9 +190,10 @@ impl Runner {
             perceptions: scenario
                 .robots
                 .iter()
-                .map(|robot| Perception::new(robot.start))
+                .map(|robot| Perception::new(robot.start, robot.params.max_speed))
                 .collect(),
             believed: runner.bodies.clone(),
+            last_beliefs: Vec::new(),
             heard: Vec::new(),
             squared_error: 0.0,
             odometer_squared_error: 0.0,
@@ -359,7 +370,7 @@ impl Runner {
             });
         }
 
-        for (previous, body) in self.previous_velocities.iter_mut().zip(&self.bodies) {
+        for (previous, body) in self.previous_velocities.iter_mut().zip(&self.view) {
             *previous = body.velocity;
         }
         let last_step = &self.last_step;
@@ -371,12 +382,13 @@ impl Runner {
         self.tick += 1;
     }
 
-    /// What every robot knows of robot `id`'s motion: without noise, the true change of its
-    /// velocity over the last step is its acceleration.
+    /// What every robot knows of robot `id`'s motion: the change of its velocity as the
+    /// robots know it (the true one without noise, its belief with LIDAR) over the last step is
+    /// its acceleration.
     fn motion_of(&self, id: usize) -> Motion {
         let params = &self.scenario.robots[id].params;
         Motion {
-            acceleration: (self.bodies[id].velocity - self.previous_velocities[id]) / self.scenario.dt,
+            acceleration: (self.view[id].velocity - self.previous_velocities[id]) / self.scenario.dt,
             max_speed: params.max_speed,
             max_accel: params.max_accel,
             density: self.densities.get(id).copied().unwrap_or(0),
@@ -396,7 +408,7 @@ impl Runner {
         for id in 0..self.bodies.len() {
             let params = &self.scenario.robots[id].params;
             self.nearest.reset(usize::MAX, params.neighbor_dist);
-            self.grid.query(self.bodies[id].position, id, &mut self.nearest);
+            self.grid.query(self.view[id].position, id, &mut self.nearest);
             self.densities.push(self.nearest.ids().count());
         }
     }

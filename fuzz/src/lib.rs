@@ -16,7 +16,7 @@ use proto::batch::{Batch, BatchBuilder};
 use proto::codec::{self, Acceptance};
 use proto::message::{
     Algorithm, Broadcast, Clock, Command, CommandLatency, Control, ControlKind, Frame, Header, LostSet, MediumMode,
-    Message, OwnReading, PROTOCOL_VERSION, Peer, Ready, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
+    Message, PROTOCOL_VERSION, Peer, Reading, Ready, Sense, SensedMover, Setup, State, TrueMover, TrueRobot, Truth,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -153,7 +153,7 @@ fn messages() -> Vec<(Peer, Message)> {
             Peer::World,
             Message::Sense(Sense {
                 robot: 3,
-                own: OwnReading::Pose {
+                own: Reading::Pose {
                     position: Vec2::new(1.5, -2.0),
                     velocity: Vec2::new(0.5, 0.25),
                 },
@@ -173,7 +173,7 @@ fn messages() -> Vec<(Peer, Message)> {
             Peer::World,
             Message::Sense(Sense {
                 robot: 3,
-                own: OwnReading::Scan {
+                own: Reading::Scan {
                     odometer: Vec2::new(1.25, -2.0),
                     ranges: (0..scenario.sensing.lidar.beams)
                         .map(|beam| {

@@ -72,6 +72,9 @@ pub fn register_font() -> Result<(), FontError> {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Paths {
     robots: Vec<Vec<Vec2>>,
+    /// The tick of each of a robot's positions (ticks the observer missed, or where the
+    /// robot's position was not finite, are not among them).
+    robot_ticks: Vec<Vec<u64>>,
     movers: Vec<Vec<Vec2>>,
     /// Where collisions happened, and their causes' names.
     collisions: Vec<(Vec2, &'static str)>,
@@ -82,32 +85,35 @@ impl Paths {
     pub fn new(scenario: &Scenario) -> Paths {
         Paths {
             robots: vec![Vec::new(); scenario.robots.len()],
+            robot_ticks: vec![Vec::new(); scenario.robots.len()],
             movers: vec![Vec::new(); scenario.movers.len()],
             collisions: Vec::new(),
         }
     }
 
-    /// Marks a collision of `robot` at `tick` (where its path was then, the paths being
-    /// recorded from tick 0), drawn with `cause` beside it.
+    /// Marks a collision of `robot` at `tick` (where its path was then, or at the last
+    /// position recorded before), drawn with `cause` beside it.
     pub fn mark_collision(&mut self, robot: usize, tick: u64, cause: &'static str) {
-        let Some(path) = self.robots.get(robot) else {
+        let (Some(path), Some(ticks)) = (self.robots.get(robot), self.robot_ticks.get(robot)) else {
             return;
         };
-        let at = usize::try_from(tick)
-            .ok()
-            .and_then(|tick| path.get(tick))
-            .or(path.last());
+        let at = ticks
+            .partition_point(|&recorded| recorded <= tick)
+            .checked_sub(1)
+            .and_then(|index| path.get(index))
+            .or(path.first());
         if let Some(&at) = at {
             self.collisions.push((at, cause));
         }
     }
 
-    /// Adds one tick. Bodies beyond the scenario's, and positions that are not finite, are
+    /// Adds tick `tick`. Bodies beyond the scenario's, and positions that are not finite, are
     /// left out.
-    pub fn record(&mut self, robots: &[Body], movers: &[Body]) {
-        for (path, body) in self.robots.iter_mut().zip(robots) {
+    pub fn record(&mut self, tick: u64, robots: &[Body], movers: &[Body]) {
+        for ((path, ticks), body) in self.robots.iter_mut().zip(&mut self.robot_ticks).zip(robots) {
             if body.position.is_finite() {
                 path.push(body.position);
+                ticks.push(tick);
             }
         }
         for (path, body) in self.movers.iter_mut().zip(movers) {
@@ -123,10 +129,11 @@ impl Paths {
         let mut paths = Paths::new(scenario);
         let mut ticks: Vec<(u64, f32)> = Vec::new();
         for row in rows {
-            if let Some(path) = paths.robots.get_mut(row.id)
+            if let (Some(path), Some(path_ticks)) = (paths.robots.get_mut(row.id), paths.robot_ticks.get_mut(row.id))
                 && row.body.position.is_finite()
             {
                 path.push(row.body.position);
+                path_ticks.push(row.tick);
             }
             if ticks.last().is_none_or(|&(tick, _)| tick != row.tick) {
                 ticks.push((row.tick, row.time));
@@ -150,6 +157,11 @@ impl Paths {
     /// Each mover's positions.
     pub fn movers(&self) -> &[Vec<Vec2>] {
         &self.movers
+    }
+
+    /// The collisions marked: where, and their causes' names.
+    pub fn collisions(&self) -> &[(Vec2, &'static str)] {
+        &self.collisions
     }
 }
 

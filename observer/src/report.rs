@@ -251,8 +251,8 @@ pub struct Report {
     /// (odometry and a scan, each robot localising itself).
     pub sensing: String,
     /// The root mean square of the robots' position errors (m): each broadcast position
-    /// against the truth of its tick, over every robot-tick the world saw one; `null` when
-    /// none was seen.
+    /// against the truth of its tick, over every robot-tick the world saw one (lockstep with
+    /// the relay medium, where the world hears every State); `null` when none was seen.
     pub localization_rms: Option<f64>,
     /// The largest of those errors (m); `null` when none was seen.
     pub localization_max: Option<f32>,

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use glam::Vec2;
 use observer::plot::{Paths, PlotError, PlotOptions, draw, register_font};
 use observer::trace::{TraceWriter, read_trace};
 use world::physics::{Body, mover_pose};
@@ -33,7 +34,7 @@ fn straight_run(scenario: &Scenario) -> (Paths, Vec<Vec<Body>>) {
             .iter()
             .map(|m| mover_pose(m, tick as f64 * f64::from(m.speed) * f64::from(scenario.dt)))
             .collect();
-        paths.record(&robots, &movers);
+        paths.record(tick, &robots, &movers);
         ticks.push(robots);
     }
     (paths, ticks)
@@ -115,4 +116,27 @@ fn collisions_are_marked_with_their_cause_and_the_map_drawn() {
         plain.matches("<polygon").count() >= walls,
         "fewer polygons than the {walls} walls"
     );
+}
+
+/// Ticks the observer missed leave gaps in the paths: a collision is marked where its robot
+/// was at its tick, not at the position that many records along (once off by the gap).
+#[test]
+fn a_collision_after_missed_ticks_is_marked_where_its_robot_was() {
+    let scenario = Scenario::load("moving-square").unwrap();
+    let mut paths = Paths::new(&scenario);
+    let at = |tick: u64| Vec2::new(tick as f32, 0.0);
+    for tick in (0..=10).chain(20..=30) {
+        let robots = vec![
+            Body {
+                position: at(tick),
+                velocity: Vec2::ZERO,
+            };
+            scenario.robots.len()
+        ];
+        paths.record(tick, &robots, &[]);
+    }
+    paths.mark_collision(0, 25, "infeasible");
+    // A tick missed itself: the last position before it.
+    paths.mark_collision(0, 15, "unreached");
+    assert_eq!(paths.collisions(), [(at(25), "infeasible"), (at(10), "unreached")]);
 }

@@ -48,6 +48,11 @@ pub enum BatchError {
     },
 }
 
+/// The bytes of a batch of `robots` records of `record` bytes each.
+pub fn batch_len(robots: usize, record: usize) -> usize {
+    robots.saturating_mul(record.saturating_add(WORD)).saturating_add(WORD)
+}
+
 /// Builds a batch, robot by robot in increasing id.
 #[derive(Clone, Debug)]
 pub struct BatchBuilder {

@@ -10,7 +10,7 @@ use serde::Serialize;
 use world::scenario::{MAX_BEAMS, MoverShape, Obstacle, Scenario};
 
 use crate::frame::{FrameView, LayoutError};
-use crate::message::{Broadcast, Envelope, Header, Message, MessageKind, OwnReading, PROTOCOL_VERSION, Peer};
+use crate::message::{Broadcast, Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer, Reading};
 use crate::route::route;
 
 /// Payloads larger than this are rejected before decoding (bytes).
@@ -163,7 +163,7 @@ impl Acceptance {
         }
     }
 
-    /// Narrowed to the roster of `scenario`.
+    /// Narrowed to the roster of `scenario` (its robots and movers) and its LIDAR's beams.
     pub fn with_roster(self, scenario: &Scenario) -> Self {
         Self {
             robots: Some(scenario.robots.len() as u32),
@@ -502,6 +502,31 @@ pub fn view_frame<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<FrameEnv
     Ok(FrameEnvelope { header, frame })
 }
 
+/// The bytes of a tick's Sense batch when every robot of `scenario` reads a scan and none is
+/// lost: what a LIDAR run asks of the largest message (lost robots in range add to it).
+pub fn scan_batch_len(scenario: &Scenario) -> usize {
+    let robots = scenario.robots.len();
+    let header = Header {
+        version: PROTOCOL_VERSION,
+        run: u64::MAX,
+        tick: u64::MAX,
+        sender: Peer::World,
+        incarnation: u32::MAX,
+    };
+    let sense = crate::message::Sense {
+        robot: robots.saturating_sub(1) as u32,
+        own: crate::message::Reading::Scan {
+            odometer: Vec2::ZERO,
+            ranges: vec![0.0; scenario.sensing.lidar.beams as usize],
+        },
+        movers: Vec::new(),
+        lost: crate::message::LostSet::new(robots),
+        lost_in_range: Vec::new(),
+    };
+    let record = encode(header, &Message::Sense(sense)).map_or(usize::MAX, |bytes| bytes.len());
+    crate::batch::batch_len(robots, record)
+}
+
 /// A scan's ranges: as many as the run's LIDAR has beams (at most [`MAX_BEAMS`] before the
 /// Setup told), each a distance or infinity (no return); never NaN or negative.
 fn check_scan(ranges: &[f32], accept: &Acceptance) -> Result<(), DecodeError> {
@@ -541,11 +566,11 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
         Message::Sense(sense) => {
             known("robot", sense.robot, accept.robots)?;
             match &sense.own {
-                OwnReading::Pose { position, velocity } => {
+                Reading::Pose { position, velocity } => {
                     finite_vec("sensed position", *position)?;
                     finite_vec("sensed velocity", *velocity)?;
                 }
-                OwnReading::Scan { odometer, ranges } => {
+                Reading::Scan { odometer, ranges } => {
                     finite_vec("odometer", *odometer)?;
                     check_scan(ranges, accept)?;
                 }

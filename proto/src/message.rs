@@ -6,7 +6,8 @@ use std::time::Duration;
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 use world::scenario::Scenario;
-use world::sensing::{Mode, Reading};
+use world::sensing::Mode;
+pub use world::sensing::Reading;
 
 /// Bumped whenever an encoding changes; a receiver rejects every other version.
 pub const PROTOCOL_VERSION: u16 = 11;
@@ -133,35 +134,13 @@ pub struct SensedMover {
     pub velocity: Vec2,
 }
 
-/// What a robot reads of itself in a tick.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum OwnReading {
-    /// Its position as localised and its velocity as measured (noisy unless sensing is
-    /// ideal).
-    Pose {
-        /// Position (m).
-        position: Vec2,
-        /// Velocity (m/s).
-        velocity: Vec2,
-    },
-    /// Its odometer (where its wheels say it is, counted from its start) and a LIDAR scan,
-    /// one range per beam from +x counter-clockwise, infinite for no return: the robot
-    /// localises itself ([`Mode::Lidar`]).
-    Scan {
-        /// The odometer's reading (m).
-        odometer: Vec2,
-        /// Each beam's range (m).
-        ranges: Vec<f32>,
-    },
-}
-
 /// What robot `robot` senses at the start of a tick.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Sense {
     /// The robot it is for.
     pub robot: u32,
     /// What it reads of itself.
-    pub own: OwnReading,
+    pub own: Reading,
     /// Moving obstacles within sensor range (none with [`Mode::Lidar`]: they are in the
     /// scan).
     pub movers: Vec<SensedMover>,
@@ -177,13 +156,7 @@ impl Sense {
     pub fn of(sensed: Sensed, lost: LostSet) -> Sense {
         Sense {
             robot: sensed.robot,
-            own: match sensed.own {
-                Reading::Pose(body) => OwnReading::Pose {
-                    position: body.position,
-                    velocity: body.velocity,
-                },
-                Reading::Scan { odometer, ranges } => OwnReading::Scan { odometer, ranges },
-            },
+            own: sensed.own,
             movers: sensed
                 .movers
                 .into_iter()

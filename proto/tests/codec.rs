@@ -63,7 +63,7 @@ fn lost_set(robots: &[u32]) -> msg::LostSet {
 fn sense() -> Message {
     Message::Sense(msg::Sense {
         robot: 3,
-        own: msg::OwnReading::Pose {
+        own: msg::Reading::Pose {
             position: Vec2::new(1.0, 2.0),
             velocity: Vec2::new(3.0, 4.0),
         },
@@ -199,7 +199,7 @@ fn lost_set_holds_and_lists_its_robots() {
 fn scan(ranges: Vec<f32>) -> Message {
     Message::Sense(msg::Sense {
         robot: 3,
-        own: msg::OwnReading::Scan {
+        own: msg::Reading::Scan {
             odometer: Vec2::new(1.0, 2.0),
             ranges,
         },
@@ -251,7 +251,7 @@ fn a_scan_of_another_length_or_with_nan_or_negative_ranges_is_rejected() {
     let Message::Sense(mut odd) = scan(vec![1.0; 4]) else {
         unreachable!()
     };
-    odd.own = msg::OwnReading::Scan {
+    odd.own = msg::Reading::Scan {
         odometer: Vec2::new(f32::NAN, 0.0),
         ranges: vec![1.0; 4],
     };
@@ -428,4 +428,32 @@ fn a_truth_with_a_bad_belief_error_is_rejected() {
         let bytes = codec::encode(header(3, Peer::World), &truth(bad)).unwrap();
         assert!(codec::decode(&bytes, &accept()).is_err(), "{bad:?}");
     }
+}
+
+/// What a LIDAR run asks of the largest message is what its batch of scans takes: at least
+/// the batch a world builds, and within a few bytes a record of it.
+#[test]
+fn the_length_of_a_batch_of_scans_is_foreseen() {
+    let scenario = world::scenario::Scenario::load("office").unwrap();
+    let robots = scenario.robots.len();
+    let mut batch = proto::batch::BatchBuilder::new(robots);
+    for robot in 0..robots as u32 {
+        let message = Message::Sense(msg::Sense {
+            robot,
+            own: msg::Reading::Scan {
+                odometer: Vec2::new(3.0, -4.0),
+                ranges: vec![f32::INFINITY; scenario.sensing.lidar.beams as usize],
+            },
+            movers: Vec::new(),
+            lost: msg::LostSet::new(robots),
+            lost_in_range: Vec::new(),
+        });
+        assert!(batch.push(robot, &codec::encode(header(1234, Peer::World), &message).unwrap()));
+    }
+    let built = batch.to_bytes().len();
+    let foreseen = codec::scan_batch_len(&scenario);
+    assert!(
+        foreseen >= built && foreseen - built <= 24 * robots,
+        "foreseen {foreseen} bytes, built {built}"
+    );
 }

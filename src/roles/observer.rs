@@ -349,7 +349,7 @@ impl Observation {
                 .iter()
                 .map(|event| classifier.classify(event)),
         );
-        self.paths.record(&self.bodies, &self.movers);
+        self.paths.record(tick, &self.bodies, &self.movers);
         self.counts = WorldCounts {
             rejected: truth.rejected_messages,
             clamped: truth.clamped_commands,

@@ -42,7 +42,8 @@ impl Default for Lidar {
 pub struct OdometryNoise {
     /// Standard deviation of the scale error of every robot's wheels (fixed per robot).
     pub scale_sigma: f32,
-    /// Standard deviation of the displacement's white noise per step, per m/s of speed (m).
+    /// Standard deviation of the displacement's white noise in a step, per metre moved in it
+    /// (m/m).
     pub step_sigma: f32,
     /// How fast the bias wanders: its standard deviation after one second (m/s).
     pub bias_walk: f32,

@@ -36,13 +36,24 @@ impl Mode {
 }
 
 /// What a robot reads of itself in a tick.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Reading {
     /// Its position and velocity as localised ([`Mode::Noisy`], [`Mode::Ideal`]).
-    Pose(Body),
-    /// Its odometer (where its wheels say it is, counted from its start and drifting) and a
-    /// scan, one range per beam, infinite for no return ([`Mode::Lidar`]).
-    Scan { odometer: Vec2, ranges: Vec<f32> },
+    Pose {
+        /// Position (m).
+        position: Vec2,
+        /// Velocity (m/s).
+        velocity: Vec2,
+    },
+    /// Its odometer (where its wheels say it is: its start plus every displacement they
+    /// measured, drifting) and a scan, one range per beam from +x counter-clockwise, infinite
+    /// for no return ([`Mode::Lidar`]).
+    Scan {
+        /// The odometer's reading (m).
+        odometer: Vec2,
+        /// Each beam's range (m).
+        ranges: Vec<f32>,
+    },
 }
 
 /// One draw of a standard normal (Box-Muller; one value per call keeps the order of draws

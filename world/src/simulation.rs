@@ -132,6 +132,8 @@ pub struct Simulation {
 struct LidarSensing {
     walls: Vec<(Vec2, Vec2)>,
     odometers: Vec<Odometer>,
+    /// Senses so far: the clock of the odometers' readings.
+    senses: u64,
     rng: ChaCha8Rng,
     /// Scratch: the discs one robot's scan may hit.
     discs: Vec<(Vec2, f32)>,
@@ -145,6 +147,8 @@ struct Odometer {
     reading: Vec2,
     /// Where it truly was at its last reading.
     last_true: Vec2,
+    /// The sense of its last reading (a robot lost and taken back skips some).
+    read_at: u64,
 }
 
 impl LidarSensing {
@@ -158,11 +162,13 @@ impl LidarSensing {
                 odometry: Odometry::new(&noise, &mut rng),
                 reading: robot.start,
                 last_true: robot.start,
+                read_at: 0,
             })
             .collect();
         LidarSensing {
             walls: lidar::segments_of(&scenario.obstacle_polygons()),
             odometers,
+            senses: 0,
             rng,
             discs: Vec::new(),
         }
@@ -175,10 +181,12 @@ impl LidarSensing {
         let truth = robots[id].body.position;
         let odometer = &mut self.odometers[id];
         let moved = truth - odometer.last_true;
+        let elapsed = scenario.dt * self.senses.saturating_sub(odometer.read_at).max(1) as f32;
         odometer.last_true = truth;
+        odometer.read_at = self.senses;
         odometer.reading += odometer
             .odometry
-            .measure(moved, scenario.dt, &sensing.odometry, &mut self.rng);
+            .measure(moved, elapsed, &sensing.odometry, &mut self.rng);
         let reach = sensing.lidar.range;
         let near = |centre: Vec2, radius: f32| centre.distance(truth) - radius <= reach;
         self.discs.clear();
@@ -321,6 +329,9 @@ impl Simulation {
             .collect();
         let sensing = self.scenario.sensing;
         let mut senses = Vec::with_capacity(self.robots.len() - lost.len());
+        if let Some(lidar) = &mut self.lidar {
+            lidar.senses += 1;
+        }
         for id in 0..self.robots.len() {
             if self.robots[id].lost {
                 continue;
@@ -333,7 +344,11 @@ impl Simulation {
                 // The movers are in the scan, for the robot to make out.
                 Some(lidar) => lidar.read(id, &self.robots, &self.scenario, &self.movers),
                 None => {
-                    let own = Reading::Pose(sensing::own_pose(truth, &sensing, ideal, &mut self.rng));
+                    let pose = sensing::own_pose(truth, &sensing, ideal, &mut self.rng);
+                    let own = Reading::Pose {
+                        position: pose.position,
+                        velocity: pose.velocity,
+                    };
                     for (index, (mover, &mover_truth)) in self.scenario.movers.iter().zip(&self.movers).enumerate() {
                         if let Some(seen) =
                             sensing::sense_mover(truth.position, mover, mover_truth, &sensing, ideal, &mut self.rng)
@@ -584,7 +599,7 @@ mod tests {
         );
         assert_eq!(a.sense(), b.sense());
         let position = |sensed: &Sensed| match &sensed.own {
-            Reading::Pose(body) => body.position,
+            Reading::Pose { position, .. } => *position,
             Reading::Scan { .. } => panic!("a pose was asked for"),
         };
         assert_ne!(position(&a.sense()[0]), Vec2::ZERO, "noise was drawn");
@@ -606,7 +621,9 @@ mod tests {
         let Reading::Scan { odometer, ranges } = &sensed[0].own else {
             panic!("no scan: {:?}", sensed[0].own);
         };
-        assert_eq!(*odometer, scenario.robots[0].start, "not moved yet");
+        // Not moved yet: only the bias has drifted it, by a millimetre or so.
+        let start = scenario.robots[0].start;
+        assert!(odometer.distance(start) < 0.01, "odometer {odometer} at rest");
         assert_eq!(ranges.len(), scenario.sensing.lidar.beams as usize);
         // Robot 1 stands 5 m up the y axis; beam a quarter turn round looks at it.
         let up = ranges[ranges.len() / 4];

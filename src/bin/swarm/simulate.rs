@@ -31,8 +31,8 @@ pub struct SimulateArgs {
     /// `exact`: every robot knows every state of the step; `lidar`: each knows itself from
     /// drifting odometry and a LIDAR scan matched against the map, the movers only from its
     /// scans, the others from their beliefs (`agent::localize`).
-    #[arg(long, value_enum, default_value_t = Perception::Exact)]
-    sensing: Perception,
+    #[arg(long, value_enum, default_value_t = RunnerSensing::Exact)]
+    sensing: RunnerSensing,
     /// The seed of the noise of the LIDAR and odometry, instead of the scenario's.
     #[arg(long)]
     seed: Option<u64>,
@@ -40,7 +40,7 @@ pub struct SimulateArgs {
 
 /// How the robots of `swarm simulate` know where they are.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-enum Perception {
+enum RunnerSensing {
     /// Every state exactly.
     Exact,
     /// Odometry and a LIDAR against the map.
@@ -65,7 +65,7 @@ impl SimulateArgs {
             &scenario,
             self.algorithm,
             self.trace.as_deref(),
-            self.sensing == Perception::Lidar,
+            self.sensing == RunnerSensing::Lidar,
         )
     }
 }
