@@ -860,18 +860,25 @@ mod tests {
         }
     }
 
-    /// Wheels slipping a centimetre a tick, 40 cm in all: the scans against the map keep the
-    /// robot's belief where it is, and it broadcasts that.
-    #[test]
-    fn a_robot_that_scans_stays_on_the_map_while_its_wheels_slip() {
+    /// Robot 0 of `office` sensing by LIDAR: the scenario, its brain, and the world that
+    /// casts its scans.
+    fn office_by_lidar() -> (Scenario, Brain, world::simulation::Simulation) {
         let scenario = Scenario::load("office").unwrap();
         let setup = Setup {
             scenario: scenario.clone(),
             sensing: Mode::Lidar,
             ..setup(Clock::Lockstep, MediumMode::Relay)
         };
-        let mut brain = brain(setup.clone(), perfect(&setup));
-        let mut world = world::simulation::Simulation::new(&scenario, Mode::Lidar);
+        let brain = brain(setup.clone(), perfect(&setup));
+        let world = world::simulation::Simulation::new(&scenario, Mode::Lidar);
+        (scenario, brain, world)
+    }
+
+    /// Wheels slipping a centimetre a tick, 40 cm in all: the scans against the map keep the
+    /// robot's belief where it is, and it broadcasts that.
+    #[test]
+    fn a_robot_that_scans_stays_on_the_map_while_its_wheels_slip() {
+        let (scenario, mut brain, mut world) = office_by_lidar();
         let mut bodies: Vec<Body> = world.bodies().collect();
         let start = bodies[0].position;
         let step = (scenario.robots[0].goal - start).normalize_or_zero() * 0.01;
@@ -901,14 +908,7 @@ mod tests {
     /// odometer: it starts there at rest, not at the start with the whole way as one step.
     #[test]
     fn a_robot_taken_over_mid_run_starts_at_its_odometer_at_rest() {
-        let scenario = Scenario::load("office").unwrap();
-        let setup = Setup {
-            scenario: scenario.clone(),
-            sensing: Mode::Lidar,
-            ..setup(Clock::Lockstep, MediumMode::Relay)
-        };
-        let mut brain = brain(setup.clone(), perfect(&setup));
-        let mut world = world::simulation::Simulation::new(&scenario, Mode::Lidar);
+        let (scenario, mut brain, mut world) = office_by_lidar();
         let mut bodies: Vec<Body> = world.bodies().collect();
         let start = bodies[0].position;
         bodies[0].position += (scenario.robots[0].goal - start).normalize_or_zero() * 1.0;
