@@ -115,10 +115,18 @@ proptest! {
         // Grazing passes slide along the velocity obstacle's edge, where f32 rounding (RVO2's
         // arithmetic, which this core follows step for step) can cost a few parts in 10^4.
         prop_assert!(closest >= combined * (1.0 - 1e-3), "closest approach {closest} < {combined}\n{}", as_toml(&setup));
-        // Exactly collinear head-on pairs can stall face to face (RVO2 does the same); any
-        // other pair gets past each other.
+        // Exactly collinear head-on pairs can stall face to face (RVO2 does the same). Goals
+        // less than a step's travel clear of each other can't be settled into either: the
+        // robot whose goal is beside the other's overshoots into the velocity obstacle and
+        // orbits the parked robot for good (RVO2 too, on every such case replayed), or creeps
+        // in at the clearance over the time horizon. Any other pair gets past each other.
         let collinear = (angle_b - angle_a).sin().abs() < 1e-3;
-        prop_assert!(collinear || runner.all_arrived(), "not arrived after {} steps", runner.tick());
+        let goal_clearance = setup.robots[0].goal.distance(setup.robots[1].goal) - combined;
+        let settles = goal_clearance >= speed * dt;
+        prop_assert!(
+            collinear || !settles || runner.all_arrived(),
+            "not arrived after {} steps\n{}", runner.tick(), as_toml(&setup)
+        );
     }
 
     /// A slow robot that must go around a convex polygon never enters it.
