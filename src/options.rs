@@ -71,14 +71,16 @@ pub enum ArgsError {
         scenario: String,
         source: world::planning::PlanError,
     },
-    /// `--sensing lidar` for more robots and beams than a tick's scans can carry.
+    /// More robots (and, sensing by LIDAR, beams) than a tick's Senses can carry.
     #[error(
-        "{scenario}: --sensing lidar: {robots} robots' scans of {beams} beams take {bytes} bytes a tick, more than the {max}-byte largest message (fewer beams in [sensing.lidar], or fewer robots)"
+        "{scenario}: --sensing {sensing}: {robots} robots' Senses take {bytes} bytes a tick, more than the {max}-byte largest message ({fix})",
+        sensing = sensing.name(),
+        fix = if *sensing == world::sensing::Mode::Lidar { "fewer beams in [sensing.lidar], or fewer robots" } else { "fewer robots" }
     )]
-    ScansTooLarge {
+    SensesTooLarge {
         scenario: String,
+        sensing: world::sensing::Mode,
         robots: usize,
-        beams: u32,
         bytes: usize,
         max: usize,
     },
@@ -505,18 +507,16 @@ impl RunArgs {
             scenario: self.scenario.clone(),
             source,
         })?;
-        if self.sensing == SensingArg::Lidar {
-            let beams = scenario.sensing.lidar.beams;
-            let bytes = proto::codec::scan_batch_len(&scenario);
-            if bytes > proto::codec::DEFAULT_MAX_PAYLOAD {
-                return Err(ArgsError::ScansTooLarge {
-                    scenario: self.scenario.clone(),
-                    robots: scenario.robots.len(),
-                    beams,
-                    bytes,
-                    max: proto::codec::DEFAULT_MAX_PAYLOAD,
-                });
-            }
+        // Every robot's Sense of a tick goes out in one message.
+        let bytes = proto::codec::sense_batch_len(&scenario, self.sensing.mode());
+        if bytes > proto::codec::DEFAULT_MAX_PAYLOAD {
+            return Err(ArgsError::SensesTooLarge {
+                scenario: self.scenario.clone(),
+                sensing: self.sensing.mode(),
+                robots: scenario.robots.len(),
+                bytes,
+                max: proto::codec::DEFAULT_MAX_PAYLOAD,
+            });
         }
         // The controllers a scenario names are read and parsed before anything starts.
         agent::controllers::orca_fl(&scenario.fuzzy, scenario.sensing.range).map_err(|source| {
@@ -713,20 +713,29 @@ mod tests {
         );
     }
 
-    /// Scans too many to carry in a tick's largest message are an error before anything
-    /// starts, naming the fix; the same robots sensing poses run.
-    #[test]
-    fn lidar_runs_whose_scans_outgrow_a_message_are_refused() {
-        let dir = std::env::temp_dir().join(format!("orca-swarm-scans-{}", std::process::id()));
+    /// A scenario of `robots` on a circle, its LIDAR of `beams`, written for a run to read.
+    fn crowd(robots: usize, beams: u32) -> (std::path::PathBuf, RunArgs) {
+        let dir = std::env::temp_dir().join(format!("orca-swarm-senses-{}-{robots}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("crowd.toml");
         std::fs::write(
             &path,
-            "name = \"crowd\"\ndt = 0.1\nmax_steps = 10\n\n[[circle]]\ncount = 2000\nradius = 3000.0\n\n\
-             [sensing.lidar]\nbeams = 1440\n",
+            format!(
+                "name = \"crowd\"\ndt = 0.1\nmax_steps = 10\n\n[[circle]]\ncount = {robots}\nradius = {}\n\n\
+                 [sensing.lidar]\nbeams = {beams}\n",
+                1.5 * robots as f32
+            ),
         )
         .unwrap();
-        let mut args = RunArgs::new(path.to_str().unwrap());
+        let args = RunArgs::new(path.to_str().unwrap());
+        (dir, args)
+    }
+
+    /// Scans too many to carry in a tick's largest message are an error before anything
+    /// starts, naming the fix; the same robots sensing poses run.
+    #[test]
+    fn lidar_runs_whose_scans_outgrow_a_message_are_refused() {
+        let (dir, mut args) = crowd(2000, 1440);
         assert!(args.scenario().is_ok(), "poses fit");
         args.sensing = SensingArg::Lidar;
         let error = args.scenario().unwrap_err();
@@ -734,15 +743,40 @@ mod tests {
         assert!(
             matches!(
                 error,
-                ArgsError::ScansTooLarge {
+                ArgsError::SensesTooLarge {
                     robots: 2000,
-                    beams: 1440,
+                    sensing: world::sensing::Mode::Lidar,
                     ..
                 }
             ),
             "{error}"
         );
         assert!(error.to_string().contains("fewer beams"), "{error}");
+    }
+
+    /// Every Sense holds a bitmap of the roster, so a tick's Senses grow with the square of the
+    /// robots: past some 7,900 they outgrow the largest message however the robots sense, and
+    /// such a run is refused before it starts (the world failed on its first tick).
+    #[test]
+    fn runs_whose_poses_outgrow_a_message_are_refused() {
+        let (dir, args) = crowd(7000, 90);
+        assert!(args.scenario().is_ok(), "7000 robots' poses fit");
+        std::fs::remove_dir_all(&dir).unwrap();
+        let (dir, args) = crowd(8000, 90);
+        let error = args.scenario().unwrap_err();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(
+            matches!(
+                error,
+                ArgsError::SensesTooLarge {
+                    robots: 8000,
+                    sensing: world::sensing::Mode::Noisy,
+                    ..
+                }
+            ),
+            "{error}"
+        );
+        assert!(error.to_string().ends_with("(fewer robots)"), "{error}");
     }
 
     #[test]

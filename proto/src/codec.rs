@@ -8,6 +8,7 @@ use std::fmt;
 use glam::Vec2;
 use serde::Serialize;
 use world::scenario::{MAX_BEAMS, MoverShape, Obstacle, Scenario};
+use world::sensing::Mode;
 
 use crate::frame::{FrameView, LayoutError};
 use crate::message::{Broadcast, Envelope, Header, Message, MessageKind, PROTOCOL_VERSION, Peer, Reading};
@@ -502,9 +503,11 @@ pub fn view_frame<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<FrameEnv
     Ok(FrameEnvelope { header, frame })
 }
 
-/// The bytes of a tick's Sense batch when every robot of `scenario` reads a scan and none is
-/// lost: what a LIDAR run asks of the largest message (lost robots in range add to it).
-pub fn scan_batch_len(scenario: &Scenario) -> usize {
+/// The bytes of a tick's Sense batch when every robot of `scenario` senses as `sensing` says
+/// and none is lost: a scan each with [`Mode::Lidar`], else a pose and every mover. What a run
+/// asks of the largest message at the least (each lost robot in range adds to the Senses of
+/// the robots near it; every Sense holds a bitmap of the roster).
+pub fn sense_batch_len(scenario: &Scenario, sensing: Mode) -> usize {
     let robots = scenario.robots.len();
     let header = Header {
         version: PROTOCOL_VERSION,
@@ -513,13 +516,32 @@ pub fn scan_batch_len(scenario: &Scenario) -> usize {
         sender: Peer::World,
         incarnation: u32::MAX,
     };
+    let (own, movers) = match sensing {
+        Mode::Lidar => (
+            Reading::Scan {
+                odometer: Vec2::ZERO,
+                ranges: vec![0.0; scenario.sensing.lidar.beams as usize],
+            },
+            Vec::new(),
+        ),
+        Mode::Noisy | Mode::Ideal => (
+            Reading::Pose {
+                position: Vec2::ZERO,
+                velocity: Vec2::ZERO,
+            },
+            (0..scenario.movers.len() as u32)
+                .map(|index| crate::message::SensedMover {
+                    index,
+                    position: Vec2::ZERO,
+                    velocity: Vec2::ZERO,
+                })
+                .collect(),
+        ),
+    };
     let sense = crate::message::Sense {
         robot: robots.saturating_sub(1) as u32,
-        own: crate::message::Reading::Scan {
-            odometer: Vec2::ZERO,
-            ranges: vec![0.0; scenario.sensing.lidar.beams as usize],
-        },
-        movers: Vec::new(),
+        own,
+        movers,
         lost: crate::message::LostSet::new(robots),
         lost_in_range: Vec::new(),
     };
