@@ -740,18 +740,21 @@ mod tests {
         args.sensing = SensingArg::Lidar;
         let error = args.scenario().unwrap_err();
         std::fs::remove_dir_all(&dir).unwrap();
+        assert_senses_refused(
+            &error,
+            2000,
+            world::sensing::Mode::Lidar,
+            "fewer beams in [sensing.lidar], or fewer robots",
+        );
+    }
+
+    /// That `error` refuses the Senses of `robots` robots sensing as `sensing`, naming `fix`.
+    fn assert_senses_refused(error: &ArgsError, robots: usize, sensing: world::sensing::Mode, fix: &str) {
         assert!(
-            matches!(
-                error,
-                ArgsError::SensesTooLarge {
-                    robots: 2000,
-                    sensing: world::sensing::Mode::Lidar,
-                    ..
-                }
-            ),
+            matches!(error, ArgsError::SensesTooLarge { robots: r, sensing: s, .. } if *r == robots && *s == sensing),
             "{error}"
         );
-        assert!(error.to_string().contains("fewer beams"), "{error}");
+        assert!(error.to_string().ends_with(&format!("({fix})")), "{error}");
     }
 
     /// Every Sense holds a bitmap of the roster, so a tick's Senses grow with the square of the
@@ -765,18 +768,7 @@ mod tests {
         let (dir, args) = crowd(8000, 90);
         let error = args.scenario().unwrap_err();
         std::fs::remove_dir_all(&dir).unwrap();
-        assert!(
-            matches!(
-                error,
-                ArgsError::SensesTooLarge {
-                    robots: 8000,
-                    sensing: world::sensing::Mode::Noisy,
-                    ..
-                }
-            ),
-            "{error}"
-        );
-        assert!(error.to_string().ends_with("(fewer robots)"), "{error}");
+        assert_senses_refused(&error, 8000, world::sensing::Mode::Noisy, "fewer robots");
     }
 
     #[test]
