@@ -127,7 +127,7 @@ pub struct Brain {
 struct Scanning {
     perception: Perception,
     /// The map's walls, as the scans see them.
-    walls: Vec<(Vec2, Vec2)>,
+    walls: world::walls::Walls,
     /// The tick of its last reading.
     tick: u64,
     /// Scratch: the robots whose returns are theirs, not a mover's (position, radius).
@@ -458,7 +458,7 @@ impl Brain {
                 } else {
                     Perception::resumed(odometer, spec.params.max_speed)
                 },
-                walls: world::lidar::segments_of(&scenario.obstacle_polygons()),
+                walls: world::walls::Walls::of(&scenario.obstacle_polygons()),
                 tick: tick.saturating_sub(1),
                 heard_discs: Vec::new(),
             })

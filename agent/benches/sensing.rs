@@ -66,7 +66,7 @@ fn robot_side(c: &mut Criterion) {
         let Reading::Scan { odometer, ranges } = sensed.own else {
             panic!("a LIDAR Sense has a scan");
         };
-        let walls = world::lidar::segments_of(&scenario.obstacle_polygons());
+        let walls = world::walls::Walls::of(&scenario.obstacle_polygons());
         let spec = &scenario.robots[0];
         let heard: Vec<_> = runner.bodies()[1..]
             .iter()

@@ -14,6 +14,7 @@ use glam::{Mat2, Vec2};
 use world::lidar::{Lidar, OdometryNoise, beam_direction};
 use world::physics::Body;
 use world::scenario::Sensing;
+use world::walls::Walls;
 
 use crate::decide::PerceivedMover;
 
@@ -62,8 +63,8 @@ const FORGET_AFTER: u32 = 5;
 pub struct Localizer {
     position: Vec2,
     covariance: Mat2,
-    /// Walls near the robot at the last correction (indices into the map's segments).
-    near: Vec<usize>,
+    /// Whether each of the map's walls was near the robot at the last correction.
+    near: Vec<bool>,
 }
 
 /// What a correction did with a scan.
@@ -109,29 +110,38 @@ impl Localizer {
 
     /// Corrects the belief with `scan` (one range per beam of `lidar`, infinite for none)
     /// against the map's `walls`.
-    pub fn correct(&mut self, scan: &[f32], lidar: &Lidar, walls: &[(Vec2, Vec2)]) -> Correction {
+    pub fn correct(&mut self, scan: &[f32], lidar: &Lidar, walls: &Walls) -> Correction {
         let beams = scan.len();
         let reach = lidar.range + 3.0 * self.sigma() + LEAST_GATE;
         self.near.clear();
         self.near.extend(
             walls
+                .segments()
                 .iter()
-                .enumerate()
-                .filter(|(_, (a, b))| world::geometry::segment_distance_squared(*a, *b, self.position) <= reach * reach)
-                .map(|(index, _)| index),
+                .map(|(a, b)| world::geometry::segment_distance_squared(*a, *b, self.position) <= reach * reach),
         );
         let gate = LEAST_GATE.max(3.0 * self.sigma());
+        // The nearest near wall to `point` of those the cells the gate covers hold (any other
+        // is beyond the gate, no match), the first of equals by index as a pass over all.
         let nearest = |point: Vec2| -> Option<(f32, Vec2)> {
-            self.near
-                .iter()
-                .map(|&index| {
-                    let (a, b) = walls[index];
-                    let along = b - a;
-                    let t = ((point - a).dot(along) / along.length_squared().max(1e-12)).clamp(0.0, 1.0);
-                    let closest = a + along * t;
-                    (point.distance(closest), closest)
-                })
-                .min_by(|x, y| x.0.total_cmp(&y.0))
+            let mut best: Option<(f32, usize, Vec2)> = None;
+            walls.near(point, gate, |index| {
+                if !self.near[index] {
+                    return;
+                }
+                let (a, b) = walls.segments()[index];
+                let along = b - a;
+                let t = ((point - a).dot(along) / along.length_squared().max(1e-12)).clamp(0.0, 1.0);
+                let closest = a + along * t;
+                let distance = point.distance(closest);
+                let better = best.is_none_or(|(least, first, _)| {
+                    distance.total_cmp(&least).then(index.cmp(&first)) == std::cmp::Ordering::Less
+                });
+                if better {
+                    best = Some((distance, index, closest));
+                }
+            });
+            best.map(|(distance, _, closest)| (distance, closest))
         };
         let mut fitted = self.position;
         let mut information = Mat2::ZERO;
@@ -369,7 +379,7 @@ impl Perception {
         robots: &[(Vec2, f32)],
         dt: f32,
         sensing: &Sensing,
-        walls: &[(Vec2, Vec2)],
+        walls: &Walls,
     ) -> Body {
         let mut moved = odometer - self.odometer;
         // Twice the speed limit, and a metre for the odometer's own error: farther is no
@@ -413,11 +423,11 @@ impl Perception {
 mod tests {
     use super::*;
     use rand::SeedableRng;
-    use world::lidar::{Odometry, scan, segments_of};
+    use world::lidar::{Odometry, scan};
 
     /// A 20 x 10 m room.
-    fn room() -> Vec<(Vec2, Vec2)> {
-        segments_of(&[vec![
+    fn room() -> Walls {
+        Walls::of(&[vec![
             Vec2::new(0.0, 0.0),
             Vec2::new(20.0, 0.0),
             Vec2::new(20.0, 10.0),

@@ -79,7 +79,7 @@ pub struct Runner {
 /// ([`crate::localize`]); they hear each other's beliefs as broadcasts.
 #[derive(Clone)]
 struct LidarPerception {
-    walls: Vec<(Vec2, Vec2)>,
+    walls: world::walls::Walls,
     perceptions: Vec<Perception>,
     believed: Vec<Body>,
     /// Scratch: where the beliefs of the step before put the robots now.
@@ -186,7 +186,7 @@ impl Runner {
         let mut runner = Self::with_policy(scenario, policy);
         runner.simulation = Simulation::new(scenario, Mode::Lidar);
         runner.lidar = Some(Box::new(LidarPerception {
-            walls: world::lidar::segments_of(&scenario.obstacle_polygons()),
+            walls: world::walls::Walls::of(&scenario.obstacle_polygons()),
             perceptions: scenario
                 .robots
                 .iter()

@@ -1,6 +1,6 @@
 //! The world's side of orca-swarm: scenarios ([`scenario`]), the physics of robots and moving
 //! obstacles ([`physics`]), the geometry they share ([`geometry`]), what robots sense
-//! ([`sensing`]), which agent process drives which robot ([`claims`]), and the world's state
+//! ([`sensing`], by LIDAR against the [`walls`]), which agent process drives which robot ([`claims`]), and the world's state
 //! machine over all of them ([`simulation`]).
 
 pub mod claims;
@@ -13,3 +13,4 @@ pub mod presence;
 pub mod scenario;
 pub mod sensing;
 pub mod simulation;
+pub mod walls;

@@ -11,6 +11,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::sensing::standard_normal;
+use crate::walls::Walls;
 
 /// A LIDAR's make.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -67,30 +68,11 @@ pub fn beam_direction(k: usize, beams: usize) -> Vec2 {
 }
 
 /// The distance along the ray from `origin` in unit `direction` to the nearest of the
-/// `segments` and `discs` (centre, radius), if within `range`.
-pub fn cast(
-    origin: Vec2,
-    direction: Vec2,
-    range: f32,
-    segments: &[(Vec2, Vec2)],
-    discs: &[(Vec2, f32)],
-) -> Option<f32> {
-    let mut nearest = range;
-    let mut hit = false;
-    for &(a, b) in segments {
-        let along = b - a;
-        let denominator = direction.perp_dot(along);
-        if denominator.abs() < 1e-9 {
-            continue;
-        }
-        let to_a = a - origin;
-        let t = to_a.perp_dot(along) / denominator;
-        let s = to_a.perp_dot(direction) / denominator;
-        if t >= 0.0 && t <= nearest && (0.0..=1.0).contains(&s) {
-            nearest = t;
-            hit = true;
-        }
-    }
+/// `walls` and `discs` (centre, radius), if within `range`.
+pub fn cast(origin: Vec2, direction: Vec2, range: f32, walls: &Walls, discs: &[(Vec2, f32)]) -> Option<f32> {
+    let wall = walls.cast(origin, direction, range);
+    let mut nearest = wall.unwrap_or(range);
+    let mut hit = wall.is_some();
     for &(centre, radius) in discs {
         let to_centre = centre - origin;
         let along = to_centre.dot(direction);
@@ -110,20 +92,14 @@ pub fn cast(
 
 /// A scan from `origin`: each beam's range with noise, or infinity for no return (nothing
 /// within range, or a dropout).
-pub fn scan(
-    origin: Vec2,
-    lidar: &Lidar,
-    segments: &[(Vec2, Vec2)],
-    discs: &[(Vec2, f32)],
-    rng: &mut impl Rng,
-) -> Vec<f32> {
+pub fn scan(origin: Vec2, lidar: &Lidar, walls: &Walls, discs: &[(Vec2, f32)], rng: &mut impl Rng) -> Vec<f32> {
     let beams = lidar.beams as usize;
     (0..beams)
         .map(|k| {
             // Drawn for every beam, in order, so that a seed gives one scan.
             let dropped = rng.random::<f32>() < lidar.dropout;
             let error = lidar.range_sigma * standard_normal(rng);
-            match cast(origin, beam_direction(k, beams), lidar.range, segments, discs) {
+            match cast(origin, beam_direction(k, beams), lidar.range, walls, discs) {
                 Some(distance) if !dropped => (distance + error).max(0.0),
                 _ => f32::INFINITY,
             }
@@ -179,7 +155,7 @@ mod tests {
 
     #[test]
     fn rays_stop_at_the_nearest_wall_or_disc() {
-        let walls = [(Vec2::new(5.0, -1.0), Vec2::new(5.0, 1.0))];
+        let walls = Walls::new(vec![(Vec2::new(5.0, -1.0), Vec2::new(5.0, 1.0))]);
         let discs = [(Vec2::new(3.0, 0.0), 0.5)];
         assert_eq!(cast(Vec2::ZERO, Vec2::X, 10.0, &walls, &[]), Some(5.0));
         assert_eq!(cast(Vec2::ZERO, Vec2::X, 10.0, &walls, &discs), Some(2.5));
@@ -194,7 +170,7 @@ mod tests {
 
     #[test]
     fn a_scan_has_noise_and_dropouts_and_a_seed_repeats_it() {
-        let walls = segments_of(&[vec![
+        let walls = Walls::of(&[vec![
             Vec2::new(-5.0, -5.0),
             Vec2::new(5.0, -5.0),
             Vec2::new(5.0, 5.0),

@@ -13,6 +13,7 @@ use crate::lidar::{self, Odometry};
 use crate::physics::{self, Admitted, Body};
 use crate::scenario::Scenario;
 use crate::sensing::{self, Mode, Reading};
+use crate::walls::Walls;
 
 /// Mixed into the scenario's seed for the LIDAR's and odometry's draws: a stream of their
 /// own, so that they leave the other sensing noise as it was.
@@ -130,7 +131,7 @@ pub struct Simulation {
 /// The world's side of [`Mode::Lidar`]: what each robot's wheels and LIDAR read.
 #[derive(Clone, Debug)]
 struct LidarSensing {
-    walls: Vec<(Vec2, Vec2)>,
+    walls: Walls,
     odometers: Vec<Odometer>,
     /// Senses so far: the clock of the odometers' readings.
     senses: u64,
@@ -166,7 +167,7 @@ impl LidarSensing {
             })
             .collect();
         LidarSensing {
-            walls: lidar::segments_of(&scenario.obstacle_polygons()),
+            walls: Walls::of(&scenario.obstacle_polygons()),
             odometers,
             senses: 0,
             rng,

@@ -1,0 +1,368 @@
+//! A map's walls as segments filed in a grid of square cells, so that a LIDAR's ray and a
+//! scan matcher's nearest-wall query look only at the walls of the cells they pass, not at
+//! every wall of the map. Both answer exactly what a pass over every segment answers: the
+//! same segments are tested with the same arithmetic, and the cells only leave out those
+//! that cannot matter. Pure.
+//!
+//! Each segment is filed in every cell it comes within a margin of ([`FILING_MARGIN`], more
+//! far from the origin), so that a point on it near a cell's border is found from either
+//! side whatever the rounding of the walk from cell to cell.
+
+use glam::Vec2;
+
+/// The side of a cell (m): a few walls each in a building, a LIDAR's ray of 12 m crosses some
+/// twenty.
+const CELL: f32 = 1.0;
+
+/// At most this many cells along a side: a map kilometres wide gets larger cells, not a grid
+/// of millions.
+const MOST_CELLS_ALONG: usize = 1024;
+
+/// How far beyond a cell a segment may pass and still be filed in it (m).
+const FILING_MARGIN: f32 = 1e-3;
+
+/// The walls and their grid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Walls {
+    segments: Vec<(Vec2, Vec2)>,
+    /// The grid's lower-left corner.
+    corner: Vec2,
+    cell: f32,
+    columns: usize,
+    rows: usize,
+    /// Cell `c`'s segments are `filed[starts[c]..starts[c + 1]]`, ascending (cells row by row).
+    starts: Vec<u32>,
+    filed: Vec<u32>,
+}
+
+impl Walls {
+    /// The walls of `polygons` (each polygon's closed outline; a polygon of two vertices is
+    /// one wall).
+    pub fn of(polygons: &[Vec<Vec2>]) -> Walls {
+        Walls::new(crate::lidar::segments_of(polygons))
+    }
+
+    /// `segments` filed in their grid.
+    pub fn new(segments: Vec<(Vec2, Vec2)>) -> Walls {
+        let (low, high) = segments
+            .iter()
+            .flat_map(|&(a, b)| [a, b])
+            .fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(low, high), p| {
+                (low.min(p), high.max(p))
+            });
+        let finite = segments.iter().all(|(a, b)| a.is_finite() && b.is_finite()) && (high - low).is_finite();
+        if segments.is_empty() || !finite {
+            // Nothing to file, or nothing a grid can hold: one cell holds every segment.
+            let count = segments.len() as u32;
+            return Walls {
+                segments,
+                corner: Vec2::ZERO,
+                cell: f32::INFINITY,
+                columns: 1,
+                rows: 1,
+                starts: vec![0, count],
+                filed: (0..count).collect(),
+            };
+        }
+        let extent = (high - low).max(Vec2::splat(CELL));
+        let cell = CELL.max(extent.max_element() / MOST_CELLS_ALONG as f32);
+        // Rounding grows with the coordinates: so does the margin.
+        let margin = FILING_MARGIN.max(1e-5 * low.abs().max(high.abs()).max_element());
+        let corner = low - Vec2::splat(cell);
+        let columns = ((extent.x / cell).ceil() as usize + 2).min(MOST_CELLS_ALONG + 2);
+        let rows = ((extent.y / cell).ceil() as usize + 2).min(MOST_CELLS_ALONG + 2);
+        let mut cells: Vec<Vec<u32>> = vec![Vec::new(); columns * rows];
+        for (index, &(a, b)) in segments.iter().enumerate() {
+            // Column by column, the rows the segment's stretch within the column's slab spans:
+            // as many cells as it passes, however long and slanted.
+            let (left, right) = (a.x.min(b.x) - margin, a.x.max(b.x) + margin);
+            let first = cell_index(corner, cell, Vec2::new(left, 0.0), columns, rows).0;
+            let last = cell_index(corner, cell, Vec2::new(right, 0.0), columns, rows).0;
+            for column in first..=last {
+                let slab_left = (corner.x + column as f32 * cell - margin).max(left);
+                let slab_right = (corner.x + (column + 1) as f32 * cell + margin).min(right);
+                let (low_y, high_y) = if a.x == b.x {
+                    (a.y.min(b.y), a.y.max(b.y))
+                } else {
+                    let at = |x: f32| {
+                        let t = ((x - a.x) / (b.x - a.x)).clamp(0.0, 1.0);
+                        a.y + t * (b.y - a.y)
+                    };
+                    let (y0, y1) = (at(slab_left), at(slab_right));
+                    (y0.min(y1), y0.max(y1))
+                };
+                let bottom = cell_index(corner, cell, Vec2::new(0.0, low_y - margin), columns, rows).1;
+                let top = cell_index(corner, cell, Vec2::new(0.0, high_y + margin), columns, rows).1;
+                for row in bottom..=top {
+                    cells[row * columns + column].push(index as u32);
+                }
+            }
+        }
+        let mut starts = Vec::with_capacity(cells.len() + 1);
+        let mut filed = Vec::new();
+        starts.push(0);
+        for members in cells {
+            filed.extend(members);
+            starts.push(filed.len() as u32);
+        }
+        Walls {
+            segments,
+            corner,
+            cell,
+            columns,
+            rows,
+            starts,
+            filed,
+        }
+    }
+
+    /// Every segment, in the order given.
+    pub fn segments(&self) -> &[(Vec2, Vec2)] {
+        &self.segments
+    }
+
+    /// How far along the unit `direction` from `origin` the ray first meets a wall, if within
+    /// `range`.
+    pub fn cast(&self, origin: Vec2, direction: Vec2, range: f32) -> Option<f32> {
+        let (mut nearest, mut hit) = (range, false);
+        let test = |members: &[u32], nearest: &mut f32, hit: &mut bool| {
+            for &index in members {
+                let (a, b) = self.segments[index as usize];
+                if let Some(t) = ray_meets_segment(origin, direction, a, b)
+                    && t <= *nearest
+                {
+                    *nearest = t;
+                    *hit = true;
+                }
+            }
+        };
+        if !self.cell.is_finite() || !origin.is_finite() || !direction.is_finite() {
+            let every: Vec<u32> = (0..self.segments.len() as u32).collect();
+            test(&every, &mut nearest, &mut hit);
+            return hit.then_some(nearest);
+        }
+        // The part of the ray within the grid.
+        let low = self.corner;
+        let high = self.corner + Vec2::new(self.columns as f32, self.rows as f32) * self.cell;
+        let (mut enter, mut leave) = (0.0f32, range);
+        for axis in 0..2 {
+            let (o, d) = (origin[axis], direction[axis]);
+            if d.abs() < 1e-12 {
+                if o < low[axis] || o > high[axis] {
+                    return None;
+                }
+            } else {
+                let (t0, t1) = ((low[axis] - o) / d, (high[axis] - o) / d);
+                enter = enter.max(t0.min(t1));
+                leave = leave.min(t0.max(t1));
+            }
+        }
+        if !(enter <= leave) {
+            return None;
+        }
+        // Walk cell by cell (Amanatides and Woo) from where the ray enters the grid.
+        let start = cell_index(
+            self.corner,
+            self.cell,
+            origin + direction * enter,
+            self.columns,
+            self.rows,
+        );
+        let (mut column, mut row) = (start.0 as isize, start.1 as isize);
+        let step = |d: f32| if d > 0.0 { 1isize } else { -1 };
+        let (step_x, step_y) = (step(direction.x), step(direction.y));
+        let boundary = |index: isize, step: isize, axis: usize| {
+            let edge = if step > 0 { index + 1 } else { index };
+            self.corner[axis] + edge as f32 * self.cell
+        };
+        let crossing = |index: isize, step: isize, axis: usize| {
+            if direction[axis].abs() < 1e-12 {
+                f32::INFINITY
+            } else {
+                (boundary(index, step, axis) - origin[axis]) / direction[axis]
+            }
+        };
+        let (mut next_x, mut next_y) = (crossing(column, step_x, 0), crossing(row, step_y, 1));
+        let delta = |d: f32| {
+            if d.abs() < 1e-12 {
+                f32::INFINITY
+            } else {
+                self.cell / d.abs()
+            }
+        };
+        let (delta_x, delta_y) = (delta(direction.x), delta(direction.y));
+        loop {
+            let cell = row as usize * self.columns + column as usize;
+            let members = &self.filed[self.starts[cell] as usize..self.starts[cell + 1] as usize];
+            test(members, &mut nearest, &mut hit);
+            let exit = next_x.min(next_y);
+            // Every wall met before leaving this cell has been tested; so has every one met
+            // before it (filed in the cells passed), and none beyond can be nearer.
+            if (hit && nearest <= exit) || exit > leave {
+                break;
+            }
+            if next_x < next_y {
+                column += step_x;
+                next_x += delta_x;
+            } else {
+                row += step_y;
+                next_y += delta_y;
+            }
+            if column < 0 || row < 0 || column as usize >= self.columns || row as usize >= self.rows {
+                break;
+            }
+        }
+        hit.then_some(nearest)
+    }
+
+    /// Calls `visit` with every segment that comes within `reach` of `point` (and some that do
+    /// not; some more than once): those filed in the cells the square of half-side `reach`
+    /// around `point` overlaps.
+    pub fn near(&self, point: Vec2, reach: f32, mut visit: impl FnMut(usize)) {
+        let reach = Vec2::splat(reach.max(0.0));
+        let first = cell_index(self.corner, self.cell, point - reach, self.columns, self.rows);
+        let last = cell_index(self.corner, self.cell, point + reach, self.columns, self.rows);
+        let whole = first == (0, 0) && last == (self.columns - 1, self.rows - 1);
+        if whole || !self.cell.is_finite() || !point.is_finite() || !reach.is_finite() {
+            // Every segment once, not once for each cell it is filed in.
+            (0..self.segments.len()).for_each(visit);
+            return;
+        }
+        for row in first.1..=last.1 {
+            let cells = row * self.columns + first.0..=row * self.columns + last.0;
+            let members = &self.filed[self.starts[*cells.start()] as usize..self.starts[cells.end() + 1] as usize];
+            members.iter().for_each(|&index| visit(index as usize));
+        }
+    }
+}
+
+/// The cell holding `point`, clamped into the grid.
+fn cell_index(corner: Vec2, cell: f32, point: Vec2, columns: usize, rows: usize) -> (usize, usize) {
+    let at = ((point - corner) / cell).floor();
+    let clamp = |value: f32, count: usize| value.clamp(0.0, (count - 1) as f32) as usize;
+    (clamp(at.x, columns), clamp(at.y, rows))
+}
+
+/// How far along the unit `direction` from `origin` the ray meets segment `a`-`b`, if at all.
+pub fn ray_meets_segment(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2) -> Option<f32> {
+    let along = b - a;
+    let denominator = direction.perp_dot(along);
+    if denominator.abs() < 1e-9 {
+        return None;
+    }
+    let to_a = a - origin;
+    let t = to_a.perp_dot(along) / denominator;
+    let s = to_a.perp_dot(direction) / denominator;
+    (t >= 0.0 && (0.0..=1.0).contains(&s)).then_some(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// What a pass over every segment says of a ray.
+    fn cast_every(segments: &[(Vec2, Vec2)], origin: Vec2, direction: Vec2, range: f32) -> Option<f32> {
+        segments
+            .iter()
+            .filter_map(|&(a, b)| ray_meets_segment(origin, direction, a, b))
+            .filter(|&t| t <= range)
+            .min_by(f32::total_cmp)
+    }
+
+    fn point() -> impl Strategy<Value = Vec2> {
+        (-12.0f32..12.0, -12.0f32..12.0).prop_map(|(x, y)| Vec2::new(x, y))
+    }
+
+    /// Walls of any length and slant, some axis-aligned on cell borders, many short ones (a
+    /// ray meets walls close behind one another), some of no length.
+    fn walls() -> impl Strategy<Value = Vec<(Vec2, Vec2)>> {
+        let free = (point(), point());
+        let on_border = (-10i32..10, -10i32..10, -10i32..10, any::<bool>()).prop_map(|(a, b, c, across)| {
+            let (a, b, c) = (a as f32, b as f32, c as f32);
+            if across {
+                (Vec2::new(a, b), Vec2::new(a, c))
+            } else {
+                (Vec2::new(b, a), Vec2::new(c, a))
+            }
+        });
+        let short = (point(), -1.0f32..1.0, -1.0f32..1.0).prop_map(|(p, dx, dy)| (p, p + Vec2::new(dx, dy)));
+        let none = point().prop_map(|p| (p, p));
+        prop::collection::vec(prop_oneof![2 => free, 1 => on_border, 4 => short, 1 => none], 0..120)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(600))]
+
+        /// Rays from anywhere meet the walls the grid has exactly where a pass over every
+        /// segment says.
+        #[test]
+        fn a_ray_meets_what_every_segment_says(
+            segments in walls(),
+            rays in prop::collection::vec(((-18.0f32..18.0, -18.0f32..18.0), 0.0f32..std::f32::consts::TAU, 0.0f32..40.0), 1..60),
+        ) {
+            let grid = Walls::new(segments.clone());
+            for ((x, y), angle, range) in rays {
+                let (origin, direction) = (Vec2::new(x, y), Vec2::from_angle(angle));
+                prop_assert_eq!(grid.cast(origin, direction, range), cast_every(&segments, origin, direction, range));
+            }
+        }
+
+        /// So do rays along the cells' borders and through their corners, among walls on them:
+        /// a lattice of whole metres, the grid's cells too (its corner is a metre below the
+        /// lowest wall).
+        #[test]
+        fn a_ray_along_the_cells_borders_meets_what_every_segment_says(
+            ends in prop::collection::vec(((-8i32..8, -8i32..8), (-8i32..8, -8i32..8)), 1..40),
+            rays in prop::collection::vec(((-10i32..10, -10i32..10), 0u32..16, any::<bool>(), 0.0f32..30.0), 1..60),
+        ) {
+            let lattice = |(x, y): (i32, i32)| Vec2::new(x as f32, y as f32);
+            let segments: Vec<_> = ends.into_iter().map(|(a, b)| (lattice(a), lattice(b))).collect();
+            let grid = Walls::new(segments.clone());
+            for (at, eighth, centred, range) in rays {
+                let origin = lattice(at) + if centred { Vec2::splat(0.5) } else { Vec2::ZERO };
+                let direction = Vec2::from_angle(eighth as f32 * std::f32::consts::FRAC_PI_8);
+                prop_assert_eq!(grid.cast(origin, direction, range), cast_every(&segments, origin, direction, range));
+            }
+        }
+
+        /// Every segment within reach of a point is among those `near` visits.
+        #[test]
+        fn near_visits_every_segment_within_reach(segments in walls(), at in point(), reach in 0.0f32..5.0) {
+            let grid = Walls::new(segments.clone());
+            let mut visited = vec![false; segments.len()];
+            grid.near(at, reach, |index| visited[index] = true);
+            for (index, &(a, b)) in segments.iter().enumerate() {
+                let distance = crate::geometry::segment_distance_squared(a, b, at).sqrt();
+                prop_assert!(visited[index] || distance > reach, "segment {index} at {distance} of reach {reach}");
+            }
+        }
+    }
+
+    #[test]
+    fn no_walls_and_walls_no_grid_can_hold_answer_as_every_segment() {
+        let none = Walls::new(Vec::new());
+        assert_eq!(none.cast(Vec2::ZERO, Vec2::X, 10.0), None);
+        let mut visited = 0;
+        none.near(Vec2::ZERO, 1.0, |_| visited += 1);
+        assert_eq!(visited, 0);
+        let wild = vec![
+            (Vec2::new(5.0, -1.0), Vec2::new(5.0, 1.0)),
+            (Vec2::new(f32::NAN, 0.0), Vec2::new(1.0, 1.0)),
+        ];
+        let grid = Walls::new(wild);
+        assert_eq!(grid.cast(Vec2::ZERO, Vec2::X, 10.0), Some(5.0));
+        grid.near(Vec2::ZERO, 0.5, |_| visited += 1);
+        assert_eq!(visited, 2);
+    }
+
+    #[test]
+    fn a_map_kilometres_wide_gets_larger_cells_not_more() {
+        let far = Walls::new(vec![
+            (Vec2::new(-5.0e5, 0.0), Vec2::new(-5.0e5, 1.0)),
+            (Vec2::new(5.0e5, 0.0), Vec2::new(5.0e5, 1.0)),
+        ]);
+        assert!(far.columns <= MOST_CELLS_ALONG + 2 && far.rows <= MOST_CELLS_ALONG + 2);
+        assert_eq!(far.cast(Vec2::new(4.9e5, 0.5), Vec2::X, 2.0e4), Some(1.0e4));
+    }
+}
