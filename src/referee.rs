@@ -271,9 +271,9 @@ impl Referee {
 
     /// Notes how far each robot's broadcast position was from its true one (lockstep only: in
     /// realtime a State may be of an older tick, and the error would count its age).
-    pub fn note_belief_errors(&mut self, states: &BTreeMap<u32, State>) {
+    pub fn note_localization_errors(&mut self, states: &BTreeMap<u32, State>) {
         self.simulation
-            .note_belief_errors(states.values().map(|state| (state.robot, state.position)));
+            .note_localization_errors(states.values().map(|state| (state.robot, state.position)));
     }
 
     /// Makes each expected robot's Command the one it acts on at the end of `tick` (and

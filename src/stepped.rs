@@ -103,7 +103,7 @@ pub fn run(args: &RunArgs, learners: Vec<Learner>, reward: Reward) -> Result<Ste
                 broadcasts.push(Broadcast { sent: tick, state });
             }
         }
-        referee.note_belief_errors(&states);
+        referee.note_localization_errors(&states);
         // The world relays the States in robot order, as its map of them gives.
         broadcasts.sort_by_key(|broadcast| broadcast.state.robot);
         commands.clear();

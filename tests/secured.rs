@@ -302,7 +302,7 @@ fn robot_3s_forgeries_change_nothing_in_a_secured_run() {
             commanded: Vec2::ZERO,
             fallback: false,
             nearest: None,
-            belief_error: None,
+            localization_error: None,
         };
         let forgeries: Vec<(&str, Peer, Message)> = vec![
             (

@@ -86,7 +86,7 @@ struct LidarPerception {
     last_beliefs: Vec<Vec2>,
     /// Scratch: the robots one robot hears from (position, radius).
     heard: Vec<(Vec2, f32)>,
-    squared_error: f64,
+    localization_squared_error: f64,
     /// The same of the odometers' readings: where odometry alone would have put the robots.
     odometer_squared_error: f64,
     samples: u64,
@@ -123,7 +123,7 @@ impl LidarPerception {
                 &self.walls,
             );
             self.believed[id] = believed;
-            self.squared_error += f64::from(believed.position.distance_squared(bodies[id].position));
+            self.localization_squared_error += f64::from(believed.position.distance_squared(bodies[id].position));
             self.odometer_squared_error += f64::from(odometer.distance_squared(bodies[id].position));
             self.samples += 1;
         }
@@ -195,7 +195,7 @@ impl Runner {
             believed: runner.bodies.clone(),
             last_beliefs: Vec::new(),
             heard: Vec::new(),
-            squared_error: 0.0,
+            localization_squared_error: 0.0,
             odometer_squared_error: 0.0,
             samples: 0,
         }));
@@ -206,7 +206,7 @@ impl Runner {
     /// `None` without LIDAR ([`Runner::with_lidar`]), where every robot knows its position.
     pub fn localization_rms(&self) -> Option<f64> {
         let lidar = self.lidar.as_ref()?;
-        Some((lidar.squared_error / lidar.samples.max(1) as f64).sqrt())
+        Some((lidar.localization_squared_error / lidar.samples.max(1) as f64).sqrt())
     }
 
     /// The root mean square of the robots' odometers' errors over every robot-step (m): where

@@ -121,7 +121,7 @@ fn messages() -> Vec<(Peer, Message)> {
             neighbor: 2,
             share: 0.5,
         }),
-        belief_error: Some(0.03),
+        localization_error: Some(0.03),
     };
     vec![
         (

@@ -156,7 +156,7 @@ pub struct Reported {
     /// Its nearest robot neighbour and its share toward it.
     pub nearest: Option<(usize, f32)>,
     /// How far its broadcast position was from the truth (m), if the world saw it.
-    pub belief_error: Option<f32>,
+    pub localization_error: Option<f32>,
     /// Declared lost.
     pub lost: bool,
 }
@@ -341,7 +341,7 @@ impl Classifier {
         let off = |record: &Record| {
             let error: f32 = pair
                 .iter()
-                .map(|&id| record.reported[id].belief_error.unwrap_or(0.0))
+                .map(|&id| record.reported[id].localization_error.unwrap_or(0.0))
                 .sum();
             let margin: f32 = pair.iter().map(|&id| self.margin[id]).sum();
             error > margin
@@ -529,7 +529,7 @@ mod tests {
         approach(&mut classifier, 14, gap, |_| {
             [
                 Reported {
-                    belief_error: Some(0.05),
+                    localization_error: Some(0.05),
                     ..Reported::default()
                 },
                 Reported::default(),
@@ -541,7 +541,7 @@ mod tests {
         approach(&mut classifier, 14, gap, |_| {
             [
                 Reported {
-                    belief_error: Some(0.05),
+                    localization_error: Some(0.05),
                     ..Reported::default()
                 },
                 Reported::default(),

@@ -82,12 +82,12 @@ pub struct RunInfo {
     pub sensing: String,
     /// How far the robots' broadcast positions were from the truth, over every robot-tick the
     /// world saw one.
-    pub belief_errors: BeliefErrors,
+    pub localization_errors: LocalizationErrors,
 }
 
 /// How far robots believed themselves from where they were: a running sum.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct BeliefErrors {
+pub struct LocalizationErrors {
     /// Robot-ticks with an error known.
     pub count: u64,
     /// The sum of their squares (m²).
@@ -96,7 +96,7 @@ pub struct BeliefErrors {
     pub max: f32,
 }
 
-impl BeliefErrors {
+impl LocalizationErrors {
     /// Adds one robot-tick's error (m); a non-finite one is left out.
     pub fn add(&mut self, error: f32) {
         if error.is_finite() {
@@ -357,8 +357,8 @@ impl Report {
             collision_events_not_listed: events.len().saturating_sub(MAX_REPORTED_EVENTS),
             missed_truths: run.missed_truths,
             sensing: run.sensing,
-            localization_rms: run.belief_errors.rms(),
-            localization_max: (run.belief_errors.count > 0).then_some(run.belief_errors.max),
+            localization_rms: run.localization_errors.rms(),
+            localization_max: (run.localization_errors.count > 0).then_some(run.localization_errors.max),
             per_robot,
         }
     }

@@ -661,9 +661,9 @@ fn check(envelope: &Envelope, accept: &Acceptance) -> Result<(), DecodeError> {
                 finite_vec("true velocity", robot.velocity)?;
                 finite_vec("commanded velocity", robot.commanded)?;
                 check_share(robot.nearest, accept)?;
-                if let Some(error) = robot.belief_error {
-                    finite("belief error", error)?;
-                    not_negative("belief error", error)?;
+                if let Some(error) = robot.localization_error {
+                    finite("localization error", error)?;
+                    not_negative("localization error", error)?;
                 }
             }
             for mover in &truth.movers {

@@ -310,7 +310,7 @@ impl TrueRobot {
             commanded: robot.order.velocity,
             fallback: robot.order.fallback,
             nearest: robot.order.nearest,
-            belief_error: robot.belief_error,
+            localization_error: robot.localization_error,
         }
     }
 }
@@ -332,7 +332,7 @@ pub struct TrueRobot {
     pub nearest: Option<Share>,
     /// How far the position the robot broadcast at the step's start was from its true one
     /// (m); `None` when the world did not see a broadcast (direct medium, or none came).
-    pub belief_error: Option<f32>,
+    pub localization_error: Option<f32>,
 }
 
 /// One mover's true state.

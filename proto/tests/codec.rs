@@ -394,8 +394,8 @@ fn a_command_with_a_hostile_share_is_rejected() {
 
 /// A Truth whose diagnosis is not a number (or a negative distance) is rejected whole.
 #[test]
-fn a_truth_with_a_bad_belief_error_is_rejected() {
-    let truth = |belief_error: Option<f32>| {
+fn a_truth_with_a_bad_localization_error_is_rejected() {
+    let truth = |localization_error: Option<f32>| {
         let robot = msg::TrueRobot {
             position: Vec2::ZERO,
             velocity: Vec2::ZERO,
@@ -403,7 +403,7 @@ fn a_truth_with_a_bad_belief_error_is_rejected() {
             commanded: Vec2::ZERO,
             fallback: false,
             nearest: None,
-            belief_error,
+            localization_error,
         };
         Message::Truth(msg::Truth {
             robots: vec![robot; 8],

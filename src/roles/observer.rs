@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use observer::causes::{Classifier, Diagnosis, Reported};
 use observer::metrics::{Settings, Tally};
 use observer::plot::{Paths, PlotOptions};
-use observer::report::{BeliefErrors, Report, RunInfo};
+use observer::report::{LocalizationErrors, Report, RunInfo};
 use observer::trace::TraceWriter;
 use proto::message::{ControlKind, Message, Peer, Setup, Truth};
 use proto::transport::WaitError;
@@ -243,7 +243,7 @@ pub(crate) struct Observation {
     next_tick: u64,
     /// Ticks whose Truth never came.
     missed_truths: u64,
-    belief_errors: BeliefErrors,
+    localization_errors: LocalizationErrors,
     /// When the first Truth came.
     started: Option<Instant>,
     /// When the last Truth came, and the time since the one before for each tick after the
@@ -269,7 +269,7 @@ impl Observation {
             diagnoses: Vec::new(),
             next_tick: 0,
             missed_truths: 0,
-            belief_errors: BeliefErrors::default(),
+            localization_errors: LocalizationErrors::default(),
             started: None,
             last_truth: None,
             tick_intervals_us: Vec::new(),
@@ -326,15 +326,15 @@ impl Observation {
             position: mover.position,
             velocity: mover.velocity,
         }));
-        for error in truth.robots.iter().filter_map(|robot| robot.belief_error) {
-            self.belief_errors.add(error);
+        for error in truth.robots.iter().filter_map(|robot| robot.localization_error) {
+            self.localization_errors.add(error);
         }
         self.reported.clear();
         self.reported.extend(truth.robots.iter().map(|robot| Reported {
             commanded: robot.commanded,
             fallback: robot.fallback,
             nearest: robot.nearest.map(|share| (share.neighbor as usize, share.share)),
-            belief_error: robot.belief_error,
+            localization_error: robot.localization_error,
             lost: robot.lost,
         }));
         self.classifier.record(&self.bodies, &self.reported, &self.movers);
@@ -390,7 +390,7 @@ impl Observation {
             diagnoses: self.diagnoses,
             missed_truths: self.missed_truths,
             sensing: self.setup.sensing.name().to_string(),
-            belief_errors: self.belief_errors,
+            localization_errors: self.localization_errors,
         };
         let report = Report::new(&self.tally, info);
         (self.setup, self.paths, report)
@@ -428,7 +428,7 @@ mod tests {
             commanded: Vec2::new(1.0, 0.0),
             fallback: false,
             nearest: None,
-            belief_error: None,
+            localization_error: None,
         };
         Truth {
             robots: vec![robot(0.0), robot(5.0)],

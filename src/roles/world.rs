@@ -379,7 +379,7 @@ impl World {
         let mut uplink = Uplink::default();
         if self.states.is_some() {
             self.gather(tick, &mut uplink, Wanted::States)?;
-            self.referee.note_belief_errors(&uplink.states);
+            self.referee.note_localization_errors(&uplink.states);
             // States that come later missed the Frame: they are read and dropped.
             self.relay(tick, std::mem::take(&mut uplink.states))?;
         }

@@ -78,7 +78,7 @@ pub struct Driven {
     /// The order it acts on (a bare zero once lost).
     pub order: Order,
     /// How far its broadcast position of this tick was from the truth, when known.
-    pub belief_error: Option<f32>,
+    pub localization_error: Option<f32>,
     /// Ticks in a row without an order.
     pub missed: u32,
     /// Declared lost: stopped, and no longer commanded.
@@ -226,7 +226,7 @@ impl Simulation {
                         velocity: Vec2::ZERO,
                     },
                     order: Order::velocity(Vec2::ZERO),
-                    belief_error: None,
+                    localization_error: None,
                     missed: 0,
                     lost: false,
                     awaiting_sense: false,
@@ -385,13 +385,13 @@ impl Simulation {
     /// Notes how far each robot's broadcast `position` of this tick is from its true one (the
     /// bodies are still those of the tick's start, which the broadcasts describe); robots not
     /// among `broadcasts` have no error this tick.
-    pub fn note_belief_errors(&mut self, broadcasts: impl IntoIterator<Item = (u32, Vec2)>) {
+    pub fn note_localization_errors(&mut self, broadcasts: impl IntoIterator<Item = (u32, Vec2)>) {
         for robot in &mut self.robots {
-            robot.belief_error = None;
+            robot.localization_error = None;
         }
         for (id, position) in broadcasts {
             if let Some(robot) = self.robots.get_mut(id as usize) {
-                robot.belief_error = Some(position.distance(robot.body.position));
+                robot.localization_error = Some(position.distance(robot.body.position));
             }
         }
     }
