@@ -14,9 +14,14 @@ use glam::Vec2;
 /// twenty.
 const CELL: f32 = 1.0;
 
-/// At most this many cells along a side: a map kilometres wide gets larger cells, not a grid
-/// of millions.
+/// At most this many cells along a side (and two more, a border): a map kilometres wide gets
+/// larger cells, not a grid of millions.
 const MOST_CELLS_ALONG: usize = 1024;
+
+/// Cells a wall is filed in on average, at most (about): a map of a million walls
+/// corner to corner (a hostile Setup) gets cells as large as that takes, not billions of
+/// entries.
+const FILINGS_PER_WALL: f32 = 16.0;
 
 /// How far beyond a cell a segment may pass and still be filed in it (m).
 const FILING_MARGIN: f32 = 1e-3;
@@ -28,6 +33,8 @@ pub struct Walls {
     /// The grid's lower-left corner.
     corner: Vec2,
     cell: f32,
+    /// How far beyond a cell its walls may pass (m).
+    margin: f32,
     columns: usize,
     rows: usize,
     /// Cell `c`'s segments are `filed[starts[c]..starts[c + 1]]`, ascending (cells row by row).
@@ -50,69 +57,89 @@ impl Walls {
             .fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(low, high), p| {
                 (low.min(p), high.max(p))
             });
-        let finite = segments.iter().all(|(a, b)| a.is_finite() && b.is_finite()) && (high - low).is_finite();
-        if segments.is_empty() || !finite {
-            // Nothing to file, or nothing a grid can hold: one cell holds every segment.
-            let count = segments.len() as u32;
-            return Walls {
-                segments,
-                corner: Vec2::ZERO,
-                cell: f32::INFINITY,
-                columns: 1,
-                rows: 1,
-                starts: vec![0, count],
-                filed: (0..count).collect(),
-            };
-        }
         let extent = (high - low).max(Vec2::splat(CELL));
-        let cell = CELL.max(extent.max_element() / MOST_CELLS_ALONG as f32);
+        // Each wall is filed in about as many cells as it crosses: larger cells where walls
+        // are long and few, so that the filing stays within a few entries a wall.
+        let crossed: f32 = segments.iter().map(|(a, b)| (*b - *a).abs().element_sum()).sum();
+        let budget = FILINGS_PER_WALL * segments.len() as f32 + (MOST_CELLS_ALONG * 4) as f32;
+        let cell = CELL
+            .max(extent.max_element() / MOST_CELLS_ALONG as f32)
+            .max(crossed / budget);
         // Rounding grows with the coordinates: so does the margin.
         let margin = FILING_MARGIN.max(1e-5 * low.abs().max(high.abs()).max_element());
         let corner = low - Vec2::splat(cell);
         let columns = ((extent.x / cell).ceil() as usize + 2).min(MOST_CELLS_ALONG + 2);
         let rows = ((extent.y / cell).ceil() as usize + 2).min(MOST_CELLS_ALONG + 2);
-        let mut cells: Vec<Vec<u32>> = vec![Vec::new(); columns * rows];
-        for (index, &(a, b)) in segments.iter().enumerate() {
-            // Column by column, the rows the segment's stretch within the column's slab spans:
-            // as many cells as it passes, however long and slanted.
-            let (left, right) = (a.x.min(b.x) - margin, a.x.max(b.x) + margin);
-            let first = cell_index(corner, cell, Vec2::new(left, 0.0), columns, rows).0;
-            let last = cell_index(corner, cell, Vec2::new(right, 0.0), columns, rows).0;
-            for column in first..=last {
-                let slab_left = (corner.x + column as f32 * cell - margin).max(left);
-                let slab_right = (corner.x + (column + 1) as f32 * cell + margin).min(right);
-                let (low_y, high_y) = if a.x == b.x {
-                    (a.y.min(b.y), a.y.max(b.y))
-                } else {
-                    let at = |x: f32| {
-                        let t = ((x - a.x) / (b.x - a.x)).clamp(0.0, 1.0);
-                        a.y + t * (b.y - a.y)
+        let far = corner + Vec2::new(columns as f32, rows as f32) * cell;
+        let finite = segments.iter().all(|(a, b)| a.is_finite() && b.is_finite());
+        if segments.is_empty() || !(finite && corner.is_finite() && far.is_finite() && margin.is_finite()) {
+            // Nothing to file, or nothing a grid can hold: one cell holds every segment.
+            return Walls::one_cell(segments);
+        }
+        // Column by column, the rows each segment's stretch within the column's slab spans.
+        let file = |visit: &mut dyn FnMut(usize, u32)| {
+            for (index, &(a, b)) in segments.iter().enumerate() {
+                let (left, right) = (a.x.min(b.x) - margin, a.x.max(b.x) + margin);
+                let first = cell_index(corner, cell, Vec2::new(left, 0.0), columns, rows).0;
+                let last = cell_index(corner, cell, Vec2::new(right, 0.0), columns, rows).0;
+                for column in first..=last {
+                    let slab_left = (corner.x + column as f32 * cell - margin).max(left);
+                    let slab_right = (corner.x + (column + 1) as f32 * cell + margin).min(right);
+                    let (low_y, high_y) = if a.x == b.x {
+                        (a.y.min(b.y), a.y.max(b.y))
+                    } else {
+                        let at = |x: f32| {
+                            let t = ((x - a.x) / (b.x - a.x)).clamp(0.0, 1.0);
+                            a.y + t * (b.y - a.y)
+                        };
+                        let (y0, y1) = (at(slab_left), at(slab_right));
+                        (y0.min(y1), y0.max(y1))
                     };
-                    let (y0, y1) = (at(slab_left), at(slab_right));
-                    (y0.min(y1), y0.max(y1))
-                };
-                let bottom = cell_index(corner, cell, Vec2::new(0.0, low_y - margin), columns, rows).1;
-                let top = cell_index(corner, cell, Vec2::new(0.0, high_y + margin), columns, rows).1;
-                for row in bottom..=top {
-                    cells[row * columns + column].push(index as u32);
+                    let bottom = cell_index(corner, cell, Vec2::new(0.0, low_y - margin), columns, rows).1;
+                    let top = cell_index(corner, cell, Vec2::new(0.0, high_y + margin), columns, rows).1;
+                    for row in bottom..=top {
+                        visit(row * columns + column, index as u32);
+                    }
                 }
             }
+        };
+        // Counted, then filled in place: cell by cell, each cell's walls ascending.
+        let mut counts = vec![0u32; columns * rows + 1];
+        file(&mut |cell, _| counts[cell + 1] += 1);
+        for cell in 1..counts.len() {
+            counts[cell] += counts[cell - 1];
         }
-        let mut starts = Vec::with_capacity(cells.len() + 1);
-        let mut filed = Vec::new();
-        starts.push(0);
-        for members in cells {
-            filed.extend(members);
-            starts.push(filed.len() as u32);
-        }
+        let starts = counts;
+        let mut filled = starts.clone();
+        let mut filed = vec![0u32; starts[columns * rows] as usize];
+        file(&mut |cell, index| {
+            filed[filled[cell] as usize] = index;
+            filled[cell] += 1;
+        });
         Walls {
             segments,
             corner,
             cell,
+            margin,
             columns,
             rows,
             starts,
             filed,
+        }
+    }
+
+    /// Every segment in one cell, tested by every query.
+    fn one_cell(segments: Vec<(Vec2, Vec2)>) -> Walls {
+        let count = segments.len() as u32;
+        Walls {
+            segments,
+            corner: Vec2::ZERO,
+            cell: f32::INFINITY,
+            margin: f32::INFINITY,
+            columns: 1,
+            rows: 1,
+            starts: vec![0, count],
+            filed: (0..count).collect(),
         }
     }
 
@@ -136,7 +163,9 @@ impl Walls {
                 }
             }
         };
-        if !self.cell.is_finite() || !origin.is_finite() || !direction.is_finite() {
+        // Far from the walls the walk's rounding outgrows the margin: then every wall.
+        let far = 1e-5 * origin.abs().max_element() > self.margin;
+        if far || !self.cell.is_finite() || !origin.is_finite() || !direction.is_finite() {
             let every: Vec<u32> = (0..self.segments.len() as u32).collect();
             test(&every, &mut nearest, &mut hit);
             return hit.then_some(nearest);
@@ -244,6 +273,10 @@ fn cell_index(corner: Vec2, cell: f32, point: Vec2, columns: usize, rows: usize)
 }
 
 /// How far along the unit `direction` from `origin` the ray meets segment `a`-`b`, if at all.
+///
+/// A ray all but parallel to the segment leaves where along it they cross to rounding: a
+/// crossing whose point is not on the segment (within [`ON_SEGMENT`], more far from the
+/// origin) is none, not a return from wherever the rounding put it.
 pub fn ray_meets_segment(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2) -> Option<f32> {
     let along = b - a;
     let denominator = direction.perp_dot(along);
@@ -253,28 +286,60 @@ pub fn ray_meets_segment(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2) -> Opt
     let to_a = a - origin;
     let t = to_a.perp_dot(along) / denominator;
     let s = to_a.perp_dot(direction) / denominator;
-    (t >= 0.0 && (0.0..=1.0).contains(&s)).then_some(t)
+    if !(t >= 0.0 && (0.0..=1.0).contains(&s)) {
+        return None;
+    }
+    let point = origin + direction * t;
+    let tolerance = ON_SEGMENT + 1e-6 * point.abs().max_element();
+    // Plus zero: a ray from on a wall meets it at +0, whichever order the walls are tried in.
+    (crate::geometry::segment_distance_squared(a, b, point) <= tolerance * tolerance).then_some(t + 0.0)
 }
+
+/// How far from its segment a crossing may be and still be on it (m): far less than any
+/// wall's [`FILING_MARGIN`], so that a cell a crossing lies in has its wall.
+const ON_SEGMENT: f32 = 1e-4;
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// What a pass over every segment says of a ray.
+    /// What a pass over every segment says of a ray: the loop the LIDAR ran before the grid.
     fn cast_every(segments: &[(Vec2, Vec2)], origin: Vec2, direction: Vec2, range: f32) -> Option<f32> {
-        segments
-            .iter()
-            .filter_map(|&(a, b)| ray_meets_segment(origin, direction, a, b))
-            .filter(|&t| t <= range)
-            .min_by(f32::total_cmp)
+        let (mut nearest, mut hit) = (range, false);
+        for &(a, b) in segments {
+            if let Some(t) = ray_meets_segment(origin, direction, a, b)
+                && t <= nearest
+            {
+                (nearest, hit) = (t, true);
+            }
+        }
+        hit.then_some(nearest)
+    }
+
+    /// The same to the bit.
+    fn same(grid: &Walls, origin: Vec2, direction: Vec2, range: f32) -> Result<(), TestCaseError> {
+        let bits = |answer: Option<f32>| answer.map(f32::to_bits);
+        let (ours, every) = (
+            grid.cast(origin, direction, range),
+            cast_every(grid.segments(), origin, direction, range),
+        );
+        prop_assert_eq!(
+            bits(ours),
+            bits(every),
+            "from {} along {} for {}",
+            origin,
+            direction,
+            range
+        );
+        Ok(())
     }
 
     fn point() -> impl Strategy<Value = Vec2> {
         (-12.0f32..12.0, -12.0f32..12.0).prop_map(|(x, y)| Vec2::new(x, y))
     }
 
-    /// Walls of any length and slant, some axis-aligned on cell borders, many short ones (a
+    /// Walls of any length and slant, some axis-aligned on whole metres, many short ones (a
     /// ray meets walls close behind one another), some of no length.
     fn walls() -> impl Strategy<Value = Vec<(Vec2, Vec2)>> {
         let free = (point(), point());
@@ -292,37 +357,54 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(600))]
+        #![proptest_config(ProptestConfig::with_cases(400))]
 
         /// Rays from anywhere meet the walls the grid has exactly where a pass over every
-        /// segment says.
+        /// segment says, the map scaled from centimetres to kilometres and moved off the origin.
         #[test]
         fn a_ray_meets_what_every_segment_says(
             segments in walls(),
+            scale in prop_oneof![Just(1.0f32), Just(0.01), Just(100.0), Just(3000.0)],
+            offset in prop_oneof![Just(Vec2::ZERO), (-1.0e4f32..1.0e4, -1.0e4f32..1.0e4).prop_map(|(x, y)| Vec2::new(x, y))],
             rays in prop::collection::vec(((-18.0f32..18.0, -18.0f32..18.0), 0.0f32..std::f32::consts::TAU, 0.0f32..40.0), 1..60),
         ) {
-            let grid = Walls::new(segments.clone());
+            let map = |p: Vec2| p * scale + offset;
+            let grid = Walls::new(segments.iter().map(|&(a, b)| (map(a), map(b))).collect());
             for ((x, y), angle, range) in rays {
-                let (origin, direction) = (Vec2::new(x, y), Vec2::from_angle(angle));
-                prop_assert_eq!(grid.cast(origin, direction, range), cast_every(&segments, origin, direction, range));
+                same(&grid, map(Vec2::new(x, y)), Vec2::from_angle(angle), range * scale)?;
             }
         }
 
-        /// So do rays along the cells' borders and through their corners, among walls on them:
-        /// a lattice of whole metres, the grid's cells too (its corner is a metre below the
-        /// lowest wall).
+        /// And rays all but parallel to a wall, from points on its line: where the crossing is
+        /// rounding's, both say none, or both the same return.
         #[test]
-        fn a_ray_along_the_cells_borders_meets_what_every_segment_says(
-            ends in prop::collection::vec(((-8i32..8, -8i32..8), (-8i32..8, -8i32..8)), 1..40),
-            rays in prop::collection::vec(((-10i32..10, -10i32..10), 0u32..16, any::<bool>(), 0.0f32..30.0), 1..60),
+        fn a_ray_grazing_a_wall_meets_what_every_segment_says(
+            segments in walls(),
+            rays in prop::collection::vec((0usize..120, -3.0f32..3.0, -1.0e-4f32..1.0e-4, any::<bool>(), 0.0f32..40.0), 1..60),
         ) {
-            let lattice = |(x, y): (i32, i32)| Vec2::new(x as f32, y as f32);
-            let segments: Vec<_> = ends.into_iter().map(|(a, b)| (lattice(a), lattice(b))).collect();
             let grid = Walls::new(segments.clone());
-            for (at, eighth, centred, range) in rays {
-                let origin = lattice(at) + if centred { Vec2::splat(0.5) } else { Vec2::ZERO };
-                let direction = Vec2::from_angle(eighth as f32 * std::f32::consts::FRAC_PI_8);
-                prop_assert_eq!(grid.cast(origin, direction, range), cast_every(&segments, origin, direction, range));
+            for (wall, along, tilt, backwards, range) in rays {
+                let Some(&(a, b)) = segments.get(wall % segments.len().max(1)) else { continue };
+                if a == b {
+                    continue;
+                }
+                let direction = (b - a).normalize() * if backwards { -1.0 } else { 1.0 };
+                let origin = a + (b - a) * along;
+                same(&grid, origin, Vec2::from_angle(tilt).rotate(direction), range)?;
+            }
+        }
+
+        /// And rays from far off, toward the walls or nearly: past a certain distance the walk
+        /// from cell to cell is rounding's, and every wall is tried instead.
+        #[test]
+        fn a_ray_from_far_off_meets_what_every_segment_says(
+            segments in walls(),
+            rays in prop::collection::vec((1.0e4f32..1.0e7, 0.0f32..std::f32::consts::TAU, -1.0e-5f32..1.0e-5), 1..30),
+        ) {
+            let grid = Walls::new(segments);
+            for (distance, bearing, aside) in rays {
+                let origin = Vec2::from_angle(bearing) * distance;
+                same(&grid, origin, Vec2::from_angle(aside).rotate(-origin.normalize()), 2.0 * distance)?;
             }
         }
 
@@ -335,6 +417,28 @@ mod tests {
             for (index, &(a, b)) in segments.iter().enumerate() {
                 let distance = crate::geometry::segment_distance_squared(a, b, at).sqrt();
                 prop_assert!(visited[index] || distance > reach, "segment {index} at {distance} of reach {reach}");
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1000))]
+
+        /// So do rays along the cells' borders and through their corners, among walls on them
+        /// (a lattice of whole metres, the grid's cells too: its corner is a metre below the
+        /// lowest wall), and on a lattice of thirds that is not the cells'.
+        #[test]
+        fn a_ray_along_the_cells_borders_meets_what_every_segment_says(
+            ends in prop::collection::vec(((-8i32..8, -8i32..8), (-8i32..8, -8i32..8)), 1..40),
+            thirds in any::<bool>(),
+            rays in prop::collection::vec(((-10i32..10, -10i32..10), 0u32..16, any::<bool>(), 0.0f32..30.0), 1..60),
+        ) {
+            let spacing = if thirds { 1.0 / 3.0 } else { 1.0 };
+            let lattice = |(x, y): (i32, i32)| Vec2::new(x as f32, y as f32) * spacing;
+            let grid = Walls::new(ends.into_iter().map(|(a, b)| (lattice(a), lattice(b))).collect());
+            for (at, eighth, centred, range) in rays {
+                let origin = lattice(at) + if centred { Vec2::splat(0.5 * spacing) } else { Vec2::ZERO };
+                same(&grid, origin, Vec2::from_angle(eighth as f32 * std::f32::consts::FRAC_PI_8), range)?;
             }
         }
     }
@@ -354,6 +458,17 @@ mod tests {
         assert_eq!(grid.cast(Vec2::ZERO, Vec2::X, 10.0), Some(5.0));
         grid.near(Vec2::ZERO, 0.5, |_| visited += 1);
         assert_eq!(visited, 2);
+        // A grid whose corner would lie past the largest float.
+        let huge = Walls::new(vec![
+            (Vec2::new(-f32::MAX, 0.0), Vec2::new(-f32::MAX, 1.0e35)),
+            (Vec2::new(-3.0e38, -1.0), Vec2::new(-3.0e38, 1.0)),
+        ]);
+        let (origin, range) = (Vec2::new(-2.9e38, 0.0), f32::MAX);
+        assert_eq!(
+            huge.cast(origin, -Vec2::X, range),
+            cast_every(huge.segments(), origin, -Vec2::X, range)
+        );
+        assert!(huge.cast(origin, -Vec2::X, range).is_some());
     }
 
     #[test]
@@ -364,5 +479,62 @@ mod tests {
         ]);
         assert!(far.columns <= MOST_CELLS_ALONG + 2 && far.rows <= MOST_CELLS_ALONG + 2);
         assert_eq!(far.cast(Vec2::new(4.9e5, 0.5), Vec2::X, 2.0e4), Some(1.0e4));
+    }
+
+    /// A ray from a million metres off meets the nearer of two walls, though the walk from
+    /// cell to cell cannot be trusted that far out.
+    #[test]
+    fn a_ray_from_far_off_meets_the_nearer_wall() {
+        let room = Walls::new(vec![
+            (Vec2::new(-10.0, -10.0), Vec2::new(-10.0, 10.0)),
+            (Vec2::new(10.0, -10.0), Vec2::new(10.0, 10.0)),
+        ]);
+        let origin = Vec2::new(-1.0e6, 0.3);
+        let answer = room.cast(origin, Vec2::X, 1.0e9);
+        assert_eq!(answer, cast_every(room.segments(), origin, Vec2::X, 1.0e9));
+        assert!((answer.unwrap() - (1.0e6 - 10.0)).abs() < 1.0, "{answer:?}");
+    }
+
+    /// Walls corner to corner of a kilometre's map are filed in a few cells each, not in
+    /// thousands (a hostile map must not take gigabytes).
+    #[test]
+    fn long_walls_are_filed_in_few_cells() {
+        let diagonals: Vec<_> = (0..5000)
+            .map(|k| {
+                let shift = Vec2::new(0.0, k as f32 * 0.2);
+                (Vec2::ZERO + shift, Vec2::splat(1000.0) + shift)
+            })
+            .collect();
+        let grid = Walls::new(diagonals.clone());
+        assert!(
+            grid.filed.len() <= 4 * 16 * diagonals.len(),
+            "{} entries",
+            grid.filed.len()
+        );
+        for k in 0..50 {
+            let origin = Vec2::new(500.0 + k as f32, 0.0);
+            same(&grid, origin, Vec2::Y, 2000.0).unwrap();
+        }
+    }
+
+    /// A ray straight up a cell's border (a beam at a quarter turn leans a rounding's width
+    /// off it, into the cells to its left) meets a wall that ends on that border.
+    #[test]
+    fn a_ray_along_a_cell_border_meets_a_wall_ending_on_it() {
+        let grid = Walls::new(vec![(Vec2::new(0.0, 4.0), Vec2::new(-1.0, -6.0))]);
+        let (origin, up) = (Vec2::new(-1.0, -7.0), Vec2::from_angle(std::f32::consts::FRAC_PI_2));
+        let answer = grid.cast(origin, up, 20.0);
+        assert_eq!(answer, cast_every(grid.segments(), origin, up, 20.0));
+        assert!((answer.unwrap() - 1.0).abs() < 1e-5, "{answer:?}");
+    }
+
+    #[test]
+    fn a_crossing_rounding_puts_off_the_wall_is_none() {
+        let wall = (
+            Vec2::new(-1.666_666_7, 0.666_666_7),
+            Vec2::new(1.666_666_7, -2.666_666_7),
+        );
+        let direction = Vec2::from_angle(7.0 * std::f32::consts::FRAC_PI_4);
+        assert_eq!(ray_meets_segment(Vec2::new(2.0, -3.0), direction, wall.0, wall.1), None);
     }
 }
