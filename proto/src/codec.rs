@@ -504,9 +504,10 @@ pub fn view_frame<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<FrameEnv
 }
 
 /// The bytes of a tick's Sense batch when every robot of `scenario` senses as `sensing` says
-/// and none is lost: a scan each with [`Mode::Lidar`], else a pose and every mover. What a run
-/// asks of the largest message at the least (each lost robot in range adds to the Senses of
-/// the robots near it; every Sense holds a bitmap of the roster).
+/// (a scan with [`Mode::Lidar`], else a pose), none is lost and no mover is in range: the
+/// least a run asks of the largest message. Each mover and lost robot in range adds to the
+/// Senses of the robots near it, which cannot be foreseen; every Sense holds a bitmap of the
+/// roster.
 pub fn sense_batch_len(scenario: &Scenario, sensing: Mode) -> usize {
     let robots = scenario.robots.len();
     let header = Header {
@@ -516,32 +517,20 @@ pub fn sense_batch_len(scenario: &Scenario, sensing: Mode) -> usize {
         sender: Peer::World,
         incarnation: u32::MAX,
     };
-    let (own, movers) = match sensing {
-        Mode::Lidar => (
-            Reading::Scan {
-                odometer: Vec2::ZERO,
-                ranges: vec![0.0; scenario.sensing.lidar.beams as usize],
-            },
-            Vec::new(),
-        ),
-        Mode::Noisy | Mode::Ideal => (
-            Reading::Pose {
-                position: Vec2::ZERO,
-                velocity: Vec2::ZERO,
-            },
-            (0..scenario.movers.len() as u32)
-                .map(|index| crate::message::SensedMover {
-                    index,
-                    position: Vec2::ZERO,
-                    velocity: Vec2::ZERO,
-                })
-                .collect(),
-        ),
+    let own = match sensing {
+        Mode::Lidar => Reading::Scan {
+            odometer: Vec2::ZERO,
+            ranges: vec![0.0; scenario.sensing.lidar.beams as usize],
+        },
+        Mode::Noisy | Mode::Ideal => Reading::Pose {
+            position: Vec2::ZERO,
+            velocity: Vec2::ZERO,
+        },
     };
     let sense = crate::message::Sense {
         robot: robots.saturating_sub(1) as u32,
         own,
-        movers,
+        movers: Vec::new(),
         lost: crate::message::LostSet::new(robots),
         lost_in_range: Vec::new(),
     };

@@ -430,44 +430,31 @@ fn a_truth_with_a_bad_localization_error_is_rejected() {
     }
 }
 
-/// What a run asks of the largest message is what its batch of Senses takes, with scans or
-/// with poses and every mover: at least the batch a world builds, and within a few bytes a
-/// record of it.
+/// What a run asks of the largest message at the least is what its batch of Senses takes
+/// with scans or poses and no mover in range: at least the batch a world builds so, and within
+/// a few bytes a record of it; movers in range add to it.
 #[test]
 fn the_length_of_a_batch_of_senses_is_foreseen() {
     use world::sensing::Mode;
     let scenario = world::scenario::Scenario::load("office").unwrap();
-    assert!(!scenario.movers.is_empty(), "a scenario with a mover");
     let robots = scenario.robots.len();
     for sensing in [Mode::Lidar, Mode::Noisy] {
         let mut batch = proto::batch::BatchBuilder::new(robots);
         for robot in 0..robots as u32 {
-            let (own, movers) = match sensing {
-                Mode::Lidar => (
-                    msg::Reading::Scan {
-                        odometer: Vec2::new(3.0, -4.0),
-                        ranges: vec![f32::INFINITY; scenario.sensing.lidar.beams as usize],
-                    },
-                    Vec::new(),
-                ),
-                _ => (
-                    msg::Reading::Pose {
-                        position: Vec2::new(3.0, -4.0),
-                        velocity: Vec2::new(0.5, 0.25),
-                    },
-                    (0..scenario.movers.len() as u32)
-                        .map(|index| msg::SensedMover {
-                            index,
-                            position: Vec2::new(1.0, 2.0),
-                            velocity: Vec2::new(-1.0, 0.5),
-                        })
-                        .collect(),
-                ),
+            let own = match sensing {
+                Mode::Lidar => msg::Reading::Scan {
+                    odometer: Vec2::new(3.0, -4.0),
+                    ranges: vec![f32::INFINITY; scenario.sensing.lidar.beams as usize],
+                },
+                _ => msg::Reading::Pose {
+                    position: Vec2::new(3.0, -4.0),
+                    velocity: Vec2::new(0.5, 0.25),
+                },
             };
             let message = Message::Sense(msg::Sense {
                 robot,
                 own,
-                movers,
+                movers: Vec::new(),
                 lost: msg::LostSet::new(robots),
                 lost_in_range: Vec::new(),
             });
