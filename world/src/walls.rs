@@ -5,8 +5,10 @@
 //! that cannot matter. Pure.
 //!
 //! Each segment is filed in every cell it comes within a margin of ([`FILING_MARGIN`], more
-//! far from the origin), so that a point on it near a cell's border is found from either
-//! side whatever the rounding of the walk from cell to cell.
+//! for maps far from the origin), so that a point on it near a cell's border is found from
+//! either side despite the rounding of the walk from cell to cell; a ray from so far off that
+//! its rounding could outgrow the margin (a kilometre and more) takes the pass over every
+//! segment.
 
 use glam::Vec2;
 
@@ -23,8 +25,10 @@ const MOST_CELLS_ALONG: usize = 1024;
 /// entries.
 const FILINGS_PER_WALL: f32 = 16.0;
 
-/// How far beyond a cell a segment may pass and still be filed in it (m).
-const FILING_MARGIN: f32 = 1e-3;
+/// How far beyond a cell a segment may pass and still be filed in it (m), at the least: a
+/// centimetre, so that robots within a kilometre of the origin walk the cells (see
+/// [`Walls::cast`]).
+const FILING_MARGIN: f32 = 1e-2;
 
 /// The walls and their grid.
 #[derive(Clone, Debug, PartialEq)]
@@ -62,11 +66,14 @@ impl Walls {
         // are long and few, so that the filing stays within a few entries a wall.
         let crossed: f32 = segments.iter().map(|(a, b)| (*b - *a).abs().element_sum()).sum();
         let budget = FILINGS_PER_WALL * segments.len() as f32 + (MOST_CELLS_ALONG * 4) as f32;
+        // Rounding grows with the coordinates: so does the margin, and the cells with it (a
+        // margin of a cell would file every wall in its neighbours' cells too).
+        let margin = FILING_MARGIN.max(1e-5 * low.abs().max(high.abs()).max_element());
         let cell = CELL
             .max(extent.max_element() / MOST_CELLS_ALONG as f32)
-            .max(crossed / budget);
-        // Rounding grows with the coordinates: so does the margin.
-        let margin = FILING_MARGIN.max(1e-5 * low.abs().max(high.abs()).max_element());
+            .max(crossed / budget)
+            .max(4.0 * margin);
+
         let corner = low - Vec2::splat(cell);
         let columns = ((extent.x / cell).ceil() as usize + 2).min(MOST_CELLS_ALONG + 2);
         let rows = ((extent.y / cell).ceil() as usize + 2).min(MOST_CELLS_ALONG + 2);
@@ -152,22 +159,11 @@ impl Walls {
     /// `range`.
     pub fn cast(&self, origin: Vec2, direction: Vec2, range: f32) -> Option<f32> {
         let (mut nearest, mut hit) = (range, false);
-        let test = |members: &[u32], nearest: &mut f32, hit: &mut bool| {
-            for &index in members {
-                let (a, b) = self.segments[index as usize];
-                if let Some(t) = ray_meets_segment(origin, direction, a, b)
-                    && t <= *nearest
-                {
-                    *nearest = t;
-                    *hit = true;
-                }
-            }
-        };
-        // Far from the walls the walk's rounding outgrows the margin: then every wall.
+        // Far out the walk's rounding outgrows the margin: then every wall.
         let far = 1e-5 * origin.abs().max_element() > self.margin;
         if far || !self.cell.is_finite() || !origin.is_finite() || !direction.is_finite() {
-            let every: Vec<u32> = (0..self.segments.len() as u32).collect();
-            test(&every, &mut nearest, &mut hit);
+            let every = 0..self.segments.len() as u32;
+            self.meet(every, origin, direction, &mut nearest, &mut hit);
             return hit.then_some(nearest);
         }
         // The part of the ray within the grid.
@@ -211,19 +207,13 @@ impl Walls {
                 (boundary(index, step, axis) - origin[axis]) / direction[axis]
             }
         };
+        // Each crossing reckoned from the origin, not by adding a cell's width in t a step at a
+        // time: on a long ray the sum's rounding would outgrow the margin.
         let (mut next_x, mut next_y) = (crossing(column, step_x, 0), crossing(row, step_y, 1));
-        let delta = |d: f32| {
-            if d.abs() < 1e-12 {
-                f32::INFINITY
-            } else {
-                self.cell / d.abs()
-            }
-        };
-        let (delta_x, delta_y) = (delta(direction.x), delta(direction.y));
         loop {
             let cell = row as usize * self.columns + column as usize;
             let members = &self.filed[self.starts[cell] as usize..self.starts[cell + 1] as usize];
-            test(members, &mut nearest, &mut hit);
+            self.meet(members.iter().copied(), origin, direction, &mut nearest, &mut hit);
             let exit = next_x.min(next_y);
             // Every wall met before leaving this cell has been tested; so has every one met
             // before it (filed in the cells passed), and none beyond can be nearer.
@@ -232,16 +222,36 @@ impl Walls {
             }
             if next_x < next_y {
                 column += step_x;
-                next_x += delta_x;
+                next_x = crossing(column, step_x, 0);
             } else {
                 row += step_y;
-                next_y += delta_y;
+                next_y = crossing(row, step_y, 1);
             }
             if column < 0 || row < 0 || column as usize >= self.columns || row as usize >= self.rows {
                 break;
             }
         }
         hit.then_some(nearest)
+    }
+
+    /// Moves `nearest` to the nearest crossing of the ray with the walls `members` within it.
+    fn meet(
+        &self,
+        members: impl IntoIterator<Item = u32>,
+        origin: Vec2,
+        direction: Vec2,
+        nearest: &mut f32,
+        hit: &mut bool,
+    ) {
+        for index in members {
+            let (a, b) = self.segments[index as usize];
+            if let Some(t) = ray_meets_segment(origin, direction, a, b)
+                && t <= *nearest
+            {
+                *nearest = t;
+                *hit = true;
+            }
+        }
     }
 
     /// Calls `visit` with every segment that comes within `reach` of `point` (and some that do
@@ -275,8 +285,9 @@ fn cell_index(corner: Vec2, cell: f32, point: Vec2, columns: usize, rows: usize)
 /// How far along the unit `direction` from `origin` the ray meets segment `a`-`b`, if at all.
 ///
 /// A ray all but parallel to the segment leaves where along it they cross to rounding: a
-/// crossing whose point is not on the segment (within [`ON_SEGMENT`], more far from the
-/// origin) is none, not a return from wherever the rounding put it.
+/// crossing whose point is not on the segment (within [`ON_SEGMENT`], and a millionth of its
+/// coordinates and of the ray's length more) is none, not a return from wherever the rounding
+/// put it.
 pub fn ray_meets_segment(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2) -> Option<f32> {
     let along = b - a;
     let denominator = direction.perp_dot(along);
@@ -290,13 +301,15 @@ pub fn ray_meets_segment(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2) -> Opt
         return None;
     }
     let point = origin + direction * t;
-    let tolerance = ON_SEGMENT + 1e-6 * point.abs().max_element();
+    // The crossing's rounding grows with its coordinates and with the ray's length.
+    let tolerance = ON_SEGMENT + 1e-6 * (point.abs().max_element() + t);
     // Plus zero: a ray from on a wall meets it at +0, whichever order the walls are tried in.
     (crate::geometry::segment_distance_squared(a, b, point) <= tolerance * tolerance).then_some(t + 0.0)
 }
 
-/// How far from its segment a crossing may be and still be on it (m): far less than any
-/// wall's [`FILING_MARGIN`], so that a cell a crossing lies in has its wall.
+/// How far from its segment a crossing may be and still be on it (m): with what rounding
+/// adds, under a third of the filing margin wherever the cells are walked, so that a cell a
+/// crossing lies in has its wall.
 const ON_SEGMENT: f32 = 1e-4;
 
 #[cfg(test)]
@@ -394,17 +407,33 @@ mod tests {
             }
         }
 
-        /// And rays from far off, toward the walls or nearly: past a certain distance the walk
-        /// from cell to cell is rounding's, and every wall is tried instead.
+        /// And rays from far off, toward the walls or nearly, from a hundred metres (walking the
+        /// cells) to kilometres (past where the walk's rounding could outgrow the margin, every
+        /// wall tried instead).
         #[test]
         fn a_ray_from_far_off_meets_what_every_segment_says(
             segments in walls(),
-            rays in prop::collection::vec((1.0e4f32..1.0e7, 0.0f32..std::f32::consts::TAU, -1.0e-5f32..1.0e-5), 1..30),
+            rays in prop::collection::vec((1.0e2f32..5.0e3, 0.0f32..std::f32::consts::TAU, -1.0e-3f32..1.0e-3), 1..30),
         ) {
             let grid = Walls::new(segments);
             for (distance, bearing, aside) in rays {
                 let origin = Vec2::from_angle(bearing) * distance;
                 same(&grid, origin, Vec2::from_angle(aside).rotate(-origin.normalize()), 2.0 * distance)?;
+            }
+        }
+
+        /// And long rays across a map of metre cells hundreds of metres wide: each crossing of
+        /// a border is reckoned afresh, not summed up cell by cell.
+        #[test]
+        fn a_long_ray_across_a_wide_map_meets_what_every_segment_says(
+            segments in prop::collection::vec(((-300.0f32..300.0, -300.0f32..300.0), -1.0f32..1.0, -1.0f32..1.0), 1..300),
+            rays in prop::collection::vec(((-300.0f32..300.0, -300.0f32..300.0), 0.0f32..std::f32::consts::TAU), 1..40),
+        ) {
+            let mut walls = vec![(Vec2::splat(-300.0), Vec2::splat(-300.0)), (Vec2::splat(300.0), Vec2::splat(300.0))];
+            walls.extend(segments.into_iter().map(|((x, y), dx, dy)| (Vec2::new(x, y), Vec2::new(x + dx, y + dy))));
+            let grid = Walls::new(walls);
+            for ((x, y), angle) in rays {
+                same(&grid, Vec2::new(x, y), Vec2::from_angle(angle), 900.0)?;
             }
         }
 
@@ -526,6 +555,33 @@ mod tests {
         let answer = grid.cast(origin, up, 20.0);
         assert_eq!(answer, cast_every(grid.segments(), origin, up, 20.0));
         assert!((answer.unwrap() - 1.0).abs() < 1e-5, "{answer:?}");
+    }
+
+    /// A ray 626 m long across a 600 m map of metre cells, to a short wall.
+    #[test]
+    fn a_long_ray_meets_the_wall_every_segment_says() {
+        let grid = Walls::new(vec![
+            (Vec2::splat(-300.0), Vec2::splat(-300.0)),
+            (Vec2::splat(300.0), Vec2::splat(300.0)),
+            (Vec2::new(301.00375, -97.56175), Vec2::new(301.00375, -97.55975)),
+            (Vec2::new(300.64008, -97.37117), Vec2::new(301.0403, -97.57964)),
+        ]);
+        let (origin, direction) = (Vec2::new(-292.27, -297.54016), Vec2::from_angle(0.32511678));
+        same(&grid, origin, direction, 900.0).unwrap();
+    }
+
+    /// Walls a hundred thousand kilometres from the origin (their margin a kilometre) are filed
+    /// in cells at least as large as that, not in every cell of the grid.
+    #[test]
+    fn walls_far_from_the_origin_are_filed_in_few_cells() {
+        let walls: Vec<_> = (0..20)
+            .map(|k| {
+                let at = Vec2::splat(1.0e8) + Vec2::new(k as f32 * 51.2, 0.0);
+                (at, at + Vec2::new(0.0, 1024.0))
+            })
+            .collect();
+        let grid = Walls::new(walls);
+        assert!(grid.filed.len() <= 100 * 20, "{} entries", grid.filed.len());
     }
 
     #[test]
