@@ -504,18 +504,20 @@ pub fn view_frame<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<FrameEnv
 }
 
 /// The bytes of a tick's Sense batch when every robot of `scenario` senses as `sensing` says
-/// (a scan with [`Mode::Lidar`], else a pose), none is lost and no mover is in range: the
-/// least a run asks of the largest message. Each mover and lost robot in range adds to the
+/// (a scan with [`Mode::Lidar`], else a pose), none is lost and no mover is in range, in the
+/// shortest header: the least a run asks of the largest message. Each mover and lost robot in range adds to the
 /// Senses of the robots near it, which cannot be foreseen; every Sense holds a bitmap of the
 /// roster.
 pub fn sense_batch_len(scenario: &Scenario, sensing: Mode) -> usize {
     let robots = scenario.robots.len();
+    // The shortest header (its integers are varints) and robot 0's id, a byte; the ids of
+    // the others are counted below.
     let header = Header {
         version: PROTOCOL_VERSION,
-        run: u64::MAX,
-        tick: u64::MAX,
+        run: 0,
+        tick: 0,
         sender: Peer::World,
-        incarnation: u32::MAX,
+        incarnation: 0,
     };
     let own = match sensing {
         Mode::Lidar => Reading::Scan {
@@ -528,14 +530,16 @@ pub fn sense_batch_len(scenario: &Scenario, sensing: Mode) -> usize {
         },
     };
     let sense = crate::message::Sense {
-        robot: robots.saturating_sub(1) as u32,
+        robot: 0,
         own,
         movers: Vec::new(),
         lost: crate::message::LostSet::new(robots),
         lost_in_range: Vec::new(),
     };
     let record = encode(header, &Message::Sense(sense)).map_or(usize::MAX, |bytes| bytes.len());
-    crate::batch::batch_len(robots, record)
+    // An id of 128 and more takes a second byte, of 16384 and more a third.
+    let wider_ids = robots.saturating_sub(128) + robots.saturating_sub(16384);
+    crate::batch::batch_len(robots, record).saturating_add(wider_ids)
 }
 
 /// A scan's ranges: as many as the run's LIDAR has beams (at most [`MAX_BEAMS`] before the

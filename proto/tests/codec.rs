@@ -431,40 +431,53 @@ fn a_truth_with_a_bad_localization_error_is_rejected() {
 }
 
 /// What a run asks of the largest message at the least is what its batch of Senses takes
-/// with scans or poses and no mover in range: at least the batch a world builds so, and within
+/// with scans or poses and no mover in range: at most the batch a world builds so, and within
 /// a few bytes a record of it; movers in range add to it.
 #[test]
 fn the_length_of_a_batch_of_senses_is_foreseen() {
     use world::sensing::Mode;
-    let scenario = world::scenario::Scenario::load("office").unwrap();
-    let robots = scenario.robots.len();
-    for sensing in [Mode::Lidar, Mode::Noisy] {
-        let mut batch = proto::batch::BatchBuilder::new(robots);
-        for robot in 0..robots as u32 {
-            let own = match sensing {
-                Mode::Lidar => msg::Reading::Scan {
-                    odometer: Vec2::new(3.0, -4.0),
-                    ranges: vec![f32::INFINITY; scenario.sensing.lidar.beams as usize],
-                },
-                _ => msg::Reading::Pose {
-                    position: Vec2::new(3.0, -4.0),
-                    velocity: Vec2::new(0.5, 0.25),
-                },
-            };
-            let message = Message::Sense(msg::Sense {
-                robot,
-                own,
-                movers: Vec::new(),
-                lost: msg::LostSet::new(robots),
-                lost_in_range: Vec::new(),
-            });
-            assert!(batch.push(robot, &codec::encode(header(1234, Peer::World), &message).unwrap()));
-        }
-        let built = batch.to_bytes().len();
-        let foreseen = codec::sense_batch_len(&scenario, sensing);
+    let office = world::scenario::Scenario::load("office").unwrap();
+    // Eight robots, and three hundred (ids of two bytes among them).
+    let mut crowd = office.clone();
+    crowd.robots = (0..300).map(|k| office.robots[k % office.robots.len()]).collect();
+    let shortest = Header {
+        run: 0,
+        tick: 0,
+        incarnation: 0,
+        ..header(0, Peer::World)
+    };
+    for (scenario, sensing) in [(&office, Mode::Lidar), (&office, Mode::Noisy), (&crowd, Mode::Noisy)] {
+        let robots = scenario.robots.len();
+        let built = |header: Header| {
+            let mut batch = proto::batch::BatchBuilder::new(robots);
+            for robot in 0..robots as u32 {
+                let own = match sensing {
+                    Mode::Lidar => msg::Reading::Scan {
+                        odometer: Vec2::new(3.0, -4.0),
+                        ranges: vec![f32::INFINITY; scenario.sensing.lidar.beams as usize],
+                    },
+                    _ => msg::Reading::Pose {
+                        position: Vec2::new(3.0, -4.0),
+                        velocity: Vec2::new(0.5, 0.25),
+                    },
+                };
+                let message = Message::Sense(msg::Sense {
+                    robot,
+                    own,
+                    movers: Vec::new(),
+                    lost: msg::LostSet::new(robots),
+                    lost_in_range: Vec::new(),
+                });
+                assert!(batch.push(robot, &codec::encode(header, &message).unwrap()));
+            }
+            batch.to_bytes().len()
+        };
+        let foreseen = codec::sense_batch_len(scenario, sensing);
+        assert_eq!(foreseen, built(shortest), "{sensing:?}, {robots} robots");
+        let real = built(header(1234, Peer::World));
         assert!(
-            foreseen >= built && foreseen - built <= 24 * robots,
-            "{sensing:?}: foreseen {foreseen} bytes, built {built}"
+            foreseen <= real && real - foreseen <= 24 * robots,
+            "{sensing:?}: foreseen {foreseen} bytes, built {real}"
         );
     }
 }
