@@ -245,8 +245,10 @@ impl Walls {
     ) {
         for index in members {
             let (a, b) = self.segments[index as usize];
-            if let Some(t) = ray_meets_segment(origin, direction, a, b)
+            // Whether it is on the wall indeed asked only of a crossing that would be nearest.
+            if let Some(t) = crossing(origin, direction, a, b)
                 && t <= *nearest
+                && on_segment(origin, direction, a, b, t)
             {
                 *nearest = t;
                 *hit = true;
@@ -289,6 +291,12 @@ fn cell_index(corner: Vec2, cell: f32, point: Vec2, columns: usize, rows: usize)
 /// coordinates and of the ray's length more) is none, not a return from wherever the rounding
 /// put it.
 pub fn ray_meets_segment(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2) -> Option<f32> {
+    crossing(origin, direction, a, b).filter(|&t| on_segment(origin, direction, a, b, t))
+}
+
+/// Where the ray's line crosses the segment's, if ahead and within the segment by the
+/// arithmetic.
+fn crossing(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2) -> Option<f32> {
     let along = b - a;
     let denominator = direction.perp_dot(along);
     if denominator.abs() < 1e-9 {
@@ -297,14 +305,16 @@ pub fn ray_meets_segment(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2) -> Opt
     let to_a = a - origin;
     let t = to_a.perp_dot(along) / denominator;
     let s = to_a.perp_dot(direction) / denominator;
-    if !(t >= 0.0 && (0.0..=1.0).contains(&s)) {
-        return None;
-    }
+    // Plus zero: a ray from on a wall meets it at +0, whichever order the walls are tried in.
+    (t >= 0.0 && (0.0..=1.0).contains(&s)).then_some(t + 0.0)
+}
+
+/// Whether the crossing `t` along the ray is on the segment indeed.
+fn on_segment(origin: Vec2, direction: Vec2, a: Vec2, b: Vec2, t: f32) -> bool {
     let point = origin + direction * t;
     // The crossing's rounding grows with its coordinates and with the ray's length.
     let tolerance = ON_SEGMENT + 1e-6 * (point.abs().max_element() + t);
-    // Plus zero: a ray from on a wall meets it at +0, whichever order the walls are tried in.
-    (crate::geometry::segment_distance_squared(a, b, point) <= tolerance * tolerance).then_some(t + 0.0)
+    crate::geometry::segment_distance_squared(a, b, point) <= tolerance * tolerance
 }
 
 /// How far from its segment a crossing may be and still be on it (m): with what rounding
