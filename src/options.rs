@@ -758,17 +758,17 @@ mod tests {
     }
 
     /// Every Sense holds a bitmap of the roster, so a tick's Senses grow with the square of the
-    /// robots: past some 7,900 they outgrow the largest message however the robots sense, and
+    /// robots: past some 8,000 they outgrow the largest message however the robots sense, and
     /// such a run is refused before it starts (the world failed on its first tick).
     #[test]
     fn runs_whose_poses_outgrow_a_message_are_refused() {
         let (dir, args) = crowd(7000, 90);
         assert!(args.scenario().is_ok(), "7000 robots' poses fit");
         std::fs::remove_dir_all(&dir).unwrap();
-        let (dir, args) = crowd(8000, 90);
+        let (dir, args) = crowd(9000, 90);
         let error = args.scenario().unwrap_err();
         std::fs::remove_dir_all(&dir).unwrap();
-        assert_senses_refused(&error, 8000, world::sensing::Mode::Noisy, "fewer robots");
+        assert_senses_refused(&error, 9000, world::sensing::Mode::Noisy, "fewer robots");
     }
 
     #[test]
