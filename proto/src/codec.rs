@@ -505,9 +505,9 @@ pub fn view_frame<'a>(payload: &'a [u8], accept: &Acceptance) -> Result<FrameEnv
 
 /// The bytes of a tick's Sense batch when every robot of `scenario` senses as `sensing` says
 /// (a scan with [`Mode::Lidar`], else a pose), none is lost and no mover is in range, in the
-/// shortest header: the least a run asks of the largest message. Each mover and lost robot in range adds to the
-/// Senses of the robots near it, which cannot be foreseen; every Sense holds a bitmap of the
-/// roster.
+/// shortest header: the least a run asks of the largest message. Each mover and lost robot
+/// in range adds to the Senses of the robots near it, which cannot be foreseen; every Sense
+/// holds a bitmap of the roster.
 pub fn sense_batch_len(scenario: &Scenario, sensing: Mode) -> usize {
     let robots = scenario.robots.len();
     // The shortest header (its integers are varints) and robot 0's id, a byte; the ids of

@@ -135,19 +135,6 @@ impl Odometry {
     }
 }
 
-/// Every edge of the polygons, as segments (a wall of two vertices is one).
-pub fn segments_of(polygons: &[Vec<Vec2>]) -> Vec<(Vec2, Vec2)> {
-    let mut segments = Vec::new();
-    for polygon in polygons {
-        match polygon.len() {
-            0 | 1 => {}
-            2 => segments.push((polygon[0], polygon[1])),
-            n => segments.extend((0..n).map(|i| (polygon[i], polygon[(i + 1) % n]))),
-        }
-    }
-    segments
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

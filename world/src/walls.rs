@@ -50,7 +50,7 @@ impl Walls {
     /// The walls of `polygons` (each polygon's closed outline; a polygon of two vertices is
     /// one wall).
     pub fn of(polygons: &[Vec<Vec2>]) -> Walls {
-        Walls::new(crate::lidar::segments_of(polygons))
+        Walls::new(segments_of(polygons))
     }
 
     /// `segments` filed in their grid.
@@ -200,7 +200,7 @@ impl Walls {
             let edge = if step > 0 { index + 1 } else { index };
             self.corner[axis] + edge as f32 * self.cell
         };
-        let crossing = |index: isize, step: isize, axis: usize| {
+        let border_crossing = |index: isize, step: isize, axis: usize| {
             if direction[axis].abs() < 1e-12 {
                 f32::INFINITY
             } else {
@@ -209,7 +209,7 @@ impl Walls {
         };
         // Each crossing reckoned from the origin, not by adding a cell's width in t a step at a
         // time: on a long ray the sum's rounding would outgrow the margin.
-        let (mut next_x, mut next_y) = (crossing(column, step_x, 0), crossing(row, step_y, 1));
+        let (mut next_x, mut next_y) = (border_crossing(column, step_x, 0), border_crossing(row, step_y, 1));
         loop {
             let cell = row as usize * self.columns + column as usize;
             let members = &self.filed[self.starts[cell] as usize..self.starts[cell + 1] as usize];
@@ -222,10 +222,10 @@ impl Walls {
             }
             if next_x < next_y {
                 column += step_x;
-                next_x = crossing(column, step_x, 0);
+                next_x = border_crossing(column, step_x, 0);
             } else {
                 row += step_y;
-                next_y = crossing(row, step_y, 1);
+                next_y = border_crossing(row, step_y, 1);
             }
             if column < 0 || row < 0 || column as usize >= self.columns || row as usize >= self.rows {
                 break;
@@ -275,6 +275,19 @@ impl Walls {
             members.iter().for_each(|&index| visit(index as usize));
         }
     }
+}
+
+/// Every edge of the polygons, as segments (a wall of two vertices is one).
+fn segments_of(polygons: &[Vec<Vec2>]) -> Vec<(Vec2, Vec2)> {
+    let mut segments = Vec::new();
+    for polygon in polygons {
+        match polygon.len() {
+            0 | 1 => {}
+            2 => segments.push((polygon[0], polygon[1])),
+            n => segments.extend((0..n).map(|i| (polygon[i], polygon[(i + 1) % n]))),
+        }
+    }
+    segments
 }
 
 /// The cell holding `point`, clamped into the grid.
